@@ -1,0 +1,1 @@
+"""The application layer: wires the pure core to its edges for ``marv`` subcommands."""

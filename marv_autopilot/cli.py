@@ -1,0 +1,51 @@
+"""``marv``: the one command-line entry point.
+
+Each subcommand lives in its own module with ``add_arguments(parser)`` and ``run(args) -> int``;
+those modules keep heavy imports inside ``run`` so that ``marv --help`` stays quick.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# name -> (module, one-line help)
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "sitl": ("marv_autopilot.app.sitl_cmd", "fly the simulated MARV (vessel, DbW units, INS) with the autopilot"),
+    "run": ("marv_autopilot.app.run_cmd", "run the autopilot on the boat (CAN bus, INS serial, MAVLink)"),
+    "replay": ("sitl.replay", "replay a sea-trial segment open loop through the simulator and score it"),
+    "estimate": ("marv_autopilot.app.estimate_cmd", "run the navigation estimator on a logged segment"),
+    "mission": ("marv_autopilot.app.mission_cmd", "convert and check mission files"),
+    "params": ("marv_autopilot.app.params_cmd", "list, document and write the parameter table"),
+}
+
+
+def build_parser(load: list[str] | None = None) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="marv", description="MARV Autopilot: MAVLink autopilot and SITL for MARV")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (module_name, help_text) in SUBCOMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        if load is None or name in load:
+            module = importlib.import_module(module_name)
+            module.add_arguments(p)
+            p.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    chosen = [a for a in argv if a in SUBCOMMANDS][:1]
+    parser = build_parser(load=chosen if chosen else [])
+    args = parser.parse_args(argv)
+    if not getattr(args, "_run", None):
+        parser.print_help()
+        return 0 if not argv else 2
+    try:
+        return int(args._run(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

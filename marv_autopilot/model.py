@@ -1,0 +1,149 @@
+"""The vessel model parameter set shared by the simulator, the controller synthesis and sysid.
+
+One declared set (thesis chapter 3, tables 3.2-3.7) that a fitted model file replaces
+everywhere: ``sitl`` integrates it, ``control`` linearises it, ``sysid`` fits it. Notation is
+Fossen's: M_RB + M_A, D(nu), tau = [X, Y, N].
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+
+import yaml
+
+
+@dataclass(frozen=True)
+class VesselModel:
+    """3-DoF manoeuvring model parameters (SI units; steering angle in rad, throttle in %)."""
+
+    m: float = 480.5            # kg, hull 238 + engine 110 + fuel 52.5 + operator 80
+    I_z: float = 248.3          # kg m^2
+    # strip theory geometry (added mass, eq. 3.8)
+    a: float = 0.35             # m, submerged depth
+    b: float = 0.55             # m, half width at the waterline (2b = 1.10 m)
+    L: float = 3.35             # m
+    rho: float = 1025.0         # kg/m^3
+    k_mv: float = 0.0           # added-mass scaling in sway
+    k_mr: float = 0.3           # added-mass scaling in yaw
+    k_mu: float = 1.0           # added-mass scaling in surge (1 = the thesis's m/20)
+    # surge drag F_d = d3 u^3 + d2 u^2 + d1 u (eq. 3.12)
+    d3: float = 0.972
+    d2: float = -26.2
+    d1: float = 285.7
+    X_u_lin: float = -146.4     # linear surge resistance for controller design
+    # sway / yaw resistance Y_v = -(y1 |v| + y0), N_r = -(n1 |r| + n0) (table 3.7)
+    y1: float = 300.0
+    y0: float = 20.0
+    n1: float = 1500.0
+    n0: float = 130.0
+    N_r_lin: float = -850.0     # linear yaw resistance for controller design (table 4.2)
+    # water jet (eqs. 3.13-3.17)
+    h: float = 0.35             # m, jet submerged depth
+    g: float = 9.82             # m/s^2
+    d_nozzle: float = 0.08      # m
+    u_rel: float = 8224.92      # Pa per % throttle
+    k_ft: float = 0.39          # thrust scaling
+    F_k: float = 18.7635        # N/%, linear thrust model
+    thrust_model: str = "jet"   # "jet" (nonlinear, eq. 3.13) or "linear" (F_k u_tr, eq. 3.18)
+    l_nozzle: float = 1.443     # m, nozzle behind the centre of mass
+    steering_bias_deg: float = 0.0  # steering angle that runs straight (sysid fits it; real boat ~+2..3 deg)
+    k_yaw: float = 1.0          # steering-to-yaw coupling scaling (sysid)
+    k_sway: float = 1.0         # steering-to-sway coupling scaling (sysid)
+    u_ss: float = 10.0          # m/s, design speed for the heading controller
+    F_ss: float = 1052.0        # N, thrust at u_ss used by the heading design (table 4.2)
+
+    # --- derived quantities -------------------------------------------------------------
+    @property
+    def X_udot(self) -> float:
+        return -self.k_mu * self.m / 20.0
+
+    @property
+    def Y_vdot(self) -> float:
+        return -self.L * math.pi * self.rho * self.a**2 / 2.0
+
+    @property
+    def N_rdot(self) -> float:
+        return -(self.m * self.b**3 / 30.0 + self.L**3 * math.pi * self.rho * self.a**2 / 24.0)
+
+    @property
+    def m_u(self) -> float:
+        """Effective surge mass m - X_udot."""
+        return self.m - self.X_udot
+
+    @property
+    def m_v(self) -> float:
+        return self.m - self.Y_vdot * self.k_mv
+
+    @property
+    def I_r(self) -> float:
+        """Effective yaw inertia I_z - N_rdot k_mr."""
+        return self.I_z - self.N_rdot * self.k_mr
+
+    # --- force laws ---------------------------------------------------------------------
+    def surge_drag(self, u: float) -> float:
+        """Drag force F_d(u) (N), odd in u so that the model stays sane when reversing."""
+        au = abs(u)
+        return math.copysign(self.d3 * au**3 + self.d2 * au**2 + self.d1 * au, u)
+
+    def sway_damping(self, v: float) -> float:
+        """Sway resistance force (N) opposing v."""
+        return (self.y1 * abs(v) + self.y0) * v
+
+    def yaw_damping(self, r: float) -> float:
+        """Yaw resistance moment (N m) opposing r."""
+        return (self.n1 * abs(r) + self.n0) * r
+
+    def thrust(self, throttle_pct: float, u: float) -> float:
+        """Jet thrust F_t (N) for throttle u_tr in % at surge speed u (jet inflow v1 = u)."""
+        u_tr = max(0.0, throttle_pct)
+        if self.thrust_model == "linear":
+            return self.F_k * u_tr
+        v2 = math.sqrt(2.0 * self.u_rel * u_tr / self.rho)
+        q = (self.d_nozzle / 2.0) ** 2 * math.pi * v2
+        return self.rho * q * (v2 - u) * self.k_ft
+
+    def tau(self, throttle_pct: float, steering_rad: float, u: float) -> tuple[float, float, float]:
+        """Generalised force [X, Y, N] of the jet (eq. 3.19), steering positive to port."""
+        F = self.thrust(throttle_pct, u)
+        psi_n = steering_rad - math.radians(self.steering_bias_deg)
+        s = math.sin(psi_n)
+        return (math.cos(psi_n) * F, -s * F * self.k_sway, -s * F * self.l_nozzle * self.k_yaw)
+
+    # --- files --------------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def with_(self, **changes) -> "VesselModel":
+        return replace(self, **changes)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "VesselModel":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown model parameter(s): {', '.join(unknown)}")
+        return cls(**data)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "VesselModel":
+        """Read a model file (YAML or JSON; a top-level ``model:`` mapping is accepted too)."""
+        text = Path(path).read_text()
+        try:
+            data = json.loads(text) if str(path).endswith(".json") else yaml.safe_load(text)
+        except (json.JSONDecodeError, yaml.YAMLError) as exc:
+            raise ValueError(f"{path}: not a readable model file: {exc}") from exc
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: expected a mapping of model parameters")
+        data = data.get("model", data)
+        return cls.from_dict(data)
+
+    def save(self, path: str | Path) -> None:
+        from marv_autopilot.storage import atomic_write_text
+
+        atomic_write_text(Path(path), yaml.safe_dump({"model": self.to_dict()}, sort_keys=False))
+
+
+THESIS_MODEL = VesselModel()

@@ -1,0 +1,235 @@
+"""Parameters declared once: name, type, default, range, units, description.
+
+This table is the single source: MAVLink's parameter service, the files in ``params/`` and
+the docs (``marv params --markdown``) are views of it. ArduPilot names where the meaning is
+the same, ``MARV_`` for the rest. The index order is the declaration order and never changes
+at run time (clients cache indices).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Iterator
+
+from marv_autopilot.storage import read_checked_or_backup, write_checked
+
+INT = "int"
+FLOAT = "float"
+
+
+@dataclass(frozen=True)
+class ParamDef:
+    name: str
+    type: str           # INT or FLOAT (MAVLink INT32 / REAL32)
+    default: float
+    min: float
+    max: float
+    units: str
+    description: str
+
+    def __post_init__(self) -> None:
+        if not 0 < len(self.name) <= 16:
+            raise ValueError(f"parameter name {self.name!r} must be 1-16 characters")
+        if not self.min <= self.default <= self.max:
+            raise ValueError(f"{self.name}: default {self.default} outside [{self.min}, {self.max}]")
+
+    def check(self, value: float) -> float:
+        """The value as stored, or ValueError saying why it is refused."""
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{self.name}: {value!r} is not a number") from None
+        if not math.isfinite(value):
+            raise ValueError(f"{self.name}: {value} is not finite")
+        if self.type == INT:
+            if value != int(value):
+                raise ValueError(f"{self.name}: {value} is not an integer")
+            value = float(int(value))
+        if not self.min <= value <= self.max:
+            raise ValueError(f"{self.name}: {value:g} outside {self.min:g}..{self.max:g} {self.units}".rstrip())
+        return value
+
+
+def _p(name, type_, default, lo, hi, units, description) -> ParamDef:
+    return ParamDef(name, type_, float(default), float(lo), float(hi), units, description)
+
+
+# The table. Group by concern; append within a group, never reorder.
+PARAMETERS: tuple[ParamDef, ...] = (
+    # --- identity and links ---------------------------------------------------------------
+    _p("SYSID_THISMAV", INT, 1, 1, 254, "", "MAVLink system id of this vehicle"),
+    _p("SYSID_MYGCS", INT, 255, 1, 255, "", "System id of the ground station whose heartbeats count for FS_GCS"),
+    _p("MARV_SIGN_REQ", INT, 0, 0, 1, "", "1: accept only signed MAVLink 2 packets (key file given at start)"),
+    # --- navigation and mission -----------------------------------------------------------
+    _p("WP_SPEED", FLOAT, 5.0, 0.0, 15.0, "m/s", "Default leg speed when a mission item gives none"),
+    _p("WP_RADIUS", FLOAT, 15.0, 0.5, 100.0, "m", "Default waypoint acceptance radius"),
+    _p("CRUISE_SPEED", FLOAT, 5.0, 0.0, 15.0, "m/s", "Speed in GUIDED, RTL and LOITER re-approach"),
+    _p("CRUISE_THROTTLE", FLOAT, 30.0, 0.0, 100.0, "%", "Throttle expected at CRUISE_SPEED (feed-forward hint)"),
+    _p("LOIT_RADIUS", FLOAT, 20.0, 1.0, 500.0, "m", "LOITER: distance from the point before re-approaching"),
+    _p("LOIT_SPEED", FLOAT, 3.0, 0.0, 10.0, "m/s", "LOITER: re-approach speed"),
+    _p("RTL_SPEED", FLOAT, 0.0, 0.0, 15.0, "m/s", "RTL speed; 0 uses CRUISE_SPEED"),
+    _p("MIS_DONE_BEHAVE", INT, 0, 0, 3, "", "At mission end: 0 HOLD, 1 LOITER, 2 ACRO (HOLD here), 3 MANUAL"),
+    _p("MARV_GUIDANCE", INT, 1, 0, 2, "", "Guidance law: 0 thesis pure pursuit, 1 LOS, 2 integral LOS"),
+    _p("MARV_U_MIN", FLOAT, 3.0, 0.0, 10.0, "m/s", "Minimum speed in turns (thesis u_min)"),
+    _p("MARV_DELTA_T", FLOAT, 1.0, 0.0, 10.0, "s", "Response delay in the slow-down radius (thesis delta_t)"),
+    _p("MARV_V_DIFF", FLOAT, 5.0, 0.0, 90.0, "deg", "Heading error kept at full leg speed (thesis v_diff)"),
+    _p("MARV_LOS_LA", FLOAT, 20.0, 1.0, 200.0, "m", "LOS lookahead distance"),
+    _p("MARV_ILOS_KI", FLOAT, 0.02, 0.0, 1.0, "1/s", "Integral LOS gain against current and wind"),
+    # --- control --------------------------------------------------------------------------
+    _p("MARV_LOOP_HZ", INT, 50, 10, 100, "Hz", "Control loop rate"),
+    _p("MARV_CTRL_GAINS", INT, 0, 0, 1, "", "0: LQR synthesised from the model; 1: the gains the boat flew"),
+    _p("MARV_LQR_QU1", FLOAT, 300.0, 0.0, 1e6, "", "Surge LQR weight on the error integral"),
+    _p("MARV_LQR_QU2", FLOAT, 1000.0, 0.0, 1e6, "", "Surge LQR weight on the speed error"),
+    _p("MARV_LQR_RU", FLOAT, 1.0, 1e-6, 1e6, "", "Surge LQR input weight"),
+    _p("MARV_LQR_QH1", FLOAT, 200.0, 0.0, 1e6, "", "Heading LQR weight on the heading error integral"),
+    _p("MARV_LQR_QH2", FLOAT, 1.0, 0.0, 1e6, "", "Heading LQR weight on the heading error"),
+    _p("MARV_LQR_QH3", FLOAT, 1.0, 0.0, 1e6, "", "Heading LQR weight on the yaw rate"),
+    _p("MARV_LQR_RH", FLOAT, 100.0, 1e-6, 1e6, "", "Heading LQR input weight"),
+    _p("MARV_U_SS", FLOAT, 10.0, 1.0, 20.0, "m/s", "Design surge speed for the heading LQR"),
+    _p("MARV_GAIN_SCHED", INT, 0, 0, 1, "", "1: re-synthesise the heading LQR for the current speed"),
+    _p("MARV_KAW_U", FLOAT, -3.0, -100.0, 100.0, "", "Surge anti-windup back-calculation gain"),
+    _p("MARV_KAW_H", FLOAT, 5.0, -100.0, 100.0, "", "Heading anti-windup back-calculation gain"),
+    _p("MARV_U_REF_W", FLOAT, 3.6, 0.1, 50.0, "rad/s", "Surge reference prefilter natural frequency"),
+    _p("MARV_U_REF_Z", FLOAT, 0.8, 0.1, 5.0, "", "Surge reference prefilter damping"),
+    _p("MARV_U_RATE", FLOAT, 1.5, 0.05, 10.0, "m/s/s", "Surge reference rate limit (thesis s_r)"),
+    _p("MARV_H_REF_W", FLOAT, 3.0, 0.1, 50.0, "rad/s", "Heading reference prefilter natural frequency"),
+    _p("MARV_H_REF_Z", FLOAT, 2.0, 0.1, 5.0, "", "Heading reference prefilter damping"),
+    _p("MARV_H_RATE", FLOAT, 20.0, 1.0, 180.0, "deg/s", "Heading reference rate limit"),
+    _p("MARV_YAW_LPF", FLOAT, 10.0, 0.1, 100.0, "rad/s", "Yaw-rate measurement low-pass cut-off"),
+    # --- limits (enforced once, in marv_autopilot.limits) ------------------------------------
+    _p("MARV_THR_MAX", FLOAT, 50.0, 0.0, 100.0, "%", "Throttle saturation (the boat flew 50 %, thesis 70 %)"),
+    _p("MARV_STEER_MAX", FLOAT, 22.0, 1.0, 25.0, "deg", "Steering angle limit (the ACU setter allowed 22 deg)"),
+    _p("MARV_STEER_RATE", FLOAT, 60.0, 1.0, 500.0, "deg/s", "Steering command rate limit"),
+    _p("MARV_SPEED_MAX", FLOAT, 12.0, 0.0, 20.0, "m/s", "Maximum speed reference"),
+    # --- failsafes ------------------------------------------------------------------------
+    _p("FS_ACTION", INT, 2, 0, 2, "", "Failsafe action: 0 nothing, 1 RTL, 2 HOLD"),
+    _p("FS_GCS_ENABLE", INT, 0, 0, 2, "", "GCS-loss failsafe: 0 off, 1 on, 2 on but continue in AUTO"),
+    _p("FS_GCS_TIMEOUT", FLOAT, 5.0, 2.0, 120.0, "s", "GCS heartbeat silence before the failsafe"),
+    _p("FS_EKF_ACTION", INT, 1, 0, 2, "", "Navigation-loss action: 0 report only, 1 HOLD, 2 HOLD and disarm"),
+    _p("FS_TIMEOUT", FLOAT, 0.5, 0.1, 5.0, "s", "Navigation data staleness before the failsafe"),
+    _p("FENCE_ENABLE", INT, 0, 0, 1, "", "Geofence enabled"),
+    _p("FENCE_ACTION", INT, 2, 0, 2, "", "Fence breach action: 0 report, 1 RTL, 2 HOLD"),
+    _p("FENCE_MARGIN", FLOAT, 5.0, 0.0, 100.0, "m", "Distance inside the fence that counts as a breach margin"),
+    _p("ARMING_CHECK", INT, 1, 0, 1, "", "1: run pre-arm checks"),
+    # --- DbW CAN ----------------------------------------------------------------------------
+    _p("MARV_CAN_CMD_HZ", INT, 50, 10, 100, "Hz", "cmdSteeringACU rate while commanding"),
+    _p("MARV_CAN_IDLE_HZ", INT, 10, 5, 50, "Hz", "Zero-command rate while waiting for external mode"),
+    _p("MARV_CAN_NC_MS", INT, 3000, 500, 10000, "ms", "Unit heartbeat silence before NC"),
+    _p("MARV_NCU_CURR", INT, 255, 0, 255, "", "NCU stepper max current (configNCU 641 MAX_CURRENT)"),
+    _p("MARV_NCU_STEPS", INT, 200, 1, 10000, "", "NCU full-step resolution (configNCU FULLSTEP_RESOLUTION)"),
+    _p("MARV_NCU_ACCEL", INT, 25000, 1, 2000000, "", "NCU max acceleration (configNCU MAX_ACCELERATION)"),
+)
+
+_BY_NAME = {p.name: p for p in PARAMETERS}
+if len(_BY_NAME) != len(PARAMETERS):
+    raise RuntimeError("duplicate parameter names in the table")
+
+
+def definition(name: str) -> ParamDef:
+    try:
+        return _BY_NAME[name]
+    except KeyError:
+        raise KeyError(f"unknown parameter {name!r}") from None
+
+
+class ParamStore:
+    """Current values, range-checked sets, atomic persistence, and listeners for live changes."""
+
+    def __init__(self, path: Path | None = None) -> None:
+        self._values = {p.name: p.default for p in PARAMETERS}
+        self._listeners: list[Callable[[str, float], None]] = []
+        self.path = Path(path) if path else None
+        self.warnings: list[str] = []
+        if self.path:
+            data, warning = read_checked_or_backup(self.path)
+            if warning:
+                self.warnings.append(warning)
+            for name, value in (data or {}).items():
+                try:
+                    self._values[name] = definition(name).check(value)
+                except (KeyError, ValueError) as exc:
+                    self.warnings.append(f"ignored stored {exc}")
+
+    def __getitem__(self, name: str) -> float:
+        return self._values[name]
+
+    def get_int(self, name: str) -> int:
+        return int(self._values[name])
+
+    def __iter__(self) -> Iterator[ParamDef]:
+        return iter(PARAMETERS)
+
+    def __len__(self) -> int:
+        return len(PARAMETERS)
+
+    def index(self, name: str) -> int:
+        return PARAMETERS.index(definition(name))
+
+    def set(self, name: str, value: float, persist: bool = True) -> float:
+        """Set after the range check; ValueError (with the reason) leaves the value unchanged."""
+        value = definition(name).check(value)
+        if self._values[name] != value:
+            self._values[name] = value
+            if persist:
+                self.save()
+            for listener in list(self._listeners):
+                listener(name, value)
+        return value
+
+    def set_many(self, values: dict[str, float]) -> None:
+        checked = {n: definition(n).check(v) for n, v in values.items()}
+        for name, value in checked.items():
+            self.set(name, value, persist=False)
+        self.save()
+
+    def subscribe(self, listener: Callable[[str, float], None]) -> None:
+        self._listeners.append(listener)
+
+    def save(self) -> None:
+        if self.path:
+            changed = {n: v for n, v in self._values.items() if v != definition(n).default}
+            write_checked(self.path, changed)
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(self._values)
+
+
+def load_param_file(path: str | Path) -> dict[str, float]:
+    """Read a ``NAME VALUE`` (or ``NAME,VALUE``) parameter file as MAVProxy and QGC write them."""
+    values: dict[str, float] = {}
+    for lineno, raw in enumerate(Path(path).read_text().splitlines(), 1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = line.replace(",", " ").replace("\t", " ").split()
+        if len(parts) < 2:
+            raise ValueError(f"{path}:{lineno}: expected 'NAME VALUE', got {raw!r}")
+        name, value = parts[-2], parts[-1]  # QGC files have 'sysid compid NAME VALUE TYPE'
+        if len(parts) == 5:
+            name, value = parts[2], parts[3]
+        try:
+            values[name] = definition(name).check(float(value))
+        except (KeyError, ValueError) as exc:
+            raise ValueError(f"{path}:{lineno}: {exc}") from None
+    return values
+
+
+def write_defaults_file(path: str | Path) -> None:
+    """Write ``params/defaults.parm``: every parameter with its default and description."""
+    from marv_autopilot.storage import atomic_write_text
+
+    lines = ["# MARV Autopilot default parameters (generated from marv_autopilot/params.py)"]
+    for p in PARAMETERS:
+        value = int(p.default) if p.type == INT else p.default
+        lines.append(f"# {p.description} [{p.min:g}..{p.max:g}] {p.units}".rstrip())
+        lines.append(f"{p.name} {value}")
+    atomic_write_text(Path(path), "\n".join(lines) + "\n")
+
+
+def markdown_table() -> str:
+    rows = ["| name | type | default | range | units | description |", "|---|---|---|---|---|---|"]
+    for p in PARAMETERS:
+        rows.append(f"| `{p.name}` | {p.type} | {p.default:g} | {p.min:g}..{p.max:g} | {p.units} | {p.description} |")
+    return "\n".join(rows)

@@ -1,0 +1,89 @@
+"""Atomic, checksummed files: parameters and missions survive a power cut mid-write.
+
+Write to a temporary file in the same folder, fsync, rename over the target, fsync the
+folder. ``write_checked`` adds a SHA-256 so that a half-written or corrupted store is detected
+and the previous good copy (kept as ``<name>.bak``) is used instead.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+
+class CorruptStore(ValueError):
+    """A stored file failed its checksum or could not be parsed."""
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    dir_fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)
+
+
+def _digest(payload: str) -> str:
+    return hashlib.sha256(payload.encode()).hexdigest()
+
+
+def write_checked(path: Path, data: object) -> None:
+    """Store ``data`` as JSON with its checksum; the previous good copy becomes ``.bak``."""
+    path = Path(path)
+    payload = json.dumps(data, sort_keys=True)
+    if path.exists():
+        try:
+            read_checked(path)
+            os.replace(path, path.with_name(path.name + ".bak"))
+        except CorruptStore:
+            pass
+    atomic_write_text(path, json.dumps({"sha256": _digest(payload), "data": json.loads(payload)}, indent=1))
+
+
+def read_checked(path: Path) -> object:
+    """Read a checked store; raises ``CorruptStore`` if its checksum or JSON is bad."""
+    path = Path(path)
+    try:
+        wrapper = json.loads(path.read_text())
+        payload = json.dumps(wrapper["data"], sort_keys=True)
+        ok = wrapper["sha256"] == _digest(payload)
+    except (ValueError, KeyError, TypeError) as exc:
+        raise CorruptStore(f"{path}: unreadable ({exc})") from exc
+    if not ok:
+        raise CorruptStore(f"{path}: checksum mismatch")
+    return wrapper["data"]
+
+
+def read_checked_or_backup(path: Path) -> tuple[object | None, str | None]:
+    """The stored data, or the backup's if the main copy is corrupt; plus a warning if so."""
+    path = Path(path)
+    if not path.exists():
+        return None, None
+    try:
+        return read_checked(path), None
+    except CorruptStore as exc:
+        bak = path.with_name(path.name + ".bak")
+        if bak.exists():
+            try:
+                return read_checked(bak), f"{exc}; using the last good copy"
+            except CorruptStore:
+                pass
+        return None, f"{exc}; no good copy, using defaults"

@@ -1,0 +1,86 @@
+"""Plain data passed between the rooms: navigation state, actuator commands, DbW status.
+
+Conventions (Fossen/SNAME, as the thesis): NED world frame, psi clockwise from north in rad,
+body u forward, v to starboard, r positive turning to starboard. Steering angle positive to
+port (handlebar left), which turns the boat to port (negative r).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+
+class NavSource(enum.IntEnum):
+    """Which estimator the published state comes from."""
+
+    NONE = 0
+    INS = 1
+    EKF = 2
+
+
+@dataclass(frozen=True, slots=True)
+class NavState:
+    """The navigation state the vehicle acts on, in local NED about the reference position."""
+
+    t: float
+    north: float
+    east: float
+    psi: float
+    u: float
+    v: float
+    r: float
+    lat: float
+    lon: float
+    vel_n: float = 0.0
+    vel_e: float = 0.0
+    source: NavSource = NavSource.INS
+    trusted: bool = True
+    pos_sigma_m: float = 0.5
+    heading_sigma_rad: float = 0.01
+
+    @property
+    def sog(self) -> float:
+        return (self.vel_n**2 + self.vel_e**2) ** 0.5
+
+
+@dataclass(frozen=True, slots=True)
+class ActuatorCommand:
+    """What goes to the DbW units: throttle (APS) in percent and steering angle in degrees (+ port)."""
+
+    throttle_pct: float = 0.0
+    steering_deg: float = 0.0
+    reverse_pct: float = 0.0
+
+
+ZERO_COMMAND = ActuatorCommand()
+
+
+class UnitState(enum.IntEnum):
+    """DbW unit heartbeat status as on the bus (NC is the receiver's verdict for silence)."""
+
+    ER = 0
+    OK = 1
+    NC = 2
+
+
+class CommandSource(enum.IntEnum):
+    NONE = 0
+    RCU = 1
+    ACU = 2
+    TESTING = 3
+
+
+@dataclass(slots=True)
+class DbwStatus:
+    """What the CAN bridge knows about the drive-by-wire system at one instant."""
+
+    auto_12v: bool = False
+    units: dict[str, UnitState] = field(
+        default_factory=lambda: {n: UnitState.NC for n in ("RCU", "PDU", "TCU", "NCU", "UCU", "OCU")}
+    )
+    sources: dict[str, CommandSource] = field(default_factory=dict)
+    bus_ok: bool = True
+    steering_measured_deg: float | None = None
+    start_requested: int | None = None  # OCU startScenario id, consumed by the vehicle
+    reset_requested: bool = False
