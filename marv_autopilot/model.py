@@ -34,7 +34,7 @@ class VesselModel:
     d2: float = -26.2
     d1: float = 285.7
     X_u_lin: float = -146.4     # linear surge resistance for controller design
-    # sway / yaw resistance Y_v = -(y1 |v| + y0), N_r = -(n1 |r| + n0) (table 3.7)
+    # sway / yaw resistance coefficients Y_v = -(y1 |v| + y0), N_r = -(n1 |r| + n0) (table 3.7)
     y1: float = 300.0
     y0: float = 20.0
     n1: float = 1500.0
@@ -89,11 +89,19 @@ class VesselModel:
         return math.copysign(self.d3 * au**3 + self.d2 * au**2 + self.d1 * au, u)
 
     def sway_damping(self, v: float) -> float:
-        """Sway resistance force (N) opposing v."""
+        """Sway resistance force (N) opposing v: -Y_v(|v|) v with Y_v = -(y1 |v| + y0).
+
+        Table 3.7's "polynomial of |v| with the sign of v" is read as the damping coefficient
+        evaluated at |v| (D(nu) nu, eq. 3.6), i.e. the force (y1|v| + y0) v. The other reading,
+        a force (y1|v| + y0) sign(v), misses the published independent replay figures (RMS r
+        2.2 / 4.2 / 11.6 deg/s against 7.7 / 10.5 / 5.7 on accel_coast_1 / _3 / heading_test);
+        this one reproduces them, and it also gives the thesis's linear N_r* ~ -850 (a fit
+        through the origin on 0-0.6 rad/s gives -805, the other reading -1825).
+        """
         return (self.y1 * abs(v) + self.y0) * v
 
     def yaw_damping(self, r: float) -> float:
-        """Yaw resistance moment (N m) opposing r."""
+        """Yaw resistance moment (N m) opposing r: (n1 |r| + n0) r, read as ``sway_damping``."""
         return (self.n1 * abs(r) + self.n0) * r
 
     def thrust(self, throttle_pct: float, u: float) -> float:

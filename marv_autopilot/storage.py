@@ -75,12 +75,18 @@ def read_checked(path: Path) -> object:
 def read_checked_or_backup(path: Path) -> tuple[object | None, str | None]:
     """The stored data, or the backup's if the main copy is corrupt; plus a warning if so."""
     path = Path(path)
+    bak = path.with_name(path.name + ".bak")
     if not path.exists():
-        return None, None
+        if not bak.exists():
+            return None, None
+        # write_checked moves the good copy aside before writing: a power cut there leaves only it
+        try:
+            return read_checked(bak), f"{path}: missing; using the last good copy"
+        except CorruptStore as exc:
+            return None, f"{path}: missing and {exc}; using defaults"
     try:
         return read_checked(path), None
     except CorruptStore as exc:
-        bak = path.with_name(path.name + ".bak")
         if bak.exists():
             try:
                 return read_checked(bak), f"{exc}; using the last good copy"

@@ -1,0 +1,99 @@
+"""``marv sitl``: the simulated MARV with the autopilot and its MAVLink endpoint in one process."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+DEFAULT_MAVLINK = ["udpout:127.0.0.1:14550", "udpin:0.0.0.0:14540"]
+
+
+def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
+    parts = text.split(",")
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) != n:
+        raise argparse.ArgumentTypeError(f"{what}: expected {n} comma-separated numbers, got {text!r}")
+    return values
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--mission", metavar="FILE",
+                   help="QGC .plan, QGC WPL 110 or MARV course CSV (default: missions/thesis_course.plan)")
+    p.add_argument("--auto", action="store_true",
+                   help="arm and start the mission without a ground station (the operator starts WP_NAV on the OCU)")
+    p.add_argument("--speedup", type=float, default=1.0, metavar="X",
+                   help="simulated seconds per wall second; 0 = lockstep as fast as possible (default 1)")
+    p.add_argument("--until-done", action="store_true", help="exit when the mission completes or fails")
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S simulated seconds")
+    p.add_argument("--seed", type=int, default=0, help="seed for disturbances and sensor noise (default 0)")
+    p.add_argument("--wind", type=lambda s: _floats(s, 2, "--wind"), metavar="SPEED,FROM_DEG",
+                   help="mean wind (m/s) and the direction it blows from (deg)")
+    p.add_argument("--current", type=lambda s: _floats(s, 2, "--current"), metavar="SPEED,TOWARD_DEG",
+                   help="water current (m/s) and the direction it sets toward (deg)")
+    p.add_argument("--waves", type=lambda s: _floats(s, 3, "--waves"), metavar="HS,PERIOD,FROM_DEG",
+                   help="significant wave height (m), peak period (s), direction they come from (deg)")
+    p.add_argument("--home", type=lambda s: _floats(s, 3, "--home"), metavar="LAT,LON,HEADING",
+                   help="start position and heading (default: the mission's reference position)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="set a parameter (repeatable)")
+    p.add_argument("--params", metavar="FILE", help="parameter file (NAME VALUE per line)")
+    p.add_argument("--model", metavar="FILE", help="vessel model file (YAML/JSON), e.g. from marv sysid")
+    p.add_argument("--report", metavar="FILE.json", help="write the run report here")
+    p.add_argument("--log", metavar="DIR", help="write logs (tlog, CAN, signals) here")
+    p.add_argument("--mavlink", action="append", metavar="URL",
+                   help=f"MAVLink endpoint (repeatable; default {' '.join(DEFAULT_MAVLINK)}); 'none' for no MAVLink")
+    p.add_argument("--operator", action="append", default=[], metavar="ACTION@TIME",
+                   help="scripted operator/unit events, e.g. takeover@120s, redbutton@60s, ncu:silent@30s")
+    p.add_argument("--ins-fault", action="append", default=[], metavar="FAULT@T+D",
+                   help="simulated INS faults, e.g. degrade@60s+30s, gnss_outage@100s+60s")
+    p.add_argument("--state-dir", metavar="DIR",
+                   help="where parameters and missions persist (default: none, every run starts from defaults)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from marv_autopilot.app.sitl_runner import Sitl, SitlError, SitlOptions
+
+    try:
+        overrides = {}
+        for item in args.param:
+            name, sep, value = item.partition("=")
+            if not sep:
+                raise SitlError(f"--param expects NAME=VALUE, got {item!r}")
+            try:
+                overrides[name.strip()] = float(value)
+            except ValueError:
+                raise SitlError(f"--param {name}: {value!r} is not a number") from None
+        mavlink = args.mavlink if args.mavlink is not None else list(DEFAULT_MAVLINK)
+        if mavlink == ["none"]:
+            mavlink = []
+        opts = SitlOptions(
+            mission=args.mission, auto=args.auto, speedup=args.speedup, until_done=args.until_done,
+            duration=args.duration, seed=args.seed, wind=args.wind, current=args.current, waves=args.waves,
+            home=args.home, params=overrides, params_file=args.params, model_file=args.model,
+            log_dir=args.log, mavlink=mavlink, operator=args.operator, ins_faults=args.ins_fault,
+            state_dir=args.state_dir,
+        )
+        sitl = Sitl(opts)
+    except (SitlError, ValueError, FileNotFoundError) as exc:
+        print(f"marv sitl: {exc}", file=sys.stderr)
+        return 2
+    print(f"marv sitl: {sitl.describe()}", file=sys.stderr)
+    try:
+        report = sitl.run()
+    except KeyboardInterrupt:
+        report = sitl.report(interrupted=True)
+    finally:
+        sitl.close()
+    text = json.dumps(report, indent=2)
+    if args.report:
+        Path(args.report).write_text(text + "\n")
+    print(sitl.summary_line(report), file=sys.stderr)
+    if args.until_done and not report["completed"]:
+        print(f"marv sitl: mission not completed: {report.get('failure') or 'stopped before the end'}",
+              file=sys.stderr)
+        return 1
+    return 0

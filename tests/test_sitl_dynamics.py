@@ -1,0 +1,154 @@
+"""The simulated hull against cases worked out independently of it (thesis ch. 3 equations)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from marv_autopilot.model import THESIS_MODEL
+from sitl.dynamics import VesselSim
+
+# The thesis numbers, written out here so that the checks do not lean on the code under test.
+RHO, D_NOZZLE, U_REL, K_FT, F_K = 1025.0, 0.08, 8224.92, 0.39, 18.7635
+M_U = 480.5 * 21 / 20                       # m - X_udot, X_udot = -m/20
+
+
+def jet_thrust(u_tr: float, u: float) -> float:
+    v2 = math.sqrt(2 * U_REL * u_tr / RHO)
+    return RHO * math.pi * (D_NOZZLE / 2) ** 2 * v2 * (v2 - u) * K_FT
+
+
+def drag(u: float) -> float:
+    return 0.972 * u**3 - 26.2 * u**2 + 285.7 * u
+
+
+def run(sim: VesselSim, seconds: float, throttle: float, steering: float) -> None:
+    for _ in range(round(seconds / sim.dt)):
+        sim.step(throttle, steering)
+
+
+@pytest.mark.parametrize("throttle", [20.0, 40.0, 70.0])
+def test_throttle_step_settles_where_jet_thrust_balances_the_cubic_drag(throttle: float) -> None:
+    expected = brentq(lambda u: jet_thrust(throttle, u) - drag(u), 0.1, 30.0)
+    sim = VesselSim()
+    run(sim, 40.0, throttle, 0.0)
+    assert sim.nu[0] == pytest.approx(expected, abs=1e-3)
+    assert sim.nu[1] == 0.0 and sim.nu[2] == 0.0
+    assert sim.nu_dot[0] == pytest.approx(0.0, abs=1e-4)
+
+
+def test_linear_thrust_model_settles_where_fk_times_throttle_balances_the_drag() -> None:
+    expected = brentq(lambda u: F_K * 40.0 - drag(u), 0.1, 30.0)
+    sim = VesselSim(THESIS_MODEL.with_(thrust_model="linear"))
+    run(sim, 40.0, 40.0, 0.0)
+    assert sim.nu[0] == pytest.approx(expected, abs=1e-3)
+
+
+def test_zero_input_decays_as_the_coast_down_law() -> None:
+    law = solve_ivp(lambda t, u: -drag(u[0]) / M_U, (0.0, 8.0), [15.0], dense_output=True,
+                    rtol=1e-11, atol=1e-11)
+    sim = VesselSim(nu=(15.0, 0.0, 0.0))
+    for t_check in (1.0, 3.0, 8.0):
+        run(sim, t_check - sim.t, 0.0, 0.0)
+        assert sim.t == pytest.approx(t_check)
+        assert sim.nu[0] == pytest.approx(law.sol(t_check)[0], abs=1e-6)
+    assert sim.eta[1] == 0.0 and sim.eta[2] == 0.0
+
+
+def test_steering_to_port_turns_the_boat_to_port() -> None:
+    sim = VesselSim(nu=(8.0, 0.0, 0.0))
+    run(sim, 5.0, 40.0, 10.0)
+    north, east, psi = sim.eta
+    assert sim.nu[2] < -0.1                 # r negative: turning to port
+    assert psi < -0.5                       # heading decreasing from north
+    assert east < 0.0                       # the track bends to port (west)
+    mirror = VesselSim(nu=(8.0, 0.0, 0.0))
+    run(mirror, 5.0, 40.0, -10.0)
+    assert mirror.eta == pytest.approx((north, -east, -psi), abs=1e-9)
+
+
+def test_steady_turn_feels_the_centripetal_acceleration_towards_the_centre() -> None:
+    sim = VesselSim(nu=(8.0, 0.0, 0.0))
+    run(sim, 120.0, 40.0, 10.0)
+    u, v, r = sim.nu
+    ud, vd, _ = sim.nu_dot
+    ax, ay = sim.accel_body
+    assert (ax, ay) == pytest.approx((ud - r * v, vd + r * u), rel=1e-12)
+    assert abs(ud) < 1e-5 and abs(vd) < 1e-5                   # settled
+    assert ay == pytest.approx(r * u, rel=1e-4) and ay < 0.0   # centre of a port turn is to port
+
+
+def test_heading_east_runs_east() -> None:
+    sim = VesselSim(eta=(10.0, 20.0, math.pi / 2), nu=(5.0, 0.0, 0.0))
+    steady = brentq(lambda u: jet_thrust(30.0, u) - drag(u), 0.1, 30.0)
+    sim.reset(sim.eta, (steady, 0.0, 0.0))
+    run(sim, 10.0, 30.0, 0.0)
+    assert sim.eta[0] == pytest.approx(10.0, abs=1e-9)
+    assert sim.eta[1] == pytest.approx(20.0 + 10.0 * steady, rel=1e-6)
+    assert sim.velocity_ned == pytest.approx((0.0, steady), abs=1e-6)
+
+
+def test_rk4_error_falls_with_the_fourth_power_of_the_step() -> None:
+    def final(dt: float) -> np.ndarray:
+        sim = VesselSim(dt=dt, nu=(9.0, -0.3, -0.2))
+        run(sim, 4.0, 60.0, 15.0)
+        return np.array(sim.eta + sim.nu)
+
+    reference = final(0.0005)
+    errors = [np.max(np.abs(final(dt) - reference)) for dt in (0.01, 0.005, 0.0025)]
+    ratios = [errors[0] / errors[1], errors[1] / errors[2]]
+    assert all(11.0 < q < 22.0 for q in ratios), ratios     # 2^4 = 16
+
+
+def test_nu_dot_is_the_model_force_balance_with_every_coupling_scaled() -> None:
+    model = THESIS_MODEL.with_(steering_bias_deg=2.5, k_yaw=0.8, k_sway=1.3, k_mv=0.4)
+    for m in (model, model.with_(thrust_model="linear")):
+        sim = VesselSim(m, nu=(7.0, 0.4, -0.15))
+        sim.step(55.0, -6.0)
+        u, v, r = sim.nu
+        X, Y, N = m.tau(55.0, math.radians(-6.0), u)
+        expected = ((X - m.surge_drag(u)) / m.m_u, (Y - m.sway_damping(v)) / m.m_v,
+                    (N - m.yaw_damping(r)) / m.I_r)
+        assert sim.nu_dot == pytest.approx(expected, rel=1e-12)
+
+
+def test_throttle_is_clamped_to_the_dbw_range() -> None:
+    over, full = VesselSim(nu=(5.0, 0, 0)), VesselSim(nu=(5.0, 0, 0))
+    under, idle = VesselSim(nu=(5.0, 0, 0)), VesselSim(nu=(5.0, 0, 0))
+    for _ in range(100):
+        over.step(150.0, 0.0), full.step(100.0, 0.0), under.step(-20.0, 0.0), idle.step(0.0, 0.0)
+    assert over.nu == full.nu and under.nu == idle.nu
+
+
+@pytest.mark.parametrize("throttle, steering", [(math.nan, 0.0), (10.0, math.inf), (10.0, -math.nan)])
+def test_non_finite_inputs_are_refused_and_leave_the_state_alone(throttle: float, steering: float) -> None:
+    sim = VesselSim(nu=(5.0, 0.1, 0.0))
+    with pytest.raises(ValueError, match="finite"):
+        sim.step(throttle, steering)
+    assert sim.nu == pytest.approx((5.0, 0.1, 0.0)) and sim.t == 0.0
+
+
+def test_steps_slower_than_100_hz_and_bad_states_are_refused() -> None:
+    with pytest.raises(ValueError, match="100 Hz"):
+        VesselSim(dt=0.02)
+    with pytest.raises(ValueError, match="finite"):
+        VesselSim(eta=(0.0, math.nan, 0.0))
+    with pytest.raises(ValueError, match="thrust_model"):
+        VesselSim(THESIS_MODEL.with_(thrust_model="propeller"))
+    with pytest.raises(ValueError, match="model parameters"):
+        VesselSim(THESIS_MODEL.with_(k_ft=math.nan))
+    with pytest.raises(ValueError, match="model parameters"):
+        VesselSim(THESIS_MODEL.with_(I_z=-300.0))
+
+
+def test_time_is_counted_in_whole_steps_and_reset_can_restart_it() -> None:
+    sim = VesselSim(dt=0.01)
+    run(sim, 1000.0, 10.0, 0.0)
+    assert sim.t == 1000.0
+    sim.reset((0.0, 0.0, 0.0), (3.0, 0.0, 0.0), t=5.0)
+    sim.step(0.0, 0.0)
+    assert sim.t == pytest.approx(5.01, abs=1e-12)
