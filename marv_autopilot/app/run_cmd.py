@@ -1,0 +1,63 @@
+"""``marv run``: the autopilot on the boat — SocketCAN to the DbW units, the INS on its serial port."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+DEFAULT_REF = "57.725028,11.649762"   # the reference the boat's ACU used (Öckerö)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--can-interface", default="socketcan", help="python-can interface (default socketcan)")
+    p.add_argument("--can-channel", default="can0", help="CAN channel (default can0)")
+    p.add_argument("--can-bitrate", type=int, default=None,
+                   help="bit rate for interfaces that set it (the DbW bus runs at 1000000)")
+    p.add_argument("--ins", default="/dev/ttyUSB2", metavar="PORT",
+                   help="serial port of the SBG Ellipse (default /dev/ttyUSB2); 'none' to run without")
+    p.add_argument("--ins-baud", type=int, default=460800, help="INS baud rate (default 460800)")
+    p.add_argument("--ref", default=DEFAULT_REF, metavar="LAT,LON", help="reference position of the local frame")
+    p.add_argument("--mavlink", action="append", metavar="URL",
+                   help="MAVLink endpoint (repeatable; default udpout:127.0.0.1:14550 and udpin:0.0.0.0:14540)")
+    p.add_argument("--state-dir", default=str(Path.home() / ".marv"), metavar="DIR",
+                   help="where parameters and missions persist (default ~/.marv)")
+    p.add_argument("--model", metavar="FILE", help="vessel model file for the controllers and the estimator")
+    p.add_argument("--log", metavar="DIR", help="write the CAN traffic here")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+
+
+def run(args: argparse.Namespace) -> int:
+    from canbridge.bus import CanBusError, open_bus
+    from marv_autopilot.app.boat import BoatApp, BoatError
+
+    try:
+        lat, lon = (float(x) for x in args.ref.split(","))
+    except ValueError:
+        print(f"marv run: --ref {args.ref!r}: expected LAT,LON", file=sys.stderr)
+        return 2
+    log_path = str(Path(args.log) / "can.log") if args.log else None
+    if args.log:
+        Path(args.log).mkdir(parents=True, exist_ok=True)
+    try:
+        bus = open_bus(args.can_interface, args.can_channel, args.can_bitrate, log_path=log_path)
+    except CanBusError as exc:
+        print(f"marv run: cannot open the CAN bus ({args.can_interface} {args.can_channel}): {exc}",
+              file=sys.stderr)
+        return 2
+    try:
+        app = BoatApp(bus, (lat, lon), ins_port=None if args.ins == "none" else args.ins,
+                      ins_baud=args.ins_baud, mavlink=args.mavlink, state_dir=Path(args.state_dir),
+                      model_file=args.model)
+    except BoatError as exc:
+        bus.shutdown()
+        print(f"marv run: {exc}", file=sys.stderr)
+        return 2
+    print(f"marv run: {app.describe()}", file=sys.stderr)
+    try:
+        app.run(duration=args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        app.close()
+    return 0

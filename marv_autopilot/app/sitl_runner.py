@@ -1,0 +1,265 @@
+"""The SITL wiring: simulated boat, DbW units, INS and the autopilot, meeting where the boat meets it.
+
+The simulator side (``sitl``) and the autopilot side (estimation, vehicle, CAN bridge, MAVLink)
+share nothing but a python-can virtual bus, the INS's sbgECom byte stream and the MAVLink
+sockets — exactly the boat's seams. One clock drives both: lockstep (``speedup=0``) advances
+as fast as the work allows, deterministically; otherwise the clock follows the wall clock.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from marv_autopilot import PRODUCT_NAME, __version__
+from marv_autopilot.clock import LockstepClock, RealTimeClock
+from marv_autopilot.geo import LocalFrame
+from marv_autopilot.mission import NAV_WAYPOINT, MissionType
+from marv_autopilot.model import THESIS_MODEL, VesselModel
+from marv_autopilot.params import ParamStore, load_param_file
+
+DEFAULT_MISSION = Path(__file__).resolve().parents[2] / "missions" / "thesis_course.plan"
+SIM_DT = 0.01          # dynamics and DbW units at 100 Hz
+MISSION_COMPLETE = 5   # MAVLink MISSION_STATE_COMPLETE
+_channels = itertools.count()
+
+
+class SitlError(ValueError):
+    """A SITL option or input file is unusable; the message says which and why."""
+
+
+@dataclass
+class SitlOptions:
+    mission: str | None = None
+    auto: bool = False
+    speedup: float = 1.0
+    until_done: bool = False
+    duration: float | None = None
+    seed: int = 0
+    wind: tuple[float, float] | None = None
+    current: tuple[float, float] | None = None
+    waves: tuple[float, float, float] | None = None
+    home: tuple[float, float, float] | None = None
+    params: dict[str, float] = field(default_factory=dict)
+    params_file: str | None = None
+    model_file: str | None = None
+    log_dir: str | None = None
+    mavlink: list[str] = field(default_factory=list)
+    operator: list[str] = field(default_factory=list)
+    ins_faults: list[str] = field(default_factory=list)
+    state_dir: str | None = None
+    max_duration: float = 3600.0     # --until-done gives up after this much simulated time
+
+
+class Sitl:
+    """One simulated MARV with its autopilot. ``run()`` to the end, or ``start()`` in a thread."""
+
+    def __init__(self, opts: SitlOptions) -> None:
+        import can
+
+        from canbridge.bus import open_bus
+        from marv_autopilot.app.stack import AutopilotStack
+        from marv_autopilot.missionfiles import MissionFileError, load_mission
+        from sitl.actuators import ThrottleActuator
+        from sitl.dbw import DbwSimulation
+        from sitl.dynamics import VesselSim
+        from sitl.environment import Environment
+        from sitl.ins import InsSimulator
+        from sitl.operator import OperatorScriptError
+        from sitl.scoring import CourseScorer
+
+        self.opts = opts
+        if opts.speedup < 0 or not math.isfinite(opts.speedup):
+            raise SitlError(f"--speedup {opts.speedup}: must be 0 (lockstep) or positive")
+        state = Path(opts.state_dir) if opts.state_dir else None
+        self.params = ParamStore(state / "params.json" if state else None)
+        try:
+            if opts.params_file:
+                self.params.set_many(load_param_file(opts.params_file))
+            for name, value in opts.params.items():
+                self.params.set(name, value)
+        except KeyError as exc:
+            raise SitlError(str(exc.args[0])) from None
+        self.model = VesselModel.load(opts.model_file) if opts.model_file else THESIS_MODEL
+        mission_path = opts.mission or str(DEFAULT_MISSION)
+        try:
+            self.plan = load_mission(mission_path)
+        except MissionFileError as exc:
+            raise SitlError(str(exc)) from None
+        ref = self.plan.reference or self.plan.home[:2]
+        if opts.home:
+            lat, lon, heading = opts.home
+        else:
+            lat, lon, heading = ref[0], ref[1], self._initial_heading()
+        self.start_geo = (lat, lon)
+        frame = LocalFrame(lat, lon)
+
+        channel = f"marv-sitl-{next(_channels)}-{id(self)}"
+        self._units_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+        acu_log = str(Path(opts.log_dir) / "can.log") if opts.log_dir else None
+        if opts.log_dir:
+            Path(opts.log_dir).mkdir(parents=True, exist_ok=True)
+        self._acu_bus = open_bus("virtual", channel, log_path=acu_log)
+
+        # --- the simulated world -------------------------------------------------------------
+        try:
+            self.environment = Environment(opts.seed, current=opts.current, wind=opts.wind, waves=opts.waves,
+                                           model=self.model)
+            self.vessel = VesselSim(self.model, dt=SIM_DT, eta=(0.0, 0.0, math.radians(heading)),
+                                    nu=(0.0, 0.0, 0.0), environment=self.environment)
+            script = list(opts.operator)
+            if opts.auto:
+                script.append("start@2s")
+            self.dbw = DbwSimulation(self._units_bus, seed=opts.seed, operator=script)
+            self.ins = InsSimulator(opts.seed, lat, lon, faults=list(opts.ins_faults))
+        except OperatorScriptError as exc:
+            raise SitlError(f"--operator: {exc}") from None
+        self.engine = ThrottleActuator()
+
+        # --- the autopilot: meets the world only at the bus, the INS bytes and MAVLink --------
+        try:
+            self.stack = AutopilotStack(self.params, self.model, (lat, lon), self._acu_bus, opts.mavlink, state)
+        except (OSError, ValueError) as exc:
+            raise SitlError(f"--mavlink: {exc}") from None
+        given = {} if (state and not opts.mission) else {
+            int(MissionType.MISSION): self.plan.items, int(MissionType.FENCE): self.plan.fence,
+            int(MissionType.RALLY): self.plan.rally}
+        errors = self.stack.load_missions(given)
+        if errors:
+            raise SitlError(f"{mission_path}: {'; '.join(errors)}")
+        self.vehicle = self.stack.vehicle
+
+        # --- scoring ------------------------------------------------------------------------
+        wps = {}
+        for item in self.plan.items[1:]:
+            if item.command == NAV_WAYPOINT:
+                wps[item.seq] = frame.to_ned(item.lat, item.lon)
+        self.waypoint_seqs = list(wps)
+        self.scorer = CourseScorer(wps, (0.0, 0.0))
+        self.clock = LockstepClock() if opts.speedup == 0 else RealTimeClock(opts.speedup)
+        self._control_every = max(1, round(1.0 / (self.params["MARV_LOOP_HZ"] * SIM_DT)))
+        self._k = 0
+        self._completed_at: float | None = None
+        self._failure: str | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._wall0 = time.monotonic()
+        self.output = None
+
+    # ------------------------------------------------------------------------------------
+    def _initial_heading(self) -> float:
+        """Face the first waypoint, as the boat did when the operator handed over."""
+        from marv_autopilot.geo import LocalFrame
+
+        ref = self.plan.reference or self.plan.home[:2]
+        for item in self.plan.items[1:]:
+            if item.command == NAV_WAYPOINT:
+                n, e = LocalFrame(*ref).to_ned(item.lat, item.lon)
+                return math.degrees(math.atan2(e, n)) % 360.0
+        return 0.0
+
+    def describe(self) -> str:
+        mode = "lockstep" if self.opts.speedup == 0 else f"real time x{self.opts.speedup:g}"
+        links = ", ".join(self.opts.mavlink) or "no MAVLink"
+        return (f"{PRODUCT_NAME} {__version__} SITL, {len(self.waypoint_seqs)} waypoints from "
+                f"{self.opts.mission or DEFAULT_MISSION.name}, {mode}, seed {self.opts.seed}, {links}")
+
+    @property
+    def t(self) -> float:
+        return self._k * SIM_DT
+
+    def step(self) -> None:
+        """One 10 ms tick of the world; the autopilot runs every ``MARV_LOOP_HZ`` tick."""
+        self._k += 1
+        t = self._k * SIM_DT
+        # the world
+        self.dbw.step(t)
+        throttle = self.engine.step(self.dbw.throttle_pct, SIM_DT)
+        self.vessel.step(throttle, self.dbw.steering_deg)
+        north, east, psi = self.vessel.eta
+        u, v, r = self.vessel.nu
+        u_dot, v_dot, r_dot = self.vessel.nu_dot
+        data = self.ins.step(t, north, east, psi, u, v, r, u_dot, v_dot, r_dot)
+        # the autopilot
+        stack = self.stack
+        if data:
+            stack.feed_ins(data, t)
+        if self._k % self._control_every == 0:
+            out = stack.control(t)
+            self.output = out
+            active = out.mission_seq if (out.armed and out.mission_state == 3) else None
+            self.scorer.sample(north, east, u, active, out.speed_ref)
+            if self._completed_at is None and out.mission_state == MISSION_COMPLETE:
+                self._completed_at = t
+        stack.communicate(t)
+
+    # ------------------------------------------------------------------------------------
+    def done(self) -> bool:
+        if self._stop.is_set():
+            return True
+        t = self.t
+        if self.opts.duration is not None and t >= self.opts.duration:
+            return True
+        if self.opts.until_done:
+            if self._completed_at is not None:
+                return True
+            if t >= self.opts.max_duration:
+                self._failure = f"not completed within {self.opts.max_duration:g} s"
+                return True
+        return False
+
+    def run(self) -> dict:
+        """Run to the end (or Ctrl-C / ``stop()``) and return the report."""
+        self._wall0 = time.monotonic()
+        clock = self.clock
+        while not self.done():
+            clock.wait_until((self._k + 1) * SIM_DT)
+            self.step()
+        return self.report()
+
+    def start(self) -> None:
+        """Run in a background thread (for tests and tools that drive the vehicle over MAVLink)."""
+        self._thread = threading.Thread(target=self.run, name="marv-sitl", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=10)
+
+    def close(self) -> None:
+        self.stop()
+        self.stack.close()
+        for bus in (self._acu_bus, self._units_bus):
+            bus.shutdown()
+
+    # ------------------------------------------------------------------------------------
+    def report(self, interrupted: bool = False) -> dict:
+        out = self.output
+        seq = out.mission_seq if out else 0
+        completed = self._completed_at is not None
+        reached = len(self.waypoint_seqs) if completed else sum(1 for s in self.waypoint_seqs if s < seq)
+        report = {
+            "completed": completed,
+            "waypoints_reached": reached,
+            "waypoints_total": len(self.waypoint_seqs),
+            "sim_time_s": round(self.t, 3),
+            "completion_time_s": round(self._completed_at, 3) if completed else None,
+            "wall_time_s": round(time.monotonic() - self._wall0, 3),
+            **self.scorer.result(),
+            "failure": None if completed else (self._failure or ("interrupted" if interrupted else None)),
+            "seed": self.opts.seed,
+            "options": {k: v for k, v in asdict(self.opts).items()},
+            "version": __version__,
+        }
+        return report
+
+    def summary_line(self, report: dict) -> str:
+        state = "completed" if report["completed"] else "not completed"
+        return (f"marv sitl: {state}: {report['waypoints_reached']}/{report['waypoints_total']} waypoints in "
+                f"{report['sim_time_s']:.1f} s simulated ({report['wall_time_s']:.1f} s wall), "
+                f"XTE RMS {report['xte_rms_m']:.2f} m, speed error RMS {report['speed_err_rms_mps']:.2f} m/s")

@@ -1,0 +1,90 @@
+"""The autopilot side of the boat, as one unit: INS bytes and CAN in, CAN and MAVLink out.
+
+``marv sitl`` and ``marv run`` both drive this; they differ only in where the bytes come from
+(the simulator or the real INS serial port and SocketCAN) and in how the clock advances.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import can
+
+from canbridge.acu import AcuBridge
+from canbridge.sender import CommandSender
+from marv_autopilot.estimation.navigator import Navigator
+from marv_autopilot.estimation.sbgecom import SbgParser
+from marv_autopilot.mission import MissionItem, MissionType
+from marv_autopilot.mission_store import MissionStore
+from marv_autopilot.model import VesselModel
+from marv_autopilot.params import ParamStore
+from marv_autopilot.vehicle import StatusText, Vehicle, VehicleOutput
+
+
+class AutopilotStack:
+    """Estimator, vehicle, CAN bridge and MAVLink endpoint wired together."""
+
+    def __init__(self, params: ParamStore, model: VesselModel, ref: tuple[float, float], bus: can.BusABC,
+                 mavlink_urls: list[str], state_dir: Path | None = None,
+                 sender: CommandSender | None = None) -> None:
+        self.params = params
+        self.parser = SbgParser()
+        self.navigator = Navigator(params, model, ref[0], ref[1])
+        self.vehicle = Vehicle(params, model, home=(ref[0], ref[1], 0.0))
+        self.store = MissionStore(state_dir) if state_dir else None
+        self.bridge = AcuBridge(bus, params, sender=sender)
+        self.endpoint = None
+        if mavlink_urls:
+            from mavlink.endpoint import MavlinkEndpoint
+
+            self.endpoint = MavlinkEndpoint(mavlink_urls, self.vehicle, params, store=self.store)
+        self.output: VehicleOutput | None = None
+
+    def load_missions(self, missions: dict[int, list[MissionItem]]) -> list[str]:
+        """Give the vehicle its missions (stored ones win unless given explicitly); errors as text."""
+        errors = []
+        for mission_type in MissionType:
+            items = missions.get(int(mission_type))
+            if not items and self.store is not None:
+                items = self.store.load(mission_type)
+            if items:
+                result = self.vehicle.set_mission(int(mission_type), list(items))
+                if not result.ok:
+                    errors.append(result.reason)
+        return errors
+
+    def feed_ins(self, data: bytes, t: float) -> None:
+        """Raw bytes from the INS line (the SITL's simulated INS)."""
+        self.feed_logs(self.parser.feed(data), t)
+
+    def feed_logs(self, logs: list, t: float) -> None:
+        """Logs already parsed by the serial driver (the boat)."""
+        for log in logs:
+            self.navigator.handle(log, t)
+
+    def control(self, t: float) -> VehicleOutput:
+        """One control tick: CAN in, estimate, vehicle step, CAN out."""
+        bridge = self.bridge
+        bridge.poll(t)
+        nav = self.navigator.update(t)
+        status = self.navigator.status
+        if status.solution_mode >= 0:
+            bridge.ins_update(status.solution_mode, max(0, status.hvp))
+        for text in self.navigator.drain_events():
+            self.vehicle.report(text)
+        self.vehicle.estimator = status
+        out = self.vehicle.step(t, nav, bridge.status)
+        self.output = out
+        self.navigator.command(t, out.command)
+        bridge.tick(t, out)
+        return out
+
+    def communicate(self, t: float) -> None:
+        """MAVLink in and out; vehicle events also reach the operator's panel as notifications."""
+        if self.endpoint is not None:
+            self.endpoint.poll(t)
+            self.endpoint.tick(t)
+
+    def close(self) -> None:
+        if self.endpoint is not None:
+            self.endpoint.close()
