@@ -18,6 +18,9 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "estimate": ("marv_autopilot.app.estimate_cmd", "run the navigation estimator on a logged segment"),
     "mission": ("marv_autopilot.app.mission_cmd", "convert and check mission files"),
     "params": ("marv_autopilot.app.params_cmd", "list, document and write the parameter table"),
+    "sysid": ("marv_autopilot.app.sysid_cmd", "fit the vessel model to logged runs (CSV, ROS 2 bags, signal logs)"),
+    "plot": ("marv_autopilot.app.plot_cmd", "thesis-style figures of a run: path, speed, heading, throttle, steering"),
+    "campaign": ("marv_autopilot.app.campaign_cmd", "many seeded SITL runs on a LocalCluster or a Dask cluster"),
 }
 
 

@@ -40,6 +40,10 @@ class VesselModel:
     n1: float = 1500.0
     n0: float = 130.0
     N_r_lin: float = -850.0     # linear yaw resistance for controller design (table 4.2)
+    # turning terms outside the thesis model (0 = the thesis's decoupled model; sysid fits them)
+    x_rr: float = 0.0           # N s^2, surge resistance of a turn: X = -x_rr r^2 (forward)
+    n_u: float = 0.0            # N s, speed-proportional yaw damping: N = -n_u |u| r
+    throttle_idle_pct: float = 0.0  # % of the jet's throttle range the idling engine gives at 0 % command
     # water jet (eqs. 3.13-3.17)
     h: float = 0.35             # m, jet submerged depth
     g: float = 9.82             # m/s^2
@@ -100,13 +104,36 @@ class VesselModel:
         """
         return (self.y1 * abs(v) + self.y0) * v
 
-    def yaw_damping(self, r: float) -> float:
-        """Yaw resistance moment (N m) opposing r: (n1 |r| + n0) r, read as ``sway_damping``."""
-        return (self.n1 * abs(r) + self.n0) * r
+    def yaw_damping(self, r: float, u: float = 0.0) -> float:
+        """Yaw resistance moment (N m) opposing r: (n1 |r| + n0 + n_u |u|) r, read as ``sway_damping``.
+
+        The n_u term is the usual speed-scaled hull damping (N_r proportional to U); the logged
+        turns need it: the same yaw moment turns the boat slower the faster it goes.
+        """
+        return (self.n1 * abs(r) + self.n0 + self.n_u * abs(u)) * r
+
+    def turn_drag(self, u: float, r: float) -> float:
+        """Surge resistance (N) of turning at r: x_rr r^2, against the motion.
+
+        A planing jet ski banks and skids through a turn and loses far more speed than the
+        thesis's decoupled model allows (at 50 % lever it turns at 4.3 m/s where it runs straight
+        at 34 %). The factor min(1, |u|) fades the term out near rest so it never drives a
+        stopped boat.
+        """
+        return self.x_rr * r * r * max(-1.0, min(1.0, u))
+
+    def effective_throttle(self, throttle_pct: float) -> float:
+        """The jet's throttle (%) for a DbW command: the idle share plus the rest of the range.
+
+        An idling jet still pushes: with 0 % commanded the logged boat holds 1.5-2 m/s for
+        seconds where a thrust-free model stops in two. 0 % idle is the thesis model.
+        """
+        idle = self.throttle_idle_pct
+        return idle + (1.0 - idle / 100.0) * min(max(throttle_pct, 0.0), 100.0)
 
     def thrust(self, throttle_pct: float, u: float) -> float:
         """Jet thrust F_t (N) for throttle u_tr in % at surge speed u (jet inflow v1 = u)."""
-        u_tr = max(0.0, throttle_pct)
+        u_tr = self.effective_throttle(throttle_pct)
         if self.thrust_model == "linear":
             return self.F_k * u_tr
         v2 = math.sqrt(2.0 * self.u_rel * u_tr / self.rho)

@@ -77,6 +77,7 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("MARV_V_DIFF", FLOAT, 5.0, 0.0, 90.0, "deg", "Heading error kept at full leg speed (thesis v_diff)"),
     _p("MARV_LOS_LA", FLOAT, 20.0, 1.0, 200.0, "m", "LOS lookahead distance"),
     _p("MARV_ILOS_KI", FLOAT, 0.02, 0.0, 1.0, "1/s", "Integral LOS gain against current and wind"),
+    _p("MARV_TURN_RATE", FLOAT, 10.0, 1.0, 90.0, "deg/s", "LOS turn anticipation: yaw rate assumed in turns onto the next leg"),
     # --- control --------------------------------------------------------------------------
     _p("MARV_LOOP_HZ", INT, 50, 10, 100, "Hz", "Control loop rate"),
     _p("MARV_CTRL_GAINS", INT, 0, 0, 1, "", "0: LQR synthesised from the model; 1: the gains the boat flew"),
@@ -113,6 +114,7 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("FENCE_ACTION", INT, 2, 0, 2, "", "Fence breach action: 0 report, 1 RTL, 2 HOLD"),
     _p("FENCE_MARGIN", FLOAT, 5.0, 0.0, 100.0, "m", "Distance inside the fence that counts as a breach margin"),
     _p("ARMING_CHECK", INT, 1, 0, 1, "", "1: run pre-arm checks"),
+    _p("MARV_FS_LOOP_S", FLOAT, 0.1, 0.03, 0.25, "s", "Gap between control steps that cuts throttle (below the PDU's 0.3 s)"),
     # --- DbW CAN ----------------------------------------------------------------------------
     _p("MARV_CAN_CMD_HZ", INT, 50, 10, 100, "Hz", "cmdSteeringACU rate while commanding"),
     _p("MARV_CAN_IDLE_HZ", INT, 10, 5, 50, "Hz", "Zero-command rate while waiting for external mode"),
@@ -120,6 +122,34 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("MARV_NCU_CURR", INT, 255, 0, 255, "", "NCU stepper max current (configNCU 641 MAX_CURRENT)"),
     _p("MARV_NCU_STEPS", INT, 200, 1, 10000, "", "NCU full-step resolution (configNCU FULLSTEP_RESOLUTION)"),
     _p("MARV_NCU_ACCEL", INT, 25000, 1, 2000000, "", "NCU max acceleration (configNCU MAX_ACCELERATION)"),
+    # --- estimation (INS trust, fallback EKF) ---------------------------------------------------
+    _p("EST_INS_MODE", INT, 4, 1, 4, "", "Lowest INS solution mode trusted (4 NAV_POSITION)"),
+    _p("EST_AID_TMO", FLOAT, 2.0, 0.0, 60.0, "s", "INS without GNSS position/velocity aiding this long is not trusted"),
+    _p("EST_STALE_S", FLOAT, 0.3, 0.05, 5.0, "s", "INS solution older (or frozen) this long is not trusted"),
+    _p("EST_INNOV_MAX", FLOAT, 3.0, 0.5, 50.0, "", "Low-passed normalised INS innovation against the model above which the INS is not trusted"),
+    _p("EST_INNOV_TC", FLOAT, 1.0, 0.05, 30.0, "s", "Time constant of the INS innovation low-pass"),
+    _p("EST_RECOVER_S", FLOAT, 3.0, 0.0, 60.0, "s", "INS must look good this long before it is trusted again"),
+    _p("EST_BLEND_S", FLOAT, 2.0, 0.0, 30.0, "s", "Time over which the published state slides to a new source"),
+    _p("EST_SPEED_MAX", FLOAT, 25.0, 1.0, 100.0, "m/s", "INS speed above this is implausible for MARV"),
+    _p("EST_USE_GNSS", INT, 1, 0, 1, "", "1: update the fallback from raw GPS1_POS/GPS1_VEL when the INS sends them"),
+    _p("EST_EKF_HZ", INT, 10, 5, 100, "Hz", "Fallback EKF step rate"),
+    _p("EST_EKF_POS_MAX", FLOAT, 20.0, 1.0, 1000.0, "m", "Fallback position 1-sigma above which its state is flagged untrusted"),
+    _p("EST_GATE", FLOAT, 5.0, 1.0, 100.0, "", "EKF innovation gate (Mahalanobis distance per degree of freedom)"),
+    _p("EST_Q_POS", FLOAT, 0.05, 0.0, 10.0, "m/rts", "EKF process noise on position"),
+    _p("EST_Q_PSI", FLOAT, 0.002, 0.0, 1.0, "rad/rts", "EKF process noise on heading"),
+    _p("EST_Q_U", FLOAT, 0.3, 0.0, 10.0, "m/s/rts", "EKF process noise on surge (model error)"),
+    _p("EST_Q_V", FLOAT, 0.3, 0.0, 10.0, "m/s/rts", "EKF process noise on sway (model error)"),
+    _p("EST_Q_R", FLOAT, 0.2, 0.0, 10.0, "rad/s/rts", "EKF process noise on yaw rate"),
+    _p("EST_Q_BR", FLOAT, 0.0005, 0.0, 1.0, "rad/s/rts", "EKF random walk of the gyro z bias"),
+    _p("EST_Q_THRUST", FLOAT, 0.003, 0.0, 1.0, "1/rts", "EKF random walk of the relative jet thrust correction"),
+    _p("EST_Q_BV", FLOAT, 0.01, 0.0, 1.0, "m/s/s/rts", "EKF random walk of the sway acceleration bias"),
+    _p("EST_R_POS_MIN", FLOAT, 0.5, 0.01, 100.0, "m", "Floor on position measurement 1-sigma (the INS may report 0)"),
+    _p("EST_R_VEL_MIN", FLOAT, 0.05, 0.001, 10.0, "m/s", "Floor on velocity measurement 1-sigma"),
+    _p("EST_R_HDG_MIN", FLOAT, 0.3, 0.01, 30.0, "deg", "Floor on heading measurement 1-sigma"),
+    _p("EST_R_GYRO", FLOAT, 0.005, 0.0001, 1.0, "rad/s", "Gyro z measurement 1-sigma"),
+    _p("EST_USE_ACCEL", INT, 1, 0, 1, "", "1: predict the fallback's surge from the IMU x specific force"),
+    _p("EST_ACC_W", FLOAT, 0.5, 0.0, 1.0, "", "Share of the IMU (vs the thrust/drag model) in the surge prediction"),
+    _p("EST_Q_BA", FLOAT, 0.002, 0.0, 1.0, "m/s/s/rts", "EKF random walk of the accelerometer x bias"),
 )
 
 _BY_NAME = {p.name: p for p in PARAMETERS}
@@ -146,11 +176,14 @@ class ParamStore:
             data, warning = read_checked_or_backup(self.path)
             if warning:
                 self.warnings.append(warning)
+            if data is not None and not isinstance(data, dict):
+                self.warnings.append(f"{self.path}: not a parameter table; using defaults")
+                data = None
             for name, value in (data or {}).items():
                 try:
                     self._values[name] = definition(name).check(value)
                 except (KeyError, ValueError) as exc:
-                    self.warnings.append(f"ignored stored {exc}")
+                    self.warnings.append(f"{self.path}: ignored stored {exc.args[0]}")
 
     def __getitem__(self, name: str) -> float:
         return self._values[name]
@@ -197,22 +230,40 @@ class ParamStore:
 
 
 def load_param_file(path: str | Path) -> dict[str, float]:
-    """Read a ``NAME VALUE`` (or ``NAME,VALUE``) parameter file as MAVProxy and QGC write them."""
+    """Read a parameter file as MAVProxy (``NAME VALUE``), Mission Planner (``NAME,VALUE``) and
+    QGC (``sysid compid NAME VALUE TYPE``) write them.
+
+    Every value is range-checked against the table; a bad file raises one ValueError listing
+    each bad line as ``path:line: reason`` so that all of them can be fixed in one go.
+    """
+    try:
+        text = Path(path).read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not a text file") from None
+    except OSError as exc:
+        raise ValueError(f"{path}: {exc.strerror}") from None
     values: dict[str, float] = {}
-    for lineno, raw in enumerate(Path(path).read_text().splitlines(), 1):
+    errors: list[str] = []
+    for lineno, raw in enumerate(text.splitlines(), 1):
         line = raw.split("#", 1)[0].strip()
         if not line:
             continue
-        parts = line.replace(",", " ").replace("\t", " ").split()
-        if len(parts) < 2:
-            raise ValueError(f"{path}:{lineno}: expected 'NAME VALUE', got {raw!r}")
-        name, value = parts[-2], parts[-1]  # QGC files have 'sysid compid NAME VALUE TYPE'
-        if len(parts) == 5:
-            name, value = parts[2], parts[3]
+        parts = line.replace(",", " ").split()
         try:
-            values[name] = definition(name).check(float(value))
+            if len(parts) == 2:
+                name, value = parts
+            elif len(parts) == 5:
+                sysid, compid, name, value, type_ = parts
+                if not (sysid.isdigit() and compid.isdigit() and type_.isdigit() and 1 <= int(type_) <= 10):
+                    raise ValueError(f"expected 'sysid compid NAME VALUE TYPE' with integer ids and a "
+                                     f"MAV_PARAM_TYPE 1..10, got {raw.strip()!r}")
+            else:
+                raise ValueError(f"expected 'NAME VALUE' or 'sysid compid NAME VALUE TYPE', got {raw.strip()!r}")
+            values[name] = definition(name).check(value)
         except (KeyError, ValueError) as exc:
-            raise ValueError(f"{path}:{lineno}: {exc}") from None
+            errors.append(f"{path}:{lineno}: {exc.args[0]}")
+    if errors:
+        raise ValueError("\n".join(errors))
     return values
 
 
@@ -228,8 +279,14 @@ def write_defaults_file(path: str | Path) -> None:
     atomic_write_text(Path(path), "\n".join(lines) + "\n")
 
 
+def _plain(value: float) -> str:
+    """A number as a person writes it: 2000000 rather than 2e+06, 0.02 rather than 0.0200."""
+    return str(int(value)) if value == int(value) and abs(value) < 1e15 else f"{value:.10g}"
+
+
 def markdown_table() -> str:
-    rows = ["| name | type | default | range | units | description |", "|---|---|---|---|---|---|"]
-    for p in PARAMETERS:
-        rows.append(f"| `{p.name}` | {p.type} | {p.default:g} | {p.min:g}..{p.max:g} | {p.units} | {p.description} |")
+    rows = ["| index | name | type | default | range | units | description |", "|---|---|---|---|---|---|---|"]
+    for i, p in enumerate(PARAMETERS):
+        rows.append(f"| {i} | `{p.name}` | {p.type} | {_plain(p.default)} | {_plain(p.min)} .. {_plain(p.max)} "
+                    f"| {p.units} | {p.description.replace('|', '/')} |")
     return "\n".join(rows)

@@ -61,6 +61,8 @@ class VesselSim:
         self._d = (m.d3, m.d2, m.d1)
         self._y = (m.y1, m.y0)
         self._n = (m.n1, m.n0)
+        self._turn = (m.x_rr, m.n_u)
+        self._idle, self._idle_gain = m.throttle_idle_pct, 1.0 - m.throttle_idle_pct / 100.0
         self._linear = m.thrust_model == "linear"
         # jet: F = rho q (v2 - u) k_ft with q = A v2, v2 = sqrt(2 u_rel u_tr / rho)
         self._jet_k = m.rho * math.pi * (m.d_nozzle / 2.0) ** 2 * m.k_ft
@@ -69,7 +71,7 @@ class VesselSim:
         self._ky = m.k_sway
         self._kn = m.k_yaw * m.l_nozzle
         constants = (self._jet_k, self._v2_per_pct, self._bias, self._ky, self._kn, m.F_k,
-                     *self._d, *self._y, *self._n)
+                     *self._d, *self._y, *self._n, *self._turn, self._idle)
         if not (m.m_u > 0 and m.m_v > 0 and m.I_r > 0 and all(math.isfinite(c) for c in constants)):
             raise ValueError("model parameters must be finite, with positive effective masses")
         self._vc = (0.0, 0.0) if environment is None else tuple(map(float, environment.current_ned))
@@ -147,7 +149,7 @@ class VesselSim:
         """Advance by ``dt`` holding the jet input: throttle in % (0-100), nozzle angle in deg."""
         if not (math.isfinite(throttle_pct) and math.isfinite(steering_deg)):
             raise ValueError(f"inputs must be finite, got throttle={throttle_pct!r} steering={steering_deg!r}")
-        u_tr = min(max(throttle_pct, 0.0), 100.0)
+        u_tr = self._idle + self._idle_gain * min(max(throttle_pct, 0.0), 100.0)   # model.effective_throttle
         psi_n = math.radians(steering_deg) - self._bias
         cs, sn = math.cos(psi_n), math.sin(psi_n)
         if self._linear:
@@ -167,6 +169,7 @@ class VesselSim:
         d3, d2, d1 = self._d
         y1, y0 = self._y
         n1, n0 = self._n
+        x_rr, n_u = self._turn
         imu, imv, imr = self._inv_mu, self._inv_mv, self._inv_Ir
         vcn, vce = self._vc
         cos, sin = math.cos, math.sin
@@ -174,10 +177,11 @@ class VesselSim:
         def f(ur: float, vr: float, r: float, psi: float) -> tuple[float, ...]:
             au = abs(ur)
             drag = (d3 * au * au + d2 * au + d1) * ur      # odd in u_r: F_d(|u|) sign(u)
+            drag += x_rr * r * r * (ur if au < 1.0 else (1.0 if ur > 0.0 else -1.0))  # model.turn_drag
             c, s = cos(psi), sin(psi)
             return ((ax0 + ax1 * ur - drag) * imu,
                     (ay0 + ay1 * ur - (y1 * abs(vr) + y0) * vr) * imv,
-                    (an0 + an1 * ur - (n1 * abs(r) + n0) * r) * imr,
+                    (an0 + an1 * ur - (n1 * abs(r) + n0 + n_u * au) * r) * imr,
                     c * ur - s * vr + vcn,
                     s * ur + c * vr + vce,
                     r)

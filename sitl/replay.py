@@ -15,6 +15,7 @@ import argparse
 import json
 import math
 import sys
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -78,13 +79,28 @@ def _rms(e: np.ndarray) -> float:
     return float(np.sqrt(np.mean(e * e))) if len(e) else float("nan")
 
 
-def replay_segment(segment: Segment, model: VesselModel = THESIS_MODEL, steering: Steering = "measured",
-                   dt: float = 0.01, engine_tau_s: float = 0.0) -> dict:
-    """Replay ``segment`` through ``VesselSim`` and return the scores (see the module doc).
+@dataclass(frozen=True)
+class ReplayInputs:
+    """A segment made ready to drive the hull: the logged state and the held inputs per sample."""
 
-    ``engine_tau_s`` > 0 puts the throttle through the engine lag; 0 (the default) feeds the
-    logged throttle straight to the jet, as the thesis model was fitted.
-    """
+    name: str
+    t: np.ndarray
+    state: np.ndarray           # (n, 6) logged north, east, yaw, u, v, r
+    finite: np.ndarray          # rows with a complete logged state
+    throttle: list[float]       # % seen by the jet, per sample
+    angle: list[float]          # nozzle angle (deg) seen by the jet, per sample
+    ts: float                   # sample period (s)
+    n_sub: int                  # integration steps per sample
+
+    @property
+    def first(self) -> int:
+        """The first sample with a complete logged state (where a replay can start)."""
+        return int(np.argmax(self.finite))
+
+
+def prepare_inputs(segment: Segment, steering: Steering = "measured", dt: float = 0.01,
+                   engine_tau_s: float = 0.0) -> ReplayInputs:
+    """Check ``segment`` and hold its inputs, once, for any number of replays (sysid replays many)."""
     if not (engine_tau_s >= 0.0):
         raise ValueError(f"engine lag must be >= 0 s, got {engine_tau_s!r}")
     if not (dt > 0.0 and math.isfinite(dt)):
@@ -103,24 +119,43 @@ def replay_segment(segment: Segment, model: VesselModel = THESIS_MODEL, steering
     finite = np.isfinite(log).all(axis=1)
     if not finite.any():
         raise ValueError(f"{segment.name}: no sample with a complete logged state")
-    i0 = int(np.argmax(finite))
     throttle, angle = _inputs(segment, steering, engine_tau_s, ts)
+    return ReplayInputs(segment.name, t, log, finite, throttle, angle, ts, n_sub)
+
+
+def simulate(inputs: ReplayInputs, model: VesselModel, start: int, stop: int,
+             sim: VesselSim | None = None) -> np.ndarray:
+    """Simulated (north, east, psi, u, v, r) at samples start..stop-1, started from the log at start."""
+    if sim is None:
+        sim = VesselSim(model, dt=inputs.ts / inputs.n_sub)
+    s = inputs.state[start]
+    sim.reset((s[0], s[1], s[2]), (s[3], s[4], s[5]), t=float(inputs.t[start]))
+    out = np.empty((stop - start, 6))
+    out[0] = s
+    step = sim.step
+    throttle, angle, n_sub = inputs.throttle, inputs.angle, inputs.n_sub
+    for k, i in enumerate(range(start, stop - 1), start=1):
+        thr, st = throttle[i], angle[i]
+        for _ in range(n_sub):
+            step(thr, st)
+        out[k, :3] = sim.eta
+        out[k, 3:] = sim.nu
+    return out
+
+
+def replay_segment(segment: Segment, model: VesselModel = THESIS_MODEL, steering: Steering = "measured",
+                   dt: float = 0.01, engine_tau_s: float = 0.0) -> dict:
+    """Replay ``segment`` through ``VesselSim`` and return the scores (see the module doc).
+
+    ``engine_tau_s`` > 0 puts the throttle through the engine lag; 0 (the default) feeds the
+    logged throttle straight to the jet, as the thesis model was fitted.
+    """
+    inputs = prepare_inputs(segment, steering, dt, engine_tau_s)
+    t, log, finite, ts, n_sub, i0 = inputs.t, inputs.state, inputs.finite, inputs.ts, inputs.n_sub, inputs.first
     sim = VesselSim(model, dt=ts / n_sub)
 
     def run(start: int, stop: int) -> np.ndarray:
-        """Simulated (north, east, psi, u, v, r) at samples start..stop-1, from the log at start."""
-        s = log[start]
-        sim.reset((s[0], s[1], s[2]), (s[3], s[4], s[5]), t=float(t[start]))
-        out = np.empty((stop - start, 6))
-        out[0] = s
-        step = sim.step
-        for k, i in enumerate(range(start, stop - 1), start=1):
-            thr, st = throttle[i], angle[i]
-            for _ in range(n_sub):
-                step(thr, st)
-            out[k, :3] = sim.eta
-            out[k, 3:] = sim.nu
-        return out
+        return simulate(inputs, model, start, stop, sim)
 
     n = len(t)
     full = run(i0, n)
@@ -154,26 +189,25 @@ def replay_segment(segment: Segment, model: VesselModel = THESIS_MODEL, steering
 
 # --- the subcommand -------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("segment", metavar="SEGMENT.csv", help="a sea-trial segment (shared/data/sea-trials)")
+    parser.add_argument("segment", metavar="LOG",
+                        help="a sea-trial segment CSV, a ROS 2 bag folder or a MARV signal log")
     parser.add_argument("--model", metavar="FILE", help="vessel model file (YAML/JSON); default: the thesis model")
     parser.add_argument("--steering", choices=("measured", "cmd"), default="measured",
                         help="steering input: the measured angle, or steering_cmd through the NCU model")
     parser.add_argument("--engine-lag", type=float, default=0.0, metavar="S",
                         help="engine/jet time constant for the throttle (s); 0 = logged throttle straight")
     parser.add_argument("--dt", type=float, default=0.01, help="integration step (s), must divide 0.05")
-    parser.add_argument("--start", type=float, metavar="S", help="replay from this segment time (s)")
-    parser.add_argument("--end", type=float, metavar="S", help="replay up to this segment time (s)")
+    parser.add_argument("--start", type=float, metavar="S", help="replay from this time (s after the log's start)")
+    parser.add_argument("--end", type=float, metavar="S", help="replay up to this time (s after the log's start)")
     parser.add_argument("--json", action="store_true", help="print the scores as JSON")
 
 
 def run(args: argparse.Namespace) -> int:
-    from marv_autopilot.io.segments import load_segment
+    from marv_autopilot.io.logs import load_log
 
     try:
         model = VesselModel.load(args.model) if args.model else THESIS_MODEL
-        segment = load_segment(args.segment)
-        if args.start is not None or args.end is not None:
-            segment = segment.window(args.start, args.end)
+        segment = load_log(args.segment, args.start, args.end)
         result = replay_segment(segment, model, steering=args.steering, dt=args.dt,
                                 engine_tau_s=args.engine_lag)
     except (OSError, ValueError, TypeError) as exc:

@@ -35,18 +35,18 @@ class CourseScorer:
         for seq in self.order:
             self._leg_start[seq] = prev
             prev = waypoints[seq]
-        self.min_dist = {seq: math.inf for seq in self.order}
+        self._wp = np.array([waypoints[s] for s in self.order], dtype=float).reshape(-1, 2)
+        self._min2 = np.full(len(self.order), np.inf)
         self._xte: list[float] = []
         self._speed_err: list[float] = []
 
     def sample(self, north: float, east: float, u: float, active_seq: int | None, speed_ref: float | None) -> None:
-        p = (north, east)
-        for seq, wp in self.waypoints.items():
-            d = math.hypot(north - wp[0], east - wp[1])
-            if d < self.min_dist[seq]:
-                self.min_dist[seq] = d
+        if len(self._wp):
+            d2 = (self._wp[:, 0] - north) ** 2 + (self._wp[:, 1] - east) ** 2
+            np.minimum(self._min2, d2, out=self._min2)
         if active_seq in self.waypoints:
-            self._xte.append(distance_to_segment(p, self._leg_start[active_seq], self.waypoints[active_seq]))
+            self._xte.append(distance_to_segment((north, east), self._leg_start[active_seq],
+                                                 self.waypoints[active_seq]))
             if speed_ref is not None and math.isfinite(speed_ref):
                 self._speed_err.append(speed_ref - u)
 
@@ -58,6 +58,5 @@ class CourseScorer:
             "xte_p95_m": float(np.percentile(xte, 95)),
             "xte_max_m": float(np.max(xte)),
             "speed_err_rms_mps": float(np.sqrt(np.mean(se**2))),
-            "min_wp_distance_m": [round(self.min_dist[s], 3) if math.isfinite(self.min_dist[s]) else None
-                                  for s in self.order],
+            "min_wp_distance_m": [round(math.sqrt(d), 3) if math.isfinite(d) else None for d in self._min2],
         }

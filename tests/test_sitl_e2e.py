@@ -73,3 +73,16 @@ def test_a_run_is_reproducible_from_its_seed_and_differs_with_another_seed():
     first, again, other = _short_run(3), _short_run(3), _short_run(4)
     assert first == again
     assert first["xte_rms_m"] != other["xte_rms_m"]
+
+
+@pytest.mark.timeout(120)
+def test_a_vehicle_warning_pops_up_on_the_operators_panel_as_on_the_real_boat():
+    sitl = Sitl(SitlOptions(auto=True, speedup=0, duration=30, operator=["ncu:silent@15s"]))
+    try:
+        sitl.run()
+        popups = [text for _t, text in sitl.dbw.ocu.popups]
+    finally:
+        sitl.close()
+    # the OCU shows its own unit warning and the autopilot's notification (897) about it
+    assert any("NCU" in text for text in popups)
+    assert len(popups) >= 2, popups

@@ -25,6 +25,7 @@ from marv_autopilot.params import ParamStore, load_param_file
 DEFAULT_MISSION = Path(__file__).resolve().parents[2] / "missions" / "thesis_course.plan"
 SIM_DT = 0.01          # dynamics and DbW units at 100 Hz
 MISSION_COMPLETE = 5   # MAVLink MISSION_STATE_COMPLETE
+WALL_LIMIT_FAILURE = "wall time limit"   # how a report says SitlOptions.wall_limit_s stopped the run
 _channels = itertools.count()
 
 
@@ -53,14 +54,13 @@ class SitlOptions:
     ins_faults: list[str] = field(default_factory=list)
     state_dir: str | None = None
     max_duration: float = 3600.0     # --until-done gives up after this much simulated time
+    wall_limit_s: float | None = None  # a campaign's per-run limit: stop a runaway run after this much wall time
 
 
 class Sitl:
     """One simulated MARV with its autopilot. ``run()`` to the end, or ``start()`` in a thread."""
 
     def __init__(self, opts: SitlOptions) -> None:
-        import can
-
         from canbridge.bus import open_bus
         from marv_autopilot.app.stack import AutopilotStack
         from marv_autopilot.missionfiles import MissionFileError, load_mission
@@ -99,7 +99,7 @@ class Sitl:
         frame = LocalFrame(lat, lon)
 
         channel = f"marv-sitl-{next(_channels)}-{id(self)}"
-        self._units_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+        self._units_bus = open_bus("virtual", channel)
         acu_log = str(Path(opts.log_dir) / "can.log") if opts.log_dir else None
         if opts.log_dir:
             Path(opts.log_dir).mkdir(parents=True, exist_ok=True)
@@ -122,7 +122,10 @@ class Sitl:
 
         # --- the autopilot: meets the world only at the bus, the INS bytes and MAVLink --------
         try:
-            self.stack = AutopilotStack(self.params, self.model, (lat, lon), self._acu_bus, opts.mavlink, state)
+            # transfer timers follow the wall clock unless simulated time is wall time
+            protocol_clock = None if opts.speedup == 1.0 else time.monotonic
+            self.stack = AutopilotStack(self.params, self.model, (lat, lon), self._acu_bus, opts.mavlink, state,
+                                        protocol_clock=protocol_clock)
         except (OSError, ValueError) as exc:
             raise SitlError(f"--mavlink: {exc}") from None
         given = {} if (state and not opts.mission) else {
@@ -195,7 +198,7 @@ class Sitl:
             self.scorer.sample(north, east, u, active, out.speed_ref)
             if self._completed_at is None and out.mission_state == MISSION_COMPLETE:
                 self._completed_at = t
-        stack.communicate(t)
+            stack.communicate(t)
 
     # ------------------------------------------------------------------------------------
     def done(self) -> bool:
@@ -203,6 +206,10 @@ class Sitl:
             return True
         t = self.t
         if self.opts.duration is not None and t >= self.opts.duration:
+            return True
+        limit = self.opts.wall_limit_s
+        if limit is not None and time.monotonic() - self._wall0 > limit:
+            self._failure = f"{WALL_LIMIT_FAILURE} of {limit:g} s exceeded at {t:.1f} s simulated"
             return True
         if self.opts.until_done:
             if self._completed_at is not None:

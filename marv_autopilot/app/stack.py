@@ -21,12 +21,15 @@ from marv_autopilot.params import ParamStore
 from marv_autopilot.vehicle import StatusText, Vehicle, VehicleOutput
 
 
+OCU_SEVERITY = 4   # MAV_SEVERITY_WARNING: what is worth a popup on the operator's panel
+
+
 class AutopilotStack:
     """Estimator, vehicle, CAN bridge and MAVLink endpoint wired together."""
 
     def __init__(self, params: ParamStore, model: VesselModel, ref: tuple[float, float], bus: can.BusABC,
                  mavlink_urls: list[str], state_dir: Path | None = None,
-                 sender: CommandSender | None = None) -> None:
+                 sender: CommandSender | None = None, protocol_clock=None) -> None:
         self.params = params
         self.parser = SbgParser()
         self.navigator = Navigator(params, model, ref[0], ref[1])
@@ -37,7 +40,8 @@ class AutopilotStack:
         if mavlink_urls:
             from mavlink.endpoint import MavlinkEndpoint
 
-            self.endpoint = MavlinkEndpoint(mavlink_urls, self.vehicle, params, store=self.store)
+            self.endpoint = MavlinkEndpoint(mavlink_urls, self.vehicle, params, store=self.store,
+                                            protocol_clock=protocol_clock, events=self._drain_events)
         self.output: VehicleOutput | None = None
 
     def load_missions(self, missions: dict[int, list[MissionItem]]) -> list[str]:
@@ -84,6 +88,16 @@ class AutopilotStack:
         if self.endpoint is not None:
             self.endpoint.poll(t)
             self.endpoint.tick(t)
+        else:
+            self._drain_events()
+
+    def _drain_events(self) -> list:
+        """The vehicle's events for MAVLink; warnings and worse also go to the OCU's popup."""
+        events = self.vehicle.drain_events()
+        for event in events:
+            if isinstance(event, StatusText) and event.severity <= OCU_SEVERITY:
+                self.bridge.notify(event.text)
+        return events
 
     def close(self) -> None:
         if self.endpoint is not None:

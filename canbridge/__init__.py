@@ -1,0 +1,16 @@
+"""The DbW CAN bridge, a drop-in for the ROS ACU on MARV's drive-by-wire bus.
+
+- ``marv.dbc``: the project's own DBC; same bytes as the boat's, differences listed in it.
+- ``codec``: cantools for everything, precompiled struct codecs for the frequent frames.
+- ``bus.open_bus``: python-can only (``virtual`` in tests and SITL, ``socketcan`` on the boat),
+  optional candump/ASC/BLF logging; ``CanBusError`` when the bus cannot be opened.
+- ``acu.AcuBridge``: unit monitor, 12 V Auto, OCU requests and the ACU's periodic frames.
+- ``sender.CommandSender``: the real-time thread that keeps cmdSteeringACU going.
+
+configNCU (641) is sent when the NCU parameters change and at every 12 V Auto rise; the boat's
+NCU firmware ignores it (only the simulated NCU in ``sitl.dbw`` applies it).
+"""
+
+from canbridge.bus import CanBusError, open_bus
+
+__all__ = ["CanBusError", "open_bus"]

@@ -1,0 +1,436 @@
+"""The autopilot's side of the DbW bus: what the ROS ACU did, frame for frame.
+
+``AcuBridge`` is clock-driven and never blocks: ``poll(t)`` drains every received frame into
+``status`` (a ``DbwStatus``) and ``counters``; ``tick(t, out)`` sends what is due for the
+vehicle output ``out``. In lockstep both run in the one simulation thread off ``t``; on the boat
+a ``CommandSender`` thread keeps cmdSteeringACU going while slow work runs (``sender=``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import can
+
+from canbridge import codec
+from canbridge.codec import ScenarioState
+from canbridge.sender import CommandSender
+from marv_autopilot.params import ParamStore
+from marv_autopilot.types import ActuatorCommand, CommandSource, DbwStatus, UnitState
+
+HEARTBEAT_PERIOD = 0.1
+STATE_PERIOD = 0.1
+SYSTEM_TIME_PERIOD = 0.2
+LOGGING_PERIOD = 0.5
+HEADER_PERIOD = 5.0
+PROGRESS_PERIOD = 0.2
+DATA_PERIOD = 0.5
+DATA2_HEADER = "WP DIST"  # WP_NAV's data 2: distance to the waypoint, m
+NOTIFY_MIN_INTERVAL = 1.0
+BUZZER_MIN_INTERVAL = 1.0
+NCU_CONFIG_PARAMS = ("MARV_NCU_CURR", "MARV_NCU_STEPS", "MARV_NCU_ACCEL")
+VALID_HVP = frozenset({0, 1, 10, 11, 100, 101, 110, 111})
+SCENARIO_SLOTS = 8
+LOG_MARKER_MAX = 127  # the real counter reached 128 and overflowed the int8 marker
+_EPS = 1e-9
+
+# MAVLink MISSION_STATE
+MISSION_STATE_ACTIVE = 3
+MISSION_STATE_COMPLETE = 5
+
+
+class VehicleOutput(Protocol):
+    """What the bridge reads from the vehicle each tick (``marv_autopilot.vehicle.VehicleOutput``)."""
+
+    command: ActuatorCommand
+    want_control: bool
+    armed: bool
+    mission_state: int
+    mission_seq: int
+    mission_total: int
+    failsafe: bool
+
+
+def scenario_state(out: VehicleOutput, auto_12v: bool) -> ScenarioState:
+    """The 673 state the real handler would show for this vehicle output.
+
+    The handler was WAITING from an accepted start until 12 V Auto came on, EXECUTING in
+    external mode, FAULT or FINISHED (still in external mode, commanding zero throttle) when the
+    scenario failed or ended, and STOPPED whenever it was not driving, including every manual
+    period after a run.
+    """
+    if not out.want_control:
+        return ScenarioState.STOPPED
+    if not auto_12v:
+        return ScenarioState.WAITING
+    if out.failsafe:
+        return ScenarioState.FAULT
+    if out.mission_state == MISSION_STATE_COMPLETE:
+        return ScenarioState.FINISHED
+    return ScenarioState.EXECUTING
+
+
+def hvp_value(heading_valid: bool, velocity_valid: bool, position_valid: bool) -> int:
+    """insStatus 865 value: 100 heading + 10 velocity + 1 position."""
+    return 100 * bool(heading_valid) + 10 * bool(velocity_valid) + bool(position_valid)
+
+
+@dataclass(frozen=True, slots=True)
+class DbwEvent:
+    """Something that changed on the bus, for the vehicle and the MAVLink edge to report."""
+
+    t: float
+    kind: str            # unit, source, auto_12v, start, start_refused, reset, log, power_acu, power_pdu, radar
+    unit: str | None = None
+    value: int | None = None
+
+
+def _next_due(due: float, t: float, period: float) -> float:
+    """Next deadline on the period grid; if the caller fell behind, restart from ``t``."""
+    nxt = due + period
+    return nxt if nxt > t + _EPS else t + period
+
+
+class AcuBridge:
+    """The ACU on the DbW bus: unit monitor, 12 V Auto, OCU requests and the periodic senders."""
+
+    UNITS = ("RCU", "PDU", "TCU", "NCU", "UCU", "OCU")
+
+    def __init__(self, bus: can.BusABC, params: ParamStore, *, sender: CommandSender | None = None,
+                 day_start_s: float = 0.0, scenario_id: int = 7, scenario_name: str = "WP_NAV") -> None:
+        if not 0 <= scenario_id < SCENARIO_SLOTS:
+            raise ValueError(f"scenario id {scenario_id} outside 0..{SCENARIO_SLOTS - 1}")
+        codec.scenario_config_frame(scenario_id, 0, scenario_name)  # refuses a name the OCU cannot show
+        self.bus = bus
+        self.params = params
+        self.sender = sender
+        self.day_start_s = day_start_s
+        self.scenario_id = scenario_id
+        self.scenario_name = scenario_name
+        self.status = DbwStatus()
+        self.counters: Counter[str] = Counter()
+        self._raw_logs: dict[int, bytes] = {}
+        self.steering_ref_deg: float | None = None
+        self.power_request: int | None = None
+        self.radar_request: int | None = None
+        self.scenario = ScenarioState.STOPPED
+        self.logging = False
+        self.logging_marker = -1
+        self._log_count = -1
+        self._events: list[DbwEvent] = []
+        self._last_seen: dict[str, float] = {}
+        self._now = 0.0
+        self._next = {"hb": 0.0, "cmd": 0.0, "state": 0.0, "time": 0.0, "log": 0.0, "header": 0.0, "progress": 0.0,
+                      "data": 0.0}
+        self._commanding = False
+        self._last_notify = -math.inf
+        self._last_buzzer = -math.inf
+        self._config_pending = False
+        self._last_progress: str | None = None
+        self._handlers = {
+            codec.STATUS_12V_AUTO: self._on_auto, codec.STATUS_12V_AUTO_TEMP: self._on_auto,
+            codec.START_SCENARIO: self._on_start, codec.RESET_SCENARIO: self._on_reset,
+            codec.LOG_DATA: self._on_log_data, codec.POWER_ACU: self._on_power_acu,
+            codec.POWER_PDU: self._on_power_pdu, codec.RADAR_CONTROL: self._on_radar,
+            codec.LOG1_NCU: self._on_log1ncu, codec.LOG1_PDU: self._on_log, codec.LOG1_TCU: self._on_log,
+            codec.LOG2_TCU: self._on_log,
+        }
+        for frame_id in codec.HEARTBEAT_UNIT:
+            if frame_id != codec.HEARTBEAT["ACU"]:
+                self._handlers[frame_id] = self._on_heartbeat
+        self._lengths = {m.frame_id: m.length for m in codec.load_database().messages}
+        params.subscribe(self._on_param)
+
+    # ------------------------------------------------------------------ receiving
+    def poll(self, t: float) -> None:
+        """Drain every frame waiting on the bus, then apply the NC timeouts. Never raises."""
+        self._now = t
+        while True:
+            try:
+                msg = self.bus.recv(timeout=0)
+            except (can.CanError, OSError):
+                self.counters["recv_error"] += 1
+                self.status.bus_ok = False
+                break
+            if msg is None:
+                break
+            self._handle(t, msg)
+        nc_s = self.params["MARV_CAN_NC_MS"] / 1000.0
+        for unit in self.UNITS:
+            seen = self._last_seen.get(unit)
+            if (seen is None or t - seen > nc_s) and self.status.units[unit] != UnitState.NC:
+                self.status.units[unit] = UnitState.NC
+                self.status.sources.pop(unit, None)
+                self._events.append(DbwEvent(t, "unit", unit, int(UnitState.NC)))
+
+    def _handle(self, t: float, msg: can.Message) -> None:
+        if msg.is_error_frame:
+            self.counters["error_frame"] += 1
+            return
+        if msg.is_remote_frame or msg.is_extended_id or msg.is_fd:
+            self.counters["unexpected_format"] += 1
+            return
+        frame_id = msg.arbitration_id
+        handler = self._handlers.get(frame_id)
+        if handler is None:
+            # Ids in the DBC that the ACU does not act on (the commands on the bus, its own frames,
+            # the OCU loop tick) are ignored like the real ACU did; anything else is unknown.
+            self.counters["ignored" if frame_id in self._lengths else "unknown_id"] += 1
+            return
+        data = bytes(msg.data)
+        if len(data) != self._lengths[frame_id]:
+            self.counters["wrong_dlc"] += 1
+            return
+        try:
+            handler(t, frame_id, data)
+        except codec.CodecError:
+            self.counters["undecodable"] += 1
+        except ValueError:   # a value outside what the DBC and the firmware define
+            self.counters["bad_value"] += 1
+        else:
+            self.counters["rx"] += 1
+
+    def _on_auto(self, t: float, frame_id: int, data: bytes) -> None:
+        on = data[0] == 1
+        if on != self.status.auto_12v:
+            self.status.auto_12v = on
+            self._events.append(DbwEvent(t, "auto_12v", None, int(on)))
+            if on:
+                self.send_ncu_config()
+
+    def _on_heartbeat(self, t: float, frame_id: int, data: bytes) -> None:
+        unit = codec.HEARTBEAT_UNIT[frame_id]
+        if data[0] > UnitState.NC or (len(data) == 3 and data[2] > CommandSource.TESTING):
+            raise ValueError(f"heartbeat {list(data)} outside status 0..2 / source 0..3")
+        self._last_seen[unit] = t
+        state = UnitState(data[0])
+        if state != self.status.units[unit]:
+            self.status.units[unit] = state
+            self._events.append(DbwEvent(t, "unit", unit, int(state)))
+        if len(data) == 3:
+            source = CommandSource(data[2])
+            if self.status.sources.get(unit) != source:
+                self.status.sources[unit] = source
+                self._events.append(DbwEvent(t, "source", unit, int(source)))
+
+    def _on_log1ncu(self, t: float, frame_id: int, data: bytes) -> None:
+        self.status.steering_measured_deg, self.steering_ref_deg = codec.decode_log1ncu(data)
+
+    def _on_log(self, t: float, frame_id: int, data: bytes) -> None:
+        self._raw_logs[frame_id] = data   # decoded when asked for: they come at up to 30 Hz each
+
+    @property
+    def logs(self) -> dict[str, dict[str, Any]]:
+        """The latest log1PDU/log1TCU/log2TCU frames, decoded with the DBC, by message name."""
+        db = codec.load_database()
+        return {db.get_message_by_frame_id(i).name: codec.decode(i, d) for i, d in self._raw_logs.items()}
+
+    def _on_start(self, t: float, frame_id: int, data: bytes) -> None:
+        scenario = data[0]
+        if scenario >= SCENARIO_SLOTS:
+            raise ValueError(f"startScenario {scenario} beyond the {SCENARIO_SLOTS} slots")
+        tcu, ncu = self.status.units["TCU"], self.status.units["NCU"]
+        if tcu != UnitState.OK or ncu != UnitState.OK:
+            # The real handler's refusal, shown on the OCU.
+            self._events.append(DbwEvent(t, "start_refused", None, scenario))
+            self._send_notification(f"COULD NOT#START# #NODE#STATUS:# #TCU: {tcu.name}#NCU: {ncu.name}#")
+            return
+        self.status.start_requested = scenario
+        self._events.append(DbwEvent(t, "start", None, scenario))
+
+    def _on_reset(self, t: float, frame_id: int, data: bytes) -> None:
+        self.status.reset_requested = True
+        self._set_logging(False)
+        self._events.append(DbwEvent(t, "reset"))
+
+    def _on_log_data(self, t: float, frame_id: int, data: bytes) -> None:
+        if data[0] > 1:
+            raise ValueError(f"logData option {data[0]} is not 0 or 1")
+        self._set_logging(data[0] == 1)
+        self._events.append(DbwEvent(t, "log", None, data[0]))
+
+    def _on_power_acu(self, t: float, frame_id: int, data: bytes) -> None:
+        if data[0] not in (1, 2):
+            raise ValueError(f"powerACU option {data[0]} is not 1 or 2")
+        self.power_request = data[0]
+        self._events.append(DbwEvent(t, "power_acu", None, data[0]))
+
+    def _on_power_pdu(self, t: float, frame_id: int, data: bytes) -> None:
+        self._events.append(DbwEvent(t, "power_pdu", None, data[0]))  # for the PDU; reported only
+
+    def _on_radar(self, t: float, frame_id: int, data: bytes) -> None:
+        self.radar_request = data[0]
+        self._events.append(DbwEvent(t, "radar", None, data[0]))
+
+    def drain_events(self) -> list[DbwEvent]:
+        events, self._events = self._events, []
+        return events
+
+    # ------------------------------------------------------------------ sending
+    def _send(self, frame_id: int, data: bytes) -> None:
+        msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=self._now)
+        try:
+            self.bus.send(msg, timeout=0)
+        except (can.CanError, OSError):
+            self.counters["send_error"] += 1
+            self.status.bus_ok = False
+            return
+        self.status.bus_ok = True
+        self.counters["tx"] += 1
+
+    def command_payload(self, command: ActuatorCommand) -> bytes:
+        """The 33 payload: clamped to the DBC ranges; a non-finite command becomes all zero."""
+        values = (command.throttle_pct, command.reverse_pct, command.steering_deg)
+        if not all(math.isfinite(v) for v in values):
+            self.counters["bad_command"] += 1
+            return codec.encode_steering(0.0, 0.0, 0.0)
+        aps, rps, angle = values
+        return codec.encode_steering(min(max(aps, 0.0), 100.0), min(max(rps, 0.0), 100.0),
+                                     min(max(angle, -327.68), 327.67))
+
+    def tick(self, t: float, out: VehicleOutput) -> None:
+        """Send what is due at ``t`` for the vehicle output ``out``."""
+        self._now = t
+        nxt = self._next
+        if self._config_pending:
+            self.send_ncu_config()
+        if t >= nxt["hb"] - _EPS:
+            self._send(codec.HEARTBEAT["ACU"], b"\x01\x00")
+            nxt["hb"] = _next_due(nxt["hb"], t, HEARTBEAT_PERIOD)
+        self._tick_command(t, out)
+
+        state = self._scenario_of(out)
+        if state != self.scenario:
+            self._scenario_changed(self.scenario, state)
+            self.scenario = state
+            nxt["state"] = t  # the OCU sees every change at once
+        if t >= nxt["state"] - _EPS:
+            self._send(codec.STATE_SCENARIO, codec.encode_u8(int(state)))
+            nxt["state"] = _next_due(nxt["state"], t, STATE_PERIOD)
+        if t >= nxt["header"] - _EPS:
+            self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 0, self.scenario_name))
+            self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 4, DATA2_HEADER))
+            nxt["header"] = _next_due(nxt["header"], t, HEADER_PERIOD)
+        self._tick_progress(t, state, out)
+        if t >= nxt["log"] - _EPS:
+            self._send_logging()
+            nxt["log"] = _next_due(nxt["log"], t, LOGGING_PERIOD)
+        if t >= nxt["time"] - _EPS:
+            self._send(codec.SYSTEM_TIME, codec.encode_system_time(int(self.day_start_s + t)))
+            nxt["time"] = _next_due(nxt["time"], t, SYSTEM_TIME_PERIOD)
+
+    def _scenario_of(self, out: VehicleOutput) -> ScenarioState:
+        """The vehicle's own ``scenario_state`` when it gives one (docs/interfaces.md), else the mapping."""
+        given = getattr(out, "scenario_state", None)
+        if isinstance(given, int) and ScenarioState.WAITING <= given <= ScenarioState.FINISHED:
+            return ScenarioState(given)
+        if given is not None:
+            self.counters["bad_scenario_state"] += 1
+        return scenario_state(out, self.status.auto_12v)
+
+    def _tick_progress(self, t: float, state: ScenarioState, out: VehicleOutput) -> None:
+        """Progress "seq/total" at <= 5 Hz while running, and its last change at FINISHED/FAULT;
+        the waypoint distance as data 2 at <= 2 Hz while running, as WP_NAV showed it."""
+        progress = f"{out.mission_seq}/{out.mission_total}"
+        running = state in (ScenarioState.WAITING, ScenarioState.EXECUTING)
+        ended = state in (ScenarioState.FINISHED, ScenarioState.FAULT) and progress != self._last_progress
+        if (running or ended) and t >= self._next["progress"] - _EPS:
+            if len(progress) <= codec.SCENARIO_TEXT_CHARS:  # the real ACU dropped longer strings too
+                self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 1, progress))
+                self._last_progress = progress
+            self._next["progress"] = _next_due(self._next["progress"], t, PROGRESS_PERIOD)
+        wp_dist = getattr(out, "wp_dist", None)   # optional in the vehicle output
+        if running and wp_dist is not None and math.isfinite(wp_dist) and t >= self._next["data"] - _EPS:
+            text = f"{wp_dist:.0f}"
+            if len(text) <= codec.SCENARIO_TEXT_CHARS:
+                self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 5, text))
+            self._next["data"] = _next_due(self._next["data"], t, DATA_PERIOD)
+
+    def _tick_command(self, t: float, out: VehicleOutput) -> None:
+        """33 at the command rate while commanding, zeros at the idle rate while waiting for 12 V Auto."""
+        if out.want_control and self.status.auto_12v:
+            rate, payload = self.params["MARV_CAN_CMD_HZ"], self.command_payload(out.command)
+        elif out.want_control:
+            rate, payload = self.params["MARV_CAN_IDLE_HZ"], codec.encode_steering(0.0, 0.0, 0.0)
+        else:
+            rate, payload = 0.0, b""
+        active = rate > 0
+        if self.sender is not None:
+            self.sender.update(payload, rate, active)
+            return
+        if not active:
+            self._commanding = False
+            return
+        if not self._commanding or t >= self._next["cmd"] - _EPS:
+            self._send(codec.CMD_STEERING_ACU, payload)
+            self._next["cmd"] = _next_due(self._next["cmd"] if self._commanding else t, t, 1.0 / rate)
+            self._commanding = True
+
+    def _scenario_changed(self, old: ScenarioState, new: ScenarioState) -> None:
+        # The handler started logging when a scenario was accepted and stopped it at its end.
+        if new in (ScenarioState.WAITING, ScenarioState.EXECUTING) and old not in (
+                ScenarioState.WAITING, ScenarioState.EXECUTING):
+            self._set_logging(True)
+        elif new in (ScenarioState.FINISHED, ScenarioState.FAULT, ScenarioState.STOPPED) and old in (
+                ScenarioState.WAITING, ScenarioState.EXECUTING):
+            self._set_logging(False)
+
+    def _set_logging(self, on: bool) -> None:
+        if on == self.logging:
+            return  # duplicate start or stop: ignored, as the real logger did
+        self.logging = on
+        if on:
+            self._log_count = min(self._log_count + 1, LOG_MARKER_MAX)
+        self.logging_marker = self._log_count if on else -1
+        self._next["log"] = self._now  # 769/801 go out on every change
+
+    def _send_logging(self) -> None:
+        self._send(codec.LOGGING_MARKER, codec.encode_s8(self.logging_marker))
+        self._send(codec.LOGGING_STATE, codec.encode_u8(int(self.logging)))
+
+    # ------------------------------------------------------------------ requests
+    def notify(self, text: str) -> bool:
+        """Popup on the OCU (897, ten frames); at most one per second like the real ACU, else dropped."""
+        if self._now - self._last_notify < NOTIFY_MIN_INTERVAL:
+            self.counters["notify_dropped"] += 1
+            return False
+        self._send_notification(codec.format_notification(text))
+        return True
+
+    def _send_notification(self, text: str) -> None:
+        self._last_notify = self._now
+        for frame in codec.notification_frames(text):
+            self._send(codec.NOTIFICATION, frame)
+
+    def buzzer(self, code: int) -> bool:
+        """Buzzer pattern 1..4 on the UCU (705); at most one per second, else dropped."""
+        if code not in (1, 2, 3, 4):
+            raise ValueError(f"buzzer code {code!r} is not 1..4")
+        if self._now - self._last_buzzer < BUZZER_MIN_INTERVAL:
+            self.counters["buzzer_dropped"] += 1
+            return False
+        self._last_buzzer = self._now
+        self._send(codec.BUZZER_ACU, codec.encode_u8(code))
+        return True
+
+    def ins_update(self, ekf_solution_mode: int, hvp: int) -> None:
+        """ekfStatus 833 and insStatus 865, one frame each per INS solution (the ROS ACU sent 833 eight times)."""
+        if ekf_solution_mode not in (-1, 0, 1, 2, 3, 4):
+            raise ValueError(f"EKF solution mode {ekf_solution_mode!r} is not -1..4")
+        if hvp not in VALID_HVP:
+            raise ValueError(f"insStatus {hvp!r} is not a sum of 100/10/1 flags")
+        self._send(codec.EKF_STATUS, codec.encode_s8(ekf_solution_mode))
+        self._send(codec.INS_STATUS, codec.encode_u8(hvp))
+
+    def send_ncu_config(self) -> None:
+        """configNCU 641, three frames: max current, full-step resolution, max acceleration."""
+        self._config_pending = False
+        for config_type, name in enumerate(NCU_CONFIG_PARAMS):
+            self._send(codec.CONFIG_NCU, codec.encode_config_ncu(config_type, self.params.get_int(name)))
+
+    def _on_param(self, name: str, value: float) -> None:
+        if name in NCU_CONFIG_PARAMS:
+            self._config_pending = True  # sent at the next tick, from the bridge's own thread

@@ -1,0 +1,114 @@
+"""Opening the DbW bus through python-can, the only way this project touches CAN.
+
+``virtual`` in tests and the SITL, ``socketcan`` on the boat, anything python-can supports
+otherwise. Traffic can be logged with python-can's own writers (the format follows the file
+extension: ``.log`` candump, ``.asc`` Vector ASC, ``.blf`` Vector BLF).
+"""
+
+from __future__ import annotations
+
+import queue
+import time
+
+import can
+from can.interfaces.virtual import VirtualBus
+
+LOG_EXTENSIONS = (".log", ".asc", ".blf")
+
+
+class CanBusError(RuntimeError):
+    """The bus cannot be opened (or logged); the message says why, so ``marv run`` can refuse."""
+
+
+class LoggedBus(can.BusABC):
+    """A bus that writes every frame sent and received to a python-can log writer.
+
+    A wrapper rather than a Notifier because the bridge reads with ``recv(timeout=0)`` in its
+    own loop, and a Notifier would start a second reader on the same bus.
+    """
+
+    def __init__(self, bus: can.BusABC, writer: can.Listener) -> None:
+        self._bus = bus
+        self._writer = writer
+        self.channel_info = f"logged {bus.channel_info}"
+        super().__init__(channel=getattr(bus, "channel", None))
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._bus.send(msg, timeout)
+        msg.is_rx = False
+        if not msg.timestamp:
+            msg.timestamp = time.time()   # log writers keep times relative to the first frame
+        self._writer.on_message_received(msg)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        msg = self._bus.recv(timeout)
+        if msg is not None:
+            self._writer.on_message_received(msg)
+        return msg, False
+
+    def shutdown(self) -> None:
+        try:
+            self._writer.stop()
+        finally:
+            self._bus.shutdown()
+            super().shutdown()
+
+
+class LightVirtualBus(VirtualBus):
+    """python-can's virtual bus with a cheaper copy per receiver.
+
+    ``VirtualBus.send`` deep-copies the message for every receiver (about 20 us), which at the
+    lockstep SITL's ~25 000 frames per wall second is most of its budget; a plain constructor
+    copy gives each receiver the same independent message for a tenth of that. Same channels,
+    so it talks to ordinary ``virtual`` buses too.
+    """
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._check_if_open()
+        timestamp = msg.timestamp if self.preserve_timestamps else time.time()
+        data = bytes(msg.data)
+        all_sent = True
+        for bus_queue in self.channel:
+            if bus_queue is self.queue and not self.receive_own_messages:
+                continue
+            copy = can.Message(timestamp=timestamp, arbitration_id=msg.arbitration_id,
+                               is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
+                               is_error_frame=msg.is_error_frame, channel=self.channel_id, dlc=msg.dlc,
+                               data=data, is_fd=msg.is_fd, is_rx=bus_queue is not self.queue,
+                               bitrate_switch=msg.bitrate_switch, error_state_indicator=msg.error_state_indicator)
+            try:
+                bus_queue.put(copy, block=True, timeout=timeout)
+            except queue.Full:
+                all_sent = False
+        if not all_sent:
+            raise can.CanOperationError("Could not send message to one or more recipients")
+
+
+def open_bus(interface: str, channel: str, bitrate: int | None = None, log_path: str | None = None,
+             **options) -> can.BusABC:
+    """The bus, or CanBusError with the reason (missing interface, channel down, bad log path).
+
+    ``options`` go to python-can unchanged (for example ``preserve_timestamps`` on ``virtual``).
+    """
+    if log_path is not None and not str(log_path).lower().endswith(LOG_EXTENSIONS):
+        raise CanBusError(f"CAN log {log_path!r}: use one of {', '.join(LOG_EXTENSIONS)}")
+    kwargs = dict(options)
+    if bitrate is not None:
+        if bitrate <= 0:
+            raise CanBusError(f"CAN bitrate {bitrate} must be positive")
+        kwargs["bitrate"] = bitrate
+    try:
+        if interface == "virtual":
+            bus = LightVirtualBus(channel=channel, **kwargs)
+        else:
+            bus = can.Bus(interface=interface, channel=channel, **kwargs)
+    except Exception as exc:  # python-can raises CanInitializationError, ValueError, ImportError, OSError
+        raise CanBusError(f"cannot open CAN bus {interface}:{channel}: {exc}") from None
+    if log_path is None:
+        return bus
+    try:
+        writer = can.Logger(str(log_path))
+    except Exception as exc:
+        bus.shutdown()
+        raise CanBusError(f"cannot open CAN log {log_path!r}: {exc}") from None
+    return LoggedBus(bus, writer)

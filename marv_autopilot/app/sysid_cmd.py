@@ -1,0 +1,150 @@
+"""``marv sysid``: fit the shared vessel model to logged runs and write it as a model file.
+
+    marv sysid LOG... --out params/FILE.yaml [--fit d1,d2,...] [--thesis-compare] [--check LOG...]
+
+Each LOG is a sea-trial CSV, a ROS 2 bag folder or a MARV signal log (``load_log``). The fit
+replays 10-20 s windows restarted from the logged state (``marv_autopilot.sysid``) through the
+simulator (``sitl.replay.simulate``) and writes the result with ``VesselModel.save``, which
+``marv sitl --model FILE`` and the controller synthesis read. The table gives, per log, the
+open-loop scores of ``marv replay`` (rms_u m/s, rms_r deg/s over the whole run). Exit status:
+0 written, 1 a fit that failed or is unphysical (nothing written), 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+
+def _names(text: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError("expected a comma-separated list of model parameters")
+    return names
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 2.0 <= value <= 120.0:
+        raise argparse.ArgumentTypeError(f"expected a window length in [2, 120] s, got {text!r}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("logs", nargs="+", metavar="LOG", help="sea-trial CSV, ROS 2 bag folder or signal log to fit on")
+    parser.add_argument("--out", required=True, metavar="FILE", help="model file to write (YAML)")
+    parser.add_argument("--fit", type=_names, metavar="P1,P2,...",
+                        help="parameters to fit (default: drag d1-d3, k_ft, x_rr, n0, n1, n_u, k_yaw, "
+                             "steering_bias_deg, y0, y1, k_sway)")
+    parser.add_argument("--model", metavar="FILE", help="starting model file (default: the thesis model)")
+    parser.add_argument("--thesis-compare", action="store_true",
+                        help="also score the thesis parameters in the table, with the change in %%")
+    parser.add_argument("--check", nargs="+", default=[], metavar="LOG",
+                        help="held-out logs: scored in the table, not used for the fit")
+    parser.add_argument("--start", type=float, metavar="S", help="use each log from this time (s)")
+    parser.add_argument("--end", type=float, metavar="S", help="use each log up to this time (s)")
+    parser.add_argument("--window", type=_seconds, default=15.0, metavar="S",
+                        help="length of the restarted replay windows (s, default 15)")
+    parser.add_argument("--max-evals", type=int, default=400, metavar="N",
+                        help="limit on simulated evaluations of all windows (default 400)")
+    parser.add_argument("--steering", choices=("measured", "cmd"), default="measured",
+                        help="steering input: the measured angle, or steering_cmd through the NCU model")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+    from tqdm import tqdm
+
+    from marv_autopilot import sysid
+    from marv_autopilot.io.logs import load_log
+    from marv_autopilot.model import THESIS_MODEL, VesselModel
+    from sitl.replay import prepare_inputs, replay_segment, simulate
+
+    def fail(message: str) -> int:
+        print(f"marv sysid: error: {message}", file=sys.stderr)
+        return 2
+
+    if args.max_evals < 1:
+        return fail("--max-evals must be >= 1")
+    try:
+        names = sysid.check_names(args.fit or sysid.DEFAULT_FIT)
+        base = VesselModel.load(args.model) if args.model else THESIS_MODEL
+        train = [load_log(p, args.start, args.end) for p in args.logs]
+        check = [load_log(p, args.start, args.end) for p in args.check]
+        prepared = {}
+        windows = []
+        for seg in train:
+            key = f"{seg.name}#{len(prepared)}"
+            inp = prepare_inputs(seg, args.steering)
+            prepared[key] = inp
+            state = inp.state.copy()
+            raw = seg["throttle_cmd"] if "throttle_cmd" in seg else np.full(len(state), np.nan)
+            state[~np.isfinite(raw)] = np.nan          # no throttle logged: the input is unknown there
+            found = sysid.make_windows(key, state, inp.ts, args.window)
+            if not found:
+                print(f"marv sysid: warning: {seg.name}: no complete {args.window:g} s window, not used",
+                      file=sys.stderr)
+            windows += found
+    except (OSError, ValueError, TypeError) as exc:
+        return fail(str(exc))
+    if not windows:
+        return fail("no usable window in the given logs")
+
+    def sim(model: VesselModel, window: sysid.Window) -> np.ndarray:
+        return simulate(prepared[window.source], model, window.start, window.stop)
+
+    total_s = sum((w.stop - w.start - 1) * prepared[w.source].ts for w in windows)
+    print(f"fitting {', '.join(names)} on {len(windows)} windows ({total_s:.0f} s of data)", file=sys.stderr)
+    with tqdm(total=args.max_evals, unit="eval", desc="sysid", disable=args.no_progress,
+              file=sys.stderr) as bar:
+        try:
+            result = sysid.fit_model(base, windows, sim, names, max_nfev=args.max_evals,
+                                     progress=lambda n: bar.update(1))
+        except (ValueError, FloatingPointError) as exc:
+            print(f"marv sysid: fit failed: {exc}", file=sys.stderr)
+            return 1
+    problems = sysid.physical_problems(result.model)
+    print(f"cost (mean squared error in units of 0.5 m/s, 3 deg/s): {result.cost_start:.3f} -> "
+          f"{result.cost:.3f} after {result.nfev} evaluations ({result.status})")
+    width = max(map(len, names))
+    for n in names:
+        print(f"  {n:<{width}}  {getattr(base, n):>10.4g} -> {getattr(result.model, n):>10.4g}")
+    if problems:
+        print(f"marv sysid: fitted model is unphysical, not written: {'; '.join(problems)}", file=sys.stderr)
+        return 1
+    model = sysid.with_design_constants(result.model, THESIS_MODEL)
+    print("controller design constants: " + ", ".join(
+        f"{n} {getattr(THESIS_MODEL, n):.5g} -> {getattr(model, n):.5g}" for n in ("X_u_lin", "N_r_lin", "F_k", "F_ss")))
+    _table(train, check, model, THESIS_MODEL if args.thesis_compare else None, args.steering, replay_segment)
+    try:
+        model.save(args.out)
+    except OSError as exc:
+        return fail(f"{args.out}: {exc.strerror or exc}")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _table(train: list, check: list, fitted, thesis, steering: str, replay) -> None:
+    """Per-log open-loop scores as ``marv replay`` reports them, fitted (and thesis) parameters."""
+    head = f"{'log':<36} {'use':<5} {'rms_u fit':>9} {'rms_r fit':>9}"
+    if thesis is not None:
+        head += f" {'rms_u thesis':>12} {'rms_r thesis':>12} {'du %':>6} {'dr %':>6}"
+    print(head)
+    for use, segs in (("fit", train), ("check", check)):
+        for seg in segs:
+            f = replay(seg, fitted, steering=steering)
+            line = f"{seg.name:<36} {use:<5} {f['rms_u']:>9.3f} {f['rms_r']:>9.2f}"
+            if thesis is not None:
+                t = replay(seg, thesis, steering=steering)
+
+                def change(a: float, b: float) -> float:
+                    return 100.0 * (a - b) / b if b > 0 and math.isfinite(a) else float("nan")
+
+                line += (f" {t['rms_u']:>12.3f} {t['rms_r']:>12.2f} {change(f['rms_u'], t['rms_u']):>6.0f}"
+                         f" {change(f['rms_r'], t['rms_r']):>6.0f}")
+            print(line)

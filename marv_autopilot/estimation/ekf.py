@@ -1,0 +1,269 @@
+"""The fallback navigation filter: an EKF on filterpy, predicted with the shared vessel model.
+
+State x = [north, east, psi, u, v, r, b_r, s_t, b_v, b_a]: pose in local NED about the
+reference, body velocity over ground and yaw rate at the centre of mass, the gyro z bias, a
+relative correction of the model's jet thrust, a sway acceleration bias and the accelerometer x
+bias. These are what make dead reckoning hold: while GNSS is there they soak up what the thesis
+model gets wrong (thrust law, current, the few-degree drift angle the logs show), so that when
+GNSS goes the prediction keeps the speed the boat really ran.
+
+Pure: every call takes the time step or the measurement; nothing here reads a clock.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from marv_autopilot.model import VesselModel
+from marv_autopilot.types import ActuatorCommand
+
+N, E, PSI, U, V, R, BR, ST, BV, BA = range(10)
+DIM_X = 10
+GRAVITY = 9.80665
+RESET_AFTER = 10  # consecutive rejections of one measurement kind before the filter resets to it
+
+
+def wrap_pi(a: float) -> float:
+    """Angle in [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass(frozen=True, slots=True)
+class EkfNoise:
+    """Process noise spectral densities (per sqrt(s)) and measurement floors."""
+
+    q_pos: float = 0.05      # m
+    q_psi: float = 0.002     # rad
+    q_u: float = 0.3         # m/s
+    q_v: float = 0.3         # m/s
+    q_r: float = 0.2         # rad/s
+    q_br: float = 0.0005     # rad/s
+    q_thrust: float = 0.003  # relative jet thrust correction
+    q_bv: float = 0.01       # m/s^2
+    gyro_sigma: float = 0.005  # rad/s
+    q_ba: float = 0.002      # m/s^2, accelerometer bias walk
+    accel_weight: float = 0.5  # share of the IMU (vs the thrust/drag model) in the surge prediction
+    gate_sigma: float = 5.0  # Mahalanobis distance beyond which a measurement is rejected
+
+
+@dataclass(frozen=True, slots=True)
+class Innovation:
+    """What one measurement update saw: normalised distance and whether it was applied."""
+
+    kind: str
+    distance: float   # sqrt of the normalised innovation squared
+    dim: int
+    accepted: bool
+
+
+class FallbackEkf:
+    """Model-predicted EKF; ``predict`` with the commands, ``update_*`` with what was measured."""
+
+    def __init__(self, model: VesselModel, noise: EkfNoise = EkfNoise()) -> None:
+        self.model = model
+        self.noise = noise
+        self.kf = ExtendedKalmanFilter(dim_x=DIM_X, dim_z=2)
+        self.initialised = False
+        self.cmd = ActuatorCommand()
+        self._rejected: dict[str, int] = {}
+
+    # --- state ------------------------------------------------------------------------------
+    @property
+    def x(self) -> np.ndarray:
+        return self.kf.x[:, 0]
+
+    @property
+    def P(self) -> np.ndarray:
+        return self.kf.P
+
+    def initialise(self, north: float, east: float, psi: float, u: float, v: float, r: float,
+                   pos_sigma: float = 1.0, psi_sigma: float = 0.02, vel_sigma: float = 0.3,
+                   keep_biases: bool = True) -> None:
+        """Start (or restart) from a trusted state; biases are kept so a restart keeps what was learnt."""
+        biases = self.x[BR:].copy() if (keep_biases and self.initialised) else np.zeros(DIM_X - BR)
+        self.kf.x = np.array([[north, east, wrap_pi(psi), u, v, r, *biases]]).T
+        P = np.diag([pos_sigma**2, pos_sigma**2, psi_sigma**2, vel_sigma**2, vel_sigma**2, 0.05**2,
+                     0.01**2, 0.05**2, 0.05**2, 0.1**2])
+        if keep_biases and self.initialised:
+            P[BR:, BR:] = self.kf.P[BR:, BR:]
+        self.kf.P = P
+        self.initialised = True
+
+    # --- prediction -------------------------------------------------------------------------
+    def _accelerations(self, u: float, v: float, r: float, thrust_scale: float = 0.0) -> tuple[float, float, float]:
+        m, c = self.model, self.cmd
+        throttle = 0.0 if c.reverse_pct > 0 else c.throttle_pct
+        X, Y, Nm = m.tau(throttle, math.radians(c.steering_deg), u)
+        X *= 1.0 + thrust_scale
+        # the thesis model leaves out the centripetal term -m u r in sway; without it a turning
+        # boat is predicted to slip inward, the logs show it slipping outward
+        return ((X - m.surge_drag(u)) / m.m_u, (Y - m.sway_damping(v) - m.m * u * r) / m.m_v,
+                (Nm - m.yaw_damping(r)) / m.I_r)
+
+    def predict(self, dt: float, cmd: ActuatorCommand, imu: tuple[float, float] | None = None,
+                imu_x: float = 0.0) -> None:
+        """Propagate by ``dt`` with the model under ``cmd`` (Euler step; dt is at most a few 10 ms).
+
+        ``imu`` = (surge specific force f_x in m/s^2, pitch in rad) from an IMU ``imu_x`` m ahead of
+        the CoG. The surge acceleration is then a blend of the model's and the IMU's,
+        u_dot = f_x - g sin(theta) + r v + r^2 l_x - b_a, weighted by ``accel_weight``: on the
+        sea-trial logs the thrust/drag law alone misjudges the speed held at a throttle by up to
+        3 m/s, the accelerometer drifts with its bias and the boat's trim; half and half gave the
+        least 30 s drift over the segments. Without an IMU the model has all of the say.
+        """
+        if not self.initialised or dt <= 0:
+            return
+        self.cmd = cmd
+        x = self.x
+        psi, u, v, r = x[PSI], x[U], x[V], x[R]
+        c, s = math.cos(psi), math.sin(psi)
+        m = self.model
+        au, av, ar = self._accelerations(u, v, r, x[ST])
+        # Jacobian A = df/dx of the continuous dynamics
+        h = 1e-3
+        au2, av2, ar2 = self._accelerations(u + h, v, r, x[ST])
+        _, av3, _ = self._accelerations(u, v, r + h, x[ST])
+        A = np.zeros((DIM_X, DIM_X))
+        A[N, PSI], A[N, U], A[N, V] = -u * s - v * c, c, -s
+        A[E, PSI], A[E, U], A[E, V] = u * c - v * s, s, c
+        A[PSI, R] = 1.0
+        A[U, U] = (au2 - au) / h
+        A[V, U] = (av2 - av) / h
+        A[R, U] = (ar2 - ar) / h
+        A[V, V] = -(2.0 * m.y1 * abs(v) + m.y0) / m.m_v
+        A[R, R] = -(2.0 * m.n1 * abs(r) + m.n0) / m.I_r
+        A[V, R] = (av3 - av) / h
+        A[U, ST] = self._thrust_x(u) / m.m_u
+        A[V, BV] = 1.0
+        xdot = np.zeros(DIM_X)
+        xdot[N], xdot[E], xdot[PSI] = u * c - v * s, u * s + v * c, r
+        xdot[U], xdot[V], xdot[R] = au, av + x[BV], ar
+        if imu is not None:
+            w = self.noise.accel_weight
+            f_x, pitch = imu
+            xdot[U] = (1.0 - w) * xdot[U] + w * (f_x - GRAVITY * math.sin(pitch) + r * v + r * r * imu_x - x[BA])
+            A[U, U] *= 1.0 - w
+            A[U, ST] *= 1.0 - w
+            A[U, BA] = -w
+            A[U, V] = w * r
+            A[U, R] = w * (v + 2.0 * r * imu_x)
+        new = x + xdot * dt
+        new[PSI] = wrap_pi(new[PSI])
+        n = self.noise
+        q_u = n.q_u * (5.0 if cmd.reverse_pct > 0 else 1.0)  # the model knows no reverse bucket
+        q = np.array([n.q_pos, n.q_pos, n.q_psi, q_u, n.q_v, n.q_r, n.q_br, n.q_thrust, n.q_bv, n.q_ba])
+        F = np.eye(DIM_X) + A * dt
+        self.kf.F = F
+        self.kf.Q = np.diag(q**2 * dt)
+        self.kf.x = new[:, None]
+        self.kf.P = F @ self.kf.P @ F.T + self.kf.Q
+
+    def _thrust_x(self, u: float) -> float:
+        c = self.cmd
+        throttle = 0.0 if c.reverse_pct > 0 else c.throttle_pct
+        return self.model.tau(throttle, math.radians(c.steering_deg), u)[0]
+
+    # --- measurements -----------------------------------------------------------------------
+    def _update(self, kind: str, z: np.ndarray, hx: np.ndarray, H: np.ndarray, Rm: np.ndarray,
+                angle_rows: tuple[int, ...] = (), gate: bool = True, reset: tuple[int, ...] = ()) -> Innovation:
+        """Gated update. A measurement rejected RESET_AFTER times in a row means the filter, not
+        the sensor, has gone wrong (after a long outage): the ``reset`` states are then given the
+        innovation as variance and the measurement is taken."""
+        y = z - hx
+        for i in angle_rows:
+            y[i] = wrap_pi(y[i])
+        S = H @ self.kf.P @ H.T + Rm
+        try:
+            d2 = float(y @ np.linalg.solve(S, y))
+        except np.linalg.LinAlgError:
+            return Innovation(kind, math.inf, len(z), False)
+        dist = math.sqrt(max(d2, 0.0))
+        # chi-square-like gate scaled with the dimension: gate_sigma per degree of freedom
+        if gate and dist > self.noise.gate_sigma * math.sqrt(len(z)):
+            count = self._rejected.get(kind, 0) + 1
+            self._rejected[kind] = count
+            if not reset or count < RESET_AFTER:
+                return Innovation(kind, dist, len(z), False)
+            for j in reset:
+                self.kf.P[j, j] += float(np.max(np.abs(y))) ** 2
+        self._rejected[kind] = 0
+        self.kf.update(z[:, None], lambda _x: H, lambda _x: hx[:, None], R=Rm,
+                       residual=lambda a, b: y[:, None])
+        self.kf.x[PSI, 0] = wrap_pi(self.kf.x[PSI, 0])
+        self.kf.P = 0.5 * (self.kf.P + self.kf.P.T)
+        return Innovation(kind, dist, len(z), True)
+
+    def innovation_position(self, north: float, east: float, sigma: float, lever: tuple[float, float] = (0.0, 0.0),
+                            apply: bool = True, gate: bool = True) -> Innovation:
+        """Horizontal position of a point at body offset ``lever`` (x fwd, y stbd) from the CoG."""
+        x = self.x
+        c, s = math.cos(x[PSI]), math.sin(x[PSI])
+        lx, ly = lever
+        hx = np.array([x[N] + c * lx - s * ly, x[E] + s * lx + c * ly])
+        H = np.zeros((2, DIM_X))
+        H[0, N] = H[1, E] = 1.0
+        H[0, PSI], H[1, PSI] = -s * lx - c * ly, c * lx - s * ly
+        Rm = np.eye(2) * sigma**2
+        z = np.array([north, east])
+        if not apply:
+            return self._test("position", z, hx, H, Rm)
+        return self._update("position", z, hx, H, Rm, gate=gate, reset=(N, E))
+
+    def innovation_velocity(self, vel_n: float, vel_e: float, sigma: float, lever: tuple[float, float] = (0.0, 0.0),
+                            apply: bool = True, gate: bool = True) -> Innovation:
+        """NED ground velocity of the point at ``lever`` (rigid body: v_p = v + r x l)."""
+        x = self.x
+        psi, u, v, r = x[PSI], x[U], x[V], x[R]
+        c, s = math.cos(psi), math.sin(psi)
+        lx, ly = lever
+        ub, vb = u - r * ly, v + r * lx
+        hx = np.array([c * ub - s * vb, s * ub + c * vb])
+        H = np.zeros((2, DIM_X))
+        H[0, PSI], H[1, PSI] = -s * ub - c * vb, c * ub - s * vb
+        H[0, U], H[0, V], H[0, R] = c, -s, -c * ly - s * lx
+        H[1, U], H[1, V], H[1, R] = s, c, -s * ly + c * lx
+        Rm = np.eye(2) * sigma**2
+        z = np.array([vel_n, vel_e])
+        if not apply:
+            return self._test("velocity", z, hx, H, Rm)
+        return self._update("velocity", z, hx, H, Rm, gate=gate, reset=(U, V))
+
+    def update_heading(self, psi: float, sigma: float) -> Innovation:
+        H = np.zeros((1, DIM_X))
+        H[0, PSI] = 1.0
+        return self._update("heading", np.array([psi]), np.array([self.x[PSI]]), H,
+                            np.array([[sigma**2]]), angle_rows=(0,), reset=(PSI,))
+
+    def update_gyro(self, r_measured: float) -> Innovation:
+        H = np.zeros((1, DIM_X))
+        H[0, R] = H[0, BR] = 1.0
+        x = self.x
+        return self._update("gyro", np.array([r_measured]), np.array([x[R] + x[BR]]), H,
+                            np.array([[self.noise.gyro_sigma**2]]), gate=False)  # the one sensor always there
+
+    def _test(self, kind: str, z: np.ndarray, hx: np.ndarray, H: np.ndarray, Rm: np.ndarray) -> Innovation:
+        y = z - hx
+        S = H @ self.kf.P @ H.T + Rm
+        try:
+            dist = math.sqrt(max(float(y @ np.linalg.solve(S, y)), 0.0))
+        except np.linalg.LinAlgError:
+            dist = math.inf
+        return Innovation(kind, dist, len(z), False)
+
+    # --- reporting --------------------------------------------------------------------------
+    @property
+    def pos_sigma(self) -> float:
+        """Horizontal 1-sigma (m): root of the larger eigenvalue of the position covariance."""
+        return math.sqrt(max(float(np.linalg.eigvalsh(self.kf.P[:2, :2])[-1]), 0.0))
+
+    @property
+    def psi_sigma(self) -> float:
+        return math.sqrt(max(float(self.kf.P[PSI, PSI]), 0.0))
+
+    @property
+    def vel_sigma(self) -> float:
+        return math.sqrt(max(float(np.linalg.eigvalsh(self.kf.P[U:R, U:R])[-1]), 0.0))

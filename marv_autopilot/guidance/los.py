@@ -1,0 +1,149 @@
+"""Line-of-sight path following on the legs (Fossen), plain and integral.
+
+The heading reference steers onto the bridge S -> W_n rather than at the waypoint:
+psi_d = pi_p - atan((y_e + kappa y_int) / Delta), with pi_p the leg's direction, y_e the
+cross-track error and Delta the lookahead (the caller schedules it on speed). The integral term
+(ILOS, MARV_ILOS_KI = kappa) removes the steady offset that current and wind leave; its state
+follows y_int' = Delta^2 y_e / (Delta^2 + (y_e + kappa y_int)^2), which slows integration far
+from the path (the usual anti-windup), and restarts at zero on each new leg; so that short legs
+need not wait for it, ILOS also subtracts the measured crab angle (course over ground minus
+heading, low-passed) from the desired course.
+
+Corners. The turn onto the next leg is taken at u_turn (the thesis's v_turn reduction; u_min
+for hairpins), on an arc of radius R = u_turn / MARV_TURN_RATE started ``anticipation`` before
+W_n: the tangent length R tan(alpha/2), but never so early that the arc misses the acceptance
+circle, so that every waypoint is actually passed within its radius. The speed reference comes
+down to u_turn on a deceleration curve at s_r (MARV_U_RATE) that ends where the turn starts,
+and every change of the speed reference is rate-limited at s_r from the measured speed, so the
+reference is one the surge loop can follow. A waypoint is reached inside its radius once past
+the corner's bisector (the closest approach of a rounded turn; for a hairpin, past the
+perpendicular at W_n or turned onto the next leg). A boat that gets past W_n outside the circle
+(a gust, a current) goes back to it rather than skipping it.
+"""
+
+from __future__ import annotations
+
+import math
+
+from marv_autopilot.guidance.base import (Adaptation, GuidanceOutput, Leg, Point, bridge_angle,
+                                          heading_error, heading_error_speed, turn_reduction)
+
+
+HAIRPIN = math.radians(120.0)   # turns sharper than this are taken at u_min without a bisector
+ALIGNED = math.radians(30.0)    # in a hairpin, heading this close to the next leg counts as done
+INNER = 0.7                     # the anticipated arc passes W_n within this share of the radius
+U_FLOOR = 0.5                   # m/s, lowest turn speed used for the arc radius
+
+
+class LosGuidance:
+    """LOS, or with ``integral`` the integral LOS with crab-angle compensation, along the active leg."""
+
+    def __init__(self, integral: bool) -> None:
+        self.integral = integral
+        self.reset()
+
+    def reset(self) -> None:
+        self.y_int = 0.0
+        self._leg: Leg | None = None
+        self._t: float | None = None
+        self._finished = self._turning = self._missed = False
+        self._v: float | None = None  # the last speed reference, for its rate limit
+
+    def update(self, t: float, p: Point, psi: float, leg: Leg, a: Adaptation, lookahead: float,
+               ki: float, turn_rate: float, lag: float = 0.0, crab: float = 0.0,
+               u: float | None = None) -> GuidanceOutput:
+        """One tick; ``u`` (measured surge) starts the speed reference's ramp where the boat is."""
+        if leg != self._leg:
+            self._leg, self.y_int, self._finished, self._turning, self._missed = leg, 0.0, False, False, False
+        dt = 0.0 if self._t is None else min(max(t - self._t, 0.0), 1.0)
+        self._t = t
+        dn, de = leg.end[0] - leg.start[0], leg.end[1] - leg.start[1]
+        length = math.hypot(dn, de)
+        to_wp = (leg.end[0] - p[0], leg.end[1] - p[1])
+        dist = math.hypot(*to_wp)
+        bearing = math.atan2(to_wp[1], to_wp[0])
+        if length < 1e-6:  # degenerate leg: pursue the point
+            pi_p, along, y_e = bearing, 0.0, 0.0
+        else:
+            pi_p = math.atan2(de, dn)
+            rn, re = p[0] - leg.start[0], p[1] - leg.start[1]
+            along = rn * math.cos(pi_p) + re * math.sin(pi_p)
+            y_e = -rn * math.sin(pi_p) + re * math.cos(pi_p)
+        remaining = length - along
+        kappa = ki if self.integral else 0.0
+        if kappa > 0.0 and dt > 0.0:
+            lead = y_e + kappa * self.y_int
+            self.y_int += dt * lookahead**2 * y_e / (lookahead**2 + lead**2)
+            bound = lookahead / kappa  # at most 45 deg of correction
+            self.y_int = min(max(self.y_int, -bound), bound)
+        crab = crab if self.integral else 0.0
+        psi_d = pi_p - math.atan((y_e + kappa * self.y_int) / lookahead) - crab
+        b_v = leg.speed
+        inside = dist < leg.radius
+        if leg.is_last:
+            if self._finished or inside:
+                self._finished = True
+                self._v = 0.0
+                return GuidanceOutput(0.0, psi, y_e, dist, bearing, reached=True, finished=True)
+            if length >= 1e-6 and remaining <= 0.0:
+                psi_d = bearing  # past W_n outside its circle: go back to it
+            v_r = heading_error_speed(heading_error(psi, psi_d), b_v, a, clamp=True)
+            v_r = min(v_r, self.approach_speed(remaining, leg.radius, a.u_min, a))
+            return GuidanceOutput(self._ramp(v_r, a.s_r, dt, u), psi_d, y_e, dist, bearing)
+        alpha = bridge_angle(leg)
+        hairpin = alpha > HAIRPIN
+        u_turn = a.u_min if hairpin else b_v - turn_reduction(alpha, b_v, a)
+        u_turn = min(max(u_turn, a.u_min, U_FLOOR), b_v) if b_v > 0.0 else 0.0
+        anticipation = self.anticipation(alpha, u_turn, turn_rate, lag, length, leg.radius)
+        pi_n = math.atan2(leg.next[1] - leg.end[1], leg.next[0] - leg.end[0])
+        if remaining <= anticipation:
+            self._turning = True      # committed: no flip-flop if the turn carries it back out
+        if self._turning:             # into the turn: steer onto the next leg already
+            y_n = -(p[0] - leg.end[0]) * math.sin(pi_n) + (p[1] - leg.end[1]) * math.cos(pi_n)
+            psi_d = pi_n - math.atan(y_n / lookahead) - crab
+        # the corner's bisector (for a hairpin the perpendicular at W_n): past it, the turn is done
+        bn, be = (math.cos(pi_p), math.sin(pi_p)) if hairpin else \
+            (math.cos(pi_p) + math.cos(pi_n), math.sin(pi_p) + math.sin(pi_n))
+        crossed = (p[0] - leg.end[0]) * bn + (p[1] - leg.end[1]) * be >= 0.0
+        aligned = hairpin and self._turning and abs(heading_error(psi, pi_n)) < ALIGNED
+        reached = inside and (crossed or aligned)
+        if (crossed or aligned) and not inside:
+            self._missed = True
+        if self._missed:              # passed W_n outside its circle: back to it before going on
+            psi_d = bearing
+        v_r = heading_error_speed(heading_error(psi, psi_d), b_v, a, clamp=True)
+        if self._turning or self._missed:
+            v_r = min(v_r, u_turn)
+        else:
+            v_r = min(v_r, self.approach_speed(remaining - anticipation, 0.0, u_turn, a))
+        return GuidanceOutput(self._ramp(v_r, a.s_r, dt, u), psi_d, y_e, dist, bearing, reached=reached)
+
+    def _ramp(self, v_r: float, rate: float, dt: float, u: float | None) -> float:
+        """Rate-limit the speed reference at s_r, starting from the measured speed."""
+        if self._v is None:
+            self._v = v_r if u is None or not math.isfinite(u) else max(u, 0.0)
+        step = rate * dt
+        self._v += min(max(v_r - self._v, -step), step)
+        return self._v
+
+    @staticmethod
+    def approach_speed(distance: float, margin: float, v_end: float, a: Adaptation) -> float:
+        """The fastest speed from which slowing at s_r (after delta_t) reaches v_end ``distance``
+        further on (less ``margin``): the deceleration curve v^2 = v_end^2 + 2 s_r d."""
+        d = max(distance - margin - a.delta_t * v_end, 0.0)
+        return math.sqrt(v_end**2 + 2.0 * a.s_r * d)
+
+    @staticmethod
+    def anticipation(alpha: float, u_turn: float, turn_rate: float, lag: float, length: float,
+                     radius: float = math.inf) -> float:
+        """Along-track distance before W_n where the turn starts: the tangent length of an arc of
+        radius R = u_turn / turn_rate, cut where the arc would pass W_n further than INNER times its
+        acceptance radius (a circle of radius R centred R abeam, d before W_n, comes within
+        sqrt(d^2 + R^2) - R of it), plus the heading reference's lag, and at most half the leg."""
+        if turn_rate <= 0.0 or alpha <= 0.0:
+            return 0.0
+        r = u_turn / turn_rate
+        tangent = r * math.tan(0.5 * min(alpha, math.radians(179.0)))
+        inner = INNER * radius
+        reach = math.sqrt((inner + r) ** 2 - r**2) if math.isfinite(radius) else math.inf
+        return min(min(tangent, reach) + u_turn * lag, 0.5 * length)

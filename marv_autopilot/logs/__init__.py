@@ -1,0 +1,1 @@
+"""Logs the product writes: the signal log at the control rate (``signals``)."""

@@ -1,0 +1,42 @@
+"""RTL: to home or the nearest rally point, then the mission-done behaviour (MIS_DONE_BEHAVE)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from marv_autopilot.geo import distance
+from marv_autopilot.guidance.base import Leg, Point
+from marv_autopilot.modes.base import IDLE, Demand, Mode, Steer
+
+if TYPE_CHECKING:
+    from marv_autopilot.vehicle import Vehicle
+
+
+class Rtl(Mode):
+    number, name = 11, "RTL"
+    requires_position = True
+    allows_arming = False
+    is_autopilot = True
+
+    def __init__(self) -> None:
+        self.target: Point | None = None
+        self._start: Point | None = None
+
+    def enter(self, v: "Vehicle", t: float) -> str | None:
+        candidates = v.rally_points() + ([v.home_point] if v.home_point is not None else [])
+        if not candidates:
+            return "no home position"
+        pos = v.position
+        self.target = min(candidates, key=lambda p: distance(pos, p))
+        self._start = pos
+        return None
+
+    def update(self, v: "Vehicle", t: float) -> Demand:
+        assert self.target is not None
+        speed = v.params["RTL_SPEED"] or v.params["CRUISE_SPEED"]
+        leg = Leg(self._start or v.position, self.target, speed, v.params["WP_RADIUS"])
+        out = v.guidance.update(t, v.position, v.nav.psi, leg)
+        if out.finished:
+            v.mission_done_behaviour(t, self.target, "RTL: arrived")
+            return IDLE
+        return Steer(out.speed_ref, out.heading_ref, out)

@@ -1,0 +1,249 @@
+"""System identification: fit the shared ``VesselModel`` to logged runs by least squares.
+
+The fit compares the simulated and the logged response (surge u, sway v, yaw rate r) over short
+windows, each restarted from the logged state. Open loop over a whole run the heading and the
+position drift without bound and a single early error dominates everything after it; 10-20 s
+windows keep every window's error a function of the parameters alone, which is what makes the
+problem well conditioned. The simulator is passed in (``Simulator``): the core never imports
+``sitl``, and the edges (``marv sysid``) hand it ``sitl.replay.simulate``.
+
+Residuals are weighted by what a model good enough for controller design must reach
+(0.5 m/s in u and v, 3 deg/s in r), so one unit of cost means the same in every channel.
+Parameters are bounded to physically sensible ranges, and the drag polynomial is kept a
+resistance (F_d(u) > 0 for u > 0) over the speed range by a penalty. It is not forced to be
+monotone: a planing hull has a resistance hump (MARV sits at 3 m/s on 30 % throttle and
+climbs to 7 m/s on 34 %), which a cubic with d2 < 0 describes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, fields
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from marv_autopilot.model import VesselModel
+
+BOUNDS: dict[str, tuple[float, float]] = {
+    "d1": (0.0, 1500.0),              # N/(m/s); the thesis has 285.7
+    "d2": (-150.0, 150.0),            # N/(m/s)^2
+    "d3": (0.0, 10.0),                # N/(m/s)^3
+    "k_ft": (0.05, 1.5),              # jet thrust scaling
+    "k_mu": (0.0, 4.0),               # surge added mass, in units of m/20
+    "k_mv": (0.0, 2.0),
+    "k_mr": (0.0, 2.0),
+    "y0": (0.0, 3000.0),
+    "y1": (0.0, 5000.0),
+    "n0": (1.0, 5000.0),              # yaw damping must stay > 0 or the hull spins up at rest
+    "n1": (0.0, 10000.0),
+    "k_yaw": (0.1, 5.0),
+    "k_sway": (0.0, 5.0),
+    "x_rr": (0.0, 20000.0),
+    "n_u": (0.0, 2000.0),
+    "throttle_idle_pct": (0.0, 20.0),
+    "steering_bias_deg": (-8.0, 8.0),  # the README's straight-running angle is +1..+4 deg
+}
+"""Physically sensible range of each fittable parameter."""
+
+SCALES: dict[str, float] = {"d1": 100.0, "d2": 10.0, "d3": 0.5, "k_ft": 0.1, "k_mu": 0.5, "k_mv": 0.5,
+                            "k_mr": 0.3, "y0": 50.0, "y1": 200.0, "n0": 100.0, "n1": 500.0,
+                            "k_yaw": 0.2, "k_sway": 0.2, "x_rr": 500.0, "n_u": 50.0, "throttle_idle_pct": 2.0,
+                            "steering_bias_deg": 1.0}
+"""Typical size of a meaningful change of each parameter (the optimiser works in these units)."""
+
+DEFAULT_FIT: tuple[str, ...] = ("d1", "d2", "d3", "k_ft", "throttle_idle_pct", "x_rr", "n0", "n1", "n_u", "k_yaw",
+                                "steering_bias_deg", "y0", "y1", "k_sway")
+"""Fitted unless told otherwise. Each axis has one redundant scale (thrust vs drag vs added mass
+in surge, k_yaw vs n0/n1 vs k_mr in yaw, k_sway vs y0/y1 vs k_mv in sway), so the added-mass
+scalings stay at the thesis values by default; add them with ``names`` when the data has the
+accelerations to tell them apart."""
+
+SIGMA_U = 0.5                     # m/s
+SIGMA_V = 0.5                     # m/s
+SIGMA_R = math.radians(3.0)       # rad/s
+DRAG_CHECK_SPEEDS = np.linspace(0.5, 20.0, 40)
+"""Where the drag must stay a resistance (MARV tops out near 16 m/s)."""
+MIN_DRAG_COEFF = 20.0
+"""N/(m/s): F_d(u)/u may not fall below this anywhere on ``DRAG_CHECK_SPEEDS``."""
+
+
+@dataclass(frozen=True)
+class Window:
+    """A stretch of one logged run the simulator replays from its first logged state."""
+
+    source: str
+    start: int                    # first sample index in the run
+    stop: int                     # one past the last
+    reference: np.ndarray         # (stop - start, 6) logged north, east, psi, u, v, r
+
+
+Simulator = Callable[[VesselModel, Window], np.ndarray]
+"""Returns the simulated (north, east, psi, u, v, r) at the window's samples."""
+
+
+@dataclass(frozen=True)
+class FitResult:
+    model: VesselModel
+    names: tuple[str, ...]
+    cost_start: float             # mean squared weighted error, thesis/base parameters
+    cost: float                   # the same with the fitted parameters
+    nfev: int
+    status: str
+
+
+def make_windows(source: str, state: np.ndarray, ts: float, length_s: float = 15.0,
+                 min_length_s: float = 5.0) -> list[Window]:
+    """Cut a run's logged states into back-to-back windows with a complete state throughout.
+
+    A gap in the log ends a window; a remainder shorter than ``min_length_s`` is dropped
+    (too short to show anything but the start-up transient).
+    """
+    if not (length_s > 0 and ts > 0 and min_length_s >= 0):
+        raise ValueError(f"window length and sample period must be > 0, got {length_s!r}, {ts!r}")
+    state = np.asarray(state, float)
+    if state.ndim != 2 or state.shape[1] != 6:
+        raise ValueError(f"{source}: expected an (n, 6) state array, got shape {state.shape}")
+    n_win, n_min = max(2, round(length_s / ts) + 1), max(2, round(min_length_s / ts) + 1)
+    finite = np.isfinite(state).all(axis=1)
+    out: list[Window] = []
+    i, n = 0, len(state)
+    while i < n:
+        if not finite[i]:
+            i += 1
+            continue
+        j = i + 1
+        while j < n and j - i < n_win and finite[j]:
+            j += 1
+        if j - i >= n_min:
+            out.append(Window(source, i, j, state[i:j]))
+        i = j
+    return out
+
+
+def _weighted_errors(model: VesselModel, window: Window, simulate: Simulator) -> np.ndarray:
+    sim = simulate(model, window)
+    ref = window.reference
+    e = np.concatenate([(sim[1:, 3] - ref[1:, 3]) / SIGMA_U,
+                        (sim[1:, 4] - ref[1:, 4]) / SIGMA_V,
+                        (sim[1:, 5] - ref[1:, 5]) / SIGMA_R])
+    return np.where(np.isfinite(e), e, 1e3)  # a run-away simulation is a large error, not a crash
+
+
+def drag_penalty(model: VesselModel) -> np.ndarray:
+    """How far F_d(u)/u dips below ``MIN_DRAG_COEFF`` on ``DRAG_CHECK_SPEEDS`` (0 when fine)."""
+    u = DRAG_CHECK_SPEEDS
+    coeff = model.d3 * u * u + model.d2 * u + model.d1
+    return np.maximum(0.0, MIN_DRAG_COEFF - coeff) / 10.0
+
+
+def physical_problems(model: VesselModel) -> list[str]:
+    """What makes ``model`` unphysical (empty when it is fine)."""
+    problems = []
+    if drag_penalty(model).max() > 0.0:
+        problems.append(f"surge drag F_d(u)/u falls below {MIN_DRAG_COEFF:g} N s/m somewhere in 0.5-20 m/s")
+    for name, (lo, hi) in BOUNDS.items():
+        value = getattr(model, name)
+        if not (lo <= value <= hi):
+            problems.append(f"{name} = {value:g} outside [{lo:g}, {hi:g}]")
+    if not (model.m_u > 0 and model.m_v > 0 and model.I_r > 0):
+        problems.append("effective masses must be positive")
+    return problems
+
+
+def mean_cost(model: VesselModel, windows: Sequence[Window], simulate: Simulator) -> float:
+    """Mean squared weighted error over all window samples (1 = at the design tolerance)."""
+    e = np.concatenate([_weighted_errors(model, w, simulate) for w in windows])
+    return float(np.mean(e * e))
+
+
+def check_names(names: Sequence[str]) -> tuple[str, ...]:
+    """The fit's parameter names, checked against the model and the bounds table."""
+    known = {f.name for f in fields(VesselModel)}
+    names = tuple(dict.fromkeys(n.strip() for n in names if n.strip()))
+    if not names:
+        raise ValueError("nothing to fit: give at least one parameter")
+    for n in names:
+        if n not in known:
+            raise ValueError(f"{n!r} is not a model parameter")
+        if n not in BOUNDS:
+            raise ValueError(f"{n!r} is not fittable (fittable: {', '.join(BOUNDS)})")
+    return names
+
+
+def fit_model(base: VesselModel, windows: Sequence[Window], simulate: Simulator,
+              names: Sequence[str] = DEFAULT_FIT, max_nfev: int = 400,
+              progress: Callable[[int], None] | None = None) -> FitResult:
+    """Least-squares fit of ``names`` starting from ``base``; the rest of ``base`` is kept.
+
+    ``progress(n)`` is called after each simulated evaluation of all windows (n so far), so
+    the caller can show a bar; the Jacobian is by finite differences, one evaluation per
+    parameter.
+    """
+    names = check_names(names)
+    if not windows:
+        raise ValueError("no usable window in the data (need runs with a complete logged state)")
+    lo = np.array([BOUNDS[n][0] for n in names])
+    hi = np.array([BOUNDS[n][1] for n in names])
+    scale = np.array([SCALES[n] for n in names])
+    x0 = np.clip(np.array([float(getattr(base, n)) for n in names]), lo, hi)
+    n_samples = sum(3 * (len(w.reference) - 1) for w in windows)
+    norm = 1.0 / math.sqrt(n_samples)
+    count = 0
+
+    def model_at(x: np.ndarray) -> VesselModel:
+        return base.with_(**{n: float(v) for n, v in zip(names, x)})
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        nonlocal count
+        m = model_at(x)
+        e = np.concatenate([_weighted_errors(m, w, simulate) for w in windows]) * norm
+        count += 1
+        if progress is not None:
+            progress(count)
+        return np.concatenate([e, drag_penalty(m)])
+
+    r0 = residuals(x0)
+    sol = least_squares(residuals, x0, bounds=(lo, hi), x_scale=scale, diff_step=1e-3,
+                        method="trf", max_nfev=max_nfev, xtol=1e-4, ftol=1e-5)
+    fitted = model_at(sol.x)
+    n_err = len(r0) - len(DRAG_CHECK_SPEEDS)
+    return FitResult(fitted, names, float(np.sum(r0[:n_err] ** 2)), float(np.sum(sol.fun[:n_err] ** 2)),
+                     count, sol.message)
+
+
+def with_design_constants(model: VesselModel, reference: VesselModel) -> VesselModel:
+    """``model`` with the linear design constants the controller synthesis reads re-derived
+    from its fitted force laws, the way ``reference`` (the thesis set) relates to its own.
+
+    The synthesis linearises with X_u_lin, N_r_lin, F_k and F_ss rather than the nonlinear
+    laws; left at the thesis values they would ignore the fit. Each is the reference value
+    scaled by the change of what it linearises: X_u_lin by the slope of a fit through the origin
+    of the drag on [0, u_ss] (that fit alone gives the thesis's -146.4 to 1 %), N_r_lin by that
+    of the yaw damping at u_ss on [0, 0.6] rad/s, F_k by that of the jet thrust over the
+    throttle range, F_ss by the yaw moment k_yaw F_d(u_ss) that holds u_ss.
+    """
+    u = np.linspace(0.0, model.u_ss, 101)
+    r = np.linspace(0.0, 0.6, 101)
+
+    def slope(x: np.ndarray, y: np.ndarray) -> float:
+        return float(x @ y / (x @ x))
+
+    def drag_slope(m: VesselModel) -> float:
+        return slope(u, np.array([m.surge_drag(x) for x in u]))
+
+    def thrust_slope(m: VesselModel) -> float:
+        throttle = np.linspace(0.0, 100.0, 101)
+        return slope(throttle, np.array([m.thrust(x, 0.0) for x in throttle]))
+
+    def yaw_moment(m: VesselModel) -> float:
+        return m.k_yaw * m.surge_drag(m.u_ss)
+
+    return model.with_(
+        X_u_lin=reference.X_u_lin * drag_slope(model) / drag_slope(reference),
+        N_r_lin=-slope(r, np.array([model.yaw_damping(x, model.u_ss) for x in r]))
+        * reference.N_r_lin / -slope(r, np.array([reference.yaw_damping(x, reference.u_ss) for x in r])),
+        F_k=reference.F_k * thrust_slope(model) / thrust_slope(reference),
+        F_ss=reference.F_ss * yaw_moment(model) / yaw_moment(reference),
+    )

@@ -1,0 +1,582 @@
+"""The vehicle: modes, mission, arming through the DbW interlock, and the control loop.
+
+Pure and clock-driven: ``step(t, nav, dbw)`` once per control tick (MARV_LOOP_HZ) returns the
+command for the CAN bridge; requests from MAVLink or the OCU return a ``Result``; what the
+edges must report comes out of ``drain_events``.
+
+Arming follows the real PDU interlock. ``request_arm(True)`` runs the pre-arm checks and asks
+for control (``want_control``: the bridge sends cmdSteeringACU so that the PDU, NCU and TCU
+latch the ACU and the PDU enables the 12 V Auto relay); the vehicle is *armed* only once the
+operator has engaged 12 V Auto and NCU and TCU report the ACU as their source. The operator
+removing 12 V Auto is a takeover: at once disarmed, MANUAL, the mission paused where it was,
+and no more commands (else the PDU would latch the ACU again). A MAVLink disarm while 12 V
+Auto is on keeps sending zero commands (stopping would make the PDU latch ERROR after 300 ms)
+and reports disarmed. Disarming pauses the mission; arming again resumes the same item.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from marv_autopilot import arming
+from marv_autopilot.control import Autopilot
+from marv_autopilot.failsafe import Action, Decision, FailsafeManager, Inputs
+from marv_autopilot.fence import Fence, FenceError
+from marv_autopilot.geo import LocalFrame, wrap_pi
+from marv_autopilot.guidance import Guidance
+from marv_autopilot.guidance.base import Point
+from marv_autopilot.limits import Limiter
+from marv_autopilot.mission import RALLY_POINT, MissionItem, MissionType, validate_mission
+from marv_autopilot.model import VesselModel
+from marv_autopilot.modes import AUTO, GUIDED, HOLD, INITIALISING, LOITER, MANUAL, RTL, Idle, Steer, make_modes
+from marv_autopilot.params import ParamStore
+from marv_autopilot.sequencer import Completed, MissionState, Reached, Sequencer, SetHome, Text
+from marv_autopilot.types import ZERO_COMMAND, ActuatorCommand, CommandSource, DbwStatus, NavState
+
+# MAV_SEVERITY
+EMERGENCY, ALERT, CRITICAL, ERROR, WARNING, NOTICE, INFO = 0, 1, 2, 3, 4, 5, 6
+
+# ACU scenario handler states (CAN 673), as the OCU shows them
+SCENARIO_WAITING, SCENARIO_EXECUTING, SCENARIO_FAULT, SCENARIO_STOPPED, SCENARIO_FINISHED = 0, 1, 2, 3, 4
+WP_NAV_SCENARIO = 7          # the OCU's startScenario id of waypoint navigation
+ARM_WAIT_S = 30.0            # the ACU's handler gave up waiting for 12 V Auto after 30 s
+CONTROL_UNITS = arming.CONTROL_UNITS
+
+
+# --- results and events ------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class Result:
+    """Outcome of a request; ``code`` is a MAV_RESULT name."""
+
+    code: str
+    reason: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.code == "ACCEPTED"
+
+
+ACCEPTED = Result("ACCEPTED")
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    severity: int
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class ItemReached:
+    seq: int
+
+
+@dataclass(frozen=True, slots=True)
+class ModeChanged:
+    mode: int
+
+
+@dataclass(frozen=True, slots=True)
+class ArmedChanged:
+    armed: bool
+
+
+@dataclass(frozen=True, slots=True)
+class MissionChanged:
+    mission_type: int
+
+
+@dataclass(frozen=True, slots=True)
+class HomeChanged:
+    lat: float
+    lon: float
+    alt: float
+
+
+Event = StatusText | ItemReached | ModeChanged | ArmedChanged | MissionChanged | HomeChanged
+
+
+@dataclass(frozen=True, slots=True)
+class NavStatus:
+    """What NAV_CONTROLLER_OUTPUT shows (degrees, metres)."""
+
+    nav_bearing: float = 0.0
+    target_bearing: float = 0.0
+    wp_dist: float = 0.0
+    xtrack: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleOutput:
+    command: ActuatorCommand
+    want_control: bool
+    armed: bool
+    mode: int
+    mission_state: int
+    mission_seq: int
+    mission_total: int
+    failsafe: bool
+    scenario_state: int
+    speed_ref: float = 0.0
+    heading_ref: float = 0.0     # rad
+    xtrack: float = 0.0
+    wp_dist: float = 0.0
+    target_bearing: float = 0.0  # rad
+
+
+def _valid_position(lat: float, lon: float) -> bool:
+    return math.isfinite(lat) and math.isfinite(lon) and -90 <= lat <= 90 and -180 <= lon <= 180 \
+        and not (lat == 0 and lon == 0)
+
+
+class Vehicle:
+    """Modes, mission sequencing, arming and the control loop of the MARV."""
+
+    def __init__(self, params: ParamStore, model: VesselModel,
+                 home: tuple[float, float, float] | None = None) -> None:
+        self.params = params
+        self.model = model
+        self.modes = make_modes()
+        self.mode = INITIALISING
+        self.home: tuple[float, float, float] | None = None
+        self.frame: LocalFrame | None = None
+        self.missions: dict[int, list[MissionItem]] = {int(m): [] for m in MissionType}
+        self.sequencer = Sequencer(params)
+        self.guidance = Guidance(params)
+        self.autopilot = Autopilot(params, model)
+        self.limiter = Limiter(params)
+        self.nav: NavState | None = None
+        self.dbw = DbwStatus()
+        self.position: Point = (0.0, 0.0)
+        self.last_output: VehicleOutput | None = None
+        self.nav_status = NavStatus()
+        self.failsafe = FailsafeManager(params)
+        self.fence = Fence()
+        self.guided_target_fresh = False
+        self._events: list[Event] = []
+        self._want_control = False
+        self._arm_requested_at: float | None = None
+        self._soft_disarmed = False
+        self._armed = False
+        self._engaged = False          # regulators running
+        self._had_auto = False
+        self._t: float | None = None
+        if home is not None:
+            self._apply_home(*home)
+
+    # --- state -------------------------------------------------------------------------
+    @property
+    def armed(self) -> bool:
+        return self._armed
+
+    @property
+    def failsafes_active(self) -> set[str]:
+        """Names of the active failsafes (HEARTBEAT system_status CRITICAL while any)."""
+        return set(self.failsafe.active)
+
+    def gcs_heartbeat(self, t: float, sysid: int) -> None:
+        """Feed the GCS-loss watchdog; only the configured GCS (SYSID_MYGCS) counts, not companions."""
+        if isinstance(sysid, int) and sysid == self.params.get_int("SYSID_MYGCS") and math.isfinite(t):
+            self.failsafe.gcs_heartbeat(t)
+
+    @property
+    def mission_seq(self) -> int:
+        return self.sequencer.current
+
+    @property
+    def mission_state(self) -> int:
+        return int(self.sequencer.state)
+
+    @property
+    def home_point(self) -> Point | None:
+        if self.home is None or self.frame is None:
+            return None
+        return self.frame.to_ned(self.home[0], self.home[1])
+
+    def rally_points(self) -> list[Point]:
+        if self.frame is None:
+            return []
+        return [self.frame.to_ned(i.lat, i.lon) for i in self.missions[MissionType.RALLY] if i.command == RALLY_POINT]
+
+    def drain_events(self) -> list[Event]:
+        out, self._events = self._events, []
+        return out
+
+    def report(self, text: str, severity: int = 6) -> None:
+        """A message from another room (e.g. the estimator switching source) for the GCS and OCU."""
+        self._text(severity, text)
+
+    def _text(self, severity: int, text: str) -> None:
+        self._events.append(StatusText(severity, text))
+
+    @property
+    def position_ok(self) -> bool:
+        """A trusted, fresh, finite navigation state exists."""
+        nav = self.nav
+        if nav is None or not nav.trusted or self.frame is None:
+            return False
+        values = (nav.lat, nav.lon, nav.psi, nav.u, nav.r)
+        if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in values):
+            return False
+        return self._t is None or self._t - nav.t <= self.params["FS_TIMEOUT"]
+
+    # --- checks ------------------------------------------------------------------------
+    def arming_state(self) -> arming.ArmingState:
+        return arming.ArmingState(
+            position_ok=self.position_ok, dbw=self.dbw, auto_selected=self.mode == AUTO,
+            mission_loaded=self.sequencer.state != MissionState.NO_MISSION, params=self.params,
+            model=self.model, fence=self.fence, position=self.position if self.position_ok else None)
+
+    def prearm_failures(self) -> list[str]:
+        """Each failing pre-arm check as its "PreArm: ..." text (empty: ready, or ARMING_CHECK 0)."""
+        if not self.params.get_int("ARMING_CHECK"):
+            return []
+        return arming.prearm_failures(self.arming_state())
+
+    def fence_breach(self) -> str | None:
+        """Why the boat is outside the fence now (None: inside, fence off, or no position)."""
+        if not self.params.get_int("FENCE_ENABLE") or self.fence.empty or not self.position_ok:
+            return None
+        return self.fence.breach(self.position, self.params["FENCE_MARGIN"])
+
+    # --- requests ------------------------------------------------------------------------
+    def request_mode(self, custom_mode: int, t: float | None = None) -> Result:
+        number = custom_mode if isinstance(custom_mode, int) else None
+        if isinstance(custom_mode, float) and custom_mode.is_integer():
+            number = int(custom_mode)
+        mode = self.modes.get(number) if number is not None else None
+        if mode is None or not mode.user_selectable:
+            return Result("FAILED", f"mode {custom_mode} not available")
+        return self._set_mode(mode.number, self._now(t), requested=True)
+
+    def _now(self, t: float | None) -> float:
+        return t if t is not None else (self._t if self._t is not None else 0.0)
+
+    def _set_mode(self, number: int, t: float, requested: bool = False, reason: str = "") -> Result:
+        new = self.modes[number]
+        if new.requires_position and not self.position_ok:
+            return Result("FAILED", f"{new.name} requires a position estimate")
+        if number == self.mode:
+            return ACCEPTED
+        refusal = new.enter(self, t)
+        if refusal:
+            return Result("FAILED", f"{new.name}: {refusal}")
+        self.modes[self.mode].exit(self, t)
+        self.mode = number
+        self._events.append(ModeChanged(number))
+        if reason:
+            self._text(WARNING if not requested else INFO, reason)
+        return ACCEPTED
+
+    def request_arm(self, arm: bool, force: bool = False, t: float | None = None) -> Result:
+        t = self._now(t)
+        if not arm:
+            return self._disarm(t, "Disarmed")
+        if self._armed:
+            return ACCEPTED
+        mode = self.modes[self.mode]
+        if not mode.allows_arming:
+            return Result("FAILED", f"Arming not allowed in {mode.name}")
+        if not self.params.get_int("ARMING_CHECK"):
+            self._text(WARNING, "Arming checks disabled (ARMING_CHECK 0)")
+        elif not force:
+            failures = self.prearm_failures()
+            if failures:
+                for text in failures:
+                    self._text(CRITICAL, text)
+                return Result("FAILED", failures[0])
+        self._soft_disarmed = False
+        if not self._want_control:
+            self._want_control = True
+            self._arm_requested_at = t
+            self._text(INFO, "Arming: engage 12 V Auto")
+        return ACCEPTED
+
+    def _disarm(self, t: float, text: str) -> Result:
+        if self.dbw.auto_12v and self._want_control:
+            self._soft_disarmed = True   # keep commanding zero: the PDU must not time out
+        else:
+            self._want_control = False
+            self._soft_disarmed = False
+        self._arm_requested_at = None
+        self._set_armed(False, text)
+        self.sequencer.pause()
+        return ACCEPTED
+
+    def _set_armed(self, armed: bool, text: str = "") -> None:
+        if armed != self._armed:
+            self._armed = armed
+            self._events.append(ArmedChanged(armed))
+            if text:
+                self._text(INFO if armed else NOTICE, text)
+
+    def start_mission(self, first: int | None = None, t: float | None = None) -> Result:
+        t = self._now(t)
+        if self.sequencer.state == MissionState.NO_MISSION:
+            return Result("FAILED", "no mission loaded")
+        if first is not None and not 1 <= first <= self.sequencer.total:
+            return Result("DENIED", f"item {first} is not in the mission")
+        if self.mode == AUTO and self.sequencer.state == MissionState.ACTIVE and first is None:
+            return ACCEPTED
+        if first is not None:
+            self.sequencer.set_current(first, self.position if self.position_ok else None, t)
+            if self.sequencer.state == MissionState.ACTIVE:
+                return ACCEPTED
+        elif self.sequencer.state == MissionState.COMPLETE:
+            self.sequencer.set_current(1, None, t)
+        return self._set_mode(AUTO, t, requested=True)
+
+    def set_mission_current(self, seq: int, t: float | None = None) -> Result:
+        t = self._now(t)
+        reason = self.sequencer.set_current(int(seq), self.position if self.position_ok else None, t)
+        if reason:
+            return Result("DENIED", reason)
+        self.guidance.reset()
+        return ACCEPTED
+
+    def set_mission(self, mission_type: int, items: list[MissionItem], t: float | None = None) -> Result:
+        t = self._now(t)
+        if mission_type not in self.missions:
+            return Result("UNSUPPORTED", f"mission type {mission_type} not supported")
+        problem = validate_mission(list(items), mission_type) if items else None
+        if problem:
+            return Result("FAILED", problem[1])
+        if mission_type == MissionType.FENCE:
+            try:
+                self.fence = self._build_fence(list(items))
+            except FenceError as exc:
+                return Result("FAILED", str(exc))
+        self.missions[mission_type] = list(items)
+        self._events.append(MissionChanged(mission_type))
+        if mission_type == MissionType.MISSION:
+            running = self.sequencer.state == MissionState.ACTIVE
+            seq = self.sequencer.current
+            self.sequencer.load(list(items))
+            self.guidance.reset()
+            if self.sequencer.state == MissionState.NO_MISSION and self.mode == AUTO:
+                self._set_mode(HOLD, t, reason="Mission cleared: HOLD")
+            elif running and self.mode == AUTO and self.position_ok:
+                self.sequencer.start(t, self.position, self.frame, min(max(seq, 1), self.sequencer.total))
+        return ACCEPTED
+
+    def goto(self, lat: float, lon: float, speed: float | None = None, t: float | None = None) -> Result:
+        t = self._now(t)
+        if not _valid_position(lat, lon):
+            return Result("DENIED", f"invalid position {lat}, {lon}")
+        if speed is not None and not (math.isfinite(speed) and speed <= self.params["MARV_SPEED_MAX"]):
+            return Result("DENIED", f"invalid speed {speed}")
+        if not self.position_ok:
+            return Result("FAILED", "GUIDED requires a position estimate")
+        guided = self.modes[GUIDED]
+        guided.set_target(self, self.frame.to_ned(lat, lon), speed if speed and speed > 0 else None)
+        if self.mode != GUIDED:
+            self.guided_target_fresh = True
+            result = self._set_mode(GUIDED, t, requested=True)
+            if not result.ok:
+                return result
+        self.guidance.reset()
+        return ACCEPTED
+
+    def set_speed(self, speed: float, t: float | None = None) -> Result:
+        if not (isinstance(speed, (int, float)) and math.isfinite(speed)) or speed <= 0 \
+                or speed > self.params["MARV_SPEED_MAX"]:
+            return Result("DENIED", f"speed {speed} m/s outside 0..{self.params['MARV_SPEED_MAX']:g}")
+        if self.mode == AUTO or self.sequencer.state == MissionState.ACTIVE:
+            self.sequencer.speed = float(speed)
+        self.modes[GUIDED].speed = float(speed)
+        return ACCEPTED
+
+    def set_home(self, lat: float, lon: float, alt: float = 0.0, use_current: bool = False,
+                 t: float | None = None) -> Result:
+        if use_current:
+            if not self.position_ok:
+                return Result("FAILED", "no position to set home at")
+            lat, lon = self.nav.lat, self.nav.lon
+        if not _valid_position(lat, lon) or not math.isfinite(alt):
+            return Result("DENIED", f"invalid home {lat}, {lon}")
+        self._apply_home(lat, lon, alt)
+        return ACCEPTED
+
+    def _apply_home(self, lat: float, lon: float, alt: float) -> None:
+        self.home = (float(lat), float(lon), float(alt))
+        if self.frame is None:
+            self._set_frame(LocalFrame(lat, lon))
+        self._events.append(HomeChanged(*self.home))
+
+    def _set_frame(self, frame: LocalFrame) -> None:
+        """A new local frame: the fence zones are re-expressed in it."""
+        self.frame = frame
+        self.fence = self._build_fence(self.missions[MissionType.FENCE])
+
+    def _build_fence(self, items: list[MissionItem]) -> Fence:
+        """The fence in the local frame; kept as items until a frame exists (the first fix)."""
+        if not items or self.frame is None:
+            return Fence()
+        return Fence.from_items(items, self.frame)
+
+    def set_reference(self, lat: float, lon: float) -> Result:
+        """Move the local frame's origin (the thesis's reference position)."""
+        if not _valid_position(lat, lon):
+            return Result("DENIED", f"invalid reference {lat}, {lon}")
+        self._set_frame(LocalFrame(lat, lon))
+        self.sequencer.leg_start = None
+        self.guidance.reset()
+        return ACCEPTED
+
+    # --- callbacks from modes -------------------------------------------------------------
+    def mission_done_behaviour(self, t: float, where: Point | None, text: str) -> None:
+        """MIS_DONE_BEHAVE: 0 HOLD, 1 LOITER (where the boat arrived), 2 ACRO (HOLD here), 3 MANUAL."""
+        behave = self.params.get_int("MIS_DONE_BEHAVE")
+        if behave == 1:
+            self.modes[LOITER].next_center = where
+            target = LOITER
+        elif behave == 3:
+            target = MANUAL
+        else:
+            target = HOLD
+        result = self._set_mode(target, t)
+        if not result.ok:
+            self._set_mode(HOLD, t)
+        self._text(INFO, f"{text}: {self.modes[self.mode].name}")
+
+    def report_reached_target(self) -> None:
+        self._text(INFO, "Reached destination")
+
+    # --- the loop ------------------------------------------------------------------------
+    def _update_nav(self, t: float, nav: NavState | None) -> None:
+        self.nav = nav
+        if nav is None or not nav.trusted or not _valid_position(nav.lat, nav.lon):
+            return
+        if self.frame is None:
+            self._set_frame(LocalFrame(nav.lat, nav.lon))
+        if self.home is None:
+            self._apply_home(nav.lat, nav.lon, 0.0)
+            self._text(INFO, "Home set at the first trusted fix")
+        self.position = self.frame.to_ned(nav.lat, nav.lon)
+        self.sequencer.home = self.home_point
+        self.guidance.observe(nav)
+
+    def _handle_ocu(self, t: float, dbw: DbwStatus) -> None:
+        if dbw.start_requested is not None:
+            scenario, dbw.start_requested = dbw.start_requested, None
+            if scenario != WP_NAV_SCENARIO:
+                self._text(WARNING, f"OCU scenario {scenario} not supported; 7 WP_NAV is")
+            else:
+                result = self._set_mode(AUTO, t, requested=True)
+                if result.ok:
+                    result = self.request_arm(True, t=t)
+                if not result.ok:
+                    self._text(WARNING, f"COULD NOT START: {result.reason}")
+        if dbw.reset_requested:
+            dbw.reset_requested = False
+            self._disarm(t, "OCU reset: disarmed")
+
+    def _interlock(self, t: float, dbw: DbwStatus) -> None:
+        latched = dbw.auto_12v and all(dbw.sources.get(n) == CommandSource.ACU for n in CONTROL_UNITS)
+        if self._had_auto and not dbw.auto_12v and self._want_control:
+            self._want_control = False
+            self._soft_disarmed = False
+            self._set_armed(False)
+            self.sequencer.pause()
+            self._set_mode(MANUAL, t)
+            self._text(WARNING, "Operator takeover: 12 V Auto off, MANUAL")
+        self._had_auto = dbw.auto_12v
+        if self._want_control and not dbw.auto_12v and self._arm_requested_at is not None \
+                and t - self._arm_requested_at > ARM_WAIT_S:
+            self._want_control = False
+            self._arm_requested_at = None
+            self._text(WARNING, "Arming timed out: 12 V Auto not engaged")
+        armed = self._want_control and latched and not self._soft_disarmed
+        if armed:
+            self._arm_requested_at = None
+        self._set_armed(armed, "Armed: 12 V Auto with the ACU in control" if armed else "Disarmed")
+
+    def _failsafes(self, t: float) -> Decision:
+        """Ask the failsafe manager and apply its action (it never acts once the operator has taken over)."""
+        controlling = self._armed or self._want_control
+        decision = self.failsafe.update(t, Inputs(
+            controlling=controlling, position_ok=self.position_ok,
+            needs_position=self.mode != INITIALISING and self.modes[self.mode].requires_position,
+            in_auto=self.mode == AUTO, dbw_problems=tuple(arming.dbw_problems(self.dbw)),
+            fence_breach=self.fence_breach()))
+        for severity, text in decision.texts:
+            self._text(severity, text)
+        if decision.action == Action.RTL and self.mode != RTL:
+            self.sequencer.pause()
+            if not self._set_mode(RTL, t).ok:
+                self._failsafe_hold(t)
+        elif decision.action in (Action.HOLD, Action.DISARM):
+            self._failsafe_hold(t)
+        if decision.action == Action.DISARM:
+            self._disarm(t, "Navigation lost: disarmed")
+        return decision
+
+    def _failsafe_hold(self, t: float) -> None:
+        if self.mode not in (HOLD, MANUAL, INITIALISING):
+            self.sequencer.pause()
+            self._set_mode(HOLD, t)
+
+    def _scenario_state(self) -> int:
+        if not self._want_control:
+            return SCENARIO_STOPPED
+        if self.failsafe.active:
+            return SCENARIO_FAULT
+        if self._soft_disarmed or self.sequencer.state == MissionState.COMPLETE:
+            return SCENARIO_FINISHED
+        return SCENARIO_EXECUTING if self._armed else SCENARIO_WAITING
+
+    def step(self, t: float, nav: NavState | None, dbw: DbwStatus) -> VehicleOutput:
+        """One control tick: read the state, run the mode, control, limit, report."""
+        dt = 0.0 if self._t is None else t - self._t
+        self._t = t
+        self.dbw = dbw
+        self._update_nav(t, nav)
+        if self.mode == INITIALISING and self.position_ok:
+            self._set_mode(MANUAL, t)
+        self._handle_ocu(t, dbw)
+        self._interlock(t, dbw)
+        decision = self._failsafes(t)
+        demand = self.modes[self.mode].update(self, t) if (self.position_ok or
+                                                            not self.modes[self.mode].requires_position) else Idle()
+        self._collect_sequencer_events(t)
+        speed_ref = heading_ref = 0.0
+        if self._armed and isinstance(demand, Steer) and not decision.zero_throttle:
+            speed_ref = self.limiter.speed_ref(demand.speed_ref)
+            heading_ref = wrap_pi(demand.heading_ref) if math.isfinite(demand.heading_ref) else self.nav.psi
+            if not self._engaged:
+                self.autopilot.engage(self.nav, self.last_output.command if self.last_output else ZERO_COMMAND)
+                self._engaged = True
+            raw = self.autopilot.update(speed_ref, heading_ref, self.nav)
+            command = self.limiter.apply(raw, dt)
+            self.autopilot.applied(command)
+        else:
+            self._engaged = False
+            command = self.limiter.apply(ZERO_COMMAND, dt)
+        g = demand.guidance if isinstance(demand, Steer) else None
+        if g is not None:
+            self.nav_status = NavStatus(math.degrees(g.heading_ref), math.degrees(g.target_bearing),
+                                        g.wp_dist, g.xtrack)
+        out = VehicleOutput(
+            command=command, want_control=self._want_control, armed=self._armed, mode=self.mode,
+            mission_state=self.mission_state, mission_seq=self.mission_seq, mission_total=self.sequencer.total,
+            failsafe=bool(self.failsafe.active), scenario_state=self._scenario_state(),
+            speed_ref=speed_ref, heading_ref=heading_ref,
+            xtrack=g.xtrack if g else 0.0, wp_dist=g.wp_dist if g else 0.0,
+            target_bearing=g.target_bearing if g else 0.0)
+        self.last_output = out
+        return out
+
+    def _collect_sequencer_events(self, t: float) -> None:
+        for event in self.sequencer.drain():
+            if isinstance(event, Reached):
+                self._events.append(ItemReached(event.seq))
+            elif isinstance(event, Text):
+                self._text(event.severity, event.text)
+            elif isinstance(event, SetHome):
+                if event.use_current:
+                    self.set_home(0.0, 0.0, use_current=True)
+                else:
+                    self.set_home(event.lat, event.lon, event.alt)
+            elif isinstance(event, Completed):
+                if self.mode == AUTO:
+                    self.mission_done_behaviour(t, self.position, "Mission complete")

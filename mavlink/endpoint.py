@@ -1,0 +1,246 @@
+"""The MAVLink endpoint: links in, services, vehicle, links out.
+
+``poll(t)`` handles everything that has arrived (never blocks), ``tick(t)`` sends what is due:
+one HEARTBEAT per second on every link and one at once after a mode or arm change, telemetry at
+its rates, mission re-requests and time-outs, parameter streams, and the vehicle's events as
+STATUSTEXT / MISSION_ITEM_REACHED / MISSION_CURRENT. Replies go back on the link and peer the
+request came from; streams go to every peer of every link.
+"""
+
+from __future__ import annotations
+
+import select
+import time
+import weakref
+from typing import TYPE_CHECKING, Any, Callable
+
+from marv_autopilot.params import ParamStore
+
+from mavlink import heartbeat as hb
+from mavlink.commands import CommandService
+from mavlink.core import AUTOPILOT_COMPID, Out, Sender, Service, addressed_to, reply, statustext
+from mavlink.dialect import mav
+from mavlink.ftp import FtpService
+from mavlink.links import Link, SerialLink, SigningConfig, open_link
+from mavlink.mission import MissionService
+from mavlink.params import STREAM_RATE_HZ, ParamService
+from mavlink.telemetry import Telemetry
+
+if TYPE_CHECKING:
+    from marv_autopilot.mission_store import MissionStore
+    from marv_autopilot.vehicle import Vehicle
+
+HEARTBEAT_S = 1.0
+PREARM_REPORT_S = 30.0   # ArduPilot's cadence for repeating failing pre-arm checks while disarmed
+RADIO_PARAM_RATE_HZ = 40.0   # PARAM_VALUE per second that leaves room for telemetry on a 57.6 kbit/s radio
+GCS_CONTROL_MESSAGES = frozenset({"HEARTBEAT", "MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE"})
+
+
+class MavlinkEndpoint:
+    """The vehicle on MAVLink. ``urls`` are pymavlink-style link URLs (see ``mavlink.links``)."""
+
+    def __init__(self, urls: list[str], vehicle: "Vehicle", params: ParamStore, identity: hb.Identity | None = None,
+                 store: "MissionStore | None" = None, signing: SigningConfig | None = None,
+                 reboot: Callable[[], None] | None = None, unix_time: Callable[[], float] = time.time,
+                 protocol_clock: Callable[[], float] | None = None,
+                 events: Callable[[], list] | None = None) -> None:
+        """``protocol_clock`` (e.g. ``time.monotonic``) runs transfer timers on the wall clock; by
+        default they follow the vehicle time ``t``, which is the same thing at real time and keeps
+        lockstep runs deterministic."""
+        self.vehicle = vehicle
+        self._drain_events = events or vehicle.drain_events   # the stack fans events out to the CAN side too
+        self.params = params
+        self.protocol_clock = protocol_clock
+        self.identity = identity or hb.Identity(sysid=params.get_int("SYSID_THISMAV"))
+        if signing is not None and params.get_int("MARV_SIGN_REQ") and not signing.require:
+            signing = SigningConfig(signing.key, require=True)
+        self.links: list[Link] = []
+        try:
+            for i, url in enumerate(urls):
+                self.links.append(open_link(url, self.identity.sysid, self.identity.compid, signing, link_id=i))
+        except Exception:
+            self.close()
+            raise
+        self.telemetry = Telemetry(vehicle, params, self._link_stats, unix_time)
+        radio = any(isinstance(link, SerialLink) for link in self.links)
+        self.param_service = ParamService(params, rate_hz=RADIO_PARAM_RATE_HZ if radio else STREAM_RATE_HZ)
+        self.mission = MissionService(vehicle, store, self.telemetry)
+        self.ftp = FtpService()
+        self.commands = CommandService(vehicle, params, self.telemetry, self.identity, self.mission, reboot)
+        self._routes: dict[str, Service] = {}
+        for names, service in (
+            (("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"), self.param_service),
+            (("MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST_LIST", "MISSION_REQUEST",
+              "MISSION_REQUEST_INT", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT", "MISSION_WRITE_PARTIAL_LIST",
+              "MISSION_ACK"), self.mission),
+            (("FILE_TRANSFER_PROTOCOL",), self.ftp),
+            (("COMMAND_LONG", "COMMAND_INT", "SET_MODE", "SET_POSITION_TARGET_GLOBAL_INT"), self.commands),
+            (("REQUEST_DATA_STREAM",), self.telemetry),
+        ):
+            for name in names:
+                self._routes[name] = service
+        self._services: tuple[Service, ...] = (self.telemetry, self.param_service, self.mission, self.ftp, self.commands)
+        self._next_heartbeat = float("-inf")
+        self._reported: tuple | None = None    # (mode, armed, failsafe) last sent in a HEARTBEAT
+        self._mission_report: tuple | None = None
+        self._home_report: Any = None
+        self._gcs_peers: weakref.WeakSet = weakref.WeakSet()   # peers already greeted
+        self._next_prearm_report = float("-inf")
+        self._banner_sent = False
+        self._pending: list[Out] = [Out(m) for w in params.warnings for m in statustext(w, mav.MAV_SEVERITY_WARNING)]
+        self.errors = 0   # messages whose handling raised (a bug): counted, logged by the caller
+
+    # --- public -------------------------------------------------------------------------------
+    def poll(self, t: float) -> None:
+        """Handle everything that has arrived on every link; returns at once if nothing has."""
+        self.telemetry.now = t
+        for link in self.links:
+            for peer, msg in link.receive():
+                self._dispatch(peer, msg, t)
+        self._report_state(t)
+
+    def tick(self, t: float) -> None:
+        """Send what is due at ``t``."""
+        out: list[Out] = []
+        if not self._banner_sent:
+            self._banner_sent = True
+            out += [Out(m) for m in statustext(self.identity.banner)] + self._pending
+            self._pending = []
+        if t >= self._next_heartbeat:
+            self._next_heartbeat = t + HEARTBEAT_S
+            out.append(Out(self._heartbeat()))
+        for service in self._services:
+            try:
+                out += service.tick(self._time_for(service, t))
+            except Exception:   # a bug in one service must not stop the heartbeat or the others
+                self.errors += 1
+        out += self._events(t)
+        out += self._prearm_report(t)
+        self._send_all(out)
+        self._report_state(t)
+
+    def wait(self, timeout: float) -> bool:
+        """Sleep until data arrives on a link or ``timeout`` (wall seconds) passes; True if data."""
+        fds = [fd for link in self.links for fd in link.filenos()]
+        if not fds:
+            time.sleep(max(0.0, timeout))
+            return False
+        try:
+            ready, _w, _x = select.select(fds, [], [], max(0.0, timeout))
+        except (OSError, ValueError):   # a descriptor closed under us: the next poll drops it
+            return True
+        return bool(ready)
+
+    def close(self) -> None:
+        for link in self.links:
+            link.close()
+        self.links = []
+
+    @property
+    def bad_frames(self) -> int:
+        return sum(link.stats.bad for link in self.links)
+
+    # --- receive ------------------------------------------------------------------------------
+    def _dispatch(self, peer: Any, msg: Any, t: float) -> None:
+        src_sys, src_comp = msg.get_srcSystem(), msg.get_srcComponent()
+        if src_sys == self.identity.sysid and src_comp == AUTOPILOT_COMPID:
+            return   # our own packets looped back by a router
+        sender = Sender(src_sys, src_comp, peer)
+        kind = msg.get_type()
+        out: list[Out] = []
+        if kind in GCS_CONTROL_MESSAGES:
+            out += self._gcs_presence(msg, sender, t)
+        if kind == "TIMESYNC" and msg.tc1 == 0:
+            out.append(reply(mav.MAVLink_timesync_message(int(t * 1e9), msg.ts1), sender))
+        service = self._routes.get(kind)
+        if service is not None and addressed_to(msg, self.identity.sysid):
+            try:
+                out += service.handle(msg, sender, self._time_for(service, t))
+            except Exception:   # a bug in a handler must not take the link down with it
+                self.errors += 1
+                out += [reply(s, sender) for s in statustext(f"Internal error handling {kind}",
+                                                             mav.MAV_SEVERITY_ERROR)]
+        self._send_all(out)
+
+    def _time_for(self, service: Service, t: float) -> float:
+        """Telemetry runs on vehicle time; the transfer protocols on the protocol clock."""
+        if service is self.telemetry or self.protocol_clock is None:
+            return t
+        return self.protocol_clock()
+
+    def _gcs_presence(self, msg: Any, sender: Sender, t: float) -> list[Out]:
+        """Feed the GCS-loss watchdog (the vehicle filters by SYSID_MYGCS); greet a new GCS."""
+        is_gcs = msg.get_type() != "HEARTBEAT" or msg.type == mav.MAV_TYPE_GCS
+        if not is_gcs:
+            return []
+        feed = getattr(self.vehicle, "gcs_heartbeat", None)
+        if feed is not None:
+            feed(t, sender.sysid)
+        if sender.route is None or sender.route in self._gcs_peers:
+            return []
+        self._gcs_peers.add(sender.route)
+        return [reply(m, sender) for m in statustext(self.identity.banner)]
+
+    # --- send ---------------------------------------------------------------------------------
+    def _send_all(self, out: list[Out]) -> None:
+        for o in out:
+            if o.to is None:
+                for link in self.links:
+                    link.send(o.msg)
+            elif o.to.route is not None:
+                o.to.route.link.send(o.msg, o.to.route)
+
+    def _heartbeat(self) -> Any:
+        v = self.vehicle
+        self._reported = (int(v.mode), bool(v.armed), bool(v.failsafes_active))
+        return hb.heartbeat(*self._reported)
+
+    def _report_state(self, t: float) -> None:
+        """HEARTBEAT at once on a mode/arm/failsafe change; MISSION_CURRENT and HOME on change."""
+        v = self.vehicle
+        out: list[Out] = []
+        state = (int(v.mode), bool(v.armed), bool(v.failsafes_active))
+        if state != self._reported:
+            changed_mode = self._reported is None or state[0] != self._reported[0]
+            out.append(Out(self._heartbeat()))
+            self._next_heartbeat = t + HEARTBEAT_S
+            if changed_mode:
+                out.append(Out(hb.current_mode(state[0])))
+        mission = (int(v.mission_seq), int(v.mission_state), len(self.mission.items(0)))
+        if mission != self._mission_report:
+            self._mission_report = mission
+            out.append(Out(self.telemetry.mission_current(t)))
+        home = v.home
+        if home != self._home_report:
+            self._home_report = home
+            msg = self.telemetry.home_position(t)
+            if msg is not None:
+                out.append(Out(msg))
+        self._send_all(out)
+
+    def _events(self, t: float) -> list[Out]:
+        out: list[Out] = []
+        for event in self._drain_events():
+            kind = type(event).__name__
+            if kind == "StatusText":
+                out += [Out(m) for m in statustext(event.text, int(event.severity))]
+            elif kind == "ItemReached":
+                out.append(Out(mav.MAVLink_mission_item_reached_message(int(event.seq))))
+            elif kind == "MissionChanged":
+                out.append(Out(self.telemetry.mission_current(t)))
+        return out
+
+    def _prearm_report(self, t: float) -> list[Out]:
+        if self.vehicle.armed or t < self._next_prearm_report:
+            return []
+        failures = list(self.vehicle.prearm_failures())
+        if not failures:
+            return []
+        self._next_prearm_report = t + PREARM_REPORT_S
+        out: list[Out] = []
+        for reason in failures:
+            out += [Out(m) for m in statustext(reason, mav.MAV_SEVERITY_CRITICAL)]   # "PreArm: ..." already
+        return out
+
+    def _link_stats(self) -> tuple[int, int]:
+        return (sum(link.stats.received for link in self.links), sum(link.stats.bad for link in self.links))

@@ -1,0 +1,381 @@
+"""Mission protocol (vehicle side) for the MISSION, FENCE and RALLY stores.
+
+Times given to this service are protocol time (re-request and abandon timers); the vehicle acts
+on its own clock. Uploads are vehicle-driven: the vehicle asks for each item with MISSION_REQUEST_INT, re-asks
+after ``REREQUEST_S`` of silence and gives up after ``MAX_RETRIES`` re-requests or
+``ABANDON_S`` without progress. Every item is validated on arrival
+(``marv_autopilot.mission.validate_item``) and the whole list at the end (``validate_mission``),
+so the MISSION_ACK carries the precise error. Uploads are atomic: the staged list replaces the
+vehicle's only on the final ACCEPTED, so a failed or abandoned upload leaves the previous mission
+flying. One upload per mission type at a time; a second sender gets DENIED. Seq 0 of the MISSION
+type is home, as ArduPilot does.
+
+Rules chosen where the protocol leaves room (the vehicle's ``set_mission`` has the last word):
+uploading while AUTO runs is allowed and the boat continues at the same seq, clamped to the new
+mission's length; clearing is allowed at any time and an AUTO vehicle then holds (ArduPilot
+refuses the clear instead); a late duplicate item is dropped and only a gap is re-requested, so
+duplicates cannot snowball into a request storm; MISSION_ITEM with current=2 is ArduPilot's
+guided go-to, never part of an upload.
+
+Lossy links add three rules. The re-request timer adapts to the link: after ``RTT_SAMPLES``
+clean round trips it drops from ``REREQUEST_S`` towards four times the smoothed round trip
+(never below ``REREQUEST_MIN_S``), because MAVSDK gives an item about five sends or half-second
+silences in all, and a slow timer spends them waiting. A client that answers a late duplicate request by re-sending an old
+item moves its own cursor back (MAVSDK then ignores requests beyond it): if an old item arrives
+and the expected one does not follow within ``RESYNC_S``, the vehicle asks for the item after
+the old one and walks the client forward to where the upload stands. And the final ACK is sent
+``ACK_REPEATS`` more times, ``ACK_REPEAT_S`` apart, until the sender starts another operation,
+because a client that never sees it (MAVSDK waits, it does not re-send the last item) fails an
+upload the vehicle has accepted.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from marv_autopilot.mission import (
+    FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_GLOBAL_TERRAIN_ALT,
+    FRAME_GLOBAL_TERRAIN_ALT_INT, GLOBAL_FRAMES, MissionError, MissionItem, MissionType, validate_item,
+    validate_mission,
+)
+from mavlink.core import Out, Sender, reply, statustext
+from mavlink.dialect import mav
+
+REREQUEST_S = 0.8       # below QGC's 1.5 s and MAVSDK's 2.5 s, above a slow radio's round trip
+MAX_RETRIES = 5
+ABANDON_S = 8.0
+JUST_COMPLETED_S = 3.0  # a duplicate last item this soon after the ACK is answered again
+RESYNC_S = 0.2          # an old item not followed by the expected one this soon: the client fell back
+ACK_REPEATS = 4         # extra copies of an upload's final ACK (all lost at 20 % loss: 3e-4)
+ACK_REPEAT_S = 0.3      # their spacing: all out before MAVSDK gives up (about 2 s)
+RTT_SAMPLES = 4         # clean round trips measured before the re-request timer follows the link
+REREQUEST_MIN_S = 0.15  # the adapted timer's floor: well above a loopback or LAN round trip
+CAPACITY = 10_000       # items per store (seq is uint16)
+MISSION_TYPES = frozenset(int(t) for t in MissionType)
+_TO_INT_FRAME = {FRAME_GLOBAL: FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT: FRAME_GLOBAL_RELATIVE_ALT_INT,
+                 FRAME_GLOBAL_TERRAIN_ALT: FRAME_GLOBAL_TERRAIN_ALT_INT}
+_RESULT_TO_ACK = {"ACCEPTED": MissionError.ACCEPTED, "DENIED": MissionError.DENIED,
+                  "TEMPORARILY_REJECTED": MissionError.DENIED}
+
+
+def item_from_msg(msg: Any, mission_type: int) -> MissionItem:
+    """A MISSION_ITEM_INT or legacy MISSION_ITEM (float degrees) as a MissionItem in *_INT frames."""
+    frame = int(msg.frame)
+    if msg.get_type() == "MISSION_ITEM" and frame in GLOBAL_FRAMES:
+        x = round(msg.x * 1e7) if math.isfinite(msg.x) else 2**31   # NaN/inf: out of range, refused
+        y = round(msg.y * 1e7) if math.isfinite(msg.y) else 2**31
+    elif msg.get_type() == "MISSION_ITEM":
+        x = int(msg.x) if math.isfinite(msg.x) else 2**31
+        y = int(msg.y) if math.isfinite(msg.y) else 2**31
+    else:
+        x, y = int(msg.x), int(msg.y)
+    return MissionItem(int(msg.seq), int(msg.command), _TO_INT_FRAME.get(frame, frame), float(msg.param1),
+                       float(msg.param2), float(msg.param3), float(msg.param4), x, y, float(msg.z),
+                       int(msg.autocontinue), int(msg.current), mission_type)
+
+
+def item_msg(item: MissionItem, current: bool) -> Any:
+    return mav.MAVLink_mission_item_int_message(
+        0, 0, item.seq, item.frame, item.command, 1 if current else 0, item.autocontinue, item.param1,
+        item.param2, item.param3, item.param4, item.x, item.y, item.z, item.mission_type)
+
+
+def ack(sender: Sender, mission_type: int, result: int) -> Out:
+    return reply(mav.MAVLink_mission_ack_message(0, 0, int(result), mission_type), sender)
+
+
+@dataclass
+class Upload:
+    """One upload in progress: who sends it, what is staged, what is expected next."""
+
+    sender: Sender
+    mission_type: int
+    first: int          # first seq written (0, or the start of a partial write)
+    last: int           # last seq written, inclusive
+    base: list[MissionItem]   # items kept outside [first, last] for a partial write
+    staged: list[MissionItem] = field(default_factory=list)
+    last_request: float = 0.0
+    last_progress: float = 0.0
+    retries: int = 0
+    cursor: int | None = None   # where the client's cursor fell back to (None: in step with ``expect``)
+    cursor_since: float = 0.0
+    walking: bool = False       # asking for ``cursor`` to walk the client forward
+    srtt: float = 0.0           # smoothed request -> item round trip
+    rtt_samples: int = 0
+
+    @property
+    def rerequest_s(self) -> float:
+        if self.rtt_samples < RTT_SAMPLES:
+            return REREQUEST_S
+        return min(REREQUEST_S, max(REREQUEST_MIN_S, 4.0 * self.srtt))
+
+    def sample_rtt(self, t: float) -> None:
+        """Karn's rule: only a first request's answer times the link."""
+        if self.retries or self.walking:
+            return
+        rtt = max(0.0, t - self.last_request)
+        self.srtt = rtt if self.rtt_samples == 0 else 0.875 * self.srtt + 0.125 * rtt
+        self.rtt_samples += 1
+
+    @property
+    def expect(self) -> int:
+        return self.first + len(self.staged)
+
+    def request(self, t: float) -> Out:
+        self.last_request = t
+        seq = self.cursor if self.walking and self.cursor is not None else self.expect
+        return reply(mav.MAVLink_mission_request_int_message(0, 0, seq, self.mission_type), self.sender)
+
+    def in_step(self) -> None:
+        self.cursor, self.walking = None, False
+
+
+@dataclass
+class AckRepeat:
+    """The final ACK of an upload, sent again until the sender moves on."""
+
+    out: Out
+    due: float
+    left: int = ACK_REPEATS
+
+
+class MissionService:
+    """The mission microservice over ``vehicle.missions`` / ``vehicle.set_mission``."""
+
+    def __init__(self, vehicle: Any, store: Any | None = None, telemetry: Any | None = None) -> None:
+        """``store`` (a MissionStore) persists accepted lists; ``telemetry`` builds MISSION_CURRENT."""
+        self.vehicle = vehicle
+        self.store = store
+        self.telemetry = telemetry
+        self.uploads: dict[int, Upload] = {}
+        self._completed: dict[int, tuple[Sender, int, float]] = {}   # type -> (sender, last seq, t)
+        self._ack_repeats: dict[int, AckRepeat] = {}
+
+    # --- helpers --------------------------------------------------------------------------
+    def items(self, mission_type: int) -> list[MissionItem]:
+        return list(self.vehicle.missions.get(mission_type) or [])
+
+    def _home_item(self) -> MissionItem:
+        home = self.vehicle.home
+        stored = self.items(MissionType.MISSION)
+        if home is None:
+            return stored[0] if stored else MissionItem(0, 16, FRAME_GLOBAL)
+        lat, lon, alt = home
+        return MissionItem(0, 16, FRAME_GLOBAL, x=round(lat * 1e7), y=round(lon * 1e7), z=float(alt))
+
+    def download_items(self, mission_type: int) -> list[MissionItem]:
+        """What a download returns: for MISSION, seq 0 is always the current home."""
+        items = self.items(mission_type)
+        if mission_type == MissionType.MISSION:
+            return [self._home_item()] + items[1:]
+        return items
+
+    @staticmethod
+    def _same(a: Sender, b: Sender) -> bool:
+        return (a.sysid, a.compid) == (b.sysid, b.compid)
+
+    # --- dispatch -------------------------------------------------------------------------
+    def handle(self, msg: Any, sender: Sender, t: float) -> list[Out]:
+        kind = msg.get_type()
+        if kind in ("MISSION_COUNT", "MISSION_WRITE_PARTIAL_LIST", "MISSION_CLEAR_ALL", "MISSION_REQUEST_LIST"):
+            self._ack_repeats.clear()   # the client has moved on: a stale ACK could end its next transfer
+        handler = {
+            "MISSION_COUNT": self._count, "MISSION_ITEM_INT": self._item, "MISSION_ITEM": self._item,
+            "MISSION_REQUEST_LIST": self._request_list, "MISSION_REQUEST_INT": self._request,
+            "MISSION_REQUEST": self._request, "MISSION_CLEAR_ALL": self._clear_all,
+            "MISSION_SET_CURRENT": self._set_current, "MISSION_WRITE_PARTIAL_LIST": self._write_partial,
+            "MISSION_ACK": self._ack,
+        }.get(kind)
+        return handler(msg, sender, t) if handler else []
+
+    def tick(self, t: float) -> list[Out]:
+        """Re-request a missing item, or abandon an upload that has stalled."""
+        out: list[Out] = []
+        for mission_type, rep in list(self._ack_repeats.items()):
+            if t >= rep.due:
+                out.append(rep.out)
+                rep.left -= 1
+                rep.due = t + ACK_REPEAT_S
+                if rep.left <= 0:
+                    del self._ack_repeats[mission_type]
+        for mission_type, up in list(self.uploads.items()):
+            if up.cursor is not None and not up.walking and t - up.cursor_since >= RESYNC_S:
+                up.walking = True   # the expected item never came: walk the client up from its cursor
+                out.append(up.request(t))
+                continue
+            if t - up.last_request < up.rerequest_s:
+                continue
+            if up.retries >= MAX_RETRIES or t - up.last_progress > ABANDON_S:
+                del self.uploads[mission_type]
+                out.append(ack(up.sender, mission_type, MissionError.OPERATION_CANCELLED))
+                out += [reply(s, up.sender) for s in statustext(
+                    f"Mission upload timed out at item {up.expect}; previous kept", mav.MAV_SEVERITY_WARNING)]
+                continue
+            up.retries += 1
+            out.append(up.request(t))
+        return out
+
+    # --- upload -----------------------------------------------------------------------------
+    def _busy(self, mission_type: int, sender: Sender) -> bool:
+        up = self.uploads.get(mission_type)
+        return up is not None and not self._same(up.sender, sender)
+
+    def _count(self, msg: Any, sender: Sender, t: float) -> list[Out]:
+        mission_type = int(msg.mission_type)
+        if mission_type not in MISSION_TYPES:
+            return [ack(sender, mission_type, MissionError.UNSUPPORTED)]
+        if self._busy(mission_type, sender):
+            return [ack(sender, mission_type, MissionError.DENIED)]
+        self.uploads.pop(mission_type, None)   # the same sender starting over
+        if msg.count == 0:
+            return self._commit(mission_type, [], sender, t)
+        if msg.count > CAPACITY:
+            return [ack(sender, mission_type, MissionError.NO_SPACE)]
+        up = Upload(sender, mission_type, 0, msg.count - 1, [], last_progress=t)
+        self.uploads[mission_type] = up
+        return [up.request(t)]
+
+    def _write_partial(self, msg: Any, sender: Sender, t: float) -> list[Out]:
+        mission_type = int(msg.mission_type)
+        if mission_type not in MISSION_TYPES:
+            return [ack(sender, mission_type, MissionError.UNSUPPORTED)]
+        if self._busy(mission_type, sender):
+            return [ack(sender, mission_type, MissionError.DENIED)]
+        current = self.items(mission_type)
+        start, end = int(msg.start_index), int(msg.end_index)
+        if end == -1:
+            end = start
+        if not 0 <= start <= end < len(current):
+            return [ack(sender, mission_type, MissionError.INVALID_SEQUENCE)]
+        up = Upload(sender, mission_type, start, end, current, last_progress=t)
+        self.uploads[mission_type] = up
+        return [up.request(t)]
+
+    def _item(self, msg: Any, sender: Sender, t: float) -> list[Out]:
+        mission_type = int(msg.mission_type)
+        if msg.current == 2:
+            return self._guided_goto(msg, sender, t)
+        up = self.uploads.get(mission_type)
+        if up is None or not self._same(up.sender, sender):
+            done = self._completed.get(mission_type)
+            if up is None and done and self._same(done[0], sender) and msg.seq == done[1] and t - done[2] < JUST_COMPLETED_S:
+                return [ack(sender, mission_type, MissionError.ACCEPTED)]   # our ACK was lost
+            return []
+        if msg.seq < up.expect:
+            return self._old_item(up, int(msg.seq), t)
+        if msg.seq > up.expect:
+            return [up.request(t)]
+        up.sample_rtt(t)
+        up.in_step()
+        item = item_from_msg(msg, mission_type)
+        err = validate_item(item, mission_type)
+        if err:
+            del self.uploads[mission_type]
+            return [ack(sender, mission_type, err[0])] + [reply(s, sender) for s in statustext(
+                f"Mission rejected: {err[1]}", mav.MAV_SEVERITY_WARNING)]
+        up.staged.append(item)
+        up.retries = 0
+        up.last_progress = t
+        if up.expect <= up.last:
+            return [up.request(t)]
+        del self.uploads[mission_type]
+        items = up.base[:up.first] + up.staged + up.base[up.last + 1:]
+        out = self._commit(mission_type, items, sender, t)
+        self._completed[mission_type] = (sender, up.last, t)
+        self._ack_repeats[mission_type] = AckRepeat(out[0], t + ACK_REPEAT_S)
+        return out
+
+    @staticmethod
+    def _old_item(up: Upload, seq: int, t: float) -> list[Out]:
+        """An item we already have: a late duplicate, or a client whose cursor fell back to it."""
+        if up.walking and seq == up.cursor:   # the client answered: one step nearer
+            up.cursor = seq + 1
+            up.retries = 0
+            if up.cursor >= up.expect:
+                up.in_step()
+            return [up.request(t)]
+        if up.cursor is None and seq + 1 < up.expect:
+            up.cursor, up.cursor_since = seq + 1, t   # walk only if the expected item does not follow
+        return []
+
+    def _commit(self, mission_type: int, items: list[MissionItem], sender: Sender, t: float) -> list[Out]:
+        """Validate the whole list, hand it to the vehicle, persist it; ACK the outcome."""
+        err = validate_mission(items, mission_type)
+        if err:
+            return [ack(sender, mission_type, err[0])] + [reply(s, sender) for s in statustext(
+                f"Mission rejected: {err[1]}", mav.MAV_SEVERITY_WARNING)]
+        result = self.vehicle.set_mission(mission_type, items)
+        if result.code != "ACCEPTED":
+            code = _RESULT_TO_ACK.get(result.code, MissionError.ERROR)
+            return [ack(sender, mission_type, code)] + [reply(s, sender) for s in statustext(
+                f"Mission refused: {result.reason}", mav.MAV_SEVERITY_WARNING)]
+        out = [ack(sender, mission_type, MissionError.ACCEPTED)]
+        if self.store is not None:
+            try:
+                self.store.save(mission_type, items)
+            except (OSError, ValueError) as exc:
+                out += [reply(s, sender) for s in statustext(f"Mission not saved: {exc}", mav.MAV_SEVERITY_ERROR)]
+        return out
+
+    def _ack(self, msg: Any, sender: Sender, t: float) -> list[Out]:
+        up = self.uploads.get(int(msg.mission_type))
+        if up is not None and self._same(up.sender, sender) and msg.type != MissionError.ACCEPTED:
+            del self.uploads[int(msg.mission_type)]   # the GCS gave up: keep the previous mission
+        return []
+
+    def _guided_goto(self, msg: Any, sender: Sender, t: float) -> list[Out]:
+        """MISSION_ITEM(_INT) current=2: ArduPilot's guided go-to (QGC sends it after DO_REPOSITION)."""
+        item = item_from_msg(msg, MissionType.MISSION)
+        err = validate_item(item.with_seq(1), MissionType.MISSION)
+        if err or item.frame not in GLOBAL_FRAMES:
+            return [ack(sender, msg.mission_type, err[0] if err else MissionError.UNSUPPORTED_FRAME)]
+        result = self.vehicle.goto(item.lat, item.lon)
+        code = MissionError.ACCEPTED if result.code == "ACCEPTED" else MissionError.ERROR
+        return [ack(sender, msg.mission_type, code)]
+
+    # --- download and other operations --------------------------------------------------------
+    def _request_list(self, msg: Any, sender: Sender, t: float) -> list[Out]:
+        mission_type = int(msg.mission_type)
+        if mission_type not in MISSION_TYPES:
+            return [ack(sender, mission_type, MissionError.UNSUPPORTED)]
+        count = len(self.download_items(mission_type))
+        return [reply(mav.MAVLink_mission_count_message(0, 0, count, mission_type), sender)]
+
+    def _request(self, msg: Any, sender: Sender, t: float) -> list[Out]:
+        mission_type = int(msg.mission_type)
+        if mission_type not in MISSION_TYPES:
+            return [ack(sender, mission_type, MissionError.UNSUPPORTED)]
+        items = self.download_items(mission_type)
+        if not 0 <= msg.seq < len(items):
+            return [ack(sender, mission_type, MissionError.INVALID_SEQUENCE)]
+        current = mission_type == MissionType.MISSION and msg.seq == int(self.vehicle.mission_seq)
+        return [reply(item_msg(items[msg.seq], current), sender)]
+
+    def _clear_all(self, msg: Any, sender: Sender, t: float) -> list[Out]:
+        mission_type = int(msg.mission_type)
+        types = sorted(MISSION_TYPES) if mission_type == mav.MAV_MISSION_TYPE_ALL else [mission_type]
+        if any(m not in MISSION_TYPES for m in types):
+            return [ack(sender, mission_type, MissionError.UNSUPPORTED)]
+        if any(self._busy(m, sender) for m in types):
+            return [ack(sender, mission_type, MissionError.DENIED)]
+        for m in types:
+            self.uploads.pop(m, None)
+            out = self._commit(m, [], sender, t)
+            if out[0].msg.type != MissionError.ACCEPTED:
+                out[0].msg.mission_type = mission_type
+                return out
+        return [ack(sender, mission_type, MissionError.ACCEPTED)]
+
+    def current_now(self) -> list[Out]:
+        """MISSION_CURRENT to everyone at once, changed or not (clients wait for it)."""
+        return [Out(self.telemetry.mission_current(self.telemetry.now))] if self.telemetry is not None else []
+
+    def _set_current(self, msg: Any, sender: Sender, t: float) -> list[Out]:
+        """MISSION_SET_CURRENT: failures are reported by STATUSTEXT (the message has no ACK)."""
+        result = self.vehicle.set_mission_current(int(msg.seq))
+        if result.code == "ACCEPTED":
+            return self.current_now()
+        return [reply(s, sender) for s in statustext(f"Set current item failed: {result.reason}",
+                                                     mav.MAV_SEVERITY_WARNING)]

@@ -1,0 +1,301 @@
+"""Telemetry: what the vehicle streams, at which rates, and how clients change them.
+
+Messages are built from the vehicle's state only (NavState, DbwStatus, last output, mission
+state). Rates start at the reference defaults and follow REQUEST_DATA_STREAM (ArduPilot stream
+groups), MAV_CMD_SET_MESSAGE_INTERVAL and MAV_CMD_REQUEST_MESSAGE (one-shot). Rates are per
+vehicle, not per link: the last request wins, as with a single ArduPilot SRx group per GCS.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Callable
+
+from marv_autopilot.types import UnitState
+from mavlink import heartbeat as hb
+from mavlink.core import Out, Sender
+from mavlink.dialect import mav
+
+M = mav
+DEFAULT_RATES_HZ: dict[int, float] = {
+    M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+    M.MAVLINK_MSG_ID_ATTITUDE: 5.0,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
+    M.MAVLINK_MSG_ID_VFR_HUD: 2.0,
+    M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: 1.0,
+    M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 1.0,
+    M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+    M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 1.0,
+    M.MAVLINK_MSG_ID_CURRENT_MODE: 0.5,
+}
+# ArduPilot Rover stream groups (MAV_DATA_STREAM id -> messages) that this vehicle has
+STREAM_GROUPS: dict[int, tuple[int, ...]] = {
+    M.MAV_DATA_STREAM_EXTENDED_STATUS: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_MISSION_CURRENT,
+                                        M.MAVLINK_MSG_ID_GPS_RAW_INT, M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT),
+    M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,),
+    M.MAV_DATA_STREAM_RC_CHANNELS: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
+    M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE,),
+    M.MAV_DATA_STREAM_EXTRA2: (M.MAVLINK_MSG_ID_VFR_HUD,),
+    M.MAV_DATA_STREAM_EXTRA3: (M.MAVLINK_MSG_ID_SYSTEM_TIME, M.MAVLINK_MSG_ID_BATTERY_STATUS,
+                               M.MAVLINK_MSG_ID_EKF_STATUS_REPORT),
+}
+MAX_RATE_HZ = 10.0   # what a 57.6 kbit/s radio carries for one message beside the rest
+UNKNOWN_U16 = 65535
+
+# SYS_STATUS sensor bits
+GPS = M.MAV_SYS_STATUS_SENSOR_GPS
+AHRS = M.MAV_SYS_STATUS_AHRS
+MOTORS = M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+RC = M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+PREARM = M.MAV_SYS_STATUS_PREARM_CHECK
+GYRO_ACCEL_MAG = M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
+
+POS_SIGMA_OK_M = 5.0          # position sigma that EKF_STATUS_REPORT calls a test ratio of 1
+HEADING_SIGMA_OK_RAD = 0.1
+
+
+def _cdeg(rad: float) -> int:
+    return int(round(math.degrees(rad) % 360.0 * 100)) % 36000
+
+
+def mission_total(vehicle: Any) -> int:
+    """Items excluding home; 65535 when there is no mission."""
+    items = vehicle.missions.get(0, [])
+    return len(items) - 1 if len(items) > 1 else UNKNOWN_U16
+
+
+class Telemetry:
+    """Builds the streamed messages and keeps their rates."""
+
+    def __init__(self, vehicle: Any, params: Any, link_stats: Callable[[], tuple[int, int]] | None = None,
+                 unix_time: Callable[[], float] = time.time) -> None:
+        self.vehicle = vehicle
+        self.params = params
+        self.link_stats = link_stats or (lambda: (0, 0))
+        self.unix_time = unix_time
+        self.intervals: dict[int, float | None] = {i: 1.0 / hz for i, hz in DEFAULT_RATES_HZ.items()}
+        self._next: dict[int, float] = {}
+        self.now = 0.0   # the vehicle time of the last tick: time_boot_ms of one-shot replies
+        self.builders: dict[int, Callable[[float], Any | None]] = {
+            M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position_int,
+            M.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
+            M.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_raw_int,
+            M.MAVLINK_MSG_ID_VFR_HUD: self.vfr_hud,
+            M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
+            M.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
+            M.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
+            M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: self.nav_controller_output,
+            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self.servo_output_raw,
+            M.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
+            M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: self.ekf_status_report,
+            M.MAVLINK_MSG_ID_CURRENT_MODE: lambda t: hb.current_mode(int(self.vehicle.mode)),
+            # only when asked for (QGC does): a boat has no VTOL or landed state
+            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: lambda t: M.MAVLink_extended_sys_state_message(
+                M.MAV_VTOL_STATE_UNDEFINED, M.MAV_LANDED_STATE_UNDEFINED),
+        }
+        self.intervals.setdefault(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, None)
+
+    # --- rates --------------------------------------------------------------------------------
+    def set_interval(self, msg_id: int, interval_us: float) -> str:
+        """MAV_CMD_SET_MESSAGE_INTERVAL semantics; returns the MAV_RESULT name."""
+        if msg_id not in self.builders or not math.isfinite(interval_us):
+            return "UNSUPPORTED" if msg_id not in self.builders else "DENIED"
+        if interval_us < 0:
+            self.intervals[msg_id] = None
+        elif interval_us == 0:
+            hz = DEFAULT_RATES_HZ.get(msg_id)
+            self.intervals[msg_id] = 1.0 / hz if hz else None
+        else:
+            self.intervals[msg_id] = max(interval_us / 1e6, 1.0 / MAX_RATE_HZ)
+        self._next.pop(msg_id, None)   # due at the next tick
+        return "ACCEPTED"
+
+    def interval_us(self, msg_id: int) -> int:
+        """MESSAGE_INTERVAL semantics: -1 disabled, 0 not available, else µs."""
+        if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
+            return 1_000_000
+        if msg_id not in self.builders:
+            return 0
+        interval = self.intervals.get(msg_id)
+        return -1 if interval is None else int(interval * 1e6)
+
+    def request_data_stream(self, msg: Any) -> None:
+        """REQUEST_DATA_STREAM: a rate for a whole ArduPilot stream group (0 = ALL)."""
+        groups = STREAM_GROUPS.values() if msg.req_stream_id == M.MAV_DATA_STREAM_ALL \
+            else [STREAM_GROUPS.get(msg.req_stream_id, ())]
+        rate = min(float(msg.req_message_rate), MAX_RATE_HZ)
+        for group in groups:
+            for msg_id in group:
+                self.intervals[msg_id] = 1.0 / rate if msg.start_stop and rate > 0 else None
+                self._next.pop(msg_id, None)
+
+    def handle(self, msg: Any, sender: Sender, t: float) -> list[Out]:
+        if msg.get_type() == "REQUEST_DATA_STREAM":
+            self.request_data_stream(msg)
+        return []
+
+    def tick(self, t: float) -> list[Out]:
+        self.now = t
+        out: list[Out] = []
+        for msg_id, interval in self.intervals.items():
+            if interval is None:
+                continue
+            due = self._next.get(msg_id, t)
+            if t + 1e-9 < due:
+                continue
+            self._next[msg_id] = max(due + interval, t)   # keep cadence; never burst after a stall
+            msg = self.builders[msg_id](t)
+            if msg is not None:
+                out.append(Out(msg))
+        return out
+
+    def build(self, msg_id: int, t: float) -> Any | None:
+        builder = self.builders.get(msg_id)
+        return builder(t) if builder else None
+
+    # --- builders -------------------------------------------------------------------------------
+    @staticmethod
+    def _boot_ms(t: float) -> int:
+        return int(max(t, 0.0) * 1000) & 0xFFFFFFFF
+
+    def _nav(self) -> Any | None:
+        """The navigation state, or None if there is none or it holds a non-finite value."""
+        nav = self.vehicle.nav
+        if nav is None:
+            return None
+        values = (nav.lat, nav.lon, nav.psi, nav.u, nav.r, nav.vel_n, nav.vel_e, nav.pos_sigma_m, nav.heading_sigma_rad)
+        return nav if all(math.isfinite(x) for x in values) else None
+
+    def sensors(self) -> tuple[int, int, int]:
+        """SYS_STATUS present/enabled/health from the INS (or EKF), DbW units and pre-arm checks."""
+        nav, dbw = self._nav(), self.vehicle.dbw
+        present = GPS | AHRS | GYRO_ACCEL_MAG | MOTORS | RC | PREARM
+        enabled = present
+        health = 0
+        if nav is not None and nav.trusted:
+            health |= GPS | AHRS | GYRO_ACCEL_MAG
+        units = dbw.units if dbw is not None else {}
+        if dbw is not None and dbw.bus_ok and units.get("TCU") == UnitState.OK and units.get("NCU") == UnitState.OK:
+            health |= MOTORS
+        if units.get("RCU") == UnitState.OK:
+            health |= RC
+        if not self.vehicle.prearm_failures():
+            health |= PREARM
+        return present, enabled, health
+
+    def sys_status(self, t: float) -> Any:
+        present, enabled, health = self.sensors()
+        received, bad = self.link_stats()
+        drop = int(min(10000, 10000 * bad / max(1, received + bad)))
+        return M.MAVLink_sys_status_message(present, enabled, health, 0, UNKNOWN_U16, -1, -1,
+                                            drop, min(bad, UNKNOWN_U16), 0, 0, 0, 0)
+
+    def global_position_int(self, t: float) -> Any | None:
+        nav = self._nav()
+        if nav is None:
+            return None
+        home = self.vehicle.home   # (lat, lon, alt AMSL) or None before the first fix
+        rel_alt = -int(home[2] * 1000) if home else 0
+        return M.MAVLink_global_position_int_message(
+            self._boot_ms(t), int(round(nav.lat * 1e7)), int(round(nav.lon * 1e7)), 0, rel_alt,
+            int(round(nav.vel_n * 100)), int(round(nav.vel_e * 100)), 0, _cdeg(nav.psi))
+
+    def attitude(self, t: float) -> Any | None:
+        nav = self._nav()
+        if nav is None:
+            return None
+        psi = math.atan2(math.sin(nav.psi), math.cos(nav.psi))
+        return M.MAVLink_attitude_message(self._boot_ms(t), 0.0, 0.0, psi, 0.0, 0.0, nav.r)
+
+    def _throttle_pct(self) -> float:
+        out = self.vehicle.last_output
+        cmd = getattr(out, "command", None)
+        if cmd is None:
+            return 0.0
+        return cmd.throttle_pct - cmd.reverse_pct
+
+    def vfr_hud(self, t: float) -> Any | None:
+        nav = self._nav()
+        if nav is None:
+            return None
+        heading = int(math.degrees(nav.psi) % 360.0) % 360
+        return M.MAVLink_vfr_hud_message(nav.u, nav.sog, heading, int(round(max(-100, min(100, self._throttle_pct())))),
+                                         0.0, 0.0)
+
+    def gps_raw_int(self, t: float) -> Any:
+        nav = self._nav()
+        if nav is None:
+            return M.MAVLink_gps_raw_int_message(0, M.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, UNKNOWN_U16, UNKNOWN_U16,
+                                                 UNKNOWN_U16, UNKNOWN_U16, 255)
+        fix = M.GPS_FIX_TYPE_3D_FIX if nav.trusted else M.GPS_FIX_TYPE_NO_FIX
+        eph = int(min(UNKNOWN_U16 - 1, nav.pos_sigma_m * 100))
+        cog = _cdeg(math.atan2(nav.vel_e, nav.vel_n)) if nav.sog > 0.1 else UNKNOWN_U16
+        return M.MAVLink_gps_raw_int_message(int(self.unix_time() * 1e6), fix, int(round(nav.lat * 1e7)),
+                                             int(round(nav.lon * 1e7)), 0, eph, UNKNOWN_U16,
+                                             int(min(UNKNOWN_U16 - 1, nav.sog * 100)), cog, 255)
+
+    def home_position(self, t: float) -> Any | None:
+        home = self.vehicle.home   # (lat, lon, alt AMSL) or None before the first fix
+        if home is None:
+            return None
+        lat, lon, alt = home
+        return M.MAVLink_home_position_message(int(round(lat * 1e7)), int(round(lon * 1e7)), int(alt * 1000),
+                                               0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
+
+    def battery_status(self, t: float) -> Any:
+        """The DbW has no battery monitor: every field says "unknown" rather than a made-up value."""
+        return M.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_UNKNOWN,
+                                                32767, [UNKNOWN_U16] * 10, -1, -1, -1, -1)
+
+    def mission_current(self, t: float) -> Any:
+        v = self.vehicle
+        total = mission_total(v)
+        state = int(v.mission_state)
+        mode = 1 if int(v.mode) == hb.AUTO else (2 if state in (3, 4) else 0)
+        return M.MAVLink_mission_current_message(int(v.mission_seq), total, state, mode)
+
+    def nav_controller_output(self, t: float) -> Any | None:
+        v = self.vehicle
+        s = v.nav_status
+        if int(v.mode) not in hb.GUIDED_FLAG_MODES or s is None:
+            return None
+
+        def finite(x: float) -> float:
+            return x if math.isfinite(x) else 0.0
+        return M.MAVLink_nav_controller_output_message(
+            0.0, 0.0, int(round(finite(s.nav_bearing))), int(round(finite(s.target_bearing))),
+            int(min(UNKNOWN_U16, max(0.0, finite(s.wp_dist)))), 0.0, 0.0, finite(s.xtrack))
+
+    def servo_output_raw(self, t: float) -> Any:
+        """Rover channel layout: SERVO1 steering (1000 = full port), SERVO3 throttle (1500 neutral)."""
+        cmd = getattr(self.vehicle.last_output, "command", None)
+        steer_max = float(self.params["MARV_STEER_MAX"])
+        if cmd is None:
+            steer_pwm, thr_pwm = 1500, 1500
+        else:
+            steer = max(-1.0, min(1.0, cmd.steering_deg / steer_max))
+            steer_pwm = int(round(1500 - 500 * steer))
+            thr_pwm = int(round(1500 + 5 * max(-100.0, min(100.0, self._throttle_pct()))))
+        return M.MAVLink_servo_output_raw_message(int(max(t, 0) * 1e6) & 0xFFFFFFFF, 0, steer_pwm, 0, thr_pwm,
+                                                  0, 0, 0, 0, 0)
+
+    def system_time(self, t: float) -> Any:
+        return M.MAVLink_system_time_message(int(self.unix_time() * 1e6), self._boot_ms(t))
+
+    def ekf_status_report(self, t: float) -> Any:
+        """Flags and test ratios (1 = the limit) from the estimator's own sigmas."""
+        nav = self._nav()
+        if nav is None or not nav.trusted:
+            return M.MAVLink_ekf_status_report_message(0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        flags = (M.EKF_ATTITUDE | M.EKF_VELOCITY_HORIZ | M.EKF_POS_HORIZ_REL | M.EKF_POS_HORIZ_ABS
+                 | M.EKF_PRED_POS_HORIZ_REL | M.EKF_PRED_POS_HORIZ_ABS)
+        pos = nav.pos_sigma_m / POS_SIGMA_OK_M
+        return M.MAVLink_ekf_status_report_message(flags, pos, pos, 0.0, nav.heading_sigma_rad / HEADING_SIGMA_OK_RAD,
+                                                   0.0)
+

@@ -1,0 +1,863 @@
+"""The DbW units of MARV as state machines on a python-can bus (reference sections 2-5).
+
+PDU, NCU, TCU, RCU, OCU and UCU each run their own main loop at their firmware period, see only
+the frames their receive filters pass, through RX ring buffers of the firmware's size, and send
+what the firmware sends. ``DbwSimulation.step(t)`` reads the bus, runs every loop that is due up
+to ``t`` in time order and gives the dynamics ``steering_deg`` (the nozzle) and
+``throttle_pct`` (the APS the TCU applies). Frames between simulated units are delivered
+directly (they share one bus handle, which python-can would not echo back).
+
+The real bus's oddities are the default and can be switched off in ``DbwOptions``: the PDU and
+UCU are CAN-silent, the OCU's 39 stands in for the PDU's 35, and the OCU sends 1319 on every
+~1.1 ms loop pass, which competes for the PDU's 10-entry RX ring (modelled with exact times in
+that ring; put on the python-can bus only with ``ocu_flood_on_bus``, because a thousand frames a
+second would cost the lockstep SITL its speed). Unlike the boat's NCU firmware, the simulated
+NCU honours configNCU 641 (motor current and acceleration) at its next motor configuration.
+Each unit's loop runs at a seeded random phase and with a seeded oscillator error of up to 1 %,
+so frames from different units do not lock into a fixed order in the PDU's ring.
+"""
+
+from __future__ import annotations
+
+import enum
+import heapq
+import math
+import random
+from collections import deque
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import can
+
+from canbridge import codec
+from canbridge.codec import ScenarioState
+from marv_autopilot.types import CommandSource, UnitState
+from sitl.actuators import DEG_PER_MICROSTEP, MICROSTEPS_PER_REV, SteeringActuator
+from sitl.operator import POWER, Operator, OperatorEvent, parse_script
+
+COMMAND_TIMEOUT_S = 0.3
+NC_TIMEOUT_S = 3.0
+HEARTBEAT_PERIOD_S = 0.5
+LINE_V = 12.0
+RISING_V = 11.0
+FALLING_V = 9.0
+TCU_CALIBRATION = 1.03
+OCU_PASS_S = 0.0011      # OCU main loop: 1 ms sleep plus its work
+OCU_INDICATOR_S = 0.2
+EFUSE_OFF_S = 0.5
+
+Frame = tuple[float, int, bytes]   # (time it reached the receiver, id, data)
+
+
+class UnitMode(enum.IntEnum):
+    STANDBY = 0
+    ENABLED = 1   # PDU only: relay on, waiting for 12 V Auto
+    RUNNING = 2
+    ERROR = 3
+
+
+@dataclass
+class DbwOptions:
+    """Switches for the real bus's oddities (defaults = the boat as documented)."""
+
+    pdu_transmits: bool = False
+    ucu_transmits: bool = False
+    ocu_sends_39: bool = True
+    ocu_flood: bool = True
+    ocu_flood_on_bus: bool = False
+    rcu_present: bool = True
+    ncu_honours_config: bool = True
+    clock_tolerance: float = 0.01   # units run on internal RC oscillators: loop periods differ by up to 1 %
+    operator_reaction_s: float = 0.8
+    rc_sticks: tuple[float, float, float] = (0.0, 0.0, 0.0)   # APS %, RPS %, angle deg the radio sends
+
+
+def _hb_source(data: bytes) -> int:
+    # The firmware copies byte 2 whatever the DLC (1.6 item 4); beyond the frame it reads 0.
+    return data[2] if len(data) > 2 else 0
+
+
+class Unit:
+    """One DbW unit: main loop period, receive filter, RX ring, faults and power."""
+
+    name = ""
+    loop_s = 0.01
+    rx_size = 10
+
+    def __init__(self, sim: "DbwSimulation") -> None:
+        self.sim = sim
+        self.rx: deque[Frame] = deque(maxlen=self.rx_size)
+        self.next_loop = 0.0
+        self.fault: str | None = None
+        self.off_until = -1.0
+        self.reset(0.0)
+
+    def reset(self, t: float) -> None:
+        """State at boot."""
+        self.rx.clear()
+        self.next_hb = t
+
+    def accepts(self, frame_id: int) -> bool:
+        raise NotImplementedError
+
+    def powered(self, t: float) -> bool:
+        return t >= self.off_until
+
+    def send(self, t: float, frame_id: int, data: bytes, local: bool = True) -> None:
+        if self.fault == "silent" or not self.powered(t):
+            return
+        self.sim.transmit(self, t, frame_id, data, local)
+
+    def heartbeat_payload(self) -> bytes:
+        raise NotImplementedError
+
+    def send_heartbeat(self, t: float) -> None:
+        data = self.heartbeat_payload()
+        if self.fault == "dlc":
+            data = data[:-1] if len(data) > 1 else data + b"\x00"
+        self.send(t, codec.HEARTBEAT[self.name], data)
+        self.next_hb = t + HEARTBEAT_PERIOD_S
+
+    def babble(self, t: float) -> None:
+        """A babbling unit floods its heartbeat id with random bytes, one frame per millisecond."""
+        rng = self.sim.rng
+        for _ in range(max(1, round(self.loop_s / 0.001))):
+            self.send(t, codec.HEARTBEAT[self.name], bytes(rng.randrange(256) for _ in range(rng.randrange(9))))
+
+    def run(self, t: float) -> None:
+        if not self.powered(t):
+            self.rx.clear()
+            return
+        if self.fault == "babble":
+            self.babble(t)
+        self.loop(t)
+
+    def loop(self, t: float) -> None:
+        raise NotImplementedError
+
+    def set_fault(self, t: float, fault: str) -> None:
+        self.fault = None if fault == "ok" else fault
+        if fault == "er":
+            self.enter_error(t)
+
+    def enter_error(self, t: float) -> None:
+        """Units without a state machine report ER in their heartbeat from now on."""
+
+
+class Monitor:
+    """A receiver's view of one unit's heartbeat: state, source, NC after 3 s of silence."""
+
+    __slots__ = ("state", "source", "seen")
+
+    def __init__(self) -> None:
+        self.state, self.source, self.seen = UnitState.NC, CommandSource.NONE, None
+
+    def heard(self, t: float, data: bytes) -> None:
+        if data and data[0] <= UnitState.NC:
+            self.state, self.seen = UnitState(data[0]), t
+            src = _hb_source(data)
+            self.source = CommandSource(src) if src <= CommandSource.TESTING else CommandSource.NONE
+
+    def check(self, t: float, timeout: float = NC_TIMEOUT_S) -> None:
+        if self.seen is None or t - self.seen > timeout:
+            self.state = UnitState.NC
+
+
+class CommandLatch:
+    """The source latch shared by PDU, NCU and TCU: first source wins, a second one is fatal."""
+
+    def __init__(self) -> None:
+        self.source = CommandSource.NONE
+        self.last_t = 0.0
+
+    def timed_out(self, t: float) -> bool:
+        return self.source != CommandSource.NONE and t - self.last_t > COMMAND_TIMEOUT_S
+
+    def receive(self, t: float, source: CommandSource) -> bool:
+        """Latch or refresh; False when another source is latched (the caller goes to ERROR)."""
+        if self.source == source:
+            self.last_t = t
+        elif self.source == CommandSource.NONE:
+            self.source, self.last_t = source, t
+        else:
+            return False
+        return True
+
+
+_CMD_SOURCE = {codec.CMD_STEERING_ACU: CommandSource.ACU, codec.CMD_STEERING_RCU: CommandSource.RCU}
+
+
+class Pdu(Unit):
+    """Power distribution: owns the 12 V Auto relay and the STANDBY/ENABLED/RUNNING/ERROR rules."""
+
+    name = "PDU"
+    loop_s = 0.010
+    k_filter = 4.0
+
+    def reset(self, t: float) -> None:
+        super().reset(t)
+        self.mode = UnitMode.STANDBY
+        self.relay = False
+        self.sense_v = 0.0
+        self.latch = CommandLatch()
+        self.monitors = {u: Monitor() for u in ("NCU", "TCU", "ACU", "RCU")}
+        self.hb_sent = (None, None)
+        self.next_35 = t
+        self.flood_from = t
+        self.lost_frames: list[Frame] = []   # overwritten in the RX ring before the PDU read them
+
+    def accepts(self, frame_id: int) -> bool:
+        return frame_id >> 5 == 40 or 32 <= frame_id <= 63 or frame_id & 31 == codec.NODE["OCU"]
+
+    def heartbeat_payload(self) -> bytes:
+        return bytes((0 if self.mode == UnitMode.ERROR else 1, 0, int(self.latch.source)))
+
+    def _drain(self, t: float) -> list[Frame]:
+        frames = list(self.rx)
+        self.rx.clear()
+        flood_from, self.flood_from = self.flood_from, t
+        if not frames or not self.sim.options.ocu_flood or not self.sim.ocu.powered(t) \
+                or self.sim.ocu.fault == "silent":
+            return frames
+        # The OCU's 1319 frames since the last drain, one per pass, share the ring: a frame is
+        # still there only if fewer than rx_size frames (floods or others) arrived after it.
+        first = math.ceil(flood_from / OCU_PASS_S - 1e-9)
+        last = math.floor(t / OCU_PASS_S + 1e-9)
+        kept = []
+        for i, frame in enumerate(frames):   # in arrival order
+            floods_after = max(0, last - max(first, math.floor(frame[0] / OCU_PASS_S + 1e-9) + 1) + 1)
+            if floods_after + len(frames) - 1 - i < self.rx_size:
+                kept.append(frame)
+            else:
+                self.lost_frames.append(frame)
+        return kept
+
+    def loop(self, t: float) -> None:
+        commands: list[CommandSource] = []
+        for _, fid, data in self._drain(t):
+            if fid >> 5 == 40:
+                unit = codec.HEARTBEAT_UNIT.get(fid)
+                if unit in self.monitors:
+                    self.monitors[unit].heard(t, data)
+            elif fid in _CMD_SOURCE:
+                commands.append(_CMD_SOURCE[fid])
+            elif fid == codec.POWER_PDU and data:
+                self.power(t, data[0])
+                if not self.powered(t):
+                    return
+        for m in self.monitors.values():
+            m.check(t)
+        v = LINE_V if self.sim.line_on else 0.0
+        self.sense_v += self.k_filter * self.loop_s * (v - self.sense_v)
+        rising, falling = self.sense_v > RISING_V, self.sense_v < FALLING_V
+        timeout = self.latch.timed_out(t)
+        src = self.latch.source
+        mon = self.monitors
+        if self.mode == UnitMode.STANDBY:
+            for source, unit in ((CommandSource.ACU, "ACU"), (CommandSource.RCU, "RCU")):
+                if (src == source and mon["NCU"].state == mon["TCU"].state == mon[unit].state == UnitState.OK
+                        and mon["NCU"].source == mon["TCU"].source == source):
+                    self.mode, self.relay = UnitMode.ENABLED, True       # rules 1, 2
+                    break
+            else:
+                if timeout:
+                    self.latch.source = CommandSource.NONE                 # rule 6
+                elif rising:
+                    self._error()                                          # rule 9
+        elif self.mode == UnitMode.ENABLED:
+            if rising:
+                if src == CommandSource.NONE:
+                    self._error()
+                else:
+                    self.mode = UnitMode.RUNNING                           # rule 3
+            elif timeout:
+                self.mode, self.relay = UnitMode.STANDBY, False            # rule 7
+                self.latch.source = CommandSource.NONE
+        elif self.mode == UnitMode.RUNNING:
+            controlling = ("NCU", "TCU", "ACU" if src == CommandSource.ACU else "RCU")
+            if falling:
+                self.mode, self.relay = UnitMode.STANDBY, False            # rule 4
+                self.latch.source = CommandSource.NONE
+            elif timeout:
+                self._error()                                              # rule 5
+            elif any(mon[u].state != UnitState.OK for u in controlling):
+                self._error()                                              # rule 8
+        if self.mode != UnitMode.ERROR:
+            for source in commands:
+                if not self.latch.receive(t, source):
+                    self._error()
+                    break
+        self._transmit(t)
+
+    def _error(self) -> None:
+        self.mode, self.relay = UnitMode.ERROR, False
+        self.latch.source = CommandSource.NONE
+
+    def enter_error(self, t: float) -> None:
+        self._error()
+
+    def power(self, t: float, option: int) -> None:
+        """powerPDU 615: 0 data-bus eFuses cycle, 1 PDU reset (both refused while RUNNING), 2 kill."""
+        if option == 2:
+            self.relay = False
+            self.sim.kill(t)
+        elif self.mode == UnitMode.RUNNING:
+            return
+        elif option == 0:
+            self.sim.cycle_data_bus(t)
+        elif option == 1:
+            self.reset(t)
+            self.off_until = t + EFUSE_OFF_S
+            self.sim.cycle_data_bus(t)   # every eFuse re-enables 500 ms after the PDU boots
+
+    def _transmit(self, t: float) -> None:
+        if not self.sim.options.pdu_transmits:
+            return
+        state = (self.mode == UnitMode.ERROR, self.latch.source)
+        if t >= self.next_hb - 1e-9 or state != self.hb_sent:
+            self.send_heartbeat(t)
+            self.hb_sent = state
+        if t >= self.next_35 - 1e-9:
+            self.send(t, codec.STATUS_12V_AUTO, codec.encode_u8(int(self.mode == UnitMode.RUNNING)))
+            self.send(t, codec.LOG1_PDU, bytes(8))
+            self.next_35 = t + 0.1
+
+
+class DriveUnit(Unit):
+    """NCU and TCU: STANDBY/RUNNING/ERROR on their own 12 V Auto sense and the source latch."""
+
+    k_filter = 2.0
+
+    def reset(self, t: float) -> None:
+        super().reset(t)
+        self.mode = UnitMode.STANDBY
+        self.sense_v = 0.0
+        self.latch = CommandLatch()
+        self.command = (0.0, 0.0, 0.0)
+        self.hb_sent = (None, None)
+
+    def accepts(self, frame_id: int) -> bool:
+        return frame_id >> 5 == 1
+
+    def heartbeat_payload(self) -> bytes:
+        return bytes((0 if self.mode == UnitMode.ERROR else 1, 0, int(self.latch.source)))
+
+    def start(self, t: float) -> bool:
+        return True
+
+    def loop(self, t: float) -> None:
+        frames = list(self.rx) if self.rx else ()
+        self.rx.clear()
+        v = LINE_V if self.sim.line_on else 0.0
+        self.sense_v += self.k_filter * self.loop_s * (v - self.sense_v)
+        rising, falling = self.sense_v > RISING_V, self.sense_v < FALLING_V
+        timeout = self.latch.timed_out(t)
+        if self.mode == UnitMode.STANDBY:
+            if rising:
+                if self.latch.source == CommandSource.NONE or not self.start(t):
+                    self.enter_error(t)
+                else:
+                    self.mode = UnitMode.RUNNING
+                    self.command = (0.0, 0.0, 0.0)   # nothing from before this run carries over
+            elif timeout:
+                self.latch.source = CommandSource.NONE
+        elif self.mode == UnitMode.RUNNING:
+            if falling:
+                self.mode = UnitMode.STANDBY
+                self.latch.source = CommandSource.NONE
+            elif timeout:
+                self.enter_error(t)
+        if self.mode != UnitMode.ERROR:
+            for _, fid, data in frames:
+                source = _CMD_SOURCE.get(fid)
+                if source is None:
+                    continue
+                if not self.latch.receive(t, source):
+                    self.enter_error(t)
+                    break
+                if self.mode == UnitMode.RUNNING and len(data) >= 6:
+                    self.command = codec.decode_steering(data[:6])
+        state = (self.mode == UnitMode.ERROR, self.latch.source)
+        if t >= self.next_hb - 1e-9 or state != self.hb_sent:
+            self.send_heartbeat(t)
+            self.hb_sent = state
+        self.transmit_logs(t)
+
+    def enter_error(self, t: float) -> None:
+        self.mode = UnitMode.ERROR
+        self.latch.source = CommandSource.NONE
+        self.command = (0.0, 0.0, self.command[2])
+
+    def transmit_logs(self, t: float) -> None:
+        raise NotImplementedError
+
+
+class Ncu(DriveUnit):
+    """Nozzle control: motor configuration at 12 V Auto rise, target from 33/34, log1NCU every 2nd loop."""
+
+    name = "NCU"
+    loop_s = 0.017
+
+    def __init__(self, sim: "DbwSimulation") -> None:
+        self.actuator = SteeringActuator()
+        super().__init__(sim)
+
+    def reset(self, t: float) -> None:
+        super().reset(t)
+        self.target_deg = 0.0
+        self.loop_count = 0
+        self.motor_config = {"MAX_CURRENT": 255, "FULLSTEP_RESOLUTION": 200, "MAX_ACCELERATION": 25000}
+        self.requested_config = dict(self.motor_config)
+        self.configurations = 0
+
+    def accepts(self, frame_id: int) -> bool:
+        return frame_id >> 5 == 1 or (frame_id == codec.CONFIG_NCU and self.sim.options.ncu_honours_config)
+
+    def loop(self, t: float) -> None:
+        for _, fid, data in [f for f in self.rx if f[1] == codec.CONFIG_NCU]:
+            if len(data) >= 5 and data[0] <= 2:
+                key = ("MAX_CURRENT", "FULLSTEP_RESOLUTION", "MAX_ACCELERATION")[data[0]]
+                self.requested_config[key] = int.from_bytes(data[1:5], "big")
+        super().loop(t)
+
+    def start(self, t: float) -> bool:
+        """Motor configuration at 12 V Auto rise; the simulated driver always answers."""
+        self.motor_config = dict(self.requested_config)
+        steps = max(self.motor_config["FULLSTEP_RESOLUTION"], 1)
+        deg_per_microstep = DEG_PER_MICROSTEP * (MICROSTEPS_PER_REV / (steps * 32))
+        self.actuator._accel = self.motor_config["MAX_ACCELERATION"] * deg_per_microstep  # seam: driver ramp
+        self.configurations += 1
+        self.target_deg = 0.0
+        return True
+
+    @property
+    def motor_moves(self) -> bool:
+        """The stepper is powered by 12 V Auto and driven only while RUNNING with some current."""
+        return self.mode == UnitMode.RUNNING and self.sim.line_on and self.motor_config["MAX_CURRENT"] > 0
+
+    def transmit_logs(self, t: float) -> None:
+        if self.mode == UnitMode.RUNNING:
+            self.target_deg = self.command[2]
+        self.loop_count += 1
+        if self.loop_count % 2 == 0:
+            self.send(t, codec.LOG1_NCU, codec.encode_log1ncu(self.actuator.measured_deg, self.target_deg))
+
+
+class Tcu(DriveUnit):
+    """Throttle: APS/RPS outputs (x1.03 calibration) while RUNNING, minimum outputs otherwise."""
+
+    name = "TCU"
+    loop_s = 0.010
+
+    def reset(self, t: float) -> None:
+        super().reset(t)
+        self.next_log = t
+        self._log_cache: dict[int, bytes] = {}
+
+    @property
+    def aps_pct(self) -> float:
+        """APS the WaveRunner sees, in % of the 658..4165 mV span."""
+        return min(self.command[0] * TCU_CALIBRATION, 100.0) if self.mode == UnitMode.RUNNING else 0.0
+
+    @property
+    def rps_pct(self) -> float:
+        return min(self.command[1] * TCU_CALIBRATION, 100.0) if self.mode == UnitMode.RUNNING else 0.0
+
+    def transmit_logs(self, t: float) -> None:
+        if t < self.next_log - 1e-9:
+            return
+        self.next_log = t + 0.05
+        status = int(self.mode != UnitMode.RUNNING)
+        if status not in self._log_cache:
+            # Handles at rest: APS 658 mV, RPS 689 mV, switch 595 mV (logged OPEN).
+            self._log_cache[status] = codec.encode(codec.LOG2_TCU, {
+                "log2TCU_ApsRawIn": 658, "log2TCU_RpsRawIn": 688, "log2TCU_FcRawIn": 594, "log2TCU_ApsIn": 0,
+                "log2TCU_RpsIn": 0, "log2TCU_FcIn": 1, "log2TCU_Status": status})
+        self.send(t, codec.LOG2_TCU, self._log_cache[status])
+
+
+class Rcu(Unit):
+    """Radio control: heartbeat, and cmdSteeringRCU on every second S.BUS frame while the link is up."""
+
+    name = "RCU"
+    loop_s = 0.014   # S.BUS frame period
+
+    def reset(self, t: float) -> None:
+        super().reset(t)
+        self.link = False
+        self.had_frames = False
+        self.last_frame_t = -1.0
+        self.frame_count = 0
+        self.status = 1
+        self.errored = False
+
+    def accepts(self, frame_id: int) -> bool:
+        return False  # only legacy id 1 passes its filter
+
+    def heartbeat_payload(self) -> bytes:
+        return bytes((self.status,))
+
+    def enter_error(self, t: float) -> None:
+        self.errored = True
+
+    def loop(self, t: float) -> None:
+        if self.link:
+            self.had_frames, self.last_frame_t = True, t
+            self.frame_count += 1
+            if self.frame_count % 2 == 0:
+                self.send(t, codec.CMD_STEERING_RCU, codec.encode_steering(*self.sim.options.rc_sticks))
+        status = 0 if self.errored or (self.had_frames and t - self.last_frame_t > 0.25) else 1
+        if t >= self.next_hb - 1e-9 or status != self.status:
+            self.status = status
+            self.send_heartbeat(t)
+
+
+class Ucu(Unit):
+    """Buzzer: plays 705 (ACU) and 711 (OCU) patterns; an OCU FAULT tone overrides a playing one."""
+
+    name = "UCU"
+    loop_s = 0.010
+    rx_size = 16
+    DURATION_S = {1: 0.15, 2: 1.0, 3: 0.45, 4: 4.0}
+
+    def reset(self, t: float) -> None:
+        super().reset(t)
+        self.played: list[tuple[float, int, str]] = []
+        self.busy_until = -1.0
+        self.errored = False
+
+    def accepts(self, frame_id: int) -> bool:
+        return frame_id >> 5 == 22
+
+    def heartbeat_payload(self) -> bytes:
+        return bytes((0 if self.errored else 1, 0))
+
+    def enter_error(self, t: float) -> None:
+        self.errored = True
+
+    def loop(self, t: float) -> None:
+        for _, fid, data in list(self.rx):
+            if len(data) < 1 or data[0] not in self.DURATION_S:
+                continue
+            source = "OCU" if fid == codec.BUZZER_OCU else "ACU"
+            if t < self.busy_until and not (source == "OCU" and data[0] == 2):
+                continue
+            self.played.append((t, data[0], source))
+            self.busy_until = t + self.DURATION_S[data[0]]
+        self.rx.clear()
+        if self.sim.options.ucu_transmits and t >= self.next_hb - 1e-9:
+            self.send_heartbeat(t)
+
+
+class Ocu(Unit):
+    """Operator panel: 12 V Auto indicator on 39, heartbeat, start/log/power requests, the display."""
+
+    name = "OCU"
+    loop_s = 0.010   # ~9 of its 1.1 ms passes per simulated loop, one frame decoded per pass
+    rx_size = 32
+
+    def reset(self, t: float) -> None:
+        super().reset(t)
+        self.indicator = False
+        self.indicator_since = t
+        self.next_39 = t
+        self.local_state = ScenarioState.STOPPED
+        self.req_sent_t = -1.0
+        self.acu_state: ScenarioState | None = None
+        self.popups: list[tuple[float, str]] = []
+        self.messages: list[str] = []
+        self._fragments: dict[int, bytes] = {}
+        self.menu: dict[int, str] = {}
+        self.progress: dict[int, str] = {}
+        self.data_headers: dict[tuple[int, int], str] = {}
+        self.data: dict[tuple[int, int], str] = {}
+        self.stopped_since: float | None = t
+        self.system_time: int | None = None
+        self.logging_marker: int | None = None
+        self.logging_state: int | None = None
+        self.ekf_status: int | None = None
+        self.ins_status: int | None = None
+        self.monitors = {u: Monitor() for u in ("ACU", "RCU", "PDU", "TCU", "NCU", "UCU")}
+        self.shown_states = {u: UnitState.NC for u in self.monitors}
+        self.clock_s = int(t)
+        self.buzzed_for: int | None = None
+        self.errored = False
+        self.passes = 0.0
+
+    def accepts(self, frame_id: int) -> bool:
+        return frame_id >> 5 == 40 or frame_id & 31 == codec.NODE["ACU"]
+
+    def heartbeat_payload(self) -> bytes:
+        return bytes((0 if self.errored else 1, 0))
+
+    def enter_error(self, t: float) -> None:
+        self.errored = True
+
+    def loop(self, t: float) -> None:
+        self.passes += self.loop_s / OCU_PASS_S
+        passes = int(self.passes)
+        self.passes -= passes
+        for _ in range(min(passes, len(self.rx))):
+            self._decode(t, *self.rx.popleft()[1:])
+        if self.sim.options.ocu_flood_on_bus:
+            for _ in range(passes):   # the PDU's ring already has them at their exact times
+                self.send(t, codec.OCU_LOOP_TICK, b"\x04", local=False)
+        line = self.sim.line_on
+        if line != self.indicator and t - self.indicator_since >= OCU_INDICATOR_S:
+            self.indicator = line
+        if line == self.indicator:
+            self.indicator_since = t
+        if self.sim.options.ocu_sends_39 and t >= self.next_39 - 1e-9:
+            self.send(t, codec.STATUS_12V_AUTO_TEMP, codec.encode_u8(int(self.indicator)))
+            self.next_39 = t + 0.1
+        if t >= self.next_hb - 1e-9:
+            self.send_heartbeat(t)
+        if self.local_state == ScenarioState.REQ_SENT and t - self.req_sent_t > 5.0:
+            self.local_state = ScenarioState.STOPPED
+        if self.local_state == ScenarioState.STOPPED:
+            if self.stopped_since is None:
+                self.stopped_since = t
+            elif t - self.stopped_since >= 5.0:   # the display forgets a finished run
+                self.progress = {k: "--" for k in self.progress}
+                self.data = {k: "--" for k in self.data}
+        else:
+            self.stopped_since = None
+        second = int(t)
+        check_nc = second != self.clock_s   # the OCU times units out on a 1 s clock: NC after 3-4 s
+        self.clock_s = second
+        for unit, m in self.monitors.items():
+            if check_nc and m.seen is not None and m.state == UnitState.OK and second - int(m.seen) > NC_TIMEOUT_S:
+                m.state = UnitState.NC   # the OCU applies only OK -> NC
+            if m.state != self.shown_states[unit]:
+                self.shown_states[unit] = m.state
+                if m.state in (UnitState.ER, UnitState.NC):
+                    self.popups.append((t, f"{unit} {m.state.name}"))
+                    self.send(t, codec.BUZZER_OCU, b"\x01")
+
+    def _decode(self, t: float, fid: int, data: bytes) -> None:
+        if fid >> 5 == 40:
+            unit = codec.HEARTBEAT_UNIT.get(fid)
+            if unit in self.monitors and data and data[0] <= UnitState.NC:
+                self.monitors[unit].heard(t, data)
+            return
+        if not data:
+            return
+        if fid == codec.STATE_SCENARIO:
+            self._acu_state(t, data[0])
+        elif fid == codec.NOTIFICATION and len(data) == 8 and data[0] < 10:
+            self._fragments[data[0]] = data[1:]
+            if data[0] == 9:
+                text = b"".join(self._fragments.get(i, b"       ") for i in range(10)).decode("ascii", "replace")
+                self.messages.append(text.rstrip())
+                self.popups.append((t, text.rstrip()))
+                self._fragments.clear()
+                self.send(t, codec.BUZZER_OCU, b"\x01")
+        elif fid == codec.SCENARIO_CONFIG and len(data) == 8:
+            location, scenario = data[0] >> 4, data[0] & 15
+            text = data[1:].rstrip(b"\0").decode("ascii", "replace")
+            if location == 0:
+                self.menu[scenario] = text
+            elif location == 1:
+                self.progress[scenario] = text
+            elif location in (2, 4):
+                self.data_headers[scenario, location // 2] = text
+            elif location in (3, 5):
+                self.data[scenario, location // 2] = text
+        elif fid == codec.SYSTEM_TIME and len(data) == 4:
+            self.system_time = int.from_bytes(data, "big")
+        elif fid == codec.LOGGING_MARKER:
+            self.logging_marker = int.from_bytes(data[:1], "big", signed=True)
+        elif fid == codec.LOGGING_STATE:
+            self.logging_state = data[0]
+        elif fid == codec.EKF_STATUS:
+            self.ekf_status = int.from_bytes(data[:1], "big", signed=True)
+        elif fid == codec.INS_STATUS:
+            self.ins_status = data[0]
+
+    def _acu_state(self, t: float, state: int) -> None:
+        if state > ScenarioState.REQ_SENT:
+            return   # not a state the panel knows
+        state = ScenarioState(state)
+        self.acu_state = state
+        if self.local_state == ScenarioState.REQ_SENT and state == ScenarioState.STOPPED:
+            return  # ignored until the 5 s fallback
+        self.local_state = state
+        if state == ScenarioState.FAULT and self.buzzed_for != state:
+            self.send(t, codec.BUZZER_OCU, b"\x02")
+            self.buzzed_for = state
+        elif state == ScenarioState.FINISHED and self.buzzed_for != state:
+            self.send(t, codec.BUZZER_OCU, b"\x03")
+            self.buzzed_for = state
+        elif state == ScenarioState.STOPPED:
+            self.buzzed_for = None
+
+    # operator's panel actions
+    def press_start(self, t: float, scenario_id: int) -> bool:
+        """Green on a scenario: 647 only when STOPPED/REQ_SENT and 12 V Auto is off."""
+        if self.indicator or self.local_state not in (ScenarioState.STOPPED, ScenarioState.REQ_SENT):
+            self.popups.append((t, "DEACTIVATE EXT MODE"))
+            return False
+        self.send(t, codec.START_SCENARIO, codec.encode_u8(scenario_id))
+        self.local_state, self.req_sent_t = ScenarioState.REQ_SENT, t
+        return True
+
+    def menu_request(self, t: float, frame_id: int, value: int) -> bool:
+        """Log and power menu entries; the power menu is blocked while 12 V Auto is on."""
+        if frame_id in (codec.POWER_ACU, codec.POWER_PDU) and self.indicator:
+            self.popups.append((t, "POWER MENU BLOCKED"))
+            return False
+        self.send(t, frame_id, codec.encode_u8(value))
+        return True
+
+
+class DbwSimulation:
+    """All six units, the operator and the 12 V Auto line, stepped from one clock."""
+
+    def __init__(self, bus: can.BusABC, seed: int = 0, options: DbwOptions | None = None,
+                 operator: Sequence[str] | Iterable[OperatorEvent] = (), scenario_id: int = 7) -> None:
+        self.bus = bus
+        self.options = options or DbwOptions()
+        self.rng = random.Random(seed)
+        self.scenario_id = scenario_id
+        self.operator = Operator(self.options.operator_reaction_s)
+        events = list(operator)
+        self.script = [e for e in events if isinstance(e, OperatorEvent)] + parse_script(
+            [e for e in events if not isinstance(e, OperatorEvent)])
+        self.script.sort(key=lambda e: e.t)
+        self.line_on = False
+        self.t = 0.0
+        self.pdu, self.ncu, self.tcu = Pdu(self), Ncu(self), Tcu(self)
+        self.rcu, self.ocu, self.ucu = Rcu(self), Ocu(self), Ucu(self)
+        self.units: list[Unit] = [self.pdu, self.ncu, self.tcu, self.ocu, self.ucu]
+        if self.options.rcu_present:
+            self.units.append(self.rcu)
+        for unit in self.units:
+            # Units boot at different moments, so their loops run at unrelated phases; this also
+            # keeps the OCU flood from always landing right after the frames of another unit.
+            # Their oscillators differ, so those phases drift instead of locking.
+            unit.loop_s = type(unit).loop_s * (1.0 + self.rng.uniform(-1.0, 1.0) * self.options.clock_tolerance)
+            unit.next_loop = self.rng.uniform(0.0, unit.loop_s)
+        self.by_name = {u.name: u for u in self.units}
+        self._queue = [(u.next_loop, i) for i, u in enumerate(self.units)]
+        heapq.heapify(self._queue)
+        self.log: list[tuple[float, str]] = []
+        self._actuator_t = 0.0
+
+    # ------------------------------------------------------------------ outputs for the dynamics
+    @property
+    def steering_deg(self) -> float:
+        """The nozzle angle now (+ port)."""
+        return self.ncu.actuator.angle_deg
+
+    @property
+    def throttle_pct(self) -> float:
+        """The APS the TCU applies (0 in manual: the operator's lever is not modelled)."""
+        return self.tcu.aps_pct
+
+    @property
+    def reverse_pct(self) -> float:
+        return self.tcu.rps_pct
+
+    # ------------------------------------------------------------------ bus
+    def transmit(self, sender: Unit, t: float, frame_id: int, data: bytes, local: bool = True) -> None:
+        """Put a unit's frame on the python-can bus and (``local``) into every other unit's filter."""
+        if local:
+            for unit in self.units:
+                if unit is not sender and unit.accepts(frame_id):
+                    unit.rx.append((t, frame_id, data))
+        try:
+            self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=t),
+                          timeout=0)
+        except can.CanError as exc:
+            self.log.append((t, f"send {frame_id} failed: {exc}"))
+
+    def _receive(self) -> None:
+        # What arrived since the last step was sent after it (the ACU ticks after the units), so
+        # it reaches the rings stamped with the last step's time, before this step's loops.
+        t = self.t
+        while True:
+            msg = self.bus.recv(timeout=0)
+            if msg is None:
+                return
+            if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
+                continue
+            fid, data = msg.arbitration_id, bytes(msg.data)
+            for unit in self.units:
+                if unit.accepts(fid):
+                    unit.rx.append((t, fid, data))
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, t: float) -> None:
+        """Advance every unit, the operator and the nozzle to ``t``."""
+        if not t >= self.t:
+            raise ValueError(f"time went backwards or is not a number: {t} after {self.t}")
+        self._receive()
+        queue, units, script = self._queue, self.units, self.script
+        while True:
+            tl, index = queue[0]
+            if script and script[0].t <= min(tl, t):
+                self._apply(script.pop(0))   # operator actions and faults at their own time
+                continue
+            if tl > t:
+                break
+            unit = units[index]
+            if unit is self.ncu:
+                self._advance_nozzle(tl)   # the target changes only in the NCU's own loop
+            self.line_on = self.operator.line_on(tl, self.pdu.relay and self.pdu.powered(tl))
+            unit.run(tl)
+            if unit is self.pdu:
+                self.line_on = self.operator.line_on(tl, self.pdu.relay and self.pdu.powered(tl))
+            unit.next_loop = tl + unit.loop_s
+            heapq.heapreplace(queue, (unit.next_loop, index))
+        self._advance_nozzle(t)
+        self.t = t
+
+    def _advance_nozzle(self, t: float) -> None:
+        dt = t - self._actuator_t
+        if dt > 0:
+            if self.ncu.motor_moves:
+                self.ncu.actuator.step(self.ncu.target_deg, dt)
+            self._actuator_t = t
+
+    def _apply(self, event: OperatorEvent) -> None:
+        t, action = event.t, event.action
+        self.log.append((t, f"{action} {event.unit or ''}{event.arg or ''}".strip()))
+        relay = self.pdu.relay
+        if action == "fault":
+            unit = self.by_name.get(event.unit.upper())
+            if unit is None:
+                self.log.append((t, f"{event.unit} is not fitted: fault ignored"))
+            else:
+                unit.set_fault(t, event.arg)
+        elif action == "start":
+            self.ocu.press_start(t, int(event.arg) if event.arg else self.scenario_id)
+        elif action == "engage":
+            self.operator.engage(relay)
+        elif action == "takeover":
+            self.operator.takeover()
+        elif action == "redbutton":
+            self.operator.red_button()
+        elif action == "pedal":
+            self.operator.hold_pedal()
+        elif action == "log":
+            self.ocu.menu_request(t, codec.LOG_DATA, int(event.arg == "start"))
+        elif action == "reset":
+            self.ocu.send(t, codec.RESET_SCENARIO, b"\x01")
+        elif action == "rc":
+            self.rcu.link = event.arg == "on"
+        elif action == "power":
+            frame_id, value = POWER[event.arg]
+            self.ocu.menu_request(t, frame_id, value)
+
+    def kill(self, t: float) -> None:
+        """PDU shutdown: system-kill output high, every unit loses power."""
+        for unit in self.units:
+            unit.off_until = math.inf
+
+    def cycle_data_bus(self, t: float) -> None:
+        """Data-bus eFuses off for 500 ms: the units on them reboot."""
+        for unit in self.units:
+            if unit is not self.pdu:
+                unit.reset(t + EFUSE_OFF_S)
+                unit.off_until = t + EFUSE_OFF_S
+

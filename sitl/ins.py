@@ -1,0 +1,271 @@
+"""The simulated SBG Ellipse: sbgECom bytes from the true simulated state, with scripted faults.
+
+The autopilot meets the simulator here exactly where it meets the boat: a byte stream in the
+INS's own protocol, parsed by the same driver. Rates follow MARV's configuration (EKF_NAV,
+EKF_EULER, IMU_DATA at 50 Hz, STATUS at 1 Hz, UTC_TIME and GPS1_HDT with each GNSS epoch, and
+GPS1_POS/GPS1_VEL only if ``raw_gnss``). The INS reports at its IMU, so lever arms apply.
+
+Faults are strings ``kind@STARTs+DURATIONs`` (``garbage@10s`` may omit the duration):
+- ``degrade``: solution mode 2 (AHRS), velocity and position invalid (HVP 100);
+- ``heading_invalid``: heading flagged invalid, GPS1_HDT without a solution (HVP 011);
+- ``gnss_outage``: no GNSS epochs; the INS keeps mode 4 and its "valid" bits while its velocity
+  drifts (as the real one did), the GNSS "used" bits drop 3 s in;
+- ``frozen``: the INS repeats its last frames byte for byte;
+- ``garbage``: random bytes on the line (a burst, or throughout the interval).
+
+Per call cost is kept low (precomputed structs and noise blocks): the stack must run >= 100x.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from marv_autopilot.estimation import sbgecom as sbg
+from marv_autopilot.estimation.geodesy import NedToGeodetic, check_reference
+from marv_autopilot.estimation.navigator import MARV_GNSS1_POSITION, MARV_IMU_POSITION
+
+FAULT_KINDS = ("degrade", "heading_invalid", "gnss_outage", "frozen", "garbage")
+_FAULT_RE = re.compile(r"^([a-z_]+)@(\d+(?:\.\d+)?)s(?:\+(\d+(?:\.\d+)?)s)?$")
+G = 9.80665
+USED_HOLD_S = 3.0  # sbgECom "used" bits stay set this long after the aid was last used
+
+EKF_NOMINAL = (sbg.MODE_NAV_POSITION | sbg.EKF_ATTITUDE_VALID | sbg.EKF_HEADING_VALID | sbg.EKF_VELOCITY_VALID
+               | sbg.EKF_POSITION_VALID | sbg.EKF_VERT_REF_USED | sbg.EKF_GPS1_VEL_USED | sbg.EKF_GPS1_POS_USED
+               | sbg.EKF_GPS1_HDT_USED | sbg.EKF_ALIGN_VALID)
+
+
+@dataclass(frozen=True)
+class Fault:
+    kind: str
+    start: float
+    duration: float = 0.0
+
+    @classmethod
+    def parse(cls, text: str) -> "Fault":
+        m = _FAULT_RE.match(text.strip())
+        if not m:
+            raise ValueError(f"INS fault {text!r}: expected KIND@STARTs+DURATIONs, e.g. degrade@60s+30s")
+        kind, start, dur = m.group(1), float(m.group(2)), m.group(3)
+        if kind not in FAULT_KINDS:
+            raise ValueError(f"INS fault {text!r}: unknown kind {kind!r} (known: {', '.join(FAULT_KINDS)})")
+        if dur is None and kind != "garbage":
+            raise ValueError(f"INS fault {text!r}: {kind} needs a duration (+SECONDSs)")
+        return cls(kind, start, float(dur or 0.0))
+
+    def active(self, t: float) -> bool:
+        return self.start <= t < self.start + self.duration
+
+
+def parse_faults(spec: str | list[str] | tuple[str, ...] | None) -> list[Fault]:
+    """Faults from ``"a@1s+2s,b@3s"`` or a list of such strings."""
+    if not spec:
+        return []
+    items = spec.split(",") if isinstance(spec, str) else list(spec)
+    return [Fault.parse(s) for s in items if s.strip()]
+
+
+class InsSimulator:
+    """``step(t, true state) -> bytes`` due up to ``t``, as the INS would put them on the line."""
+
+    EKF_PERIOD = 0.02
+    STATUS_PERIOD = 1.0
+    NOISE_BLOCK = 512
+
+    def __init__(self, seed: int, ref_lat: float, ref_lon: float, faults: str | list[str] | None = None,
+                 gnss_hz: float = 5.0, raw_gnss: bool = False,
+                 imu_position: tuple[float, float] = MARV_IMU_POSITION,
+                 gnss_position: tuple[float, float] = MARV_GNSS1_POSITION,
+                 pos_noise_m: float = 0.3, vel_noise_mps: float = 0.03, yaw_noise_rad: float = 0.002,
+                 gyro_noise: float = 0.002, gyro_bias: float = 0.001, accel_noise: float = 0.05,
+                 outage_drift_mps2: float = 0.15, garbage_bytes: int = 200) -> None:
+        if not 0.5 <= gnss_hz <= 20:
+            raise ValueError(f"gnss_hz {gnss_hz}: expected 0.5..20 Hz")
+        check_reference(ref_lat, ref_lon)
+        self.ref = (ref_lat, ref_lon)
+        self._to_geodetic = NedToGeodetic(ref_lat, ref_lon)
+        self.faults = parse_faults(faults)
+        self.gnss_period = 1.0 / gnss_hz
+        self.raw_gnss = raw_gnss
+        self.imu_position = imu_position
+        self.gnss_position = gnss_position
+        self.sig = (pos_noise_m, vel_noise_mps, yaw_noise_rad, gyro_noise, accel_noise)
+        self.gyro_bias = gyro_bias
+        self.outage_drift = outage_drift_mps2
+        self.garbage_bytes = garbage_bytes
+        self.rng = np.random.default_rng(seed)
+        self._noise = np.zeros((0, 8))
+        self._k = 0
+        self._pos_err = [0.0, 0.0]       # slowly wandering position error (Gauss-Markov)
+        self._drift_v = [0.0, 0.0]       # velocity error growing through a GNSS outage
+        self._drift_p = [0.0, 0.0]
+        self._next_ekf = 0.0
+        self._next_status = 0.0
+        self._next_gnss = 0.0
+        self._last_gnss = 0.0
+        self._last_frames = b""
+        self._garbage_done: set[Fault] = set()
+        self._t = None
+        self.epoch_unix = 1626795226.0   # 2021-07-20, the zcourse day; only the UTC log uses it
+
+    # --- helpers ----------------------------------------------------------------------------
+    def _draw(self) -> np.ndarray:
+        if self._k >= len(self._noise):
+            self._noise = self.rng.standard_normal((self.NOISE_BLOCK, 8))
+            self._k = 0
+        row = self._noise[self._k]
+        self._k += 1
+        return row
+
+    def _active(self, kind: str, t: float) -> bool:
+        return any(f.kind == kind and f.active(t) for f in self.faults)
+
+    def _outage_since(self, t: float) -> float | None:
+        starts = [f.start for f in self.faults if f.kind == "gnss_outage" and f.active(t)]
+        return min(starts) if starts else None
+
+    # --- the step ---------------------------------------------------------------------------
+    def step(self, t: float, north: float, east: float, psi: float, u: float, v: float, r: float,
+             u_dot: float = 0.0, v_dot: float = 0.0, r_dot: float = 0.0) -> bytes:
+        """All frames due in (previous t, t], from the true CoG state at ``t``."""
+        prev = self._t if self._t is not None else t - self.EKF_PERIOD
+        self._t = t
+        out = bytearray()
+        for f in self.faults:
+            if f.kind == "garbage" and prev < f.start <= t and f not in self._garbage_done:
+                self._garbage_done.add(f)
+                out += self.rng.integers(0, 256, self.garbage_bytes, dtype=np.uint8).tobytes()
+        if self._active("garbage", t):
+            out += self.rng.integers(0, 256, max(1, int(self.garbage_bytes * (t - prev))), dtype=np.uint8).tobytes()
+        frozen = self._active("frozen", t)
+        c, s = math.cos(psi), math.sin(psi)
+        while self._next_ekf <= t + 1e-9:
+            tk = self._next_ekf
+            self._next_ekf = round(tk + self.EKF_PERIOD, 9)
+            if frozen and self._last_frames:
+                out += self._last_frames
+                continue
+            dt_k = tk - t  # extrapolate the state to the frame time
+            vn_true, ve_true = c * u - s * v, s * u + c * v
+            frames = self._ekf_frames(tk, north + vn_true * dt_k, east + ve_true * dt_k, psi + r * dt_k,
+                                      u, v, r, u_dot, v_dot)
+            self._last_frames = frames
+            out += frames
+        if self._next_gnss <= t + 1e-9:
+            tk = self._next_gnss
+            self._next_gnss = round(tk + self.gnss_period, 9)
+            while self._next_gnss <= t + 1e-9:
+                self._next_gnss = round(self._next_gnss + self.gnss_period, 9)
+            if not frozen and self._outage_since(tk) is None:
+                self._last_gnss = tk
+                out += self._gnss_frames(tk, north, east, psi, u, v, r)
+        if self._next_status <= t + 1e-9:
+            tk = self._next_status
+            self._next_status = round(tk + self.STATUS_PERIOD, 9)
+            if not frozen:
+                out += self._status_frame(tk)
+        return bytes(out)
+
+    def _status_word(self, t: float) -> int:
+        w = EKF_NOMINAL
+        if t - self._last_gnss > USED_HOLD_S:
+            w &= ~(sbg.EKF_GPS1_VEL_USED | sbg.EKF_GPS1_POS_USED | sbg.EKF_GPS1_HDT_USED)
+        since = self._outage_since(t)
+        if since is not None and t - since > 60.0:  # error beyond the validity thresholds eventually
+            w &= ~(sbg.EKF_VELOCITY_VALID | sbg.EKF_POSITION_VALID)
+        if self._active("degrade", t):
+            w = (w & ~(sbg.EKF_MODE_MASK | sbg.EKF_VELOCITY_VALID | sbg.EKF_POSITION_VALID
+                       | sbg.EKF_GPS1_POS_USED | sbg.EKF_GPS1_VEL_USED)) | sbg.MODE_AHRS
+        if self._active("heading_invalid", t):
+            w &= ~(sbg.EKF_HEADING_VALID | sbg.EKF_GPS1_HDT_USED)
+        return w
+
+    def _ekf_frames(self, t: float, north: float, east: float, psi: float, u: float, v: float, r: float,
+                    u_dot: float, v_dot: float) -> bytes:
+        sp, sv, syaw, sg, sa = self.sig
+        nz = self._draw()
+        a = self.EKF_PERIOD / 60.0  # Gauss-Markov position error, 60 s correlation
+        self._pos_err[0] += -a * self._pos_err[0] + sp * math.sqrt(2 * a) * nz[0]
+        self._pos_err[1] += -a * self._pos_err[1] + sp * math.sqrt(2 * a) * nz[1]
+        since = self._outage_since(t)
+        if since is None:
+            self._drift_v = [0.0, 0.0]
+            self._drift_p = [0.0, 0.0]
+        else:  # dead reckoning without GNSS: the velocity error grows, the position follows
+            self._drift_v[0] += self.outage_drift * self.EKF_PERIOD
+            self._drift_v[1] += 0.5 * self.outage_drift * self.EKF_PERIOD
+            self._drift_p[0] += self._drift_v[0] * self.EKF_PERIOD
+            self._drift_p[1] += self._drift_v[1] * self.EKF_PERIOD
+        c, s = math.cos(psi), math.sin(psi)
+        lx, ly = self.imu_position
+        ub, vb = u - r * ly, v + r * lx
+        vn = c * ub - s * vb + sv * nz[2] + self._drift_v[0]
+        ve = s * ub + c * vb + sv * nz[3] + self._drift_v[1]
+        n_imu = north + c * lx - s * ly + self._pos_err[0] + self._drift_p[0]
+        e_imu = east + s * lx + c * ly + self._pos_err[1] + self._drift_p[1]
+        lat, lon = self._to_geodetic(n_imu, e_imu)
+        status = self._status_word(t)
+        us = int(round(t * 1e6)) & 0xFFFFFFFF
+        yaw = (psi + syaw * nz[4] + math.pi) % (2 * math.pi) - math.pi
+        pstd = sp if since is None else sp + math.hypot(*self._drift_p)
+        nav = sbg.EkfNav(us, (vn, ve, 0.0), (sv, sv, 2 * sv), float(lat), float(lon), 0.0, 38.0,
+                         (pstd, pstd, 2 * pstd), status)
+        eul = sbg.EkfEuler(us, 0.0, 0.0, yaw, 0.003, 0.003, max(syaw, 1e-4), status)
+        # IMU: specific force at the IMU (body, z down: -g when level) and body rates
+        ax = u_dot - r * v - r * r * lx + sa * nz[5]
+        ay = v_dot + r * u + sa * nz[6]
+        gz = r + self.gyro_bias + sg * nz[7]
+        imu = sbg.ImuData(us, 0x03FF, (ax, ay, -G), (0.0, 0.0, gz), 30.0, (ax, ay, -G), (0.0, 0.0, gz))
+        return sbg.encode_log(imu) + sbg.encode_log(eul) + sbg.encode_log(nav)
+
+    def _gnss_frames(self, t: float, north: float, east: float, psi: float, u: float, v: float, r: float) -> bytes:
+        us = int(round(t * 1e6)) & 0xFFFFFFFF
+        tow = int(round((self.epoch_unix + t - 315964800 + 18) * 1000)) % (7 * 86400 * 1000)
+        heading_bad = self._active("heading_invalid", t)
+        nz = self._draw()
+        hdt = sbg.Gps1Hdt(us, (1 if heading_bad else 0) | 0x40, tow,
+                          math.degrees(psi + 0.003 * nz[0]) % 360.0, 0.2, 0.0, 0.5, 1.9)
+        out = sbg.encode_log(hdt) + self._utc_frame(us, t, tow)
+        if self.raw_gnss:
+            c, s = math.cos(psi), math.sin(psi)
+            lx, ly = self.gnss_position
+            n_a = north + c * lx - s * ly + 0.5 * nz[1]
+            e_a = east + s * lx + c * ly + 0.5 * nz[2]
+            lat, lon = self._to_geodetic(n_a, e_a)
+            ub, vb = u - r * ly, v + r * lx
+            vn, ve = c * ub - s * vb + 0.05 * nz[3], s * ub + c * vb + 0.05 * nz[4]
+            out += sbg.encode_log(sbg.Gps1Pos(us, 2 << 6, tow, float(lat), float(lon), 0.0, 38.0,
+                                              (0.5, 0.5, 1.0), 14))
+            out += sbg.encode_log(sbg.Gps1Vel(us, 2 << 6, tow, (vn, ve, 0.0), (0.05, 0.05, 0.1),
+                                              math.degrees(math.atan2(ve, vn)) % 360.0, 0.5))
+        return out
+
+    def _utc_frame(self, us: int, t: float, tow: int) -> bytes:
+        whole = self.epoch_unix + t
+        sec = int(whole)
+        days, rem = divmod(sec, 86400)
+        year, month, day = _civil_from_days(days)
+        return sbg.encode_log(sbg.UtcTime(us, 0x00A7, year, month, day, rem // 3600, (rem // 60) % 60, rem % 60,
+                                          int((whole - sec) * 1e9), tow))
+
+    def _status_frame(self, t: float) -> bytes:
+        us = int(round(t * 1e6)) & 0xFFFFFFFF
+        aiding = 0 if t - self._last_gnss > 1.0 else (sbg.AIDING_GPS1_HDT | sbg.AIDING_GPS1_UTC | (
+            sbg.AIDING_GPS1_POS | sbg.AIDING_GPS1_VEL))
+        return sbg.encode_log(sbg.Status(us, 0x007F, 0x00000063, aiding, int(t)))
+
+
+def _civil_from_days(z: int) -> tuple[int, int, int]:
+    """Gregorian (year, month, day) of a day count since 1970-01-01 (pure arithmetic, no clock)."""
+    z += 719468
+    era = z // 146097
+    doe = z - era * 146097
+    yoe = (doe - doe // 1460 + doe // 36524 - doe // 146096) // 365
+    doy = doe - (365 * yoe + yoe // 4 - yoe // 100)
+    mp = (5 * doy + 2) // 153
+    d = doy - (153 * mp + 2) // 5 + 1
+    m = mp + 3 if mp < 10 else mp - 9
+    return yoe + era * 400 + (m <= 2), m, d

@@ -1,0 +1,236 @@
+"""The navigator: INS trust, switching to the fallback EKF and back, and `marv estimate`."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from marv_autopilot.estimation import sbgecom as sbg
+from marv_autopilot.estimation.navigator import Navigator
+from marv_autopilot.model import THESIS_MODEL
+from marv_autopilot.params import ParamStore
+from marv_autopilot.types import ActuatorCommand, NavSource
+from sitl.dynamics import VesselSim
+from sitl.ins import InsSimulator
+
+REF = (57.671382, 11.848504)
+SEGMENTS = Path("/work/shared/data/sea-trials")
+
+
+def fly(seconds: float, faults: str = "", raw_gnss: bool = False, tamper=None, steering: float = 0.0):
+    """The real chain: simulated hull -> simulated INS bytes -> parser -> navigator, at 50 Hz."""
+    sim = VesselSim(THESIS_MODEL, nu=(6.0, 0.0, 0.0))
+    ins = InsSimulator(3, *REF, faults=faults, raw_gnss=raw_gnss)
+    parser = sbg.SbgParser()
+    nav = Navigator(ParamStore(), THESIS_MODEL, *REF)
+    cmd = ActuatorCommand(30.0, steering)
+    rows = []
+    for k in range(int(seconds * 50)):
+        t = k * 0.02
+        sim.step(cmd.throttle_pct, cmd.steering_deg)
+        sim.step(cmd.throttle_pct, cmd.steering_deg)
+        (n, e, psi), (u, v, r), (ud, vd, rd) = sim.eta, sim.nu, sim.nu_dot
+        for log in parser.feed(ins.step(t, n, e, psi, u, v, r, ud, vd, rd)):
+            nav.handle(tamper(t, log) if tamper else log, t)
+        nav.command(t, cmd)
+        rows.append((t, nav.update(t), (n, e, psi, u)))
+    return rows, nav
+
+
+def error(row) -> float:
+    _, s, (n, e, _, _) = row
+    return math.hypot(s.north - n, s.east - e)
+
+
+def max_step_change(rows) -> float:
+    """Largest tick-to-tick change of the estimate error: a jump in the published state shows here."""
+    errs = [(s.north - n, s.east - e) for _, s, (n, e, _, _) in rows if s is not None]
+    return max(math.hypot(a[0] - b[0], a[1] - b[1]) for a, b in zip(errs, errs[1:]))
+
+
+def test_a_healthy_ins_is_trusted_and_published_at_the_centre_of_mass():
+    rows, nav = fly(20.0)
+    assert nav.status.source == NavSource.INS and nav.status.ins_trusted
+    assert nav.status.solution_mode == 4 and nav.status.hvp == 111
+    assert max(error(r) for r in rows[10:]) < 1.5  # INS noise (0.3 m Gauss-Markov) and nothing else
+    _, s, (_, _, psi, u) = rows[-1]
+    assert abs(s.psi - psi) < 0.01 and s.u == pytest.approx(u, abs=0.15)
+
+
+def test_degraded_solution_mode_switches_to_the_ekf_and_back_without_a_jump():
+    rows, nav = fly(60.0, faults="degrade@10s+30s")
+    assert [src for _, src, _ in nav.status.switches] == ["INS", "EKF", "INS"]
+    t_ekf, t_ins = nav.status.switches[1][0], nav.status.switches[2][0]
+    assert t_ekf == pytest.approx(10.0, abs=0.1)
+    assert t_ins == pytest.approx(40.0 + 3.0, abs=0.2)  # EST_RECOVER_S of good data first
+    events = nav.drain_events()
+    assert events[1].startswith("Nav: EKF (INS solution mode 2)") and events[2] == "Nav: INS (INS trusted)"
+    assert max_step_change(rows) < 0.35
+    assert max(error(r) for r in rows if 10 <= r[0] < 40) < 10.0  # dead reckoning on heading and model
+
+
+def test_gnss_outage_with_mode_4_kept_is_caught_by_the_aiding_flags():
+    rows, nav = fly(40.0, faults="gnss_outage@10s+20s")
+    assert nav.status.switches[1][1] == "EKF"
+    assert nav.status.switches[1][2] == "INS without GNSS aiding"
+    assert 10.0 + 3.0 <= nav.status.switches[1][0] <= 10.0 + 3.0 + 2.0 + 0.1  # used bits hold 3 s, EST_AID_TMO 2 s
+    mid = [s for t, s, _ in rows if 20 <= t < 30]
+    assert all(s.source == NavSource.EKF for s in mid)
+    assert nav.status.solution_mode == 4
+
+
+def _jump(t, log):
+    """An INS that jumps 40 m north for 10 s while all its flags stay good."""
+    if isinstance(log, sbg.EkfNav) and 20.0 <= t < 30.0:
+        return dataclasses.replace(log, lat=log.lat + 40.0 / 111_000)
+    return log
+
+
+def test_a_position_jump_with_valid_flags_is_caught_by_the_innovation_check_at_once():
+    rows, nav = fly(24.0, tamper=_jump)
+    sw = nav.status.switches
+    assert sw[1][1] == "EKF" and sw[1][2] == "INS innovation check failed"
+    assert 20.0 <= sw[1][0] < 20.1  # a jump of many sigmas is acted on before it is published
+    assert max(error(r) for r in rows if 19 <= r[0] < 23) < 2.0
+    assert max_step_change(rows) < 0.35
+
+
+def test_with_raw_gnss_a_jumped_ins_stays_distrusted_until_it_agrees_again():
+    rows, nav = fly(45.0, raw_gnss=True, tamper=_jump)
+    sw = nav.status.switches
+    assert [x[1] for x in sw] == ["INS", "EKF", "INS"]
+    assert 20.0 <= sw[1][0] < 20.1 and 30.0 < sw[2][0] < 36.0
+    assert max(error(r) for r in rows if 20 <= r[0] < 30) < 3.0
+    assert max_step_change(rows) < 0.35
+
+
+def test_frozen_ins_output_is_not_trusted():
+    rows, nav = fly(30.0, faults="frozen@10s+10s")
+    assert nav.status.switches[1][1:] == ("EKF", "INS output frozen")
+    assert nav.status.switches[1][0] == pytest.approx(10.3, abs=0.1)
+    assert max(error(r) for r in rows if 10 <= r[0] < 20) < 5.0
+
+
+def test_raw_gnss_keeps_the_fallback_within_three_metres_while_the_ins_is_degraded():
+    rows, nav = fly(50.0, faults="degrade@10s+30s", raw_gnss=True, steering=-5.0)
+    during = [error(r) for r in rows if 12 <= r[0] < 40]
+    assert all(s.source == NavSource.EKF for t, s, _ in rows if 12 <= t < 40)
+    assert max(during) < 3.0
+    assert nav.status.gnss_fix_type == 3 and nav.status.gnss_num_sv == 14
+
+
+def test_invalid_heading_is_not_trusted_and_the_fallback_steers_by_gnss_heading():
+    rows, nav = fly(40.0, faults="heading_invalid@10s+20s", steering=-5.0)
+    assert nav.status.switches[1][1:] == ("EKF", "INS HVP 11")
+    hdg = [abs((s.psi - psi + math.pi) % (2 * math.pi) - math.pi) for t, s, (_, _, psi, _) in rows if 12 <= t < 30]
+    assert max(hdg) < math.radians(2.0)
+
+
+def test_a_non_finite_ins_solution_is_refused_without_crashing():
+    def nan(t, log):
+        if isinstance(log, sbg.EkfNav) and t >= 10.0:
+            return dataclasses.replace(log, lat=math.nan)
+        return log
+
+    rows, nav = fly(15.0, tamper=nan)
+    assert nav.status.switches[-1][1:] == ("EKF", "INS data not finite")
+    assert all(math.isfinite(s.north) for _, s, _ in rows if s)
+
+
+def test_no_ins_data_means_no_state_and_then_a_stale_ins_means_the_fallback():
+    nav = Navigator(ParamStore(), THESIS_MODEL, *REF)
+    assert nav.update(0.0) is None and nav.status.ins_reason == "no INS data"
+    assert nav.status.ekf_flags() == 128  # ESTIMATOR_CONST_POS_MODE
+    rows, nav = fly(10.0)
+    nav.update(10.5)
+    assert nav.status.source == NavSource.EKF and nav.status.ins_reason == "INS data stale"
+    assert nav.status.ekf_flags() & 2  # still a velocity estimate from dead reckoning
+
+
+def test_the_reference_must_be_a_real_position():
+    with pytest.raises(ValueError, match="not a valid latitude"):
+        Navigator(ParamStore(), THESIS_MODEL, math.nan, 11.0)
+    nav = Navigator(ParamStore(), THESIS_MODEL, *REF)
+    with pytest.raises(ValueError):
+        nav.set_reference(91.0, 0.0)
+
+
+def test_marv_estimate_runs_on_a_shipped_segment_and_reports_the_drift():
+    seg = SEGMENTS / "dev_0923_vastervik_sok_auto.csv"
+    out = subprocess.run([sys.executable, "-m", "marv_autopilot.cli", "estimate", str(seg),
+                          "--gnss-outage", "45:30", "--json"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    for key in ("position_rms_m", "position_max_m", "heading_rms_deg", "drift_at_10s_m", "drift_at_30s_m",
+                "drift_end_m", "switches", "max_speed_mps"):
+        assert key in result
+    assert result["position_rms_m"] < 3.0 and result["heading_rms_deg"] < 2.0
+    assert result["drift_at_10s_m"] < result["drift_at_30s_m"] < 30.0
+    assert [s[1] for s in result["switches"]] == ["INS", "EKF", "INS"]
+    assert 45.0 < result["switches"][1][0] < 46.0
+    assert result["max_speed_mps"] < 10.0
+
+
+def test_marv_estimate_refuses_a_malformed_outage_with_a_clear_error():
+    seg = SEGMENTS / "dev_0720_heading_test_auto.csv"
+    out = subprocess.run([sys.executable, "-m", "marv_autopilot.cli", "estimate", str(seg),
+                          "--gnss-outage", "ten:30"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "START:DURATION" in out.stderr
+
+
+def test_a_segment_whose_own_ins_degrades_is_handled_like_the_real_thing():
+    from marv_autopilot.estimation.replay import run_segment
+    from marv_autopilot.io.segments import load_segment
+
+    seg = load_segment(SEGMENTS / "dev_0720_heading_test_auto.csv")
+    t = seg.t
+    seg.columns["hvp_status"] = seg["hvp_status"].copy()
+    seg.columns["hvp_status"][(t >= 10.0) & (t < 20.0)] = 110  # the INS flags its position invalid
+    result = run_segment(seg, ParamStore(), THESIS_MODEL)
+    assert [s[1] for s in result["switches"]] == ["INS", "EKF", "INS"]
+    assert result["switches"][1][0] == pytest.approx(10.0, abs=0.06)
+    assert result["switches"][2][0] == pytest.approx(23.0, abs=0.1)
+    assert result["published_position_max_m"] < 3.0  # GNSS fixes kept the fallback on track
+
+
+def test_outage_windows_are_validated():
+    from marv_autopilot.estimation.replay import Outage
+
+    assert Outage.parse("40:30") == Outage(40.0, 30.0)
+    for bad in ("40", "40:-1", "nan:3", "a:b"):
+        with pytest.raises(ValueError, match="outage"):
+            Outage.parse(bad)
+
+
+def test_non_finite_accuracies_and_gnss_fields_fall_back_to_the_floors():
+    def spoil(t, log):
+        if isinstance(log, sbg.EkfNav):
+            return dataclasses.replace(log, velocity_std=(math.nan, math.inf, 0.0), position_std=(math.nan,) * 3)
+        if isinstance(log, sbg.EkfEuler):
+            return dataclasses.replace(log, yaw_std=math.nan)
+        if isinstance(log, sbg.Gps1Pos):
+            return dataclasses.replace(log, position_acc=(math.nan, -1.0, 0.0))
+        if isinstance(log, sbg.Gps1Hdt) and t > 5.0:
+            return dataclasses.replace(log, heading_deg=math.nan)
+        return log
+
+    rows, nav = fly(15.0, raw_gnss=True, tamper=spoil)
+    assert nav.status.source == NavSource.INS
+    assert all(math.isfinite(s.north) and math.isfinite(s.pos_sigma_m) for _, s, _ in rows)
+    assert math.isfinite(nav.status.pos_sigma_m) and max(error(r) for r in rows[10:]) < 1.5
+
+
+def test_a_new_reference_moves_the_local_frame_but_not_the_boat():
+    rows, nav = fly(10.0, faults="degrade@5s+30s")
+    before = rows[-1][1]
+    assert before.source == NavSource.EKF
+    nav.set_reference(REF[0] + 100.0 / 111_320, REF[1])
+    after = nav.update(10.0)
+    assert after.lat == pytest.approx(before.lat, abs=1e-6) and after.lon == pytest.approx(before.lon, abs=1e-6)
+    assert after.north == pytest.approx(before.north - 100.0, abs=1.0)

@@ -1,0 +1,55 @@
+"""marv_autopilot.limits: the one place actuator limits are enforced."""
+
+import math
+
+import pytest
+
+from marv_autopilot.limits import Limiter
+from marv_autopilot.params import ParamStore
+from marv_autopilot.types import ActuatorCommand
+
+
+@pytest.fixture
+def lim():
+    return Limiter(ParamStore())
+
+
+def test_throttle_is_saturated_at_thr_max_and_never_negative(lim):
+    assert lim.apply(ActuatorCommand(80.0, 0.0), 0.02).throttle_pct == 50.0
+    assert lim.apply(ActuatorCommand(-5.0, 0.0), 0.02).throttle_pct == 0.0
+
+
+def test_steering_is_limited_in_angle_and_in_rate(lim):
+    lim.params.set("MARV_STEER_RATE", 500.0, persist=False)
+    assert lim.apply(ActuatorCommand(0.0, 40.0), 1.0).steering_deg == 22.0
+    assert lim.apply(ActuatorCommand(0.0, -40.0), 1.0).steering_deg == -22.0
+    lim.params.set("MARV_STEER_RATE", 60.0, persist=False)
+    lim.last_steering_deg = 0.0
+    assert lim.apply(ActuatorCommand(0.0, 20.0), 0.02).steering_deg == pytest.approx(1.2)  # 60 deg/s * 0.02 s
+    assert lim.apply(ActuatorCommand(0.0, 20.0), 0.02).steering_deg == pytest.approx(2.4)
+
+
+def test_non_finite_commands_become_zero_throttle_and_keep_the_steering(lim):
+    lim.apply(ActuatorCommand(10.0, 5.0), 0.0)
+    for bad in (ActuatorCommand(math.nan, 5.0), ActuatorCommand(10.0, math.inf), ActuatorCommand(10.0, 5.0, math.nan)):
+        out = lim.apply(bad, 0.02)
+        assert out.throttle_pct == 0.0 and out.reverse_pct == 0.0
+        assert math.isfinite(out.steering_deg)
+    assert lim.rejected == 3
+    assert lim.apply(ActuatorCommand(math.nan, math.nan), 0.02).steering_deg == pytest.approx(5.0)
+
+
+def test_throttle_and_reverse_are_exclusive(lim):
+    out = lim.apply(ActuatorCommand(10.0, 0.0, 20.0), 0.02)
+    assert out.throttle_pct == 10.0 and out.reverse_pct == 0.0
+
+
+def test_speed_reference_is_clamped_to_speed_max(lim):
+    assert lim.speed_ref(30.0) == 12.0
+    assert lim.speed_ref(-1.0) == 0.0
+    assert lim.speed_ref(math.nan) == 0.0
+
+
+def test_limits_follow_live_parameter_changes(lim):
+    lim.params.set("MARV_THR_MAX", 70.0, persist=False)
+    assert lim.apply(ActuatorCommand(80.0, 0.0), 0.02).throttle_pct == 70.0

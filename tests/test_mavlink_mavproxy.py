@@ -1,0 +1,118 @@
+"""MAVProxy 1.8 (unmodified), scripted through its console, flies the vehicle over loopback UDP."""
+
+from __future__ import annotations
+
+import queue
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from mavlink_harness import HOME, VehicleHarness
+
+MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
+pytestmark = pytest.mark.timeout(90)
+
+
+class MavProxy:
+    """A MAVProxy process whose console we type into and read from."""
+
+    def __init__(self, port: int, cwd: Path) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, str(MAVPROXY), f"--master=udpout:127.0.0.1:{port}", "--no-state", "--nowait",
+             "--default-modules=wp,param,mode,arm,cmdlong,ftp"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1, cwd=cwd)
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.transcript: list[str] = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.put(line.rstrip())
+
+    def expect(self, text: str, timeout: float = 15.0) -> str:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            try:
+                line = self.lines.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            self.transcript.append(line)
+            if text in line:
+                return line
+        raise AssertionError(f"MAVProxy never printed {text!r}; transcript:\n" + "\n".join(self.transcript[-40:]))
+
+    def collect(self, seconds: float) -> list[str]:
+        end, got = time.monotonic() + seconds, []
+        while time.monotonic() < end:
+            try:
+                got.append(self.lines.get(timeout=0.05))
+            except queue.Empty:
+                pass
+        self.transcript += got
+        return got
+
+    def cmd(self, command: str) -> None:
+        self.proc.stdin.write(command + "\n")
+        self.proc.stdin.flush()
+
+    def close(self) -> None:
+        self.proc.terminate()
+        try:
+            self.proc.wait(5)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(5)
+
+
+def write_wpl(path: Path, n: int) -> Path:
+    rows = ["QGC WPL 110", f"0\t1\t0\t16\t0\t0\t0\t0\t{HOME[0]:.7f}\t{HOME[1]:.7f}\t0\t1"]
+    rows += [f"{i}\t0\t3\t16\t0\t2\t0\t0\t{HOME[0] + i * 1e-4:.7f}\t{HOME[1]:.7f}\t0\t1" for i in range(1, n)]
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def test_mavproxy_loads_lists_and_sets_waypoints_sets_params_modes_and_arms(tmp_path):
+    with VehicleHarness(tmp_path / "vehicle") as harness:
+        mp = MavProxy(harness.port, tmp_path)
+        try:
+            mp.expect("online system 1")
+            mp.expect(f"Received {len(harness.params)} parameters")
+            mp.cmd(f"wp load {write_wpl(tmp_path / 'mission.txt', 8)}")
+            mp.expect("MISSION_ACK: TYPE_MISSION: ACCEPTED")
+            with harness.lock:
+                lats = [i.x for i in harness.vehicle.missions[0][1:]]
+            assert lats == [round((HOME[0] + i * 1e-4) * 1e7) for i in range(1, 8)]
+
+            mp.cmd("wp list")
+            mp.expect("Requesting 8 waypoints")
+            listed = [line for line in mp.collect(2.0) if line.lstrip().startswith("16 ")]
+            assert len(listed) == 8
+
+            mp.cmd("wp set 3")
+            mp.collect(1.0)
+            with harness.lock:
+                assert harness.vehicle.mission_seq == 3
+
+            mp.cmd("param fetch")
+            mp.expect(f"Received {len(harness.params)} parameters")
+            mp.cmd("param set WP_SPEED 4.5")
+            mp.cmd("param set FS_GCS_ENABLE 1")
+            mp.collect(1.5)
+            assert harness.params["WP_SPEED"] == 4.5 and harness.params["FS_GCS_ENABLE"] == 1
+
+            mp.cmd("mode HOLD")
+            mp.expect("Mode HOLD")
+            mp.cmd("arm throttle")
+            mp.expect("ARMED")
+            mp.cmd("mode AUTO")
+            mp.expect("DO_SET_MODE: ACCEPTED")
+            with harness.lock:
+                assert harness.vehicle.mode == 10 and harness.vehicle.armed
+            mp.cmd("mode RTL")
+            mp.expect("RTL>")   # the prompt shows the mode; at home RTL then settles in HOLD
+        finally:
+            mp.close()

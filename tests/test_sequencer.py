@@ -1,0 +1,199 @@
+"""Mission execution item by item (marv_autopilot.sequencer), driven without a boat."""
+
+import pytest
+
+from marv_autopilot.geo import LocalFrame
+from marv_autopilot.mission import (CONDITION_DELAY, CONDITION_DISTANCE, DO_JUMP, DO_SET_HOME, FRAME_MISSION,
+                                    NAV_DELAY, NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_RETURN_TO_LAUNCH,
+                                    MissionItem, change_speed, home_item, waypoint)
+from marv_autopilot.params import ParamStore
+from marv_autopilot.sequencer import (Completed, Drift, FollowLeg, LoiterAt, MissionState, Reached, Sequencer,
+                                      SetHome, Text)
+
+FRAME = LocalFrame(57.7, 11.65)
+
+
+def wp(seq, n, e, radius=0.0, hold=0.0):
+    lat, lon = FRAME.to_geodetic(n, e)
+    return waypoint(seq, lat, lon, radius=radius, hold_s=hold)
+
+
+def item(seq, command, p1=0.0, p2=0.0, p3=0.0, n=None, e=None):
+    x = y = 0
+    frame = FRAME_MISSION
+    if n is not None:
+        lat, lon = FRAME.to_geodetic(n, e)
+        x, y, frame = round(lat * 1e7), round(lon * 1e7), 6
+    return MissionItem(seq, command, frame, param1=p1, param2=p2, param3=p3, x=x, y=y)
+
+
+def mission(*rest):
+    return [home_item(57.7, 11.65)] + [r(i + 1) if callable(r) else r for i, r in enumerate(rest)]
+
+
+def started(items, t=0.0, pos=(0.0, 0.0)):
+    s = Sequencer(ParamStore())
+    s.load(items)
+    assert s.start(t, pos, FRAME) is None
+    return s
+
+
+def test_states_follow_mavlink_mission_state():
+    s = Sequencer(ParamStore())
+    assert s.state == MissionState.NO_MISSION
+    s.load(mission(lambda q: wp(q, 100, 0)))
+    assert s.state == MissionState.NOT_STARTED and s.total == 1
+    s.start(0.0, (0.0, 0.0), FRAME)
+    assert s.state == MissionState.ACTIVE
+    s.pause()
+    assert s.state == MissionState.PAUSED
+
+
+def test_waypoint_leg_runs_from_the_start_position_with_the_item_radius():
+    s = started(mission(lambda q: wp(q, 100, 0, radius=7.0), lambda q: wp(q, 100, 100)), pos=(-5.0, 2.0))
+    d = s.update(0.0, (-5.0, 2.0), FRAME)
+    assert isinstance(d, FollowLeg) and d.seq == 1
+    assert d.leg.start == (-5.0, 2.0)
+    assert d.leg.end == pytest.approx((100.0, 0.0), abs=0.01)
+    assert d.leg.radius == 7.0
+    assert d.leg.next == pytest.approx((100.0, 100.0), abs=0.01)
+    assert d.leg.speed == ParamStore()["WP_SPEED"]
+
+
+def test_waypoint_without_radius_uses_wp_radius_and_reaching_moves_to_the_next_leg():
+    s = started(mission(lambda q: wp(q, 100, 0), lambda q: wp(q, 100, 100)))
+    assert s.update(0.0, (0, 0), FRAME).leg.radius == ParamStore()["WP_RADIUS"]
+    s.leg_reached(10.0, (99.0, 0.0), FRAME)
+    assert s.drain() == [Reached(1)]
+    d = s.update(10.0, (99.0, 0.0), FRAME)
+    assert d.seq == 2 and d.leg.start == pytest.approx((100.0, 0.0), abs=0.01) and d.leg.next is None
+
+
+def test_change_speed_sets_the_speed_of_the_leg_that_ends_at_the_following_waypoint():
+    s = started(mission(lambda q: change_speed(q, 7.0), lambda q: wp(q, 100, 0),
+                        lambda q: change_speed(q, 4.0), lambda q: wp(q, 200, 0)))
+    assert s.update(0.0, (0, 0), FRAME).leg.speed == 7.0
+    s.leg_reached(1.0, (100, 0), FRAME)
+    d = s.update(1.0, (100, 0), FRAME)
+    assert d.seq == 4 and d.leg.speed == 4.0
+
+
+def test_waypoint_hold_time_loiters_at_the_point_then_moves_on():
+    s = started(mission(lambda q: wp(q, 100, 0, hold=5.0), lambda q: wp(q, 200, 0)))
+    assert s.update(0.0, (0, 0), FRAME).leg.next is None        # the boat stops there: no turn anticipation
+    s.leg_reached(10.0, (100, 0), FRAME)
+    assert isinstance(s.update(12.0, (100, 0), FRAME), LoiterAt)
+    assert s.update(15.1, (100, 0), FRAME).seq == 2
+
+
+def test_loiter_time_and_loiter_unlimited():
+    s = started(mission(lambda q: item(q, NAV_LOITER_TIME, p1=20.0, p3=30.0, n=50, e=0),
+                        lambda q: item(q, NAV_LOITER_UNLIM, n=100, e=0)))
+    assert isinstance(s.update(0.0, (0, 0), FRAME), FollowLeg)
+    s.leg_reached(5.0, (50, 0), FRAME)
+    d = s.update(10.0, (50, 0), FRAME)
+    assert isinstance(d, LoiterAt) and d.radius == 30.0
+    assert s.update(25.1, (50, 0), FRAME).seq == 2
+    s.leg_reached(40.0, (100, 0), FRAME)
+    for t in (50.0, 500.0, 5000.0):
+        d = s.update(t, (100, 0), FRAME)
+        assert isinstance(d, LoiterAt) and d.seq == 2 and d.radius == ParamStore()["LOIT_RADIUS"]
+    assert s.state == MissionState.ACTIVE
+
+
+def test_return_to_launch_item_sails_to_home_at_rtl_speed():
+    s = started(mission(lambda q: wp(q, 100, 0), lambda q: item(q, NAV_RETURN_TO_LAUNCH)))
+    s.home = (-20.0, 5.0)
+    s.leg_reached(1.0, (100, 0), FRAME)
+    d = s.update(1.0, (100, 0), FRAME)
+    assert d.seq == 2 and d.leg.end == (-20.0, 5.0) and d.leg.speed == ParamStore()["CRUISE_SPEED"]
+    s.leg_reached(30.0, (-20, 5), FRAME)
+    assert s.state == MissionState.COMPLETE
+    assert s.drain()[-1] == Completed()
+
+
+def test_nav_delay_drifts_for_its_time_and_reports_reached():
+    s = started(mission(lambda q: item(q, NAV_DELAY, p1=8.0), lambda q: wp(q, 100, 0)), t=2.0)
+    assert isinstance(s.update(5.0, (0, 0), FRAME), Drift)
+    assert s.update(10.1, (0, 0), FRAME).seq == 2
+    assert Reached(1) in s.drain()
+
+
+def test_do_jump_repeats_the_target_the_given_number_of_times():
+    s = started(mission(lambda q: wp(q, 100, 0), lambda q: wp(q, 100, 100),
+                        lambda q: item(q, DO_JUMP, p1=1, p2=2), lambda q: wp(q, 0, 0)))
+    visited = []
+    for k in range(20):
+        if s.state != MissionState.ACTIVE:
+            break
+        d = s.update(float(k), (0, 0), FRAME)
+        visited.append(d.seq)
+        s.leg_reached(float(k), (0, 0), FRAME)
+    assert visited == [1, 2, 1, 2, 1, 2, 4]
+    assert s.state == MissionState.COMPLETE
+
+
+def test_a_jump_loop_without_nav_items_stops_the_mission_with_a_message():
+    s = started(mission(lambda q: wp(q, 100, 0), lambda q: item(q, DO_JUMP, p1=2, p2=-1)))
+    s.leg_reached(1.0, (100, 0), FRAME)
+    assert s.state == MissionState.COMPLETE
+    assert any(isinstance(e, Text) and "DO_JUMP loop" in e.text for e in s.drain())
+
+
+def test_condition_delay_holds_back_the_do_items_after_it():
+    s = started(mission(lambda q: wp(q, 100, 0), lambda q: item(q, CONDITION_DELAY, p1=5.0),
+                        lambda q: change_speed(q, 9.0), lambda q: wp(q, 500, 0)))
+    s.leg_reached(10.0, (100, 0), FRAME)
+    assert s.update(12.0, (100, 0), FRAME).leg.speed == ParamStore()["WP_SPEED"]
+    assert s.update(15.0, (150, 0), FRAME).leg.speed == 9.0
+
+
+def test_condition_distance_waits_until_close_to_the_next_waypoint():
+    s = started(mission(lambda q: wp(q, 100, 0), lambda q: item(q, CONDITION_DISTANCE, p1=50.0),
+                        lambda q: change_speed(q, 3.0), lambda q: wp(q, 500, 0)))
+    s.leg_reached(10.0, (100, 0), FRAME)
+    assert s.update(20.0, (300, 0), FRAME).leg.speed == ParamStore()["WP_SPEED"]
+    assert s.update(30.0, (460, 0), FRAME).leg.speed == 3.0
+
+
+def test_do_set_home_is_handed_to_the_vehicle():
+    s = started(mission(lambda q: item(q, DO_SET_HOME, p1=1.0), lambda q: item(q, DO_SET_HOME, n=10, e=10),
+                        lambda q: wp(q, 100, 0)))
+    events = [e for e in s.drain() if isinstance(e, SetHome)]
+    assert events[0].use_current
+    assert not events[1].use_current and (events[1].lat, events[1].lon) == pytest.approx(FRAME.to_geodetic(10, 10), abs=1e-6)
+
+
+def test_unsupported_items_are_skipped_with_a_statustext():
+    s = started(mission(lambda q: MissionItem(q, 183, FRAME_MISSION), lambda q: wp(q, 100, 0)))
+    assert s.update(0.0, (0, 0), FRAME).seq == 2
+    assert any(isinstance(e, Text) and "unsupported" in e.text for e in s.drain())
+
+
+def test_pause_and_resume_continue_the_same_item_on_the_same_leg():
+    s = started(mission(lambda q: wp(q, 100, 0), lambda q: wp(q, 100, 100), lambda q: wp(q, 0, 100)))
+    s.leg_reached(1.0, (100, 0), FRAME)
+    leg = s.update(1.0, (100, 0), FRAME).leg
+    s.pause()
+    assert s.update(2.0, (100, 30), FRAME) is None
+    s.start(60.0, (120.0, 40.0), FRAME)
+    d = s.update(60.0, (120.0, 40.0), FRAME)
+    assert d.seq == 2 and d.leg == leg
+
+
+def test_set_current_moves_the_cursor_and_takes_the_speed_in_force_there():
+    s = Sequencer(ParamStore())
+    s.load(mission(lambda q: change_speed(q, 6.5), lambda q: wp(q, 100, 0), lambda q: wp(q, 200, 0)))
+    assert s.set_current(9, None, 0.0) is not None
+    assert s.set_current(3, None, 0.0) is None and s.current == 3
+    s.start(0.0, (50.0, 0.0), FRAME)
+    d = s.update(0.0, (50.0, 0.0), FRAME)
+    assert d.seq == 3 and d.leg.speed == 6.5 and d.leg.start == (50.0, 0.0)
+
+
+def test_restart_after_completion_begins_again_at_the_first_item():
+    s = started(mission(lambda q: wp(q, 100, 0)))
+    s.leg_reached(1.0, (100, 0), FRAME)
+    assert s.state == MissionState.COMPLETE
+    s.start(2.0, (100, 0), FRAME)
+    assert s.state == MissionState.ACTIVE and s.update(2.0, (100, 0), FRAME).seq == 1
