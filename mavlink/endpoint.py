@@ -29,6 +29,7 @@ from mavlink.telemetry import Telemetry
 if TYPE_CHECKING:
     from marv_autopilot.mission_store import MissionStore
     from marv_autopilot.vehicle import Vehicle
+    from mavlink.tlog import TlogWriter
 
 HEARTBEAT_S = 1.0
 PREARM_REPORT_S = 30.0   # ArduPilot's cadence for repeating failing pre-arm checks while disarmed
@@ -43,12 +44,14 @@ class MavlinkEndpoint:
                  store: "MissionStore | None" = None, signing: SigningConfig | None = None,
                  reboot: Callable[[], None] | None = None, unix_time: Callable[[], float] = time.time,
                  protocol_clock: Callable[[], float] | None = None,
-                 events: Callable[[], list] | None = None) -> None:
+                 events: Callable[[], list] | None = None, tlog: "TlogWriter | None" = None) -> None:
         """``protocol_clock`` (e.g. ``time.monotonic``) runs transfer timers on the wall clock; by
         default they follow the vehicle time ``t``, which is the same thing at real time and keeps
         lockstep runs deterministic."""
         self.vehicle = vehicle
         self._drain_events = events or vehicle.drain_events   # the stack fans events out to the CAN side too
+        self.tlog = tlog
+        self._unix_time = unix_time
         self.params = params
         self.protocol_clock = protocol_clock
         self.identity = identity or hb.Identity(sysid=params.get_int("SYSID_THISMAV"))
@@ -142,6 +145,8 @@ class MavlinkEndpoint:
 
     # --- receive ------------------------------------------------------------------------------
     def _dispatch(self, peer: Any, msg: Any, t: float) -> None:
+        if self.tlog is not None:
+            self.tlog.record(msg, self._unix_time())
         src_sys, src_comp = msg.get_srcSystem(), msg.get_srcComponent()
         if src_sys == self.identity.sysid and src_comp == AUTOPILOT_COMPID:
             return   # our own packets looped back by a router
@@ -189,6 +194,10 @@ class MavlinkEndpoint:
                     link.send(o.msg)
             elif o.to.route is not None:
                 o.to.route.link.send(o.msg, o.to.route)
+            else:
+                continue
+            if self.tlog is not None:
+                self.tlog.record(o.msg, self._unix_time())
 
     def _heartbeat(self) -> Any:
         v = self.vehicle

@@ -23,7 +23,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--state-dir", default=str(Path.home() / ".marv"), metavar="DIR",
                    help="where parameters and missions persist (default ~/.marv)")
     p.add_argument("--model", metavar="FILE", help="vessel model file for the controllers and the estimator")
-    p.add_argument("--log", metavar="DIR", help="write the CAN traffic here")
+    p.add_argument("--log", metavar="DIR", help="write logs here: MAVLink .tlog, CAN (candump), signals CSV")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
 
 
@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         app = BoatApp(bus, (lat, lon), ins_port=None if args.ins == "none" else args.ins,
                       ins_baud=args.ins_baud, mavlink=args.mavlink, state_dir=Path(args.state_dir),
-                      model_file=args.model)
+                      model_file=args.model, log_dir=Path(args.log) if args.log else None)
     except BoatError as exc:
         bus.shutdown()
         print(f"marv run: {exc}", file=sys.stderr)

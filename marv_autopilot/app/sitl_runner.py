@@ -99,6 +99,7 @@ class Sitl:
         frame = LocalFrame(lat, lon)
 
         channel = f"marv-sitl-{next(_channels)}-{id(self)}"
+        self.channel = channel     # the virtual CAN channel: tools may listen on it like a CAN sniffer
         self._units_bus = open_bus("virtual", channel)
         acu_log = str(Path(opts.log_dir) / "can.log") if opts.log_dir else None
         if opts.log_dir:
@@ -124,8 +125,11 @@ class Sitl:
         try:
             # transfer timers follow the wall clock unless simulated time is wall time
             protocol_clock = None if opts.speedup == 1.0 else time.monotonic
+            epoch = time.time()
             self.stack = AutopilotStack(self.params, self.model, (lat, lon), self._acu_bus, opts.mavlink, state,
-                                        protocol_clock=protocol_clock)
+                                        protocol_clock=protocol_clock,
+                                        log_dir=Path(opts.log_dir) if opts.log_dir else None,
+                                        unix_time=lambda: epoch + self.t)
         except (OSError, ValueError) as exc:
             raise SitlError(f"--mavlink: {exc}") from None
         given = {} if (state and not opts.mission) else {
@@ -196,6 +200,10 @@ class Sitl:
             self.output = out
             active = out.mission_seq if (out.armed and out.mission_state == 3) else None
             self.scorer.sample(north, east, u, active, out.speed_ref)
+            if stack.signals is not None:
+                stack.log_signals(t, {"true_north": north, "true_east": east, "true_psi": psi, "true_u": u,
+                                      "true_v": v, "true_r": r, "throttle_actual_pct": throttle,
+                                      "steering_actual_deg": self.dbw.steering_deg})
             if self._completed_at is None and out.mission_state == MISSION_COMPLETE:
                 self._completed_at = t
             stack.communicate(t)

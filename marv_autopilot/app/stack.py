@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import can
@@ -21,6 +22,14 @@ from marv_autopilot.params import ParamStore
 from marv_autopilot.vehicle import StatusText, Vehicle, VehicleOutput
 
 
+SIGNAL_COLUMNS = (
+    "t", "mode", "armed", "failsafe", "mission_seq", "mission_state", "auto_12v", "logging_marker",
+    "source", "trusted", "north", "east", "psi", "u", "v", "r", "lat", "lon",
+    "speed_ref", "psi_ref", "xtrack", "wp_dist", "throttle_cmd_pct", "steering_cmd_deg", "steering_measured_deg",
+    "true_north", "true_east", "true_psi", "true_u", "true_v", "true_r", "throttle_actual_pct",
+    "steering_actual_deg",
+)
+"""Signal-log columns; ``true_*`` and ``*_actual_*`` are filled by the SITL only."""
 OCU_SEVERITY = 4   # MAV_SEVERITY_WARNING: what is worth a popup on the operator's panel
 
 
@@ -29,7 +38,8 @@ class AutopilotStack:
 
     def __init__(self, params: ParamStore, model: VesselModel, ref: tuple[float, float], bus: can.BusABC,
                  mavlink_urls: list[str], state_dir: Path | None = None,
-                 sender: CommandSender | None = None, protocol_clock=None) -> None:
+                 sender: CommandSender | None = None, protocol_clock=None, log_dir: Path | None = None,
+                 unix_time=None) -> None:
         self.params = params
         self.parser = SbgParser()
         self.navigator = Navigator(params, model, ref[0], ref[1])
@@ -37,12 +47,23 @@ class AutopilotStack:
         self.store = MissionStore(state_dir) if state_dir else None
         self.bridge = AcuBridge(bus, params, sender=sender)
         self.endpoint = None
+        self.unix_time = unix_time or time.time
+        self.tlog = None
+        self.signals = None
+        if log_dir is not None:
+            from marv_autopilot.logs.signals import SignalLog
+            from mavlink.tlog import TlogWriter
+
+            self.tlog = TlogWriter(log_dir / "mavlink.tlog", on_error=self._log_error)
+            self.signals = SignalLog(log_dir / "signals.csv", SIGNAL_COLUMNS, on_error=self._log_error)
         if mavlink_urls:
             from mavlink.endpoint import MavlinkEndpoint
 
             self.endpoint = MavlinkEndpoint(mavlink_urls, self.vehicle, params, store=self.store,
-                                            protocol_clock=protocol_clock, events=self._drain_events)
+                                            protocol_clock=protocol_clock, events=self._drain_events,
+                                            tlog=self.tlog, unix_time=self.unix_time)
         self.output: VehicleOutput | None = None
+        self.navigator_state = None
 
     def load_missions(self, missions: dict[int, list[MissionItem]]) -> list[str]:
         """Give the vehicle its missions (stored ones win unless given explicitly); errors as text."""
@@ -71,6 +92,7 @@ class AutopilotStack:
         bridge = self.bridge
         bridge.poll(t)
         nav = self.navigator.update(t)
+        self.navigator_state = nav
         status = self.navigator.status
         if status.solution_mode >= 0:
             bridge.ins_update(status.solution_mode, max(0, status.hvp))
@@ -99,6 +121,33 @@ class AutopilotStack:
                 self.bridge.notify(event.text)
         return events
 
+    def _log_error(self, message: str) -> None:
+        """A full disk or a broken log file is reported, never fatal."""
+        self.vehicle.report(f"Log: {message}"[:200], severity=4)
+
+    def log_signals(self, t: float, extra: dict | None = None) -> None:
+        """One signal-log row of the control tick just run (``extra``: e.g. the SITL's true state)."""
+        if self.signals is None or self.output is None:
+            return
+        out, nav, cmd = self.output, self.navigator_state, self.output.command
+        row = {
+            "t": t, "mode": out.mode, "armed": out.armed, "failsafe": out.failsafe,
+            "mission_seq": out.mission_seq, "mission_state": out.mission_state,
+            "auto_12v": self.bridge.status.auto_12v, "logging_marker": self.bridge.logging_marker,
+            "speed_ref": out.speed_ref, "psi_ref": out.heading_ref, "xtrack": out.xtrack, "wp_dist": out.wp_dist,
+            "throttle_cmd_pct": cmd.throttle_pct, "steering_cmd_deg": cmd.steering_deg,
+            "steering_measured_deg": self.bridge.status.steering_measured_deg,
+        }
+        if nav is not None:
+            row.update({"source": int(nav.source), "trusted": nav.trusted, "north": nav.north, "east": nav.east,
+                        "psi": nav.psi, "u": nav.u, "v": nav.v, "r": nav.r, "lat": nav.lat, "lon": nav.lon})
+        if extra:
+            row.update(extra)
+        self.signals.write(row)
+
     def close(self) -> None:
         if self.endpoint is not None:
             self.endpoint.close()
+        for log in (self.signals, self.tlog):
+            if log is not None:
+                log.close()

@@ -6,10 +6,8 @@ it is append-safe: a power cut loses at most the rows still buffered, and what i
 the last newline is a valid file. The first line ``# marv-signal-log 1`` says what the file is;
 the second is the header. Empty field = not available (e.g. no estimate yet).
 
-The writer never blocks the control loop: ``write`` hands the row to a background thread
-through a bounded queue and counts a drop when it is full. A write error (a full disk) is kept
-in ``error`` and reported once through ``on_error``; the loop carries on and later rows are
-counted as dropped.
+The writer never blocks the control loop (``marv_autopilot.logs.background``): rows go to a
+thread through a bounded queue, drops are counted, a full disk is reported once, not fatal.
 """
 
 from __future__ import annotations
@@ -17,14 +15,13 @@ from __future__ import annotations
 import csv
 import io
 import math
-import queue
-import threading
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from marv_autopilot.io.segments import Segment
+from marv_autopilot.logs.background import BackgroundWriter
 
 MAGIC = "# marv-signal-log 1"
 QUEUE_ROWS = 4096
@@ -52,7 +49,7 @@ INPUT_ALIASES: dict[str, tuple[str, ...]] = {
 """Input columns as the sea-trial segments name them <- log columns (what drove the jet first)."""
 
 
-class SignalLog:
+class SignalLog(BackgroundWriter):
     """Background CSV writer of rows with fixed ``columns``; see the module doc."""
 
     def __init__(self, path: str | Path, columns: Sequence[str], queue_rows: int = QUEUE_ROWS,
@@ -64,17 +61,14 @@ class SignalLog:
             raise ValueError(f"duplicate column names in {columns}")
         if any(not c or "," in c or "\n" in c for c in columns):
             raise ValueError("column names must be non-empty and contain no comma or newline")
-        self.path = Path(path)
         self.columns = columns
         self._index = {c: i for i, c in enumerate(columns)}
-        self._queue: queue.Queue = queue.Queue(maxsize=max(1, int(queue_rows)))
-        self._on_error = on_error
-        self.error: str | None = None
-        self.dropped = 0
-        self.rows_written = 0
-        self._closed = False
-        self._thread = threading.Thread(target=self._run, name=f"signal-log {self.path.name}", daemon=True)
-        self._thread.start()
+        self._csv = None
+        super().__init__(path, queue_rows, on_error, what="signal log")
+
+    @property
+    def rows_written(self) -> int:
+        return self.written
 
     def write(self, row: Mapping[str, object] | Sequence[object]) -> None:
         """Queue one row (a mapping by column name, missing = empty, or a full sequence)."""
@@ -87,71 +81,14 @@ class SignalLog:
             values = list(row)
             if len(values) != len(self.columns):
                 raise ValueError(f"row has {len(values)} values, the log has {len(self.columns)} columns")
-        if self._closed or self.error is not None:
-            self.dropped += 1
-            return
-        try:
-            self._queue.put_nowait(values)
-        except queue.Full:
-            self.dropped += 1
+        self.put(values)
 
-    def close(self, timeout_s: float = 5.0) -> None:
-        """Write what is queued, flush and close the file (waits at most ``timeout_s``)."""
-        if self._closed:
-            return
-        self._closed = True
-        try:
-            self._queue.put(None, timeout=timeout_s)
-        except queue.Full:
-            self._report("signal log: writer stuck; closing with rows unwritten")
-        self._thread.join(timeout_s)
+    def _begin(self, f) -> None:
+        f.write(MAGIC + "\n" + ",".join(self.columns) + "\n")
+        self._csv = csv.writer(f)
 
-    def __enter__(self) -> "SignalLog":
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    # --- the writer thread ------------------------------------------------------------
-    def _report(self, message: str) -> None:
-        if self.error is None:
-            self.error = message
-            if self._on_error is not None:
-                self._on_error(message)
-
-    def _run(self) -> None:
-        f = None
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            f = self.path.open("w", newline="")
-            f.write(MAGIC + "\n" + ",".join(self.columns) + "\n")
-        except OSError as exc:
-            self._report(f"signal log {self.path}: {exc.strerror or exc}")
-        writer = csv.writer(f) if f is not None else None
-        pending = 0                     # rows in the file's buffer, not yet on disk
-        while True:
-            values = self._queue.get()
-            if values is None:
-                break
-            if writer is None or self.error is not None:
-                self.dropped += 1
-                continue
-            pending += 1
-            try:
-                writer.writerow([_cell(v) for v in values])
-                if self._queue.empty():
-                    f.flush()
-                    self.rows_written, pending = self.rows_written + pending, 0
-            except OSError as exc:
-                self.dropped, pending = self.dropped + pending, 0
-                self._report(f"signal log {self.path}: {exc.strerror or exc}; logging stopped")
-        if f is not None:
-            try:
-                f.close()
-                self.rows_written += pending
-            except OSError as exc:
-                self.dropped += pending
-                self._report(f"signal log {self.path}: {exc.strerror or exc}")
+    def _write_item(self, f, values) -> None:
+        self._csv.writerow([_cell(v) for v in values])
 
 
 def _cell(value: object) -> str:
