@@ -86,3 +86,19 @@ def test_a_vehicle_warning_pops_up_on_the_operators_panel_as_on_the_real_boat():
     # the OCU shows its own unit warning and the autopilot's notification (897) about it
     assert any("NCU" in text for text in popups)
     assert len(popups) >= 2, popups
+
+
+@pytest.mark.timeout(60)
+def test_ctrl_c_stops_a_real_time_run_cleanly_and_still_writes_the_report(tmp_path):
+    import signal
+    import time
+
+    report = tmp_path / "r.json"
+    proc = subprocess.Popen([*MARV, "sitl", "--mavlink", "udpout:127.0.0.1:14594", "--report", str(report)],
+                            cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    time.sleep(6)
+    proc.send_signal(signal.SIGINT)
+    _out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err
+    assert json.loads(report.read_text())["completed"] is False
