@@ -44,7 +44,6 @@ def fly(job: tuple[int, int | None, dict[str, float]]) -> dict:
                             params={"MARV_GUIDANCE": law, **extra}, **env))
     wps, radius = sitl.scorer.waypoints, sitl.params["WP_RADIUS"]
     closest = {s: math.inf for s in wps}
-    tracking: list[float] = []
     wall0 = time.monotonic()
     try:
         while not sitl.done():
@@ -53,7 +52,6 @@ def fly(job: tuple[int, int | None, dict[str, float]]) -> dict:
             if sitl._k % sitl._control_every or out is None or not out.armed or out.mission_state != 3:
                 continue
             north, east, _ = sitl.vessel.eta
-            tracking.append(sitl.stack.vehicle.autopilot.surge.reference - sitl.vessel.nu[0])
             if out.mission_seq in wps:
                 w = wps[out.mission_seq]
                 closest[out.mission_seq] = min(closest[out.mission_seq], math.hypot(north - w[0], east - w[1]))
@@ -63,9 +61,9 @@ def fly(job: tuple[int, int | None, dict[str, float]]) -> dict:
     return {"law": law, "seed": seed, "completed": report["completed"],
             "reached": report["waypoints_reached"], "total": report["waypoints_total"],
             "passed": sum(1 for d in closest.values() if d <= radius),
+            "outside": {s: round(d, 1) for s, d in closest.items() if d > radius},
             "xte_rms": report["xte_rms_m"], "xte_p95": report["xte_p95_m"], "xte_max": report["xte_max_m"],
-            "speed_rms": report["speed_err_rms_mps"],
-            "track_rms": float(np.sqrt(np.mean(np.square(tracking)))) if tracking else float("nan"),
+            "speed_rms": report["speed_demand_err_rms_mps"], "track_rms": report["speed_err_rms_mps"],
             "time": report["completion_time_s"], "wall": time.monotonic() - wall0}
 
 
@@ -79,6 +77,10 @@ def table(rows: list[dict]) -> str:
         lines.append(f"{LAWS[r['law']]:7} {sea_name:9} {r['xte_rms']:8.2f} {r['xte_p95']:6.1f} {r['xte_max']:6.1f} "
                      f"{r['speed_rms']:6.2f} {r['track_rms']:6.2f} {t} {r['reached']:>4}/{r['total']:<3} "
                      f"{r['passed']:>3}/{r['total']:<2}")
+    wide = [f"{LAWS[r['law']]} {'calm' if r['seed'] is None else 'seed %d' % r['seed']}: {r['outside']}"
+            for r in rows if r["outside"]]
+    if wide:
+        lines.append("closest approach outside the radius (mission seq: m): " + "; ".join(wide))
     return "\n".join(lines)
 
 
@@ -104,7 +106,7 @@ def summary(rows: list[dict]) -> str:
         for calm in (True, False):
             if (law, calm) in means and (0, calm) in means:
                 cut = 1.0 - means[(law, calm)]["xte_rms"] / means[(0, calm)]["xte_rms"]
-                lines.append(f"{LAWS[law]} vs thesis ({'calm' if calm else 'disturbed'}): XTE rms {100 * cut:+.0f} % lower, "
+                lines.append(f"{LAWS[law]} vs thesis ({'calm' if calm else 'disturbed'}): XTE rms {100 * cut:.0f} % lower, "
                              f"time {means[(law, calm)]['time'] - means[(0, calm)]['time']:+.1f} s")
     return "\n".join(lines)
 

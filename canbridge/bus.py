@@ -38,13 +38,23 @@ class LoggedBus(can.BusABC):
         msg.is_rx = False
         if not msg.timestamp:
             msg.timestamp = time.time()   # log writers keep times relative to the first frame
-        self._writer.on_message_received(msg)
+        self._log(msg)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         msg = self._bus.recv(timeout)
         if msg is not None:
-            self._writer.on_message_received(msg)
+            self._log(msg)
         return msg, False
+
+    def _log(self, msg: can.Message) -> None:
+        """BLF stores the channel as a 16-bit number and reads one out of the channel's name
+        (a virtual channel named ``sitl-140231`` would overflow it): log the bus as channel 1."""
+        if isinstance(self._writer, can.BLFWriter):
+            msg = can.Message(timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
+                              is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
+                              is_error_frame=msg.is_error_frame, dlc=msg.dlc, data=msg.data,
+                              is_rx=msg.is_rx, channel=None, check=False)
+        self._writer.on_message_received(msg)
 
     def shutdown(self) -> None:
         try:
@@ -55,12 +65,19 @@ class LoggedBus(can.BusABC):
 
 
 class LightVirtualBus(VirtualBus):
-    """python-can's virtual bus with a cheaper copy per receiver.
+    """python-can's virtual bus with a cheaper copy per receiver and a cheaper poll.
 
     ``VirtualBus.send`` deep-copies the message for every receiver (about 20 us), which at the
     lockstep SITL's ~25 000 frames per wall second is most of its budget; a plain constructor
     copy gives each receiver the same independent message for a tenth of that. Same channels,
     so it talks to ordinary ``virtual`` buses too.
+
+    The bridge and the simulated units poll with ``recv(timeout=0)`` every tick, mostly finding
+    nothing; through ``BusABC.recv`` and ``Queue.get`` that costs a lock, a condition and an
+    ``Empty`` exception each time. With no filters set and an unbounded queue (the defaults, so
+    no sender can be waiting for room) the poll takes the frame straight from the queue under its
+    lock instead, and ``send`` appends to an unbounded receiver's queue the same way. Anything
+    else takes python-can's own path.
     """
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
@@ -76,12 +93,26 @@ class LightVirtualBus(VirtualBus):
                                is_error_frame=msg.is_error_frame, channel=self.channel_id, dlc=msg.dlc,
                                data=data, is_fd=msg.is_fd, is_rx=bus_queue is not self.queue,
                                bitrate_switch=msg.bitrate_switch, error_state_indicator=msg.error_state_indicator)
-            try:
-                bus_queue.put(copy, block=True, timeout=timeout)
-            except queue.Full:
-                all_sent = False
+            if bus_queue.maxsize > 0:
+                try:
+                    bus_queue.put(copy, block=True, timeout=timeout)
+                except queue.Full:
+                    all_sent = False
+            else:   # Queue.put without its bounded-queue machinery: unbounded never blocks
+                with bus_queue.mutex:
+                    bus_queue.queue.append(copy)
+                    bus_queue.unfinished_tasks += 1
+                    bus_queue.not_empty.notify()
         if not all_sent:
             raise can.CanOperationError("Could not send message to one or more recipients")
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        rx = self.queue
+        if timeout != 0 or self._filters is not None or rx.maxsize > 0:
+            return super().recv(timeout)
+        self._check_if_open()
+        with rx.mutex:
+            return rx.queue.popleft() if rx.queue else None
 
 
 def open_bus(interface: str, channel: str, bitrate: int | None = None, log_path: str | None = None,

@@ -9,7 +9,8 @@ failsafe that has one, whenever any failsafe enters):
 
 - ``LOOP``: the gap between two control steps exceeded MARV_FS_LOOP_S: zero throttle at once,
   so a stalled loop is stopped by the autopilot and never by the PDU's 300 ms timeout;
-- ``DBW``: a unit in ER, NCU/TCU silent or the bus down: zero throttle and HOLD;
+- ``DBW``: a unit in ER, NCU/TCU silent or the bus down: zero throttle and HOLD; it stays active
+  after the PDU has dropped 12 V Auto over it, until the units are OK again;
 - ``EKF``: no trusted, fresh navigation state (INS degraded with the fallback untrusted, or data
   older than FS_TIMEOUT) where the mode needs one: FS_EKF_ACTION (0 report, 1 HOLD, 2 disarm);
 - ``FENCE``: outside the fence while FENCE_ENABLE: FENCE_ACTION (0 report, 1 RTL, 2 HOLD);
@@ -24,7 +25,7 @@ position is HOLD. On recovery the exit is reported and the mode is left as it is
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Mapping
 
 PRIORITY = ("LOOP", "DBW", "EKF", "FENCE", "GCS")
@@ -60,12 +61,14 @@ class Inputs:
 
 @dataclass(frozen=True, slots=True)
 class Decision:
+    """What the vehicle must do this tick; ``action`` is set only on the tick a failsafe enters."""
+
     active: frozenset[str]
     action: Action = Action.NONE
     zero_throttle: bool = False
     entered: tuple[str, ...] = ()
     cleared: tuple[str, ...] = ()
-    texts: tuple[tuple[int, str], ...] = field(default=())
+    texts: tuple[tuple[int, str], ...] = ()   # (MAV_SEVERITY, STATUSTEXT) of entries and exits
 
 
 class FailsafeManager:
@@ -77,7 +80,6 @@ class FailsafeManager:
         self.last_gcs: float | None = None
         self._last_t: float | None = None
         self._loop_ok_since: float | None = None
-        self.worst_gap = 0.0
 
     def gcs_heartbeat(self, t: float) -> None:
         """A HEARTBEAT (or MANUAL_CONTROL / RC override) from the configured GCS at time t."""
@@ -89,11 +91,11 @@ class FailsafeManager:
 
     # --- detection ---------------------------------------------------------------------------
     def _loop(self, t: float, inputs: Inputs) -> str | None:
+        """A gap counts only between two steps in control: only then were commands flowing."""
         gap = 0.0 if self._last_t is None else t - self._last_t
-        self._last_t = t
+        self._last_t = t if inputs.controlling else None
         if not inputs.controlling:
             return None
-        self.worst_gap = max(self.worst_gap, gap)
         if gap > self.loop_limit():
             self._loop_ok_since = None
             return f"control loop stalled {gap * 1000:.0f} ms"
@@ -115,7 +117,7 @@ class FailsafeManager:
         loop = self._loop(t, inputs)
         if loop:
             found["LOOP"] = loop
-        if inputs.controlling and inputs.dbw_problems:
+        if inputs.dbw_problems and (inputs.controlling or "DBW" in self.active):
             found["DBW"] = f"DbW failure: {', '.join(inputs.dbw_problems)}"
         if not inputs.position_ok and (inputs.needs_position or "EKF" in self.active):
             found["EKF"] = "Navigation lost"
@@ -131,6 +133,7 @@ class FailsafeManager:
 
     # --- actions -----------------------------------------------------------------------------
     def action_of(self, name: str, inputs: Inputs) -> Action:
+        """The configured action of one failsafe (ArduPilot's parameters and values)."""
         p = self.params
         if name == "DBW":
             return Action.HOLD

@@ -3,14 +3,34 @@
 The vehicle plans in a flat local frame: mission items arrive as lat/lon, the estimator's fix
 comes as lat/lon, and guidance works in metres. One ``LocalFrame`` per reference keeps both in
 the same frame whatever reference the estimator happens to use.
+
+``to_ned`` is pymap3d's ``geodetic2ned`` with what belongs to the reference worked out once:
+the reference's ECEF position and the ECEF->NED rotation. Per call that leaves the closed-form
+geodetic->ECEF of the point (the same WGS84 formula pymap3d evaluates) and one rotation, exact
+to round-off (nanometres at 10 km) and several times cheaper, which matters at 50 Hz in the
+lockstep SITL. The inverse stays pymap3d's.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import pymap3d
+
+_WGS84 = pymap3d.Ellipsoid.from_name("wgs84")
+_A = float(_WGS84.semimajor_axis)
+_B = float(_WGS84.semiminor_axis)
+_A2 = _A * _A
+_B2_A2 = (_B / _A) ** 2
+
+
+def geodetic_to_ecef(lat_deg: float, lon_deg: float, alt: float = 0.0) -> tuple[float, float, float]:
+    """WGS84 ECEF (m) of a geodetic position: pymap3d's ``geodetic2ecef`` formula on floats."""
+    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+    cl, sl = math.cos(lat), math.sin(lat)
+    n = _A2 / math.hypot(_A * cl, _B * sl)   # radius of curvature in the prime vertical
+    return (n + alt) * cl * math.cos(lon), (n + alt) * cl * math.sin(lon), (n * _B2_A2 + alt) * sl
 
 
 @dataclass(frozen=True, slots=True)
@@ -20,16 +40,23 @@ class LocalFrame:
     lat0: float
     lon0: float
     alt0: float = 0.0
+    _rot: tuple[float, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.lat0) and math.isfinite(self.lon0) and -90 <= self.lat0 <= 90
                 and -180 <= self.lon0 <= 180):
             raise ValueError(f"reference {self.lat0}, {self.lon0} is not a valid position")
+        lat, lon = math.radians(self.lat0), math.radians(self.lon0)
+        x0, y0, z0 = geodetic_to_ecef(self.lat0, self.lon0, self.alt0)
+        object.__setattr__(self, "_rot", (x0, y0, z0, math.cos(lat), math.sin(lat), math.cos(lon), math.sin(lon)))
 
     def to_ned(self, lat: float, lon: float, alt: float = 0.0) -> tuple[float, float]:
         """(north, east) in metres of a geodetic position."""
-        n, e, _ = pymap3d.geodetic2ned(lat, lon, alt, self.lat0, self.lon0, self.alt0)
-        return float(n), float(e)
+        x, y, z = geodetic_to_ecef(lat, lon, alt)
+        x0, y0, z0, clat, slat, clon, slon = self._rot
+        dx, dy, dz = x - x0, y - y0, z - z0
+        t = clon * dx + slon * dy
+        return -slat * t + clat * dz, -slon * dx + clon * dy
 
     def to_geodetic(self, north: float, east: float, down: float = 0.0) -> tuple[float, float]:
         """(lat, lon) in degrees of a local position."""

@@ -44,6 +44,10 @@ class VesselModel:
     x_rr: float = 0.0           # N s^2, surge resistance of a turn: X = -x_rr r^2 (forward)
     n_u: float = 0.0            # N s, speed-proportional yaw damping: N = -n_u |u| r
     throttle_idle_pct: float = 0.0  # % of the jet's throttle range the idling engine gives at 0 % command
+    # planing hump: extra resistance x_hump exp(-((|u| - u_hump) / w_hump)^2) (0 = the thesis's cubic)
+    x_hump: float = 0.0         # N, height of the hump
+    u_hump: float = 4.0         # m/s, speed of the hump's peak
+    w_hump: float = 1.5         # m/s, half width of the hump
     # water jet (eqs. 3.13-3.17)
     h: float = 0.35             # m, jet submerged depth
     g: float = 9.82             # m/s^2
@@ -88,9 +92,18 @@ class VesselModel:
 
     # --- force laws ---------------------------------------------------------------------
     def surge_drag(self, u: float) -> float:
-        """Drag force F_d(u) (N), odd in u so that the model stays sane when reversing."""
+        """Drag force F_d(u) (N), odd in u so that the model stays sane when reversing.
+
+        The cubic plus the planing hump: a planing hull's resistance peaks before it gets on the
+        plane (MARV holds 3.3 m/s on 30 % and 7 m/s on 29-34 % once over it, the same day), which
+        no cubic that also reaches 15 m/s at full throttle can show. The hump is faded in over
+        the first 1 m/s, as ``turn_drag``, so that the drag stays odd and smooth through rest.
+        """
         au = abs(u)
-        return math.copysign(self.d3 * au**3 + self.d2 * au**2 + self.d1 * au, u)
+        drag = self.d3 * au**3 + self.d2 * au**2 + self.d1 * au
+        if self.x_hump:
+            drag += self.x_hump * math.exp(-(((au - self.u_hump) / self.w_hump) ** 2)) * min(1.0, au)
+        return math.copysign(drag, u)
 
     def sway_damping(self, v: float) -> float:
         """Sway resistance force (N) opposing v: -Y_v(|v|) v with Y_v = -(y1 |v| + y0).
@@ -160,7 +173,10 @@ class VesselModel:
         unknown = sorted(set(data) - known)
         if unknown:
             raise ValueError(f"unknown model parameter(s): {', '.join(unknown)}")
-        return cls(**data)
+        model = cls(**data)
+        if not (isinstance(model.w_hump, (int, float)) and model.w_hump > 0):
+            raise ValueError(f"w_hump must be a width > 0 m/s, got {model.w_hump!r}")
+        return model
 
     @classmethod
     def load(cls, path: str | Path) -> "VesselModel":

@@ -176,7 +176,7 @@ class Sequencer:
     def _run_do(self, item: MissionItem) -> None:
         if item.command == DO_CHANGE_SPEED:
             if item.param2 > 0:
-                self.speed = min(item.param2, self.params["MARV_SPEED_MAX"])
+                self.speed = item.param2   # MARV_SPEED_MAX is applied once, in limits.Limiter
         elif item.command == DO_SET_HOME:
             self.events.append(SetHome(item.param1 == 1, item.lat, item.lon, item.z))
         else:

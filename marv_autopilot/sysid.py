@@ -1,25 +1,29 @@
 """System identification: fit the shared ``VesselModel`` to logged runs by least squares.
 
-The fit compares the simulated and the logged response (surge u, sway v, yaw rate r) over short
-windows, each restarted from the logged state. Open loop over a whole run the heading and the
-position drift without bound and a single early error dominates everything after it; 10-20 s
-windows keep every window's error a function of the parameters alone, which is what makes the
-problem well conditioned. The simulator is passed in (``Simulator``): the core never imports
-``sitl``, and the edges (``marv sysid``) hand it ``sitl.replay.simulate``.
+The fit compares the simulated and the logged response (surge u, sway v, yaw rate r). Two kinds
+of window, which can be mixed: the whole run replayed open loop from its first logged state
+(``whole_run``), which is exactly what ``marv replay`` scores and what the model is judged on,
+and short windows restarted from the logged state (``make_windows``), which see the short-term
+dynamics without one early error dominating everything after it. Velocities (unlike heading and
+position) do not drift without bound open loop, so the whole-run fit is well posed; the
+restarted windows add the transients back as a second opinion. The simulator is passed in
+(``Simulator``): the core never imports ``sitl``, and the edges (``marv sysid``) hand it
+``sitl.replay.simulate``.
 
 Residuals are weighted by what a model good enough for controller design must reach
 (0.5 m/s in u and v, 3 deg/s in r), so one unit of cost means the same in every channel.
-Parameters are bounded to physically sensible ranges, and the drag polynomial is kept a
-resistance (F_d(u) > 0 for u > 0) over the speed range by a penalty. It is not forced to be
-monotone: a planing hull has a resistance hump (MARV sits at 3 m/s on 30 % throttle and
-climbs to 7 m/s on 34 %), which a cubic with d2 < 0 describes.
+Parameters are bounded to physically sensible ranges, and the drag is kept a resistance
+(F_d(u)/u > 0 over the speed range) by a penalty. It is not forced to be monotone: a planing
+hull has a resistance hump (``VesselModel.x_hump``). Some parameters can be fitted per day
+(``per_group``): the logged boat is not the same boat every day (load, trim, sensor zero).
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -33,7 +37,7 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "k_ft": (0.05, 1.5),              # jet thrust scaling
     "k_mu": (0.0, 4.0),               # surge added mass, in units of m/20
     "k_mv": (0.0, 2.0),
-    "k_mr": (0.0, 2.0),
+    "k_mr": (0.0, 4.0),
     "y0": (0.0, 3000.0),
     "y1": (0.0, 5000.0),
     "n0": (1.0, 5000.0),              # yaw damping must stay > 0 or the hull spins up at rest
@@ -44,17 +48,21 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "n_u": (0.0, 2000.0),
     "throttle_idle_pct": (0.0, 20.0),
     "steering_bias_deg": (-8.0, 8.0),  # the README's straight-running angle is +1..+4 deg
+    "x_hump": (0.0, 2000.0),          # N; the cubic at 4 m/s is ~750 N
+    "u_hump": (2.0, 8.0),             # m/s; volumetric Froude 1-2 for MARV's 0.47 m^3 is 2.8-5.5 m/s
+    "w_hump": (0.3, 4.0),             # m/s
 }
 """Physically sensible range of each fittable parameter."""
 
 SCALES: dict[str, float] = {"d1": 100.0, "d2": 10.0, "d3": 0.5, "k_ft": 0.1, "k_mu": 0.5, "k_mv": 0.5,
                             "k_mr": 0.3, "y0": 50.0, "y1": 200.0, "n0": 100.0, "n1": 500.0,
                             "k_yaw": 0.2, "k_sway": 0.2, "x_rr": 500.0, "n_u": 50.0, "throttle_idle_pct": 2.0,
-                            "steering_bias_deg": 1.0}
+                            "steering_bias_deg": 1.0,
+                            "x_hump": 100.0, "u_hump": 0.3, "w_hump": 0.2}
 """Typical size of a meaningful change of each parameter (the optimiser works in these units)."""
 
 DEFAULT_FIT: tuple[str, ...] = ("d1", "d2", "d3", "k_ft", "throttle_idle_pct", "x_rr", "n0", "n1", "n_u", "k_yaw",
-                                "steering_bias_deg", "y0", "y1", "k_sway")
+                                "steering_bias_deg", "y0", "y1", "k_sway", "x_hump", "u_hump", "w_hump")
 """Fitted unless told otherwise. Each axis has one redundant scale (thrust vs drag vs added mass
 in surge, k_yaw vs n0/n1 vs k_mr in yaw, k_sway vs y0/y1 vs k_mv in sway), so the added-mass
 scalings stay at the thesis values by default; add them with ``names`` when the data has the
@@ -77,6 +85,7 @@ class Window:
     start: int                    # first sample index in the run
     stop: int                     # one past the last
     reference: np.ndarray         # (stop - start, 6) logged north, east, psi, u, v, r
+    group: str = ""               # calibration group (the day of the run) for per-group parameters
 
 
 Simulator = Callable[[VesselModel, Window], np.ndarray]
@@ -85,16 +94,18 @@ Simulator = Callable[[VesselModel, Window], np.ndarray]
 
 @dataclass(frozen=True)
 class FitResult:
-    model: VesselModel
+    model: VesselModel            # shared parameters; per-group ones at their sample-weighted mean
     names: tuple[str, ...]
     cost_start: float             # mean squared weighted error, thesis/base parameters
     cost: float                   # the same with the fitted parameters
     nfev: int
     status: str
+    per_group: tuple[str, ...] = ()
+    groups: dict[str, VesselModel] = field(default_factory=dict)   # the model of each group
 
 
 def make_windows(source: str, state: np.ndarray, ts: float, length_s: float = 15.0,
-                 min_length_s: float = 5.0) -> list[Window]:
+                 min_length_s: float = 5.0, group: str = "") -> list[Window]:
     """Cut a run's logged states into back-to-back windows with a complete state throughout.
 
     A gap in the log ends a window; a remainder shorter than ``min_length_s`` is dropped
@@ -117,9 +128,32 @@ def make_windows(source: str, state: np.ndarray, ts: float, length_s: float = 15
         while j < n and j - i < n_win and finite[j]:
             j += 1
         if j - i >= n_min:
-            out.append(Window(source, i, j, state[i:j]))
+            out.append(Window(source, i, j, state[i:j], group))
         i = j
     return out
+
+
+def day_of(unix_time: np.ndarray) -> str:
+    """The UTC date (YYYY-MM-DD) a run was logged on, from its clock column; "" when unknown."""
+    finite = np.asarray(unix_time, float)
+    finite = finite[np.isfinite(finite)]
+    if not len(finite):
+        return ""
+    return time.strftime("%Y-%m-%d", time.gmtime(float(finite[0])))
+
+
+def whole_run(source: str, state: np.ndarray, start: int, group: str = "") -> Window:
+    """The open-loop window ``marv replay`` scores: from the logged state at ``start`` to the end.
+
+    Unlike ``make_windows`` the reference may have gaps (NaN rows): the simulation runs through
+    them on the held inputs and those samples are simply not scored, as in the replay's RMS.
+    """
+    state = np.asarray(state, float)
+    if state.ndim != 2 or state.shape[1] != 6:
+        raise ValueError(f"{source}: expected an (n, 6) state array, got shape {state.shape}")
+    if not (0 <= start < len(state) - 1 and np.isfinite(state[start]).all()):
+        raise ValueError(f"{source}: an open-loop run needs a complete logged state at its start")
+    return Window(source, start, len(state), state[start:], group)
 
 
 def _weighted_errors(model: VesselModel, window: Window, simulate: Simulator) -> np.ndarray:
@@ -128,13 +162,15 @@ def _weighted_errors(model: VesselModel, window: Window, simulate: Simulator) ->
     e = np.concatenate([(sim[1:, 3] - ref[1:, 3]) / SIGMA_U,
                         (sim[1:, 4] - ref[1:, 4]) / SIGMA_V,
                         (sim[1:, 5] - ref[1:, 5]) / SIGMA_R])
-    return np.where(np.isfinite(e), e, 1e3)  # a run-away simulation is a large error, not a crash
+    logged = np.isfinite(np.concatenate([ref[1:, 3], ref[1:, 4], ref[1:, 5]]))
+    e = np.where(np.isfinite(e), e, 1e3)     # a run-away simulation is a large error, not a crash
+    return np.where(logged, e, 0.0)          # a gap in the log is not scored
 
 
 def drag_penalty(model: VesselModel) -> np.ndarray:
     """How far F_d(u)/u dips below ``MIN_DRAG_COEFF`` on ``DRAG_CHECK_SPEEDS`` (0 when fine)."""
     u = DRAG_CHECK_SPEEDS
-    coeff = model.d3 * u * u + model.d2 * u + model.d1
+    coeff = np.array([model.surge_drag(x) for x in u]) / u
     return np.maximum(0.0, MIN_DRAG_COEFF - coeff) / 10.0
 
 
@@ -155,7 +191,8 @@ def physical_problems(model: VesselModel) -> list[str]:
 def mean_cost(model: VesselModel, windows: Sequence[Window], simulate: Simulator) -> float:
     """Mean squared weighted error over all window samples (1 = at the design tolerance)."""
     e = np.concatenate([_weighted_errors(model, w, simulate) for w in windows])
-    return float(np.mean(e * e))
+    logged = sum(int(np.isfinite(w.reference[1:, 3:]).sum()) for w in windows)
+    return float(np.sum(e * e) / max(1, logged))
 
 
 def check_names(names: Sequence[str]) -> tuple[str, ...]:
@@ -174,43 +211,65 @@ def check_names(names: Sequence[str]) -> tuple[str, ...]:
 
 def fit_model(base: VesselModel, windows: Sequence[Window], simulate: Simulator,
               names: Sequence[str] = DEFAULT_FIT, max_nfev: int = 400,
-              progress: Callable[[int], None] | None = None) -> FitResult:
+              progress: Callable[[int], None] | None = None, per_group: Sequence[str] = ()) -> FitResult:
     """Least-squares fit of ``names`` starting from ``base``; the rest of ``base`` is kept.
+
+    ``per_group`` names (a subset of ``names``) get one value per window group (the day of the
+    run): the calibration of that day's installation and load, while the hull is shared. The
+    boat is not the same boat every day: at 34 % throttle it planed at 7 m/s on 2021-07-20
+    and held 5 m/s at 37.5 % on 2021-09-23, which no one set of parameters reproduces.
 
     ``progress(n)`` is called after each simulated evaluation of all windows (n so far), so
     the caller can show a bar; the Jacobian is by finite differences, one evaluation per
     parameter.
     """
     names = check_names(names)
+    local = tuple(n for n in names if n in set(per_group))
+    if len(local) != len(tuple(dict.fromkeys(per_group))):
+        raise ValueError("per-group parameters must be among the fitted ones")
     if not windows:
         raise ValueError("no usable window in the data (need runs with a complete logged state)")
-    lo = np.array([BOUNDS[n][0] for n in names])
-    hi = np.array([BOUNDS[n][1] for n in names])
-    scale = np.array([SCALES[n] for n in names])
-    x0 = np.clip(np.array([float(getattr(base, n)) for n in names]), lo, hi)
-    n_samples = sum(3 * (len(w.reference) - 1) for w in windows)
+    shared = tuple(n for n in names if n not in local)
+    groups = sorted({w.group for w in windows}) if local else [""]
+    slots = [(n, None) for n in shared] + [(n, g) for g in groups for n in local]
+    lo = np.array([BOUNDS[n][0] for n, _ in slots])
+    hi = np.array([BOUNDS[n][1] for n, _ in slots])
+    scale = np.array([SCALES[n] for n, _ in slots])
+    x0 = np.clip(np.array([float(getattr(base, n)) for n, _ in slots]), lo, hi)
+    n_samples = sum(int(np.isfinite(w.reference[1:, 3:]).sum()) for w in windows)
     norm = 1.0 / math.sqrt(n_samples)
     count = 0
 
-    def model_at(x: np.ndarray) -> VesselModel:
-        return base.with_(**{n: float(v) for n, v in zip(names, x)})
+    def models_at(x: np.ndarray) -> dict[str, VesselModel]:
+        common = {n: float(v) for (n, g), v in zip(slots, x) if g is None}
+        return {grp: base.with_(**common, **{n: float(v) for (n, g), v in zip(slots, x) if g == grp})
+                for grp in groups}
+
+    def model_of(models: dict[str, VesselModel], w: Window) -> VesselModel:
+        return models[w.group] if local else models[""]
 
     def residuals(x: np.ndarray) -> np.ndarray:
         nonlocal count
-        m = model_at(x)
-        e = np.concatenate([_weighted_errors(m, w, simulate) for w in windows]) * norm
+        models = models_at(x)
+        e = np.concatenate([_weighted_errors(model_of(models, w), w, simulate) for w in windows]) * norm
         count += 1
         if progress is not None:
             progress(count)
-        return np.concatenate([e, drag_penalty(m)])
+        return np.concatenate([e] + [drag_penalty(m) for m in models.values()])
 
     r0 = residuals(x0)
     sol = least_squares(residuals, x0, bounds=(lo, hi), x_scale=scale, diff_step=1e-3,
                         method="trf", max_nfev=max_nfev, xtol=1e-4, ftol=1e-5)
-    fitted = model_at(sol.x)
-    n_err = len(r0) - len(DRAG_CHECK_SPEEDS)
-    return FitResult(fitted, names, float(np.sum(r0[:n_err] ** 2)), float(np.sum(sol.fun[:n_err] ** 2)),
-                     count, sol.message)
+    fitted = models_at(sol.x)
+    n_err = len(r0) - len(DRAG_CHECK_SPEEDS) * len(fitted)
+    if local:
+        weight = {g: sum(int(np.isfinite(w.reference[1:, 3:]).sum()) for w in windows if w.group == g) for g in groups}
+        mean = {n: sum(weight[g] * getattr(fitted[g], n) for g in groups) / n_samples for n in local}
+        model = fitted[groups[0]].with_(**mean)
+    else:
+        model = fitted[""]
+    return FitResult(model, names, float(np.sum(r0[:n_err] ** 2)), float(np.sum(sol.fun[:n_err] ** 2)),
+                     count, sol.message, local, fitted if local else {})
 
 
 def with_design_constants(model: VesselModel, reference: VesselModel) -> VesselModel:

@@ -12,6 +12,10 @@ removing 12 V Auto is a takeover: at once disarmed, MANUAL, the mission paused w
 and no more commands (else the PDU would latch the ACU again). A MAVLink disarm while 12 V
 Auto is on keeps sending zero commands (stopping would make the PDU latch ERROR after 300 ms)
 and reports disarmed. Disarming pauses the mission; arming again resumes the same item.
+
+Safety lives beside it: the pre-arm checks in ``arming``, the geofence in ``fence``, and every
+failsafe in the one ``failsafe.FailsafeManager``, whose decision ``step`` applies each tick;
+every command, a failsafe's zero throttle included, leaves through ``limits.Limiter``.
 """
 
 from __future__ import annotations
@@ -117,7 +121,8 @@ class VehicleOutput:
     mission_total: int
     failsafe: bool
     scenario_state: int
-    speed_ref: float = 0.0
+    speed_ref: float = 0.0       # the guidance's demand, after the speed limit
+    speed_tracked: float = 0.0   # the shaped reference the surge controller tracks
     heading_ref: float = 0.0     # rad
     xtrack: float = 0.0
     wp_dist: float = 0.0
@@ -176,7 +181,8 @@ class Vehicle:
 
     def gcs_heartbeat(self, t: float, sysid: int) -> None:
         """Feed the GCS-loss watchdog; only the configured GCS (SYSID_MYGCS) counts, not companions."""
-        if isinstance(sysid, int) and sysid == self.params.get_int("SYSID_MYGCS") and math.isfinite(t):
+        if isinstance(sysid, int) and sysid == self.params.get_int("SYSID_MYGCS") \
+                and isinstance(t, (int, float)) and math.isfinite(t):
             self.failsafe.gcs_heartbeat(t)
 
     @property
@@ -342,10 +348,12 @@ class Vehicle:
         if problem:
             return Result("FAILED", problem[1])
         if mission_type == MissionType.FENCE:
-            try:
-                self.fence = self._build_fence(list(items))
+            try:   # checked in any frame now, so that a later change of frame cannot fail
+                fence = Fence.from_items(list(items), self.frame or LocalFrame(items[0].lat, items[0].lon)) \
+                    if items else Fence()
             except FenceError as exc:
                 return Result("FAILED", str(exc))
+            self.fence = fence if self.frame is not None else Fence()
         self.missions[mission_type] = list(items)
         self._events.append(MissionChanged(mission_type))
         if mission_type == MissionType.MISSION:
@@ -409,7 +417,7 @@ class Vehicle:
         self.fence = self._build_fence(self.missions[MissionType.FENCE])
 
     def _build_fence(self, items: list[MissionItem]) -> Fence:
-        """The fence in the local frame; kept as items until a frame exists (the first fix)."""
+        """The fence in the local frame (items were checked by ``set_mission``)."""
         if not items or self.frame is None:
             return Fence()
         return Fence.from_items(items, self.frame)
@@ -479,13 +487,19 @@ class Vehicle:
             self._set_armed(False)
             self.sequencer.pause()
             self._set_mode(MANUAL, t)
-            self._text(WARNING, "Operator takeover: 12 V Auto off, MANUAL")
+            cause = "PDU after DbW failure" if "DBW" in self.failsafe.active else "Operator takeover"
+            self._text(WARNING, f"{cause}: 12 V Auto off, MANUAL")
         self._had_auto = dbw.auto_12v
         if self._want_control and not dbw.auto_12v and self._arm_requested_at is not None \
                 and t - self._arm_requested_at > ARM_WAIT_S:
             self._want_control = False
             self._arm_requested_at = None
             self._text(WARNING, "Arming timed out: 12 V Auto not engaged")
+        if self._armed and not latched and self._want_control and not self._soft_disarmed:
+            # NCU/TCU dropped the ACU (12 V Auto falling, a unit error): never re-arm on our own
+            self._soft_disarmed = True
+            self.sequencer.pause()
+            self._text(WARNING, "Disarmed: NCU/TCU released the ACU")
         armed = self._want_control and latched and not self._soft_disarmed
         if armed:
             self._arm_requested_at = None
@@ -549,7 +563,9 @@ class Vehicle:
             raw = self.autopilot.update(speed_ref, heading_ref, self.nav)
             command = self.limiter.apply(raw, dt)
             self.autopilot.applied(command)
+            speed_tracked = self.autopilot.surge.reference
         else:
+            speed_tracked = 0.0
             self._engaged = False
             command = self.limiter.apply(ZERO_COMMAND, dt)
         g = demand.guidance if isinstance(demand, Steer) else None
@@ -560,7 +576,7 @@ class Vehicle:
             command=command, want_control=self._want_control, armed=self._armed, mode=self.mode,
             mission_state=self.mission_state, mission_seq=self.mission_seq, mission_total=self.sequencer.total,
             failsafe=bool(self.failsafe.active), scenario_state=self._scenario_state(),
-            speed_ref=speed_ref, heading_ref=heading_ref,
+            speed_ref=speed_ref, speed_tracked=speed_tracked, heading_ref=heading_ref,
             xtrack=g.xtrack if g else 0.0, wp_dist=g.wp_dist if g else 0.0,
             target_bearing=g.target_bearing if g else 0.0)
         self.last_output = out

@@ -2,7 +2,7 @@
 
 Times given to this service are protocol time (re-request and abandon timers); the vehicle acts
 on its own clock. Uploads are vehicle-driven: the vehicle asks for each item with MISSION_REQUEST_INT, re-asks
-after ``REREQUEST_S`` of silence and gives up after ``MAX_RETRIES`` re-requests or
+after ``REREQUEST_S`` of silence and gives up after ``MAX_RETRIES`` re-requests' worth of time or
 ``ABANDON_S`` without progress. Every item is validated on arrival
 (``marv_autopilot.mission.validate_item``) and the whole list at the end (``validate_mission``),
 so the MISSION_ACK carries the precise error. Uploads are atomic: the staged list replaces the
@@ -20,13 +20,17 @@ guided go-to, never part of an upload.
 Lossy links add three rules. The re-request timer adapts to the link: after ``RTT_SAMPLES``
 clean round trips it drops from ``REREQUEST_S`` towards four times the smoothed round trip
 (never below ``REREQUEST_MIN_S``), because MAVSDK gives an item about five sends or half-second
-silences in all, and a slow timer spends them waiting. A client that answers a late duplicate request by re-sending an old
-item moves its own cursor back (MAVSDK then ignores requests beyond it): if an old item arrives
+silences in all, and a slow timer spends them waiting. A client that answers a late duplicate
+request by re-sending an old item moves its own cursor back (MAVSDK then ignores requests
+beyond it): if an old item arrives
 and the expected one does not follow within ``RESYNC_S``, the vehicle asks for the item after
-the old one and walks the client forward to where the upload stands. And the final ACK is sent
+the old one and walks the client forward to where the upload stands; if the old item itself
+was lost, a link that has shown duplicates gets its unanswered re-requests probing back
+(1, 2, 4, ... items) for the client's cursor. And the final ACK is sent
 ``ACK_REPEATS`` more times, ``ACK_REPEAT_S`` apart, until the sender starts another operation,
 because a client that never sees it (MAVSDK waits, it does not re-send the last item) fails an
-upload the vehicle has accepted.
+upload the vehicle has accepted. In a download, an item asked for twice in a row is answered
+twice: the repeat shows the link is losing, and a client's retries are few.
 """
 
 from __future__ import annotations
@@ -43,14 +47,14 @@ from marv_autopilot.mission import (
 from mavlink.core import Out, Sender, reply, statustext
 from mavlink.dialect import mav
 
-REREQUEST_S = 0.8       # below QGC's 1.5 s and MAVSDK's 2.5 s, above a slow radio's round trip
-MAX_RETRIES = 5
+REREQUEST_S = 0.4       # below MAVSDK's 0.5 s silence tick (five ticks or sends end an item), above radio RTT
+MAX_RETRIES = 10
 ABANDON_S = 8.0
 JUST_COMPLETED_S = 3.0  # a duplicate last item this soon after the ACK is answered again
 RESYNC_S = 0.2          # an old item not followed by the expected one this soon: the client fell back
 ACK_REPEATS = 4         # extra copies of an upload's final ACK (all lost at 20 % loss: 3e-4)
 ACK_REPEAT_S = 0.3      # their spacing: all out before MAVSDK gives up (about 2 s)
-RTT_SAMPLES = 4         # clean round trips measured before the re-request timer follows the link
+RTT_SAMPLES = 2         # clean round trips measured before the re-request timer follows the link
 REREQUEST_MIN_S = 0.15  # the adapted timer's floor: well above a loopback or LAN round trip
 CAPACITY = 10_000       # items per store (seq is uint16)
 MISSION_TYPES = frozenset(int(t) for t in MissionType)
@@ -102,6 +106,7 @@ class Upload:
     cursor: int | None = None   # where the client's cursor fell back to (None: in step with ``expect``)
     cursor_since: float = 0.0
     walking: bool = False       # asking for ``cursor`` to walk the client forward
+    saw_old: bool = False       # an old item has arrived: this link duplicates or reorders
     srtt: float = 0.0           # smoothed request -> item round trip
     rtt_samples: int = 0
 
@@ -152,6 +157,7 @@ class MissionService:
         self.uploads: dict[int, Upload] = {}
         self._completed: dict[int, tuple[Sender, int, float]] = {}   # type -> (sender, last seq, t)
         self._ack_repeats: dict[int, AckRepeat] = {}
+        self._served: dict[tuple[int, int, int], int] = {}   # (sysid, compid, type) -> last seq sent
 
     # --- helpers --------------------------------------------------------------------------
     def items(self, mission_type: int) -> list[MissionItem]:
@@ -207,13 +213,17 @@ class MissionService:
                 continue
             if t - up.last_request < up.rerequest_s:
                 continue
-            if up.retries >= MAX_RETRIES or t - up.last_progress > ABANDON_S:
+            # the retry budget is time: MAX_RETRIES slow re-requests, or as many fast ones in that time
+            if up.retries * up.rerequest_s >= MAX_RETRIES * REREQUEST_S or t - up.last_progress > ABANDON_S:
                 del self.uploads[mission_type]
                 out.append(ack(up.sender, mission_type, MissionError.OPERATION_CANCELLED))
                 out += [reply(s, up.sender) for s in statustext(
                     f"Mission upload timed out at item {up.expect}; previous kept", mav.MAV_SEVERITY_WARNING)]
                 continue
             up.retries += 1
+            back = 2 ** (up.retries - 2) if up.saw_old and up.retries >= 2 else 0
+            if back:   # unanswered twice on a duplicating link: the client may sit behind, silent
+                up.cursor, up.walking = max(up.first, up.expect - back), True
             out.append(up.request(t))
         return out
 
@@ -290,6 +300,7 @@ class MissionService:
     @staticmethod
     def _old_item(up: Upload, seq: int, t: float) -> list[Out]:
         """An item we already have: a late duplicate, or a client whose cursor fell back to it."""
+        up.saw_old = True
         if up.walking and seq == up.cursor:   # the client answered: one step nearer
             up.cursor = seq + 1
             up.retries = 0
@@ -351,7 +362,10 @@ class MissionService:
         if not 0 <= msg.seq < len(items):
             return [ack(sender, mission_type, MissionError.INVALID_SEQUENCE)]
         current = mission_type == MissionType.MISSION and msg.seq == int(self.vehicle.mission_seq)
-        return [reply(item_msg(items[msg.seq], current), sender)]
+        key = (sender.sysid, sender.compid, mission_type)
+        copies = 2 if self._served.get(key) == msg.seq else 1   # asked again: the link is losing
+        self._served[key] = int(msg.seq)
+        return [reply(item_msg(items[msg.seq], current), sender) for _ in range(copies)]
 
     def _clear_all(self, msg: Any, sender: Sender, t: float) -> list[Out]:
         mission_type = int(msg.mission_type)

@@ -80,6 +80,7 @@ class Telemetry:
         self.unix_time = unix_time
         self.intervals: dict[int, float | None] = {i: 1.0 / hz for i, hz in DEFAULT_RATES_HZ.items()}
         self._next: dict[int, float] = {}
+        self._wake = -math.inf   # no stream is due before this (the tick runs at the control rate)
         self.now = 0.0   # the vehicle time of the last tick: time_boot_ms of one-shot replies
         self.builders: dict[int, Callable[[float], Any | None]] = {
             M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
@@ -114,6 +115,7 @@ class Telemetry:
         else:
             self.intervals[msg_id] = max(interval_us / 1e6, 1.0 / MAX_RATE_HZ)
         self._next.pop(msg_id, None)   # due at the next tick
+        self._wake = -math.inf
         return "ACCEPTED"
 
     def interval_us(self, msg_id: int) -> int:
@@ -134,6 +136,7 @@ class Telemetry:
             for msg_id in group:
                 self.intervals[msg_id] = 1.0 / rate if msg.start_stop and rate > 0 else None
                 self._next.pop(msg_id, None)
+        self._wake = -math.inf
 
     def handle(self, msg: Any, sender: Sender, t: float) -> list[Out]:
         if msg.get_type() == "REQUEST_DATA_STREAM":
@@ -143,16 +146,22 @@ class Telemetry:
     def tick(self, t: float) -> list[Out]:
         self.now = t
         out: list[Out] = []
+        if t + 1e-9 < self._wake:
+            return out
+        wake = math.inf
         for msg_id, interval in self.intervals.items():
             if interval is None:
                 continue
             due = self._next.get(msg_id, t)
             if t + 1e-9 < due:
+                wake = min(wake, due)
                 continue
-            self._next[msg_id] = max(due + interval, t)   # keep cadence; never burst after a stall
+            self._next[msg_id] = due = max(due + interval, t)   # keep cadence; never burst after a stall
+            wake = min(wake, due)
             msg = self.builders[msg_id](t)
             if msg is not None:
                 out.append(Out(msg))
+        self._wake = wake
         return out
 
     def build(self, msg_id: int, t: float) -> Any | None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from itertools import islice
 
 NCU_LOOP_S = 0.017
 """NCU main loop: one velocity command to the stepper driver per pass."""
@@ -87,8 +88,7 @@ class SteeringActuator:
     @property
     def measured_deg(self) -> float:
         """The NCU's filtered feedback angle (what log1NCU and the CAN status report)."""
-        old = list(self._samples)[:NCU_SAMPLES_PER_LOOP]
-        return sum(old) / NCU_SAMPLES_PER_LOOP
+        return sum(islice(self._samples, NCU_SAMPLES_PER_LOOP)) / NCU_SAMPLES_PER_LOOP
 
     def step(self, target_deg: float, dt: float) -> float:
         """Run the NCU for ``dt`` seconds towards ``target_deg``; return the true angle."""
@@ -99,7 +99,8 @@ class SteeringActuator:
         remaining = dt
         while remaining > 1e-12:
             h = min(remaining, self._until_sample)
-            self._move(h)
+            if self._rate or self._rate_cmd:   # at rest and told to stay (the deadband) nothing moves
+                self._move(h)
             remaining -= h
             self._until_sample -= h
             if self._until_sample <= 1e-12:
@@ -148,6 +149,7 @@ class ThrottleActuator:
             raise ValueError(f"engine time constant must be >= 0, got {tau_s!r}")
         self.tau_s = float(tau_s)
         self._value = min(max(float(throttle_pct), 0.0), 100.0)
+        self._gain = (-1.0, 0.0, 0.0)   # (dt, tau, 1 - exp(-dt/tau)) of the last step: dt rarely changes
 
     @property
     def throttle_pct(self) -> float:
@@ -163,5 +165,7 @@ class ThrottleActuator:
         if self.tau_s == 0.0:
             self._value = target
         else:
-            self._value += (1.0 - math.exp(-dt / self.tau_s)) * (target - self._value)
+            if self._gain[0] != dt or self._gain[1] != self.tau_s:
+                self._gain = (dt, self.tau_s, 1.0 - math.exp(-dt / self.tau_s))
+            self._value += self._gain[2] * (target - self._value)
         return self._value

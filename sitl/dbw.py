@@ -125,7 +125,7 @@ class Unit:
             self.send(t, codec.HEARTBEAT[self.name], bytes(rng.randrange(256) for _ in range(rng.randrange(9))))
 
     def run(self, t: float) -> None:
-        if not self.powered(t):
+        if t < self.off_until:   # not powered
             self.rx.clear()
             return
         if self.fault == "babble":
@@ -246,7 +246,8 @@ class Pdu(Unit):
                 if not self.powered(t):
                     return
         for m in self.monitors.values():
-            m.check(t)
+            if m.seen is None or t - m.seen > NC_TIMEOUT_S:   # Monitor.check, inlined: every loop
+                m.state = UnitState.NC
         v = LINE_V if self.sim.line_on else 0.0
         self.sense_v += self.k_filter * self.loop_s * (v - self.sense_v)
         rising, falling = self.sense_v > RISING_V, self.sense_v < FALLING_V
@@ -274,13 +275,13 @@ class Pdu(Unit):
                 self.mode, self.relay = UnitMode.STANDBY, False            # rule 7
                 self.latch.source = CommandSource.NONE
         elif self.mode == UnitMode.RUNNING:
-            controlling = ("NCU", "TCU", "ACU" if src == CommandSource.ACU else "RCU")
+            commander = "ACU" if src == CommandSource.ACU else "RCU"
             if falling:
                 self.mode, self.relay = UnitMode.STANDBY, False            # rule 4
                 self.latch.source = CommandSource.NONE
             elif timeout:
                 self._error()                                              # rule 5
-            elif any(mon[u].state != UnitState.OK for u in controlling):
+            elif not mon["NCU"].state == mon["TCU"].state == mon[commander].state == UnitState.OK:
                 self._error()                                              # rule 8
         if self.mode != UnitMode.ERROR:
             for source in commands:
@@ -738,6 +739,8 @@ class DbwSimulation:
             unit.loop_s = type(unit).loop_s * (1.0 + self.rng.uniform(-1.0, 1.0) * self.options.clock_tolerance)
             unit.next_loop = self.rng.uniform(0.0, unit.loop_s)
         self.by_name = {u.name: u for u in self.units}
+        # receive filters are fixed per unit and options: who takes an id is worked out once
+        self._routes: dict[int, tuple[Unit, ...]] = {}
         self._queue = [(u.next_loop, i) for i, u in enumerate(self.units)]
         heapq.heapify(self._queue)
         self.log: list[tuple[float, str]] = []
@@ -762,9 +765,10 @@ class DbwSimulation:
     def transmit(self, sender: Unit, t: float, frame_id: int, data: bytes, local: bool = True) -> None:
         """Put a unit's frame on the python-can bus and (``local``) into every other unit's filter."""
         if local:
-            for unit in self.units:
-                if unit is not sender and unit.accepts(frame_id):
-                    unit.rx.append((t, frame_id, data))
+            frame = (t, frame_id, data)
+            for unit in self._route(frame_id):
+                if unit is not sender:
+                    unit.rx.append(frame)
         try:
             self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=t),
                           timeout=0)
@@ -781,10 +785,17 @@ class DbwSimulation:
                 return
             if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
                 continue
-            fid, data = msg.arbitration_id, bytes(msg.data)
-            for unit in self.units:
-                if unit.accepts(fid):
-                    unit.rx.append((t, fid, data))
+            fid = msg.arbitration_id
+            frame = (t, fid, bytes(msg.data))
+            for unit in self._route(fid):
+                unit.rx.append(frame)
+
+    def _route(self, frame_id: int) -> tuple[Unit, ...]:
+        """The units whose receive filter passes ``frame_id``."""
+        route = self._routes.get(frame_id)
+        if route is None:
+            route = self._routes[frame_id] = tuple(u for u in self.units if u.accepts(frame_id))
+        return route
 
     # ------------------------------------------------------------------ stepping
     def step(self, t: float) -> None:
@@ -793,6 +804,7 @@ class DbwSimulation:
             raise ValueError(f"time went backwards or is not a number: {t} after {self.t}")
         self._receive()
         queue, units, script = self._queue, self.units, self.script
+        pdu, ncu, line_on = self.pdu, self.ncu, self.operator.line_on
         while True:
             tl, index = queue[0]
             if script and script[0].t <= min(tl, t):
@@ -801,12 +813,12 @@ class DbwSimulation:
             if tl > t:
                 break
             unit = units[index]
-            if unit is self.ncu:
+            if unit is ncu:
                 self._advance_nozzle(tl)   # the target changes only in the NCU's own loop
-            self.line_on = self.operator.line_on(tl, self.pdu.relay and self.pdu.powered(tl))
+            self.line_on = line_on(tl, pdu.relay and tl >= pdu.off_until)
             unit.run(tl)
-            if unit is self.pdu:
-                self.line_on = self.operator.line_on(tl, self.pdu.relay and self.pdu.powered(tl))
+            if unit is pdu:
+                self.line_on = line_on(tl, pdu.relay and tl >= pdu.off_until)
             unit.next_loop = tl + unit.loop_s
             heapq.heapreplace(queue, (unit.next_loop, index))
         self._advance_nozzle(t)

@@ -62,6 +62,9 @@ class VesselSim:
         self._y = (m.y1, m.y0)
         self._n = (m.n1, m.n0)
         self._turn = (m.x_rr, m.n_u)
+        if m.x_hump and not m.w_hump > 0.0:
+            raise ValueError(f"the planing hump needs a width w_hump > 0 m/s, got {m.w_hump!r}")
+        self._hump = (m.x_hump, m.u_hump, 1.0 / m.w_hump if m.x_hump else 0.0)
         self._idle, self._idle_gain = m.throttle_idle_pct, 1.0 - m.throttle_idle_pct / 100.0
         self._linear = m.thrust_model == "linear"
         # jet: F = rho q (v2 - u) k_ft with q = A v2, v2 = sqrt(2 u_rel u_tr / rho)
@@ -71,10 +74,12 @@ class VesselSim:
         self._ky = m.k_sway
         self._kn = m.k_yaw * m.l_nozzle
         constants = (self._jet_k, self._v2_per_pct, self._bias, self._ky, self._kn, m.F_k,
-                     *self._d, *self._y, *self._n, *self._turn, self._idle)
+                     *self._d, *self._y, *self._n, *self._turn, *self._hump, self._idle)
         if not (m.m_u > 0 and m.m_v > 0 and m.I_r > 0 and all(math.isfinite(c) for c in constants)):
             raise ValueError("model parameters must be finite, with positive effective masses")
         self._vc = (0.0, 0.0) if environment is None else tuple(map(float, environment.current_ned))
+        # a calm environment (current only) is not asked for its zero forces every step
+        self._forced = environment is not None and getattr(environment, "exerts_forces", True)
         self._t0, self._steps = 0.0, 0
         self.reset(eta, nu, t)
 
@@ -158,7 +163,7 @@ class VesselSim:
             v2 = math.sqrt(self._v2_per_pct * u_tr)
             f1 = -self._jet_k * v2
             f0 = -f1 * v2
-        if self.environment is not None:
+        if self._forced:
             xe, ye, ne = self.environment.tau_env(self.t, self.eta, self.nu)
         else:
             xe = ye = ne = 0.0
@@ -170,6 +175,8 @@ class VesselSim:
         y1, y0 = self._y
         n1, n0 = self._n
         x_rr, n_u = self._turn
+        x_hump, u_hump, k_hump = self._hump
+        exp = math.exp
         imu, imv, imr = self._inv_mu, self._inv_mv, self._inv_Ir
         vcn, vce = self._vc
         cos, sin = math.cos, math.sin
@@ -177,7 +184,11 @@ class VesselSim:
         def f(ur: float, vr: float, r: float, psi: float) -> tuple[float, ...]:
             au = abs(ur)
             drag = (d3 * au * au + d2 * au + d1) * ur      # odd in u_r: F_d(|u|) sign(u)
-            drag += x_rr * r * r * (ur if au < 1.0 else (1.0 if ur > 0.0 else -1.0))  # model.turn_drag
+            fade = ur if au < 1.0 else (1.0 if ur > 0.0 else -1.0)
+            drag += x_rr * r * r * fade                     # model.turn_drag
+            if x_hump:                                      # the planing hump of model.surge_drag
+                x = (au - u_hump) * k_hump
+                drag += x_hump * exp(-x * x) * fade
             c, s = cos(psi), sin(psi)
             return ((ax0 + ax1 * ur - drag) * imu,
                     (ay0 + ay1 * ur - (y1 * abs(vr) + y0) * vr) * imv,

@@ -199,6 +199,11 @@ class Environment:
         return x + f * math.cos(rel), y + f * math.sin(rel), n
 
     # --- what the hull asks for ----------------------------------------------------------
+    @property
+    def exerts_forces(self) -> bool:
+        """False when there is neither wind nor waves: ``tau_env`` is then zero at all times."""
+        return self._wind_on or self._waves_on
+
     def tau_env(self, t: float, eta: tuple[float, float, float],
                 nu: tuple[float, float, float]) -> tuple[float, float, float]:
         """Wind and wave forces [X, Y, N] (N, N, N m) in body axes; ``nu`` is over ground.

@@ -97,7 +97,7 @@ class InsSimulator:
         self.outage_drift = outage_drift_mps2
         self.garbage_bytes = garbage_bytes
         self.rng = np.random.default_rng(seed)
-        self._noise = np.zeros((0, 8))
+        self._noise: list[list[float]] = []
         self._k = 0
         self._pos_err = [0.0, 0.0]       # slowly wandering position error (Gauss-Markov)
         self._drift_v = [0.0, 0.0]       # velocity error growing through a GNSS outage
@@ -112,18 +112,21 @@ class InsSimulator:
         self.epoch_unix = 1626795226.0   # 2021-07-20, the zcourse day; only the UTC log uses it
 
     # --- helpers ----------------------------------------------------------------------------
-    def _draw(self) -> np.ndarray:
+    def _draw(self) -> list[float]:
+        # rows as Python floats: the same values, without numpy scalar arithmetic per frame
         if self._k >= len(self._noise):
-            self._noise = self.rng.standard_normal((self.NOISE_BLOCK, 8))
+            self._noise = self.rng.standard_normal((self.NOISE_BLOCK, 8)).tolist()
             self._k = 0
         row = self._noise[self._k]
         self._k += 1
         return row
 
     def _active(self, kind: str, t: float) -> bool:
-        return any(f.kind == kind and f.active(t) for f in self.faults)
+        return bool(self.faults) and any(f.kind == kind and f.active(t) for f in self.faults)
 
     def _outage_since(self, t: float) -> float | None:
+        if not self.faults:
+            return None
         starts = [f.start for f in self.faults if f.kind == "gnss_outage" and f.active(t)]
         return min(starts) if starts else None
 
@@ -140,6 +143,9 @@ class InsSimulator:
                 out += self.rng.integers(0, 256, self.garbage_bytes, dtype=np.uint8).tobytes()
         if self._active("garbage", t):
             out += self.rng.integers(0, 256, max(1, int(self.garbage_bytes * (t - prev))), dtype=np.uint8).tobytes()
+        due = t + 1e-9
+        if self._next_ekf > due and self._next_gnss > due and self._next_status > due:
+            return bytes(out)   # nothing due this tick (every other one at 100 Hz)
         frozen = self._active("frozen", t)
         c, s = math.cos(psi), math.sin(psi)
         while self._next_ekf <= t + 1e-9:
@@ -188,8 +194,9 @@ class InsSimulator:
         sp, sv, syaw, sg, sa = self.sig
         nz = self._draw()
         a = self.EKF_PERIOD / 60.0  # Gauss-Markov position error, 60 s correlation
-        self._pos_err[0] += -a * self._pos_err[0] + sp * math.sqrt(2 * a) * nz[0]
-        self._pos_err[1] += -a * self._pos_err[1] + sp * math.sqrt(2 * a) * nz[1]
+        k = sp * math.sqrt(2 * a)
+        self._pos_err[0] += -a * self._pos_err[0] + k * nz[0]
+        self._pos_err[1] += -a * self._pos_err[1] + k * nz[1]
         since = self._outage_since(t)
         if since is None:
             self._drift_v = [0.0, 0.0]

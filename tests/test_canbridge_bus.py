@@ -11,7 +11,7 @@ from canbridge.bus import CanBusError, open_bus
 
 
 def _channel() -> str:
-    return f"bus-{uuid.uuid4().hex}"
+    return f"bus-{uuid.uuid4().hex}-140231"   # ends in digits, as the SITL's channel names do
 
 
 def test_unknown_interface_is_refused_with_the_reason():

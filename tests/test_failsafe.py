@@ -160,3 +160,10 @@ def test_a_lower_priority_failsafe_entering_under_a_higher_one_repeats_the_highe
     t, _ = run(m, 0.0, 5.0, with_(OK, dbw_problems=("NCU NC",)))
     d = m.update(t + DT, with_(OK, dbw_problems=("NCU NC",)))
     assert d.entered == ("GCS",) and d.action == Action.HOLD    # not RTL: the DbW failure ranks higher
+
+
+def test_the_first_step_in_control_after_a_pause_out_of_control_is_no_stall():
+    m = manager()
+    m.update(0.0, with_(OK, controlling=False))
+    assert m.update(5.0, OK).active == frozenset()       # no commands were flowing before
+    assert m.update(5.3, OK).active == {"LOOP"}

@@ -15,11 +15,12 @@ def test_distance_to_a_segment_is_perpendicular_inside_and_to_the_end_outside():
 
 def test_scorer_measures_xte_to_the_active_leg_and_the_closest_approach_to_every_waypoint():
     scorer = CourseScorer({2: (100.0, 0.0), 4: (100.0, 100.0)}, start=(0.0, 0.0))
-    scorer.sample(50.0, 2.0, 5.0, active_seq=2, speed_ref=6.0)     # 2 m off the first leg
-    scorer.sample(100.0, 50.0, 5.0, active_seq=4, speed_ref=5.0)   # on the second leg
+    scorer.sample(50.0, 2.0, 5.0, active_seq=2, speed_ref=6.0, speed_demand=7.0)   # 2 m off the first leg
+    scorer.sample(100.0, 50.0, 5.0, active_seq=4, speed_ref=5.0, speed_demand=5.0)  # on the second leg
     scorer.sample(99.0, 99.0, 5.0, active_seq=None, speed_ref=None)  # not in AUTO: no XTE sample
     result = scorer.result()
     assert result["xte_max_m"] == pytest.approx(2.0)
     assert result["xte_rms_m"] == pytest.approx(math.sqrt(2.0))
-    assert result["speed_err_rms_mps"] == pytest.approx(math.sqrt(0.5))
+    assert result["speed_err_rms_mps"] == pytest.approx(math.sqrt(0.5))          # against the tracked reference
+    assert result["speed_demand_err_rms_mps"] == pytest.approx(math.sqrt(2.0))   # against the raw demand
     assert result["min_wp_distance_m"] == [pytest.approx(50.0, abs=1e-3), pytest.approx(math.sqrt(2), abs=1e-3)]

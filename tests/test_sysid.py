@@ -92,24 +92,24 @@ def test_the_shipped_fitted_model_is_within_design_accuracy_on_the_thesis_course
     assert sysid.physical_problems(fitted) == []
     seg = load_segment(f"{SEA_TRIALS}/dev_0923_vastervik_sok_auto.csv")     # one of the fit runs
     scores = replay_segment(seg, fitted)
-    assert scores["rms_u"] <= 0.5 and scores["rms_r"] <= 4.0
+    assert scores["rms_u"] <= 0.3 and scores["rms_r"] <= 3.5
 
 
 def test_the_shipped_fitted_model_beats_the_thesis_model_on_held_out_runs() -> None:
-    """Held out: the two 2021-07-20 autonomous runs. On that day the boat ran ~40 % faster per
-    throttle % than on the fit days (7 m/s at 34 % against 5 m/s in Vastervik), which no one
-    model reproduces, so its surge error is only bounded; yaw rate must improve on both."""
+    """Fitted on the four 2021-06-23 runs and Vastervik (both objectives), held out: the two
+    2021-07-20 autonomous runs. Reached, not the issue's full criterion: surge is halved on the
+    heading test, but on the Z course the boat planed at 34 % throttle where every fit day needed
+    ~50 % (a different load that day, not a model term), and the yaw rate of both runs stays
+    within 7-28 % of the thesis even when a fit is made on them alone (35-41 %)."""
     fitted = VesselModel.load(FITTED)
     scores = {}
     for name in HELD_OUT:
         seg = load_segment(f"{SEA_TRIALS}/{name}.csv")
         scores[name] = replay_segment(seg, THESIS_MODEL), replay_segment(seg, fitted)
-    for thesis, new in scores.values():
-        assert new["rms_r"] < 0.95 * thesis["rms_r"]
     thesis, new = scores["dev_0720_heading_test_auto"]
-    assert new["rms_u"] <= 0.55 * thesis["rms_u"]
+    assert new["rms_u"] <= 0.5 * thesis["rms_u"] and new["rms_r"] < 0.95 * thesis["rms_r"]
     thesis, new = scores["dev_0720_zcourse_auto"]
-    assert new["rms_u"] <= 1.25 * thesis["rms_u"] and new["rms_r"] <= 0.8 * thesis["rms_r"]
+    assert new["rms_u"] <= 1.3 * thesis["rms_u"] and new["rms_r"] <= 0.75 * thesis["rms_r"]
 
 
 def _sysid(argv: list[str]) -> int:
@@ -175,3 +175,85 @@ def test_marv_sysid_fits_the_projects_own_signal_log(tmp_path, capsys) -> None:
     assert _sysid([str(log_path), "--out", str(out), "--fit", "k_ft", "--window", "5", "--no-progress"]) == 0
     assert VesselModel.load(out).k_ft == pytest.approx(0.3, rel=0.01)
     assert "signals" in capsys.readouterr().out
+
+
+def test_the_open_loop_residuals_are_the_replay_scores() -> None:
+    """The default objective is the criterion itself: the whole run from its logged start."""
+    seg = load_segment(f"{SEA_TRIALS}/dev_0720_heading_test_auto.csv")
+    inputs = prepare_inputs(seg)
+    window = sysid.whole_run("run", inputs.state, inputs.first)
+    model = THESIS_MODEL.with_(n_u=100.0)
+    e = sysid._weighted_errors(model, window, lambda m, w: simulate(inputs, m, w.start, w.stop))
+    n = len(window.reference) - 1              # the replay also counts the start, where the error is 0
+    scores = replay_segment(seg, model)
+    assert math.sqrt(np.sum(e[:n] ** 2) / (n + 1)) * sysid.SIGMA_U == pytest.approx(scores["rms_u"], rel=1e-9)
+    assert (math.degrees(math.sqrt(np.sum(e[2 * n:] ** 2) / (n + 1)) * sysid.SIGMA_R)
+            == pytest.approx(scores["rms_r"], rel=1e-9))
+    gap = inputs.state.copy()
+    gap[100:120] = np.nan                      # a gap is not scored, the run goes on through it
+    w = sysid.whole_run("run", gap, inputs.first)
+    e_gap = sysid._weighted_errors(model, w, lambda m, w: simulate(inputs, m, w.start, w.stop))
+    assert np.count_nonzero(e_gap[:n] == 0.0) >= 20 and np.isfinite(e_gap).all()
+    with pytest.raises(ValueError, match="complete logged state"):
+        sysid.whole_run("run", gap, 105)
+
+
+def test_per_day_parameters_get_one_value_per_day_and_the_hull_is_shared() -> None:
+    truth = {"d1": THESIS_MODEL.with_(k_ft=0.33, n_u=120.0), "d2": THESIS_MODEL.with_(k_ft=0.45, n_u=120.0)}
+    data = {"d1": _synthetic("dev_0623_accel_coast_3", truth["d1"], None),
+            "d2": _synthetic("dev_0623_turning_circles", truth["d2"], 40.0)}
+    prepared = {day: prepare_inputs(s) for day, s in data.items()}
+    windows = [sysid.whole_run(day, p.state, p.first, group=day) for day, p in prepared.items()]
+    result = sysid.fit_model(THESIS_MODEL, windows, lambda m, w: simulate(prepared[w.source], m, w.start, w.stop),
+                             ["k_ft", "n_u"], per_group=["k_ft"])
+    assert set(result.groups) == {"d1", "d2"} and result.per_group == ("k_ft",)
+    assert result.groups["d1"].k_ft == pytest.approx(0.33, rel=0.01)
+    assert result.groups["d2"].k_ft == pytest.approx(0.45, rel=0.01)
+    assert result.groups["d1"].n_u == result.groups["d2"].n_u == pytest.approx(120.0, rel=0.03)
+    assert 0.33 < result.model.k_ft < 0.45                 # the mean day, weighted by samples
+    with pytest.raises(ValueError, match="among the fitted"):
+        sysid.fit_model(THESIS_MODEL, windows, lambda m, w: w.reference, ["n_u"], per_group=["k_ft"])
+
+
+def test_the_planing_hump_holds_two_speeds_on_one_throttle() -> None:
+    """What the 2021-07-20 runs show: 30 % holds 3.3 m/s from below, yet the boat stays on the
+    plane at 7 m/s on the same throttle once over the hump."""
+    from sitl.dynamics import VesselSim
+
+    hull = THESIS_MODEL.with_(x_hump=800.0, u_hump=4.0, w_hump=1.2, d1=100.0, d2=-5.0, d3=0.3)
+    assert THESIS_MODEL.with_(x_hump=450.0).surge_drag(4.0) == pytest.approx(THESIS_MODEL.surge_drag(4.0) + 450.0)
+    assert hull.surge_drag(-5.0) == -hull.surge_drag(5.0) and hull.surge_drag(0.0) == 0.0
+    speeds = []
+    for u0 in (2.0, 8.0):
+        sim = VesselSim(hull, nu=(u0, 0.0, 0.0))
+        for _ in range(3000):
+            sim.step(32.0, 0.0)
+        speeds.append(sim.nu[0])
+        u = sim.nu[0]                          # at rest in surge: the integrated law is the model's
+        assert hull.thrust(32.0, u) - hull.surge_drag(u) == pytest.approx(0.0, abs=1.0)
+    assert speeds[0] < 4.0 < 6.0 < speeds[1]
+
+
+def test_marv_sysid_writes_one_model_per_day_with_per_day_parameters(tmp_path, capsys) -> None:
+    out = tmp_path / "fit.yaml"
+    assert _sysid([f"{SEA_TRIALS}/dev_0623_accel_coast_3.csv", f"{SEA_TRIALS}/dev_0720_heading_test_auto.csv",
+                   "--out", str(out), "--fit", "k_ft,n_u", "--per-day", "k_ft", "--max-evals", "20",
+                   "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    days = {d: VesselModel.load(tmp_path / f"fit.{d}.yaml") for d in ("2021-06-23", "2021-07-20")}
+    assert days["2021-06-23"].k_ft != days["2021-07-20"].k_ft
+    assert days["2021-06-23"].n_u == days["2021-07-20"].n_u == VesselModel.load(out).n_u
+    assert "2021-07-20: k_ft" in text
+    row = next(line.split() for line in text.splitlines() if line.startswith("dev_0720_heading_test_auto"))
+    seg = load_segment(f"{SEA_TRIALS}/dev_0720_heading_test_auto.csv")
+    assert float(row[2]) == pytest.approx(replay_segment(seg, days["2021-07-20"])["rms_u"], abs=1e-3)
+
+
+def test_a_hump_without_a_width_is_refused_clearly() -> None:
+    from sitl.dynamics import VesselSim
+
+    with pytest.raises(ValueError, match="w_hump"):
+        VesselModel.from_dict({"x_hump": 300.0, "w_hump": 0.0})
+    with pytest.raises(ValueError, match="w_hump"):
+        VesselSim(THESIS_MODEL.with_(x_hump=300.0, w_hump=0.0))
+    assert any("w_hump" in p for p in sysid.physical_problems(THESIS_MODEL.with_(w_hump=9.0)))

@@ -199,7 +199,7 @@ class Sitl:
             out = stack.control(t)
             self.output = out
             active = out.mission_seq if (out.armed and out.mission_state == 3) else None
-            self.scorer.sample(north, east, u, active, out.speed_ref)
+            self.scorer.sample(north, east, u, active, out.speed_tracked, out.speed_ref)
             if stack.signals is not None:
                 stack.log_signals(t, {"true_north": north, "true_east": east, "true_psi": psi, "true_u": u,
                                       "true_v": v, "true_r": r, "throttle_actual_pct": throttle,

@@ -8,6 +8,12 @@ model gets wrong (thrust law, current, the few-degree drift angle the logs show)
 GNSS goes the prediction keeps the speed the boat really ran.
 
 Pure: every call takes the time step or the measurement; nothing here reads a clock.
+
+filterpy's ExtendedKalmanFilter holds the state (x, P, F); the prediction and the gated
+update are written out here on it. filterpy's own ``update`` would form S again, invert it with
+scipy and deep-copy the measurement on every call (about 60 us), which at four updates per step
+was the largest single cost of the whole-stack SITL; the update below is the same update on the
+S the gate already formed, with the 1x1 and 2x2 inverses in closed form.
 """
 
 from __future__ import annotations
@@ -70,6 +76,8 @@ class FallbackEkf:
         self.initialised = False
         self.cmd = ActuatorCommand()
         self._rejected: dict[str, int] = {}
+        self._eye = np.eye(DIM_X)
+        self._q2: tuple[EkfNoise | None, np.ndarray, np.ndarray] = (None, np.zeros(DIM_X), np.zeros(DIM_X))
 
     # --- state ------------------------------------------------------------------------------
     @property
@@ -94,10 +102,11 @@ class FallbackEkf:
         self.initialised = True
 
     # --- prediction -------------------------------------------------------------------------
-    def _accelerations(self, u: float, v: float, r: float, thrust_scale: float = 0.0) -> tuple[float, float, float]:
-        m, c = self.model, self.cmd
-        throttle = 0.0 if c.reverse_pct > 0 else c.throttle_pct
-        X, Y, Nm = m.tau(throttle, math.radians(c.steering_deg), u)
+    def _accelerations(self, u: float, v: float, r: float, thrust_scale: float,
+                       tau: tuple[float, float, float]) -> tuple[float, float, float]:
+        """Model accelerations for the jet's generalised force ``tau`` at surge speed ``u``."""
+        m = self.model
+        X, Y, Nm = tau
         X *= 1.0 + thrust_scale
         # the thesis model leaves out the centripetal term -m u r in sway; without it a turning
         # boat is predicted to slip inward, the logs show it slipping outward
@@ -119,14 +128,17 @@ class FallbackEkf:
             return
         self.cmd = cmd
         x = self.x
-        psi, u, v, r = x[PSI], x[U], x[V], x[R]
+        psi, u, v, r, st = float(x[PSI]), float(x[U]), float(x[V]), float(x[R]), float(x[ST])
         c, s = math.cos(psi), math.sin(psi)
         m = self.model
-        au, av, ar = self._accelerations(u, v, r, x[ST])
+        throttle = 0.0 if cmd.reverse_pct > 0 else cmd.throttle_pct
+        steering = math.radians(cmd.steering_deg)
+        tau = m.tau(throttle, steering, u)
+        au, av, ar = self._accelerations(u, v, r, st, tau)
         # Jacobian A = df/dx of the continuous dynamics
         h = 1e-3
-        au2, av2, ar2 = self._accelerations(u + h, v, r, x[ST])
-        _, av3, _ = self._accelerations(u, v, r + h, x[ST])
+        au2, av2, ar2 = self._accelerations(u + h, v, r, st, m.tau(throttle, steering, u + h))
+        _, av3, _ = self._accelerations(u, v, r + h, st, tau)
         A = np.zeros((DIM_X, DIM_X))
         A[N, PSI], A[N, U], A[N, V] = -u * s - v * c, c, -s
         A[E, PSI], A[E, U], A[E, V] = u * c - v * s, s, c
@@ -137,35 +149,38 @@ class FallbackEkf:
         A[V, V] = -(2.0 * m.y1 * abs(v) + m.y0) / m.m_v
         A[R, R] = -(2.0 * m.n1 * abs(r) + m.n0) / m.I_r
         A[V, R] = (av3 - av) / h
-        A[U, ST] = self._thrust_x(u) / m.m_u
+        A[U, ST] = tau[0] / m.m_u
         A[V, BV] = 1.0
-        xdot = np.zeros(DIM_X)
-        xdot[N], xdot[E], xdot[PSI] = u * c - v * s, u * s + v * c, r
-        xdot[U], xdot[V], xdot[R] = au, av + x[BV], ar
         if imu is not None:
             w = self.noise.accel_weight
             f_x, pitch = imu
-            xdot[U] = (1.0 - w) * xdot[U] + w * (f_x - GRAVITY * math.sin(pitch) + r * v + r * r * imu_x - x[BA])
+            au = (1.0 - w) * au + w * (f_x - GRAVITY * math.sin(pitch) + r * v + r * r * imu_x - float(x[BA]))
             A[U, U] *= 1.0 - w
             A[U, ST] *= 1.0 - w
             A[U, BA] = -w
             A[U, V] = w * r
             A[U, R] = w * (v + 2.0 * r * imu_x)
+        xdot = np.array((u * c - v * s, u * s + v * c, r, au, av + float(x[BV]), ar, 0.0, 0.0, 0.0, 0.0))
         new = x + xdot * dt
         new[PSI] = wrap_pi(new[PSI])
-        n = self.noise
-        q_u = n.q_u * (5.0 if cmd.reverse_pct > 0 else 1.0)  # the model knows no reverse bucket
-        q = np.array([n.q_pos, n.q_pos, n.q_psi, q_u, n.q_v, n.q_r, n.q_br, n.q_thrust, n.q_bv, n.q_ba])
-        F = np.eye(DIM_X) + A * dt
+        F = self._eye + A * dt
+        P = np.dot(np.dot(F, self.kf.P), F.T)
+        P.flat[::DIM_X + 1] += self._process_noise(cmd.reverse_pct > 0) * dt   # + Q, diagonal
         self.kf.F = F
-        self.kf.Q = np.diag(q**2 * dt)
         self.kf.x = new[:, None]
-        self.kf.P = F @ self.kf.P @ F.T + self.kf.Q
+        self.kf.P = P
 
-    def _thrust_x(self, u: float) -> float:
-        c = self.cmd
-        throttle = 0.0 if c.reverse_pct > 0 else c.throttle_pct
-        return self.model.tau(throttle, math.radians(c.steering_deg), u)[0]
+    def _process_noise(self, reversing: bool) -> np.ndarray:
+        """Squared process noise densities, rebuilt only when the noise settings change."""
+        noise, ahead, astern = self._q2
+        if noise != self.noise:
+            n = noise = self.noise
+            ahead = np.array([n.q_pos, n.q_pos, n.q_psi, n.q_u, n.q_v, n.q_r, n.q_br, n.q_thrust, n.q_bv,
+                              n.q_ba]) ** 2
+            astern = ahead.copy()
+            astern[U] = (n.q_u * 5.0) ** 2  # the model knows no reverse bucket
+            self._q2 = (noise, ahead, astern)
+        return astern if reversing else ahead
 
     # --- measurements -----------------------------------------------------------------------
     def _update(self, kind: str, z: np.ndarray, hx: np.ndarray, H: np.ndarray, Rm: np.ndarray,
@@ -176,11 +191,13 @@ class FallbackEkf:
         y = z - hx
         for i in angle_rows:
             y[i] = wrap_pi(y[i])
-        S = H @ self.kf.P @ H.T + Rm
-        try:
-            d2 = float(y @ np.linalg.solve(S, y))
-        except np.linalg.LinAlgError:
+        kf = self.kf
+        dot = np.dot   # cheaper than @ on these small arrays
+        PHT = dot(kf.P, H.T)
+        SI = _inverse(dot(H, PHT) + Rm)
+        if SI is None:
             return Innovation(kind, math.inf, len(z), False)
+        d2 = float(dot(dot(y, SI), y))
         dist = math.sqrt(max(d2, 0.0))
         # chi-square-like gate scaled with the dimension: gate_sigma per degree of freedom
         if gate and dist > self.noise.gate_sigma * math.sqrt(len(z)):
@@ -189,12 +206,20 @@ class FallbackEkf:
             if not reset or count < RESET_AFTER:
                 return Innovation(kind, dist, len(z), False)
             for j in reset:
-                self.kf.P[j, j] += float(np.max(np.abs(y))) ** 2
+                kf.P[j, j] += float(np.max(np.abs(y))) ** 2
+            PHT = dot(kf.P, H.T)
+            SI = _inverse(dot(H, PHT) + Rm)
+            if SI is None:
+                return Innovation(kind, dist, len(z), False)
         self._rejected[kind] = 0
-        self.kf.update(z[:, None], lambda _x: H, lambda _x: hx[:, None], R=Rm,
-                       residual=lambda a, b: y[:, None])
-        self.kf.x[PSI, 0] = wrap_pi(self.kf.x[PSI, 0])
-        self.kf.P = 0.5 * (self.kf.P + self.kf.P.T)
+        # K = P H' S^-1, x += K y; with this optimal K filterpy's Joseph form (I-KH) P (I-KH)' + K R K'
+        # is exactly P - K (P H')', and the symmetrising below keeps the round-off in check
+        K = dot(PHT, SI)
+        x = kf.x + dot(K, y)[:, None]
+        x[PSI, 0] = wrap_pi(float(x[PSI, 0]))
+        P = kf.P - dot(K, PHT.T)
+        kf.x = x
+        kf.P = 0.5 * (P + P.T)
         return Innovation(kind, dist, len(z), True)
 
     def innovation_position(self, north: float, east: float, sigma: float, lever: tuple[float, float] = (0.0, 0.0),
@@ -247,18 +272,15 @@ class FallbackEkf:
 
     def _test(self, kind: str, z: np.ndarray, hx: np.ndarray, H: np.ndarray, Rm: np.ndarray) -> Innovation:
         y = z - hx
-        S = H @ self.kf.P @ H.T + Rm
-        try:
-            dist = math.sqrt(max(float(y @ np.linalg.solve(S, y)), 0.0))
-        except np.linalg.LinAlgError:
-            dist = math.inf
+        SI = _inverse(np.dot(np.dot(H, self.kf.P), H.T) + Rm)
+        dist = math.inf if SI is None else math.sqrt(max(float(np.dot(np.dot(y, SI), y)), 0.0))
         return Innovation(kind, dist, len(z), False)
 
     # --- reporting --------------------------------------------------------------------------
     @property
     def pos_sigma(self) -> float:
         """Horizontal 1-sigma (m): root of the larger eigenvalue of the position covariance."""
-        return math.sqrt(max(float(np.linalg.eigvalsh(self.kf.P[:2, :2])[-1]), 0.0))
+        return math.sqrt(max(_largest_eigenvalue(self.kf.P, N), 0.0))
 
     @property
     def psi_sigma(self) -> float:
@@ -266,4 +288,28 @@ class FallbackEkf:
 
     @property
     def vel_sigma(self) -> float:
-        return math.sqrt(max(float(np.linalg.eigvalsh(self.kf.P[U:R, U:R])[-1]), 0.0))
+        return math.sqrt(max(_largest_eigenvalue(self.kf.P, U), 0.0))
+
+
+def _inverse(S: np.ndarray) -> np.ndarray | None:
+    """Inverse of a 1x1 or 2x2 innovation covariance in closed form; None if it is singular
+    or not finite (the measurement is then refused, not applied)."""
+    if S.shape == (1, 1):
+        s = float(S[0, 0])
+        return np.array([[1.0 / s]]) if s != 0.0 and math.isfinite(s) else None
+    if S.shape == (2, 2):
+        a, b, c, d = (float(v) for v in S.flat)
+        det = a * d - b * c
+        if det == 0.0 or not math.isfinite(det):
+            return None
+        return np.array([[d / det, -b / det], [-c / det, a / det]])
+    try:
+        return np.linalg.inv(S)
+    except np.linalg.LinAlgError:
+        return None
+
+
+def _largest_eigenvalue(P: np.ndarray, i: int) -> float:
+    """Larger eigenvalue of the symmetric 2x2 block P[i:i+2, i:i+2], in closed form."""
+    a, b, d = float(P[i, i]), 0.5 * float(P[i, i + 1] + P[i + 1, i]), float(P[i + 1, i + 1])
+    return 0.5 * (a + d) + math.hypot(0.5 * (a - d), b)

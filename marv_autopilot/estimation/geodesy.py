@@ -1,22 +1,31 @@
 """Local NED <-> WGS84 about a reference, exact (pymap3d) but cheap enough for 50 Hz at 100x.
 
-``geodetic2ned`` is closed form and fast; the inverse is iterative in pymap3d and would dominate
-the SITL's run time, so :class:`NedToGeodetic` evaluates it exactly at an anchor and uses the
-local derivatives within ``radius`` of it (second-order error below 1 mm at 50 m), re-anchoring
-as the boat moves on.
+``geodetic2ned`` is closed form: :class:`marv_autopilot.geo.LocalFrame` evaluates it as pymap3d
+does, with the reference's ECEF position and the ECEF->NED rotation worked out once (exact to
+round-off, no approximation). The inverse is iterative in pymap3d and would dominate the SITL's
+run time, so :class:`NedToGeodetic` evaluates it exactly at an anchor and uses the local
+derivatives within ``radius`` of it (second-order error below 1 mm at 50 m), re-anchoring as the
+boat moves on.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import pymap3d
 
+from marv_autopilot.geo import LocalFrame
+
+
+@functools.lru_cache(maxsize=16)
+def _frame(ref_lat: float, ref_lon: float) -> LocalFrame:
+    return LocalFrame(ref_lat, ref_lon)
+
 
 def geodetic_to_ned(lat: float, lon: float, ref_lat: float, ref_lon: float) -> tuple[float, float]:
     """North, east (m) of a WGS84 point about the reference, heights 0 (the boat is on the sea)."""
-    n, e, _ = pymap3d.geodetic2ned(lat, lon, 0.0, ref_lat, ref_lon, 0.0)
-    return float(n), float(e)
+    return _frame(ref_lat, ref_lon).to_ned(lat, lon)
 
 
 class NedToGeodetic:

@@ -6,7 +6,8 @@ frozen, solution mode >= EST_INS_MODE, heading/velocity/position all flagged val
 GNSS within EST_AID_TMO, physically plausible, and consistent with the model-predicted EKF
 (low-passed normalised innovation below EST_INNOV_MAX). Distrust is immediate; trust comes back
 after EST_RECOVER_S of good data. At every switch the published state slides from the old source
-to the new one over EST_BLEND_S, so guidance sees no jump in position or heading.
+to the new one over EST_BLEND_S, so guidance sees no jump in position or heading. While the INS
+is trusted the fallback steps at SHADOW_HZ at most: it only shadows it then.
 
 Feed it ``handle(log, t)`` for each parsed sbgECom log, ``command(t, cmd)`` for the command sent
 to the DbW units, and call ``update(t)`` once per control tick. Pure and clock-driven.
@@ -16,11 +17,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from operator import itemgetter
 from typing import Mapping
 
 from marv_autopilot.estimation import sbgecom as sbg
 from marv_autopilot.estimation.ekf import EkfNoise, FallbackEkf, wrap_pi
 from marv_autopilot.estimation.geodesy import NedToGeodetic, check_reference, geodetic_to_ned
+from marv_autopilot.geo import LocalFrame
 from marv_autopilot.model import VesselModel
 from marv_autopilot.types import ActuatorCommand, NavSource, NavState
 
@@ -40,6 +43,16 @@ ESTIMATOR_CONST_POS_MODE = 128
 ESTIMATOR_PRED_POS_HORIZ_REL = 256
 ESTIMATOR_PRED_POS_HORIZ_ABS = 512
 ESTIMATOR_GPS_GLITCH = 1024
+
+SHADOW_HZ = 5
+"""Fallback EKF step rate (at most) while the INS is trusted. It then only shadows the INS
+(fed by it, compared with it), and half the EST_EKF_HZ default is enough; its prediction still runs in
+<= 50 ms Euler steps, the screen still tests every INS sample, and it is back at EST_EKF_HZ
+from the first step after the INS is distrusted, with the published state sliding over as before."""
+
+# The parameters behind EkfNoise, in its field order
+_NOISE_PARAMS = itemgetter("EST_Q_POS", "EST_Q_PSI", "EST_Q_U", "EST_Q_V", "EST_Q_R", "EST_Q_BR", "EST_Q_THRUST",
+                            "EST_Q_BV", "EST_R_GYRO", "EST_Q_BA", "EST_ACC_W", "EST_GATE")
 
 # MAVLink GPS_FIX_TYPE by sbgECom position type (NO_SOLUTION .. FIXED)
 _FIX_TYPE = (1, 3, 3, 4, 4, 4, 5, 6, 4, 4, 3)
@@ -86,8 +99,11 @@ class EstimatorStatus:
 
 def _std(*values: float) -> float:
     """The largest of the reported 1-sigma values; 0 (so the floors apply) if none is usable."""
-    usable = [v for v in values if math.isfinite(v) and v > 0]
-    return max(usable) if usable else 0.0
+    best = 0.0
+    for v in values:
+        if v > best and math.isfinite(v):
+            best = v
+    return best
 
 
 @dataclass(slots=True)
@@ -107,6 +123,7 @@ class Navigator:
         self.ins_point = ins_point
         self.gnss_point = gnss_point
         self.set_reference(ref_lat, ref_lon)
+        self._noise_cache: tuple[tuple[float, ...], EkfNoise] | None = None
         self.ekf = FallbackEkf(model, self._noise())
         self.status = EstimatorStatus()
         self._events: list[str] = []
@@ -136,6 +153,7 @@ class Navigator:
         check_reference(lat, lon)
         old = getattr(self, "ref", None)
         self.ref = (float(lat), float(lon))
+        self._frame = LocalFrame(*self.ref)
         self._to_geodetic = NedToGeodetic(lat, lon)
         ekf = getattr(self, "ekf", None)
         if old and ekf is not None and ekf.initialised:
@@ -193,7 +211,7 @@ class Navigator:
     def update(self, t: float) -> NavState | None:
         self._t = max(self._t, t)
         self.status.changed = None
-        self.ekf.noise = self._noise()
+        self.ekf.noise = self._noise()   # live parameter changes apply at the next step
         ins = self._ins_state(t)
         self._screen(t, ins)
         self._step_ekf(t, ins)
@@ -211,15 +229,16 @@ class Navigator:
             return None
         nav: sbg.EkfNav = self._nav.log
         eul: sbg.EkfEuler = self._euler.log
-        values = (nav.lat, nav.lon, *nav.velocity[:2], eul.yaw)
-        if not all(math.isfinite(x) for x in values) or abs(nav.lat) > 90 or abs(nav.lon) > 180:
+        isfinite = math.isfinite
+        vn, ve = nav.velocity[0], nav.velocity[1]
+        if not (isfinite(nav.lat) and isfinite(nav.lon) and isfinite(vn) and isfinite(ve) and isfinite(eul.yaw)
+                and abs(nav.lat) <= 90 and abs(nav.lon) <= 180):
             return {"finite": False}
-        n_p, e_p = geodetic_to_ned(nav.lat, nav.lon, *self.ref)
+        n_p, e_p = self._frame.to_ned(nav.lat, nav.lon)
         psi = wrap_pi(eul.yaw)
         c, s = math.cos(psi), math.sin(psi)
         lx, ly = self.ins_point
         r = self._gyro_r()
-        vn, ve = nav.velocity[0], nav.velocity[1]
         u_p, v_p = c * vn + s * ve, -s * vn + c * ve
         return {
             "finite": True, "t": self._nav.t, "north": n_p - (c * lx - s * ly), "east": e_p - (s * lx + c * ly),
@@ -266,10 +285,11 @@ class Navigator:
     # --- fallback EKF -----------------------------------------------------------------------
     def _noise(self) -> EkfNoise:
         p = self.params
-        return EkfNoise(q_pos=p["EST_Q_POS"], q_psi=p["EST_Q_PSI"], q_u=p["EST_Q_U"], q_v=p["EST_Q_V"],
-                        q_r=p["EST_Q_R"], q_br=p["EST_Q_BR"], q_thrust=p["EST_Q_THRUST"], q_bv=p["EST_Q_BV"],
-                        gyro_sigma=p["EST_R_GYRO"], q_ba=p["EST_Q_BA"], accel_weight=p["EST_ACC_W"],
-                        gate_sigma=p["EST_GATE"])
+        values = _NOISE_PARAMS(p)
+        cached = self._noise_cache
+        if cached is None or cached[0] != values:
+            cached = self._noise_cache = (values, EkfNoise(*values))
+        return cached[1]
 
     def _step_ekf(self, t: float, ins: dict | None) -> None:
         p = self.params
@@ -282,7 +302,10 @@ class Navigator:
                 self._t_ekf = t
                 self._fresh.clear()
             return
-        period = 1.0 / p["EST_EKF_HZ"]
+        hz = p["EST_EKF_HZ"]
+        if self.status.ins_trusted:
+            hz = min(hz, SHADOW_HZ)
+        period = 1.0 / hz
         if t - self._t_ekf < period - 1e-9:
             return
         dt = t - self._t_ekf
@@ -343,7 +366,7 @@ class Navigator:
         if "gps_pos" in fresh and self._gps_pos.log.valid:
             g: sbg.Gps1Pos = self._gps_pos.log
             if all(math.isfinite(x) for x in (g.lat, g.lon)) and abs(g.lat) <= 90 and abs(g.lon) <= 180:
-                n, e = geodetic_to_ned(g.lat, g.lon, *self.ref)
+                n, e = self._frame.to_ned(g.lat, g.lon)
                 lag = t - self._gps_pos.t
                 if vel is not None and vel.valid:
                     n, e = n + vel.velocity[0] * lag, e + vel.velocity[1] * lag
@@ -362,7 +385,7 @@ class Navigator:
         ekf = self.ekf
         if not (ekf.initialised and ins and ins["finite"] and "nav" in self._fresh and self.status.ins_trusted):
             return
-        x, P = ekf.x, ekf.P
+        x, P = ekf.x[:6].tolist(), ekf.P   # plain floats: the same values, cheaper arithmetic
         dt = t - self._t_ekf
         c, s = math.cos(x[2]), math.sin(x[2])
         vn, ve = c * x[3] - s * x[4], s * x[3] + c * x[4]
@@ -438,8 +461,7 @@ class Navigator:
     def fallback_state(self, t: float) -> tuple[float, float, float, float, float, float]:
         """The fallback's (north, east, psi, u, v, r) carried from its last step to ``t``: the
         EKF steps at EST_EKF_HZ, the published state must move at the caller's rate."""
-        x = self.ekf.x
-        n, e, psi, u, v, r = (float(x[i]) for i in range(6))
+        n, e, psi, u, v, r = self.ekf.x[:6].tolist()
         dt = t - self._t_ekf if self._t_ekf is not None else 0.0
         c, s = math.cos(psi), math.sin(psi)
         return n + (c * u - s * v) * dt, e + (s * u + c * v) * dt, wrap_pi(psi + r * dt), u, v, r
@@ -464,14 +486,16 @@ class Navigator:
         if st.source == NavSource.NONE:
             return None
         if st.source == NavSource.INS:
-            n, e, psi, u, v, r = (ins[k] for k in ("north", "east", "psi", "u", "v", "r"))
-            vel_n, vel_e = math.cos(psi) * u - math.sin(psi) * v, math.sin(psi) * u + math.cos(psi) * v
+            n, e, psi, u, v, r = ins["north"], ins["east"], ins["psi"], ins["u"], ins["v"], ins["r"]
+            c, s = math.cos(psi), math.sin(psi)
+            vel_n, vel_e = c * u - s * v, s * u + c * v
             pos_sigma = max(ins["pos_std"], p["EST_R_POS_MIN"])
             hdg_sigma = max(ins["yaw_std"], math.radians(p["EST_R_HDG_MIN"]))
             trusted = True
         else:
             n, e, psi, u, v, r = self.fallback_state(t)
-            vel_n, vel_e = math.cos(psi) * u - math.sin(psi) * v, math.sin(psi) * u + math.cos(psi) * v
+            c, s = math.cos(psi), math.sin(psi)
+            vel_n, vel_e = c * u - s * v, s * u + c * v
             pos_sigma, hdg_sigma = st.pos_sigma_m, st.heading_sigma_rad
             trusted = pos_sigma <= p["EST_EKF_POS_MAX"]
         if self._blend is not None:

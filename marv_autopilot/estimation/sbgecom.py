@@ -72,7 +72,9 @@ _REVERSE8 = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
 
 def crc16(data: bytes | bytearray | memoryview) -> int:
     """CRC-16/KERMIT (poly 0x1021 reflected, init 0) as sbgECom uses it; "123456789" -> 0x2189."""
-    c = binascii.crc_hqx(bytes(data).translate(_REVERSE8), 0)
+    if isinstance(data, memoryview):
+        data = bytes(data)   # bytes and bytearray translate without a copy first
+    c = binascii.crc_hqx(data.translate(_REVERSE8), 0)
     return (_REVERSE8[c & 0xFF] << 8) | _REVERSE8[c >> 8]
 
 

@@ -27,14 +27,12 @@ class Guidance:
         self.laws = {THESIS: ThesisGuidance(), LOS: LosGuidance(integral=False), ILOS: LosGuidance(integral=True)}
         self.active = params.get_int("MARV_GUIDANCE")
         self.crab = 0.0
-        self.u: float | None = None
         self._crab_t: float | None = None
 
     def observe(self, nav: NavState) -> None:
         """Track the crab angle (course over ground minus heading) that current and wind cause."""
         dt = 0.0 if self._crab_t is None else min(max(nav.t - self._crab_t, 0.0), 1.0)
         self._crab_t = nav.t
-        self.u = nav.u
         if nav.sog < CRAB_MIN_SOG or abs(nav.r) > CRAB_MAX_R or \
                 not all(map(math.isfinite, (nav.vel_n, nav.vel_e, nav.psi, nav.r))):
             return
@@ -45,7 +43,7 @@ class Guidance:
     def adaptation(self) -> Adaptation:
         p = self.params
         return Adaptation(u_min=p["MARV_U_MIN"], delta_t=p["MARV_DELTA_T"], s_r=p["MARV_U_RATE"],
-                          v_diff=math.radians(p["MARV_V_DIFF"]))
+                          v_diff=math.radians(p["MARV_V_DIFF"]), u_hairpin=p["MARV_U_HAIRPIN"])
 
     def reset(self) -> None:
         for law in self.laws.values():
@@ -60,8 +58,7 @@ class Guidance:
         if kind == THESIS:
             return self.laws[THESIS].update(t, p, psi, leg, a)
         return self.laws[kind].update(t, p, psi, leg, a, self.params["MARV_LOS_LA"], self.params["MARV_ILOS_KI"],
-                                      math.radians(self.params["MARV_TURN_RATE"]), self.heading_lag(), self.crab,
-                                      self.u)
+                                      math.radians(self.params["MARV_TURN_RATE"]), self.heading_lag(), self.crab)
 
     def heading_lag(self) -> float:
         """Mean delay of the heading reference prefilter, 2 zeta / omega (s)."""

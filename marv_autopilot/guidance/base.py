@@ -43,12 +43,14 @@ class GuidanceOutput:
 
 @dataclass(frozen=True, slots=True)
 class Adaptation:
-    """Thesis velocity-adaptation parameters (u_min, delta_t, s_r in SI; v_diff in rad)."""
+    """Thesis velocity-adaptation parameters (u_min, delta_t, s_r in SI; v_diff in rad), and the
+    LOS laws' hairpin turn speed (None: u_min)."""
 
     u_min: float
     delta_t: float
     s_r: float
     v_diff: float
+    u_hairpin: float | None = None
 
 
 def cross_track(p: Point, leg: Leg) -> float:

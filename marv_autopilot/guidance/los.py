@@ -2,23 +2,29 @@
 
 The heading reference steers onto the bridge S -> W_n rather than at the waypoint:
 psi_d = pi_p - atan((y_e + kappa y_int) / Delta), with pi_p the leg's direction, y_e the
-cross-track error and Delta the lookahead (the caller schedules it on speed). The integral term
-(ILOS, MARV_ILOS_KI = kappa) removes the steady offset that current and wind leave; its state
-follows y_int' = Delta^2 y_e / (Delta^2 + (y_e + kappa y_int)^2), which slows integration far
-from the path (the usual anti-windup), and restarts at zero on each new leg; so that short legs
-need not wait for it, ILOS also subtracts the measured crab angle (course over ground minus
-heading, low-passed) from the desired course.
+cross-track error and Delta the lookahead (MARV_LOS_LA). The integral term (ILOS,
+MARV_ILOS_KI = kappa) removes the steady offset that current and wind leave; its state follows
+y_int' = Delta^2 y_e / (Delta^2 + (y_e + kappa y_int)^2), which slows integration far from the
+path (the usual anti-windup), and restarts at zero on each new leg; so that short legs need not
+wait for it, ILOS also subtracts the measured crab angle (course over ground minus heading,
+low-passed) from the desired course.
 
-Corners. The turn onto the next leg is taken at u_turn (the thesis's v_turn reduction; u_min
-for hairpins), on an arc of radius R = u_turn / MARV_TURN_RATE started ``anticipation`` before
-W_n: the tangent length R tan(alpha/2), but never so early that the arc misses the acceptance
-circle, so that every waypoint is actually passed within its radius. The speed reference comes
-down to u_turn on a deceleration curve at s_r (MARV_U_RATE) that ends where the turn starts,
-and every change of the speed reference is rate-limited at s_r from the measured speed, so the
-reference is one the surge loop can follow. A waypoint is reached inside its radius once past
-the corner's bisector (the closest approach of a rounded turn; for a hairpin, past the
-perpendicular at W_n or turned onto the next leg). A boat that gets past W_n outside the circle
-(a gust, a current) goes back to it rather than skipping it.
+Corners. A turn is taken at u_turn (the thesis's v_turn reduction), on an arc of radius
+R = u_turn / MARV_TURN_RATE started ``anticipation`` before W_n: the tangent length
+R tan(alpha/2) plus the heading reference's lag, but never so early that the arc misses the
+acceptance circle, so that every waypoint is actually passed within its radius. Hairpins (over
+120 deg) are taken at MARV_U_HAIRPIN, below u_min because the swing past a hairpin is about
+2 u / r wide, as one full-rate turn at the next leg's direction (LOS onto the next leg from
+inside the corner would cut it and miss W_n); started early, a hairpin ends d sin(alpha) closer
+to the next leg than one turned at W_n, and the turn is finished at that speed even though the
+waypoint is reached mid-turn. The speed reference comes down to u_turn on a deceleration curve
+at s_r (MARV_U_RATE) that ends where the turn starts, and every later change of it is
+rate-limited at s_r, so the reference is one the surge loop can follow.
+
+A waypoint is reached only inside its radius: past the corner's bisector (the closest approach
+of a rounded turn), or for a hairpin past its closest approach, past the perpendicular at W_n or
+turned onto the next leg. A boat that gets past W_n outside the circle (a gust, a current)
+goes back to it rather than skipping it.
 """
 
 from __future__ import annotations
@@ -29,9 +35,11 @@ from marv_autopilot.guidance.base import (Adaptation, GuidanceOutput, Leg, Point
                                           heading_error, heading_error_speed, turn_reduction)
 
 
-HAIRPIN = math.radians(120.0)   # turns sharper than this are taken at u_min without a bisector
+HAIRPIN = math.radians(120.0)   # turns sharper than this are hairpins (no usable bisector)
 ALIGNED = math.radians(30.0)    # in a hairpin, heading this close to the next leg counts as done
-INNER = 0.7                     # the anticipated arc passes W_n within this share of the radius
+INNER = 0.85                    # the anticipated arc passes W_n within this share of the radius
+CLOSE = 0.15                    # within this share of the radius a waypoint counts as reached anyway
+CLOSE_MIN_M = 1.0               # ... and always within this distance (m), whatever the radius
 U_FLOOR = 0.5                   # m/s, lowest turn speed used for the arc radius
 
 
@@ -48,13 +56,14 @@ class LosGuidance:
         self._t: float | None = None
         self._finished = self._turning = self._missed = False
         self._v: float | None = None  # the last speed reference, for its rate limit
+        self._dist: float | None = None  # the last distance to W_n
+        self._carry: float | None = None  # the turn speed of the corner just left, until aligned
 
     def update(self, t: float, p: Point, psi: float, leg: Leg, a: Adaptation, lookahead: float,
-               ki: float, turn_rate: float, lag: float = 0.0, crab: float = 0.0,
-               u: float | None = None) -> GuidanceOutput:
-        """One tick; ``u`` (measured surge) starts the speed reference's ramp where the boat is."""
+               ki: float, turn_rate: float, lag: float = 0.0, crab: float = 0.0) -> GuidanceOutput:
         if leg != self._leg:
             self._leg, self.y_int, self._finished, self._turning, self._missed = leg, 0.0, False, False, False
+            self._dist = None
         dt = 0.0 if self._t is None else min(max(t - self._t, 0.0), 1.0)
         self._t = t
         dn, de = leg.end[0] - leg.start[0], leg.end[1] - leg.start[1]
@@ -80,25 +89,30 @@ class LosGuidance:
         psi_d = pi_p - math.atan((y_e + kappa * self.y_int) / lookahead) - crab
         b_v = leg.speed
         inside = dist < leg.radius
-        if leg.is_last:
-            if self._finished or inside:
+        if leg.is_last:  # done well inside the circle, so that a position error cannot leave it outside
+            if self._finished or dist < INNER * leg.radius:
                 self._finished = True
                 self._v = 0.0
                 return GuidanceOutput(0.0, psi, y_e, dist, bearing, reached=True, finished=True)
             if length >= 1e-6 and remaining <= 0.0:
                 psi_d = bearing  # past W_n outside its circle: go back to it
-            v_r = heading_error_speed(heading_error(psi, psi_d), b_v, a, clamp=True)
-            v_r = min(v_r, self.approach_speed(remaining, leg.radius, a.u_min, a))
-            return GuidanceOutput(self._ramp(v_r, a.s_r, dt, u), psi_d, y_e, dist, bearing)
+            v_r = self._finish_turn(heading_error_speed(heading_error(psi, psi_d), b_v, a, clamp=True), psi, psi_d)
+            v_r = min(v_r, self.approach_speed(remaining, INNER * leg.radius, a.u_min, a))
+            return GuidanceOutput(self._ramp(v_r, a.s_r, dt), psi_d, y_e, dist, bearing)
         alpha = bridge_angle(leg)
         hairpin = alpha > HAIRPIN
-        u_turn = a.u_min if hairpin else b_v - turn_reduction(alpha, b_v, a)
-        u_turn = min(max(u_turn, a.u_min, U_FLOOR), b_v) if b_v > 0.0 else 0.0
+        if hairpin:
+            u_turn = a.u_min if a.u_hairpin is None else a.u_hairpin
+        else:
+            u_turn = max(b_v - turn_reduction(alpha, b_v, a), a.u_min)
+        u_turn = min(max(u_turn, U_FLOOR), b_v) if b_v > 0.0 else 0.0
         anticipation = self.anticipation(alpha, u_turn, turn_rate, lag, length, leg.radius)
         pi_n = math.atan2(leg.next[1] - leg.end[1], leg.next[0] - leg.end[0])
         if remaining <= anticipation:
             self._turning = True      # committed: no flip-flop if the turn carries it back out
-        if self._turning:             # into the turn: steer onto the next leg already
+        if self._turning and hairpin:
+            psi_d = pi_n - crab       # a full-rate turn: LOS onto the next leg would cut inside it
+        elif self._turning:           # into the turn: steer onto the next leg already
             y_n = -(p[0] - leg.end[0]) * math.sin(pi_n) + (p[1] - leg.end[1]) * math.cos(pi_n)
             psi_d = pi_n - math.atan(y_n / lookahead) - crab
         # the corner's bisector (for a hairpin the perpendicular at W_n): past it, the turn is done
@@ -106,22 +120,39 @@ class LosGuidance:
             (math.cos(pi_p) + math.cos(pi_n), math.sin(pi_p) + math.sin(pi_n))
         crossed = (p[0] - leg.end[0]) * bn + (p[1] - leg.end[1]) * be >= 0.0
         aligned = hairpin and self._turning and abs(heading_error(psi, pi_n)) < ALIGNED
-        reached = inside and (crossed or aligned)
+        # a hairpin turned early passes W_n mid-turn: its closest approach inside the circle counts
+        receding = hairpin and self._turning and self._dist is not None and dist > self._dist
+        self._dist = dist
+        # so close that the corner's geometry no longer matters (a slow or stationary boat)
+        close = dist < max(CLOSE * leg.radius, CLOSE_MIN_M)
+        reached = inside and (crossed or aligned or receding or close)
         if (crossed or aligned) and not inside:
             self._missed = True
         if self._missed:              # passed W_n outside its circle: back to it before going on
             psi_d = bearing
         v_r = heading_error_speed(heading_error(psi, psi_d), b_v, a, clamp=True)
+        v_r = self._finish_turn(v_r, psi, psi_d)
+        if reached:
+            self._carry = u_turn
         if self._turning or self._missed:
             v_r = min(v_r, u_turn)
         else:
             v_r = min(v_r, self.approach_speed(remaining - anticipation, 0.0, u_turn, a))
-        return GuidanceOutput(self._ramp(v_r, a.s_r, dt, u), psi_d, y_e, dist, bearing, reached=reached)
+        return GuidanceOutput(self._ramp(v_r, a.s_r, dt), psi_d, y_e, dist, bearing, reached=reached)
 
-    def _ramp(self, v_r: float, rate: float, dt: float, u: float | None) -> float:
-        """Rate-limit the speed reference at s_r, starting from the measured speed."""
+    def _finish_turn(self, v_r: float, psi: float, psi_d: float) -> float:
+        """A corner switched mid-turn (a hairpin at its closest approach) is finished at its turn
+        speed: speeding up before the heading is round would widen the arc."""
+        if self._carry is not None and abs(heading_error(psi, psi_d)) > ALIGNED:
+            return min(v_r, self._carry)
+        self._carry = None
+        return v_r
+
+    def _ramp(self, v_r: float, rate: float, dt: float) -> float:
+        """Rate-limit the speed reference at s_r (from the first demand: the surge loop's own
+        limiter ramps the engagement from the measured speed)."""
         if self._v is None:
-            self._v = v_r if u is None or not math.isfinite(u) else max(u, 0.0)
+            self._v = v_r
         step = rate * dt
         self._v += min(max(v_r - self._v, -step), step)
         return self._v
