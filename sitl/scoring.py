@@ -28,9 +28,13 @@ class CourseScorer:
 
     The closest approaches are worked out in blocks of positions rather than per sample: one
     numpy pass per few thousand samples instead of five per control tick, the same minima.
+    Memory stays constant however long the run (a soak flies for hours): RMS figures are running
+    sums, and the XTE's 95th percentile comes from a histogram of 1 cm bins.
     """
 
     BLOCK = 4096
+    XTE_BIN_M = 0.01
+    XTE_BINS = 100_000          # up to 1 km; anything further counts in the last bin (max stays exact)
 
     def __init__(self, waypoints: dict[int, tuple[float, float]], start: tuple[float, float]) -> None:
         """``waypoints`` maps mission seq -> (north, east) of each NAV_WAYPOINT, in mission order."""
@@ -44,9 +48,12 @@ class CourseScorer:
         self._wp = np.array([waypoints[s] for s in self.order], dtype=float).reshape(-1, 2)
         self._min2 = np.full(len(self.order), np.inf)
         self._track: list[tuple[float, float]] = []   # positions not yet in _min2
-        self._xte: list[float] = []
-        self._speed_err: list[float] = []
-        self._demand_err: list[float] = []
+        self._xte_hist = [0] * self.XTE_BINS
+        self._xte_n = 0
+        self._xte_sq = 0.0
+        self._xte_max = 0.0
+        self._speed = [0, 0.0]      # samples, sum of squared errors against the tracked reference
+        self._demand = [0, 0.0]     # ... against the guidance's raw demand
 
     def sample(self, north: float, east: float, u: float, active_seq: int | None, speed_ref: float | None,
                speed_demand: float | None = None) -> None:
@@ -55,12 +62,27 @@ class CourseScorer:
         if len(self._track) >= self.BLOCK:
             self._closest()
         if active_seq in self.waypoints:
-            self._xte.append(distance_to_segment((north, east), self._leg_start[active_seq],
-                                                 self.waypoints[active_seq]))
-            if speed_ref is not None and math.isfinite(speed_ref):
-                self._speed_err.append(speed_ref - u)
-            if speed_demand is not None and math.isfinite(speed_demand):
-                self._demand_err.append(speed_demand - u)
+            xte = distance_to_segment((north, east), self._leg_start[active_seq], self.waypoints[active_seq])
+            self._xte_hist[min(int(xte / self.XTE_BIN_M), self.XTE_BINS - 1)] += 1
+            self._xte_n += 1
+            self._xte_sq += xte * xte
+            self._xte_max = max(self._xte_max, xte)
+            for acc, ref in ((self._speed, speed_ref), (self._demand, speed_demand)):
+                if ref is not None and math.isfinite(ref):
+                    acc[0] += 1
+                    acc[1] += (ref - u) ** 2
+
+    def _xte_percentile(self, q: float) -> float:
+        """The q-quantile of the XTE samples, to the middle of its 1 cm bin (never above the max)."""
+        if not self._xte_n:
+            return 0.0
+        rank = q * self._xte_n
+        seen = 0
+        for i, count in enumerate(self._xte_hist):
+            seen += count
+            if seen >= rank:
+                return min((i + 0.5) * self.XTE_BIN_M, self._xte_max)
+        return self._xte_max
 
     def _closest(self) -> None:
         track, self._track = self._track, []
@@ -71,14 +93,12 @@ class CourseScorer:
 
     def result(self) -> dict:
         self._closest()
-        xte = np.asarray(self._xte) if self._xte else np.zeros(1)
-        se = np.asarray(self._speed_err) if self._speed_err else np.zeros(1)
-        de = np.asarray(self._demand_err) if self._demand_err else np.zeros(1)
+        n = self._xte_n
         return {
-            "xte_rms_m": float(np.sqrt(np.mean(xte**2))),
-            "xte_p95_m": float(np.percentile(xte, 95)),
-            "xte_max_m": float(np.max(xte)),
-            "speed_err_rms_mps": float(np.sqrt(np.mean(se**2))),
-            "speed_demand_err_rms_mps": float(np.sqrt(np.mean(de**2))),
+            "xte_rms_m": math.sqrt(self._xte_sq / n) if n else 0.0,
+            "xte_p95_m": self._xte_percentile(0.95),
+            "xte_max_m": self._xte_max,
+            "speed_err_rms_mps": math.sqrt(self._speed[1] / self._speed[0]) if self._speed[0] else 0.0,
+            "speed_demand_err_rms_mps": math.sqrt(self._demand[1] / self._demand[0]) if self._demand[0] else 0.0,
             "min_wp_distance_m": [round(math.sqrt(d), 3) if math.isfinite(d) else None for d in self._min2],
         }

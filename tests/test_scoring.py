@@ -24,3 +24,14 @@ def test_scorer_measures_xte_to_the_active_leg_and_the_closest_approach_to_every
     assert result["speed_err_rms_mps"] == pytest.approx(math.sqrt(0.5))          # against the tracked reference
     assert result["speed_demand_err_rms_mps"] == pytest.approx(math.sqrt(2.0))   # against the raw demand
     assert result["min_wp_distance_m"] == [pytest.approx(50.0, abs=1e-3), pytest.approx(math.sqrt(2), abs=1e-3)]
+
+
+def test_the_p95_is_within_a_centimetre_and_memory_does_not_grow_with_the_run():
+    scorer = CourseScorer({2: (1000.0, 0.0)}, start=(0.0, 0.0))
+    offsets = [i / 100.0 for i in range(1000)]          # 0 .. 9.99 m off the leg
+    for off in offsets:
+        scorer.sample(500.0, off, 5.0, active_seq=2, speed_ref=5.0)
+    result = scorer.result()
+    assert abs(result["xte_p95_m"] - 9.49) <= 0.01
+    assert result["xte_max_m"] == pytest.approx(9.99)
+    assert len(scorer._xte_hist) == CourseScorer.XTE_BINS     # a fixed histogram, not a list of samples
