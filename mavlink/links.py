@@ -209,12 +209,45 @@ def _host_port(rest: str, url: str) -> tuple[str, int]:
     return host or "0.0.0.0", int(port)
 
 
-class UdpInLink(Link):
+class _UdpLink(Link):
+    """A non-blocking UDP socket: datagrams in, datagrams out."""
+
+    def __init__(self, url: str, **kw: Any) -> None:
+        super().__init__(url, **kw)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+    def filenos(self) -> list[int]:
+        return [self.sock.fileno()]
+
+    def _datagrams(self) -> list[tuple[bytes, Any]]:
+        """Everything waiting on the socket; an ICMP 'refused' (a peer not listening) is skipped."""
+        got = []
+        while True:
+            try:
+                got.append(self.sock.recvfrom(65535))
+            except (BlockingIOError, InterruptedError):
+                return got
+            except (ConnectionRefusedError, ConnectionResetError):
+                continue
+            except OSError:
+                return got
+
+    def _write(self, peer: Peer, data: bytes) -> bool:
+        try:
+            self.sock.sendto(data, peer.address)
+            return True
+        except OSError:
+            return False
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class UdpInLink(_UdpLink):
     """Listen on a port; every address that sends to it becomes a peer (one per GCS)."""
 
     def __init__(self, url: str, host: str, port: int, **kw: Any) -> None:
         super().__init__(url, **kw)
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.bind((host, port))
         self.sock.setblocking(False)
@@ -223,74 +256,31 @@ class UdpInLink(Link):
     def port(self) -> int:
         return self.sock.getsockname()[1]
 
-    def filenos(self) -> list[int]:
-        return [self.sock.fileno()]
-
     def receive(self) -> list[tuple[Peer, Any]]:
         t = time.monotonic()
         out: list[tuple[Peer, Any]] = []
-        while True:
-            try:
-                data, addr = self.sock.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                break
-            except (ConnectionRefusedError, ConnectionResetError):   # ICMP from a peer that closed
-                continue
-            except OSError:
-                break
+        for data, addr in self._datagrams():
             out.extend(self._parse(self._peer(addr, t), data, t))
         self.peers = [p for p in self.peers if t - p.last_heard < UDP_PEER_EXPIRY_S]
         return out
 
-    def _write(self, peer: Peer, data: bytes) -> bool:
-        try:
-            self.sock.sendto(data, peer.address)
-            return True
-        except OSError:
-            return False
 
-    def close(self) -> None:
-        self.sock.close()
-
-
-class UdpOutLink(Link):
+class UdpOutLink(_UdpLink):
     """Send to a fixed address (a GCS listening there); its replies come back on our socket."""
 
     def __init__(self, url: str, host: str, port: int, **kw: Any) -> None:
         super().__init__(url, **kw)
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setblocking(False)
         self.address = (socket.gethostbyname(host), port)
         self._peer(self.address, 0.0)
-
-    def filenos(self) -> list[int]:
-        return [self.sock.fileno()]
 
     def receive(self) -> list[tuple[Peer, Any]]:
         t = time.monotonic()
         out: list[tuple[Peer, Any]] = []
         peer = self.peers[0]
-        while True:
-            try:
-                data, _addr = self.sock.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                break
-            except (ConnectionRefusedError, ConnectionResetError):   # the GCS is not listening (yet)
-                continue
-            except OSError:
-                break
+        for data, _addr in self._datagrams():
             out.extend(self._parse(peer, data, t))
         return out
-
-    def _write(self, peer: Peer, data: bytes) -> bool:
-        try:
-            self.sock.sendto(data, peer.address)
-            return True
-        except OSError:
-            return False
-
-    def close(self) -> None:
-        self.sock.close()
 
 
 class _StreamLink(Link):
