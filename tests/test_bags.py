@@ -15,8 +15,10 @@ from marv_autopilot.io.logs import load_log
 from marv_autopilot.io.segments import load_segment
 from sitl import replay
 
-BAGS = "/work/shared/data/ros2-bags"
-SEA_TRIALS = "/work/shared/data/sea-trials"
+from shared_data import BAGS as _BAGS, SEA_TRIALS as _SEA
+
+BAGS = str(_BAGS)
+SEA_TRIALS = str(_SEA)
 PAIRS = [("marv_2021_07_20_zcourse_auto", "dev_0720_zcourse_auto"),
          ("marv_2021_09_23_vastervik_sok_auto", "dev_0923_vastervik_sok_auto")]
 

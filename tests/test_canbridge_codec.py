@@ -10,7 +10,9 @@ import pytest
 
 from canbridge import codec
 
-REAL_DBC = Path(__file__).resolve().parents[2] / "shared" / "data" / "marv.dbc"
+from shared_data import BOAT_DBC
+
+REAL_DBC = BOAT_DBC
 RENAMED = {"configNUC_Type": "configNCU_Type"}   # D3
 
 

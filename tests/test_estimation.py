@@ -20,7 +20,9 @@ from sitl.dynamics import VesselSim
 from sitl.ins import InsSimulator
 
 REF = (57.671382, 11.848504)
-SEGMENTS = Path("/work/shared/data/sea-trials")
+from shared_data import SEA_TRIALS
+
+SEGMENTS = SEA_TRIALS
 
 
 def fly(seconds: float, faults: str = "", raw_gnss: bool = False, tamper=None, steering: float = 0.0):

@@ -19,7 +19,7 @@ from marv_autopilot.missionfiles import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-COURSES = ROOT.parent / "shared" / "data" / "marv-ros-courses"
+from shared_data import COURSES  # noqa: E402
 THESIS_REF = (57.6667, 11.8333)
 COURSE = "100,0,5,15\r\n100,100,5,10\r\n0,100,3,10\r\n"
 

@@ -15,7 +15,9 @@ from sitl.dynamics import VesselSim
 from sitl.replay import replay_segment
 
 MARV = "/work/main/.venv/bin/marv"
-SEA_TRIALS = "/work/shared/data/sea-trials"
+from shared_data import SEA_TRIALS as _SEA
+
+SEA_TRIALS = str(_SEA)
 
 # An independent implementation of the thesis model (jet thrust, cubic drag, measured steering
 # and throttle_cmd held per sample, RK4 at 0.01 s): RMS u (m/s), RMS r (deg/s).

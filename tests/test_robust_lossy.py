@@ -166,15 +166,11 @@ def until(predicate, timeout: float) -> bool:
 
 
 # --- CI share -----------------------------------------------------------------------------
+# MAVProxy through the proxy takes 35-250 s a session and was flaky under load, so its seeded
+# runs live in benchmarks/bench_lossy.py only; MAVSDK's session and the proxy's own rates run here.
 @pytest.mark.parametrize("seed", CI_SEEDS)
 def test_lossy_link_mavsdk_uploads_downloads_a_mission_and_sets_params(tmp_path, seed):
     session = mavsdk_session(tmp_path, seed, CI_ITEMS)
-    assert session.ok, session.failure
-
-
-@pytest.mark.parametrize("seed", CI_SEEDS)
-def test_lossy_link_mavproxy_loads_lists_waypoints_and_sets_params(tmp_path, seed):
-    session = mavproxy_session(tmp_path, seed, CI_ITEMS)
     assert session.ok, session.failure
 
 

@@ -11,7 +11,9 @@ from marv_autopilot.io.segments import load_segment
 from sitl.actuators import (DEG_PER_MICROSTEP, NCU_GAIN, STEERING_LIMIT_DEG, SteeringActuator,
                             ThrottleActuator)
 
-SEA_TRIALS = "/work/shared/data/sea-trials"
+from shared_data import SEA_TRIALS as _SEA
+
+SEA_TRIALS = str(_SEA)
 
 
 def settle_time(act: SteeringActuator, target: float, band: float, dt: float = 0.001) -> float:

@@ -14,7 +14,9 @@ from marv_autopilot.io.segments import Segment, load_segment
 from marv_autopilot.model import THESIS_MODEL, VesselModel
 from sitl.replay import prepare_inputs, replay_segment, simulate
 
-SEA_TRIALS = "/work/shared/data/sea-trials"
+from shared_data import BAGS, SEA_TRIALS as _SEA
+
+SEA_TRIALS = str(_SEA)
 FITTED = "params/marv_fitted.yaml"
 HELD_OUT = ("dev_0720_zcourse_auto", "dev_0720_heading_test_auto")
 
@@ -137,7 +139,7 @@ def test_marv_sysid_fits_writes_a_model_file_and_prints_the_table(tmp_path, caps
 
 def test_marv_sysid_reads_a_bag_window(tmp_path, capsys) -> None:
     out = tmp_path / "bag.yaml"
-    assert _sysid(["/work/shared/data/ros2-bags/marv_2021_07_20_zcourse_auto", "--start", "20", "--end", "40",
+    assert _sysid([str(BAGS / "marv_2021_07_20_zcourse_auto"), "--start", "20", "--end", "40",
                    "--out", str(out), "--fit", "steering_bias_deg", "--window", "10", "--max-evals", "10",
                    "--no-progress"]) == 0
     assert math.isfinite(VesselModel.load(out).steering_bias_deg)
