@@ -288,6 +288,18 @@ class _StreamLink(Link):
 
     datagram = False
 
+    def _service_peers(self, t: float) -> list[tuple[Peer, Any]]:
+        """Read every connected peer, flush what it still has to be sent, drop the closed ones."""
+        out: list[tuple[Peer, Any]] = []
+        for peer in list(self.peers):
+            got, alive = self._read_peer(peer, t)
+            out.extend(got)
+            if alive:
+                self._flush(peer)
+            else:
+                self._drop(peer)
+        return out
+
     def _read_peer(self, peer: Peer, t: float) -> tuple[list[tuple[Peer, Any]], bool]:
         out: list[tuple[Peer, Any]] = []
         while True:
@@ -356,15 +368,7 @@ class TcpServerLink(_StreamLink):
             conn.setblocking(False)
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             self._peer(addr, t, sock=conn)
-        out: list[tuple[Peer, Any]] = []
-        for peer in list(self.peers):
-            got, alive = self._read_peer(peer, t)
-            out.extend(got)
-            if alive:
-                self._flush(peer)
-            else:
-                self._drop(peer)
-        return out
+        return self._service_peers(t)
 
     def close(self) -> None:
         for peer in list(self.peers):
@@ -414,15 +418,7 @@ class TcpClientLink(_StreamLink):
         t = time.monotonic()
         if not self.peers:
             self._try_connect(t)
-        out: list[tuple[Peer, Any]] = []
-        for peer in list(self.peers):
-            got, alive = self._read_peer(peer, t)
-            out.extend(got)
-            if alive:
-                self._flush(peer)
-            else:
-                self._drop(peer)
-        return out
+        return self._service_peers(t)
 
     def close(self) -> None:
         for peer in list(self.peers):
