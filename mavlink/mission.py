@@ -17,20 +17,28 @@ refuses the clear instead); a late duplicate item is dropped and only a gap is r
 duplicates cannot snowball into a request storm; MISSION_ITEM with current=2 is ArduPilot's
 guided go-to, never part of an upload.
 
-Lossy links add three rules. The re-request timer adapts to the link: after ``RTT_SAMPLES``
-clean round trips it drops from ``REREQUEST_S`` towards four times the smoothed round trip
-(never below ``REREQUEST_MIN_S``), because MAVSDK gives an item about five sends or half-second
-silences in all, and a slow timer spends them waiting. A client that answers a late duplicate
-request by re-sending an old item moves its own cursor back (MAVSDK then ignores requests
-beyond it): if an old item arrives
-and the expected one does not follow within ``RESYNC_S``, the vehicle asks for the item after
-the old one and walks the client forward to where the upload stands; if the old item itself
-was lost, a link that has shown duplicates gets its unanswered re-requests probing back
-(1, 2, 4, ... items) for the client's cursor. And the final ACK is sent
-``ACK_REPEATS`` more times, ``ACK_REPEAT_S`` apart, until the sender starts another operation,
-because a client that never sees it (MAVSDK waits, it does not re-send the last item) fails an
-upload the vehicle has accepted. In a download, an item asked for twice in a row is answered
-twice: the repeat shows the link is losing, and a client's retries are few.
+Lossy links add these rules, each measured against MAVSDK's and MAVProxy's clients (an
+upload item gets about five sends or half-second silences from MAVSDK in all; a request for an
+item it already sent moves its cursor back there, and it ignores requests beyond its cursor):
+- The re-request timer adapts: after ``RTT_SAMPLES`` clean round trips it drops from
+  ``REREQUEST_S`` towards four times the smoothed round trip (never below ``REREQUEST_MIN_S``).
+- Requests are paced on a link that delivers late copies: an old item arriving shows how late
+  (the lag beyond the round trip), and the next request then waits that long (``pace_s``, at most
+  ``PACE_MAX_S``), so a late copy of a request reaches the client while it is still on that
+  item and cannot move its cursor back.
+- A client that fell back is walked up: if an old item arrives and the expected one does not
+  follow within ``RESYNC_S``, the vehicle asks for the item after the old one and on from
+  there; unanswered twice, every other re-request looks one item further back for a client
+  that sits behind, silent.
+- The final ACK is repeated (``ACK_REPEATS``, ``ACK_REPEAT_S`` apart) until the sender starts
+  another operation, because MAVSDK waits for it and does not re-send the last item; and if the
+  client may have fallen back near the end (an old item, or a repeated request still on its
+  way), the vehicle first walks its cursor to the last item and ACKs when that comes back,
+  because MAVSDK fails an upload whose ACK finds its cursor short of the end.
+- In a download, a client that asked for an item (or the count) again is on a losing link: from
+  then on every item is answered twice and the next one sent ahead unasked (MAVSDK takes it in
+  order, MAVProxy stores it, QGC ignores it); and a pipelining client (MAVProxy asks for five at
+  a time) whose requests for a gap were lost gets the gap sent with the next request it makes.
 """
 
 from __future__ import annotations
@@ -52,10 +60,13 @@ MAX_RETRIES = 10
 ABANDON_S = 8.0
 JUST_COMPLETED_S = 3.0  # a duplicate last item this soon after the ACK is answered again
 RESYNC_S = 0.2          # an old item not followed by the expected one this soon: the client fell back
-ACK_REPEATS = 4         # extra copies of an upload's final ACK (all lost at 20 % loss: 3e-4)
-ACK_REPEAT_S = 0.3      # their spacing: all out before MAVSDK gives up (about 2 s)
+ACK_REPEATS = 7         # extra copies of an upload's final ACK, over the ~2.5 s MAVSDK waits for it
+ACK_REPEAT_S = 0.3      # their spacing: the last one out before MAVSDK gives up
 RTT_SAMPLES = 2         # clean round trips measured before the re-request timer follows the link
 REREQUEST_MIN_S = 0.15  # the adapted timer's floor: well above a loopback or LAN round trip
+PACE_MAX_S = 0.1        # the longest pause between requests a lagging link can impose
+GAP_FILL = 4            # unrequested items below a pipelined request that are sent with it
+LIST_AGAIN_S = 2.0      # a second MISSION_REQUEST_LIST this soon, with no item asked for between: a retry
 CAPACITY = 10_000       # items per store (seq is uint16)
 MISSION_TYPES = frozenset(int(t) for t in MissionType)
 _TO_INT_FRAME = {FRAME_GLOBAL: FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT: FRAME_GLOBAL_RELATIVE_ALT_INT,
@@ -90,6 +101,10 @@ def ack(sender: Sender, mission_type: int, result: int) -> Out:
     return reply(mav.MAVLink_mission_ack_message(0, 0, int(result), mission_type), sender)
 
 
+def request_msg(sender: Sender, seq: int, mission_type: int) -> Out:
+    return reply(mav.MAVLink_mission_request_int_message(0, 0, seq, mission_type), sender)
+
+
 @dataclass
 class Upload:
     """One upload in progress: who sends it, what is staged, what is expected next."""
@@ -106,9 +121,14 @@ class Upload:
     cursor: int | None = None   # where the client's cursor fell back to (None: in step with ``expect``)
     cursor_since: float = 0.0
     walking: bool = False       # asking for ``cursor`` to walk the client forward
-    saw_old: bool = False       # an old item has arrived: this link duplicates or reorders
+    probing: bool = False       # ``cursor`` is only the timer's guess
+    old_min: int | None = None  # the oldest item re-sent since the last new one: the client may sit after it
+    repeated: list[tuple[float, int]] = field(default_factory=list)   # recent repeated requests (t, seq)
     srtt: float = 0.0           # smoothed request -> item round trip
     rtt_samples: int = 0
+    asked: dict[int, float] = field(default_factory=dict)   # seq -> when it was first requested
+    pace_s: float = 0.0         # wait between an item and the next request: longer than a late copy's lag
+    request_due: float | None = None
 
     @property
     def rerequest_s(self) -> float:
@@ -128,22 +148,49 @@ class Upload:
     def expect(self) -> int:
         return self.first + len(self.staged)
 
-    def request(self, t: float) -> Out:
+    def request(self, t: float, again: bool = False) -> Out:
+        """Ask for the next item (or the walk's); ``again``: not the first request for it."""
         self.last_request = t
+        self.request_due = None
         seq = self.cursor if self.walking and self.cursor is not None else self.expect
-        return reply(mav.MAVLink_mission_request_int_message(0, 0, seq, self.mission_type), self.sender)
+        self.asked.setdefault(seq, t)
+        if again or self.walking:
+            self.repeated = [(ts, s) for ts, s in self.repeated if t - ts < RESYNC_S] + [(t, seq)]
+        return request_msg(self.sender, seq, self.mission_type)
+
+    def fell_back_to(self, t: float) -> int | None:
+        """Where the client's cursor may have fallen back to, from an old item or a recent repeat."""
+        seqs = [s + 1 for ts, s in self.repeated if t - ts < RESYNC_S and s < self.last]
+        if self.old_min is not None:
+            seqs.append(self.old_min + 1)
+        return min(seqs) if seqs else None
 
     def in_step(self) -> None:
-        self.cursor, self.walking = None, False
+        self.cursor, self.walking, self.probing = None, False, False
 
 
 @dataclass
 class AckRepeat:
-    """The final ACK of an upload, sent again until the sender moves on."""
+    """The final ACK of an upload, sent again until the sender moves on.
+
+    If the client re-sent an old item near the end (or a repeated request may still be on its
+    way to it), its cursor may sit behind the last item, and MAVSDK fails an upload whose ACK
+    comes while its cursor is short of the end: then the repeats ask for item ``walk_from``
+    instead, each item that comes back moves the walk on by one, and the ACK goes out when the
+    last item comes back (or when the walk has had its time).
+    """
 
     out: Out
     due: float
+    last: int
+    expires: float
+    walk_from: int | None = None
     left: int = ACK_REPEATS
+
+    def outs(self) -> list[Out]:
+        if self.walk_from is None:
+            return [self.out]
+        return [request_msg(self.out.to, self.walk_from, int(self.out.msg.mission_type))]
 
 
 class MissionService:
@@ -157,7 +204,9 @@ class MissionService:
         self.uploads: dict[int, Upload] = {}
         self._completed: dict[int, tuple[Sender, int, float]] = {}   # type -> (sender, last seq, t)
         self._ack_repeats: dict[int, AckRepeat] = {}
-        self._served: dict[tuple[int, int, int], int] = {}   # (sysid, compid, type) -> last seq sent
+        self._served: dict[tuple[int, int, int], set[int]] = {}   # (sysid, compid, type) -> seqs sent
+        self._lossy: set[tuple[int, int, int]] = set()   # downloads that have seen a request repeated
+        self._listed: dict[tuple[int, int, int], float] = {}   # when each client last asked for the count
 
     # --- helpers --------------------------------------------------------------------------
     def items(self, mission_type: int) -> list[MissionItem]:
@@ -201,12 +250,19 @@ class MissionService:
         out: list[Out] = []
         for mission_type, rep in list(self._ack_repeats.items()):
             if t >= rep.due:
-                out.append(rep.out)
-                rep.left -= 1
+                if rep.walk_from is not None and t >= rep.expires - ACK_REPEATS * ACK_REPEAT_S:
+                    rep.walk_from = None   # the walk had its time: the client may not re-send at all
+                out += rep.outs()
+                rep.left -= rep.walk_from is None
                 rep.due = t + ACK_REPEAT_S
                 if rep.left <= 0:
                     del self._ack_repeats[mission_type]
         for mission_type, up in list(self.uploads.items()):
+            if up.request_due is not None:
+                if t >= up.request_due:
+                    up.request_due = None
+                    out.append(up.request(t))
+                continue
             if up.cursor is not None and not up.walking and t - up.cursor_since >= RESYNC_S:
                 up.walking = True   # the expected item never came: walk the client up from its cursor
                 out.append(up.request(t))
@@ -221,10 +277,12 @@ class MissionService:
                     f"Mission upload timed out at item {up.expect}; previous kept", mav.MAV_SEVERITY_WARNING)]
                 continue
             up.retries += 1
-            back = 2 ** (up.retries - 2) if up.saw_old and up.retries >= 2 else 0
-            if back:   # unanswered twice on a duplicating link: the client may sit behind, silent
-                up.cursor, up.walking = max(up.first, up.expect - back), True
-            out.append(up.request(t))
+            back = (up.retries - 1) // 2 if up.retries % 2 else 0
+            if back:   # unanswered twice: the client may sit behind, silent; every other time look one further back
+                up.cursor, up.walking, up.probing = max(up.first, up.expect - back), True, True
+            elif up.probing:
+                up.in_step()
+            out.append(up.request(t, again=True))
         return out
 
     # --- upload -----------------------------------------------------------------------------
@@ -270,8 +328,15 @@ class MissionService:
         up = self.uploads.get(mission_type)
         if up is None or not self._same(up.sender, sender):
             done = self._completed.get(mission_type)
-            if up is None and done and self._same(done[0], sender) and msg.seq == done[1] and t - done[2] < JUST_COMPLETED_S:
-                return [ack(sender, mission_type, MissionError.ACCEPTED)]   # our ACK was lost
+            if up is None and done and self._same(done[0], sender) and t - done[2] < JUST_COMPLETED_S:
+                rep = self._ack_repeats.get(mission_type)
+                if msg.seq == done[1]:   # our ACK was lost, or the walk reached the end
+                    if rep is not None:
+                        rep.walk_from = None
+                    return [ack(sender, mission_type, MissionError.ACCEPTED)]
+                if rep is not None and 0 <= msg.seq < done[1]:   # the client's cursor is now after this item
+                    rep.walk_from, rep.due = int(msg.seq) + 1, t + ACK_REPEAT_S
+                    return rep.outs()
             return []
         if msg.seq < up.expect:
             return self._old_item(up, int(msg.seq), t)
@@ -279,6 +344,8 @@ class MissionService:
             return [up.request(t)]
         up.sample_rtt(t)
         up.in_step()
+        fell_back = up.fell_back_to(t) if msg.seq == up.last else None
+        up.old_min = None
         item = item_from_msg(msg, mission_type)
         err = validate_item(item, mission_type)
         if err:
@@ -289,20 +356,27 @@ class MissionService:
         up.retries = 0
         up.last_progress = t
         if up.expect <= up.last:
+            if up.pace_s > 0.0:   # a late copy of the last request must reach the client first
+                up.request_due = t + up.pace_s
+                return []
             return [up.request(t)]
         del self.uploads[mission_type]
         items = up.base[:up.first] + up.staged + up.base[up.last + 1:]
         out = self._commit(mission_type, items, sender, t)
         self._completed[mission_type] = (sender, up.last, t)
-        self._ack_repeats[mission_type] = AckRepeat(out[0], t + ACK_REPEAT_S)
-        return out
+        walk = fell_back if out[0].msg.type == MissionError.ACCEPTED else None
+        rep = AckRepeat(out[0], t + ACK_REPEAT_S, up.last, t + JUST_COMPLETED_S, walk)
+        self._ack_repeats[mission_type] = rep
+        return rep.outs() + out[1:]
 
     @staticmethod
     def _old_item(up: Upload, seq: int, t: float) -> list[Out]:
         """An item we already have: a late duplicate, or a client whose cursor fell back to it."""
-        up.saw_old = True
+        if seq in up.asked and not up.walking:   # how late copies come: pace the requests beyond that
+            up.pace_s = max(up.pace_s, min(PACE_MAX_S, 1.25 * (t - up.asked[seq] - up.srtt)))
+        up.old_min = seq if up.old_min is None else min(up.old_min, seq)
         if up.walking and seq == up.cursor:   # the client answered: one step nearer
-            up.cursor = seq + 1
+            up.cursor, up.probing = seq + 1, False
             up.retries = 0
             if up.cursor >= up.expect:
                 up.in_step()
@@ -352,7 +426,13 @@ class MissionService:
         if mission_type not in MISSION_TYPES:
             return [ack(sender, mission_type, MissionError.UNSUPPORTED)]
         count = len(self.download_items(mission_type))
-        return [reply(mav.MAVLink_mission_count_message(0, 0, count, mission_type), sender)]
+        key = (sender.sysid, sender.compid, mission_type)
+        if self._listed.get(key, -math.inf) > t - LIST_AGAIN_S and not self._served.get(key):
+            self._lossy.add(key)   # asked again before asking for any item: the count was lost
+        self._listed[key] = t
+        self._served[key] = set()
+        return [reply(mav.MAVLink_mission_count_message(0, 0, count, mission_type), sender)
+                for _ in range(2 if key in self._lossy else 1)]
 
     def _request(self, msg: Any, sender: Sender, t: float) -> list[Out]:
         mission_type = int(msg.mission_type)
@@ -361,11 +441,23 @@ class MissionService:
         items = self.download_items(mission_type)
         if not 0 <= msg.seq < len(items):
             return [ack(sender, mission_type, MissionError.INVALID_SEQUENCE)]
-        current = mission_type == MissionType.MISSION and msg.seq == int(self.vehicle.mission_seq)
-        key = (sender.sysid, sender.compid, mission_type)
-        copies = 2 if self._served.get(key) == msg.seq else 1   # asked again: the link is losing
-        self._served[key] = int(msg.seq)
-        return [reply(item_msg(items[msg.seq], current), sender) for _ in range(copies)]
+        seq, key = int(msg.seq), (sender.sysid, sender.compid, mission_type)
+        served = self._served.setdefault(key, set())
+        if seq in served:
+            self._lossy.add(key)   # asked again: this link loses, answer twice from now on
+        # a client that asks for several items at once (MAVProxy) lost the requests for a gap
+        # below this one if it never asked for them: send those too rather than wait for its timer
+        floor = min(served, default=seq)
+        seqs = [s for s in range(max(floor, seq - GAP_FILL), seq) if s not in served] + [seq]
+        lossy = key in self._lossy
+        if lossy and seq + 1 < len(items):
+            seqs.append(seq + 1)   # and the next one unasked: a lost request then costs no timeout
+        out = []
+        for s in seqs:
+            current = mission_type == MissionType.MISSION and s == int(self.vehicle.mission_seq)
+            out += [reply(item_msg(items[s], current), sender) for _ in range(2 if lossy and s <= seq else 1)]
+        served.update(seqs[:-1] if lossy and seqs[-1] > seq else seqs)
+        return out
 
     def _clear_all(self, msg: Any, sender: Sender, t: float) -> list[Out]:
         mission_type = int(msg.mission_type)

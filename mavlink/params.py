@@ -3,11 +3,14 @@
 The list is ``marv_autopilot.params.PARAMETERS`` in declaration order, so indices never change
 while a GCS is connected. Integers go out as their float value (C-cast) with type INT32 and
 floats as REAL32; every reply echoes the parameter's own type, which MAVSDK insists on. A refused
-set answers with the unchanged value and a STATUSTEXT saying why.
+set answers with the unchanged value and a STATUSTEXT saying why. A read or set of the same
+parameter asked again within ``ASKED_AGAIN_S`` is a client retrying over a losing link: it is
+answered twice, as the mission service answers a repeated request.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from marv_autopilot.params import INT, ParamStore, definition
@@ -18,6 +21,7 @@ PARAM_TYPE = {INT: mav.MAV_PARAM_TYPE_INT32, "float": mav.MAV_PARAM_TYPE_REAL32}
 STREAM_RATE_HZ = 400.0   # PARAM_VALUE per second during a list download on a network link
 PARAM_ERROR_DOES_NOT_EXIST = 1
 PARAM_ERROR_VALUE_OUT_OF_RANGE = 2
+ASKED_AGAIN_S = 2.0      # a read/set of the same name this soon after the last one is a retry
 
 
 class ParamService:
@@ -30,6 +34,7 @@ class ParamService:
         self._streams: dict[tuple[int, int], tuple[Sender, int]] = {}   # requester -> next index
         self._last_tick: float | None = None
         self._budget = 0.0
+        self._asked: dict[tuple[int, int, str, str], float] = {}   # (sysid, compid, kind, name) -> t
 
     def value_msg(self, index: int) -> Any:
         name = self._names[index]
@@ -43,10 +48,20 @@ class ParamService:
             self._streams[(sender.sysid, sender.compid)] = (sender, 0)   # a new request restarts it
             return []
         if kind == "PARAM_REQUEST_READ":
-            return self._read(msg, sender)
+            return self._twice_if_asked_again(kind, str(msg.param_index) + decode_text(msg.param_id), sender, t,
+                                              self._read(msg, sender))
         if kind == "PARAM_SET":
-            return self._set(msg, sender)
+            return self._twice_if_asked_again(kind, decode_text(msg.param_id), sender, t, self._set(msg, sender))
         return []
+
+    def _twice_if_asked_again(self, kind: str, name: str, sender: Sender, t: float, out: list[Out]) -> list[Out]:
+        key = (sender.sysid, sender.compid, kind, name)
+        again = t - self._asked.get(key, -math.inf) < ASKED_AGAIN_S
+        self._asked = {k: v for k, v in self._asked.items() if t - v < ASKED_AGAIN_S}   # stays small
+        self._asked[key] = t
+        if not again:
+            return out
+        return out + [o for o in out if o.msg.get_type() == "PARAM_VALUE"]
 
     def _read(self, msg: Any, sender: Sender) -> list[Out]:
         name = decode_text(msg.param_id)

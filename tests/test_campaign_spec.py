@@ -201,3 +201,16 @@ def test_a_model_file_is_a_factor_and_goes_to_marv_sitl_as_model(tmp_path: Path)
     assert sitl_options(spec, with_model)["model_file"] == str(tmp_path / "m.yaml")
     assert f"--model {tmp_path / 'm.yaml'}" in command_line(spec, with_model)
     assert sitl_options(spec, runs[0])["model_file"] is None
+
+
+def test_listing_into_a_pipe_that_closes_early_ends_quietly() -> None:
+    """`marv campaign SPEC --list | head -1` ends without a traceback."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "marv_autopilot.cli", "campaign",
+                             str(ROOT / "examples" / "campaign_guidance.yaml"), "--list"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()           # the reader goes away before the listing is written, as `head` may
+    _out, err = proc.communicate(timeout=60)
+    assert b"Traceback" not in err and proc.returncode in (0, 141)

@@ -11,7 +11,7 @@ from marv_autopilot.mission_store import MissionStore
 from marv_autopilot.params import ParamStore
 from mavlink.core import Sender
 from mavlink.dialect import mav
-from mavlink.mission import ABANDON_S, CAPACITY, MAX_RETRIES, REREQUEST_S, MissionService
+from mavlink.mission import ABANDON_S, CAPACITY, MAX_RETRIES, REREQUEST_MIN_S, REREQUEST_S, MissionService
 from mavlink.telemetry import Telemetry
 from mavlink_harness import HOME, stepped_vehicle
 
@@ -175,10 +175,12 @@ def test_a_second_sender_is_denied_while_an_upload_runs_and_the_first_completes(
 
 
 def test_missing_items_are_re_requested_then_the_upload_is_abandoned_keeping_the_old_mission(service):
+    """Every other re-request looks one item further back: a client that fell back sits silent there."""
     upload(service, [wp(i) for i in range(3)])
     before = list(service.vehicle.missions[0])
     service.handle(mav.MAVLink_mission_count_message(1, 1, 5, 0), GCS, 0.0)
-    service.handle(wp(0), GCS, 0.0)
+    for seq in range(3):
+        service.handle(wp(seq), GCS, 0.0)
     requests, t, cancelled = [], 0.0, None
     while t < ABANDON_S + 2 and cancelled is None:
         t += 0.05
@@ -186,8 +188,9 @@ def test_missing_items_are_re_requested_then_the_upload_is_abandoned_keeping_the
         requests += [(round(t, 2), m.seq) for m in msgs(out, "MISSION_REQUEST_INT")]
         acks = msgs(out, "MISSION_ACK")
         cancelled = acks[0] if acks else None
-    assert [s for _t, s in requests] == [1] * MAX_RETRIES
-    assert requests[0][0] == pytest.approx(REREQUEST_S, abs=0.06)
+    assert [s for _t, s in requests][:9] == [3, 3, 2, 3, 1, 3, 0, 3, 0]
+    assert requests[0][0] == pytest.approx(REREQUEST_MIN_S, abs=0.06)   # two instant round trips: a fast link
+    assert len(requests) * REREQUEST_MIN_S == pytest.approx(MAX_RETRIES * REREQUEST_S, abs=REREQUEST_MIN_S)
     assert cancelled.type == MissionError.OPERATION_CANCELLED
     assert service.vehicle.missions[0] == before and service.uploads == {}
 

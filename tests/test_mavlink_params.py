@@ -103,3 +103,15 @@ def test_a_new_list_request_restarts_the_stream():
     service.handle(mav.MAVLink_param_request_list_message(1, 1), GCS, 0.01)
     again = msgs(service.tick(0.02))
     assert first[0].param_index == 0 and again[0].param_index == 0
+
+
+def test_a_read_or_set_asked_again_soon_is_answered_twice_as_the_link_is_losing():
+    service = ParamService(ParamStore())
+    read = mav.MAVLink_param_request_read_message(1, 1, b"WP_RADIUS", -1)
+    assert len(msgs(service.handle(read, GCS, 0.0), "PARAM_VALUE")) == 1
+    assert len(msgs(service.handle(read, GCS, 0.6), "PARAM_VALUE")) == 2    # the client retried
+    assert len(msgs(service.handle(read, GCS, 10.0), "PARAM_VALUE")) == 1   # a fresh read much later
+    set_ = mav.MAVLink_param_set_message(1, 1, b"WP_RADIUS", 7.5, REAL32)
+    assert len(msgs(service.handle(set_, GCS, 11.0), "PARAM_VALUE")) == 1
+    again = msgs(service.handle(set_, GCS, 11.5), "PARAM_VALUE")
+    assert len(again) == 2 and {m.param_value for m in again} == {7.5}

@@ -228,7 +228,7 @@ def requested(outs) -> list[int]:
 
 
 def test_a_client_whose_cursor_fell_back_is_walked_forward_to_the_expected_item(service):
-    from mavlink.mission import RESYNC_S
+    from mavlink.mission import PACE_MAX_S, RESYNC_S
     from test_mavlink_mission import GCS, wp
 
     from mavlink.dialect import mav
@@ -241,7 +241,77 @@ def test_a_client_whose_cursor_fell_back_is_walked_forward_to_the_expected_item(
     assert requested(service.tick(0.1 + RESYNC_S)) == [2]   # item 6 never followed: the client sits at 2
     walk = [requested(service.handle(wp(s), GCS, 0.4)) for s in (2, 3, 4, 5)]
     assert walk == [[3], [4], [5], [6]]
-    assert requested(service.handle(wp(6), GCS, 0.5)) == [7]
+    assert requested(service.handle(wp(6), GCS, 0.5)) == []   # in step again, but this link sends late copies:
+    pace = service.uploads[0].pace_s                          # the next request waits them out
+    assert 0.05 < pace <= PACE_MAX_S
+    assert requested(service.tick(0.5 + pace / 2)) == []
+    assert requested(service.tick(0.5 + pace)) == [7]
+
+
+def test_a_clean_link_is_not_paced_and_a_lagging_one_is_paced_beyond_its_lag(service):
+    from test_mavlink_mission import GCS, wp
+
+    from mavlink.dialect import mav
+
+    service.handle(mav.MAVLink_mission_count_message(1, 1, 10, 0), GCS, 0.0)
+    assert [requested(service.handle(wp(s), GCS, 0.001 * s)) for s in range(3)] == [[1], [2], [3]]
+    service.handle(wp(1), GCS, 0.030)     # a copy of item 1, 28 ms after it was asked for
+    up = service.uploads[0]
+    assert 0.028 < up.pace_s < 0.040
+    assert requested(service.handle(wp(3), GCS, 0.031)) == []
+    assert requested(service.tick(0.031 + up.pace_s)) == [4]
+
+
+def test_an_upload_that_ends_after_the_client_re_sent_an_old_item_walks_its_cursor_to_the_end_before_the_ack(service):
+    """MAVSDK fails an upload if the ACK finds its cursor short of the last item."""
+    from test_mavlink_mission import GCS, wp
+
+    from mavlink.dialect import mav
+
+    service.handle(mav.MAVLink_mission_count_message(1, 1, 4, 0), GCS, 0.0)
+    for seq in range(3):
+        service.handle(wp(seq), GCS, 0.0)
+    service.handle(wp(1), GCS, 0.001)    # a late request made the client re-send 1: its cursor may be at 2
+    end = service.handle(wp(3), GCS, 0.002)
+    assert requested(end) == [2] and not [o for o in end if o.msg.get_type() == "MISSION_ACK"]
+    assert service.vehicle.missions[0][3].x == wp(3).x          # accepted and in force all the same
+    assert requested(service.handle(wp(2), GCS, 0.01)) == [3]   # one step at a time: the link reorders
+    acks = [o.msg.type for o in service.handle(wp(3), GCS, 0.02) if o.msg.get_type() == "MISSION_ACK"]
+    assert acks == [0]
+
+
+def test_a_download_on_a_losing_link_answers_twice_and_fills_gaps_in_pipelined_requests(service):
+    from test_mavlink_mission import GCS
+
+    from mavlink.dialect import mav
+
+    service.vehicle.set_mission(0, [service._home_item()] + [service._home_item().with_seq(i) for i in range(1, 12)])
+    service.handle(mav.MAVLink_mission_request_list_message(1, 1, 0), GCS, 0.0)
+
+    def items(seq: int, t: float) -> list[int]:
+        out = service.handle(mav.MAVLink_mission_request_int_message(1, 1, seq, 0), GCS, t)
+        return [o.msg.seq for o in out]
+
+    assert [items(s, 0.0) for s in (0, 1, 2)] == [[0], [1], [2]]   # a clean start: one answer each
+    assert items(4, 0.0) == [3, 4]        # the request for 3 never came, the one for 4 did: send 3 as well
+    assert items(4, 0.5) == [4, 4, 5]     # asked again: the link loses; from now on every answer twice,
+    assert items(5, 0.6) == [5, 5, 6]     # and the next item sent ahead unasked
+    assert max(items(11, 0.7)) == 11      # (nothing ahead of the last)
+
+
+def test_a_count_asked_for_again_before_any_item_is_sent_twice(service):
+    from test_mavlink_mission import GCS
+
+    from mavlink.dialect import mav
+
+    def counts(t: float) -> int:
+        out = service.handle(mav.MAVLink_mission_request_list_message(1, 1, 0), GCS, t)
+        return sum(o.msg.get_type() == "MISSION_COUNT" for o in out)
+
+    assert counts(0.0) == 1
+    service.handle(mav.MAVLink_mission_request_int_message(1, 1, 0, 0), GCS, 0.1)
+    assert counts(0.2) == 1     # a new download after an item was asked for: a clean link
+    assert counts(0.7) == 2     # asked again with no item asked for between: the count was lost
 
 
 def test_the_final_ack_is_repeated_until_the_client_moves_on(service):
