@@ -2,7 +2,8 @@
 
 Full stack = simulated vessel, DbW units on a python-can virtual bus, INS as sbgECom bytes, and
 the autopilot (estimator, vehicle, CAN bridge, MAVLink endpoint sending telemetry over UDP),
-in lockstep on one core. Prints the factor and where the time goes.
+in lockstep on one core. Prints the factor and where the time goes. The factor on CPU time is
+the one to compare between changes: on a shared machine the wall clock also counts the others.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ def main() -> None:
     sitl.close()
     print(f"sim_time_s {report['sim_time_s']:.1f}  wall_s {wall:.2f}  cpu_s {cpu:.2f}  "
           f"completed {report['completed']}  waypoints {report['waypoints_reached']}/{report['waypoints_total']}")
-    print(f"real_time_factor {report['sim_time_s'] / wall:.1f}x")
+    print(f"real_time_factor {report['sim_time_s'] / wall:.1f}x  (on CPU time {report['sim_time_s'] / cpu:.1f}x)")
     if prof:
         s = io.StringIO()
         pstats.Stats(prof, stream=s).sort_stats("tottime").print_stats(25)

@@ -25,6 +25,7 @@ BENCHMARKS: list[tuple[str, list[str], list[str]]] = [
     ("bench_mavlink.py", [], ["--sizes", "10", "100"]),
     ("bench_guidance.py", [], ["--seeds", "1"]),
     ("bench_campaign.py", [], ["--runs", "4", "--repeat", "1"]),
+    ("bench_estimator_drift.py", [], ["--only", "turning_fast"]),
 ]
 NUMBER = re.compile(r"\d")
 

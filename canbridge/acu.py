@@ -16,6 +16,7 @@ from typing import Any, Protocol
 import can
 
 from canbridge import codec
+from canbridge.bus import standard_frame
 from canbridge.codec import ScenarioState
 from canbridge.sender import CommandSender
 from marv_autopilot.params import ParamStore
@@ -33,6 +34,19 @@ NOTIFY_MIN_INTERVAL = 1.0
 BUZZER_MIN_INTERVAL = 1.0
 NCU_CONFIG_PARAMS = ("MARV_NCU_CURR", "MARV_NCU_STEPS", "MARV_NCU_ACCEL")
 VALID_HVP = frozenset({0, 1, 10, 11, 100, 101, 110, 111})
+# 833/865 go out with every INS solution (50 Hz) and carry a handful of values: encoded once
+_EKF_STATUS_PAYLOAD = {mode: codec.encode_s8(mode) for mode in (-1, 0, 1, 2, 3, 4)}
+_INS_STATUS_PAYLOAD = {value: codec.encode_u8(value) for value in VALID_HVP}
+_SCENARIO_STATES = {int(s): s for s in ScenarioState if s <= ScenarioState.FINISHED}
+# members the per-tick paths compare with, as module names (an enum class attribute costs ~0.1 us)
+_NC = UnitState.NC
+_UNIT_STATES = tuple(UnitState)          # by value
+_SOURCES = tuple(CommandSource)          # by value
+_MAX_STATE, _MAX_SOURCE = max(UnitState), max(CommandSource)
+_RUNNING = frozenset({ScenarioState.WAITING, ScenarioState.EXECUTING})
+_ENDED = frozenset({ScenarioState.FINISHED, ScenarioState.FAULT})
+_MIN_GIVEN, _MAX_GIVEN = ScenarioState.WAITING, ScenarioState.FINISHED
+_STATE_PAYLOAD = {s: codec.encode_u8(int(s)) for s in ScenarioState}
 SCENARIO_SLOTS = 8
 LOG_MARKER_MAX = 127  # the real counter reached 128 and overflowed the int8 marker
 _EPS = 1e-9
@@ -161,10 +175,10 @@ class AcuBridge:
         nc_s = self.params["MARV_CAN_NC_MS"] / 1000.0
         for unit in self.UNITS:
             seen = self._last_seen.get(unit)
-            if (seen is None or t - seen > nc_s) and self.status.units[unit] != UnitState.NC:
-                self.status.units[unit] = UnitState.NC
+            if (seen is None or t - seen > nc_s) and self.status.units[unit] != _NC:
+                self.status.units[unit] = _NC
                 self.status.sources.pop(unit, None)
-                self._events.append(DbwEvent(t, "unit", unit, int(UnitState.NC)))
+                self._events.append(DbwEvent(t, "unit", unit, int(_NC)))
 
     def _handle(self, t: float, msg: can.Message) -> None:
         if msg.is_error_frame:
@@ -203,15 +217,15 @@ class AcuBridge:
 
     def _on_heartbeat(self, t: float, frame_id: int, data: bytes) -> None:
         unit = codec.HEARTBEAT_UNIT[frame_id]
-        if data[0] > UnitState.NC or (len(data) == 3 and data[2] > CommandSource.TESTING):
+        if data[0] > _MAX_STATE or (len(data) == 3 and data[2] > _MAX_SOURCE):
             raise ValueError(f"heartbeat {list(data)} outside status 0..2 / source 0..3")
         self._last_seen[unit] = t
-        state = UnitState(data[0])
+        state = _UNIT_STATES[data[0]]
         if state != self.status.units[unit]:
             self.status.units[unit] = state
             self._events.append(DbwEvent(t, "unit", unit, int(state)))
         if len(data) == 3:
-            source = CommandSource(data[2])
+            source = _SOURCES[data[2]]
             if self.status.sources.get(unit) != source:
                 self.status.sources[unit] = source
                 self._events.append(DbwEvent(t, "source", unit, int(source)))
@@ -271,7 +285,7 @@ class AcuBridge:
 
     # ------------------------------------------------------------------ sending
     def _send(self, frame_id: int, data: bytes) -> None:
-        msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=self._now)
+        msg = standard_frame(self._now, frame_id, data)
         try:
             self.bus.send(msg, timeout=0)
         except (can.CanError, OSError):
@@ -283,11 +297,10 @@ class AcuBridge:
 
     def command_payload(self, command: ActuatorCommand) -> bytes:
         """The 33 payload: clamped to the DBC ranges; a non-finite command becomes all zero."""
-        values = (command.throttle_pct, command.reverse_pct, command.steering_deg)
-        if not all(math.isfinite(v) for v in values):
+        aps, rps, angle = command.throttle_pct, command.reverse_pct, command.steering_deg
+        if not (math.isfinite(aps) and math.isfinite(rps) and math.isfinite(angle)):
             self.counters["bad_command"] += 1
             return codec.encode_steering(0.0, 0.0, 0.0)
-        aps, rps, angle = values
         return codec.encode_steering(min(max(aps, 0.0), 100.0), min(max(rps, 0.0), 100.0),
                                      min(max(angle, -327.68), 327.67))
 
@@ -308,7 +321,7 @@ class AcuBridge:
             self.scenario = state
             nxt["state"] = t  # the OCU sees every change at once
         if t >= nxt["state"] - _EPS:
-            self._send(codec.STATE_SCENARIO, codec.encode_u8(int(state)))
+            self._send(codec.STATE_SCENARIO, _STATE_PAYLOAD[state])
             nxt["state"] = _next_due(nxt["state"], t, STATE_PERIOD)
         if t >= nxt["header"] - _EPS:
             self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 0, self.scenario_name))
@@ -325,8 +338,8 @@ class AcuBridge:
     def _scenario_of(self, out: VehicleOutput) -> ScenarioState:
         """The vehicle's own ``scenario_state`` when it gives one (docs/interfaces.md), else the mapping."""
         given = getattr(out, "scenario_state", None)
-        if isinstance(given, int) and ScenarioState.WAITING <= given <= ScenarioState.FINISHED:
-            return ScenarioState(given)
+        if isinstance(given, int) and _MIN_GIVEN <= given <= _MAX_GIVEN:
+            return _SCENARIO_STATES[given]
         if given is not None:
             self.counters["bad_scenario_state"] += 1
         return scenario_state(out, self.status.auto_12v)
@@ -335,8 +348,8 @@ class AcuBridge:
         """Progress "seq/total" at <= 5 Hz while running, and its last change at FINISHED/FAULT;
         the waypoint distance as data 2 at <= 2 Hz while running, as WP_NAV showed it."""
         progress = f"{out.mission_seq}/{out.mission_total}"
-        running = state in (ScenarioState.WAITING, ScenarioState.EXECUTING)
-        ended = state in (ScenarioState.FINISHED, ScenarioState.FAULT) and progress != self._last_progress
+        running = state in _RUNNING
+        ended = state in _ENDED and progress != self._last_progress
         if (running or ended) and t >= self._next["progress"] - _EPS:
             if len(progress) <= codec.SCENARIO_TEXT_CHARS:  # the real ACU dropped longer strings too
                 self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 1, progress))
@@ -418,12 +431,16 @@ class AcuBridge:
 
     def ins_update(self, ekf_solution_mode: int, hvp: int) -> None:
         """ekfStatus 833 and insStatus 865, one frame each per INS solution (the ROS ACU sent 833 eight times)."""
-        if ekf_solution_mode not in (-1, 0, 1, 2, 3, 4):
+        try:
+            ekf, ins = _EKF_STATUS_PAYLOAD.get(ekf_solution_mode), _INS_STATUS_PAYLOAD.get(hvp)
+        except TypeError:   # unhashable: not a status value either
+            ekf = ins = None
+        if ekf is None:
             raise ValueError(f"EKF solution mode {ekf_solution_mode!r} is not -1..4")
-        if hvp not in VALID_HVP:
+        if ins is None:
             raise ValueError(f"insStatus {hvp!r} is not a sum of 100/10/1 flags")
-        self._send(codec.EKF_STATUS, codec.encode_s8(ekf_solution_mode))
-        self._send(codec.INS_STATUS, codec.encode_u8(hvp))
+        self._send(codec.EKF_STATUS, ekf)
+        self._send(codec.INS_STATUS, ins)
 
     def send_ncu_config(self) -> None:
         """configNCU 641, three frames: max current, full-step resolution, max acceleration."""

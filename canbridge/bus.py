@@ -64,6 +64,15 @@ class LoggedBus(can.BusABC):
             super().shutdown()
 
 
+def standard_frame(timestamp: float, frame_id: int, data: bytes) -> can.Message:
+    """A data frame with an 11-bit id, as every DbW frame is.
+
+    Positional arguments (python-can's documented order) because the SITL builds a few hundred
+    of these per simulated second and keyword passing costs twice as much.
+    """
+    return can.Message(timestamp, frame_id, False, False, False, None, None, data)
+
+
 class LightVirtualBus(VirtualBus):
     """python-can's virtual bus with a cheaper copy per receiver and a cheaper poll.
 
@@ -76,8 +85,8 @@ class LightVirtualBus(VirtualBus):
     nothing; through ``BusABC.recv`` and ``Queue.get`` that costs a lock, a condition and an
     ``Empty`` exception each time. With no filters set and an unbounded queue (the defaults, so
     no sender can be waiting for room) the poll takes the frame straight from the queue under its
-    lock instead, and ``send`` appends to an unbounded receiver's queue the same way. Anything
-    else takes python-can's own path.
+    lock instead, and ``send`` appends to an unbounded receiver's queue the same way (waking a
+    reader only if one is waiting). Anything else takes python-can's own path.
     """
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
@@ -88,11 +97,11 @@ class LightVirtualBus(VirtualBus):
         for bus_queue in self.channel:
             if bus_queue is self.queue and not self.receive_own_messages:
                 continue
-            copy = can.Message(timestamp=timestamp, arbitration_id=msg.arbitration_id,
-                               is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
-                               is_error_frame=msg.is_error_frame, channel=self.channel_id, dlc=msg.dlc,
-                               data=data, is_fd=msg.is_fd, is_rx=bus_queue is not self.queue,
-                               bitrate_switch=msg.bitrate_switch, error_state_indicator=msg.error_state_indicator)
+            # positional, in Message's documented order: timestamp, arbitration_id, is_extended_id,
+            # is_remote_frame, is_error_frame, channel, dlc, data, is_fd, is_rx, bitrate_switch, esi
+            copy = can.Message(timestamp, msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame,
+                               msg.is_error_frame, self.channel_id, msg.dlc, data, msg.is_fd,
+                               bus_queue is not self.queue, msg.bitrate_switch, msg.error_state_indicator)
             if bus_queue.maxsize > 0:
                 try:
                     bus_queue.put(copy, block=True, timeout=timeout)
@@ -102,7 +111,8 @@ class LightVirtualBus(VirtualBus):
                 with bus_queue.mutex:
                     bus_queue.queue.append(copy)
                     bus_queue.unfinished_tasks += 1
-                    bus_queue.not_empty.notify()
+                    if bus_queue.not_empty._waiters:   # read under the mutex that waiters register under
+                        bus_queue.not_empty.notify()
         if not all_sent:
             raise can.CanOperationError("Could not send message to one or more recipients")
 

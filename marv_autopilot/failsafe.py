@@ -71,6 +71,10 @@ class Decision:
     texts: tuple[tuple[int, str], ...] = ()   # (MAV_SEVERITY, STATUSTEXT) of entries and exits
 
 
+QUIET = Decision(frozenset())
+"""The decision of a tick with no failsafe active before or after it (shared: it is immutable)."""
+
+
 class FailsafeManager:
     """Keeps the active failsafes between ticks and the GCS heartbeat watchdog."""
 
@@ -150,6 +154,8 @@ class FailsafeManager:
     def update(self, t: float, inputs: Inputs) -> Decision:
         """Detect, rank and decide for this tick."""
         found = self._detect(t, inputs)
+        if not found and not self.active:
+            return QUIET   # the usual tick: nothing active before or now
         entered = tuple(n for n in PRIORITY if n in found and n not in self.active)
         cleared = tuple(n for n in PRIORITY if n in self.active and n not in found)
         texts = [(CRITICAL, f"Failsafe: {found[n]}") for n in entered]

@@ -26,6 +26,16 @@ class Limiter:
         self.params = params
         self.last_steering_deg = 0.0
         self.rejected = 0  # non-finite commands replaced by zero throttle
+        self._limits: tuple[float, float, float] | None = None   # read again after a parameter change
+        params.subscribe(self._on_param)
+
+    def _on_param(self, _name: str, _value: float) -> None:
+        self._limits = None
+
+    def _read_limits(self) -> tuple[float, float, float]:
+        p = self.params
+        self._limits = (p["MARV_THR_MAX"], p["MARV_STEER_MAX"], p["MARV_STEER_RATE"])
+        return self._limits
 
     @property
     def steer_max(self) -> float:
@@ -48,13 +58,14 @@ class Limiter:
             self.rejected += 1
             throttle, reverse = 0.0, 0.0
             steering = steering if _finite(steering) else self.last_steering_deg
-        throttle = min(max(throttle, 0.0), self.throttle_max)
+        throttle_max, steer_max, steer_rate = self._limits or self._read_limits()
+        throttle = min(max(throttle, 0.0), throttle_max)
         reverse = min(max(reverse, 0.0), 100.0)
         if throttle > 0.0:
             reverse = 0.0  # the units take one of APS and RPS, never both
-        steering = min(max(steering, -self.steer_max), self.steer_max)
+        steering = min(max(steering, -steer_max), steer_max)
         if _finite(dt) and dt > 0.0:
-            step = self.params["MARV_STEER_RATE"] * dt
+            step = steer_rate * dt
             steering = min(max(steering, self.last_steering_deg - step), self.last_steering_deg + step)
         self.last_steering_deg = steering
         return ActuatorCommand(throttle, steering, reverse)

@@ -44,6 +44,9 @@ class VesselModel:
     x_rr: float = 0.0           # N s^2, surge resistance of a turn: X = -x_rr r^2 (forward)
     n_u: float = 0.0            # N s, speed-proportional yaw damping: N = -n_u |u| r
     throttle_idle_pct: float = 0.0  # % of the jet's throttle range the idling engine gives at 0 % command
+    # sway-yaw coupling outside the thesis's decoupled model (0 = decoupled; sysid fits them)
+    y_ur: float = 0.0           # kg, centripetal sway force Y = -y_ur u r (rigid body: m - X_udot)
+    n_uv: float = 0.0           # kg, hull moment N = -n_uv u v of a sideslipping hull (Munk moment > 0)
     # planing hump: extra resistance x_hump exp(-((|u| - u_hump) / w_hump)^2) (0 = the thesis's cubic)
     x_hump: float = 0.0         # N, height of the hump
     u_hump: float = 4.0         # m/s, speed of the hump's peak
@@ -124,6 +127,16 @@ class VesselModel:
         turns need it: the same yaw moment turns the boat slower the faster it goes.
         """
         return (self.n1 * abs(r) + self.n0 + self.n_u * abs(u)) * r
+
+    def turn_coupling(self, u: float, v: float, r: float) -> tuple[float, float]:
+        """Sway force and yaw moment (N, N m) the turning hull makes on itself: (-y_ur u r, -n_uv u v).
+
+        The thesis drops the Coriolis terms, so its boat turns without sideslip; the logged boat
+        slips outward in every turn (v ~ -0.45 u r over 2-9 m/s) and keeps turning for a second
+        after the nozzle is centred, which is what the centripetal term m u r (y_ur) and the
+        destabilising moment of the sideslipping hull (n_uv, Fossen's Munk moment) give.
+        """
+        return -self.y_ur * u * r, -self.n_uv * u * v
 
     def turn_drag(self, u: float, r: float) -> float:
         """Surge resistance (N) of turning at r: x_rr r^2, against the motion.

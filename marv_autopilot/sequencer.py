@@ -32,6 +32,9 @@ class MissionState(enum.IntEnum):
     COMPLETE = 5
 
 
+_ACTIVE = MissionState.ACTIVE   # tested every tick: a module name is cheaper than the class attribute
+
+
 # --- what the vehicle is told to do --------------------------------------------------------
 @dataclass(frozen=True, slots=True)
 class FollowLeg:
@@ -103,6 +106,9 @@ class Sequencer:
         self._phase = "approach"     # approach | hold | loiter
         self._until: float | None = None
         self._gate: tuple[MissionItem, float, list[MissionItem]] | None = None  # condition, t0, held DOs
+        self._ned_frame: LocalFrame | None = None
+        self._ned: dict[tuple[float, float], Point] = {}  # item positions in _ned_frame, converted once
+        self._directive: FollowLeg | None = None          # the last one, handed out again while unchanged
 
     # --- loading and cursor -------------------------------------------------------------
     @property
@@ -242,26 +248,38 @@ class Sequencer:
             return self._home_point(frame, pos)
         if item.command == NAV_DELAY or frame is None:
             return pos
-        return frame.to_ned(item.lat, item.lon)
+        return self._to_ned(frame, item)
+
+    def _to_ned(self, frame: LocalFrame, item: MissionItem) -> Point:
+        """The item's position in ``frame``; a geodetic conversion only the first time it is asked."""
+        if frame is not self._ned_frame:
+            self._ned_frame, self._ned = frame, {}
+        key = (item.lat, item.lon)
+        point = self._ned.get(key)
+        if point is None:
+            point = self._ned[key] = frame.to_ned(item.lat, item.lon)
+        return point
 
     def _home_point(self, frame: LocalFrame | None, pos: Point) -> Point:
         if self.home is not None:
             return self.home
         if frame is None or not self.items:
             return pos
-        return frame.to_ned(self.items[0].lat, self.items[0].lon)
+        return self._to_ned(frame, self.items[0])
 
     def _peek_next_waypoint(self, frame: LocalFrame, pos: Point) -> Point | None:
         """The next leg's end if the boat sails on through the current waypoint, else None."""
         cur = self.items[self.current]
         if cur.command != NAV_WAYPOINT or cur.param1 > 0:
             return None
-        jumps = dict(self._jumps)
+        jumps = None   # the counters as this look-ahead would leave them: copied at the first DO_JUMP
         i, guard = self.current + 1, 10 * len(self.items) + 10
         while i < len(self.items) and guard > 0:
             guard -= 1
             item = self.items[i]
             if item.command == DO_JUMP:
+                if jumps is None:
+                    jumps = dict(self._jumps)
                 left = jumps.get(i, int(item.param2))
                 if left != 0:
                     jumps[i] = left - 1 if left > 0 else left
@@ -305,7 +323,7 @@ class Sequencer:
 
     def update(self, t: float, pos: Point, frame: LocalFrame) -> Directive | None:
         """What to do now; None when the mission is not running."""
-        if self.state != MissionState.ACTIVE:
+        if self.state != _ACTIVE:
             return None
         self._check_gate(t, pos, frame)
         item = self.items[self.current]
@@ -323,9 +341,16 @@ class Sequencer:
         if self.leg_start is None:
             self.leg_start = pos
         end = self._nav_point(item, frame, pos)
-        leg = Leg(self.leg_start, end, self.speed if item.command != NAV_RETURN_TO_LAUNCH else self._rtl_speed(),
-                  self._radius(item), self._peek_next_waypoint(frame, pos))
-        return FollowLeg(item.seq, leg)
+        speed = self.speed if item.command != NAV_RETURN_TO_LAUNCH else self._rtl_speed()
+        radius, nxt = self._radius(item), self._peek_next_waypoint(frame, pos)
+        last = self._directive
+        if last is not None and last.seq == item.seq:
+            leg = last.leg
+            if leg.start == self.leg_start and leg.end == end and leg.speed == speed and leg.radius == radius \
+                    and leg.next == nxt:
+                return last   # the same leg as the last tick: no new objects at 50 Hz
+        self._directive = FollowLeg(item.seq, Leg(self.leg_start, end, speed, radius, nxt))
+        return self._directive
 
     def _rtl_speed(self) -> float:
         return self.params["RTL_SPEED"] or self.params["CRUISE_SPEED"]

@@ -29,7 +29,7 @@ from marv_autopilot.failsafe import Action, Decision, FailsafeManager, Inputs
 from marv_autopilot.fence import Fence, FenceError
 from marv_autopilot.geo import LocalFrame, wrap_pi
 from marv_autopilot.guidance import Guidance
-from marv_autopilot.guidance.base import Point
+from marv_autopilot.guidance.base import GuidanceOutput, Point
 from marv_autopilot.limits import Limiter
 from marv_autopilot.mission import RALLY_POINT, MissionItem, MissionType, validate_mission
 from marv_autopilot.model import VesselModel
@@ -46,6 +46,7 @@ SCENARIO_WAITING, SCENARIO_EXECUTING, SCENARIO_FAULT, SCENARIO_STOPPED, SCENARIO
 WP_NAV_SCENARIO = 7          # the OCU's startScenario id of waypoint navigation
 ARM_WAIT_S = 30.0            # the ACU's handler gave up waiting for 12 V Auto after 30 s
 CONTROL_UNITS = arming.CONTROL_UNITS
+_ACU, _COMPLETE = CommandSource.ACU, MissionState.COMPLETE   # compared every tick; a module name is cheaper
 
 
 # --- results and events ------------------------------------------------------------------
@@ -154,7 +155,7 @@ class Vehicle:
         self.dbw = DbwStatus()
         self.position: Point = (0.0, 0.0)
         self.last_output: VehicleOutput | None = None
-        self.nav_status = NavStatus()
+        self._steered: GuidanceOutput | None = None   # the last guidance output, for nav_status
         self.failsafe = FailsafeManager(params)
         self.fence = Fence()
         self.guided_target_fresh = False
@@ -166,6 +167,7 @@ class Vehicle:
         self._engaged = False          # regulators running
         self._had_auto = False
         self._t: float | None = None
+        self._home_ned: tuple = (None, None)   # ((home, frame), home in that frame)
         if home is not None:
             self._apply_home(*home)
 
@@ -186,6 +188,14 @@ class Vehicle:
             self.failsafe.gcs_heartbeat(t)
 
     @property
+    def nav_status(self) -> NavStatus:
+        """NAV_CONTROLLER_OUTPUT's numbers from the last tick that steered (built when asked: 1 Hz)."""
+        g = self._steered
+        if g is None:
+            return NavStatus()
+        return NavStatus(math.degrees(g.heading_ref), math.degrees(g.target_bearing), g.wp_dist, g.xtrack)
+
+    @property
     def mission_seq(self) -> int:
         return self.sequencer.current
 
@@ -197,7 +207,10 @@ class Vehicle:
     def home_point(self) -> Point | None:
         if self.home is None or self.frame is None:
             return None
-        return self.frame.to_ned(self.home[0], self.home[1])
+        key = (self.home, self.frame)
+        if self._home_ned[0] != key:   # converted again only when home or the frame moves
+            self._home_ned = (key, self.frame.to_ned(self.home[0], self.home[1]))
+        return self._home_ned[1]
 
     def rally_points(self) -> list[Point]:
         if self.frame is None:
@@ -221,9 +234,9 @@ class Vehicle:
         nav = self.nav
         if nav is None or not nav.trusted or self.frame is None:
             return False
-        values = (nav.lat, nav.lon, nav.psi, nav.u, nav.r)
-        if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in values):
-            return False
+        for x in (nav.lat, nav.lon, nav.psi, nav.u, nav.r):   # a loop, not all(): asked often each tick
+            if not (isinstance(x, (int, float)) and math.isfinite(x)):
+                return False
         return self._t is None or self._t - nav.t <= self.params["FS_TIMEOUT"]
 
     # --- checks ------------------------------------------------------------------------
@@ -480,7 +493,10 @@ class Vehicle:
             self._disarm(t, "OCU reset: disarmed")
 
     def _interlock(self, t: float, dbw: DbwStatus) -> None:
-        latched = dbw.auto_12v and all(dbw.sources.get(n) == CommandSource.ACU for n in CONTROL_UNITS)
+        sources = dbw.sources
+        latched = dbw.auto_12v
+        for name in CONTROL_UNITS:
+            latched = latched and sources.get(name) == _ACU
         if self._had_auto and not dbw.auto_12v and self._want_control:
             self._want_control = False
             self._soft_disarmed = False
@@ -505,16 +521,18 @@ class Vehicle:
             self._arm_requested_at = None
         self._set_armed(armed, "Armed: 12 V Auto with the ACU in control" if armed else "Disarmed")
 
-    def _failsafes(self, t: float) -> Decision:
+    def _failsafes(self, t: float, position_ok: bool) -> Decision:
         """Ask the failsafe manager and apply its action (it never acts once the operator has taken over)."""
         controlling = self._armed or self._want_control
         decision = self.failsafe.update(t, Inputs(
-            controlling=controlling, position_ok=self.position_ok,
+            controlling=controlling, position_ok=position_ok,
             needs_position=self.mode != INITIALISING and self.modes[self.mode].requires_position,
             in_auto=self.mode == AUTO, dbw_problems=tuple(arming.dbw_problems(self.dbw)),
             fence_breach=self.fence_breach()))
         for severity, text in decision.texts:
             self._text(severity, text)
+        if not decision.action:   # Action.NONE: the usual tick
+            return decision
         if decision.action == Action.RTL and self.mode != RTL:
             self.sequencer.pause()
             if not self._set_mode(RTL, t).ok:
@@ -535,7 +553,7 @@ class Vehicle:
             return SCENARIO_STOPPED
         if self.failsafe.active:
             return SCENARIO_FAULT
-        if self._soft_disarmed or self.sequencer.state == MissionState.COMPLETE:
+        if self._soft_disarmed or self.sequencer.state == _COMPLETE:
             return SCENARIO_FINISHED
         return SCENARIO_EXECUTING if self._armed else SCENARIO_WAITING
 
@@ -545,13 +563,14 @@ class Vehicle:
         self._t = t
         self.dbw = dbw
         self._update_nav(t, nav)
-        if self.mode == INITIALISING and self.position_ok:
+        position_ok = self.position_ok   # nav, t and frame stay as they are until the mode has run
+        if self.mode == INITIALISING and position_ok:
             self._set_mode(MANUAL, t)
         self._handle_ocu(t, dbw)
         self._interlock(t, dbw)
-        decision = self._failsafes(t)
-        demand = self.modes[self.mode].update(self, t) if (self.position_ok or
-                                                            not self.modes[self.mode].requires_position) else Idle()
+        decision = self._failsafes(t, position_ok)
+        mode = self.modes[self.mode]
+        demand = mode.update(self, t) if (position_ok or not mode.requires_position) else Idle()
         self._collect_sequencer_events(t)
         speed_ref = heading_ref = 0.0
         if self._armed and isinstance(demand, Steer) and not decision.zero_throttle:
@@ -570,8 +589,7 @@ class Vehicle:
             command = self.limiter.apply(ZERO_COMMAND, dt)
         g = demand.guidance if isinstance(demand, Steer) else None
         if g is not None:
-            self.nav_status = NavStatus(math.degrees(g.heading_ref), math.degrees(g.target_bearing),
-                                        g.wp_dist, g.xtrack)
+            self._steered = g
         out = VehicleOutput(
             command=command, want_control=self._want_control, armed=self._armed, mode=self.mode,
             mission_state=self.mission_state, mission_seq=self.mission_seq, mission_total=self.sequencer.total,

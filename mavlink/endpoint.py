@@ -215,7 +215,7 @@ class MavlinkEndpoint:
             self._next_heartbeat = t + HEARTBEAT_S
             if changed_mode:
                 out.append(Out(hb.current_mode(state[0])))
-        mission = (int(v.mission_seq), int(v.mission_state), len(self.mission.items(0)))
+        mission = (int(v.mission_seq), int(v.mission_state), len(v.missions.get(0) or ()))   # twice a tick: no copy
         if mission != self._mission_report:
             self._mission_report = mission
             out.append(Out(self.telemetry.mission_current(t)))

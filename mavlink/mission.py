@@ -442,12 +442,13 @@ class MissionService:
         if not 0 <= msg.seq < len(items):
             return [ack(sender, mission_type, MissionError.INVALID_SEQUENCE)]
         seq, key = int(msg.seq), (sender.sysid, sender.compid, mission_type)
+        listed = key in self._served   # a download begun by MISSION_REQUEST_LIST starts at item 0
         served = self._served.setdefault(key, set())
         if seq in served:
             self._lossy.add(key)   # asked again: this link loses, answer twice from now on
         # a client that asks for several items at once (MAVProxy) lost the requests for a gap
         # below this one if it never asked for them: send those too rather than wait for its timer
-        floor = min(served, default=seq)
+        floor = min(served, default=0 if listed else seq)
         seqs = [s for s in range(max(floor, seq - GAP_FILL), seq) if s not in served] + [seq]
         lossy = key in self._lossy
         if lossy and seq + 1 < len(items):

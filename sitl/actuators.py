@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from itertools import islice
 
 NCU_LOOP_S = 0.017
 """NCU main loop: one velocity command to the stepper driver per pass."""
@@ -88,7 +87,8 @@ class SteeringActuator:
     @property
     def measured_deg(self) -> float:
         """The NCU's filtered feedback angle (what log1NCU and the CAN status report)."""
-        return sum(islice(self._samples, NCU_SAMPLES_PER_LOOP)) / NCU_SAMPLES_PER_LOOP
+        s = self._samples   # samples 5-9 back, summed oldest first as sum() would (it starts at 0.0)
+        return (0.0 + s[0] + s[1] + s[2] + s[3] + s[4]) / NCU_SAMPLES_PER_LOOP
 
     def step(self, target_deg: float, dt: float) -> float:
         """Run the NCU for ``dt`` seconds towards ``target_deg``; return the true angle."""
@@ -97,14 +97,18 @@ class SteeringActuator:
         if not dt >= 0.0:
             raise ValueError(f"dt must be >= 0, got {dt!r}")
         remaining = dt
+        until = self._until_sample   # kept in a local between samples: this runs ~160 times a second
         while remaining > 1e-12:
-            h = min(remaining, self._until_sample)
+            h = remaining if remaining <= until else until
             if self._rate or self._rate_cmd:   # at rest and told to stay (the deadband) nothing moves
                 self._move(h)
             remaining -= h
-            self._until_sample -= h
-            if self._until_sample <= 1e-12:
+            until -= h
+            if until <= 1e-12:
+                self._until_sample = until
                 self._sample(target_deg)
+                until = self._until_sample
+        self._until_sample = until
         return self._angle
 
     def _move(self, h: float) -> None:

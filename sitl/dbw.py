@@ -30,10 +30,19 @@ from typing import Iterable, Sequence
 import can
 
 from canbridge import codec
+from canbridge.bus import standard_frame
 from canbridge.codec import ScenarioState
 from marv_autopilot.types import CommandSource, UnitState
 from sitl.actuators import DEG_PER_MICROSTEP, MICROSTEPS_PER_REV, SteeringActuator
 from sitl.operator import POWER, Operator, OperatorEvent, parse_script
+
+# Enum members as module names: a class attribute costs ~0.1 us per use and the loops below run
+# ~500 times a simulated second.
+_NO_SOURCE, _RCU, _ACU, _TESTING = CommandSource.NONE, CommandSource.RCU, CommandSource.ACU, CommandSource.TESTING
+_ER, _OK, _NC = UnitState.ER, UnitState.OK, UnitState.NC
+_UNIT_STATES = (_ER, _OK, _NC)                       # by value
+_REQ_SENT, _STOPPED = ScenarioState.REQ_SENT, ScenarioState.STOPPED
+_SOURCES = (_NO_SOURCE, _RCU, _ACU, _TESTING)        # by value
 
 COMMAND_TIMEOUT_S = 0.3
 NC_TIMEOUT_S = 3.0
@@ -54,6 +63,9 @@ class UnitMode(enum.IntEnum):
     ENABLED = 1   # PDU only: relay on, waiting for 12 V Auto
     RUNNING = 2
     ERROR = 3
+
+
+_STANDBY, _ENABLED, _RUNNING, _ERROR = UnitMode.STANDBY, UnitMode.ENABLED, UnitMode.RUNNING, UnitMode.ERROR
 
 
 @dataclass
@@ -150,41 +162,41 @@ class Monitor:
     __slots__ = ("state", "source", "seen")
 
     def __init__(self) -> None:
-        self.state, self.source, self.seen = UnitState.NC, CommandSource.NONE, None
+        self.state, self.source, self.seen = _NC, _NO_SOURCE, None
 
     def heard(self, t: float, data: bytes) -> None:
-        if data and data[0] <= UnitState.NC:
-            self.state, self.seen = UnitState(data[0]), t
+        if data and data[0] <= _NC:
+            self.state, self.seen = _UNIT_STATES[data[0]], t
             src = _hb_source(data)
-            self.source = CommandSource(src) if src <= CommandSource.TESTING else CommandSource.NONE
+            self.source = _SOURCES[src] if src <= _TESTING else _NO_SOURCE
 
     def check(self, t: float, timeout: float = NC_TIMEOUT_S) -> None:
         if self.seen is None or t - self.seen > timeout:
-            self.state = UnitState.NC
+            self.state = _NC
 
 
 class CommandLatch:
     """The source latch shared by PDU, NCU and TCU: first source wins, a second one is fatal."""
 
     def __init__(self) -> None:
-        self.source = CommandSource.NONE
+        self.source = _NO_SOURCE
         self.last_t = 0.0
 
     def timed_out(self, t: float) -> bool:
-        return self.source != CommandSource.NONE and t - self.last_t > COMMAND_TIMEOUT_S
+        return self.source != _NO_SOURCE and t - self.last_t > COMMAND_TIMEOUT_S
 
     def receive(self, t: float, source: CommandSource) -> bool:
         """Latch or refresh; False when another source is latched (the caller goes to ERROR)."""
         if self.source == source:
             self.last_t = t
-        elif self.source == CommandSource.NONE:
+        elif self.source == _NO_SOURCE:
             self.source, self.last_t = source, t
         else:
             return False
         return True
 
 
-_CMD_SOURCE = {codec.CMD_STEERING_ACU: CommandSource.ACU, codec.CMD_STEERING_RCU: CommandSource.RCU}
+_CMD_SOURCE = {codec.CMD_STEERING_ACU: _ACU, codec.CMD_STEERING_RCU: _RCU}
 
 
 class Pdu(Unit):
@@ -196,7 +208,7 @@ class Pdu(Unit):
 
     def reset(self, t: float) -> None:
         super().reset(t)
-        self.mode = UnitMode.STANDBY
+        self.mode = _STANDBY
         self.relay = False
         self.sense_v = 0.0
         self.latch = CommandLatch()
@@ -210,14 +222,15 @@ class Pdu(Unit):
         return frame_id >> 5 == 40 or 32 <= frame_id <= 63 or frame_id & 31 == codec.NODE["OCU"]
 
     def heartbeat_payload(self) -> bytes:
-        return bytes((0 if self.mode == UnitMode.ERROR else 1, 0, int(self.latch.source)))
+        return bytes((0 if self.mode == _ERROR else 1, 0, int(self.latch.source)))
 
     def _drain(self, t: float) -> list[Frame]:
+        flood_from, self.flood_from = self.flood_from, t
+        if not self.rx:
+            return []
         frames = list(self.rx)
         self.rx.clear()
-        flood_from, self.flood_from = self.flood_from, t
-        if not frames or not self.sim.options.ocu_flood or not self.sim.ocu.powered(t) \
-                or self.sim.ocu.fault == "silent":
+        if not self.sim.options.ocu_flood or not self.sim.ocu.powered(t) or self.sim.ocu.fault == "silent":
             return frames
         # The OCU's 1319 frames since the last drain, one per pass, share the ring: a frame is
         # still there only if fewer than rx_size frames (floods or others) arrived after it.
@@ -247,52 +260,53 @@ class Pdu(Unit):
                     return
         for m in self.monitors.values():
             if m.seen is None or t - m.seen > NC_TIMEOUT_S:   # Monitor.check, inlined: every loop
-                m.state = UnitState.NC
+                m.state = _NC
         v = LINE_V if self.sim.line_on else 0.0
         self.sense_v += self.k_filter * self.loop_s * (v - self.sense_v)
         rising, falling = self.sense_v > RISING_V, self.sense_v < FALLING_V
         timeout = self.latch.timed_out(t)
         src = self.latch.source
         mon = self.monitors
-        if self.mode == UnitMode.STANDBY:
-            for source, unit in ((CommandSource.ACU, "ACU"), (CommandSource.RCU, "RCU")):
-                if (src == source and mon["NCU"].state == mon["TCU"].state == mon[unit].state == UnitState.OK
+        if self.mode == _STANDBY:
+            for source, unit in ((_ACU, "ACU"), (_RCU, "RCU")):
+                if (src == source and mon["NCU"].state == mon["TCU"].state == mon[unit].state == _OK
                         and mon["NCU"].source == mon["TCU"].source == source):
-                    self.mode, self.relay = UnitMode.ENABLED, True       # rules 1, 2
+                    self.mode, self.relay = _ENABLED, True                 # rules 1, 2
                     break
             else:
                 if timeout:
-                    self.latch.source = CommandSource.NONE                 # rule 6
+                    self.latch.source = _NO_SOURCE                         # rule 6
                 elif rising:
                     self._error()                                          # rule 9
-        elif self.mode == UnitMode.ENABLED:
+        elif self.mode == _ENABLED:
             if rising:
-                if src == CommandSource.NONE:
+                if src == _NO_SOURCE:
                     self._error()
                 else:
-                    self.mode = UnitMode.RUNNING                           # rule 3
+                    self.mode = _RUNNING                                   # rule 3
             elif timeout:
-                self.mode, self.relay = UnitMode.STANDBY, False            # rule 7
-                self.latch.source = CommandSource.NONE
-        elif self.mode == UnitMode.RUNNING:
-            commander = "ACU" if src == CommandSource.ACU else "RCU"
+                self.mode, self.relay = _STANDBY, False                    # rule 7
+                self.latch.source = _NO_SOURCE
+        elif self.mode == _RUNNING:
+            commander = "ACU" if src == _ACU else "RCU"
             if falling:
-                self.mode, self.relay = UnitMode.STANDBY, False            # rule 4
-                self.latch.source = CommandSource.NONE
+                self.mode, self.relay = _STANDBY, False                    # rule 4
+                self.latch.source = _NO_SOURCE
             elif timeout:
                 self._error()                                              # rule 5
-            elif not mon["NCU"].state == mon["TCU"].state == mon[commander].state == UnitState.OK:
+            elif not mon["NCU"].state == mon["TCU"].state == mon[commander].state == _OK:
                 self._error()                                              # rule 8
-        if self.mode != UnitMode.ERROR:
+        if self.mode != _ERROR:
             for source in commands:
                 if not self.latch.receive(t, source):
                     self._error()
                     break
-        self._transmit(t)
+        if self.sim.options.pdu_transmits:
+            self._transmit(t)
 
     def _error(self) -> None:
-        self.mode, self.relay = UnitMode.ERROR, False
-        self.latch.source = CommandSource.NONE
+        self.mode, self.relay = _ERROR, False
+        self.latch.source = _NO_SOURCE
 
     def enter_error(self, t: float) -> None:
         self._error()
@@ -302,7 +316,7 @@ class Pdu(Unit):
         if option == 2:
             self.relay = False
             self.sim.kill(t)
-        elif self.mode == UnitMode.RUNNING:
+        elif self.mode == _RUNNING:
             return
         elif option == 0:
             self.sim.cycle_data_bus(t)
@@ -312,14 +326,12 @@ class Pdu(Unit):
             self.sim.cycle_data_bus(t)   # every eFuse re-enables 500 ms after the PDU boots
 
     def _transmit(self, t: float) -> None:
-        if not self.sim.options.pdu_transmits:
-            return
-        state = (self.mode == UnitMode.ERROR, self.latch.source)
+        state = (self.mode == _ERROR, self.latch.source)
         if t >= self.next_hb - 1e-9 or state != self.hb_sent:
             self.send_heartbeat(t)
             self.hb_sent = state
         if t >= self.next_35 - 1e-9:
-            self.send(t, codec.STATUS_12V_AUTO, codec.encode_u8(int(self.mode == UnitMode.RUNNING)))
+            self.send(t, codec.STATUS_12V_AUTO, codec.encode_u8(int(self.mode == _RUNNING)))
             self.send(t, codec.LOG1_PDU, bytes(8))
             self.next_35 = t + 0.1
 
@@ -331,7 +343,7 @@ class DriveUnit(Unit):
 
     def reset(self, t: float) -> None:
         super().reset(t)
-        self.mode = UnitMode.STANDBY
+        self.mode = _STANDBY
         self.sense_v = 0.0
         self.latch = CommandLatch()
         self.command = (0.0, 0.0, 0.0)
@@ -341,34 +353,38 @@ class DriveUnit(Unit):
         return frame_id >> 5 == 1
 
     def heartbeat_payload(self) -> bytes:
-        return bytes((0 if self.mode == UnitMode.ERROR else 1, 0, int(self.latch.source)))
+        return bytes((0 if self.mode == _ERROR else 1, 0, int(self.latch.source)))
 
     def start(self, t: float) -> bool:
         return True
 
     def loop(self, t: float) -> None:
-        frames = list(self.rx) if self.rx else ()
-        self.rx.clear()
+        rx = self.rx
+        if rx:
+            frames = list(rx)
+            rx.clear()
+        else:
+            frames = ()
         v = LINE_V if self.sim.line_on else 0.0
         self.sense_v += self.k_filter * self.loop_s * (v - self.sense_v)
         rising, falling = self.sense_v > RISING_V, self.sense_v < FALLING_V
         timeout = self.latch.timed_out(t)
-        if self.mode == UnitMode.STANDBY:
+        if self.mode == _STANDBY:
             if rising:
-                if self.latch.source == CommandSource.NONE or not self.start(t):
+                if self.latch.source == _NO_SOURCE or not self.start(t):
                     self.enter_error(t)
                 else:
-                    self.mode = UnitMode.RUNNING
+                    self.mode = _RUNNING
                     self.command = (0.0, 0.0, 0.0)   # nothing from before this run carries over
             elif timeout:
-                self.latch.source = CommandSource.NONE
-        elif self.mode == UnitMode.RUNNING:
+                self.latch.source = _NO_SOURCE
+        elif self.mode == _RUNNING:
             if falling:
-                self.mode = UnitMode.STANDBY
-                self.latch.source = CommandSource.NONE
+                self.mode = _STANDBY
+                self.latch.source = _NO_SOURCE
             elif timeout:
                 self.enter_error(t)
-        if self.mode != UnitMode.ERROR:
+        if self.mode != _ERROR:
             for _, fid, data in frames:
                 source = _CMD_SOURCE.get(fid)
                 if source is None:
@@ -376,17 +392,17 @@ class DriveUnit(Unit):
                 if not self.latch.receive(t, source):
                     self.enter_error(t)
                     break
-                if self.mode == UnitMode.RUNNING and len(data) >= 6:
+                if self.mode == _RUNNING and len(data) >= 6:
                     self.command = codec.decode_steering(data[:6])
-        state = (self.mode == UnitMode.ERROR, self.latch.source)
+        state = (self.mode == _ERROR, self.latch.source)
         if t >= self.next_hb - 1e-9 or state != self.hb_sent:
             self.send_heartbeat(t)
             self.hb_sent = state
         self.transmit_logs(t)
 
     def enter_error(self, t: float) -> None:
-        self.mode = UnitMode.ERROR
-        self.latch.source = CommandSource.NONE
+        self.mode = _ERROR
+        self.latch.source = _NO_SOURCE
         self.command = (0.0, 0.0, self.command[2])
 
     def transmit_logs(self, t: float) -> None:
@@ -415,7 +431,7 @@ class Ncu(DriveUnit):
         return frame_id >> 5 == 1 or (frame_id == codec.CONFIG_NCU and self.sim.options.ncu_honours_config)
 
     def loop(self, t: float) -> None:
-        for _, fid, data in [f for f in self.rx if f[1] == codec.CONFIG_NCU]:
+        for _, fid, data in [f for f in self.rx if f[1] == codec.CONFIG_NCU] if self.rx else ():
             if len(data) >= 5 and data[0] <= 2:
                 key = ("MAX_CURRENT", "FULLSTEP_RESOLUTION", "MAX_ACCELERATION")[data[0]]
                 self.requested_config[key] = int.from_bytes(data[1:5], "big")
@@ -434,10 +450,10 @@ class Ncu(DriveUnit):
     @property
     def motor_moves(self) -> bool:
         """The stepper is powered by 12 V Auto and driven only while RUNNING with some current."""
-        return self.mode == UnitMode.RUNNING and self.sim.line_on and self.motor_config["MAX_CURRENT"] > 0
+        return self.mode == _RUNNING and self.sim.line_on and self.motor_config["MAX_CURRENT"] > 0
 
     def transmit_logs(self, t: float) -> None:
-        if self.mode == UnitMode.RUNNING:
+        if self.mode == _RUNNING:
             self.target_deg = self.command[2]
         self.loop_count += 1
         if self.loop_count % 2 == 0:
@@ -458,17 +474,17 @@ class Tcu(DriveUnit):
     @property
     def aps_pct(self) -> float:
         """APS the WaveRunner sees, in % of the 658..4165 mV span."""
-        return min(self.command[0] * TCU_CALIBRATION, 100.0) if self.mode == UnitMode.RUNNING else 0.0
+        return min(self.command[0] * TCU_CALIBRATION, 100.0) if self.mode == _RUNNING else 0.0
 
     @property
     def rps_pct(self) -> float:
-        return min(self.command[1] * TCU_CALIBRATION, 100.0) if self.mode == UnitMode.RUNNING else 0.0
+        return min(self.command[1] * TCU_CALIBRATION, 100.0) if self.mode == _RUNNING else 0.0
 
     def transmit_logs(self, t: float) -> None:
         if t < self.next_log - 1e-9:
             return
         self.next_log = t + 0.05
-        status = int(self.mode != UnitMode.RUNNING)
+        status = int(self.mode != _RUNNING)
         if status not in self._log_cache:
             # Handles at rest: APS 658 mV, RPS 689 mV, switch 595 mV (logged OPEN).
             self._log_cache[status] = codec.encode(codec.LOG2_TCU, {
@@ -579,11 +595,12 @@ class Ocu(Unit):
         self.ekf_status: int | None = None
         self.ins_status: int | None = None
         self.monitors = {u: Monitor() for u in ("ACU", "RCU", "PDU", "TCU", "NCU", "UCU")}
-        self.shown_states = {u: UnitState.NC for u in self.monitors}
+        self.shown_states = {u: _NC for u in self.monitors}
         self.clock_s = int(t)
         self.buzzed_for: int | None = None
         self.errored = False
         self.passes = 0.0
+        self._heard = False   # a heartbeat was decoded since the display was last compared
 
     def accepts(self, frame_id: int) -> bool:
         return frame_id >> 5 == 40 or frame_id & 31 == codec.NODE["ACU"]
@@ -613,9 +630,9 @@ class Ocu(Unit):
             self.next_39 = t + 0.1
         if t >= self.next_hb - 1e-9:
             self.send_heartbeat(t)
-        if self.local_state == ScenarioState.REQ_SENT and t - self.req_sent_t > 5.0:
-            self.local_state = ScenarioState.STOPPED
-        if self.local_state == ScenarioState.STOPPED:
+        if self.local_state == _REQ_SENT and t - self.req_sent_t > 5.0:
+            self.local_state = _STOPPED
+        if self.local_state == _STOPPED:
             if self.stopped_since is None:
                 self.stopped_since = t
             elif t - self.stopped_since >= 5.0:   # the display forgets a finished run
@@ -626,20 +643,24 @@ class Ocu(Unit):
         second = int(t)
         check_nc = second != self.clock_s   # the OCU times units out on a 1 s clock: NC after 3-4 s
         self.clock_s = second
+        if not (check_nc or self._heard):
+            return   # no monitor can have changed since the last comparison
+        self._heard = False
         for unit, m in self.monitors.items():
-            if check_nc and m.seen is not None and m.state == UnitState.OK and second - int(m.seen) > NC_TIMEOUT_S:
-                m.state = UnitState.NC   # the OCU applies only OK -> NC
+            if check_nc and m.seen is not None and m.state == _OK and second - int(m.seen) > NC_TIMEOUT_S:
+                m.state = _NC   # the OCU applies only OK -> NC
             if m.state != self.shown_states[unit]:
                 self.shown_states[unit] = m.state
-                if m.state in (UnitState.ER, UnitState.NC):
+                if m.state in (_ER, _NC):
                     self.popups.append((t, f"{unit} {m.state.name}"))
                     self.send(t, codec.BUZZER_OCU, b"\x01")
 
     def _decode(self, t: float, fid: int, data: bytes) -> None:
         if fid >> 5 == 40:
             unit = codec.HEARTBEAT_UNIT.get(fid)
-            if unit in self.monitors and data and data[0] <= UnitState.NC:
+            if unit in self.monitors and data and data[0] <= _NC:
                 self.monitors[unit].heard(t, data)
+                self._heard = True
             return
         if not data:
             return
@@ -770,8 +791,7 @@ class DbwSimulation:
                 if unit is not sender:
                     unit.rx.append(frame)
         try:
-            self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=t),
-                          timeout=0)
+            self.bus.send(standard_frame(t, frame_id, data), timeout=0)
         except can.CanError as exc:
             self.log.append((t, f"send {frame_id} failed: {exc}"))
 
@@ -805,9 +825,10 @@ class DbwSimulation:
         self._receive()
         queue, units, script = self._queue, self.units, self.script
         pdu, ncu, line_on = self.pdu, self.ncu, self.operator.line_on
+        heapreplace = heapq.heapreplace
         while True:
             tl, index = queue[0]
-            if script and script[0].t <= min(tl, t):
+            if script and script[0].t <= (tl if tl < t else t):
                 self._apply(script.pop(0))   # operator actions and faults at their own time
                 continue
             if tl > t:
@@ -816,11 +837,14 @@ class DbwSimulation:
             if unit is ncu:
                 self._advance_nozzle(tl)   # the target changes only in the NCU's own loop
             self.line_on = line_on(tl, pdu.relay and tl >= pdu.off_until)
-            unit.run(tl)
+            if tl < unit.off_until or unit.fault is not None:
+                unit.run(tl)      # unpowered or faulty: the general path
+            else:
+                unit.loop(tl)     # what run() comes to for a healthy, powered unit
             if unit is pdu:
                 self.line_on = line_on(tl, pdu.relay and tl >= pdu.off_until)
-            unit.next_loop = tl + unit.loop_s
-            heapq.heapreplace(queue, (unit.next_loop, index))
+            unit.next_loop = next_loop = tl + unit.loop_s
+            heapreplace(queue, (next_loop, index))
         self._advance_nozzle(t)
         self.t = t
 

@@ -62,6 +62,7 @@ class VesselSim:
         self._y = (m.y1, m.y0)
         self._n = (m.n1, m.n0)
         self._turn = (m.x_rr, m.n_u)
+        self._couple = (m.y_ur, m.n_uv)
         if m.x_hump and not m.w_hump > 0.0:
             raise ValueError(f"the planing hump needs a width w_hump > 0 m/s, got {m.w_hump!r}")
         self._hump = (m.x_hump, m.u_hump, 1.0 / m.w_hump if m.x_hump else 0.0)
@@ -74,7 +75,7 @@ class VesselSim:
         self._ky = m.k_sway
         self._kn = m.k_yaw * m.l_nozzle
         constants = (self._jet_k, self._v2_per_pct, self._bias, self._ky, self._kn, m.F_k,
-                     *self._d, *self._y, *self._n, *self._turn, *self._hump, self._idle)
+                     *self._d, *self._y, *self._n, *self._turn, *self._couple, *self._hump, self._idle)
         if not (m.m_u > 0 and m.m_v > 0 and m.I_r > 0 and all(math.isfinite(c) for c in constants)):
             raise ValueError("model parameters must be finite, with positive effective masses")
         self._vc = (0.0, 0.0) if environment is None else tuple(map(float, environment.current_ned))
@@ -175,6 +176,7 @@ class VesselSim:
         y1, y0 = self._y
         n1, n0 = self._n
         x_rr, n_u = self._turn
+        y_ur, n_uv = self._couple                           # model.turn_coupling
         x_hump, u_hump, k_hump = self._hump
         exp = math.exp
         imu, imv, imr = self._inv_mu, self._inv_mv, self._inv_Ir
@@ -191,8 +193,8 @@ class VesselSim:
                 drag += x_hump * exp(-x * x) * fade
             c, s = cos(psi), sin(psi)
             return ((ax0 + ax1 * ur - drag) * imu,
-                    (ay0 + ay1 * ur - (y1 * abs(vr) + y0) * vr) * imv,
-                    (an0 + an1 * ur - (n1 * abs(r) + n0 + n_u * au) * r) * imr,
+                    (ay0 + ay1 * ur - (y1 * abs(vr) + y0) * vr - y_ur * ur * r) * imv,
+                    (an0 + an1 * ur - (n1 * abs(r) + n0 + n_u * au) * r - n_uv * ur * vr) * imr,
                     c * ur - s * vr + vcn,
                     s * ur + c * vr + vce,
                     r)

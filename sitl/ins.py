@@ -33,6 +33,8 @@ _FAULT_RE = re.compile(r"^([a-z_]+)@(\d+(?:\.\d+)?)s(?:\+(\d+(?:\.\d+)?)s)?$")
 G = 9.80665
 USED_HOLD_S = 3.0  # sbgECom "used" bits stay set this long after the aid was last used
 
+# the 50 Hz logs, packed straight into frames (``LogPacker``: byte for byte ``encode_log``)
+_IMU, _EULER, _NAV = sbg.LogPacker(sbg.ImuData), sbg.LogPacker(sbg.EkfEuler), sbg.LogPacker(sbg.EkfNav)
 EKF_NOMINAL = (sbg.MODE_NAV_POSITION | sbg.EKF_ATTITUDE_VALID | sbg.EKF_HEADING_VALID | sbg.EKF_VELOCITY_VALID
                | sbg.EKF_POSITION_VALID | sbg.EKF_VERT_REF_USED | sbg.EKF_GPS1_VEL_USED | sbg.EKF_GPS1_POS_USED
                | sbg.EKF_GPS1_HDT_USED | sbg.EKF_ALIGN_VALID)
@@ -131,6 +133,12 @@ class InsSimulator:
         return min(starts) if starts else None
 
     # --- the step ---------------------------------------------------------------------------
+    def due(self, t: float) -> bool:
+        """Whether ``step(t, ...)`` would put anything on the line, so that a caller can skip
+        working out the state it needs (a scripted fault always counts as due)."""
+        due = t + 1e-9
+        return bool(self.faults) or self._next_ekf <= due or self._next_gnss <= due or self._next_status <= due
+
     def step(self, t: float, north: float, east: float, psi: float, u: float, v: float, r: float,
              u_dot: float = 0.0, v_dot: float = 0.0, r_dot: float = 0.0) -> bytes:
         """All frames due in (previous t, t], from the true CoG state at ``t``."""
@@ -218,15 +226,15 @@ class InsSimulator:
         us = int(round(t * 1e6)) & 0xFFFFFFFF
         yaw = (psi + syaw * nz[4] + math.pi) % (2 * math.pi) - math.pi
         pstd = sp if since is None else sp + math.hypot(*self._drift_p)
-        nav = sbg.EkfNav(us, (vn, ve, 0.0), (sv, sv, 2 * sv), float(lat), float(lon), 0.0, 38.0,
-                         (pstd, pstd, 2 * pstd), status)
-        eul = sbg.EkfEuler(us, 0.0, 0.0, yaw, 0.003, 0.003, max(syaw, 1e-4), status)
         # IMU: specific force at the IMU (body, z down: -g when level) and body rates
         ax = u_dot - r * v - r * r * lx + sa * nz[5]
         ay = v_dot + r * u + sa * nz[6]
         gz = r + self.gyro_bias + sg * nz[7]
-        imu = sbg.ImuData(us, 0x03FF, (ax, ay, -G), (0.0, 0.0, gz), 30.0, (ax, ay, -G), (0.0, 0.0, gz))
-        return sbg.encode_log(imu) + sbg.encode_log(eul) + sbg.encode_log(nav)
+        # IMU_DATA, EKF_EULER, EKF_NAV: the fields of ImuData, EkfEuler and EkfNav in payload order
+        return (_IMU.pack(us, 0x03FF, ax, ay, -G, 0.0, 0.0, gz, 30.0, ax, ay, -G, 0.0, 0.0, gz)
+                + _EULER.pack(us, 0.0, 0.0, yaw, 0.003, 0.003, max(syaw, 1e-4), status)
+                + _NAV.pack(us, vn, ve, 0.0, sv, sv, 2 * sv, float(lat), float(lon), 0.0, 38.0,
+                            pstd, pstd, 2 * pstd, status))
 
     def _gnss_frames(self, t: float, north: float, east: float, psi: float, u: float, v: float, r: float) -> bytes:
         us = int(round(t * 1e6)) & 0xFFFFFFFF

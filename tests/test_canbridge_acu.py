@@ -329,6 +329,9 @@ def test_ins_update_sends_each_status_frame_once(rig):
         rig.bridge.ins_update(9, 111)
     with pytest.raises(ValueError):
         rig.bridge.ins_update(4, 112)
+    for mode, hvp in ((4.5, 111), ([4], 111), (4, None), (4, {111})):   # not status values at all
+        with pytest.raises(ValueError):
+            rig.bridge.ins_update(mode, hvp)
 
 
 def test_ncu_config_at_every_12v_auto_rise_and_when_its_parameters_change(rig):

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import threading
+import time
 import uuid
 
 import can
 import pytest
 
-from canbridge.bus import CanBusError, open_bus
+from canbridge.bus import CanBusError, open_bus, standard_frame
 
 
 def _channel() -> str:
@@ -50,3 +52,29 @@ def test_sent_and_received_frames_are_logged_in_the_format_of_the_extension(tmp_
         peer.shutdown()
     frames = [(m.arbitration_id, bytes(m.data)) for m in can.LogReader(str(path))]
     assert frames == [(1285, b"\x01\x00\x02"), (33, bytes(6))]
+
+
+def test_standard_frame_is_an_11_bit_data_frame_with_its_payload():
+    msg = standard_frame(1.5, 33, b"\x01\x02\x03\x04\x05\x06")
+    assert (msg.timestamp, msg.arbitration_id, bytes(msg.data), msg.dlc) == (1.5, 33, b"\x01\x02\x03\x04\x05\x06", 6)
+    assert not (msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame or msg.is_fd)
+
+
+def test_a_reader_already_waiting_on_the_light_virtual_bus_is_woken_by_a_frame():
+    channel = _channel()
+    reader, writer = open_bus("virtual", channel), open_bus("virtual", channel)
+    got: list[can.Message | None] = []
+    thread = threading.Thread(target=lambda: got.append(reader.recv(timeout=5.0)))
+    try:
+        thread.start()
+        deadline = time.monotonic() + 5.0
+        while not reader.queue.not_empty._waiters and time.monotonic() < deadline:
+            time.sleep(0.001)   # until the reader blocks in recv
+        started = time.monotonic()
+        writer.send(standard_frame(0.0, 1285, b"\x01\x00\x02"))
+        thread.join(timeout=5.0)
+        assert got and got[0] is not None and bytes(got[0].data) == b"\x01\x00\x02"
+        assert time.monotonic() - started < 1.0   # woken, not timed out
+    finally:
+        reader.shutdown()
+        writer.shutdown()

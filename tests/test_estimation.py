@@ -236,3 +236,69 @@ def test_a_new_reference_moves_the_local_frame_but_not_the_boat():
     after = nav.update(10.0)
     assert after.lat == pytest.approx(before.lat, abs=1e-6) and after.lon == pytest.approx(before.lon, abs=1e-6)
     assert after.north == pytest.approx(before.north - 100.0, abs=1.0)
+
+
+# --- dead reckoning on the sea trials, with either vessel model ----------------------------------
+REPO = Path(__file__).resolve().parents[1]
+FITTED = REPO / "params" / "marv_fitted.yaml"
+
+
+@pytest.mark.parametrize("model_file", [None, FITTED], ids=["thesis", "fitted"])
+def test_a_30_s_gnss_outage_at_8_m_s_drifts_under_10_m_with_either_model_and_within_the_claimed_sigma(model_file):
+    # dev_0623_turning_fast from 10 s: a starboard circle at 7.7 m/s, heading, IMU and commands only
+    cmd = [sys.executable, "-m", "marv_autopilot.cli", "estimate", str(SEGMENTS / "dev_0623_turning_fast.csv"),
+           "--end", "40", "--gnss-outage", "10:30", "--json"]
+    out = subprocess.run(cmd + (["--model", str(model_file)] if model_file else []),
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    assert 7.0 < result["outage_mean_speed_mps"] < 9.0
+    assert result["tracking_before_outage_max_m"] < 3.0
+    assert result["drift_at_10s_m"] < 4.0 and result["drift_at_30s_m"] < 10.0
+    # the failsafe acts on the claimed sigma: dead reckoning must not claim better than it does
+    assert result["drift_at_30s_m"] < 2.0 * result["sigma_at_30s_m"]
+    assert result["sigma_at_10s_m"] < result["sigma_at_30s_m"] < 20.0
+
+
+def _turning_ekf(model):
+    from marv_autopilot.estimation.ekf import FallbackEkf
+
+    ekf = FallbackEkf(model)
+    ekf.initialise(0.0, 0.0, 0.3, 8.0, -1.0, 0.3)
+    return ekf
+
+
+@pytest.mark.parametrize("sway", [dict(y1=0.0, y0=1.0, k_sway=0.0), dict(y1=3000.0, y0=500.0), {}],
+                         ids=["undamped", "stiff", "thesis"])
+def test_sway_stays_physical_in_a_long_turn_whatever_the_models_sway_damping(sway):
+    # the fitted model's sway is nearly undamped; the centripetal term once drove it to 10 m/s
+    ekf = _turning_ekf(THESIS_MODEL.with_(**sway))
+    cmd = ActuatorCommand(55.0, -12.0)
+    for _ in range(600):
+        ekf.predict(0.05, cmd, (0.5, 0.08), 1.13)
+        assert abs(ekf.x[4]) < 4.0 and 0.0 < ekf.x[3] < 20.0
+    assert ekf.x[4] < 0.0   # turning to starboard, the hull slips outward (to port), as logged
+
+
+@pytest.mark.parametrize("model_file", [None, FITTED], ids=["thesis", "fitted"])
+@pytest.mark.parametrize("imu", [None, (0.8, 0.06)], ids=["model", "imu"])
+def test_the_prediction_jacobian_is_the_derivative_of_the_prediction(model_file, imu):
+    import numpy as np
+
+    from marv_autopilot.model import VesselModel
+
+    model = VesselModel.load(model_file) if model_file else THESIS_MODEL
+    cmd, dt = ActuatorCommand(45.0, 10.0), 0.05
+    ekf = _turning_ekf(model)
+    ekf.kf.x[6:, 0] = (0.01, 0.05, 0.1, -0.05, -0.4)   # learnt biases, so their columns count
+    x0 = ekf.x.copy()
+    ekf.predict(dt, cmd, imu, 1.13)
+    F, x1 = ekf.kf.F.copy(), ekf.x.copy()
+    numeric = np.zeros_like(F)
+    for j in range(len(x0)):
+        h = 1e-5
+        probe = _turning_ekf(model)
+        probe.kf.x = (x0 + np.eye(len(x0))[j] * h)[:, None]
+        probe.predict(dt, cmd, imu, 1.13)
+        numeric[:, j] = (probe.x - x1) / h
+    assert np.allclose(F, numeric, atol=2e-3 * dt, rtol=1e-2)

@@ -239,3 +239,41 @@ def test_a_boat_sitting_well_inside_the_circle_has_reached_the_waypoint_without_
     assert not g.update(0.0, (190.0, 0.0), 0.0, leg, A, LA, 0.0, TURN).reached
     # 2 m short (within CLOSE of the radius), stopped or crawling: nothing more to wait for
     assert g.update(0.1, (198.0, 0.0), 0.0, leg, A, LA, 0.0, TURN).reached
+
+
+def test_a_param_set_of_the_lookahead_or_turn_rate_takes_effect_at_the_next_step():
+    params = ParamStore()
+    params.set("MARV_GUIDANCE", LOS, persist=False)
+    g = Guidance(params)
+    leg = Leg((0.0, 0.0), (0.0, 200.0), 6.0, 15.0, next=(100.0, 200.0))
+    g.update(0.0, (-10.0, 50.0), math.pi / 2, leg)
+    params.set("MARV_LOS_LA", 40.0, persist=False)
+    out = g.update(0.02, (-10.0, 50.0), math.pi / 2, leg)
+    assert out.heading_ref == pytest.approx(math.pi / 2 - math.atan(10.0 / 40.0))
+    # a slower turn rate makes a wider arc, started further before the waypoint: turning already
+    near = (-1.0, 170.0)
+    assert g.update(0.04, near, math.pi / 2, leg).heading_ref == pytest.approx(math.pi / 2, abs=0.1)
+    params.set("MARV_TURN_RATE", 2.0, persist=False)
+    assert g.update(0.06, near, math.pi / 2, leg).heading_ref < math.radians(45)
+
+
+@pytest.mark.parametrize("legs", [
+    [Leg((0.0, 0.0), (0.0, 200.0), 6.0, 15.0, next=(100.0, 200.0)),
+     Leg((0.0, 200.0), (100.0, 200.0), 6.0, 15.0, next=(-50.0, 210.0)),     # a hairpin next
+     Leg((100.0, 200.0), (-50.0, 210.0), 6.0, 15.0)],
+    [Leg((5.0, 5.0), (5.0, 5.0), 4.0, 15.0, next=(50.0, 5.0)),              # degenerate: start at W_n
+     Leg((5.0, 5.0), (50.0, 5.0), 4.0, 15.0, next=(50.0, 5.0))],
+])
+def test_one_law_sailing_leg_after_leg_steers_as_a_fresh_law_on_each_leg(legs):
+    # what a law keeps per leg (geometry, corner, turn state) starts over with each new leg; only
+    # the speed reference carries over, rate-limited, by design
+    shared = LosGuidance(integral=False)
+    for i, leg in enumerate(legs):
+        fresh = LosGuidance(integral=False)
+        for k in range(40):
+            f = k / 39   # along the leg to its waypoint, a little off it
+            p = (leg.start[0] + f * (leg.end[0] - leg.start[0]) + 2.0, leg.start[1] + f * (leg.end[1] - leg.start[1]) - 1.0)
+            args = (i + k * 0.02, p, 0.3 * k - 1.0, leg, A, LA, 0.0, TURN, 0.5)
+            a, b = shared.update(*args), fresh.update(*args)
+            assert (a.heading_ref, a.xtrack, a.wp_dist, a.target_bearing, a.reached, a.finished) == \
+                (b.heading_ref, b.xtrack, b.wp_dist, b.target_bearing, b.reached, b.finished)

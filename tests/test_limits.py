@@ -53,3 +53,12 @@ def test_speed_reference_is_clamped_to_speed_max(lim):
 def test_limits_follow_live_parameter_changes(lim):
     lim.params.set("MARV_THR_MAX", 70.0, persist=False)
     assert lim.apply(ActuatorCommand(80.0, 0.0), 0.02).throttle_pct == 70.0
+
+
+def test_a_param_set_of_thr_max_or_steer_max_applies_to_the_next_command(lim):
+    assert lim.apply(ActuatorCommand(80.0, 0.0), 0.02).throttle_pct == 50.0
+    lim.params.set("MARV_THR_MAX", 70.0, persist=False)
+    lim.params.set("MARV_STEER_MAX", 10.0, persist=False)
+    lim.params.set("MARV_STEER_RATE", 500.0, persist=False)
+    out = lim.apply(ActuatorCommand(80.0, 40.0), 1.0)
+    assert (out.throttle_pct, out.steering_deg) == (70.0, 10.0)

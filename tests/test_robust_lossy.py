@@ -357,3 +357,16 @@ def test_the_re_request_timer_follows_a_fast_link_after_two_clean_round_trips(se
     service.handle(wp(1), GCS, 0.004)
     assert service.uploads[0].rerequest_s == REREQUEST_MIN_S
     assert requested(service.tick(0.004 + REREQUEST_MIN_S)) == [2]
+
+
+def test_a_pipelined_download_whose_first_requests_were_lost_gets_them_with_the_first_that_arrives(service):
+    from test_mavlink_mission import GCS
+
+    from mavlink.dialect import mav
+
+    service.vehicle.set_mission(0, [service._home_item()] + [service._home_item().with_seq(i) for i in range(1, 8)])
+    service.handle(mav.MAVLink_mission_request_list_message(1, 1, 0), GCS, 0.0)
+    out = service.handle(mav.MAVLink_mission_request_int_message(1, 1, 2, 0), GCS, 0.0)
+    assert [o.msg.seq for o in out] == [0, 1, 2]
+    alone = service.handle(mav.MAVLink_mission_request_int_message(1, 1, 5, 1), GCS, 0.0)   # no list: no fill
+    assert [o.msg.get_type() for o in alone] == ["MISSION_ACK"]   # (the fence store is empty)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import random
+import struct
 
 import pytest
 
@@ -180,3 +181,20 @@ def test_the_generator_refuses_what_cannot_be_a_frame():
         sbg.encode_frame(0, 1, bytes(sbg.MAX_PAYLOAD + 1))
     with pytest.raises(ValueError, match="outside"):
         sbg.encode_frame(256, 1, b"")
+
+
+@pytest.mark.parametrize("log_type", [sbg.ImuData, sbg.EkfEuler, sbg.EkfNav, sbg.UtcTime, sbg.Gps1Hdt, sbg.Gps1Vel])
+def test_log_packer_frames_are_byte_for_byte_those_of_encode_log(log_type):
+    rng = random.Random(log_type.MSG_ID)
+    packer = sbg.LogPacker(log_type)
+    for _ in range(50):
+        kinds = log_type.FMT.unpack(bytes(log_type.FMT.size))   # 0 or 0.0 per field of the payload
+        fields = [rng.uniform(-1e3, 1e3) if isinstance(k, float) else rng.randrange(0, 100) for k in kinds]
+        log = log_type.unpack(log_type.FMT.pack(*fields))   # the dataclass these flat fields make
+        assert packer.pack(*fields) == sbg.encode_log(log)
+        assert sbg.SbgParser().feed(packer.pack(*fields)) == [log]
+
+
+def test_log_packer_refuses_a_field_that_does_not_fit_like_encode_log():
+    with pytest.raises(struct.error):
+        sbg.LogPacker(sbg.EkfEuler).pack(2**40, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0)

@@ -197,3 +197,15 @@ def test_restart_after_completion_begins_again_at_the_first_item():
     assert s.state == MissionState.COMPLETE
     s.start(2.0, (100, 0), FRAME)
     assert s.state == MissionState.ACTIVE and s.update(2.0, (100, 0), FRAME).seq == 1
+
+
+def test_the_leg_follows_a_new_local_frame_and_a_new_speed_at_the_next_update():
+    s = started(mission(lambda q: wp(q, 100, 0), lambda q: wp(q, 100, 100)))
+    first = s.update(0.0, (0.0, 0.0), FRAME)
+    assert s.update(0.02, (0.0, 0.0), FRAME) == first
+    moved = LocalFrame(*FRAME.to_geodetic(50.0, 0.0))   # reference 50 m further north
+    leg = s.update(0.04, (0.0, 0.0), moved).leg
+    assert leg.end == pytest.approx((50.0, 0.0), abs=0.01) and leg.next == pytest.approx((50.0, 100.0), abs=0.01)
+    s.speed = 3.0
+    assert s.update(0.06, (0.0, 0.0), moved).leg.speed == 3.0
+    assert s.update(0.08, (0.0, 0.0), FRAME).leg.end == pytest.approx((100.0, 0.0), abs=0.01)

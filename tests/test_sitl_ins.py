@@ -152,3 +152,19 @@ def test_gnss_antenna_lever_arm_is_applied_to_raw_fixes():
     n, e, _ = pymap3d.geodetic2ned(pos.lat, pos.lon, 0.0, *REF, 0.0)
     lx, ly = MARV_GNSS1_POSITION
     assert math.hypot(n - (-ly), e - lx) < 2.5  # heading east: antenna ahead is east (0.5 m noise)
+
+
+@pytest.mark.parametrize("faults", [None, ["degrade@1s+1s"]])
+def test_due_says_exactly_when_a_step_would_send_something(faults):
+    ins = InsSimulator(3, *REF, faults=faults)
+    twin = InsSimulator(3, *REF, faults=faults)   # stepped at every tick, for the answer
+    sent = 0
+    for k in range(400):
+        t = k * 0.01
+        data = twin.step(t, 5.0 * t, 0.0, 0.0, 5.0, 0.0, 0.0)
+        if ins.due(t):
+            assert ins.step(t, 5.0 * t, 0.0, 0.0, 5.0, 0.0, 0.0) == data
+            sent += bool(data)
+        else:
+            assert data == b""
+    assert sent == 200   # the 50 Hz EKF logs (GNSS and STATUS ride on the same ticks)

@@ -50,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
           f"(max {_f(result['position_max_m'])} m), heading rms {_f(result['heading_rms_deg'])} deg")
     if outage:
         print(f"  GNSS outage {outage.start:g}+{outage.duration:g} s: drift {_f(result['drift_at_10s_m'])} m at 10 s, "
-              f"{_f(result['drift_at_30s_m'])} m at 30 s, {_f(result['drift_end_m'])} m at the end")
+              f"{_f(result['drift_at_30s_m'])} m at 30 s, {_f(result['drift_end_m'])} m at the end "
+              f"(claimed 1-sigma {_f(result['sigma_at_10s_m'])} / {_f(result['sigma_at_30s_m'])} m)")
     print(f"  switches: {result['switches']}; max published speed {_f(result['max_speed_mps'])} m/s")
     return 0
 

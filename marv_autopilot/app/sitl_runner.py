@@ -187,15 +187,18 @@ class Sitl:
         self.dbw.step(t)
         throttle = self.engine.step(self.dbw.throttle_pct, SIM_DT)
         self.vessel.step(throttle, self.dbw.steering_deg)
+        # the autopilot: the true state is read out only on the ticks the INS or the loop run
+        ins_due, control = self.ins.due(t), self._k % self._control_every == 0
+        if not (ins_due or control):
+            return
         north, east, psi = self.vessel.eta
         u, v, r = self.vessel.nu
-        u_dot, v_dot, r_dot = self.vessel.nu_dot
-        data = self.ins.step(t, north, east, psi, u, v, r, u_dot, v_dot, r_dot)
-        # the autopilot
         stack = self.stack
-        if data:
-            stack.feed_ins(data, t)
-        if self._k % self._control_every == 0:
+        if ins_due:   # the accelerations (one more model evaluation) only when the INS sends
+            data = self.ins.step(t, north, east, psi, u, v, r, *self.vessel.nu_dot)
+            if data:
+                stack.feed_ins(data, t)
+        if control:
             out = stack.control(t)
             self.output = out
             active = out.mission_seq if (out.armed and out.mission_state == 3) else None

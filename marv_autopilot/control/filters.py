@@ -38,24 +38,20 @@ class SecondOrderPrefilter:
         A = np.array([[0.0, 1.0], [-omega**2, -2.0 * zeta * omega]])
         B = np.array([[0.0], [omega**2]])
         M = expm(np.block([[A, B], [np.zeros((1, 3))]]) * dt)
-        self._Ad, self._Bd = M[:2, :2], M[:2, 2]
-        self.x = np.array([value, 0.0])
+        # the discrete system as plain floats: numpy's per-call overhead on a 2-vector would be
+        # most of the control loop's cost at 50 Hz
+        (self._a00, self._a01, self._b0), (self._a10, self._a11, self._b1) = M[:2].tolist()
+        self.value, self.rate = float(value), 0.0
 
     def reset(self, value: float, rate: float = 0.0) -> None:
         self.limiter.reset(value)
-        self.x = np.array([value, rate])
-
-    @property
-    def value(self) -> float:
-        return float(self.x[0])
-
-    @property
-    def rate(self) -> float:
-        return float(self.x[1])
+        self.value, self.rate = float(value), float(rate)
 
     def update(self, target: float) -> float:
         limited = self.limiter.update(target, self.dt)
-        self.x = self._Ad @ self.x + self._Bd * limited
+        x0, x1 = self.value, self.rate
+        self.value = self._a00 * x0 + self._a01 * x1 + self._b0 * limited
+        self.rate = self._a10 * x0 + self._a11 * x1 + self._b1 * limited
         return self.value
 
 

@@ -1,11 +1,12 @@
 """The fallback navigation filter: an EKF on filterpy, predicted with the shared vessel model.
 
-State x = [north, east, psi, u, v, r, b_r, s_t, b_v, b_a]: pose in local NED about the
+State x = [north, east, psi, u, v, r, b_r, s_t, b_v, b_a, k_b]: pose in local NED about the
 reference, body velocity over ground and yaw rate at the centre of mass, the gyro z bias, a
-relative correction of the model's jet thrust, a sway acceleration bias and the accelerometer x
-bias. These are what make dead reckoning hold: while GNSS is there they soak up what the thesis
-model gets wrong (thrust law, current, the few-degree drift angle the logs show), so that when
-GNSS goes the prediction keeps the speed the boat really ran.
+relative correction of the model's jet thrust, a sway acceleration bias, the accelerometer x
+bias and the sway drift coefficient (v = k_b u r in a steady turn). These are what make dead
+reckoning hold: while GNSS is there they soak up what the model gets wrong (thrust law, the
+drift angle the logs show), so that when GNSS goes the prediction keeps the speed and the slip
+the boat really ran.
 
 Pure: every call takes the time step or the measurement; nothing here reads a clock.
 
@@ -13,7 +14,8 @@ filterpy's ExtendedKalmanFilter holds the state (x, P, F); the prediction and th
 update are written out here on it. filterpy's own ``update`` would form S again, invert it with
 scipy and deep-copy the measurement on every call (about 60 us), which at four updates per step
 was the largest single cost of the whole-stack SITL; the update below is the same update on the
-S the gate already formed, with the 1x1 and 2x2 inverses in closed form.
+S the gate already formed, with the 2x2 inverse in closed form, and the scalar heading and gyro
+updates (every step) work on columns of P without forming H.
 """
 
 from __future__ import annotations
@@ -27,10 +29,11 @@ from filterpy.kalman import ExtendedKalmanFilter
 from marv_autopilot.model import VesselModel
 from marv_autopilot.types import ActuatorCommand
 
-N, E, PSI, U, V, R, BR, ST, BV, BA = range(10)
-DIM_X = 10
+N, E, PSI, U, V, R, BR, ST, BV, BA, KB = range(11)
+DIM_X = 11
 GRAVITY = 9.80665
 RESET_AFTER = 10  # consecutive rejections of one measurement kind before the filter resets to it
+DEAD_RECKONING_S = 1.0  # s without an accepted position or velocity fix: the fallback is dead reckoning
 
 
 def wrap_pi(a: float) -> float:
@@ -44,8 +47,8 @@ class EkfNoise:
 
     q_pos: float = 0.05      # m
     q_psi: float = 0.002     # rad
-    q_u: float = 0.3         # m/s
-    q_v: float = 0.3         # m/s
+    q_u: float = 0.1         # m/s
+    q_v: float = 0.1         # m/s
     q_r: float = 0.2         # rad/s
     q_br: float = 0.0005     # rad/s
     q_thrust: float = 0.003  # relative jet thrust correction
@@ -54,6 +57,10 @@ class EkfNoise:
     q_ba: float = 0.002      # m/s^2, accelerometer bias walk
     accel_weight: float = 0.5  # share of the IMU (vs the thrust/drag model) in the surge prediction
     gate_sigma: float = 5.0  # Mahalanobis distance beyond which a measurement is rejected
+    q_kb: float = 0.01       # s/rad, random walk of the sway drift coefficient
+    sway_tc: float = 1.0     # s, time over which sway settles to the drift law
+    kb_prior: float = -0.4   # s/rad, drift coefficient before anything is learnt
+    speed_dr: float = 0.3    # m/s, 1-sigma speed error of the model while dead reckoning
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,6 +85,7 @@ class FallbackEkf:
         self._rejected: dict[str, int] = {}
         self._eye = np.eye(DIM_X)
         self._q2: tuple[EkfNoise | None, np.ndarray, np.ndarray] = (None, np.zeros(DIM_X), np.zeros(DIM_X))
+        self.unaided_s = math.inf  # time since the last accepted position or velocity update
 
     # --- state ------------------------------------------------------------------------------
     @property
@@ -92,65 +100,75 @@ class FallbackEkf:
                    pos_sigma: float = 1.0, psi_sigma: float = 0.02, vel_sigma: float = 0.3,
                    keep_biases: bool = True) -> None:
         """Start (or restart) from a trusted state; biases are kept so a restart keeps what was learnt."""
-        biases = self.x[BR:].copy() if (keep_biases and self.initialised) else np.zeros(DIM_X - BR)
+        if keep_biases and self.initialised:
+            biases = self.x[BR:].copy()
+        else:
+            biases = np.zeros(DIM_X - BR)
+            biases[KB - BR] = self.noise.kb_prior
         self.kf.x = np.array([[north, east, wrap_pi(psi), u, v, r, *biases]]).T
         P = np.diag([pos_sigma**2, pos_sigma**2, psi_sigma**2, vel_sigma**2, vel_sigma**2, 0.05**2,
-                     0.01**2, 0.05**2, 0.05**2, 0.1**2])
+                     0.01**2, 0.05**2, 0.05**2, 0.1**2, 0.2**2])
         if keep_biases and self.initialised:
             P[BR:, BR:] = self.kf.P[BR:, BR:]
         self.kf.P = P
         self.initialised = True
+        self.unaided_s = 0.0
 
     # --- prediction -------------------------------------------------------------------------
-    def _accelerations(self, u: float, v: float, r: float, thrust_scale: float,
-                       tau: tuple[float, float, float]) -> tuple[float, float, float]:
-        """Model accelerations for the jet's generalised force ``tau`` at surge speed ``u``."""
-        m = self.model
-        X, Y, Nm = tau
-        X *= 1.0 + thrust_scale
-        # the thesis model leaves out the centripetal term -m u r in sway; without it a turning
-        # boat is predicted to slip inward, the logs show it slipping outward
-        return ((X - m.surge_drag(u)) / m.m_u, (Y - m.sway_damping(v) - m.m * u * r) / m.m_v,
-                (Nm - m.yaw_damping(r)) / m.I_r)
-
     def predict(self, dt: float, cmd: ActuatorCommand, imu: tuple[float, float] | None = None,
                 imu_x: float = 0.0) -> None:
         """Propagate by ``dt`` with the model under ``cmd`` (Euler step; dt is at most a few 10 ms).
 
+        Surge and yaw follow the model's own force laws (thrust, drag with its planing hump, turn
+        drag, speed-scaled yaw damping), the thrust scaled by the learnt 1 + s_t. Sway follows
+        no hull law: it relaxes over ``sway_tc`` to the learnt drift law v = k_b u r, plus the
+        jet's side force and the learnt bias b_v. Both model sets get sway wrong (the thesis
+        model's steady sway misses the logs by 0.6-1 m/s RMS, the fitted one has almost no sway
+        damping and no side force, so that the centripetal term -m u r once drove it to 10 m/s);
+        the drift law fits every logged segment to 0.25-0.35 m/s with one coefficient.
+
         ``imu`` = (surge specific force f_x in m/s^2, pitch in rad) from an IMU ``imu_x`` m ahead of
         the CoG. The surge acceleration is then a blend of the model's and the IMU's,
-        u_dot = f_x - g sin(theta) + r v + r^2 l_x - b_a, weighted by ``accel_weight``: on the
-        sea-trial logs the thrust/drag law alone misjudges the speed held at a throttle by up to
-        3 m/s, the accelerometer drifts with its bias and the boat's trim; half and half gave the
-        least 30 s drift over the segments. Without an IMU the model has all of the say.
+        u_dot = f_x - g sin(theta) + r v + r^2 l_x - b_a, weighted by ``accel_weight``. Without an
+        IMU the model has all of the say. The Jacobian is the model's, differenced per force law
+        (scalar calls, no state vectors), so that it follows whatever terms the model carries.
         """
         if not self.initialised or dt <= 0:
             return
         self.cmd = cmd
         x = self.x
-        psi, u, v, r, st = float(x[PSI]), float(x[U]), float(x[V]), float(x[R]), float(x[ST])
+        psi, u, v, r, st, bv, kb = (float(x[PSI]), float(x[U]), float(x[V]), float(x[R]), float(x[ST]),
+                                    float(x[BV]), float(x[KB]))
         c, s = math.cos(psi), math.sin(psi)
         m = self.model
         throttle = 0.0 if cmd.reverse_pct > 0 else cmd.throttle_pct
         steering = math.radians(cmd.steering_deg)
-        tau = m.tau(throttle, steering, u)
-        au, av, ar = self._accelerations(u, v, r, st, tau)
-        # Jacobian A = df/dx of the continuous dynamics
         h = 1e-3
-        au2, av2, ar2 = self._accelerations(u + h, v, r, st, m.tau(throttle, steering, u + h))
-        _, av3, _ = self._accelerations(u, v, r + h, st, tau)
+        X, Y, Nm = m.tau(throttle, steering, u)
+        X2, Y2, N2 = m.tau(throttle, steering, u + h)
+        gain = 1.0 + st
+        drag, drag_u = m.surge_drag(u), m.surge_drag(u + h)
+        turn = m.turn_drag(u, r)
+        damp = m.yaw_damping(r, u)
+        inv_mu, inv_mv, inv_ir = 1.0 / m.m_u, 1.0 / m.m_v, 1.0 / m.I_r
+        inv_tc = 1.0 / self.noise.sway_tc
+        au = (X * gain - drag - turn) * inv_mu
+        av = Y * inv_mv + (kb * u * r - v) * inv_tc + bv
+        ar = (Nm - damp) * inv_ir
         A = np.zeros((DIM_X, DIM_X))
         A[N, PSI], A[N, U], A[N, V] = -u * s - v * c, c, -s
         A[E, PSI], A[E, U], A[E, V] = u * c - v * s, s, c
         A[PSI, R] = 1.0
-        A[U, U] = (au2 - au) / h
-        A[V, U] = (av2 - av) / h
-        A[R, U] = (ar2 - ar) / h
-        A[V, V] = -(2.0 * m.y1 * abs(v) + m.y0) / m.m_v
-        A[R, R] = -(2.0 * m.n1 * abs(r) + m.n0) / m.I_r
-        A[V, R] = (av3 - av) / h
-        A[U, ST] = tau[0] / m.m_u
+        A[U, U] = ((X2 - X) * gain - (drag_u - drag) - (m.turn_drag(u + h, r) - turn)) / h * inv_mu
+        A[U, R] = -(m.turn_drag(u, r + h) - turn) / h * inv_mu
+        A[U, ST] = X * inv_mu
+        A[V, U] = (Y2 - Y) / h * inv_mv + kb * r * inv_tc
+        A[V, V] = -inv_tc
+        A[V, R] = kb * u * inv_tc
         A[V, BV] = 1.0
+        A[V, KB] = u * r * inv_tc
+        A[R, U] = ((N2 - Nm) - (m.yaw_damping(r, u + h) - damp)) / h * inv_ir
+        A[R, R] = -(m.yaw_damping(r + h, u) - damp) / h * inv_ir
         if imu is not None:
             w = self.noise.accel_weight
             f_x, pitch = imu
@@ -159,13 +177,24 @@ class FallbackEkf:
             A[U, ST] *= 1.0 - w
             A[U, BA] = -w
             A[U, V] = w * r
-            A[U, R] = w * (v + 2.0 * r * imu_x)
-        xdot = np.array((u * c - v * s, u * s + v * c, r, au, av + float(x[BV]), ar, 0.0, 0.0, 0.0, 0.0))
+            A[U, R] = (1.0 - w) * A[U, R] + w * (v + 2.0 * r * imu_x)
+        xdot = np.zeros(DIM_X)
+        xdot[:6] = (u * c - v * s, u * s + v * c, r, au, av, ar)
         new = x + xdot * dt
         new[PSI] = wrap_pi(new[PSI])
         F = self._eye + A * dt
         P = np.dot(np.dot(F, self.kf.P), F.T)
         P.flat[::DIM_X + 1] += self._process_noise(cmd.reverse_pct > 0) * dt   # + Q, diagonal
+        # dead reckoning: the model's speed error is not white but holds for seconds at a time, a
+        # constant unknown velocity of 1-sigma speed_dr in NED, whose position variance
+        # (speed_dr t)^2 grows by 2 t speed_dr^2 dt (without it the claimed sigma was half the
+        # sea-trial drift). Position only: no other state or measurement sees it, so the estimate
+        # is the same, only its covariance is honest; and the failsafe acts on that covariance.
+        self.unaided_s += dt
+        if self.unaided_s > DEAD_RECKONING_S:
+            grow = 2.0 * (self.unaided_s - DEAD_RECKONING_S) * self.noise.speed_dr**2 * dt
+            P[N, N] += grow
+            P[E, E] += grow
         self.kf.F = F
         self.kf.x = new[:, None]
         self.kf.P = P
@@ -176,7 +205,7 @@ class FallbackEkf:
         if noise != self.noise:
             n = noise = self.noise
             ahead = np.array([n.q_pos, n.q_pos, n.q_psi, n.q_u, n.q_v, n.q_r, n.q_br, n.q_thrust, n.q_bv,
-                              n.q_ba]) ** 2
+                              n.q_ba, n.q_kb]) ** 2
             astern = ahead.copy()
             astern[U] = (n.q_u * 5.0) ** 2  # the model knows no reverse bucket
             self._q2 = (noise, ahead, astern)
@@ -184,13 +213,11 @@ class FallbackEkf:
 
     # --- measurements -----------------------------------------------------------------------
     def _update(self, kind: str, z: np.ndarray, hx: np.ndarray, H: np.ndarray, Rm: np.ndarray,
-                angle_rows: tuple[int, ...] = (), gate: bool = True, reset: tuple[int, ...] = ()) -> Innovation:
+                gate: bool = True, reset: tuple[int, ...] = ()) -> Innovation:
         """Gated update. A measurement rejected RESET_AFTER times in a row means the filter, not
         the sensor, has gone wrong (after a long outage): the ``reset`` states are then given the
         innovation as variance and the measurement is taken."""
         y = z - hx
-        for i in angle_rows:
-            y[i] = wrap_pi(y[i])
         kf = self.kf
         dot = np.dot   # cheaper than @ on these small arrays
         PHT = dot(kf.P, H.T)
@@ -236,7 +263,7 @@ class FallbackEkf:
         z = np.array([north, east])
         if not apply:
             return self._test("position", z, hx, H, Rm)
-        return self._update("position", z, hx, H, Rm, gate=gate, reset=(N, E))
+        return self._aided(self._update("position", z, hx, H, Rm, gate=gate, reset=(N, E)))
 
     def innovation_velocity(self, vel_n: float, vel_e: float, sigma: float, lever: tuple[float, float] = (0.0, 0.0),
                             apply: bool = True, gate: bool = True) -> Innovation:
@@ -255,20 +282,48 @@ class FallbackEkf:
         z = np.array([vel_n, vel_e])
         if not apply:
             return self._test("velocity", z, hx, H, Rm)
-        return self._update("velocity", z, hx, H, Rm, gate=gate, reset=(U, V))
+        return self._aided(self._update("velocity", z, hx, H, Rm, gate=gate, reset=(U, V)))
+
+    def _aided(self, innovation: Innovation) -> Innovation:
+        if innovation.accepted:
+            self.unaided_s = 0.0
+        return innovation
 
     def update_heading(self, psi: float, sigma: float) -> Innovation:
-        H = np.zeros((1, DIM_X))
-        H[0, PSI] = 1.0
-        return self._update("heading", np.array([psi]), np.array([self.x[PSI]]), H,
-                            np.array([[sigma**2]]), angle_rows=(0,), reset=(PSI,))
+        return self._update_sum("heading", wrap_pi(psi - float(self.x[PSI])), (PSI,), sigma**2, reset=PSI)
 
     def update_gyro(self, r_measured: float) -> Innovation:
-        H = np.zeros((1, DIM_X))
-        H[0, R] = H[0, BR] = 1.0
         x = self.x
-        return self._update("gyro", np.array([r_measured]), np.array([x[R] + x[BR]]), H,
-                            np.array([[self.noise.gyro_sigma**2]]), gate=False)  # the one sensor always there
+        return self._update_sum("gyro", r_measured - float(x[R] + x[BR]), (R, BR), self.noise.gyro_sigma**2,
+                                gate=False)  # the one sensor always there
+
+    def _update_sum(self, kind: str, y: float, cols: tuple[int, ...], r2: float, gate: bool = True,
+                    reset: int | None = None) -> Innovation:
+        """``_update`` for a scalar measurement of a sum of states (H a row of ones at ``cols``):
+        the same gate and update on columns of P, without forming H. These two run every EKF step."""
+        kf = self.kf
+        P = kf.P
+        PHT = P[:, cols[0]] if len(cols) == 1 else P[:, cols].sum(axis=1)
+        s = float(sum(PHT[c] for c in cols)) + r2
+        if not (s > 0.0 and math.isfinite(s)):
+            return Innovation(kind, math.inf, 1, False)
+        dist = abs(y) / math.sqrt(s)
+        if gate and dist > self.noise.gate_sigma:
+            count = self._rejected.get(kind, 0) + 1
+            self._rejected[kind] = count
+            if reset is None or count < RESET_AFTER:
+                return Innovation(kind, dist, 1, False)
+            P[reset, reset] += y * y
+            PHT = P[:, cols].sum(axis=1)
+            s = float(sum(PHT[c] for c in cols)) + r2
+        self._rejected[kind] = 0
+        K = PHT / s
+        x = kf.x + (K * y)[:, None]
+        x[PSI, 0] = wrap_pi(float(x[PSI, 0]))
+        P = P - np.outer(K, PHT)
+        kf.x = x
+        kf.P = 0.5 * (P + P.T)
+        return Innovation(kind, dist, 1, True)
 
     def _test(self, kind: str, z: np.ndarray, hx: np.ndarray, H: np.ndarray, Rm: np.ndarray) -> Innovation:
         y = z - hx
@@ -292,21 +347,13 @@ class FallbackEkf:
 
 
 def _inverse(S: np.ndarray) -> np.ndarray | None:
-    """Inverse of a 1x1 or 2x2 innovation covariance in closed form; None if it is singular
+    """Inverse of a 2x2 innovation covariance in closed form; None if it is singular
     or not finite (the measurement is then refused, not applied)."""
-    if S.shape == (1, 1):
-        s = float(S[0, 0])
-        return np.array([[1.0 / s]]) if s != 0.0 and math.isfinite(s) else None
-    if S.shape == (2, 2):
-        a, b, c, d = (float(v) for v in S.flat)
-        det = a * d - b * c
-        if det == 0.0 or not math.isfinite(det):
-            return None
-        return np.array([[d / det, -b / det], [-c / det, a / det]])
-    try:
-        return np.linalg.inv(S)
-    except np.linalg.LinAlgError:
+    a, b, c, d = (float(v) for v in S.flat)
+    det = a * d - b * c
+    if det == 0.0 or not math.isfinite(det):
         return None
+    return np.array([[d / det, -b / det], [-c / det, a / det]])
 
 
 def _largest_eigenvalue(P: np.ndarray, i: int) -> float:

@@ -52,7 +52,8 @@ from the first step after the INS is distrusted, with the published state slidin
 
 # The parameters behind EkfNoise, in its field order
 _NOISE_PARAMS = itemgetter("EST_Q_POS", "EST_Q_PSI", "EST_Q_U", "EST_Q_V", "EST_Q_R", "EST_Q_BR", "EST_Q_THRUST",
-                            "EST_Q_BV", "EST_R_GYRO", "EST_Q_BA", "EST_ACC_W", "EST_GATE")
+                            "EST_Q_BV", "EST_R_GYRO", "EST_Q_BA", "EST_ACC_W", "EST_GATE", "EST_Q_KB",
+                            "EST_SWAY_TC", "EST_SWAY_K", "EST_DR_SPEED")
 
 # MAVLink GPS_FIX_TYPE by sbgECom position type (NO_SOLUTION .. FIXED)
 _FIX_TYPE = (1, 3, 3, 4, 4, 4, 5, 6, 4, 4, 3)

@@ -92,7 +92,7 @@ def run_segment(seg: Segment, params, model: VesselModel, outage: Outage | None 
     pos_used, vel_used = _col(seg, "gps1_pos_used"), _col(seg, "gps1_vel_used")
     thr, rev, steer = _col(seg, "throttle_cmd"), _col(seg, "reverse_lever"), _col(seg, "steering_angle")
 
-    out = {k: np.full(len(t), np.nan) for k in ("n", "e", "psi", "sog", "ekf_n", "ekf_e", "ekf_psi")}
+    out = {k: np.full(len(t), np.nan) for k in ("n", "e", "psi", "sog", "sigma", "ekf_n", "ekf_e", "ekf_psi")}
     next_gnss = 0.0
     last_cmd = ActuatorCommand()
     for i, ti in enumerate(t):
@@ -124,6 +124,7 @@ def run_segment(seg: Segment, params, model: VesselModel, outage: Outage | None 
         state = nav.update(ti)
         if state is not None:
             out["n"][i], out["e"][i], out["psi"][i], out["sog"][i] = state.north, state.east, state.psi, state.sog
+            out["sigma"][i] = state.pos_sigma_m
         if nav.ekf.initialised:
             out["ekf_n"][i], out["ekf_e"][i], out["ekf_psi"][i] = nav.fallback_state(ti)[:3]
 
@@ -160,7 +161,8 @@ def _score(seg: Segment, t, tn, te, yaw, out, nav: Navigator, outage: Outage | N
         "switches": [[round(ts, 3), src] for ts, src, _why in nav.status.switches],
         "max_speed_mps": amax(out["sog"]),
         "ekf_biases": {"gyro_rad_s": float(nav.ekf.x[6]), "thrust_scale": float(nav.ekf.x[7]),
-                       "sway_m_s2": float(nav.ekf.x[8]), "accel_x_m_s2": float(nav.ekf.x[9])}
+                       "sway_m_s2": float(nav.ekf.x[8]), "accel_x_m_s2": float(nav.ekf.x[9]),
+                       "sway_drift_s_rad": float(nav.ekf.x[10])}
         if nav.ekf.initialised else None,
     }
     if outage is not None:
@@ -170,18 +172,23 @@ def _score(seg: Segment, t, tn, te, yaw, out, nav: Navigator, outage: Outage | N
 
         inside_idx = np.flatnonzero(inside)
 
-        def at(dt: float):
-            """Error at the last sample no later than start + dt, inside the window."""
+        def at(dt: float, series=pos_err):
+            """``series`` (default: the error) at the last sample no later than start + dt, inside the window."""
             if not len(inside_idx) or outage.start + dt > end + 1e-6:
                 return None
             i = int(np.searchsorted(t, outage.start + dt + 1e-6)) - 1
             i = min(i, int(inside_idx[-1]))
-            return float(pos_err[i]) if math.isfinite(pos_err[i]) else None
+            return float(series[i]) if math.isfinite(series[i]) else None
 
         result["outage"] = [outage.start, outage.duration]
+        # the fallback's tracking error up to the outage: what it starts dead reckoning from
+        result["tracking_before_outage_max_m"] = amax(ekf_err[track & (t < outage.start)])
         result["drift_at_10s_m"] = at(10.0)
         result["drift_at_30s_m"] = at(30.0)
         result["drift_end_m"] = at(end - outage.start)
+        # what the fallback claims meanwhile (its published 1-sigma), to set against the drift
+        result["sigma_at_10s_m"] = at(10.0, out["sigma"])
+        result["sigma_at_30s_m"] = at(30.0, out["sigma"])
         result["outage_max_m"] = amax(pos_err[inside])
         result["outage_heading_rms_deg"] = rms(hdg_err[inside])
         result["outage_mean_speed_mps"] = float(np.nanmean(sog[inside])) if inside.any() else None

@@ -351,6 +351,27 @@ def encode_frame(msg_class: int, msg_id: int, payload: bytes) -> bytes:
     return SYNC + body + struct.pack("<HB", crc16(body), ETX)
 
 
+class LogPacker:
+    """One log type's whole frame in one precompiled struct: ``pack(*fields)`` gives exactly the
+    bytes of ``encode_log(cls(...))`` for the fields in payload order (vectors flattened).
+
+    For a generator that sends the same logs 50 times a second (the SITL's INS), where building
+    the dataclass and packing header, payload and trailer separately would cost more than the
+    rest of the frame's life.
+    """
+
+    _TRAILER = struct.Struct("<HB")
+
+    def __init__(self, log_type: type) -> None:
+        payload = log_type.FMT
+        self._frame = struct.Struct("<2sBBH" + payload.format.lstrip("<"))
+        self._head = (SYNC, log_type.MSG_ID, CLASS_LOG_ECOM_0, payload.size)
+
+    def pack(self, *fields: float) -> bytes:
+        frame = self._frame.pack(*self._head, *fields)
+        return frame + self._TRAILER.pack(crc16(frame[2:]), ETX)
+
+
 def encode_log(log: Log | UnknownFrame) -> bytes:
     """The frame a device would send for ``log`` (struct.error if a field does not fit its type)."""
     if isinstance(log, UnknownFrame):

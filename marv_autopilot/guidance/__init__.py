@@ -28,13 +28,27 @@ class Guidance:
         self.active = params.get_int("MARV_GUIDANCE")
         self.crab = 0.0
         self._crab_t: float | None = None
+        self._settings: tuple | None = None   # the parameters a step needs, read again after a change
+        params.subscribe(self._on_param)
+
+    def _on_param(self, _name: str, _value: float) -> None:
+        self._settings = None
+
+    def _read_settings(self) -> tuple:
+        """(adaptation, lookahead, ILOS gain, turn rate rad/s, heading lag): 10 parameter reads
+        that would otherwise be repeated at 50 Hz although they change only on a PARAM_SET."""
+        p = self.params
+        self._settings = (self.adaptation(), p["MARV_LOS_LA"], p["MARV_ILOS_KI"],
+                          math.radians(p["MARV_TURN_RATE"]), self.heading_lag())
+        return self._settings
 
     def observe(self, nav: NavState) -> None:
         """Track the crab angle (course over ground minus heading) that current and wind cause."""
         dt = 0.0 if self._crab_t is None else min(max(nav.t - self._crab_t, 0.0), 1.0)
         self._crab_t = nav.t
-        if nav.sog < CRAB_MIN_SOG or abs(nav.r) > CRAB_MAX_R or \
-                not all(map(math.isfinite, (nav.vel_n, nav.vel_e, nav.psi, nav.r))):
+        isfinite = math.isfinite
+        if nav.sog < CRAB_MIN_SOG or abs(nav.r) > CRAB_MAX_R or not (
+                isfinite(nav.vel_n) and isfinite(nav.vel_e) and isfinite(nav.psi) and isfinite(nav.r)):
             return
         beta = wrap_pi(math.atan2(nav.vel_e, nav.vel_n) - nav.psi)
         self.crab += dt / (CRAB_TAU + dt) * (beta - self.crab)
@@ -54,11 +68,10 @@ class Guidance:
         if kind != self.active:
             self.laws[kind].reset()
             self.active = kind
-        a = self.adaptation()
+        a, lookahead, ki, turn_rate, lag = self._settings or self._read_settings()
         if kind == THESIS:
             return self.laws[THESIS].update(t, p, psi, leg, a)
-        return self.laws[kind].update(t, p, psi, leg, a, self.params["MARV_LOS_LA"], self.params["MARV_ILOS_KI"],
-                                      math.radians(self.params["MARV_TURN_RATE"]), self.heading_lag(), self.crab)
+        return self.laws[kind].update(t, p, psi, leg, a, lookahead, ki, turn_rate, lag, self.crab)
 
     def heading_lag(self) -> float:
         """Mean delay of the heading reference prefilter, 2 zeta / omega (s)."""

@@ -58,26 +58,32 @@ class LosGuidance:
         self._v: float | None = None  # the last speed reference, for its rate limit
         self._dist: float | None = None  # the last distance to W_n
         self._carry: float | None = None  # the turn speed of the corner just left, until aligned
+        self._geometry: tuple = ()           # the active leg's own numbers (see _leg_geometry)
+        self._turn: tuple[float, float] = (0.0, 0.0)   # its corner: u_turn, anticipation ...
+        self._turn_key: tuple | None = None  # ... for these (adaptation, turn rate, lag)
 
     def update(self, t: float, p: Point, psi: float, leg: Leg, a: Adaptation, lookahead: float,
                ki: float, turn_rate: float, lag: float = 0.0, crab: float = 0.0) -> GuidanceOutput:
         if leg != self._leg:
             self._leg, self.y_int, self._finished, self._turning, self._missed = leg, 0.0, False, False, False
             self._dist = None
+            self._geometry = self._leg_geometry(leg)
+            self._turn_key = None
         dt = 0.0 if self._t is None else min(max(t - self._t, 0.0), 1.0)
         self._t = t
-        dn, de = leg.end[0] - leg.start[0], leg.end[1] - leg.start[1]
-        length = math.hypot(dn, de)
-        to_wp = (leg.end[0] - p[0], leg.end[1] - p[1])
-        dist = math.hypot(*to_wp)
-        bearing = math.atan2(to_wp[1], to_wp[0])
+        length, pi_p, c_p, s_p, alpha, hairpin, pi_n, c_n, s_n, bn, be = self._geometry
+        to_n, to_e = leg.end[0] - p[0], leg.end[1] - p[1]
+        dist = math.hypot(to_n, to_e)
+        bearing = math.atan2(to_e, to_n)
         if length < 1e-6:  # degenerate leg: pursue the point
             pi_p, along, y_e = bearing, 0.0, 0.0
+            if not leg.is_last:
+                c_p, s_p = math.cos(pi_p), math.sin(pi_p)
+                bn, be = (c_p, s_p) if hairpin else (c_p + c_n, s_p + s_n)
         else:
-            pi_p = math.atan2(de, dn)
             rn, re = p[0] - leg.start[0], p[1] - leg.start[1]
-            along = rn * math.cos(pi_p) + re * math.sin(pi_p)
-            y_e = -rn * math.sin(pi_p) + re * math.cos(pi_p)
+            along = rn * c_p + re * s_p
+            y_e = -rn * s_p + re * c_p
         remaining = length - along
         kappa = ki if self.integral else 0.0
         if kappa > 0.0 and dt > 0.0:
@@ -99,25 +105,18 @@ class LosGuidance:
             v_r = self._finish_turn(heading_error_speed(heading_error(psi, psi_d), b_v, a, clamp=True), psi, psi_d)
             v_r = min(v_r, self.approach_speed(remaining, INNER * leg.radius, a.u_min, a))
             return GuidanceOutput(self._ramp(v_r, a.s_r, dt), psi_d, y_e, dist, bearing)
-        alpha = bridge_angle(leg)
-        hairpin = alpha > HAIRPIN
-        if hairpin:
-            u_turn = a.u_min if a.u_hairpin is None else a.u_hairpin
-        else:
-            u_turn = max(b_v - turn_reduction(alpha, b_v, a), a.u_min)
-        u_turn = min(max(u_turn, U_FLOOR), b_v) if b_v > 0.0 else 0.0
-        anticipation = self.anticipation(alpha, u_turn, turn_rate, lag, length, leg.radius)
-        pi_n = math.atan2(leg.next[1] - leg.end[1], leg.next[0] - leg.end[0])
+        turn_key = (a, turn_rate, lag)
+        if turn_key != self._turn_key:
+            self._turn_key, self._turn = turn_key, self._corner(leg, a, turn_rate, lag, alpha, hairpin, length)
+        u_turn, anticipation = self._turn
         if remaining <= anticipation:
             self._turning = True      # committed: no flip-flop if the turn carries it back out
         if self._turning and hairpin:
             psi_d = pi_n - crab       # a full-rate turn: LOS onto the next leg would cut inside it
         elif self._turning:           # into the turn: steer onto the next leg already
-            y_n = -(p[0] - leg.end[0]) * math.sin(pi_n) + (p[1] - leg.end[1]) * math.cos(pi_n)
+            y_n = -(p[0] - leg.end[0]) * s_n + (p[1] - leg.end[1]) * c_n
             psi_d = pi_n - math.atan(y_n / lookahead) - crab
-        # the corner's bisector (for a hairpin the perpendicular at W_n): past it, the turn is done
-        bn, be = (math.cos(pi_p), math.sin(pi_p)) if hairpin else \
-            (math.cos(pi_p) + math.cos(pi_n), math.sin(pi_p) + math.sin(pi_n))
+        # past the corner's bisector (for a hairpin the perpendicular at W_n) the turn is done
         crossed = (p[0] - leg.end[0]) * bn + (p[1] - leg.end[1]) * be >= 0.0
         aligned = hairpin and self._turning and abs(heading_error(psi, pi_n)) < ALIGNED
         # a hairpin turned early passes W_n mid-turn: its closest approach inside the circle counts
@@ -139,6 +138,35 @@ class LosGuidance:
         else:
             v_r = min(v_r, self.approach_speed(remaining - anticipation, 0.0, u_turn, a))
         return GuidanceOutput(self._ramp(v_r, a.s_r, dt), psi_d, y_e, dist, bearing, reached=reached)
+
+    @staticmethod
+    def _leg_geometry(leg: Leg) -> tuple:
+        """What depends on the leg alone, worked out once per leg rather than at every step:
+        (length, pi_p, cos pi_p, sin pi_p, alpha, hairpin, pi_n, cos pi_n, sin pi_n, bisector north,
+        bisector east); a degenerate leg's bisector follows the bearing, so ``update`` works it out."""
+        dn, de = leg.end[0] - leg.start[0], leg.end[1] - leg.start[1]
+        length = math.hypot(dn, de)
+        pi_p = math.atan2(de, dn)
+        c_p, s_p = math.cos(pi_p), math.sin(pi_p)
+        if leg.is_last:
+            return length, pi_p, c_p, s_p, 0.0, False, None, None, None, None, None
+        alpha = bridge_angle(leg)
+        hairpin = alpha > HAIRPIN
+        pi_n = math.atan2(leg.next[1] - leg.end[1], leg.next[0] - leg.end[0])
+        c_n, s_n = math.cos(pi_n), math.sin(pi_n)
+        bn, be = (c_p, s_p) if hairpin else (c_p + c_n, s_p + s_n)
+        return length, pi_p, c_p, s_p, alpha, hairpin, pi_n, c_n, s_n, bn, be
+
+    def _corner(self, leg: Leg, a: Adaptation, turn_rate: float, lag: float, alpha: float, hairpin: bool,
+                length: float) -> tuple[float, float]:
+        """(u_turn, anticipation) of the corner at W_n for these parameters."""
+        b_v = leg.speed
+        if hairpin:
+            u_turn = a.u_min if a.u_hairpin is None else a.u_hairpin
+        else:
+            u_turn = max(b_v - turn_reduction(alpha, b_v, a), a.u_min)
+        u_turn = min(max(u_turn, U_FLOOR), b_v) if b_v > 0.0 else 0.0
+        return u_turn, self.anticipation(alpha, u_turn, turn_rate, lag, length, leg.radius)
 
     def _finish_turn(self, v_r: float, psi: float, psi_d: float) -> float:
         """A corner switched mid-turn (a hairpin at its closest approach) is finished at its turn

@@ -11,6 +11,9 @@ if TYPE_CHECKING:
     from marv_autopilot.vehicle import Vehicle
 
 
+_WAITING = frozenset({MissionState.NOT_STARTED, MissionState.PAUSED})   # built once, tested every tick
+
+
 class Auto(Mode):
     number, name = 10, "AUTO"
     requires_position = True
@@ -36,7 +39,7 @@ class Auto(Mode):
         if not v.armed:
             seq.pause()
             return IDLE
-        if seq.state in (MissionState.NOT_STARTED, MissionState.PAUSED):
+        if seq.state in _WAITING:
             seq.start(t, v.position, v.frame)
         directive = seq.update(t, v.position, v.frame)
         if isinstance(directive, FollowLeg):
