@@ -35,10 +35,11 @@ item it already sent moves its cursor back there, and it ignores requests beyond
   client may have fallen back near the end (an old item, or a repeated request still on its
   way), the vehicle first walks its cursor to the last item and ACKs when that comes back,
   because MAVSDK fails an upload whose ACK finds its cursor short of the end.
-- In a download, a client that asked for an item (or the count) again is on a losing link: from
-  then on every item is answered twice and the next one sent ahead unasked (MAVSDK takes it in
-  order, MAVProxy stores it, QGC ignores it); and a pipelining client (MAVProxy asks for five at
-  a time) whose requests for a gap were lost gets the gap sent with the next request it makes.
+- In a download, a client whose link has shown losses (it asked for an item or the count again,
+  or one of its uploads needed a re-request) gets every item twice and the next one sent ahead
+  unasked (MAVSDK takes it in order, MAVProxy stores it, QGC ignores it); and a pipelining
+  client (MAVProxy asks for five at a time) whose requests for a gap were lost gets the gap sent
+  with the next request it makes.
 """
 
 from __future__ import annotations
@@ -205,7 +206,7 @@ class MissionService:
         self._completed: dict[int, tuple[Sender, int, float]] = {}   # type -> (sender, last seq, t)
         self._ack_repeats: dict[int, AckRepeat] = {}
         self._served: dict[tuple[int, int, int], set[int]] = {}   # (sysid, compid, type) -> seqs sent
-        self._lossy: set[tuple[int, int, int]] = set()   # downloads that have seen a request repeated
+        self._lossy: set[tuple[int, int]] = set()   # clients (sysid, compid) whose link has shown losses
         self._listed: dict[tuple[int, int, int], float] = {}   # when each client last asked for the count
 
     # --- helpers --------------------------------------------------------------------------
@@ -277,6 +278,7 @@ class MissionService:
                     f"Mission upload timed out at item {up.expect}; previous kept", mav.MAV_SEVERITY_WARNING)]
                 continue
             up.retries += 1
+            self._lossy.add((up.sender.sysid, up.sender.compid))   # an upload's silence: a losing link
             back = (up.retries - 1) // 2 if up.retries % 2 else 0
             if back:   # unanswered twice: the client may sit behind, silent; every other time look one further back
                 up.cursor, up.walking, up.probing = max(up.first, up.expect - back), True, True
@@ -428,11 +430,11 @@ class MissionService:
         count = len(self.download_items(mission_type))
         key = (sender.sysid, sender.compid, mission_type)
         if self._listed.get(key, -math.inf) > t - LIST_AGAIN_S and not self._served.get(key):
-            self._lossy.add(key)   # asked again before asking for any item: the count was lost
+            self._lossy.add(key[:2])   # asked again before asking for any item: the count was lost
         self._listed[key] = t
         self._served[key] = set()
         return [reply(mav.MAVLink_mission_count_message(0, 0, count, mission_type), sender)
-                for _ in range(2 if key in self._lossy else 1)]
+                for _ in range(2 if key[:2] in self._lossy else 1)]
 
     def _request(self, msg: Any, sender: Sender, t: float) -> list[Out]:
         mission_type = int(msg.mission_type)
@@ -445,12 +447,12 @@ class MissionService:
         listed = key in self._served   # a download begun by MISSION_REQUEST_LIST starts at item 0
         served = self._served.setdefault(key, set())
         if seq in served:
-            self._lossy.add(key)   # asked again: this link loses, answer twice from now on
+            self._lossy.add(key[:2])   # asked again: this link loses, answer twice from now on
         # a client that asks for several items at once (MAVProxy) lost the requests for a gap
         # below this one if it never asked for them: send those too rather than wait for its timer
         floor = min(served, default=0 if listed else seq)
         seqs = [s for s in range(max(floor, seq - GAP_FILL), seq) if s not in served] + [seq]
-        lossy = key in self._lossy
+        lossy = key[:2] in self._lossy
         if lossy and seq + 1 < len(items):
             seqs.append(seq + 1)   # and the next one unasked: a lost request then costs no timeout
         out = []

@@ -5,9 +5,9 @@ duplication and 5 % reordering in both directions. Each session uploads a 100-it
 downloads it back, sets a float and an integer parameter and reads them back, and checks every
 value against what the vehicle holds. An operation a client reports as failed is tried again,
 as an operator would press the button again, at most ``ATTEMPTS`` times; the attempts used are
-part of the result. A 100-item session takes about a minute (MAVSDK) to three (MAVProxy) at
-this loss, so CI runs one seed per client with a 25-item mission; ``benchmarks/bench_lossy.py``
-runs the full 100 items for 20 seeds.
+part of the result. A 100-item session takes 30-50 s for either client at this loss, so CI
+runs one seed per client with a 25-item mission; ``benchmarks/bench_lossy.py`` runs the full
+100 items for 20 seeds.
 """
 
 from __future__ import annotations
@@ -51,10 +51,10 @@ def expected_lats(n: int = N_ITEMS) -> list[int]:
     return [LAT0 + 1000 * i for i in range(1, n)]
 
 
-def attempt(session: Session, name: str, operation, check) -> None:
-    """Run ``operation`` until ``check(result)`` holds, at most ATTEMPTS times; record the count."""
+def attempt(session: Session, name: str, operation, check, attempts: int = ATTEMPTS) -> None:
+    """Run ``operation`` until ``check(result)`` holds, at most ``attempts`` times; record the count."""
     last = None
-    for n in range(1, ATTEMPTS + 1):
+    for n in range(1, attempts + 1):
         session.attempts[name] = n
         try:
             result = operation()
@@ -64,7 +64,7 @@ def attempt(session: Session, name: str, operation, check) -> None:
         if check(result):
             return
         last = f"wrong result {str(result)[:80]}"
-    raise AssertionError(f"{name} failed {ATTEMPTS} times: {last}")
+    raise AssertionError(f"{name} failed {attempts} times: {last}")
 
 
 # --- MAVSDK -------------------------------------------------------------------------------
@@ -110,6 +110,13 @@ def mavsdk_session(directory: Path, seed: int, n: int = N_ITEMS) -> Session:
 
 
 # --- MAVProxy -----------------------------------------------------------------------------
+# MAVProxy sends MISSION_COUNT (wp load) and MISSION_REQUEST_LIST (wp list) once, with no retry:
+# at 20 % loss one press in five does nothing at all, and the operator, seeing no progress in
+# NO_PROGRESS_S, presses again. Such presses count as attempts, and MAVProxy gets a few more.
+MAVPROXY_ATTEMPTS = 5
+NO_PROGRESS_S = 10.0
+
+
 def mavproxy_session(directory: Path, seed: int, n: int = N_ITEMS) -> Session:
     from test_mavlink_mavproxy import MavProxy, write_wpl
 
@@ -119,7 +126,7 @@ def mavproxy_session(directory: Path, seed: int, n: int = N_ITEMS) -> Session:
     want = [round((HOME[0] + i * 1e-4) * 1e7) for i in range(1, n)]
     t0 = time.monotonic()
     with VehicleHarness(directory / "vehicle") as harness, \
-            LossyProxy(harness.port, LINK, seed=seed, lifetime_s=300) as proxy:
+            LossyProxy(harness.port, LINK, seed=seed, lifetime_s=900) as proxy:
         mp = MavProxy(proxy.port, directory)
         try:
             mp.expect("online system 1", 30)
@@ -128,16 +135,27 @@ def mavproxy_session(directory: Path, seed: int, n: int = N_ITEMS) -> Session:
                 with harness.lock:
                     return [i.x for i in harness.vehicle.missions[0][1:]]
 
+            def uploading() -> bool:
+                with harness.lock:
+                    started = bool(harness.endpoint.mission.uploads)
+                return started or held() == want
+
             def load() -> bool:
                 mp.cmd(f"wp load {wpl}")
-                return until(lambda: held() == want, 60)
+                return until(uploading, NO_PROGRESS_S) and until(lambda: held() == want, 60)
 
             def listed() -> bool:
                 mp.cmd("wp list")
                 rows: set[str] = set()
-                end = time.monotonic() + 150   # MAVProxy re-requests missing items in slow rounds
-                while time.monotonic() < end and len(rows) < n:
-                    rows |= {line.strip() for line in mp.collect(0.5) if line.lstrip().startswith("16 ")}
+                started = end = None
+                deadline = time.monotonic() + NO_PROGRESS_S
+                while time.monotonic() < (end or deadline) and len(rows) < n:
+                    for line in mp.collect(0.5):
+                        if f"Requesting {n} waypoints" in line and started is None:
+                            started = time.monotonic()
+                            end = started + 150   # MAVProxy re-requests missing items in 2 s rounds
+                        elif line.lstrip().startswith("16 "):
+                            rows.add(line.strip())
                 return len(rows) == n
 
             def set_param() -> bool:
@@ -145,9 +163,9 @@ def mavproxy_session(directory: Path, seed: int, n: int = N_ITEMS) -> Session:
                 mp.cmd("param set FS_GCS_ENABLE 1")
                 return until(lambda: harness.params["WP_SPEED"] == 4.5 and harness.params["FS_GCS_ENABLE"] == 1, 10)
 
-            attempt(session, "wp load", load, bool)
-            attempt(session, "wp list", listed, bool)
-            attempt(session, "param set", set_param, bool)
+            attempt(session, "wp load", load, bool, MAVPROXY_ATTEMPTS)
+            attempt(session, "wp list", listed, bool, MAVPROXY_ATTEMPTS)
+            attempt(session, "param set", set_param, bool, MAVPROXY_ATTEMPTS)
         except AssertionError as exc:
             session.failure = f"{exc}; transcript tail: {mp.transcript[-5:]}"
         finally:
@@ -166,11 +184,15 @@ def until(predicate, timeout: float) -> bool:
 
 
 # --- CI share -----------------------------------------------------------------------------
-# MAVProxy through the proxy takes 35-250 s a session and was flaky under load, so its seeded
-# runs live in benchmarks/bench_lossy.py only; MAVSDK's session and the proxy's own rates run here.
 @pytest.mark.parametrize("seed", CI_SEEDS)
 def test_lossy_link_mavsdk_uploads_downloads_a_mission_and_sets_params(tmp_path, seed):
     session = mavsdk_session(tmp_path, seed, CI_ITEMS)
+    assert session.ok, session.failure
+
+
+@pytest.mark.parametrize("seed", CI_SEEDS)
+def test_lossy_link_mavproxy_loads_lists_a_mission_and_sets_params(tmp_path, seed):
+    session = mavproxy_session(tmp_path, seed, CI_ITEMS)
     assert session.ok, session.failure
 
 
