@@ -36,10 +36,11 @@ item it already sent moves its cursor back there, and it ignores requests beyond
   way), the vehicle first walks its cursor to the last item and ACKs when that comes back,
   because MAVSDK fails an upload whose ACK finds its cursor short of the end.
 - In a download, a client whose link has shown losses (it asked for an item or the count again,
-  or one of its uploads needed a re-request) gets every item twice and the next one sent ahead
-  unasked (MAVSDK takes it in order, MAVProxy stores it, QGC ignores it); and a pipelining
-  client (MAVProxy asks for five at a time) whose requests for a gap were lost gets the gap sent
-  with the next request it makes.
+  or one of its uploads needed a re-request) gets every item twice; and a pipelining client
+  (MAVProxy asks for five at a time) whose requests for a gap were lost gets the gap sent with
+  the next request it makes. Nothing is sent ahead of what a sequential client (MAVSDK, QGC)
+  asked for: QGC accepts any item it has yet to read, so an item overtaking its predecessor on
+  a reordering link would land out of order in its list.
 """
 
 from __future__ import annotations
@@ -452,14 +453,12 @@ class MissionService:
         # below this one if it never asked for them: send those too rather than wait for its timer
         floor = min(served, default=0 if listed else seq)
         seqs = [s for s in range(max(floor, seq - GAP_FILL), seq) if s not in served] + [seq]
-        lossy = key[:2] in self._lossy
-        if lossy and seq + 1 < len(items):
-            seqs.append(seq + 1)   # and the next one unasked: a lost request then costs no timeout
+        copies = 2 if key[:2] in self._lossy else 1
         out = []
         for s in seqs:
             current = mission_type == MissionType.MISSION and s == int(self.vehicle.mission_seq)
-            out += [reply(item_msg(items[s], current), sender) for _ in range(2 if lossy and s <= seq else 1)]
-        served.update(seqs[:-1] if lossy and seqs[-1] > seq else seqs)
+            out += [reply(item_msg(items[s], current), sender) for _ in range(copies)]
+        served.update(seqs)
         return out
 
     def _clear_all(self, msg: Any, sender: Sender, t: float) -> list[Out]:

@@ -316,9 +316,8 @@ def test_a_download_on_a_losing_link_answers_twice_and_fills_gaps_in_pipelined_r
 
     assert [items(s, 0.0) for s in (0, 1, 2)] == [[0], [1], [2]]   # a clean start: one answer each
     assert items(4, 0.0) == [3, 4]        # the request for 3 never came, the one for 4 did: send 3 as well
-    assert items(4, 0.5) == [4, 4, 5]     # asked again: the link loses; from now on every answer twice,
-    assert items(5, 0.6) == [5, 5, 6]     # and the next item sent ahead unasked
-    assert max(items(11, 0.7)) == 11      # (nothing ahead of the last)
+    assert items(4, 0.5) == [4, 4]        # asked again: the link loses; from now on every answer twice,
+    assert items(5, 0.6) == [5, 5]        # and nothing ahead of what was asked for
 
 
 def test_a_count_asked_for_again_before_any_item_is_sent_twice(service):
