@@ -11,11 +11,14 @@ restarted windows add the transients back as a second opinion. The simulator is 
 ``sitl.replay.simulate``.
 
 Residuals are weighted by what a model good enough for controller design must reach
-(0.5 m/s in u and v, 3 deg/s in r), so one unit of cost means the same in every channel.
-Parameters are bounded to physically sensible ranges, and the drag is kept a resistance
-(F_d(u)/u > 0 over the speed range) by a penalty. It is not forced to be monotone: a planing
-hull has a resistance hump (``VesselModel.x_hump``). Some parameters can be fitted per day
-(``per_group``): the logged boat is not the same boat every day (load, trim, sensor zero).
+(0.5 m/s in u, 3 deg/s in r), so one unit of cost means the same in both; the logged sway is
+over ground and carries the current and the INS heading error, so it gets a looser 1.5 m/s.
+Parameters are bounded to physically sensible ranges, and penalties keep the drag a resistance
+(F_d(u)/u > 0 over the speed range) that grows with speed: the cubic everywhere on 0-25 m/s, the
+whole law beyond the planing hump (``VesselModel.x_hump``), the one place a planing hull's
+resistance may fall with speed (on 2021-07-20 MARV held 3.4 m/s on 30 % and 7 m/s on 33 %).
+Some parameters can be fitted per day (``per_group``): the logged boat is not the same boat every
+day (load, trim, sensor zero).
 """
 
 from __future__ import annotations
@@ -45,6 +48,8 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "k_yaw": (0.1, 5.0),
     "k_sway": (0.0, 5.0),
     "x_rr": (0.0, 20000.0),
+    "y_ur": (0.0, 2000.0),            # kg; the rigid body alone gives m - X_udot ~ 500
+    "n_uv": (-2000.0, 2000.0),        # kg; potential flow (Munk) gives -(Y_vdot - X_udot) ~ +640
     "n_u": (0.0, 2000.0),
     "throttle_idle_pct": (0.0, 20.0),
     "steering_bias_deg": (-8.0, 8.0),  # the README's straight-running angle is +1..+4 deg
@@ -56,25 +61,31 @@ BOUNDS: dict[str, tuple[float, float]] = {
 
 SCALES: dict[str, float] = {"d1": 100.0, "d2": 10.0, "d3": 0.5, "k_ft": 0.1, "k_mu": 0.5, "k_mv": 0.5,
                             "k_mr": 0.3, "y0": 50.0, "y1": 200.0, "n0": 100.0, "n1": 500.0,
-                            "k_yaw": 0.2, "k_sway": 0.2, "x_rr": 500.0, "n_u": 50.0, "throttle_idle_pct": 2.0,
-                            "steering_bias_deg": 1.0,
+                            "k_yaw": 0.2, "k_sway": 0.2, "x_rr": 500.0, "y_ur": 50.0, "n_uv": 50.0, "n_u": 50.0,
+                            "throttle_idle_pct": 2.0, "steering_bias_deg": 1.0,
                             "x_hump": 100.0, "u_hump": 0.3, "w_hump": 0.2}
 """Typical size of a meaningful change of each parameter (the optimiser works in these units)."""
 
 DEFAULT_FIT: tuple[str, ...] = ("d1", "d2", "d3", "k_ft", "throttle_idle_pct", "x_rr", "n0", "n1", "n_u", "k_yaw",
-                                "steering_bias_deg", "y0", "y1", "k_sway", "x_hump", "u_hump", "w_hump")
+                                "k_mr", "steering_bias_deg", "y0", "y1", "k_sway", "y_ur", "n_uv",
+                                "x_hump", "u_hump", "w_hump")
 """Fitted unless told otherwise. Each axis has one redundant scale (thrust vs drag vs added mass
-in surge, k_yaw vs n0/n1 vs k_mr in yaw, k_sway vs y0/y1 vs k_mv in sway), so the added-mass
-scalings stay at the thesis values by default; add them with ``names`` when the data has the
-accelerations to tell them apart."""
+in surge, k_sway vs y0/y1 vs k_mv in sway), so the surge and sway added-mass scalings stay at the
+thesis values by default. The yaw inertia (k_mr) is fitted: the logged boat answers the nozzle
+at low speed a good deal slower than the thesis's I_z + 0.3 N_rdot lets it."""
 
 SIGMA_U = 0.5                     # m/s
-SIGMA_V = 0.5                     # m/s
+SIGMA_V = 1.5                     # m/s: the logged v is over ground, with the current and the INS heading
+                                  # error in it (apparent drift up to 7 deg, ~1 m/s at 9 m/s)
 SIGMA_R = math.radians(3.0)       # rad/s
-DRAG_CHECK_SPEEDS = np.linspace(0.5, 20.0, 40)
-"""Where the drag must stay a resistance (MARV tops out near 16 m/s)."""
+DRAG_CHECK_SPEEDS = np.linspace(0.5, 25.0, 50)
+"""Where the drag must stay a growing resistance (MARV tops out near 16 m/s; a margin above)."""
 MIN_DRAG_COEFF = 20.0
 """N/(m/s): F_d(u)/u may not fall below this anywhere on ``DRAG_CHECK_SPEEDS``."""
+MIN_DRAG_SLOPE = 5.0
+"""N/(m/s): the least slope dF_d/du of the cubic on 0-25 m/s and of the whole law past the hump."""
+FIT_MARGIN = 2.0
+"""The fit's penalty aims at this multiple of the two minima (see ``drag_penalty``)."""
 
 
 @dataclass(frozen=True)
@@ -94,7 +105,7 @@ Simulator = Callable[[VesselModel, Window], np.ndarray]
 
 @dataclass(frozen=True)
 class FitResult:
-    model: VesselModel            # shared parameters; per-group ones at their sample-weighted mean
+    model: VesselModel            # shared parameters; per-group ones refitted as one value for all groups
     names: tuple[str, ...]
     cost_start: float             # mean squared weighted error, thesis/base parameters
     cost: float                   # the same with the fitted parameters
@@ -167,18 +178,40 @@ def _weighted_errors(model: VesselModel, window: Window, simulate: Simulator) ->
     return np.where(logged, e, 0.0)          # a gap in the log is not scored
 
 
-def drag_penalty(model: VesselModel) -> np.ndarray:
-    """How far F_d(u)/u dips below ``MIN_DRAG_COEFF`` on ``DRAG_CHECK_SPEEDS`` (0 when fine)."""
+def drag_penalty(model: VesselModel, margin: float = 1.0) -> np.ndarray:
+    """How far the drag falls short of a growing resistance on ``DRAG_CHECK_SPEEDS`` (0 when fine).
+
+    ``margin`` scales the minima; the fit aims at ``FIT_MARGIN`` times them so that its optimum,
+    which may lean on the penalty a little, still passes the check at 1.
+
+    Three checks per speed: F_d(u)/u >= ``MIN_DRAG_COEFF``; the cubic's slope d1 + 2 d2 u + 3 d3 u^2
+    >= ``MIN_DRAG_SLOPE`` (a cubic that turns down, as an unconstrained fit's d2 < 0, d3 ~ 0 does
+    above ~12 m/s, would let the simulated boat run away at full throttle); and the same least
+    slope for the whole law beyond u_hump + 2 w_hump, where the hump has faded out.
+    """
     u = DRAG_CHECK_SPEEDS
-    coeff = np.array([model.surge_drag(x) for x in u]) / u
-    return np.maximum(0.0, MIN_DRAG_COEFF - coeff) / 10.0
+    drag = np.array([model.surge_drag(x) for x in u])
+    coeff = drag / u
+    cubic_slope = model.d1 + 2.0 * model.d2 * u + 3.0 * model.d3 * u * u
+    du = 1e-3
+    slope = (np.array([model.surge_drag(x + du) for x in u]) - drag) / du
+    past_hump = u >= model.u_hump + 2.0 * model.w_hump if model.x_hump else np.ones_like(u, bool)
+    least_coeff, least_slope = MIN_DRAG_COEFF * margin, MIN_DRAG_SLOPE * margin
+    return np.concatenate([np.maximum(0.0, least_coeff - coeff) / 10.0,
+                           np.maximum(0.0, least_slope - cubic_slope) / 10.0,
+                           np.where(past_hump, np.maximum(0.0, least_slope - slope), 0.0) / 10.0])
 
 
 def physical_problems(model: VesselModel) -> list[str]:
     """What makes ``model`` unphysical (empty when it is fine)."""
     problems = []
-    if drag_penalty(model).max() > 0.0:
-        problems.append(f"surge drag F_d(u)/u falls below {MIN_DRAG_COEFF:g} N s/m somewhere in 0.5-20 m/s")
+    n = len(DRAG_CHECK_SPEEDS)
+    short = drag_penalty(model)
+    if short[:n].max() > 0.0:
+        problems.append(f"surge drag F_d(u)/u falls below {MIN_DRAG_COEFF:g} N s/m somewhere in 0.5-25 m/s")
+    if short[n:].max() > 0.0:
+        problems.append(f"surge drag grows by less than {MIN_DRAG_SLOPE:g} N per m/s somewhere in 0.5-25 m/s "
+                        "(the cubic anywhere, the whole law past the planing hump)")
     for name, (lo, hi) in BOUNDS.items():
         value = getattr(model, name)
         if not (lo <= value <= hi):
@@ -219,6 +252,10 @@ def fit_model(base: VesselModel, windows: Sequence[Window], simulate: Simulator,
     boat is not the same boat every day: at 34 % throttle it planed at 7 m/s on 2021-07-20
     and held 5 m/s at 37.5 % on 2021-09-23, which no one set of parameters reproduces.
 
+    The returned ``model`` is the day-free one: the shared hull with the per-group names fitted
+    again as one value for all windows (a sample-weighted mean of the days' values can be far
+    off when one day is unlike the others: k_ft 0.41, 0.59 and 0.44 on the three 2021 days).
+
     ``progress(n)`` is called after each simulated evaluation of all windows (n so far), so
     the caller can show a bar; the Jacobian is by finite differences, one evaluation per
     parameter.
@@ -255,21 +292,24 @@ def fit_model(base: VesselModel, windows: Sequence[Window], simulate: Simulator,
         count += 1
         if progress is not None:
             progress(count)
-        return np.concatenate([e] + [drag_penalty(m) for m in models.values()])
+        return np.concatenate([e] + [drag_penalty(m, FIT_MARGIN) for m in models.values()])
 
     r0 = residuals(x0)
     sol = least_squares(residuals, x0, bounds=(lo, hi), x_scale=scale, diff_step=1e-3,
                         method="trf", max_nfev=max_nfev, xtol=1e-4, ftol=1e-5)
     fitted = models_at(sol.x)
-    n_err = len(r0) - len(DRAG_CHECK_SPEEDS) * len(fitted)
-    if local:
-        weight = {g: sum(int(np.isfinite(w.reference[1:, 3:]).sum()) for w in windows if w.group == g) for g in groups}
-        mean = {n: sum(weight[g] * getattr(fitted[g], n) for g in groups) / n_samples for n in local}
-        model = fitted[groups[0]].with_(**mean)
-    else:
-        model = fitted[""]
-    return FitResult(model, names, float(np.sum(r0[:n_err] ** 2)), float(np.sum(sol.fun[:n_err] ** 2)),
-                     count, sol.message, local, fitted if local else {})
+    n_err = len(r0) - len(drag_penalty(base)) * len(fitted)
+    if not local:
+        return FitResult(fitted[""], names, float(np.sum(r0[:n_err] ** 2)), float(np.sum(sol.fun[:n_err] ** 2)),
+                         count, sol.message)
+    # the day-free model: the shared hull with the one calibration that fits every day best (a
+    # mean of the days' values can be far off when one day is unlike the others)
+    weight = {g: sum(int(np.isfinite(w.reference[1:, 3:]).sum()) for w in windows if w.group == g) for g in groups}
+    mean = {n: sum(weight[g] * getattr(fitted[g], n) for g in groups) / n_samples for n in local}
+    common = fit_model(fitted[groups[0]].with_(**mean), windows, simulate, local, max_nfev=max_nfev,
+                       progress=None if progress is None else lambda n: progress(count + n))
+    return FitResult(common.model, names, float(np.sum(r0[:n_err] ** 2)), float(np.sum(sol.fun[:n_err] ** 2)),
+                     count + common.nfev, sol.message, local, fitted)
 
 
 def with_design_constants(model: VesselModel, reference: VesselModel) -> VesselModel:

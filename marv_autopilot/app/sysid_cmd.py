@@ -9,7 +9,8 @@ replay`` reports, through the simulator (``sitl.replay.simulate``); ``--objectiv
 restarted windows of ``--window`` s instead, ``both`` the two at once (see
 ``marv_autopilot.sysid``). The result is written with ``VesselModel.save``, which ``marv sitl
 --model FILE`` and the controller synthesis read; with ``--per-day`` each day's model is written
-too (FILE.<date>.yaml). The table gives, per log, the open-loop scores of ``marv replay``
+too (FILE.<date>.yaml) and FILE holds the shared hull with the per-day parameters refitted as one
+value for all days. The table gives, per log, the open-loop scores of ``marv replay``
 (rms_u m/s, rms_r deg/s over the whole run), each log scored with its day's model when there
 is one. Exit status: 0 written, 1 a fit that failed or is unphysical (nothing written), 2 bad
 input.
@@ -45,8 +46,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="FILE", help="model file to write (YAML)")
     parser.add_argument("--fit", type=_names, metavar="P1,P2,...",
                         help="parameters to fit (default: drag d1-d3, k_ft, throttle_idle_pct, x_rr, n0, n1, "
-                             "n_u, k_yaw, steering_bias_deg, y0, y1, k_sway and the planing hump x_hump, u_hump, "
-                             "w_hump)")
+                             "n_u, k_yaw, k_mr, steering_bias_deg, y0, y1, k_sway, the sway-yaw coupling y_ur, "
+                             "n_uv and the planing hump x_hump, u_hump, w_hump)")
     parser.add_argument("--model", metavar="FILE", help="starting model file (default: the thesis model)")
     parser.add_argument("--thesis-compare", action="store_true",
                         help="also score the thesis parameters in the table, with the change in %%")
@@ -60,7 +61,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "or both at once")
     parser.add_argument("--per-day", type=_names, default=[], metavar="P1,P2,...",
                         help="fitted parameters that get one value per day of logging (e.g. k_ft,steering_bias_deg): "
-                             "each day's model is also written, as FILE with the date before the suffix")
+                             "each day's model is also written, as FILE with the date before the suffix, and FILE "
+                             "gets the one value of each that fits all days best")
     parser.add_argument("--window", type=_seconds, default=15.0, metavar="S",
                         help="length of the restarted replay windows with --objective windows (s, default 15)")
     parser.add_argument("--max-evals", type=int, default=400, metavar="N",
