@@ -16,7 +16,7 @@ from typing import Any, Protocol
 import can
 
 from canbridge import codec
-from canbridge.bus import standard_frame
+from canbridge.bus import frame_sender
 from canbridge.codec import ScenarioState
 from canbridge.sender import CommandSender
 from marv_autopilot.params import ParamStore
@@ -119,6 +119,7 @@ class AcuBridge:
             raise ValueError(f"scenario id {scenario_id} outside 0..{SCENARIO_SLOTS - 1}")
         codec.scenario_config_frame(scenario_id, 0, scenario_name)  # refuses a name the OCU cannot show
         self.bus = bus
+        self._put = frame_sender(bus)
         self.params = params
         self.sender = sender
         self.day_start_s = day_start_s
@@ -285,9 +286,8 @@ class AcuBridge:
 
     # ------------------------------------------------------------------ sending
     def _send(self, frame_id: int, data: bytes) -> None:
-        msg = standard_frame(self._now, frame_id, data)
         try:
-            self.bus.send(msg, timeout=0)
+            self._put(self._now, frame_id, data)
         except (can.CanError, OSError):
             self.counters["send_error"] += 1
             self.status.bus_ok = False
@@ -347,14 +347,14 @@ class AcuBridge:
     def _tick_progress(self, t: float, state: ScenarioState, out: VehicleOutput) -> None:
         """Progress "seq/total" at <= 5 Hz while running, and its last change at FINISHED/FAULT;
         the waypoint distance as data 2 at <= 2 Hz while running, as WP_NAV showed it."""
-        progress = f"{out.mission_seq}/{out.mission_total}"
         running = state in _RUNNING
-        ended = state in _ENDED and progress != self._last_progress
-        if (running or ended) and t >= self._next["progress"] - _EPS:
-            if len(progress) <= codec.SCENARIO_TEXT_CHARS:  # the real ACU dropped longer strings too
-                self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 1, progress))
-                self._last_progress = progress
-            self._next["progress"] = _next_due(self._next["progress"], t, PROGRESS_PERIOD)
+        if (running or state in _ENDED) and t >= self._next["progress"] - _EPS:
+            progress = f"{out.mission_seq}/{out.mission_total}"   # formatted only when it may be sent
+            if running or progress != self._last_progress:
+                if len(progress) <= codec.SCENARIO_TEXT_CHARS:  # the real ACU dropped longer strings too
+                    self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 1, progress))
+                    self._last_progress = progress
+                self._next["progress"] = _next_due(self._next["progress"], t, PROGRESS_PERIOD)
         wp_dist = getattr(out, "wp_dist", None)   # optional in the vehicle output
         if running and wp_dist is not None and math.isfinite(wp_dist) and t >= self._next["data"] - _EPS:
             text = f"{wp_dist:.0f}"

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import queue
 import time
+from typing import Callable
 
 import can
 from can.interfaces.virtual import VirtualBus
@@ -73,6 +74,25 @@ def standard_frame(timestamp: float, frame_id: int, data: bytes) -> can.Message:
     return can.Message(timestamp, frame_id, False, False, False, None, None, data)
 
 
+def frame_sender(bus: can.BusABC) -> Callable[[float, int, bytes], None]:
+    """``put(timestamp, frame_id, data)``: a standard data frame onto ``bus`` without waiting
+    (``send(..., timeout=0)``); on a ``LightVirtualBus`` without building the sender's message."""
+    if isinstance(bus, LightVirtualBus):
+        return bus.send_standard
+
+    def put(timestamp: float, frame_id: int, data: bytes) -> None:
+        bus.send(standard_frame(timestamp, frame_id, data), timeout=0)
+
+    return put
+
+
+def frame_drainer(bus: can.BusABC) -> Callable[[], list[can.Message]]:
+    """``drain()``: every message waiting on ``bus`` (``recv(timeout=0)`` until nothing is left)."""
+    if isinstance(bus, LightVirtualBus):
+        return bus.drain
+    return lambda: list(iter(lambda: bus.recv(timeout=0), None))
+
+
 class LightVirtualBus(VirtualBus):
     """python-can's virtual bus with a cheaper copy per receiver and a cheaper poll.
 
@@ -91,17 +111,46 @@ class LightVirtualBus(VirtualBus):
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self._check_if_open()
-        timestamp = msg.timestamp if self.preserve_timestamps else time.time()
-        data = bytes(msg.data)
+        self._deliver(msg.timestamp, msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame,
+                      msg.is_error_frame, msg.dlc, bytes(msg.data), msg.is_fd, msg.bitrate_switch,
+                      msg.error_state_indicator, timeout)
+
+    def send_standard(self, timestamp: float, frame_id: int, data: bytes) -> None:
+        """``send(standard_frame(timestamp, frame_id, data), timeout=0)`` without building the
+        sender's message first: the receivers get the very same copies. The simulated DbW units
+        and the bridge send ~250 frames a simulated second this way."""
+        self._check_if_open()
+        data = bytes(data)   # no copy for bytes; each receiver's message must own its bytearray
+        self._deliver(timestamp, frame_id, False, False, False, len(data), data, False, False, False, 0)
+
+    def drain(self) -> list[can.Message]:
+        """Every message waiting, oldest first, as repeated ``recv(timeout=0)`` would give them
+        (python-can's own path when filters or a bounded queue are set)."""
+        rx = self.queue
+        if self._filters is not None or rx.maxsize > 0:
+            return list(iter(lambda: self.recv(timeout=0), None))
+        self._check_if_open()
+        with rx.mutex:
+            if not rx.queue:
+                return []
+            got = list(rx.queue)
+            rx.queue.clear()
+            return got
+
+    def _deliver(self, timestamp: float, frame_id: int, is_extended_id: bool, is_remote_frame: bool,
+                 is_error_frame: bool, dlc: int, data: bytes, is_fd: bool, bitrate_switch: bool,
+                 error_state_indicator: bool, timeout: float | None) -> None:
+        if not self.preserve_timestamps:
+            timestamp = time.time()
         all_sent = True
         for bus_queue in self.channel:
             if bus_queue is self.queue and not self.receive_own_messages:
                 continue
             # positional, in Message's documented order: timestamp, arbitration_id, is_extended_id,
             # is_remote_frame, is_error_frame, channel, dlc, data, is_fd, is_rx, bitrate_switch, esi
-            copy = can.Message(timestamp, msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame,
-                               msg.is_error_frame, self.channel_id, msg.dlc, data, msg.is_fd,
-                               bus_queue is not self.queue, msg.bitrate_switch, msg.error_state_indicator)
+            copy = can.Message(timestamp, frame_id, is_extended_id, is_remote_frame, is_error_frame,
+                               self.channel_id, dlc, data, is_fd, bus_queue is not self.queue,
+                               bitrate_switch, error_state_indicator)
             if bus_queue.maxsize > 0:
                 try:
                     bus_queue.put(copy, block=True, timeout=timeout)

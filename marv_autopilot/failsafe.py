@@ -47,7 +47,7 @@ _FS_ACTION = {0: Action.NONE, 1: Action.RTL, 2: Action.HOLD}
 _EKF_ACTION = {0: Action.NONE, 1: Action.HOLD, 2: Action.DISARM}
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)   # not frozen: one per control tick, and a frozen one costs five times as much to build
 class Inputs:
     """What the vehicle knows this tick."""
 

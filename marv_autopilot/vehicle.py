@@ -111,7 +111,7 @@ class NavStatus:
     xtrack: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)   # not frozen: one per control tick, and a frozen one costs five times as much to build
 class VehicleOutput:
     command: ActuatorCommand
     want_control: bool
@@ -166,6 +166,8 @@ class Vehicle:
         self._armed = False
         self._engaged = False          # regulators running
         self._had_auto = False
+        self._dbw_key: tuple | None = None
+        self._dbw_found: tuple[str, ...] = ()
         self._t: float | None = None
         self._home_ned: tuple = (None, None)   # ((home, frame), home in that frame)
         if home is not None:
@@ -527,7 +529,7 @@ class Vehicle:
         decision = self.failsafe.update(t, Inputs(
             controlling=controlling, position_ok=position_ok,
             needs_position=self.mode != INITIALISING and self.modes[self.mode].requires_position,
-            in_auto=self.mode == AUTO, dbw_problems=tuple(arming.dbw_problems(self.dbw)),
+            in_auto=self.mode == AUTO, dbw_problems=self._dbw_problems(self.dbw),
             fence_breach=self.fence_breach()))
         for severity, text in decision.texts:
             self._text(severity, text)
@@ -542,6 +544,14 @@ class Vehicle:
         if decision.action == Action.DISARM:
             self._disarm(t, "Navigation lost: disarmed")
         return decision
+
+    def _dbw_problems(self, dbw: DbwStatus) -> tuple[str, ...]:
+        """``arming.dbw_problems``, worked out again only when the unit states or the bus change
+        (they change a few times a run; the failsafes ask every tick)."""
+        key = (tuple(dbw.units.items()), dbw.bus_ok)
+        if key != self._dbw_key:
+            self._dbw_key, self._dbw_found = key, tuple(arming.dbw_problems(dbw))
+        return self._dbw_found
 
     def _failsafe_hold(self, t: float) -> None:
         if self.mode not in (HOLD, MANUAL, INITIALISING):

@@ -10,6 +10,7 @@ arrives: a malformed datagram or frame is counted in ``stats.bad`` and dropped.
 from __future__ import annotations
 
 import errno
+import select
 import socket
 import time
 from dataclasses import dataclass, field
@@ -215,6 +216,12 @@ class _UdpLink(Link):
     def __init__(self, url: str, **kw: Any) -> None:
         super().__init__(url, **kw)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # Asked every control tick and mostly empty: a zero-timeout poll is a third of the cost
+        # of the failing receive (and its exception) it saves. An error queued on the socket (an
+        # ICMP 'refused') also wakes it, so that it is read and skipped as before.
+        self._poller = select.poll() if hasattr(select, "poll") else None
+        if self._poller is not None:
+            self._poller.register(self.sock.fileno(), select.POLLIN | select.POLLERR)
 
     def filenos(self) -> list[int]:
         return [self.sock.fileno()]
@@ -222,6 +229,8 @@ class _UdpLink(Link):
     def _datagrams(self) -> list[tuple[bytes, Any]]:
         """Everything waiting on the socket; an ICMP 'refused' (a peer not listening) is skipped."""
         got = []
+        if self._poller is not None and not self._poller.poll(0):
+            return got
         while True:
             try:
                 got.append(self.sock.recvfrom(65535))

@@ -30,7 +30,7 @@ from typing import Iterable, Sequence
 import can
 
 from canbridge import codec
-from canbridge.bus import standard_frame
+from canbridge.bus import frame_drainer, frame_sender
 from canbridge.codec import ScenarioState
 from marv_autopilot.types import CommandSource, UnitState
 from sitl.actuators import DEG_PER_MICROSTEP, MICROSTEPS_PER_REV, SteeringActuator
@@ -553,15 +553,16 @@ class Ucu(Unit):
         self.errored = True
 
     def loop(self, t: float) -> None:
-        for _, fid, data in list(self.rx):
-            if len(data) < 1 or data[0] not in self.DURATION_S:
-                continue
-            source = "OCU" if fid == codec.BUZZER_OCU else "ACU"
-            if t < self.busy_until and not (source == "OCU" and data[0] == 2):
-                continue
-            self.played.append((t, data[0], source))
-            self.busy_until = t + self.DURATION_S[data[0]]
-        self.rx.clear()
+        if self.rx:   # mostly empty: a buzzer request is rare
+            for _, fid, data in list(self.rx):
+                if len(data) < 1 or data[0] not in self.DURATION_S:
+                    continue
+                source = "OCU" if fid == codec.BUZZER_OCU else "ACU"
+                if t < self.busy_until and not (source == "OCU" and data[0] == 2):
+                    continue
+                self.played.append((t, data[0], source))
+                self.busy_until = t + self.DURATION_S[data[0]]
+            self.rx.clear()
         if self.sim.options.ucu_transmits and t >= self.next_hb - 1e-9:
             self.send_heartbeat(t)
 
@@ -615,8 +616,11 @@ class Ocu(Unit):
         self.passes += self.loop_s / OCU_PASS_S
         passes = int(self.passes)
         self.passes -= passes
-        for _ in range(min(passes, len(self.rx))):
-            self._decode(t, *self.rx.popleft()[1:])
+        rx = self.rx
+        if rx:
+            for _ in range(min(passes, len(rx))):
+                _, fid, data = rx.popleft()
+                self._decode(t, fid, data)
         if self.sim.options.ocu_flood_on_bus:
             for _ in range(passes):   # the PDU's ring already has them at their exact times
                 self.send(t, codec.OCU_LOOP_TICK, b"\x04", local=False)
@@ -738,6 +742,7 @@ class DbwSimulation:
     def __init__(self, bus: can.BusABC, seed: int = 0, options: DbwOptions | None = None,
                  operator: Sequence[str] | Iterable[OperatorEvent] = (), scenario_id: int = 7) -> None:
         self.bus = bus
+        self._put, self._drain = frame_sender(bus), frame_drainer(bus)
         self.options = options or DbwOptions()
         self.rng = random.Random(seed)
         self.scenario_id = scenario_id
@@ -791,7 +796,7 @@ class DbwSimulation:
                 if unit is not sender:
                     unit.rx.append(frame)
         try:
-            self.bus.send(standard_frame(t, frame_id, data), timeout=0)
+            self._put(t, frame_id, data)
         except can.CanError as exc:
             self.log.append((t, f"send {frame_id} failed: {exc}"))
 
@@ -799,10 +804,7 @@ class DbwSimulation:
         # What arrived since the last step was sent after it (the ACU ticks after the units), so
         # it reaches the rings stamped with the last step's time, before this step's loops.
         t = self.t
-        while True:
-            msg = self.bus.recv(timeout=0)
-            if msg is None:
-                return
+        for msg in self._drain():
             if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
                 continue
             fid = msg.arbitration_id
@@ -824,7 +826,8 @@ class DbwSimulation:
             raise ValueError(f"time went backwards or is not a number: {t} after {self.t}")
         self._receive()
         queue, units, script = self._queue, self.units, self.script
-        pdu, ncu, line_on = self.pdu, self.ncu, self.operator.line_on
+        pdu, ncu, operator = self.pdu, self.ncu, self.operator
+        line_on = operator.line_on
         heapreplace = heapq.heapreplace
         while True:
             tl, index = queue[0]
@@ -836,13 +839,21 @@ class DbwSimulation:
             unit = units[index]
             if unit is ncu:
                 self._advance_nozzle(tl)   # the target changes only in the NCU's own loop
-            self.line_on = line_on(tl, pdu.relay and tl >= pdu.off_until)
+            relay = pdu.relay and tl >= pdu.off_until
+            if relay and operator.engaged and operator.relay_since is not None:
+                self.line_on = operator.pedal   # what line_on() returns, changing nothing, once latched
+            else:
+                self.line_on = line_on(tl, relay)
             if tl < unit.off_until or unit.fault is not None:
                 unit.run(tl)      # unpowered or faulty: the general path
             else:
                 unit.loop(tl)     # what run() comes to for a healthy, powered unit
             if unit is pdu:
-                self.line_on = line_on(tl, pdu.relay and tl >= pdu.off_until)
+                relay = pdu.relay and tl >= pdu.off_until
+                if relay and operator.engaged and operator.relay_since is not None:
+                    self.line_on = operator.pedal
+                else:
+                    self.line_on = line_on(tl, relay)
             unit.next_loop = next_loop = tl + unit.loop_s
             heapreplace(queue, (next_loop, index))
         self._advance_nozzle(t)

@@ -67,10 +67,14 @@ class CourseScorer:
             self._xte_n += 1
             self._xte_sq += xte * xte
             self._xte_max = max(self._xte_max, xte)
-            for acc, ref in ((self._speed, speed_ref), (self._demand, speed_demand)):
-                if ref is not None and math.isfinite(ref):
-                    acc[0] += 1
-                    acc[1] += (ref - u) ** 2
+            if speed_ref is not None and math.isfinite(speed_ref):   # written out: 50 times a second
+                acc = self._speed
+                acc[0] += 1
+                acc[1] += (speed_ref - u) ** 2
+            if speed_demand is not None and math.isfinite(speed_demand):
+                acc = self._demand
+                acc[0] += 1
+                acc[1] += (speed_demand - u) ** 2
 
     def _xte_percentile(self, q: float) -> float:
         """The q-quantile of the XTE samples, to the middle of its 1 cm bin (never above the max)."""

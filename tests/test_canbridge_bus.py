@@ -9,7 +9,7 @@ import uuid
 import can
 import pytest
 
-from canbridge.bus import CanBusError, open_bus, standard_frame
+from canbridge.bus import CanBusError, frame_drainer, frame_sender, open_bus, standard_frame
 
 
 def _channel() -> str:
@@ -78,3 +78,49 @@ def test_a_reader_already_waiting_on_the_light_virtual_bus_is_woken_by_a_frame()
     finally:
         reader.shutdown()
         writer.shutdown()
+
+
+def _fields(msg: can.Message) -> tuple:
+    return (msg.timestamp, msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame, msg.is_error_frame,
+            msg.channel, msg.dlc, bytes(msg.data), msg.is_fd, msg.is_rx, msg.bitrate_switch,
+            msg.error_state_indicator)
+
+
+def test_the_frame_sender_delivers_exactly_what_sending_a_standard_frame_delivers():
+    channel = _channel()
+    light, plain = open_bus("virtual", channel, preserve_timestamps=True), open_bus("virtual", channel)
+    reader = open_bus("virtual", channel, preserve_timestamps=True)
+    try:
+        light.send(standard_frame(2.25, 33, b"\x01\x02\x03"), timeout=0)
+        frame_sender(light)(2.25, 33, bytearray(b"\x01\x02\x03"))
+        a, b = reader.recv(timeout=0), reader.recv(timeout=0)
+        assert _fields(a) == _fields(b) and a.data is not b.data   # each message owns its bytes
+        frame_sender(plain)(3.0, 673, b"\x02")   # python-can's own bus: through send(standard_frame(...))
+        assert bytes(reader.recv(timeout=0).data) == b"\x02"
+    finally:
+        for bus in (light, plain, reader):
+            bus.shutdown()
+
+
+def test_draining_gives_every_waiting_frame_in_order_and_leaves_the_queue_empty():
+    channel = _channel()
+    writer, reader = open_bus("virtual", channel), open_bus("virtual", channel)
+    try:
+        assert frame_drainer(reader)() == []
+        for i in range(3):
+            writer.send(standard_frame(0.0, 1281 + i, bytes([i])))
+        assert [m.arbitration_id for m in frame_drainer(reader)()] == [1281, 1282, 1283]
+        assert reader.recv(timeout=0) is None
+        reader.shutdown()
+        with pytest.raises(can.CanOperationError):   # a closed bus says so, as recv does
+            frame_drainer(reader)()
+    finally:
+        writer.shutdown()
+        reader.shutdown()
+
+
+def test_sending_on_a_closed_light_bus_raises_the_python_can_error():
+    bus = open_bus("virtual", _channel())
+    bus.shutdown()
+    with pytest.raises(can.CanOperationError):
+        frame_sender(bus)(0.0, 33, b"\x00")

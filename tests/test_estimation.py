@@ -302,3 +302,29 @@ def test_the_prediction_jacobian_is_the_derivative_of_the_prediction(model_file,
         probe.predict(dt, cmd, imu, 1.13)
         numeric[:, j] = (probe.x - x1) / h
     assert np.allclose(F, numeric, atol=2e-3 * dt, rtol=1e-2)
+
+
+def test_parameters_set_on_the_store_mid_run_apply_at_the_next_update():
+    """The navigator keeps a copy of the values it reads every tick; the store's listener keeps it current."""
+    params = ParamStore()
+    sim = VesselSim(THESIS_MODEL, nu=(6.0, 0.0, 0.0))
+    ins, parser = InsSimulator(3, *REF), sbg.SbgParser()
+    nav = Navigator(params, THESIS_MODEL, *REF)
+    cmd = ActuatorCommand(30.0, 0.0)
+    for k in range(500):
+        t = k * 0.02
+        if k == 400:
+            params.set("EST_SPEED_MAX", 3.0, persist=False)   # the boat runs at ~6 m/s
+            params.set("EST_GATE", 7.0, persist=False)
+        sim.step(cmd.throttle_pct, cmd.steering_deg)
+        sim.step(cmd.throttle_pct, cmd.steering_deg)
+        (n, e, psi), (u, v, r), (ud, vd, rd) = sim.eta, sim.nu, sim.nu_dot
+        for log in parser.feed(ins.step(t, n, e, psi, u, v, r, ud, vd, rd)):
+            nav.handle(log, t)
+        nav.command(t, cmd)
+        nav.update(t)
+        if k == 399:
+            assert nav.status.ins_trusted and nav.ekf.noise.gate_sigma == 5.0
+        if k == 400:
+            assert not nav.status.ins_trusted and nav.status.ins_reason == "INS speed implausible"
+            assert nav.ekf.noise.gate_sigma == 7.0

@@ -8,6 +8,7 @@ as fast as the work allows, deterministically; otherwise the clock follows the w
 
 from __future__ import annotations
 
+import gc
 import itertools
 import math
 import threading
@@ -234,9 +235,16 @@ class Sitl:
         """Run to the end (or Ctrl-C / ``stop()``) and return the report."""
         self._wall0 = time.monotonic()
         clock = self.clock
-        while not self.done():
-            clock.wait_until((self._k + 1) * SIM_DT)
-            self.step()
+        # Everything built so far (modules, the stack, the world) lives as long as the run; frozen,
+        # the collector stops re-scanning it in every full collection. The loop itself makes few
+        # reference cycles, so what is left to collect is small.
+        gc.freeze()
+        try:
+            while not self.done():
+                clock.wait_until((self._k + 1) * SIM_DT)
+                self.step()
+        finally:
+            gc.unfreeze()
         return self.report()
 
     def start(self) -> None:

@@ -34,6 +34,11 @@ DIM_X = 11
 GRAVITY = 9.80665
 RESET_AFTER = 10  # consecutive rejections of one measurement kind before the filter resets to it
 DEAD_RECKONING_S = 1.0  # s without an accepted position or velocity fix: the fallback is dead reckoning
+# Where the prediction's Jacobian A can be non-zero (row, column), in the order predict() lists them
+_JACOBIAN = ((N, PSI), (N, U), (N, V), (E, PSI), (E, U), (E, V), (PSI, R), (U, U), (U, R), (U, ST), (U, BA), (U, V),
+             (V, U), (V, V), (V, R), (V, BV), (V, KB), (R, U), (R, R))
+_JACOBIAN_FLAT = np.array([i * DIM_X + j for i, j in _JACOBIAN])
+_JACOBIAN_EYE = tuple(1.0 if i == j else 0.0 for i, j in _JACOBIAN)
 
 
 def wrap_pi(a: float) -> float:
@@ -63,7 +68,7 @@ class EkfNoise:
     speed_dr: float = 0.3    # m/s, 1-sigma speed error of the model while dead reckoning
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)   # not frozen: four per EKF step, and a frozen one costs five times as much to build
 class Innovation:
     """What one measurement update saw: normalised distance and whether it was applied."""
 
@@ -85,6 +90,7 @@ class FallbackEkf:
         self._rejected: dict[str, int] = {}
         self._eye = np.eye(DIM_X)
         self._q2: tuple[EkfNoise | None, np.ndarray, np.ndarray] = (None, np.zeros(DIM_X), np.zeros(DIM_X))
+        self._inertia: tuple = (None,)
         self.unaided_s = math.inf  # time since the last accepted position or velocity update
 
     # --- state ------------------------------------------------------------------------------
@@ -136,9 +142,9 @@ class FallbackEkf:
         if not self.initialised or dt <= 0:
             return
         self.cmd = cmd
-        x = self.x
-        psi, u, v, r, st, bv, kb = (float(x[PSI]), float(x[U]), float(x[V]), float(x[R]), float(x[ST]),
-                                    float(x[BV]), float(x[KB]))
+        kf = self.kf
+        x = kf.x[:, 0].tolist()   # plain floats: the same values, without numpy scalar arithmetic
+        psi, u, v, r, st, bv, kb = x[PSI], x[U], x[V], x[R], x[ST], x[BV], x[KB]
         c, s = math.cos(psi), math.sin(psi)
         m = self.model
         throttle = 0.0 if cmd.reverse_pct > 0 else cmd.throttle_pct
@@ -150,40 +156,36 @@ class FallbackEkf:
         drag, drag_u = m.surge_drag(u), m.surge_drag(u + h)
         turn = m.turn_drag(u, r)
         damp = m.yaw_damping(r, u)
-        inv_mu, inv_mv, inv_ir = 1.0 / m.m_u, 1.0 / m.m_v, 1.0 / m.I_r
+        inv_mu, inv_mv, inv_ir = self._inverse_inertia(m)
         inv_tc = 1.0 / self.noise.sway_tc
         au = (X * gain - drag - turn) * inv_mu
         av = Y * inv_mv + (kb * u * r - v) * inv_tc + bv
         ar = (Nm - damp) * inv_ir
-        A = np.zeros((DIM_X, DIM_X))
-        A[N, PSI], A[N, U], A[N, V] = -u * s - v * c, c, -s
-        A[E, PSI], A[E, U], A[E, V] = u * c - v * s, s, c
-        A[PSI, R] = 1.0
-        A[U, U] = ((X2 - X) * gain - (drag_u - drag) - (m.turn_drag(u + h, r) - turn)) / h * inv_mu
-        A[U, R] = -(m.turn_drag(u, r + h) - turn) / h * inv_mu
-        A[U, ST] = X * inv_mu
-        A[V, U] = (Y2 - Y) / h * inv_mv + kb * r * inv_tc
-        A[V, V] = -inv_tc
-        A[V, R] = kb * u * inv_tc
-        A[V, BV] = 1.0
-        A[V, KB] = u * r * inv_tc
-        A[R, U] = ((N2 - Nm) - (m.yaw_damping(r, u + h) - damp)) / h * inv_ir
-        A[R, R] = -(m.yaw_damping(r + h, u) - damp) / h * inv_ir
+        # the Jacobian's non-zero entries, in the order of _JACOBIAN (the rest of A is zero)
+        a_uu = ((X2 - X) * gain - (drag_u - drag) - (m.turn_drag(u + h, r) - turn)) / h * inv_mu
+        a_ur = -(m.turn_drag(u, r + h) - turn) / h * inv_mu
+        a_ust = X * inv_mu
+        a_uba = a_uv = 0.0
         if imu is not None:
             w = self.noise.accel_weight
             f_x, pitch = imu
-            au = (1.0 - w) * au + w * (f_x - GRAVITY * math.sin(pitch) + r * v + r * r * imu_x - float(x[BA]))
-            A[U, U] *= 1.0 - w
-            A[U, ST] *= 1.0 - w
-            A[U, BA] = -w
-            A[U, V] = w * r
-            A[U, R] = (1.0 - w) * A[U, R] + w * (v + 2.0 * r * imu_x)
-        xdot = np.zeros(DIM_X)
-        xdot[:6] = (u * c - v * s, u * s + v * c, r, au, av, ar)
-        new = x + xdot * dt
-        new[PSI] = wrap_pi(new[PSI])
-        F = self._eye + A * dt
-        P = np.dot(np.dot(F, self.kf.P), F.T)
+            au = (1.0 - w) * au + w * (f_x - GRAVITY * math.sin(pitch) + r * v + r * r * imu_x - x[BA])
+            a_uu *= 1.0 - w
+            a_ust *= 1.0 - w
+            a_uba = -w
+            a_uv = w * r
+            a_ur = (1.0 - w) * a_ur + w * (v + 2.0 * r * imu_x)
+        jacobian = (-u * s - v * c, c, -s, u * c - v * s, s, c, 1.0, a_uu, a_ur, a_ust, a_uba, a_uv,
+                    (Y2 - Y) / h * inv_mv + kb * r * inv_tc, -inv_tc, kb * u * inv_tc, 1.0, u * r * inv_tc,
+                    ((N2 - Nm) - (m.yaw_damping(r, u + h) - damp)) / h * inv_ir,
+                    -(m.yaw_damping(r + h, u) - damp) / h * inv_ir)
+        # F = I + A dt, entry by entry as numpy would form it (identity element + A_ij dt)
+        F = self._eye.copy()
+        F.flat[_JACOBIAN_FLAT] = [i + a * dt for i, a in zip(_JACOBIAN_EYE, jacobian)]
+        # x + xdot dt (xdot is zero beyond the body rates: the biases only walk)
+        new = [x[N] + (u * c - v * s) * dt, x[E] + (u * s + v * c) * dt, wrap_pi(psi + r * dt),
+               u + au * dt, v + av * dt, r + ar * dt, *x[BR:]]
+        P = np.dot(np.dot(F, kf.P), F.T)
         P.flat[::DIM_X + 1] += self._process_noise(cmd.reverse_pct > 0) * dt   # + Q, diagonal
         # dead reckoning: the model's speed error is not white but holds for seconds at a time, a
         # constant unknown velocity of 1-sigma speed_dr in NED, whose position variance
@@ -195,14 +197,21 @@ class FallbackEkf:
             grow = 2.0 * (self.unaided_s - DEAD_RECKONING_S) * self.noise.speed_dr**2 * dt
             P[N, N] += grow
             P[E, E] += grow
-        self.kf.F = F
-        self.kf.x = new[:, None]
-        self.kf.P = P
+        kf.F = F
+        kf.x = np.array(new)[:, None]
+        kf.P = P
+
+    def _inverse_inertia(self, m: VesselModel) -> tuple[float, float, float]:
+        """1 / (m_u, m_v, I_r) of ``m``: the model's masses are properties summed on every read."""
+        cached = self._inertia
+        if cached[0] is not m:
+            cached = self._inertia = (m, 1.0 / m.m_u, 1.0 / m.m_v, 1.0 / m.I_r)
+        return cached[1:]
 
     def _process_noise(self, reversing: bool) -> np.ndarray:
         """Squared process noise densities, rebuilt only when the noise settings change."""
         noise, ahead, astern = self._q2
-        if noise != self.noise:
+        if noise is not self.noise and noise != self.noise:   # the navigator hands the same object on
             n = noise = self.noise
             ahead = np.array([n.q_pos, n.q_pos, n.q_psi, n.q_u, n.q_v, n.q_r, n.q_br, n.q_thrust, n.q_bv,
                               n.q_ba, n.q_kb]) ** 2
@@ -232,6 +241,7 @@ class FallbackEkf:
             self._rejected[kind] = count
             if not reset or count < RESET_AFTER:
                 return Innovation(kind, dist, len(z), False)
+            kf.P = kf.P.copy()   # a new P for a changed one, as everywhere here (the navigator relies on it)
             for j in reset:
                 kf.P[j, j] += float(np.max(np.abs(y))) ** 2
             PHT = dot(kf.P, H.T)
@@ -252,14 +262,14 @@ class FallbackEkf:
     def innovation_position(self, north: float, east: float, sigma: float, lever: tuple[float, float] = (0.0, 0.0),
                             apply: bool = True, gate: bool = True) -> Innovation:
         """Horizontal position of a point at body offset ``lever`` (x fwd, y stbd) from the CoG."""
-        x = self.x
-        c, s = math.cos(x[PSI]), math.sin(x[PSI])
+        north0, east0, psi = self.kf.x[:PSI + 1, 0].tolist()
+        c, s = math.cos(psi), math.sin(psi)
         lx, ly = lever
-        hx = np.array([x[N] + c * lx - s * ly, x[E] + s * lx + c * ly])
+        hx = np.array([north0 + c * lx - s * ly, east0 + s * lx + c * ly])
         H = np.zeros((2, DIM_X))
         H[0, N] = H[1, E] = 1.0
         H[0, PSI], H[1, PSI] = -s * lx - c * ly, c * lx - s * ly
-        Rm = np.eye(2) * sigma**2
+        Rm = _diag2(sigma**2)
         z = np.array([north, east])
         if not apply:
             return self._test("position", z, hx, H, Rm)
@@ -268,8 +278,7 @@ class FallbackEkf:
     def innovation_velocity(self, vel_n: float, vel_e: float, sigma: float, lever: tuple[float, float] = (0.0, 0.0),
                             apply: bool = True, gate: bool = True) -> Innovation:
         """NED ground velocity of the point at ``lever`` (rigid body: v_p = v + r x l)."""
-        x = self.x
-        psi, u, v, r = x[PSI], x[U], x[V], x[R]
+        psi, u, v, r = self.kf.x[PSI:R + 1, 0].tolist()
         c, s = math.cos(psi), math.sin(psi)
         lx, ly = lever
         ub, vb = u - r * ly, v + r * lx
@@ -278,7 +287,7 @@ class FallbackEkf:
         H[0, PSI], H[1, PSI] = -s * ub - c * vb, c * ub - s * vb
         H[0, U], H[0, V], H[0, R] = c, -s, -c * ly - s * lx
         H[1, U], H[1, V], H[1, R] = s, c, -s * ly + c * lx
-        Rm = np.eye(2) * sigma**2
+        Rm = _diag2(sigma**2)
         z = np.array([vel_n, vel_e])
         if not apply:
             return self._test("velocity", z, hx, H, Rm)
@@ -303,8 +312,8 @@ class FallbackEkf:
         the same gate and update on columns of P, without forming H. These two run every EKF step."""
         kf = self.kf
         P = kf.P
-        PHT = P[:, cols[0]] if len(cols) == 1 else P[:, cols].sum(axis=1)
-        s = float(sum(PHT[c] for c in cols)) + r2
+        PHT, s = _column_sum(P, cols)
+        s += r2
         if not (s > 0.0 and math.isfinite(s)):
             return Innovation(kind, math.inf, 1, False)
         dist = abs(y) / math.sqrt(s)
@@ -313,9 +322,10 @@ class FallbackEkf:
             self._rejected[kind] = count
             if reset is None or count < RESET_AFTER:
                 return Innovation(kind, dist, 1, False)
+            P = kf.P = P.copy()   # a new P for a changed one (see _update)
             P[reset, reset] += y * y
-            PHT = P[:, cols].sum(axis=1)
-            s = float(sum(PHT[c] for c in cols)) + r2
+            PHT, s = _column_sum(P, cols)
+            s += r2
         self._rejected[kind] = 0
         K = PHT / s
         x = kf.x + (K * y)[:, None]
@@ -344,6 +354,23 @@ class FallbackEkf:
     @property
     def vel_sigma(self) -> float:
         return math.sqrt(max(_largest_eigenvalue(self.kf.P, U), 0.0))
+
+
+def _column_sum(P: np.ndarray, cols: tuple[int, ...]) -> tuple[np.ndarray, float]:
+    """P H' and H P H' for H a row of ones at ``cols`` (one or two of them): a column of P, or
+    the sum of two, added element by element exactly as a sum over the columns would."""
+    if len(cols) == 1:
+        PHT = P[:, cols[0]]
+        return PHT, float(PHT[cols[0]])
+    if len(cols) != 2:
+        raise ValueError(f"a sum of {len(cols)} states is not a supported measurement")
+    PHT = P[:, cols[0]] + P[:, cols[1]]
+    return PHT, float(PHT[cols[0]]) + float(PHT[cols[1]])
+
+
+def _diag2(value: float) -> np.ndarray:
+    """The 2x2 measurement covariance of two independent components of equal variance."""
+    return np.array([[value, 0.0], [0.0, value]])
 
 
 def _inverse(S: np.ndarray) -> np.ndarray | None:

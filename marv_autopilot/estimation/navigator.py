@@ -120,11 +120,18 @@ class Navigator:
                  ins_point: tuple[float, float] = MARV_IMU_POSITION,
                  gnss_point: tuple[float, float] = MARV_GNSS1_POSITION) -> None:
         self.params = params
+        # a plain dict of the values, kept current through the store's listener: the navigator
+        # reads some 30 of them per control tick (a mapping that cannot notify is read live)
+        self._p: Mapping[str, float] = params
+        if callable(getattr(params, "subscribe", None)) and callable(getattr(params, "as_dict", None)):
+            self._p = params.as_dict()
+            params.subscribe(self._on_param)
         self.model = model
         self.ins_point = ins_point
         self.gnss_point = gnss_point
         self.set_reference(ref_lat, ref_lon)
         self._noise_cache: tuple[tuple[float, ...], EkfNoise] | None = None
+        self._noise_current = False
         self.ekf = FallbackEkf(model, self._noise())
         self.status = EstimatorStatus()
         self._events: list[str] = []
@@ -149,6 +156,10 @@ class Navigator:
         self._sigma_t: float | None = None
 
     # --- inputs -----------------------------------------------------------------------------
+    def _on_param(self, name: str, value: float) -> None:
+        self._p[name] = value
+        self._noise_current = False
+
     def set_reference(self, lat: float, lon: float) -> None:
         """New origin of the local NED frame; the published north/east jump with it, by design."""
         check_reference(lat, lon)
@@ -157,6 +168,7 @@ class Navigator:
         self._frame = LocalFrame(*self.ref)
         self._to_geodetic = NedToGeodetic(lat, lon)
         ekf = getattr(self, "ekf", None)
+        self._screen_basis: tuple = (None, None)   # the EKF state _screen extrapolates (x, P, values)
         if old and ekf is not None and ekf.initialised:
             dn, de = geodetic_to_ned(old[0], old[1], lat, lon)
             ekf.kf.x[0, 0] += dn
@@ -180,9 +192,11 @@ class Navigator:
             self._nav = st
             if log.status & sbg.EKF_GNSS_AIDING:
                 self._aided_t = t
-            self.status.solution_mode = sbg.solution_mode(log.status)
-            self.status.hvp = sbg.hvp(log.status)
-            self.status.ins_status_word = log.status
+            status = self.status
+            if log.status != status.ins_status_word or status.hvp < 0:   # the word rarely changes
+                status.solution_mode = sbg.solution_mode(log.status)
+                status.hvp = sbg.hvp(log.status)
+                status.ins_status_word = log.status
             self._fresh.add("nav")
         elif isinstance(log, sbg.EkfEuler):
             self._euler = st
@@ -257,7 +271,7 @@ class Navigator:
 
     def _ins_reason(self, t: float, ins: dict | None) -> str:
         """Why the INS is not to be trusted right now ("" if it is)."""
-        p = self.params
+        p = self._p
         if self._nav is None:
             return "no INS data"
         if ins is None:
@@ -285,15 +299,18 @@ class Navigator:
 
     # --- fallback EKF -----------------------------------------------------------------------
     def _noise(self) -> EkfNoise:
-        p = self.params
-        values = _NOISE_PARAMS(p)
         cached = self._noise_cache
+        if cached is not None and self._noise_current:
+            return cached[1]
+        values = _NOISE_PARAMS(self._p)
         if cached is None or cached[0] != values:
             cached = self._noise_cache = (values, EkfNoise(*values))
+        # from a store that notifies, the values hold until its next change; a plain mapping is read again
+        self._noise_current = self._p is not self.params
         return cached[1]
 
     def _step_ekf(self, t: float, ins: dict | None) -> None:
-        p = self.params
+        p = self._p
         ekf = self.ekf
         if not ekf.initialised:
             if ins and ins["finite"] and "nav" in self._fresh and self._ins_reason(t, ins) == "":
@@ -361,7 +378,7 @@ class Navigator:
             self.status.velocity_ratio = vel_i.distance / (ekf.noise.gate_sigma * math.sqrt(2))
 
     def _update_from_gnss(self, t: float, fresh: set[str]):
-        p, ekf = self.params, self.ekf
+        p, ekf = self._p, self.ekf
         pos_i = vel_i = None
         vel = self._gps_vel.log if self._gps_vel else None
         if "gps_pos" in fresh and self._gps_pos.log.valid:
@@ -386,27 +403,32 @@ class Navigator:
         ekf = self.ekf
         if not (ekf.initialised and ins and ins["finite"] and "nav" in self._fresh and self.status.ins_trusted):
             return
-        x, P = ekf.x[:6].tolist(), ekf.P   # plain floats: the same values, cheaper arithmetic
+        kf = ekf.kf
+        cached = self._screen_basis
+        if cached[0] is not kf.x or cached[1] is not kf.P:   # the EKF has stepped (it replaces x and P)
+            x = kf.x[:6, 0].tolist()   # plain floats: the same values, cheaper arithmetic
+            c, s = math.cos(x[2]), math.sin(x[2])
+            cached = self._screen_basis = (kf.x, kf.P, x[0], x[1], c * x[3] - s * x[4], s * x[3] + c * x[4],
+                                           float(kf.P[0, 0] + kf.P[1, 1]))
+        _, _, north, east, vn, ve, pos_var = cached
         dt = t - self._t_ekf
-        c, s = math.cos(x[2]), math.sin(x[2])
-        vn, ve = c * x[3] - s * x[4], s * x[3] + c * x[4]
         lag = t - ins["t"]
-        dn = ins["north"] + ins["vel_n"] * lag - (x[0] + vn * dt)
-        de = ins["east"] + ins["vel_e"] * lag - (x[1] + ve * dt)
-        sigma2 = float(P[0, 0] + P[1, 1]) + 2.0 * max(ins["pos_std"], self.params["EST_R_POS_MIN"]) ** 2
-        wild = 3.0 * self.params["EST_GATE"]
+        dn = ins["north"] + ins["vel_n"] * lag - (north + vn * dt)
+        de = ins["east"] + ins["vel_e"] * lag - (east + ve * dt)
+        sigma2 = pos_var + 2.0 * max(ins["pos_std"], self._p["EST_R_POS_MIN"]) ** 2
+        wild = 3.0 * self._p["EST_GATE"]
         if math.hypot(dn, de) / math.sqrt(sigma2) >= wild:
             self._innov_lp = wild
             self._innov_t = t
 
     def _innovate(self, t: float, d: float) -> None:
         """Low-pass of the normalised INS innovation: noise averages out, a wild sample trips it."""
-        wild = 3.0 * self.params["EST_GATE"]
+        wild = 3.0 * self._p["EST_GATE"]
         d = min(d, wild) if math.isfinite(d) else wild
         if self._innov_t is None or d >= wild:  # a jump this large is acted on at once
             self._innov_lp = max(d, self._innov_lp)
         else:
-            a = min(1.0, (t - self._innov_t) / self.params["EST_INNOV_TC"])
+            a = min(1.0, (t - self._innov_t) / self._p["EST_INNOV_TC"])
             self._innov_lp += a * (d - self._innov_lp)
         self._innov_t = t
 
@@ -421,13 +443,13 @@ class Navigator:
         else:
             if self._good_since is None:
                 self._good_since = t
-            if not st.ins_trusted and (t - self._good_since >= self.params["EST_RECOVER_S"]
+            if not st.ins_trusted and (t - self._good_since >= self._p["EST_RECOVER_S"]
                                        or st.source == NavSource.NONE):
                 st.ins_trusted = True
                 if self.ekf.initialised:  # restart the fallback from the INS it will shadow
                     self.ekf.initialise(ins["north"], ins["east"], ins["psi"], ins["u"], ins["v"], ins["r"],
-                                        pos_sigma=max(ins["pos_std"], self.params["EST_R_POS_MIN"]),
-                                        psi_sigma=max(ins["yaw_std"], math.radians(self.params["EST_R_HDG_MIN"])))
+                                        pos_sigma=max(ins["pos_std"], self._p["EST_R_POS_MIN"]),
+                                        psi_sigma=max(ins["yaw_std"], math.radians(self._p["EST_R_HDG_MIN"])))
                     self._innov_lp = 0.0
         st.ins_reason = reason
         if st.ins_trusted:
@@ -447,7 +469,7 @@ class Navigator:
 
     def _start_blend(self, t: float, source: NavSource, ins: dict | None) -> None:
         last = self._last
-        if last is None or source == NavSource.NONE or self.params["EST_BLEND_S"] <= 0:
+        if last is None or source == NavSource.NONE or self._p["EST_BLEND_S"] <= 0:
             self._blend = None
             return
         n, e, psi = self._raw(source, ins)
@@ -471,10 +493,10 @@ class Navigator:
         st, ekf = self.status, self.ekf
         st.ekf_initialised = ekf.initialised
         st.innovation = self._innov_lp
-        st.gnss_aided = t - self._aided_t <= self.params["EST_AID_TMO"] or (
-            self._gps_pos is not None and t - self._gps_pos.t <= self.params["EST_AID_TMO"])
-        if self._gps_pos is None or t - self._gps_pos.t > self.params["EST_AID_TMO"]:
-            st.gnss_fix_type = 3 if (self._nav and t - self._aided_t <= self.params["EST_AID_TMO"]) else (
+        st.gnss_aided = t - self._aided_t <= self._p["EST_AID_TMO"] or (
+            self._gps_pos is not None and t - self._gps_pos.t <= self._p["EST_AID_TMO"])
+        if self._gps_pos is None or t - self._gps_pos.t > self._p["EST_AID_TMO"]:
+            st.gnss_fix_type = 3 if (self._nav and t - self._aided_t <= self._p["EST_AID_TMO"]) else (
                 1 if self._nav else 0)
         if ekf.initialised and self._t_ekf != self._sigma_t:  # eigenvalues only when the EKF moved
             self._sigma_t = self._t_ekf
@@ -483,7 +505,7 @@ class Navigator:
     # --- output -----------------------------------------------------------------------------
     def _publish(self, t: float, ins: dict | None) -> NavState | None:
         st = self.status
-        p = self.params
+        p = self._p
         if st.source == NavSource.NONE:
             return None
         if st.source == NavSource.INS:

@@ -79,10 +79,12 @@ def crc16(data: bytes | bytearray | memoryview) -> int:
 
 
 # --- logs ---------------------------------------------------------------------------------
+# Plain (not frozen) slotted dataclasses: the parser builds three of them per INS epoch, and a
+# frozen one costs five times as much to build. Nothing changes a log after it is decoded.
 Vec3 = tuple[float, float, float]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Status:
     """SBG_ECOM_LOG_STATUS (0x00/1): power, communication and aiding health words."""
 
@@ -108,7 +110,7 @@ class Status:
         return cls(ts, gen, com, aid, up, com2)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class UtcTime:
     """SBG_ECOM_LOG_UTC_TIME (0x00/2): GNSS date and time with the clock/UTC status word."""
 
@@ -149,7 +151,7 @@ class UtcTime:
         return cls(*cls.FMT.unpack_from(p))
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class ImuData:
     """SBG_ECOM_LOG_IMU_DATA (0x00/3): calibrated body-frame specific force and rates (X fwd, Y right, Z down)."""
 
@@ -174,7 +176,7 @@ class ImuData:
         return cls(f[0], f[1], f[2:5], f[5:8], f[8], f[9:12], f[12:15])
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class EkfEuler:
     """SBG_ECOM_LOG_EKF_EULER (0x00/6): roll, pitch, yaw (NED heading) and their 1-sigma, in rad."""
 
@@ -199,7 +201,7 @@ class EkfEuler:
         return cls(*cls.FMT.unpack_from(p))
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class EkfNav:
     """SBG_ECOM_LOG_EKF_NAV (0x00/8): NED velocity, WGS84 position (MSL altitude), 1-sigma, status."""
 
@@ -226,7 +228,7 @@ class EkfNav:
         return cls(f[0], f[1:4], f[4:7], f[7], f[8], f[9], f[10], f[11:14], f[14])
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Gps1Vel:
     """SBG_ECOM_LOG_GPS1_VEL (0x00/13): the receiver's own NED velocity, before any INS fusion."""
 
@@ -255,7 +257,7 @@ class Gps1Vel:
         return cls(f[0], f[1], f[2], f[3:6], f[6:9], f[9], f[10])
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Gps1Pos:
     """SBG_ECOM_LOG_GPS1_POS (0x00/14): the receiver's own fix at the primary antenna."""
 
@@ -295,7 +297,7 @@ class Gps1Pos:
         return cls(f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7:10], f[10], f[11], f[12])
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Gps1Hdt:
     """SBG_ECOM_LOG_GPS1_HDT (0x00/15): dual-antenna true heading in degrees (0..360)."""
 
@@ -416,6 +418,10 @@ class SbgParser:
         out: list[Log | UnknownFrame] = []
         pos = 0
         n = len(buf)
+        # the CRC of every candidate is taken on this one bit-reversed copy of the buffer (see
+        # crc16), through a memoryview: no copy per frame
+        reversed_buf = memoryview(buf.translate(_REVERSE8))
+        crc_hqx = binascii.crc_hqx
         while True:
             start = buf.find(SYNC, pos)
             if start < 0:
@@ -437,8 +443,8 @@ class SbgParser:
             if buf[end - 1] != ETX:
                 pos = self._reject(pos)
                 continue
-            crc = buf[end - 3] | (buf[end - 2] << 8)
-            if crc16(buf[pos + 2:end - 3]) != crc:
+            c = crc_hqx(reversed_buf[pos + 2:end - 3], 0)
+            if (_REVERSE8[c & 0xFF] << 8) | _REVERSE8[c >> 8] != buf[end - 3] | (buf[end - 2] << 8):
                 self.crc_errors += 1
                 pos = self._reject(pos)
                 continue

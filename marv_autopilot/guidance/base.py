@@ -30,7 +30,7 @@ class Leg:
         return self.next is None
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)   # not frozen: one per control tick, and a frozen one costs five times as much to build
 class GuidanceOutput:
     speed_ref: float        # m/s
     heading_ref: float      # rad, clockwise from north

@@ -64,7 +64,7 @@ class LosGuidance:
 
     def update(self, t: float, p: Point, psi: float, leg: Leg, a: Adaptation, lookahead: float,
                ki: float, turn_rate: float, lag: float = 0.0, crab: float = 0.0) -> GuidanceOutput:
-        if leg != self._leg:
+        if leg is not self._leg and leg != self._leg:   # the sequencer hands the same leg on
             self._leg, self.y_int, self._finished, self._turning, self._missed = leg, 0.0, False, False, False
             self._dist = None
             self._geometry = self._leg_geometry(leg)
