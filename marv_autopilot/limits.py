@@ -37,14 +37,6 @@ class Limiter:
         self._limits = (p["MARV_THR_MAX"], p["MARV_STEER_MAX"], p["MARV_STEER_RATE"])
         return self._limits
 
-    @property
-    def steer_max(self) -> float:
-        return self.params["MARV_STEER_MAX"]
-
-    @property
-    def throttle_max(self) -> float:
-        return self.params["MARV_THR_MAX"]
-
     def speed_ref(self, speed: float) -> float:
         """A speed reference within [0, MARV_SPEED_MAX]; NaN becomes 0."""
         if not _finite(speed):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from itertools import islice
 
 NCU_LOOP_S = 0.017
 """NCU main loop: one velocity command to the stepper driver per pass."""
@@ -87,8 +88,7 @@ class SteeringActuator:
     @property
     def measured_deg(self) -> float:
         """The NCU's filtered feedback angle (what log1NCU and the CAN status report)."""
-        s = self._samples   # samples 5-9 back, summed oldest first as sum() would (it starts at 0.0)
-        return (0.0 + s[0] + s[1] + s[2] + s[3] + s[4]) / NCU_SAMPLES_PER_LOOP
+        return sum(islice(self._samples, NCU_SAMPLES_PER_LOOP)) / NCU_SAMPLES_PER_LOOP
 
     def step(self, target_deg: float, dt: float) -> float:
         """Run the NCU for ``dt`` seconds towards ``target_deg``; return the true angle."""

@@ -826,8 +826,7 @@ class DbwSimulation:
             raise ValueError(f"time went backwards or is not a number: {t} after {self.t}")
         self._receive()
         queue, units, script = self._queue, self.units, self.script
-        pdu, ncu, operator = self.pdu, self.ncu, self.operator
-        line_on = operator.line_on
+        pdu, ncu, line_on = self.pdu, self.ncu, self.operator.line_on
         heapreplace = heapq.heapreplace
         while True:
             tl, index = queue[0]
@@ -839,21 +838,10 @@ class DbwSimulation:
             unit = units[index]
             if unit is ncu:
                 self._advance_nozzle(tl)   # the target changes only in the NCU's own loop
-            relay = pdu.relay and tl >= pdu.off_until
-            if relay and operator.engaged and operator.relay_since is not None:
-                self.line_on = operator.pedal   # what line_on() returns, changing nothing, once latched
-            else:
-                self.line_on = line_on(tl, relay)
-            if tl < unit.off_until or unit.fault is not None:
-                unit.run(tl)      # unpowered or faulty: the general path
-            else:
-                unit.loop(tl)     # what run() comes to for a healthy, powered unit
+            self.line_on = line_on(tl, pdu.relay and tl >= pdu.off_until)
+            unit.run(tl)
             if unit is pdu:
-                relay = pdu.relay and tl >= pdu.off_until
-                if relay and operator.engaged and operator.relay_since is not None:
-                    self.line_on = operator.pedal
-                else:
-                    self.line_on = line_on(tl, relay)
+                self.line_on = line_on(tl, pdu.relay and tl >= pdu.off_until)
             unit.next_loop = next_loop = tl + unit.loop_s
             heapreplace(queue, (next_loop, index))
         self._advance_nozzle(t)

@@ -105,18 +105,19 @@ class Operator:
         self.cooperative = cooperative
         self.pedal = True
         self.engaged = False
-        self.relay_since: float | None = None   # when the relay closed, as the latch last saw it
+        self._relay_since: float | None = None
 
     def line_on(self, t: float, relay: bool) -> bool:
         """Whether 12 V Auto is on the line at ``t`` given the PDU's relay."""
         if not relay:
-            self.relay_since = None
+            self._relay_since = None
             self.engaged = False
             return False
-        if self.relay_since is None:
-            self.relay_since = t
-        if (self.cooperative and self.pedal and not self.engaged
-                and t - self.relay_since >= self.reaction_s):
+        if self._relay_since is None:
+            self._relay_since = t
+        if self.engaged:   # latched: only the pedal matters now (asked ~1000 times a simulated second)
+            return self.pedal
+        if self.cooperative and self.pedal and t - self._relay_since >= self.reaction_s:
             self.engaged = True
         return self.engaged and self.pedal
 
