@@ -63,6 +63,12 @@ class VesselModel:
     steering_bias_deg: float = 0.0  # steering angle that runs straight (sysid fits it; real boat ~+2..3 deg)
     k_yaw: float = 1.0          # steering-to-yaw coupling scaling (sysid)
     k_sway: float = 1.0         # steering-to-sway coupling scaling (sysid)
+    # reverse bucket (outside the thesis model; sysid fits it from runs with the reverse lever pulled)
+    k_rev: float = 0.0          # share of the jet's momentum the lowered bucket turns forward; 0 = no bucket
+                                # modelled (the thesis model: the reverse lever is ignored)
+    k_rev_thr: float = 0.5      # jet throttle (%) per % of reverse lever (RiDE caps the engine astern)
+    k_yaw_rev: float = 1.0      # steering-to-yaw coupling with the bucket down (the sign is the data's)
+    steering_bias_rev_deg: float = 0.0  # steering angle that keeps the yaw at zero with the bucket down
     u_ss: float = 10.0          # m/s, design speed for the heading controller
     F_ss: float = 1052.0        # N, thrust at u_ss used by the heading design (table 4.2)
 
@@ -166,12 +172,46 @@ class VesselModel:
         q = (self.d_nozzle / 2.0) ** 2 * math.pi * v2
         return self.rho * q * (v2 - u) * self.k_ft
 
-    def tau(self, throttle_pct: float, steering_rad: float, u: float) -> tuple[float, float, float]:
-        """Generalised force [X, Y, N] of the jet (eq. 3.19), steering positive to port."""
+    def reversing(self, reverse_pct: float) -> bool:
+        """Whether the bucket is down: a modelled bucket (k_rev > 0) and the reverse lever pulled."""
+        return self.k_rev > 0.0 and reverse_pct > 0.0
+
+    def tau(self, throttle_pct: float, steering_rad: float, u: float,
+            reverse_pct: float = 0.0) -> tuple[float, float, float]:
+        """Generalised force [X, Y, N] of the jet (eq. 3.19), steering positive to port.
+
+        With the bucket down (``reversing``) see ``tau_reverse``; the forward lever is then
+        ignored, as the RiDE system gives the reverse lever priority.
+        """
+        if self.reversing(reverse_pct):
+            return self.tau_reverse(reverse_pct, steering_rad, u)
         F = self.thrust(throttle_pct, u)
         psi_n = steering_rad - math.radians(self.steering_bias_deg)
         s = math.sin(psi_n)
         return (math.cos(psi_n) * F, -s * F * self.k_sway, -s * F * self.l_nozzle * self.k_yaw)
+
+    def tau_reverse(self, reverse_pct: float, steering_rad: float, u: float) -> tuple[float, float, float]:
+        """[X, Y, N] with the bucket down: the jet's momentum turned forward, the intake's kept.
+
+        The pump runs at ``k_rev_thr`` x the reverse lever; the jet leaves at v2 with momentum
+        flux rho A v2^2. The bucket sends the share ``k_rev`` of it forward, while the water
+        taken in at u still costs rho A v2 u, so X = -k_ft rho A v2 (k_rev cos(psi_r) v2 + u): a
+        boat running ahead brakes harder than one backing up. The nozzle still deflects the jet
+        sideways before the bucket, with its own straight-running angle and coupling. The linear
+        thrust model has no intake term: X = -k_rev cos(psi_r) F_k u_tr.
+        """
+        u_tr = self.effective_throttle(self.k_rev_thr * min(max(reverse_pct, 0.0), 100.0))
+        psi_r = steering_rad - math.radians(self.steering_bias_rev_deg)
+        c, s = math.cos(psi_r), math.sin(psi_r)
+        if self.thrust_model == "linear":
+            side = self.F_k * u_tr
+            X = -self.k_rev * c * side
+        else:
+            v2 = math.sqrt(2.0 * self.u_rel * u_tr / self.rho)
+            flux = self.rho * (self.d_nozzle / 2.0) ** 2 * math.pi * v2 * self.k_ft   # k_ft rho A v2
+            side = flux * v2
+            X = -flux * (self.k_rev * c * v2 + u)
+        return (X, -s * side * self.k_sway, -s * side * self.l_nozzle * self.k_yaw_rev)
 
     # --- files --------------------------------------------------------------------------
     def to_dict(self) -> dict:

@@ -56,6 +56,10 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "x_hump": (0.0, 2000.0),          # N; the cubic at 4 m/s is ~750 N
     "u_hump": (2.0, 8.0),             # m/s; volumetric Froude 1-2 for MARV's 0.47 m^3 is 2.8-5.5 m/s
     "w_hump": (0.3, 4.0),             # m/s
+    "k_rev": (0.05, 1.0),             # share of the jet's momentum the bucket turns forward
+    "k_rev_thr": (0.05, 1.0),         # jet throttle per % of reverse lever
+    "k_yaw_rev": (-10.0, 10.0),       # either sign: the data says which way the reversed jet turns the boat
+    "steering_bias_rev_deg": (-10.0, 10.0),
 }
 """Physically sensible range of each fittable parameter."""
 
@@ -63,7 +67,8 @@ SCALES: dict[str, float] = {"d1": 100.0, "d2": 10.0, "d3": 0.5, "k_ft": 0.1, "k_
                             "k_mr": 0.3, "y0": 50.0, "y1": 200.0, "n0": 100.0, "n1": 500.0,
                             "k_yaw": 0.2, "k_sway": 0.2, "x_rr": 500.0, "y_ur": 50.0, "n_uv": 50.0, "n_u": 50.0,
                             "throttle_idle_pct": 2.0, "steering_bias_deg": 1.0,
-                            "x_hump": 100.0, "u_hump": 0.3, "w_hump": 0.2}
+                            "x_hump": 100.0, "u_hump": 0.3, "w_hump": 0.2,
+                            "k_rev": 0.05, "k_rev_thr": 0.05, "k_yaw_rev": 0.2, "steering_bias_rev_deg": 1.0}
 """Typical size of a meaningful change of each parameter (the optimiser works in these units)."""
 
 DEFAULT_FIT: tuple[str, ...] = ("d1", "d2", "d3", "k_ft", "throttle_idle_pct", "x_rr", "n0", "n1", "n_u", "k_yaw",
@@ -73,6 +78,16 @@ DEFAULT_FIT: tuple[str, ...] = ("d1", "d2", "d3", "k_ft", "throttle_idle_pct", "
 in surge, k_sway vs y0/y1 vs k_mv in sway), so the surge and sway added-mass scalings stay at the
 thesis values by default. The yaw inertia (k_mr) is fitted: the logged boat answers the nozzle
 at low speed a good deal slower than the thesis's I_z + 0.3 N_rdot lets it."""
+
+REVERSE_FIT: tuple[str, ...] = ("k_rev", "k_rev_thr", "k_yaw_rev", "steering_bias_rev_deg")
+"""The reverse bucket's parameters: fitted by default only from runs with the reverse lever
+pulled, the one thing that moves them (``default_fit``)."""
+
+
+def default_fit(reversing: bool) -> tuple[str, ...]:
+    """What a fit moves unless told otherwise: ``DEFAULT_FIT``, and the bucket when the runs use it."""
+    return DEFAULT_FIT + REVERSE_FIT if reversing else DEFAULT_FIT
+
 
 SIGMA_U = 0.5                     # m/s
 SIGMA_V = 1.5                     # m/s: the logged v is over ground, with the current and the INS heading
@@ -213,6 +228,8 @@ def physical_problems(model: VesselModel) -> list[str]:
         problems.append(f"surge drag grows by less than {MIN_DRAG_SLOPE:g} N per m/s somewhere in 0.5-25 m/s "
                         "(the cubic anywhere, the whole law past the planing hump)")
     for name, (lo, hi) in BOUNDS.items():
+        if name in REVERSE_FIT and not model.k_rev:
+            continue                            # no bucket modelled: its parameters do nothing
         value = getattr(model, name)
         if not (lo <= value <= hi):
             problems.append(f"{name} = {value:g} outside [{lo:g}, {hi:g}]")

@@ -74,7 +74,8 @@ class VesselSim:
         self._bias = math.radians(m.steering_bias_deg)
         self._ky = m.k_sway
         self._kn = m.k_yaw * m.l_nozzle
-        constants = (self._jet_k, self._v2_per_pct, self._bias, self._ky, self._kn, m.F_k,
+        self._reverse = (m.k_rev, m.k_rev_thr, math.radians(m.steering_bias_rev_deg), m.k_yaw_rev * m.l_nozzle)
+        constants = (self._jet_k, self._v2_per_pct, self._bias, self._ky, self._kn, m.F_k, *self._reverse,
                      *self._d, *self._y, *self._n, *self._turn, *self._couple, *self._hump, self._idle)
         if not (m.m_u > 0 and m.m_v > 0 and m.I_r > 0 and all(math.isfinite(c) for c in constants)):
             raise ValueError("model parameters must be finite, with positive effective masses")
@@ -151,27 +152,34 @@ class VesselSim:
         return (c * self._ur - s * self._vr + self._vc[0], s * self._ur + c * self._vr + self._vc[1])
 
     # --- the model ------------------------------------------------------------------------
-    def step(self, throttle_pct: float, steering_deg: float) -> None:
-        """Advance by ``dt`` holding the jet input: throttle in % (0-100), nozzle angle in deg."""
-        if not (math.isfinite(throttle_pct) and math.isfinite(steering_deg)):
-            raise ValueError(f"inputs must be finite, got throttle={throttle_pct!r} steering={steering_deg!r}")
-        u_tr = self._idle + self._idle_gain * min(max(throttle_pct, 0.0), 100.0)   # model.effective_throttle
-        psi_n = math.radians(steering_deg) - self._bias
-        cs, sn = math.cos(psi_n), math.sin(psi_n)
-        if self._linear:
-            f0, f1 = self.model.F_k * u_tr, 0.0            # F = f0 + f1 u_r
+    def step(self, throttle_pct: float, steering_deg: float, reverse_pct: float = 0.0) -> None:
+        """Advance by ``dt`` holding the jet input: throttle and reverse lever in % (0-100), nozzle
+        angle in deg. The reverse lever counts only for a model with a bucket (``model.reversing``)."""
+        if not (math.isfinite(throttle_pct) and math.isfinite(steering_deg) and math.isfinite(reverse_pct)):
+            raise ValueError(f"inputs must be finite, got throttle={throttle_pct!r} steering={steering_deg!r} "
+                             f"reverse={reverse_pct!r}")
+        # the jet's generalised force is affine in u_r per axis: a + b u_r (model.tau)
+        k_rev = self._reverse[0]
+        if k_rev > 0.0 and reverse_pct > 0.0:
+            ax0, ax1, ay0, ay1, an0, an1 = self._astern(reverse_pct, steering_deg)
         else:
-            v2 = math.sqrt(self._v2_per_pct * u_tr)
-            f1 = -self._jet_k * v2
-            f0 = -f1 * v2
+            u_tr = self._idle + self._idle_gain * min(max(throttle_pct, 0.0), 100.0)   # model.effective_throttle
+            psi_n = math.radians(steering_deg) - self._bias
+            cs, sn = math.cos(psi_n), math.sin(psi_n)
+            if self._linear:
+                f0, f1 = self.model.F_k * u_tr, 0.0            # F = f0 + f1 u_r
+            else:
+                v2 = math.sqrt(self._v2_per_pct * u_tr)
+                f1 = -self._jet_k * v2
+                f0 = -f1 * v2
+            ax0, ax1 = cs * f0, cs * f1
+            ay0, ay1 = -sn * self._ky * f0, -sn * self._ky * f1
+            an0, an1 = -sn * self._kn * f0, -sn * self._kn * f1
         if self._forced:
             xe, ye, ne = self.environment.tau_env(self.t, self.eta, self.nu)
         else:
             xe = ye = ne = 0.0
-        # generalised force = a + b * u_r per axis (the thrust is affine in u_r)
-        ax0, ax1 = cs * f0 + xe, cs * f1
-        ay0, ay1 = -sn * self._ky * f0 + ye, -sn * self._ky * f1
-        an0, an1 = -sn * self._kn * f0 + ne, -sn * self._kn * f1
+        ax0, ay0, an0 = ax0 + xe, ay0 + ye, an0 + ne
         d3, d2, d1 = self._d
         y1, y0 = self._y
         n1, n0 = self._n
@@ -215,3 +223,17 @@ class VesselSim:
         self._psi = p0 + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
         self._f = f
         self._steps += 1
+
+    def _astern(self, reverse_pct: float, steering_deg: float) -> tuple[float, ...]:
+        """The bucket's (a, b) per axis, X = a + b u_r etc. (``model.tau_reverse``)."""
+        k_rev, k_thr, bias, kn = self._reverse
+        u_tr = self._idle + self._idle_gain * min(k_thr * min(reverse_pct, 100.0), 100.0)
+        psi_r = math.radians(steering_deg) - bias
+        cs, sn = math.cos(psi_r), math.sin(psi_r)
+        if self._linear:
+            side = self.model.F_k * u_tr
+            return (-k_rev * cs * side, 0.0, -sn * self._ky * side, 0.0, -sn * kn * side, 0.0)
+        v2 = math.sqrt(self._v2_per_pct * u_tr)
+        flux = self._jet_k * v2
+        side = flux * v2
+        return (-k_rev * cs * side, -flux, -sn * self._ky * side, 0.0, -sn * kn * side, 0.0)

@@ -1,7 +1,8 @@
 """``marv replay``: drive the simulated hull with a sea trial's logged inputs and score it.
 
-Open loop: the logged throttle (``throttle_cmd``) and steering (``steering_angle`` as measured,
-or ``steering_cmd`` through the NCU model) are held over each 0.05 s sample (zero-order hold)
+Open loop: the logged throttle (``throttle_cmd``), reverse lever (``reverse_lever``, where logged)
+and steering (``steering_angle`` as measured, or ``steering_cmd`` through the NCU model) are held
+over each 0.05 s sample (zero-order hold)
 and the hull starts from the logged north/east/yaw/u/v/r. The scores say how far the model is
 from the boat: RMS velocity and heading errors over the whole run, the final position error,
 and the 95th percentile of the position error at the end of 10 s windows restarted from the
@@ -20,7 +21,7 @@ from typing import Literal
 
 import numpy as np
 
-from marv_autopilot.io.segments import Segment
+from marv_autopilot.io.segments import REVERSE_DEADBAND_PCT, Segment
 from marv_autopilot.model import THESIS_MODEL, VesselModel
 from sitl.actuators import SteeringActuator, ThrottleActuator
 from sitl.dynamics import VesselSim
@@ -40,6 +41,13 @@ def held(values: np.ndarray) -> list[float]:
             last = x
         out.append(last)
     return out
+
+
+def reverse_input(segment: Segment) -> list[float]:
+    """Per-sample reverse lever (%) as the bucket sees it: 0 below the lever's idle reading."""
+    if "reverse_lever" not in segment:
+        return [0.0] * len(segment.t)
+    return [x if x > REVERSE_DEADBAND_PCT else 0.0 for x in held(segment["reverse_lever"])]
 
 
 def _inputs(segment: Segment, steering: Steering, engine_tau_s: float, ts: float) -> tuple[list[float], list[float]]:
@@ -88,6 +96,7 @@ class ReplayInputs:
     state: np.ndarray           # (n, 6) logged north, east, yaw, u, v, r
     finite: np.ndarray          # rows with a complete logged state
     throttle: list[float]       # % seen by the jet, per sample
+    reverse: list[float]        # reverse lever % seen by the bucket, per sample
     angle: list[float]          # nozzle angle (deg) seen by the jet, per sample
     ts: float                   # sample period (s)
     n_sub: int                  # integration steps per sample
@@ -120,7 +129,7 @@ def prepare_inputs(segment: Segment, steering: Steering = "measured", dt: float 
     if not finite.any():
         raise ValueError(f"{segment.name}: no sample with a complete logged state")
     throttle, angle = _inputs(segment, steering, engine_tau_s, ts)
-    return ReplayInputs(segment.name, t, log, finite, throttle, angle, ts, n_sub)
+    return ReplayInputs(segment.name, t, log, finite, throttle, reverse_input(segment), angle, ts, n_sub)
 
 
 def simulate(inputs: ReplayInputs, model: VesselModel, start: int, stop: int,
@@ -133,11 +142,11 @@ def simulate(inputs: ReplayInputs, model: VesselModel, start: int, stop: int,
     out = np.empty((stop - start, 6))
     out[0] = s
     step = sim.step
-    throttle, angle, n_sub = inputs.throttle, inputs.angle, inputs.n_sub
+    throttle, reverse, angle, n_sub = inputs.throttle, inputs.reverse, inputs.angle, inputs.n_sub
     for k, i in enumerate(range(start, stop - 1), start=1):
-        thr, st = throttle[i], angle[i]
+        thr, rev, st = throttle[i], reverse[i], angle[i]
         for _ in range(n_sub):
-            step(thr, st)
+            step(thr, st, rev)
         out[k, :3] = sim.eta
         out[k, 3:] = sim.nu
     return out

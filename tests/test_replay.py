@@ -89,6 +89,19 @@ def test_missing_inputs_hold_the_last_logged_value_and_start_at_zero() -> None:
     assert result["rms_u"] < 1e-9 and result["rms_r"] < 1e-9 and result["final_position_error_m"] < 1e-9
 
 
+def test_the_reverse_lever_drives_a_bucket_and_only_a_real_pull_engages_it() -> None:
+    """dev_2022_reverse backs up at 0.3-1.5 m/s on 35-70 % reverse lever with the forward lever
+    idle: a model with a bucket backs up with it, the thesis model (no bucket) drifts to rest."""
+    segment = load_segment(f"{SEA_TRIALS}/dev_2022_reverse.csv")
+    bucket = THESIS_MODEL.with_(k_rev=0.15, k_rev_thr=0.55, k_yaw_rev=1.9, steering_bias_rev_deg=4.0)
+    thesis, backing = replay_segment(segment), replay_segment(segment, bucket)
+    assert thesis["rms_u"] == pytest.approx(0.68, abs=0.01)
+    assert backing["rms_u"] < 0.6 * thesis["rms_u"]
+    idle = synthetic_segment([20.0] * 200, [0.0] * 200)
+    idle.columns["reverse_lever"] = np.full(200, 0.6)        # the lever's idle reading
+    assert replay_segment(idle, bucket)["rms_u"] < 1e-9
+
+
 def test_the_model_file_is_the_model_replayed(tmp_path) -> None:
     path = tmp_path / "fitted.yaml"
     THESIS_MODEL.with_(thrust_model="linear", steering_bias_deg=2.5).save(path)

@@ -116,6 +116,54 @@ def test_nu_dot_is_the_model_force_balance_with_every_coupling_scaled() -> None:
         assert sim.nu_dot == pytest.approx(expected, rel=1e-12)
 
 
+BUCKET = THESIS_MODEL.with_(k_rev=0.2, k_rev_thr=0.5, k_yaw_rev=2.0, steering_bias_rev_deg=4.0)
+"""A model with a reverse bucket (the thesis's has none)."""
+
+
+def test_the_thesis_model_knows_no_bucket_and_ignores_the_reverse_lever() -> None:
+    pulled, free = VesselSim(nu=(5.0, 0.1, 0.02)), VesselSim(nu=(5.0, 0.1, 0.02))
+    run(free, 2.0, 30.0, 3.0)
+    for _ in range(200):
+        pulled.step(30.0, 3.0, 60.0)
+    assert pulled.nu == free.nu and pulled.eta == free.eta
+
+
+def test_the_bucket_backs_the_boat_up_to_where_its_thrust_balances_the_drag() -> None:
+    """X = -k_ft rho A v2 (k_rev v2 + u) on the pump's throttle k_rev_thr x lever; the forward
+    lever is ignored while the bucket is down, as on the RiDE boat."""
+    sim = VesselSim(BUCKET)
+    for _ in range(3000):
+        sim.step(80.0, 4.0, 60.0)
+    u = sim.nu[0]
+    v2 = math.sqrt(2 * U_REL * 30.0 / RHO)             # 0.5 x 60 %
+    thrust = -RHO * math.pi * (D_NOZZLE / 2) ** 2 * v2 * (0.2 * v2 + u) * K_FT
+    assert u < -0.3
+    assert thrust == pytest.approx(-drag(-u), rel=1e-3)
+
+
+def test_the_bucket_brakes_a_boat_running_ahead_harder_than_one_backing_up() -> None:
+    ahead, astern = (BUCKET.tau(0.0, math.radians(4.0), u, reverse_pct=60.0)[0] for u in (8.0, -1.0))
+    assert ahead < astern < 0.0
+
+
+def test_with_the_bucket_down_steering_past_its_straight_angle_turns_to_port() -> None:
+    port, starboard = VesselSim(BUCKET, nu=(-0.8, 0, 0)), VesselSim(BUCKET, nu=(-0.8, 0, 0))
+    for _ in range(200):
+        port.step(0.0, 9.0, 50.0), starboard.step(0.0, 0.0, 50.0)
+    assert port.nu[2] < 0.0 < starboard.nu[2]
+
+
+def test_the_bucket_forces_are_the_models_in_both_thrust_models() -> None:
+    for m in (BUCKET, BUCKET.with_(thrust_model="linear")):
+        sim = VesselSim(m, nu=(3.0, 0.2, -0.1))
+        sim.step(40.0, 7.0, 70.0)
+        u, v, r = sim.nu
+        X, Y, N = m.tau(40.0, math.radians(7.0), u, reverse_pct=70.0)
+        expected = ((X - m.surge_drag(u)) / m.m_u, (Y - m.sway_damping(v)) / m.m_v,
+                    (N - m.yaw_damping(r)) / m.I_r)
+        assert sim.nu_dot == pytest.approx(expected, rel=1e-12)
+
+
 def test_throttle_is_clamped_to_the_dbw_range() -> None:
     over, full = VesselSim(nu=(5.0, 0, 0)), VesselSim(nu=(5.0, 0, 0))
     under, idle = VesselSim(nu=(5.0, 0, 0)), VesselSim(nu=(5.0, 0, 0))
@@ -124,11 +172,13 @@ def test_throttle_is_clamped_to_the_dbw_range() -> None:
     assert over.nu == full.nu and under.nu == idle.nu
 
 
-@pytest.mark.parametrize("throttle, steering", [(math.nan, 0.0), (10.0, math.inf), (10.0, -math.nan)])
-def test_non_finite_inputs_are_refused_and_leave_the_state_alone(throttle: float, steering: float) -> None:
+@pytest.mark.parametrize("throttle, steering, reverse",
+                         [(math.nan, 0.0, 0.0), (10.0, math.inf, 0.0), (10.0, -math.nan, 0.0), (0.0, 0.0, math.nan)])
+def test_non_finite_inputs_are_refused_and_leave_the_state_alone(throttle: float, steering: float,
+                                                                 reverse: float) -> None:
     sim = VesselSim(nu=(5.0, 0.1, 0.0))
     with pytest.raises(ValueError, match="finite"):
-        sim.step(throttle, steering)
+        sim.step(throttle, steering, reverse)
     assert sim.nu == pytest.approx((5.0, 0.1, 0.0)) and sim.t == 0.0
 
 

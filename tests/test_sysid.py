@@ -20,7 +20,9 @@ SEA_TRIALS = str(_SEA)
 FITTED = "params/marv_fitted.yaml"
 FIT_RUNS = ("dev_0623_accel_coast_1", "dev_0623_accel_coast_3", "dev_0623_turning_circles",
             "dev_0720_heading_test_auto", "dev_0720_zcourse_auto", "dev_0923_vastervik_sok_auto")
-"""What the shipped fit saw (README, "Fit, check, fly"); every other dev segment is held out."""
+"""What the shipped hull was fitted on (README, "Fit, check, fly")."""
+BUCKET_RUN = "dev_2022_reverse"
+"""What the shipped reverse bucket was fitted on, the hull held; every other dev segment is held out."""
 DAYS = ("2021-06-23", "2021-07-20", "2021-09-23")
 
 
@@ -174,6 +176,17 @@ def test_the_shipped_fit_halves_both_errors_on_the_held_out_fast_turns() -> None
     assert mean["rms_u"] <= 0.5 * thesis["rms_u"] and mean["rms_r"] <= 0.55 * thesis["rms_r"]
 
 
+def test_the_shipped_bucket_halves_both_errors_on_the_held_out_braking_steps() -> None:
+    """The 2022 throttle steps, each ended by full reverse-lever braking, on a day the hull never
+    saw and scored with the day-free model: from 2.18 to 0.73 m/s RMS in surge, 9.9 to 4.1 deg/s."""
+    seg = load_segment(f"{SEA_TRIALS}/dev_2022_throttle_steps_reverse.csv")
+    thesis = replay_segment(seg, THESIS_MODEL)
+    fitted = replay_segment(seg, VesselModel.load(FITTED))
+    without_bucket = replay_segment(seg, VesselModel.load(FITTED).with_(k_rev=0.0))
+    assert fitted["rms_u"] <= 0.5 * thesis["rms_u"] and fitted["rms_r"] <= 0.5 * thesis["rms_r"]
+    assert without_bucket["rms_u"] > 0.8 * thesis["rms_u"]          # the braking is what was missing
+
+
 def _sysid(argv: list[str]) -> int:
     parser = argparse.ArgumentParser()
     sysid_cmd.add_arguments(parser)
@@ -195,6 +208,18 @@ def test_marv_sysid_fits_writes_a_model_file_and_prints_the_table(tmp_path, caps
     assert float(fit_row[2]) == pytest.approx(replay_segment(load_segment(f"{SEA_TRIALS}/dev_0623_accel_coast_3.csv"),
                                                              model)["rms_u"], abs=1e-3)
     assert float(fit_row[4]) == pytest.approx(0.462, abs=0.01)          # the thesis column
+
+
+def test_marv_sysid_fits_the_bucket_by_default_only_from_runs_that_use_it(tmp_path, capsys) -> None:
+    hull = tmp_path / "hull.yaml"
+    VesselModel.load(FITTED).with_(k_rev=0.0).save(hull)
+    for run, fitted in (("dev_2022_reverse", True), ("dev_0623_accel_coast_1", False)):
+        out = tmp_path / f"{run}.yaml"
+        assert _sysid([f"{SEA_TRIALS}/{run}.csv", "--model", str(hull), "--out", str(out),
+                       "--max-evals", "1", "--no-progress"]) == 0
+        fitting = capsys.readouterr().err.splitlines()[0]
+        assert ("k_rev" in fitting) is fitted and "d1" in fitting
+        assert (VesselModel.load(out).k_rev > 0.0) is fitted       # the fit starts the bucket inside its bounds
 
 
 def test_marv_sysid_reads_a_bag_window(tmp_path, capsys) -> None:

@@ -47,7 +47,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fit", type=_names, metavar="P1,P2,...",
                         help="parameters to fit (default: drag d1-d3, k_ft, throttle_idle_pct, x_rr, n0, n1, "
                              "n_u, k_yaw, k_mr, steering_bias_deg, y0, y1, k_sway, the sway-yaw coupling y_ur, "
-                             "n_uv and the planing hump x_hump, u_hump, w_hump)")
+                             "n_uv and the planing hump x_hump, u_hump, w_hump; and the reverse bucket k_rev, "
+                             "k_rev_thr, k_yaw_rev, steering_bias_rev_deg when a log uses the reverse lever)")
     parser.add_argument("--model", metavar="FILE", help="starting model file (default: the thesis model)")
     parser.add_argument("--thesis-compare", action="store_true",
                         help="also score the thesis parameters in the table, with the change in %%")
@@ -79,7 +80,10 @@ def run(args: argparse.Namespace) -> int:
     from marv_autopilot import sysid
     from marv_autopilot.io.logs import load_log
     from marv_autopilot.model import THESIS_MODEL, VesselModel
-    from sitl.replay import prepare_inputs, replay_segment, simulate
+    from sitl.replay import prepare_inputs, replay_segment, reverse_input, simulate
+
+    def uses_reverse(seg) -> bool:
+        return any(x > 0.0 for x in reverse_input(seg))
 
     def fail(message: str) -> int:
         print(f"marv sysid: error: {message}", file=sys.stderr)
@@ -88,9 +92,9 @@ def run(args: argparse.Namespace) -> int:
     if args.max_evals < 1:
         return fail("--max-evals must be >= 1")
     try:
-        names = sysid.check_names(args.fit or sysid.DEFAULT_FIT)
         base = VesselModel.load(args.model) if args.model else THESIS_MODEL
         train = [load_log(p, args.start, args.end) for p in args.logs]
+        names = sysid.check_names(args.fit or sysid.default_fit(any(uses_reverse(seg) for seg in train)))
         check = [load_log(p, args.start, args.end) for p in args.check]
         prepared = {}
         days: dict[str, str] = {}

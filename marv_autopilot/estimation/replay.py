@@ -17,13 +17,10 @@ import pymap3d
 
 from marv_autopilot.estimation import sbgecom as sbg
 from marv_autopilot.estimation.navigator import Navigator
-from marv_autopilot.io.segments import Segment
+from marv_autopilot.io.segments import REVERSE_DEADBAND_PCT, Segment
 from marv_autopilot.model import VesselModel
 from marv_autopilot.types import ActuatorCommand, NavSource
 
-
-# the logged reverse lever idles at 0.1-0.6 %; only a real pull engages the bucket
-REVERSE_DEADBAND_PCT = 5.0
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
+REVERSE_DEADBAND_PCT = 5.0
+"""The logged reverse lever idles at 0.1-0.6 %; only a pull past this engages the bucket."""
+
 
 @dataclass
 class Segment:
