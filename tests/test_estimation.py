@@ -280,15 +280,31 @@ def test_sway_stays_physical_in_a_long_turn_whatever_the_models_sway_damping(swa
     assert ekf.x[4] < 0.0   # turning to starboard, the hull slips outward (to port), as logged
 
 
+def test_dead_reckoning_brakes_on_the_reverse_lever_as_the_models_bucket_does():
+    """The fitted bucket slows a boat running ahead at 8 m/s in seconds; a model without one
+    sees the jet idle, and the hull coasts."""
+    from marv_autopilot.model import VesselModel
+
+    fitted = VesselModel.load(FITTED)
+    speeds = {}
+    for name, model in (("bucket", fitted), ("none", fitted.with_(k_rev=0.0))):
+        ekf = _turning_ekf(model)
+        for _ in range(40):
+            ekf.predict(0.05, ActuatorCommand(40.0, 4.0, reverse_pct=99.0), None, 1.13)
+        speeds[name] = ekf.x[3]
+    assert speeds["bucket"] < speeds["none"] - 1.5
+
+
 @pytest.mark.parametrize("model_file", [None, FITTED], ids=["thesis", "fitted"])
 @pytest.mark.parametrize("imu", [None, (0.8, 0.06)], ids=["model", "imu"])
-def test_the_prediction_jacobian_is_the_derivative_of_the_prediction(model_file, imu):
+@pytest.mark.parametrize("reverse", [0.0, 60.0], ids=["ahead", "bucket"])
+def test_the_prediction_jacobian_is_the_derivative_of_the_prediction(model_file, imu, reverse):
     import numpy as np
 
     from marv_autopilot.model import VesselModel
 
     model = VesselModel.load(model_file) if model_file else THESIS_MODEL
-    cmd, dt = ActuatorCommand(45.0, 10.0), 0.05
+    cmd, dt = ActuatorCommand(45.0, 10.0, reverse_pct=reverse), 0.05
     ekf = _turning_ekf(model)
     ekf.kf.x[6:, 0] = (0.01, 0.05, 0.1, -0.05, -0.4)   # learnt biases, so their columns count
     x0 = ekf.x.copy()

@@ -147,11 +147,12 @@ class FallbackEkf:
         psi, u, v, r, st, bv, kb = x[PSI], x[U], x[V], x[R], x[ST], x[BV], x[KB]
         c, s = math.cos(psi), math.sin(psi)
         m = self.model
-        throttle = 0.0 if cmd.reverse_pct > 0 else cmd.throttle_pct
+        reverse = cmd.reverse_pct
+        throttle = 0.0 if reverse > 0 else cmd.throttle_pct     # a model with no bucket: the jet idles
         steering = math.radians(cmd.steering_deg)
         h = 1e-3
-        X, Y, Nm = m.tau(throttle, steering, u)
-        X2, Y2, N2 = m.tau(throttle, steering, u + h)
+        X, Y, Nm = m.tau(throttle, steering, u, reverse)
+        X2, Y2, N2 = m.tau(throttle, steering, u + h, reverse)
         gain = 1.0 + st
         drag, drag_u = m.surge_drag(u), m.surge_drag(u + h)
         turn = m.turn_drag(u, r)
@@ -186,7 +187,7 @@ class FallbackEkf:
         new = [x[N] + (u * c - v * s) * dt, x[E] + (u * s + v * c) * dt, wrap_pi(psi + r * dt),
                u + au * dt, v + av * dt, r + ar * dt, *x[BR:]]
         P = np.dot(np.dot(F, kf.P), F.T)
-        P.flat[::DIM_X + 1] += self._process_noise(cmd.reverse_pct > 0) * dt   # + Q, diagonal
+        P.flat[::DIM_X + 1] += self._process_noise(reverse > 0) * dt   # + Q, diagonal
         # dead reckoning: the model's speed error is not white but holds for seconds at a time, a
         # constant unknown velocity of 1-sigma speed_dr in NED, whose position variance
         # (speed_dr t)^2 grows by 2 t speed_dr^2 dt (without it the claimed sigma was half the
@@ -216,7 +217,7 @@ class FallbackEkf:
             ahead = np.array([n.q_pos, n.q_pos, n.q_psi, n.q_u, n.q_v, n.q_r, n.q_br, n.q_thrust, n.q_bv,
                               n.q_ba, n.q_kb]) ** 2
             astern = ahead.copy()
-            astern[U] = (n.q_u * 5.0) ** 2  # the model knows no reverse bucket
+            astern[U] = (n.q_u * 5.0) ** 2  # the bucket is the least known part of any model (or absent)
             self._q2 = (noise, ahead, astern)
         return astern if reversing else ahead
 
