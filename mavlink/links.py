@@ -166,11 +166,16 @@ class Link:
         """Frame ``msg``; None if it cannot go to a MAVLink 1 peer (id > 255 or v2-only)."""
         if mavlink1 and msg.get_msgId() > 255:
             return None
+        encoder = self.encoder
         try:
-            return bytes(msg.pack(self.encoder, force_mavlink1=mavlink1))
+            data = bytes(msg.pack(encoder, force_mavlink1=mavlink1))
         except Exception:  # a field out of its wire range is a bug upstream: drop, count
             self.stats.dropped += 1
             return None
+        # one sequence per link, as pymavlink's own send() keeps it: ground stations count the
+        # link's packet loss from its gaps
+        encoder.seq = (encoder.seq + 1) % 256
+        return data
 
     def send(self, msg: Any, peer: Peer | None = None) -> None:
         """Send to one peer or, with ``peer`` None, to every peer of this link."""

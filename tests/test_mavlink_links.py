@@ -107,6 +107,22 @@ def test_udpout_sends_before_hearing_anything_and_hears_the_replies():
         gcs.close(), link.close()
 
 
+def test_each_packet_on_a_link_carries_the_next_sequence_number_so_losses_show():
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    gcs.settimeout(2.0)
+    link = open_link(f"udpout:127.0.0.1:{gcs.getsockname()[1]}", 1, 1)
+    try:
+        parser, seqs = mav.MAVLink(None), []
+        for _ in range(300):          # past the wrap at 256
+            link.send(mav.MAVLink_heartbeat_message(11, 3, 1, 4, 3, 3))
+            seqs += [m.get_seq() for m in parser.parse_buffer(gcs.recvfrom(65535)[0]) or []]
+        assert seqs == [k % 256 for k in range(300)]
+        assert parser.total_receive_errors == 0
+    finally:
+        gcs.close(), link.close()
+
+
 def test_tcp_server_accepts_several_clients_and_tcp_client_connects():
     server = open_link("tcpin:127.0.0.1:0", 1, 1)
     c1 = socket.create_connection(("127.0.0.1", server.port))
