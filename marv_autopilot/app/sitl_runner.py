@@ -187,7 +187,9 @@ class Sitl:
         # the world
         self.dbw.step(t)
         throttle = self.engine.step(self.dbw.throttle_pct, SIM_DT)
-        self.vessel.step(throttle, self.dbw.steering_deg)
+        # the TCU's RPS drives the hull's bucket if its model has one (no engine lag modelled
+        # astern: the autopilot's modes never back up)
+        self.vessel.step(throttle, self.dbw.steering_deg, self.dbw.reverse_pct)
         # the autopilot: the true state is read out only on the ticks the INS or the loop run
         ins_due, control = self.ins.due(t), self._k % self._control_every == 0
         if not (ins_due or control):
@@ -216,7 +218,7 @@ class Sitl:
     def done(self) -> bool:
         if self._stop.is_set():
             return True
-        t = self.t
+        t = self._k * SIM_DT   # self.t, asked every tick
         if self.opts.duration is not None and t >= self.opts.duration:
             return True
         limit = self.opts.wall_limit_s
