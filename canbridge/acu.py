@@ -18,7 +18,8 @@ import can
 from canbridge import codec
 from canbridge.bus import frame_sender
 from canbridge.codec import ScenarioState
-from canbridge.sender import CommandSender
+from canbridge.sender import ZERO_PAYLOAD, CommandSender
+from marv_autopilot.limits import clamp
 from marv_autopilot.params import ParamStore
 from marv_autopilot.types import ActuatorCommand, CommandSource, DbwStatus, UnitState
 
@@ -145,6 +146,8 @@ class AcuBridge:
         self._last_buzzer = -math.inf
         self._config_pending = False
         self._last_progress: str | None = None
+        self._rates: tuple[float, float, float] | None = None   # read again after a parameter change
+        self._nc_check = -math.inf   # no unit can go NC before this: the silence check waits till then
         self._handlers = {
             codec.STATUS_12V_AUTO: self._on_auto, codec.STATUS_12V_AUTO_TEMP: self._on_auto,
             codec.START_SCENARIO: self._on_start, codec.RESET_SCENARIO: self._on_reset,
@@ -173,13 +176,32 @@ class AcuBridge:
             if msg is None:
                 break
             self._handle(t, msg)
-        nc_s = self.params["MARV_CAN_NC_MS"] / 1000.0
+        if t >= self._nc_check:
+            self._nc_check = self._expire(t)
+
+    def _expire(self, t: float) -> float:
+        """Units silent for MARV_CAN_NC_MS go NC; returns when the next one could (less a margin)."""
+        nc_s = self._settings()[2]
+        due = math.inf
         for unit in self.UNITS:
             seen = self._last_seen.get(unit)
-            if (seen is None or t - seen > nc_s) and self.status.units[unit] != _NC:
+            if self.status.units[unit] == _NC:
+                continue
+            if seen is None or t - seen > nc_s:
                 self.status.units[unit] = _NC
                 self.status.sources.pop(unit, None)
                 self._events.append(DbwEvent(t, "unit", unit, int(_NC)))
+            else:
+                due = min(due, seen + nc_s - _EPS)
+        return due
+
+    def _settings(self) -> tuple[float, float, float]:
+        """(MARV_CAN_CMD_HZ, MARV_CAN_IDLE_HZ, MARV_CAN_NC_MS in s), read once per parameter change."""
+        rates = self._rates   # a local: a parameter set from another thread may clear the cache meanwhile
+        if rates is None:
+            p = self.params
+            rates = self._rates = (p["MARV_CAN_CMD_HZ"], p["MARV_CAN_IDLE_HZ"], p["MARV_CAN_NC_MS"] / 1000.0)
+        return rates
 
     def _handle(self, t: float, msg: can.Message) -> None:
         if msg.is_error_frame:
@@ -221,6 +243,7 @@ class AcuBridge:
         if data[0] > _MAX_STATE or (len(data) == 3 and data[2] > _MAX_SOURCE):
             raise ValueError(f"heartbeat {list(data)} outside status 0..2 / source 0..3")
         self._last_seen[unit] = t
+        self._nc_check = min(self._nc_check, t + self._settings()[2] - _EPS)
         state = _UNIT_STATES[data[0]]
         if state != self.status.units[unit]:
             self.status.units[unit] = state
@@ -301,8 +324,7 @@ class AcuBridge:
         if not (math.isfinite(aps) and math.isfinite(rps) and math.isfinite(angle)):
             self.counters["bad_command"] += 1
             return codec.encode_steering(0.0, 0.0, 0.0)
-        return codec.encode_steering(min(max(aps, 0.0), 100.0), min(max(rps, 0.0), 100.0),
-                                     min(max(angle, -327.68), 327.67))
+        return codec.encode_steering(clamp(aps, 0.0, 100.0), clamp(rps, 0.0, 100.0), clamp(angle, -327.68, 327.67))
 
     def tick(self, t: float, out: VehicleOutput) -> None:
         """Send what is due at ``t`` for the vehicle output ``out``."""
@@ -355,19 +377,20 @@ class AcuBridge:
                     self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 1, progress))
                     self._last_progress = progress
                 self._next["progress"] = _next_due(self._next["progress"], t, PROGRESS_PERIOD)
-        wp_dist = getattr(out, "wp_dist", None)   # optional in the vehicle output
-        if running and wp_dist is not None and math.isfinite(wp_dist) and t >= self._next["data"] - _EPS:
-            text = f"{wp_dist:.0f}"
-            if len(text) <= codec.SCENARIO_TEXT_CHARS:
-                self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 5, text))
-            self._next["data"] = _next_due(self._next["data"], t, DATA_PERIOD)
+        if running and t >= self._next["data"] - _EPS:
+            wp_dist = getattr(out, "wp_dist", None)   # optional in the vehicle output
+            if wp_dist is not None and math.isfinite(wp_dist):
+                text = f"{wp_dist:.0f}"
+                if len(text) <= codec.SCENARIO_TEXT_CHARS:
+                    self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 5, text))
+                self._next["data"] = _next_due(self._next["data"], t, DATA_PERIOD)
 
     def _tick_command(self, t: float, out: VehicleOutput) -> None:
         """33 at the command rate while commanding, zeros at the idle rate while waiting for 12 V Auto."""
         if out.want_control and self.status.auto_12v:
-            rate, payload = self.params["MARV_CAN_CMD_HZ"], self.command_payload(out.command)
+            rate, payload = self._settings()[0], self.command_payload(out.command)
         elif out.want_control:
-            rate, payload = self.params["MARV_CAN_IDLE_HZ"], codec.encode_steering(0.0, 0.0, 0.0)
+            rate, payload = self._settings()[1], ZERO_PAYLOAD
         else:
             rate, payload = 0.0, b""
         active = rate > 0
@@ -449,5 +472,7 @@ class AcuBridge:
             self._send(codec.CONFIG_NCU, codec.encode_config_ncu(config_type, self.params.get_int(name)))
 
     def _on_param(self, name: str, value: float) -> None:
+        self._rates = None
+        self._nc_check = -math.inf
         if name in NCU_CONFIG_PARAMS:
             self._config_pending = True  # sent at the next tick, from the bridge's own thread

@@ -106,7 +106,9 @@ class LightVirtualBus(VirtualBus):
     ``Empty`` exception each time. With no filters set and an unbounded queue (the defaults, so
     no sender can be waiting for room) the poll takes the frame straight from the queue under its
     lock instead, and ``send`` appends to an unbounded receiver's queue the same way (waking a
-    reader only if one is waiting). Anything else takes python-can's own path.
+    reader only if one is waiting). Anything else takes python-can's own path. An empty queue
+    is seen without taking its lock (a frame appended meanwhile is read at the next poll, as if
+    it had come a moment later), and python-can's ``_check_if_open`` runs only on a closed bus.
     """
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
@@ -119,7 +121,8 @@ class LightVirtualBus(VirtualBus):
         """``send(standard_frame(timestamp, frame_id, data), timeout=0)`` without building the
         sender's message first: the receivers get the very same copies. The simulated DbW units
         and the bridge send ~250 frames a simulated second this way."""
-        self._check_if_open()
+        if not self._open:
+            self._check_if_open()
         data = bytes(data)   # no copy for bytes; each receiver's message must own its bytearray
         self._deliver(timestamp, frame_id, False, False, False, len(data), data, False, False, False, 0)
 
@@ -129,10 +132,11 @@ class LightVirtualBus(VirtualBus):
         rx = self.queue
         if self._filters is not None or rx.maxsize > 0:
             return list(iter(lambda: self.recv(timeout=0), None))
-        self._check_if_open()
+        if not self._open:
+            self._check_if_open()
+        if not rx.queue:
+            return []
         with rx.mutex:
-            if not rx.queue:
-                return []
             got = list(rx.queue)
             rx.queue.clear()
             return got
@@ -169,7 +173,10 @@ class LightVirtualBus(VirtualBus):
         rx = self.queue
         if timeout != 0 or self._filters is not None or rx.maxsize > 0:
             return super().recv(timeout)
-        self._check_if_open()
+        if not self._open:
+            self._check_if_open()
+        if not rx.queue:
+            return None
         with rx.mutex:
             return rx.queue.popleft() if rx.queue else None
 

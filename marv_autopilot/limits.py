@@ -19,6 +19,13 @@ def _finite(x: float) -> bool:
     return isinstance(x, (int, float)) and math.isfinite(x)
 
 
+def clamp(value: float, lo: float, hi: float) -> float:
+    """``min(max(value, lo), hi)`` exactly (NaN stays NaN) without the builtins' argument parsing,
+    which costs ten times the comparison: the control tick clamps some twenty values."""
+    value = lo if lo > value else value
+    return hi if hi < value else value
+
+
 class Limiter:
     """Saturates and slews commands; keeps the last steering sent for the rate limit."""
 
@@ -26,22 +33,22 @@ class Limiter:
         self.params = params
         self.last_steering_deg = 0.0
         self.rejected = 0  # non-finite commands replaced by zero throttle
-        self._limits: tuple[float, float, float] | None = None   # read again after a parameter change
+        self._limits: tuple[float, float, float, float] | None = None   # read again after a parameter change
         params.subscribe(self._on_param)
 
     def _on_param(self, _name: str, _value: float) -> None:
         self._limits = None
 
-    def _read_limits(self) -> tuple[float, float, float]:
+    def _read_limits(self) -> tuple[float, float, float, float]:
         p = self.params
-        self._limits = (p["MARV_THR_MAX"], p["MARV_STEER_MAX"], p["MARV_STEER_RATE"])
+        self._limits = (p["MARV_THR_MAX"], p["MARV_STEER_MAX"], p["MARV_STEER_RATE"], p["MARV_SPEED_MAX"])
         return self._limits
 
     def speed_ref(self, speed: float) -> float:
         """A speed reference within [0, MARV_SPEED_MAX]; NaN becomes 0."""
         if not _finite(speed):
             return 0.0
-        return min(max(speed, 0.0), self.params["MARV_SPEED_MAX"])
+        return clamp(speed, 0.0, (self._limits or self._read_limits())[3])
 
     def apply(self, command: ActuatorCommand, dt: float) -> ActuatorCommand:
         """The command as it may go to the DbW units, ``dt`` seconds after the previous one."""
@@ -50,14 +57,14 @@ class Limiter:
             self.rejected += 1
             throttle, reverse = 0.0, 0.0
             steering = steering if _finite(steering) else self.last_steering_deg
-        throttle_max, steer_max, steer_rate = self._limits or self._read_limits()
-        throttle = min(max(throttle, 0.0), throttle_max)
-        reverse = min(max(reverse, 0.0), 100.0)
+        throttle_max, steer_max, steer_rate, _ = self._limits or self._read_limits()
+        throttle = clamp(throttle, 0.0, throttle_max)
+        reverse = clamp(reverse, 0.0, 100.0)
         if throttle > 0.0:
             reverse = 0.0  # the units take one of APS and RPS, never both
-        steering = min(max(steering, -steer_max), steer_max)
+        steering = clamp(steering, -steer_max, steer_max)
         if _finite(dt) and dt > 0.0:
             step = steer_rate * dt
-            steering = min(max(steering, self.last_steering_deg - step), self.last_steering_deg + step)
+            steering = clamp(steering, self.last_steering_deg - step, self.last_steering_deg + step)
         self.last_steering_deg = steering
         return ActuatorCommand(throttle, steering, reverse)

@@ -47,6 +47,7 @@ WP_NAV_SCENARIO = 7          # the OCU's startScenario id of waypoint navigation
 ARM_WAIT_S = 30.0            # the ACU's handler gave up waiting for 12 V Auto after 30 s
 CONTROL_UNITS = arming.CONTROL_UNITS
 _ACU, _COMPLETE = CommandSource.ACU, MissionState.COMPLETE   # compared every tick; a module name is cheaper
+_NUMBER = (int, float)
 
 
 # --- results and events ------------------------------------------------------------------
@@ -141,6 +142,10 @@ class Vehicle:
     def __init__(self, params: ParamStore, model: VesselModel,
                  home: tuple[float, float, float] | None = None) -> None:
         self.params = params
+        # the values as a plain dict, kept current through the store's listener, for what reads
+        # them every tick (the failsafe manager, position_ok, fence_breach): no call per read
+        self._p: dict[str, float] = params.as_dict()
+        params.subscribe(self._on_param)
         self.model = model
         self.modes = make_modes()
         self.mode = INITIALISING
@@ -156,7 +161,7 @@ class Vehicle:
         self.position: Point = (0.0, 0.0)
         self.last_output: VehicleOutput | None = None
         self._steered: GuidanceOutput | None = None   # the last guidance output, for nav_status
-        self.failsafe = FailsafeManager(params)
+        self.failsafe = FailsafeManager(self._p)
         self.fence = Fence()
         self.guided_target_fresh = False
         self._events: list[Event] = []
@@ -166,12 +171,16 @@ class Vehicle:
         self._armed = False
         self._engaged = False          # regulators running
         self._had_auto = False
-        self._dbw_key: tuple | None = None
+        self._dbw_units: dict | None = None   # the unit states and bus the last problems were found for
+        self._dbw_bus_ok: bool | None = None
         self._dbw_found: tuple[str, ...] = ()
         self._t: float | None = None
         self._home_ned: tuple = (None, None)   # ((home, frame), home in that frame)
         if home is not None:
             self._apply_home(*home)
+
+    def _on_param(self, name: str, value: float) -> None:
+        self._p[name] = value
 
     # --- state -------------------------------------------------------------------------
     @property
@@ -236,10 +245,11 @@ class Vehicle:
         nav = self.nav
         if nav is None or not nav.trusted or self.frame is None:
             return False
+        isfinite = math.isfinite
         for x in (nav.lat, nav.lon, nav.psi, nav.u, nav.r):   # a loop, not all(): asked often each tick
-            if not (isinstance(x, (int, float)) and math.isfinite(x)):
+            if not (isinstance(x, _NUMBER) and isfinite(x)):
                 return False
-        return self._t is None or self._t - nav.t <= self.params["FS_TIMEOUT"]
+        return self._t is None or self._t - nav.t <= self._p["FS_TIMEOUT"]
 
     # --- checks ------------------------------------------------------------------------
     def arming_state(self) -> arming.ArmingState:
@@ -256,7 +266,7 @@ class Vehicle:
 
     def fence_breach(self) -> str | None:
         """Why the boat is outside the fence now (None: inside, fence off, or no position)."""
-        if not self.params.get_int("FENCE_ENABLE") or self.fence.empty or not self.position_ok:
+        if not int(self._p["FENCE_ENABLE"]) or self.fence.empty or not self.position_ok:
             return None
         return self.fence.breach(self.position, self.params["FENCE_MARGIN"])
 
@@ -548,9 +558,9 @@ class Vehicle:
     def _dbw_problems(self, dbw: DbwStatus) -> tuple[str, ...]:
         """``arming.dbw_problems``, worked out again only when the unit states or the bus change
         (they change a few times a run; the failsafes ask every tick)."""
-        key = (tuple(dbw.units.items()), dbw.bus_ok)
-        if key != self._dbw_key:
-            self._dbw_key, self._dbw_found = key, tuple(arming.dbw_problems(dbw))
+        if dbw.units != self._dbw_units or dbw.bus_ok != self._dbw_bus_ok:
+            self._dbw_units, self._dbw_bus_ok = dict(dbw.units), dbw.bus_ok
+            self._dbw_found = tuple(arming.dbw_problems(dbw))
         return self._dbw_found
 
     def _failsafe_hold(self, t: float) -> None:
@@ -600,9 +610,10 @@ class Vehicle:
         g = demand.guidance if isinstance(demand, Steer) else None
         if g is not None:
             self._steered = g
+        seq = self.sequencer
         out = VehicleOutput(
             command=command, want_control=self._want_control, armed=self._armed, mode=self.mode,
-            mission_state=self.mission_state, mission_seq=self.mission_seq, mission_total=self.sequencer.total,
+            mission_state=int(seq.state), mission_seq=seq.current, mission_total=seq.total,
             failsafe=bool(self.failsafe.active), scenario_state=self._scenario_state(),
             speed_ref=speed_ref, speed_tracked=speed_tracked, heading_ref=heading_ref,
             xtrack=g.xtrack if g else 0.0, wp_dist=g.wp_dist if g else 0.0,

@@ -125,7 +125,8 @@ class CommandService:
         return out
 
     def tick(self, t: float) -> list[Out]:
-        self._last = {k: v for k, v in self._last.items() if t - v[1] < RETRY_S}
+        if self._last:   # answers kept for retries, forgotten after RETRY_S
+            self._last = {k: v for k, v in self._last.items() if t - v[1] < RETRY_S}
         return []
 
     # --- helpers ----------------------------------------------------------------------------

@@ -112,9 +112,10 @@ class MavlinkEndpoint:
         if t >= self._next_heartbeat:
             self._next_heartbeat = t + HEARTBEAT_S
             out.append(Out(self._heartbeat()))
+        protocol_t = self._protocol_time(t)   # read once for all the transfer services
         for service in self._services:
             try:
-                out += service.tick(self._time_for(service, t))
+                out += service.tick(t if service is self.telemetry else protocol_t)
             except Exception:   # a bug in one service must not stop the heartbeat or the others
                 self.errors += 1
         out += self._events(t)
@@ -169,9 +170,11 @@ class MavlinkEndpoint:
 
     def _time_for(self, service: Service, t: float) -> float:
         """Telemetry runs on vehicle time; the transfer protocols on the protocol clock."""
-        if service is self.telemetry or self.protocol_clock is None:
-            return t
-        return self.protocol_clock()
+        return t if service is self.telemetry else self._protocol_time(t)
+
+    def _protocol_time(self, t: float) -> float:
+        """The transfer protocols' time: the protocol clock if there is one, else vehicle time."""
+        return t if self.protocol_clock is None else self.protocol_clock()
 
     def _gcs_presence(self, msg: Any, sender: Sender, t: float) -> list[Out]:
         """Feed the GCS-loss watchdog (the vehicle filters by SYSID_MYGCS); greet a new GCS."""
@@ -225,7 +228,8 @@ class MavlinkEndpoint:
             msg = self.telemetry.home_position(t)
             if msg is not None:
                 out.append(Out(msg))
-        self._send_all(out)
+        if out:   # twice a tick, nearly always empty
+            self._send_all(out)
 
     def _events(self, t: float) -> list[Out]:
         out: list[Out] = []

@@ -250,6 +250,8 @@ class MissionService:
     def tick(self, t: float) -> list[Out]:
         """Re-request a missing item, or abandon an upload that has stalled."""
         out: list[Out] = []
+        if not (self._ack_repeats or self.uploads):
+            return out   # the usual tick: no transfer under way
         for mission_type, rep in list(self._ack_repeats.items()):
             if t >= rep.due:
                 if rep.walk_from is not None and t >= rep.expires - ACK_REPEATS * ACK_REPEAT_S:

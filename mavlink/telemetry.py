@@ -178,8 +178,12 @@ class Telemetry:
         nav = self.vehicle.nav
         if nav is None:
             return None
-        values = (nav.lat, nav.lon, nav.psi, nav.u, nav.r, nav.vel_n, nav.vel_e, nav.pos_sigma_m, nav.heading_sigma_rad)
-        return nav if all(math.isfinite(x) for x in values) else None
+        isfinite = math.isfinite
+        for x in (nav.lat, nav.lon, nav.psi, nav.u, nav.r, nav.vel_n, nav.vel_e, nav.pos_sigma_m,
+                  nav.heading_sigma_rad):   # a loop, not all() over a generator
+            if not isfinite(x):
+                return None
+        return nav
 
     def sensors(self) -> tuple[int, int, int]:
         """SYS_STATUS present/enabled/health from the INS (or EKF), DbW units and pre-arm checks."""

@@ -104,10 +104,13 @@ class SteeringActuator:
                 self._move(h)
             remaining -= h
             until -= h
-            if until <= 1e-12:
-                self._until_sample = until
-                self._sample(target_deg)
-                until = self._until_sample
+            if until <= 1e-12:   # the next sample of the angle into the ring buffer
+                self._samples.append(self._angle)
+                until += self._sample_dt
+                self._sample_index = index = (self._sample_index + 1) % NCU_SAMPLES_PER_LOOP
+                if index == 0:   # every fifth sample the firmware's loop sets the stepper rate
+                    e = target_deg - self.measured_deg
+                    self._rate_cmd = 0.0 if abs(e) < NCU_DEADBAND_DEG else NCU_GAIN * e * self._deg_per_microstep
         self._until_sample = until
         return self._angle
 
@@ -126,14 +129,6 @@ class SteeringActuator:
         if abs(self._angle) > self.limit_deg:
             self._angle = math.copysign(self.limit_deg, self._angle)
             self._rate = 0.0
-
-    def _sample(self, target_deg: float) -> None:
-        self._samples.append(self._angle)
-        self._until_sample += self._sample_dt
-        self._sample_index = (self._sample_index + 1) % NCU_SAMPLES_PER_LOOP
-        if self._sample_index == 0:
-            e = target_deg - self.measured_deg
-            self._rate_cmd = 0.0 if abs(e) < NCU_DEADBAND_DEG else NCU_GAIN * e * self._deg_per_microstep
 
 
 class ThrottleActuator:
@@ -165,7 +160,8 @@ class ThrottleActuator:
             raise ValueError(f"throttle target must be finite, got {target_pct!r}")
         if not dt >= 0.0:
             raise ValueError(f"dt must be >= 0, got {dt!r}")
-        target = min(max(target_pct, 0.0), 100.0)
+        target = 0.0 if 0.0 > target_pct else target_pct   # min(max(target_pct, 0), 100) without the builtins' cost
+        target = 100.0 if 100.0 < target else target
         if self.tau_s == 0.0:
             self._value = target
         else:

@@ -14,7 +14,9 @@ that ring; put on the python-can bus only with ``ocu_flood_on_bus``, because a t
 second would cost the lockstep SITL its speed). Unlike the boat's NCU firmware, the simulated
 NCU honours configNCU 641 (motor current and acceleration) at its next motor configuration.
 Each unit's loop runs at a seeded random phase and with a seeded oscillator error of up to 1 %,
-so frames from different units do not lock into a fixed order in the PDU's ring.
+so frames from different units do not lock into a fixed order in the PDU's ring. A unit whose
+passes have nothing to do until a frame comes or a timer runs out (the UCU, the RCU without its
+radio link) says until when (``Unit.sleep_until``), and the scheduler skips those passes.
 """
 
 from __future__ import annotations
@@ -108,6 +110,14 @@ class Unit:
         """State at boot."""
         self.rx.clear()
         self.next_hb = t
+        self.idle_until = -math.inf
+
+    def sleep_until(self, t: float) -> None:
+        """The loop has nothing to do before ``t`` unless a frame arrives or the simulation acts
+        on the unit (a fault, power, the radio link): the scheduler skips its passes till then.
+        A babbling unit floods in every pass, so it never sleeps."""
+        if self.fault != "babble":
+            self.idle_until = t - 1e-6   # early rather than late: the loop's timers allow 1e-9
 
     def accepts(self, frame_id: int) -> bool:
         raise NotImplementedError
@@ -116,7 +126,7 @@ class Unit:
         return t >= self.off_until
 
     def send(self, t: float, frame_id: int, data: bytes, local: bool = True) -> None:
-        if self.fault == "silent" or not self.powered(t):
+        if self.fault == "silent" or t < self.off_until:   # silent, or not powered
             return
         self.sim.transmit(self, t, frame_id, data, local)
 
@@ -213,6 +223,7 @@ class Pdu(Unit):
         self.sense_v = 0.0
         self.latch = CommandLatch()
         self.monitors = {u: Monitor() for u in ("NCU", "TCU", "ACU", "RCU")}
+        self.stale_check = -math.inf   # no heartbeat can go stale (NC) before this
         self.hb_sent = (None, None)
         self.next_35 = t
         self.flood_from = t
@@ -252,15 +263,15 @@ class Pdu(Unit):
                 unit = codec.HEARTBEAT_UNIT.get(fid)
                 if unit in self.monitors:
                     self.monitors[unit].heard(t, data)
+                    self.stale_check = min(self.stale_check, t + NC_TIMEOUT_S - 1e-9)
             elif fid in _CMD_SOURCE:
                 commands.append(_CMD_SOURCE[fid])
             elif fid == codec.POWER_PDU and data:
                 self.power(t, data[0])
                 if not self.powered(t):
                     return
-        for m in self.monitors.values():
-            if m.seen is None or t - m.seen > NC_TIMEOUT_S:   # Monitor.check, inlined: every loop
-                m.state = _NC
+        if t >= self.stale_check:
+            self.stale_check = self._expire(t)
         v = LINE_V if self.sim.line_on else 0.0
         self.sense_v += self.k_filter * self.loop_s * (v - self.sense_v)
         rising, falling = self.sense_v > RISING_V, self.sense_v < FALLING_V
@@ -303,6 +314,17 @@ class Pdu(Unit):
                     break
         if self.sim.options.pdu_transmits:
             self._transmit(t)
+
+    def _expire(self, t: float) -> float:
+        """``Monitor.check`` of every unit; returns when the next heartbeat could go stale (a
+        monitor never heard is NC already, and only a heartbeat heard makes one fresh again)."""
+        due = math.inf
+        for m in self.monitors.values():
+            if m.seen is None or t - m.seen > NC_TIMEOUT_S:
+                m.state = _NC
+            else:
+                due = min(due, m.seen + NC_TIMEOUT_S - 1e-9)
+        return due
 
     def _error(self) -> None:
         self.mode, self.relay = _ERROR, False
@@ -435,7 +457,7 @@ class Ncu(DriveUnit):
             if len(data) >= 5 and data[0] <= 2:
                 key = ("MAX_CURRENT", "FULLSTEP_RESOLUTION", "MAX_ACCELERATION")[data[0]]
                 self.requested_config[key] = int.from_bytes(data[1:5], "big")
-        super().loop(t)
+        DriveUnit.loop(self, t)   # not super(): a super object per pass, ~60 a simulated second
 
     def start(self, t: float) -> bool:
         """Motor configuration at 12 V Auto rise; the simulated driver always answers."""
@@ -474,7 +496,10 @@ class Tcu(DriveUnit):
     @property
     def aps_pct(self) -> float:
         """APS the WaveRunner sees, in % of the 658..4165 mV span."""
-        return min(self.command[0] * TCU_CALIBRATION, 100.0) if self.mode == _RUNNING else 0.0
+        if self.mode != _RUNNING:
+            return 0.0
+        aps = self.command[0] * TCU_CALIBRATION   # read every 10 ms tick: no min() call
+        return 100.0 if 100.0 < aps else aps
 
     @property
     def rps_pct(self) -> float:
@@ -527,6 +552,9 @@ class Rcu(Unit):
         if t >= self.next_hb - 1e-9 or status != self.status:
             self.status = status
             self.send_heartbeat(t)
+        if not self.link:   # only heartbeats now, and the status drop 0.25 s after the last S.BUS frame
+            self.sleep_until(min(self.next_hb, self.last_frame_t + 0.25) if self.had_frames and status
+                             else self.next_hb)
 
 
 class Ucu(Unit):
@@ -563,8 +591,12 @@ class Ucu(Unit):
                 self.played.append((t, data[0], source))
                 self.busy_until = t + self.DURATION_S[data[0]]
             self.rx.clear()
-        if self.sim.options.ucu_transmits and t >= self.next_hb - 1e-9:
-            self.send_heartbeat(t)
+        if self.sim.options.ucu_transmits:
+            if t >= self.next_hb - 1e-9:
+                self.send_heartbeat(t)
+            self.sleep_until(self.next_hb)
+        else:
+            self.sleep_until(math.inf)   # until a buzzer request
 
 
 class Ocu(Unit):
@@ -668,7 +700,11 @@ class Ocu(Unit):
             return
         if not data:
             return
-        if fid == codec.STATE_SCENARIO:
+        if fid == codec.EKF_STATUS:   # 833 and 865 first: the ACU sends both with every INS solution
+            self.ekf_status = int.from_bytes(data[:1], "big", signed=True)
+        elif fid == codec.INS_STATUS:
+            self.ins_status = data[0]
+        elif fid == codec.STATE_SCENARIO:
             self._acu_state(t, data[0])
         elif fid == codec.NOTIFICATION and len(data) == 8 and data[0] < 10:
             self._fragments[data[0]] = data[1:]
@@ -695,10 +731,6 @@ class Ocu(Unit):
             self.logging_marker = int.from_bytes(data[:1], "big", signed=True)
         elif fid == codec.LOGGING_STATE:
             self.logging_state = data[0]
-        elif fid == codec.EKF_STATUS:
-            self.ekf_status = int.from_bytes(data[:1], "big", signed=True)
-        elif fid == codec.INS_STATUS:
-            self.ins_status = data[0]
 
     def _acu_state(self, t: float, state: int) -> None:
         if state > ScenarioState.REQ_SENT:
@@ -792,7 +824,7 @@ class DbwSimulation:
         """Put a unit's frame on the python-can bus and (``local``) into every other unit's filter."""
         if local:
             frame = (t, frame_id, data)
-            for unit in self._route(frame_id):
+            for unit in self._routes.get(frame_id) or self._route(frame_id):
                 if unit is not sender:
                     unit.rx.append(frame)
         try:
@@ -804,12 +836,13 @@ class DbwSimulation:
         # What arrived since the last step was sent after it (the ACU ticks after the units), so
         # it reaches the rings stamped with the last step's time, before this step's loops.
         t = self.t
+        routes = self._routes
         for msg in self._drain():
             if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
                 continue
             fid = msg.arbitration_id
             frame = (t, fid, bytes(msg.data))
-            for unit in self._route(fid):
+            for unit in routes.get(fid) or self._route(fid):
                 unit.rx.append(frame)
 
     def _route(self, frame_id: int) -> tuple[Unit, ...]:
@@ -839,7 +872,8 @@ class DbwSimulation:
             if unit is ncu:
                 self._advance_nozzle(tl)   # the target changes only in the NCU's own loop
             self.line_on = line_on(tl, pdu.relay and tl >= pdu.off_until)
-            unit.run(tl)
+            if unit.rx or tl >= unit.idle_until:   # a sleeping unit's pass would do nothing
+                unit.run(tl)
             if unit is pdu:
                 self.line_on = line_on(tl, pdu.relay and tl >= pdu.off_until)
             unit.next_loop = next_loop = tl + unit.loop_s
@@ -856,6 +890,8 @@ class DbwSimulation:
 
     def _apply(self, event: OperatorEvent) -> None:
         t, action = event.t, event.action
+        for unit in self.units:   # a fault or an operator action: every unit looks again
+            unit.idle_until = -math.inf
         self.log.append((t, f"{action} {event.unit or ''}{event.arg or ''}".strip()))
         relay = self.pdu.relay
         if action == "fault":

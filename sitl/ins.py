@@ -32,6 +32,7 @@ FAULT_KINDS = ("degrade", "heading_invalid", "gnss_outage", "frozen", "garbage")
 _FAULT_RE = re.compile(r"^([a-z_]+)@(\d+(?:\.\d+)?)s(?:\+(\d+(?:\.\d+)?)s)?$")
 G = 9.80665
 USED_HOLD_S = 3.0  # sbgECom "used" bits stay set this long after the aid was last used
+_NO_DRIFT = (0.0, 0.0)
 
 # the 50 Hz logs, packed straight into frames (``LogPacker``: byte for byte ``encode_log``)
 _IMU, _EULER, _NAV = sbg.LogPacker(sbg.ImuData), sbg.LogPacker(sbg.EkfEuler), sbg.LogPacker(sbg.EkfNav)
@@ -95,6 +96,7 @@ class InsSimulator:
         self.imu_position = imu_position
         self.gnss_position = gnss_position
         self.sig = (pos_noise_m, vel_noise_mps, yaw_noise_rad, gyro_noise, accel_noise)
+        self._yaw_std = max(yaw_noise_rad, 1e-4)   # the heading 1-sigma EKF_EULER reports
         self.gyro_bias = gyro_bias
         self.outage_drift = outage_drift_mps2
         self.garbage_bytes = garbage_bytes
@@ -102,8 +104,10 @@ class InsSimulator:
         self._noise: list[list[float]] = []
         self._k = 0
         self._pos_err = [0.0, 0.0]       # slowly wandering position error (Gauss-Markov)
-        self._drift_v = [0.0, 0.0]       # velocity error growing through a GNSS outage
-        self._drift_p = [0.0, 0.0]
+        a = self.EKF_PERIOD / 60.0       # its step per EKF frame: 60 s correlation
+        self._pos_walk = (a, pos_noise_m * math.sqrt(2 * a))
+        self._drift_v = _NO_DRIFT        # velocity error growing through a GNSS outage
+        self._drift_p = _NO_DRIFT
         self._next_ekf = 0.0
         self._next_status = 0.0
         self._next_gnss = 0.0
@@ -145,16 +149,19 @@ class InsSimulator:
         prev = self._t if self._t is not None else t - self.EKF_PERIOD
         self._t = t
         out = bytearray()
-        for f in self.faults:
-            if f.kind == "garbage" and prev < f.start <= t and f not in self._garbage_done:
-                self._garbage_done.add(f)
-                out += self.rng.integers(0, 256, self.garbage_bytes, dtype=np.uint8).tobytes()
-        if self._active("garbage", t):
-            out += self.rng.integers(0, 256, max(1, int(self.garbage_bytes * (t - prev))), dtype=np.uint8).tobytes()
+        frozen = False
+        if self.faults:
+            for f in self.faults:
+                if f.kind == "garbage" and prev < f.start <= t and f not in self._garbage_done:
+                    self._garbage_done.add(f)
+                    out += self.rng.integers(0, 256, self.garbage_bytes, dtype=np.uint8).tobytes()
+            if self._active("garbage", t):
+                out += self.rng.integers(0, 256, max(1, int(self.garbage_bytes * (t - prev))),
+                                         dtype=np.uint8).tobytes()
+            frozen = self._active("frozen", t)
         due = t + 1e-9
         if self._next_ekf > due and self._next_gnss > due and self._next_status > due:
             return bytes(out)   # nothing due this tick (every other one at 100 Hz)
-        frozen = self._active("frozen", t)
         c, s = math.cos(psi), math.sin(psi)
         while self._next_ekf <= t + 1e-9:
             tk = self._next_ekf
@@ -187,6 +194,8 @@ class InsSimulator:
         w = EKF_NOMINAL
         if t - self._last_gnss > USED_HOLD_S:
             w &= ~(sbg.EKF_GPS1_VEL_USED | sbg.EKF_GPS1_POS_USED | sbg.EKF_GPS1_HDT_USED)
+        if not self.faults:
+            return w
         since = self._outage_since(t)
         if since is not None and t - since > 60.0:  # error beyond the validity thresholds eventually
             w &= ~(sbg.EKF_VELOCITY_VALID | sbg.EKF_POSITION_VALID)
@@ -201,26 +210,25 @@ class InsSimulator:
                     u_dot: float, v_dot: float) -> bytes:
         sp, sv, syaw, sg, sa = self.sig
         nz = self._draw()
-        a = self.EKF_PERIOD / 60.0  # Gauss-Markov position error, 60 s correlation
-        k = sp * math.sqrt(2 * a)
-        self._pos_err[0] += -a * self._pos_err[0] + k * nz[0]
-        self._pos_err[1] += -a * self._pos_err[1] + k * nz[1]
+        a, k = self._pos_walk   # Gauss-Markov position error
+        pos_err = self._pos_err
+        pos_err[0] += -a * pos_err[0] + k * nz[0]
+        pos_err[1] += -a * pos_err[1] + k * nz[1]
         since = self._outage_since(t)
         if since is None:
-            self._drift_v = [0.0, 0.0]
-            self._drift_p = [0.0, 0.0]
+            self._drift_v = self._drift_p = _NO_DRIFT
         else:  # dead reckoning without GNSS: the velocity error grows, the position follows
-            self._drift_v[0] += self.outage_drift * self.EKF_PERIOD
-            self._drift_v[1] += 0.5 * self.outage_drift * self.EKF_PERIOD
-            self._drift_p[0] += self._drift_v[0] * self.EKF_PERIOD
-            self._drift_p[1] += self._drift_v[1] * self.EKF_PERIOD
+            dt, (vn0, ve0), (pn0, pe0) = self.EKF_PERIOD, self._drift_v, self._drift_p
+            self._drift_v = (vn0 + self.outage_drift * dt, ve0 + 0.5 * self.outage_drift * dt)
+            self._drift_p = (pn0 + self._drift_v[0] * dt, pe0 + self._drift_v[1] * dt)
+        drift_v, drift_p = self._drift_v, self._drift_p
         c, s = math.cos(psi), math.sin(psi)
         lx, ly = self.imu_position
         ub, vb = u - r * ly, v + r * lx
-        vn = c * ub - s * vb + sv * nz[2] + self._drift_v[0]
-        ve = s * ub + c * vb + sv * nz[3] + self._drift_v[1]
-        n_imu = north + c * lx - s * ly + self._pos_err[0] + self._drift_p[0]
-        e_imu = east + s * lx + c * ly + self._pos_err[1] + self._drift_p[1]
+        vn = c * ub - s * vb + sv * nz[2] + drift_v[0]
+        ve = s * ub + c * vb + sv * nz[3] + drift_v[1]
+        n_imu = north + c * lx - s * ly + pos_err[0] + drift_p[0]
+        e_imu = east + s * lx + c * ly + pos_err[1] + drift_p[1]
         lat, lon = self._to_geodetic(n_imu, e_imu)
         status = self._status_word(t)
         us = int(round(t * 1e6)) & 0xFFFFFFFF
@@ -232,7 +240,7 @@ class InsSimulator:
         gz = r + self.gyro_bias + sg * nz[7]
         # IMU_DATA, EKF_EULER, EKF_NAV: the fields of ImuData, EkfEuler and EkfNav in payload order
         return (_IMU.pack(us, 0x03FF, ax, ay, -G, 0.0, 0.0, gz, 30.0, ax, ay, -G, 0.0, 0.0, gz)
-                + _EULER.pack(us, 0.0, 0.0, yaw, 0.003, 0.003, max(syaw, 1e-4), status)
+                + _EULER.pack(us, 0.0, 0.0, yaw, 0.003, 0.003, self._yaw_std, status)
                 + _NAV.pack(us, vn, ve, 0.0, sv, sv, 2 * sv, float(lat), float(lon), 0.0, 38.0,
                             pstd, pstd, 2 * pstd, status))
 

@@ -280,6 +280,24 @@ def test_sway_stays_physical_in_a_long_turn_whatever_the_models_sway_damping(swa
     assert ekf.x[4] < 0.0   # turning to starboard, the hull slips outward (to port), as logged
 
 
+@pytest.mark.parametrize("dt", [0.2, 0.13, 0.05, 0.2000000001, 1.3])
+def test_a_prediction_in_sub_steps_is_the_same_as_one_call_per_step(dt):
+    """predict(dt, max_step=h) is the navigator's loop of single Euler steps, to the last bit."""
+    import numpy as np
+
+    cmd, imu = ActuatorCommand(45.0, 10.0), (0.8, 0.06)
+    one, many = _turning_ekf(THESIS_MODEL), _turning_ekf(THESIS_MODEL)
+    one.predict(dt, cmd, imu, 1.13, max_step=0.05)
+    left = dt
+    while left > 1e-9:
+        step = min(left, 0.05)
+        many.predict(step, cmd, imu, 1.13)
+        left -= step
+    for a, b in ((one.kf.x, many.kf.x), (one.kf.P, many.kf.P), (one.kf.F, many.kf.F)):
+        assert np.array_equal(a, b)
+    assert one.unaided_s == many.unaided_s
+
+
 def test_dead_reckoning_brakes_on_the_reverse_lever_as_the_models_bucket_does():
     """The fitted bucket slows a boat running ahead at 8 m/s in seconds; a model without one
     sees the jet idle, and the hull coasts."""

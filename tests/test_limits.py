@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from marv_autopilot.limits import Limiter
+from marv_autopilot.limits import Limiter, clamp
 from marv_autopilot.params import ParamStore
 from marv_autopilot.types import ActuatorCommand
 
@@ -62,3 +62,10 @@ def test_a_param_set_of_thr_max_or_steer_max_applies_to_the_next_command(lim):
     lim.params.set("MARV_STEER_RATE", 500.0, persist=False)
     out = lim.apply(ActuatorCommand(80.0, 40.0), 1.0)
     assert (out.throttle_pct, out.steering_deg) == (70.0, 10.0)
+
+
+@pytest.mark.parametrize("value", [-3.0, 0.0, 0.5, 1.0, 7.0, math.inf, -math.inf, math.nan, 2])
+@pytest.mark.parametrize("lo, hi", [(0.0, 1.0), (-2.0, 5.0), (0, 100), (1.0, 1.0), (math.nan, 1.0), (0.0, math.nan)])
+def test_clamp_is_min_of_max_exactly(value, lo, hi):
+    expected, got = min(max(value, lo), hi), clamp(value, lo, hi)
+    assert got is expected or (math.isnan(got) and math.isnan(expected))

@@ -81,6 +81,16 @@ def test_commands_and_acks_come_back_as_unknown_frames():
     assert logs == [sbg.UnknownFrame(0x10, 4, b""), sbg.UnknownFrame(0x10, 0, bytes.fromhex("04100000"))]
 
 
+def test_any_bit_flipped_in_the_payload_or_the_crc_is_a_crc_error():
+    frame = sbg.encode_log(sbg.EkfEuler(1000, 0.01, -0.02, 1.5, 0.003, 0.003, 0.01, 0x3F))
+    for i in range(sbg.HEADER_LEN, len(frame) - 1):   # payload and the two CRC bytes
+        for bit in range(8):
+            bad = bytearray(frame)
+            bad[i] ^= 1 << bit
+            p = sbg.SbgParser()
+            assert p.feed(bytes(bad)) == [] and p.crc_errors >= 1, (i, bit)
+
+
 def test_resynchronisation_case_of_the_reference_yields_euler_nav_utc_and_two_crc_errors():
     garbage = bytes.fromhex("00FF12FF5A08004800AA")
     fake = bytes.fromhex("FF5A06002000") + bytes(32) + bytes.fromhex("000033")

@@ -12,6 +12,8 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
+from marv_autopilot.limits import clamp
+
 
 class RateLimiter:
     """Limits how fast a signal may move (units per second)."""
@@ -25,7 +27,7 @@ class RateLimiter:
 
     def update(self, target: float, dt: float) -> float:
         step = self.rate * dt
-        self.value += min(max(target - self.value, -step), step)
+        self.value += clamp(target - self.value, -step, step)
         return self.value
 
 

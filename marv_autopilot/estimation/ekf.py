@@ -122,8 +122,11 @@ class FallbackEkf:
 
     # --- prediction -------------------------------------------------------------------------
     def predict(self, dt: float, cmd: ActuatorCommand, imu: tuple[float, float] | None = None,
-                imu_x: float = 0.0) -> None:
-        """Propagate by ``dt`` with the model under ``cmd`` (Euler step; dt is at most a few 10 ms).
+                imu_x: float = 0.0, max_step: float = math.inf) -> None:
+        """Propagate by ``dt`` with the model under ``cmd``, in Euler steps of at most ``max_step``
+        (the last one takes what is left; by default one step, for a dt of at most a few 10 ms).
+        What the command and the model fix is worked out once for all the steps, and the state
+        goes from step to step as plain floats: the same numbers as one call per step.
 
         Surge and yaw follow the model's own force laws (thrust, drag with its planing hump, turn
         drag, speed-scaled yaw damping), the thrust scaled by the learnt 1 + s_t. Sway follows
@@ -144,62 +147,69 @@ class FallbackEkf:
         self.cmd = cmd
         kf = self.kf
         x = kf.x[:, 0].tolist()   # plain floats: the same values, without numpy scalar arithmetic
-        psi, u, v, r, st, bv, kb = x[PSI], x[U], x[V], x[R], x[ST], x[BV], x[KB]
-        c, s = math.cos(psi), math.sin(psi)
-        m = self.model
+        P = kf.P
+        m, noise = self.model, self.noise
         reverse = cmd.reverse_pct
         throttle = 0.0 if reverse > 0 else cmd.throttle_pct     # a model with no bucket: the jet idles
         steering = math.radians(cmd.steering_deg)
-        h = 1e-3
-        X, Y, Nm = m.tau(throttle, steering, u, reverse)
-        X2, Y2, N2 = m.tau(throttle, steering, u + h, reverse)
-        gain = 1.0 + st
-        drag, drag_u = m.surge_drag(u), m.surge_drag(u + h)
-        turn = m.turn_drag(u, r)
-        damp = m.yaw_damping(r, u)
         inv_mu, inv_mv, inv_ir = self._inverse_inertia(m)
-        inv_tc = 1.0 / self.noise.sway_tc
-        au = (X * gain - drag - turn) * inv_mu
-        av = Y * inv_mv + (kb * u * r - v) * inv_tc + bv
-        ar = (Nm - damp) * inv_ir
-        # the Jacobian's non-zero entries, in the order of _JACOBIAN (the rest of A is zero)
-        a_uu = ((X2 - X) * gain - (drag_u - drag) - (m.turn_drag(u + h, r) - turn)) / h * inv_mu
-        a_ur = -(m.turn_drag(u, r + h) - turn) / h * inv_mu
-        a_ust = X * inv_mu
-        a_uba = a_uv = 0.0
-        if imu is not None:
-            w = self.noise.accel_weight
-            f_x, pitch = imu
-            au = (1.0 - w) * au + w * (f_x - GRAVITY * math.sin(pitch) + r * v + r * r * imu_x - x[BA])
-            a_uu *= 1.0 - w
-            a_ust *= 1.0 - w
-            a_uba = -w
-            a_uv = w * r
-            a_ur = (1.0 - w) * a_ur + w * (v + 2.0 * r * imu_x)
-        jacobian = (-u * s - v * c, c, -s, u * c - v * s, s, c, 1.0, a_uu, a_ur, a_ust, a_uba, a_uv,
-                    (Y2 - Y) / h * inv_mv + kb * r * inv_tc, -inv_tc, kb * u * inv_tc, 1.0, u * r * inv_tc,
-                    ((N2 - Nm) - (m.yaw_damping(r, u + h) - damp)) / h * inv_ir,
-                    -(m.yaw_damping(r + h, u) - damp) / h * inv_ir)
-        # F = I + A dt, entry by entry as numpy would form it (identity element + A_ij dt)
-        F = self._eye.copy()
-        F.flat[_JACOBIAN_FLAT] = [i + a * dt for i, a in zip(_JACOBIAN_EYE, jacobian)]
-        # x + xdot dt (xdot is zero beyond the body rates: the biases only walk)
-        new = [x[N] + (u * c - v * s) * dt, x[E] + (u * s + v * c) * dt, wrap_pi(psi + r * dt),
-               u + au * dt, v + av * dt, r + ar * dt, *x[BR:]]
-        P = np.dot(np.dot(F, kf.P), F.T)
-        P.flat[::DIM_X + 1] += self._process_noise(reverse > 0) * dt   # + Q, diagonal
-        # dead reckoning: the model's speed error is not white but holds for seconds at a time, a
-        # constant unknown velocity of 1-sigma speed_dr in NED, whose position variance
-        # (speed_dr t)^2 grows by 2 t speed_dr^2 dt (without it the claimed sigma was half the
-        # sea-trial drift). Position only: no other state or measurement sees it, so the estimate
-        # is the same, only its covariance is honest; and the failsafe acts on that covariance.
-        self.unaided_s += dt
-        if self.unaided_s > DEAD_RECKONING_S:
-            grow = 2.0 * (self.unaided_s - DEAD_RECKONING_S) * self.noise.speed_dr**2 * dt
-            P[N, N] += grow
-            P[E, E] += grow
+        inv_tc = 1.0 / noise.sway_tc
+        q2 = self._process_noise(reverse > 0)
+        h = 1e-3
+        while True:
+            step = max_step if max_step < dt else dt
+            psi, u, v, r, st, bv, kb = x[PSI], x[U], x[V], x[R], x[ST], x[BV], x[KB]
+            c, s = math.cos(psi), math.sin(psi)
+            X, Y, Nm = m.tau(throttle, steering, u, reverse)
+            X2, Y2, N2 = m.tau(throttle, steering, u + h, reverse)
+            gain = 1.0 + st
+            drag, drag_u = m.surge_drag(u), m.surge_drag(u + h)
+            turn = m.turn_drag(u, r)
+            damp = m.yaw_damping(r, u)
+            au = (X * gain - drag - turn) * inv_mu
+            av = Y * inv_mv + (kb * u * r - v) * inv_tc + bv
+            ar = (Nm - damp) * inv_ir
+            # the Jacobian's non-zero entries, in the order of _JACOBIAN (the rest of A is zero)
+            a_uu = ((X2 - X) * gain - (drag_u - drag) - (m.turn_drag(u + h, r) - turn)) / h * inv_mu
+            a_ur = -(m.turn_drag(u, r + h) - turn) / h * inv_mu
+            a_ust = X * inv_mu
+            a_uba = a_uv = 0.0
+            if imu is not None:
+                w = noise.accel_weight
+                f_x, pitch = imu
+                au = (1.0 - w) * au + w * (f_x - GRAVITY * math.sin(pitch) + r * v + r * r * imu_x - x[BA])
+                a_uu *= 1.0 - w
+                a_ust *= 1.0 - w
+                a_uba = -w
+                a_uv = w * r
+                a_ur = (1.0 - w) * a_ur + w * (v + 2.0 * r * imu_x)
+            jacobian = (-u * s - v * c, c, -s, u * c - v * s, s, c, 1.0, a_uu, a_ur, a_ust, a_uba, a_uv,
+                        (Y2 - Y) / h * inv_mv + kb * r * inv_tc, -inv_tc, kb * u * inv_tc, 1.0, u * r * inv_tc,
+                        ((N2 - Nm) - (m.yaw_damping(r, u + h) - damp)) / h * inv_ir,
+                        -(m.yaw_damping(r + h, u) - damp) / h * inv_ir)
+            # F = I + A dt, entry by entry as numpy would form it (identity element + A_ij dt)
+            F = self._eye.copy()
+            F.flat[_JACOBIAN_FLAT] = [i + a * step for i, a in zip(_JACOBIAN_EYE, jacobian)]
+            # x + xdot dt (xdot is zero beyond the body rates: the biases only walk)
+            x = [x[N] + (u * c - v * s) * step, x[E] + (u * s + v * c) * step, wrap_pi(psi + r * step),
+                 u + au * step, v + av * step, r + ar * step, *x[BR:]]
+            P = np.dot(np.dot(F, P), F.T)
+            P.flat[::DIM_X + 1] += q2 * step   # + Q, diagonal
+            # dead reckoning: the model's speed error is not white but holds for seconds at a time, a
+            # constant unknown velocity of 1-sigma speed_dr in NED, whose position variance
+            # (speed_dr t)^2 grows by 2 t speed_dr^2 dt (without it the claimed sigma was half the
+            # sea-trial drift). Position only: no other state or measurement sees it, so the estimate
+            # is the same, only its covariance is honest; and the failsafe acts on that covariance.
+            self.unaided_s += step
+            if self.unaided_s > DEAD_RECKONING_S:
+                grow = 2.0 * (self.unaided_s - DEAD_RECKONING_S) * noise.speed_dr**2 * step
+                P[N, N] += grow
+                P[E, E] += grow
+            dt -= step
+            if not dt > 1e-9:
+                break
         kf.F = F
-        kf.x = np.array(new)[:, None]
+        kf.x = np.array(x)[:, None]
         kf.P = P
 
     def _inverse_inertia(self, m: VesselModel) -> tuple[float, float, float]:
@@ -377,7 +387,7 @@ def _diag2(value: float) -> np.ndarray:
 def _inverse(S: np.ndarray) -> np.ndarray | None:
     """Inverse of a 2x2 innovation covariance in closed form; None if it is singular
     or not finite (the measurement is then refused, not applied)."""
-    a, b, c, d = (float(v) for v in S.flat)
+    a, b, c, d = S.ravel().tolist()
     det = a * d - b * c
     if det == 0.0 or not math.isfinite(det):
         return None

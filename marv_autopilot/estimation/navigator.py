@@ -50,6 +50,9 @@ SHADOW_HZ = 5
 <= 50 ms Euler steps, the screen still tests every INS sample, and it is back at EST_EKF_HZ
 from the first step after the INS is distrusted, with the published state sliding over as before."""
 
+EULER_STEP_S = 0.05
+"""The fallback's prediction runs in Euler steps of at most this (an EKF step spans up to 200 ms)."""
+
 # The parameters behind EkfNoise, in its field order
 _NOISE_PARAMS = itemgetter("EST_Q_POS", "EST_Q_PSI", "EST_Q_U", "EST_Q_V", "EST_Q_R", "EST_Q_BR", "EST_Q_THRUST",
                             "EST_Q_BV", "EST_R_GYRO", "EST_Q_BA", "EST_ACC_W", "EST_GATE", "EST_Q_KB",
@@ -179,12 +182,12 @@ class Navigator:
     def command(self, t: float, cmd: ActuatorCommand) -> None:
         """The throttle/steering sent to the DbW units: the model's input for prediction."""
         self._cmd = cmd
-        self._t = max(self._t, t)
+        self._t = t if t > self._t else self._t
 
     def handle(self, log: object, t: float | None = None) -> None:
         """Take one parsed log; ``t`` is its arrival time (default: the latest time seen)."""
         t = self._t if t is None else t
-        self._t = max(self._t, t)
+        self._t = t if t > self._t else self._t   # max() without the builtin's argument parsing: 150 logs a second
         st = _Stamped(t, log)
         if isinstance(log, sbg.EkfNav):
             if self._nav is None or log.time_us != self._nav.log.time_us:
@@ -224,7 +227,7 @@ class Navigator:
 
     # --- the step ---------------------------------------------------------------------------
     def update(self, t: float) -> NavState | None:
-        self._t = max(self._t, t)
+        self._t = t if t > self._t else self._t
         self.status.changed = None
         self.ekf.noise = self._noise()   # live parameter changes apply at the next step
         ins = self._ins_state(t)
@@ -332,10 +335,7 @@ class Navigator:
                 and t - self._imu.t <= p["EST_STALE_S"] and math.isfinite(self._imu.log.accel[0])
                 and math.isfinite(self._euler.log.pitch)):
             imu = (float(self._imu.log.accel[0]), float(self._euler.log.pitch))
-        while dt > 1e-9:
-            h = min(dt, 0.05)
-            ekf.predict(h, self._cmd, imu, self.ins_point[0])
-            dt -= h
+        ekf.predict(dt, self._cmd, imu, self.ins_point[0], max_step=EULER_STEP_S)
         self._t_ekf = t
         fresh, self._fresh = self._fresh, set()
 
@@ -529,6 +529,6 @@ class Navigator:
             else:
                 n, e, psi = n + k * dn, e + k * de, wrap_pi(psi + k * dpsi)
         lat, lon = self._to_geodetic(n, e)
-        return NavState(t=t, north=n, east=e, psi=psi, u=u, v=v, r=r, lat=float(lat), lon=float(lon),
-                        vel_n=vel_n, vel_e=vel_e, source=st.source, trusted=trusted,
-                        pos_sigma_m=pos_sigma, heading_sigma_rad=hdg_sigma)
+        # positional, in NavState's field order: once per control tick, and keywords cost a third more
+        return NavState(t, n, e, psi, u, v, r, float(lat), float(lon), vel_n, vel_e, st.source, trusted,
+                        pos_sigma, hdg_sigma)

@@ -392,6 +392,9 @@ def decode_payload(msg_class: int, msg_id: int, payload: bytes) -> Log | Unknown
 
 
 # --- parser -------------------------------------------------------------------------------
+_HEADER = struct.Struct("<BBH")   # id, class, payload length after the sync bytes
+
+
 class SbgParser:
     """Stream parser: feed any chunking of the byte stream, get the complete logs back.
 
@@ -419,9 +422,11 @@ class SbgParser:
         pos = 0
         n = len(buf)
         # the CRC of every candidate is taken on this one bit-reversed copy of the buffer (see
-        # crc16), through a memoryview: no copy per frame
+        # crc16), through a memoryview: no copy per frame. Taken over the stored CRC too, it is
+        # zero exactly when the CRC matches (the CRC of a message followed by its own CRC,
+        # big-endian, is zero; the reversed stored bytes are the unreflected CRC big-endian).
         reversed_buf = memoryview(buf.translate(_REVERSE8))
-        crc_hqx = binascii.crc_hqx
+        crc_hqx, header = binascii.crc_hqx, _HEADER.unpack_from
         while True:
             start = buf.find(SYNC, pos)
             if start < 0:
@@ -433,7 +438,7 @@ class SbgParser:
             pos = start
             if n - pos < 8:
                 break
-            msg_id, msg_class, length = buf[pos + 2], buf[pos + 3], buf[pos + 4] | (buf[pos + 5] << 8)
+            msg_id, msg_class, length = header(buf, pos + 2)
             if length > MAX_PAYLOAD:
                 pos = self._reject(pos)
                 continue
@@ -443,8 +448,7 @@ class SbgParser:
             if buf[end - 1] != ETX:
                 pos = self._reject(pos)
                 continue
-            c = crc_hqx(reversed_buf[pos + 2:end - 3], 0)
-            if (_REVERSE8[c & 0xFF] << 8) | _REVERSE8[c >> 8] != buf[end - 3] | (buf[end - 2] << 8):
+            if crc_hqx(reversed_buf[pos + 2:end - 1], 0):
                 self.crc_errors += 1
                 pos = self._reject(pos)
                 continue

@@ -8,6 +8,7 @@ from marv_autopilot.geo import wrap_pi
 from marv_autopilot.guidance.base import Adaptation, GuidanceOutput, Leg, Point
 from marv_autopilot.guidance.los import LosGuidance
 from marv_autopilot.guidance.thesis import ThesisGuidance
+from marv_autopilot.limits import clamp
 from marv_autopilot.params import ParamStore
 from marv_autopilot.types import NavState
 
@@ -35,16 +36,16 @@ class Guidance:
         self._settings = None
 
     def _read_settings(self) -> tuple:
-        """(adaptation, lookahead, ILOS gain, turn rate rad/s, heading lag): 10 parameter reads
+        """(law, adaptation, lookahead, ILOS gain, turn rate rad/s, heading lag): 11 parameter reads
         that would otherwise be repeated at 50 Hz although they change only on a PARAM_SET."""
         p = self.params
-        self._settings = (self.adaptation(), p["MARV_LOS_LA"], p["MARV_ILOS_KI"],
+        self._settings = (p.get_int("MARV_GUIDANCE"), self.adaptation(), p["MARV_LOS_LA"], p["MARV_ILOS_KI"],
                           math.radians(p["MARV_TURN_RATE"]), self.heading_lag())
         return self._settings
 
     def observe(self, nav: NavState) -> None:
         """Track the crab angle (course over ground minus heading) that current and wind cause."""
-        dt = 0.0 if self._crab_t is None else min(max(nav.t - self._crab_t, 0.0), 1.0)
+        dt = 0.0 if self._crab_t is None else clamp(nav.t - self._crab_t, 0.0, 1.0)
         self._crab_t = nav.t
         isfinite = math.isfinite
         if nav.sog < CRAB_MIN_SOG or abs(nav.r) > CRAB_MAX_R or not (
@@ -52,7 +53,7 @@ class Guidance:
             return
         beta = wrap_pi(math.atan2(nav.vel_e, nav.vel_n) - nav.psi)
         self.crab += dt / (CRAB_TAU + dt) * (beta - self.crab)
-        self.crab = min(max(self.crab, -CRAB_MAX), CRAB_MAX)
+        self.crab = clamp(self.crab, -CRAB_MAX, CRAB_MAX)
 
     def adaptation(self) -> Adaptation:
         p = self.params
@@ -64,11 +65,10 @@ class Guidance:
             law.reset()
 
     def update(self, t: float, p: Point, psi: float, leg: Leg) -> GuidanceOutput:
-        kind = self.params.get_int("MARV_GUIDANCE")
+        kind, a, lookahead, ki, turn_rate, lag = self._settings or self._read_settings()
         if kind != self.active:
             self.laws[kind].reset()
             self.active = kind
-        a, lookahead, ki, turn_rate, lag = self._settings or self._read_settings()
         if kind == THESIS:
             return self.laws[THESIS].update(t, p, psi, leg, a)
         return self.laws[kind].update(t, p, psi, leg, a, lookahead, ki, turn_rate, lag, self.crab)

@@ -33,6 +33,7 @@ import math
 
 from marv_autopilot.guidance.base import (Adaptation, GuidanceOutput, Leg, Point, bridge_angle,
                                           heading_error, heading_error_speed, turn_reduction)
+from marv_autopilot.limits import clamp
 
 
 HAIRPIN = math.radians(120.0)   # turns sharper than this are hairpins (no usable bisector)
@@ -69,7 +70,7 @@ class LosGuidance:
             self._dist = None
             self._geometry = self._leg_geometry(leg)
             self._turn_key = None
-        dt = 0.0 if self._t is None else min(max(t - self._t, 0.0), 1.0)
+        dt = 0.0 if self._t is None else clamp(t - self._t, 0.0, 1.0)
         self._t = t
         length, pi_p, c_p, s_p, alpha, hairpin, pi_n, c_n, s_n, bn, be = self._geometry
         to_n, to_e = leg.end[0] - p[0], leg.end[1] - p[1]
@@ -90,7 +91,7 @@ class LosGuidance:
             lead = y_e + kappa * self.y_int
             self.y_int += dt * lookahead**2 * y_e / (lookahead**2 + lead**2)
             bound = lookahead / kappa  # at most 45 deg of correction
-            self.y_int = min(max(self.y_int, -bound), bound)
+            self.y_int = clamp(self.y_int, -bound, bound)
         crab = crab if self.integral else 0.0
         psi_d = pi_p - math.atan((y_e + kappa * self.y_int) / lookahead) - crab
         b_v = leg.speed
@@ -182,7 +183,7 @@ class LosGuidance:
         if self._v is None:
             self._v = v_r
         step = rate * dt
-        self._v += min(max(v_r - self._v, -step), step)
+        self._v += clamp(v_r - self._v, -step, step)
         return self._v
 
     @staticmethod
