@@ -64,9 +64,15 @@ def start_writer(state: Path, k: int) -> subprocess.Popen:
 
 
 def completed(lines: list[str]) -> dict[str, int]:
+    """The last version of each store the writer reported done. The kill may tear the last
+    report line (seen once in a CI run: a one-word line); that version's write had finished, and the next one
+    is the write in flight the check allows for."""
     done: dict[str, int] = {}
-    for line in lines:
-        kind, k = line.split()
+    for n, line in enumerate(lines):
+        words = line.split()
+        if len(words) != 2 and n == len(lines) - 1:
+            break
+        kind, k = words
         done[kind] = int(k)
     return done
 
