@@ -92,35 +92,34 @@ def test_a_mavlink1_only_peer_is_answered_in_mavlink1_and_others_in_mavlink2():
         v1.close(), v2.close(), link.close()
 
 
-def test_udpout_sends_before_hearing_anything_and_hears_the_replies():
+@pytest.fixture
+def udpout():
+    """A ground station's socket and a vehicle link sending to it (udpout)."""
     gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     gcs.bind(("127.0.0.1", 0))
     gcs.settimeout(2.0)
     link = open_link(f"udpout:127.0.0.1:{gcs.getsockname()[1]}", 1, 1)
-    try:
+    yield gcs, link
+    gcs.close(), link.close()
+
+
+def test_udpout_sends_before_hearing_anything_and_hears_the_replies(udpout):
+    gcs, link = udpout
+    link.send(mav.MAVLink_heartbeat_message(11, 3, 1, 4, 3, 3))
+    data, addr = gcs.recvfrom(300)
+    assert parse_all(data)[0].get_srcSystem() == 1
+    gcs.sendto(gcs_heartbeat(gcs_encoder()), addr)
+    assert [m.get_type() for _p, m in receive_until(link, 1)] == ["HEARTBEAT"]
+
+
+def test_each_packet_on_a_link_carries_the_next_sequence_number_so_losses_show(udpout):
+    gcs, link = udpout
+    parser, seqs = mav.MAVLink(None), []
+    for _ in range(300):          # past the wrap at 256
         link.send(mav.MAVLink_heartbeat_message(11, 3, 1, 4, 3, 3))
-        data, addr = gcs.recvfrom(300)
-        assert parse_all(data)[0].get_srcSystem() == 1
-        gcs.sendto(gcs_heartbeat(gcs_encoder()), addr)
-        assert [m.get_type() for _p, m in receive_until(link, 1)] == ["HEARTBEAT"]
-    finally:
-        gcs.close(), link.close()
-
-
-def test_each_packet_on_a_link_carries_the_next_sequence_number_so_losses_show():
-    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    gcs.bind(("127.0.0.1", 0))
-    gcs.settimeout(2.0)
-    link = open_link(f"udpout:127.0.0.1:{gcs.getsockname()[1]}", 1, 1)
-    try:
-        parser, seqs = mav.MAVLink(None), []
-        for _ in range(300):          # past the wrap at 256
-            link.send(mav.MAVLink_heartbeat_message(11, 3, 1, 4, 3, 3))
-            seqs += [m.get_seq() for m in parser.parse_buffer(gcs.recvfrom(65535)[0]) or []]
-        assert seqs == [k % 256 for k in range(300)]
-        assert parser.total_receive_errors == 0
-    finally:
-        gcs.close(), link.close()
+        seqs += [m.get_seq() for m in parser.parse_buffer(gcs.recvfrom(65535)[0]) or []]
+    assert seqs == [k % 256 for k in range(300)]
+    assert parser.total_receive_errors == 0
 
 
 def test_tcp_server_accepts_several_clients_and_tcp_client_connects():
