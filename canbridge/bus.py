@@ -16,6 +16,13 @@ from can.interfaces.virtual import VirtualBus
 
 LOG_EXTENSIONS = (".log", ".asc", ".blf")
 
+# A receiver's copy of a frame is built by setting these slots on a bare Message, at half the
+# cost of Message.__init__; only while they are all the slots python-can's Message has.
+_MESSAGE_SLOTS = frozenset(("__weakref__", "arbitration_id", "bitrate_switch", "channel", "data", "dlc",
+                            "error_state_indicator", "is_error_frame", "is_extended_id", "is_fd",
+                            "is_remote_frame", "is_rx", "timestamp"))
+_BARE_MESSAGES = frozenset(can.Message.__slots__) == _MESSAGE_SLOTS
+
 
 class CanBusError(RuntimeError):
     """The bus cannot be opened (or logged); the message says why, so ``marv run`` can refuse."""
@@ -150,11 +157,24 @@ class LightVirtualBus(VirtualBus):
         for bus_queue in self.channel:
             if bus_queue is self.queue and not self.receive_own_messages:
                 continue
-            # positional, in Message's documented order: timestamp, arbitration_id, is_extended_id,
-            # is_remote_frame, is_error_frame, channel, dlc, data, is_fd, is_rx, bitrate_switch, esi
-            copy = can.Message(timestamp, frame_id, is_extended_id, is_remote_frame, is_error_frame,
-                               self.channel_id, dlc, data, is_fd, bus_queue is not self.queue,
-                               bitrate_switch, error_state_indicator)
+            if _BARE_MESSAGES:   # what Message.__init__ sets (check=False, dlc given)
+                copy = object.__new__(can.Message)
+                copy.timestamp = timestamp
+                copy.arbitration_id = frame_id
+                copy.is_extended_id = is_extended_id
+                copy.is_remote_frame = is_remote_frame
+                copy.is_error_frame = is_error_frame
+                copy.channel = self.channel_id
+                copy.is_fd = is_fd
+                copy.is_rx = bus_queue is not self.queue
+                copy.bitrate_switch = bitrate_switch
+                copy.error_state_indicator = error_state_indicator
+                copy.data = bytearray() if is_remote_frame else bytearray(data)
+                copy.dlc = dlc
+            else:   # positional, in Message's documented order
+                copy = can.Message(timestamp, frame_id, is_extended_id, is_remote_frame, is_error_frame,
+                                   self.channel_id, dlc, data, is_fd, bus_queue is not self.queue,
+                                   bitrate_switch, error_state_indicator)
             if bus_queue.maxsize > 0:
                 try:
                     bus_queue.put(copy, block=True, timeout=timeout)

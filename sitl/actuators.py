@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from itertools import islice
 
 NCU_LOOP_S = 0.017
 """NCU main loop: one velocity command to the stepper driver per pass."""
@@ -88,7 +87,9 @@ class SteeringActuator:
     @property
     def measured_deg(self) -> float:
         """The NCU's filtered feedback angle (what log1NCU and the CAN status report)."""
-        return sum(islice(self._samples, NCU_SAMPLES_PER_LOOP)) / NCU_SAMPLES_PER_LOOP
+        s = self._samples
+        # sum(islice(s, 5)) / 5 term by term (sum adds floats to 0.0 in order): a third cheaper
+        return (0.0 + s[0] + s[1] + s[2] + s[3] + s[4]) / NCU_SAMPLES_PER_LOOP
 
     def step(self, target_deg: float, dt: float) -> float:
         """Run the NCU for ``dt`` seconds towards ``target_deg``; return the true angle."""
@@ -97,38 +98,37 @@ class SteeringActuator:
         if not dt >= 0.0:
             raise ValueError(f"dt must be >= 0, got {dt!r}")
         remaining = dt
-        until = self._until_sample   # kept in a local between samples: this runs ~160 times a second
+        # the state is kept in locals between samples: this runs ~160 times a simulated second
+        until, angle, rate, rate_cmd = self._until_sample, self._angle, self._rate, self._rate_cmd
+        accel, limit = self._accel, self.limit_deg
         while remaining > 1e-12:
             h = remaining if remaining <= until else until
-            if self._rate or self._rate_cmd:   # at rest and told to stay (the deadband) nothing moves
-                self._move(h)
+            if rate or rate_cmd:   # at rest and told to stay (the deadband) nothing moves
+                # the driver ramps the stepper towards the commanded rate at its acceleration
+                dv = rate_cmd - rate
+                if abs(dv) <= accel * h:
+                    # reach the commanded rate within h: integrate the ramp, then the constant part
+                    t_ramp = abs(dv) / accel
+                    angle += rate * t_ramp + 0.5 * dv * t_ramp + rate_cmd * (h - t_ramp)
+                    rate = rate_cmd
+                else:
+                    a = math.copysign(accel, dv)
+                    angle += rate * h + 0.5 * a * h * h
+                    rate += a * h
+                if abs(angle) > limit:
+                    angle = math.copysign(limit, angle)
+                    rate = 0.0
             remaining -= h
             until -= h
             if until <= 1e-12:   # the next sample of the angle into the ring buffer
-                self._samples.append(self._angle)
+                self._samples.append(angle)
                 until += self._sample_dt
                 self._sample_index = index = (self._sample_index + 1) % NCU_SAMPLES_PER_LOOP
                 if index == 0:   # every fifth sample the firmware's loop sets the stepper rate
                     e = target_deg - self.measured_deg
-                    self._rate_cmd = 0.0 if abs(e) < NCU_DEADBAND_DEG else NCU_GAIN * e * self._deg_per_microstep
-        self._until_sample = until
-        return self._angle
-
-    def _move(self, h: float) -> None:
-        dv = self._rate_cmd - self._rate
-        max_dv = self._accel * h
-        if abs(dv) <= max_dv:
-            # reach the commanded rate within h: integrate the ramp, then the constant part
-            t_ramp = abs(dv) / self._accel
-            self._angle += self._rate * t_ramp + 0.5 * dv * t_ramp + self._rate_cmd * (h - t_ramp)
-            self._rate = self._rate_cmd
-        else:
-            a = math.copysign(self._accel, dv)
-            self._angle += self._rate * h + 0.5 * a * h * h
-            self._rate += a * h
-        if abs(self._angle) > self.limit_deg:
-            self._angle = math.copysign(self.limit_deg, self._angle)
-            self._rate = 0.0
+                    rate_cmd = 0.0 if abs(e) < NCU_DEADBAND_DEG else NCU_GAIN * e * self._deg_per_microstep
+        self._until_sample, self._angle, self._rate, self._rate_cmd = until, angle, rate, rate_cmd
+        return angle
 
 
 class ThrottleActuator:

@@ -44,6 +44,8 @@ _NO_SOURCE, _RCU, _ACU, _TESTING = CommandSource.NONE, CommandSource.RCU, Comman
 _ER, _OK, _NC = UnitState.ER, UnitState.OK, UnitState.NC
 _UNIT_STATES = (_ER, _OK, _NC)                       # by value
 _REQ_SENT, _STOPPED = ScenarioState.REQ_SENT, ScenarioState.STOPPED
+_FAULT, _FINISHED = ScenarioState.FAULT, ScenarioState.FINISHED
+_SCENARIO_STATES = tuple(ScenarioState)              # by value: ScenarioState(v) costs ~1 us
 _SOURCES = (_NO_SOURCE, _RCU, _ACU, _TESTING)        # by value
 
 COMMAND_TIMEOUT_S = 0.3
@@ -241,28 +243,36 @@ class Pdu(Unit):
             return []
         frames = list(self.rx)
         self.rx.clear()
-        if not self.sim.options.ocu_flood or not self.sim.ocu.powered(t) or self.sim.ocu.fault == "silent":
+        ocu = self.sim.ocu
+        if not self.sim.options.ocu_flood or t < ocu.off_until or ocu.fault == "silent":   # no flood
             return frames
         # The OCU's 1319 frames since the last drain, one per pass, share the ring: a frame is
-        # still there only if fewer than rx_size frames (floods or others) arrived after it.
+        # still there only if fewer than rx_size frames (floods or others) arrived after it. The
+        # frames came in time order, so the ones overwritten are the oldest: once one is kept,
+        # so are all after it. (Conditionals rather than max(): this runs ~100 times a second.)
         first = math.ceil(flood_from / OCU_PASS_S - 1e-9)
         last = math.floor(t / OCU_PASS_S + 1e-9)
-        kept = []
-        for i, frame in enumerate(frames):   # in arrival order
-            floods_after = max(0, last - max(first, math.floor(frame[0] / OCU_PASS_S + 1e-9) + 1) + 1)
-            if floods_after + len(frames) - 1 - i < self.rx_size:
-                kept.append(frame)
-            else:
-                self.lost_frames.append(frame)
-        return kept
+        later = len(frames) - 1 - self.rx_size   # + floods_after - i: < 0 if frames[i] is kept
+        for i, frame in enumerate(frames):
+            flooded_from = math.floor(frame[0] / OCU_PASS_S + 1e-9) + 1
+            floods_after = last - (first if first > flooded_from else flooded_from) + 1
+            if (floods_after if floods_after > 0 else 0) + later - i < 0:
+                if not i:
+                    return frames
+                self.lost_frames.extend(frames[:i])
+                return frames[i:]
+        self.lost_frames.extend(frames)
+        return []
 
     def loop(self, t: float) -> None:
+        # mode and latch in locals, CommandLatch.timed_out inlined: ~100 passes a simulated second
         commands: list[CommandSource] = []
+        mon = self.monitors
         for _, fid, data in self._drain(t):
             if fid >> 5 == 40:
                 unit = codec.HEARTBEAT_UNIT.get(fid)
-                if unit in self.monitors:
-                    self.monitors[unit].heard(t, data)
+                if unit in mon:
+                    mon[unit].heard(t, data)
                     self.stale_check = min(self.stale_check, t + NC_TIMEOUT_S - 1e-9)
             elif fid in _CMD_SOURCE:
                 commands.append(_CMD_SOURCE[fid])
@@ -272,13 +282,14 @@ class Pdu(Unit):
                     return
         if t >= self.stale_check:
             self.stale_check = self._expire(t)
-        v = LINE_V if self.sim.line_on else 0.0
-        self.sense_v += self.k_filter * self.loop_s * (v - self.sense_v)
-        rising, falling = self.sense_v > RISING_V, self.sense_v < FALLING_V
-        timeout = self.latch.timed_out(t)
-        src = self.latch.source
-        mon = self.monitors
-        if self.mode == _STANDBY:
+        sense_v = self.sense_v
+        self.sense_v = sense_v = sense_v + self.k_filter * self.loop_s * (
+            (LINE_V if self.sim.line_on else 0.0) - sense_v)
+        latch = self.latch
+        src = latch.source
+        timeout = src is not _NO_SOURCE and t - latch.last_t > COMMAND_TIMEOUT_S
+        mode = self.mode
+        if mode is _STANDBY:
             for source, unit in ((_ACU, "ACU"), (_RCU, "RCU")):
                 if (src == source and mon["NCU"].state == mon["TCU"].state == mon[unit].state == _OK
                         and mon["NCU"].source == mon["TCU"].source == source):
@@ -286,30 +297,30 @@ class Pdu(Unit):
                     break
             else:
                 if timeout:
-                    self.latch.source = _NO_SOURCE                         # rule 6
-                elif rising:
+                    latch.source = _NO_SOURCE                              # rule 6
+                elif sense_v > RISING_V:
                     self._error()                                          # rule 9
-        elif self.mode == _ENABLED:
-            if rising:
-                if src == _NO_SOURCE:
+        elif mode is _ENABLED:
+            if sense_v > RISING_V:
+                if src is _NO_SOURCE:
                     self._error()
                 else:
                     self.mode = _RUNNING                                   # rule 3
             elif timeout:
                 self.mode, self.relay = _STANDBY, False                    # rule 7
-                self.latch.source = _NO_SOURCE
-        elif self.mode == _RUNNING:
-            commander = "ACU" if src == _ACU else "RCU"
-            if falling:
+                latch.source = _NO_SOURCE
+        elif mode is _RUNNING:
+            commander = "ACU" if src is _ACU else "RCU"
+            if sense_v < FALLING_V:
                 self.mode, self.relay = _STANDBY, False                    # rule 4
-                self.latch.source = _NO_SOURCE
+                latch.source = _NO_SOURCE
             elif timeout:
                 self._error()                                              # rule 5
             elif not mon["NCU"].state == mon["TCU"].state == mon[commander].state == _OK:
                 self._error()                                              # rule 8
-        if self.mode != _ERROR:
+        if commands and self.mode is not _ERROR:
             for source in commands:
-                if not self.latch.receive(t, source):
+                if not latch.receive(t, source):
                     self._error()
                     break
         if self.sim.options.pdu_transmits:
@@ -381,42 +392,47 @@ class DriveUnit(Unit):
         return True
 
     def loop(self, t: float) -> None:
+        # mode and latch in locals, CommandLatch.timed_out inlined: ~160 passes a simulated second
         rx = self.rx
         if rx:
             frames = list(rx)
             rx.clear()
         else:
             frames = ()
-        v = LINE_V if self.sim.line_on else 0.0
-        self.sense_v += self.k_filter * self.loop_s * (v - self.sense_v)
-        rising, falling = self.sense_v > RISING_V, self.sense_v < FALLING_V
-        timeout = self.latch.timed_out(t)
-        if self.mode == _STANDBY:
-            if rising:
-                if self.latch.source == _NO_SOURCE or not self.start(t):
+        sense_v = self.sense_v
+        self.sense_v = sense_v = sense_v + self.k_filter * self.loop_s * (
+            (LINE_V if self.sim.line_on else 0.0) - sense_v)
+        latch = self.latch
+        timeout = latch.source is not _NO_SOURCE and t - latch.last_t > COMMAND_TIMEOUT_S
+        mode = self.mode
+        if mode is _STANDBY:
+            if sense_v > RISING_V:
+                if latch.source is _NO_SOURCE or not self.start(t):
                     self.enter_error(t)
                 else:
                     self.mode = _RUNNING
                     self.command = (0.0, 0.0, 0.0)   # nothing from before this run carries over
             elif timeout:
-                self.latch.source = _NO_SOURCE
-        elif self.mode == _RUNNING:
-            if falling:
+                latch.source = _NO_SOURCE
+        elif mode is _RUNNING:
+            if sense_v < FALLING_V:
                 self.mode = _STANDBY
-                self.latch.source = _NO_SOURCE
+                latch.source = _NO_SOURCE
             elif timeout:
                 self.enter_error(t)
-        if self.mode != _ERROR:
+        mode = self.mode
+        if frames and mode is not _ERROR:
             for _, fid, data in frames:
                 source = _CMD_SOURCE.get(fid)
                 if source is None:
                     continue
-                if not self.latch.receive(t, source):
+                if not latch.receive(t, source):
                     self.enter_error(t)
+                    mode = _ERROR
                     break
-                if self.mode == _RUNNING and len(data) >= 6:
+                if mode is _RUNNING and len(data) >= 6:
                     self.command = codec.decode_steering(data[:6])
-        state = (self.mode == _ERROR, self.latch.source)
+        state = (mode is _ERROR, latch.source)
         if t >= self.next_hb - 1e-9 or state != self.hb_sent:
             self.send_heartbeat(t)
             self.hb_sent = state
@@ -453,8 +469,8 @@ class Ncu(DriveUnit):
         return frame_id >> 5 == 1 or (frame_id == codec.CONFIG_NCU and self.sim.options.ncu_honours_config)
 
     def loop(self, t: float) -> None:
-        for _, fid, data in [f for f in self.rx if f[1] == codec.CONFIG_NCU] if self.rx else ():
-            if len(data) >= 5 and data[0] <= 2:
+        for _, fid, data in self.rx:   # read in place: DriveUnit.loop drains the ring
+            if fid == codec.CONFIG_NCU and len(data) >= 5 and data[0] <= 2:
                 key = ("MAX_CURRENT", "FULLSTEP_RESOLUTION", "MAX_ACCELERATION")[data[0]]
                 self.requested_config[key] = int.from_bytes(data[1:5], "big")
         DriveUnit.loop(self, t)   # not super(): a super object per pass, ~60 a simulated second
@@ -503,7 +519,10 @@ class Tcu(DriveUnit):
 
     @property
     def rps_pct(self) -> float:
-        return min(self.command[1] * TCU_CALIBRATION, 100.0) if self.mode == _RUNNING else 0.0
+        if self.mode != _RUNNING:
+            return 0.0
+        rps = self.command[1] * TCU_CALIBRATION   # as aps_pct
+        return 100.0 if 100.0 < rps else rps
 
     def transmit_logs(self, t: float) -> None:
         if t < self.next_log - 1e-9:
@@ -645,30 +664,34 @@ class Ocu(Unit):
         self.errored = True
 
     def loop(self, t: float) -> None:
-        self.passes += self.loop_s / OCU_PASS_S
-        passes = int(self.passes)
-        self.passes -= passes
+        # sim, options and states in locals: ~100 passes a simulated second
+        passes = self.passes + self.loop_s / OCU_PASS_S
+        n = int(passes)
+        self.passes = passes - n
         rx = self.rx
         if rx:
-            for _ in range(min(passes, len(rx))):
+            for _ in range(n if n < len(rx) else len(rx)):
                 _, fid, data = rx.popleft()
                 self._decode(t, fid, data)
-        if self.sim.options.ocu_flood_on_bus:
-            for _ in range(passes):   # the PDU's ring already has them at their exact times
+        sim = self.sim
+        options = sim.options
+        if options.ocu_flood_on_bus:
+            for _ in range(n):   # the PDU's ring already has them at their exact times
                 self.send(t, codec.OCU_LOOP_TICK, b"\x04", local=False)
-        line = self.sim.line_on
-        if line != self.indicator and t - self.indicator_since >= OCU_INDICATOR_S:
-            self.indicator = line
-        if line == self.indicator:
+        line, indicator = sim.line_on, self.indicator
+        if line != indicator and t - self.indicator_since >= OCU_INDICATOR_S:
+            self.indicator = indicator = line
+        if line == indicator:
             self.indicator_since = t
-        if self.sim.options.ocu_sends_39 and t >= self.next_39 - 1e-9:
-            self.send(t, codec.STATUS_12V_AUTO_TEMP, codec.encode_u8(int(self.indicator)))
+        if options.ocu_sends_39 and t >= self.next_39 - 1e-9:
+            self.send(t, codec.STATUS_12V_AUTO_TEMP, codec.encode_u8(int(indicator)))
             self.next_39 = t + 0.1
         if t >= self.next_hb - 1e-9:
             self.send_heartbeat(t)
-        if self.local_state == _REQ_SENT and t - self.req_sent_t > 5.0:
-            self.local_state = _STOPPED
-        if self.local_state == _STOPPED:
+        local_state = self.local_state
+        if local_state is _REQ_SENT and t - self.req_sent_t > 5.0:
+            self.local_state = local_state = _STOPPED
+        if local_state is _STOPPED:
             if self.stopped_since is None:
                 self.stopped_since = t
             elif t - self.stopped_since >= 5.0:   # the display forgets a finished run
@@ -733,20 +756,20 @@ class Ocu(Unit):
             self.logging_state = data[0]
 
     def _acu_state(self, t: float, state: int) -> None:
-        if state > ScenarioState.REQ_SENT:
+        if state > _REQ_SENT:
             return   # not a state the panel knows
-        state = ScenarioState(state)
+        state = _SCENARIO_STATES[state]   # ~10 a simulated second
         self.acu_state = state
-        if self.local_state == ScenarioState.REQ_SENT and state == ScenarioState.STOPPED:
+        if self.local_state == _REQ_SENT and state == _STOPPED:
             return  # ignored until the 5 s fallback
         self.local_state = state
-        if state == ScenarioState.FAULT and self.buzzed_for != state:
+        if state == _FAULT and self.buzzed_for != state:
             self.send(t, codec.BUZZER_OCU, b"\x02")
             self.buzzed_for = state
-        elif state == ScenarioState.FINISHED and self.buzzed_for != state:
+        elif state == _FINISHED and self.buzzed_for != state:
             self.send(t, codec.BUZZER_OCU, b"\x03")
             self.buzzed_for = state
-        elif state == ScenarioState.STOPPED:
+        elif state == _STOPPED:
             self.buzzed_for = None
 
     # operator's panel actions
@@ -784,6 +807,7 @@ class DbwSimulation:
             [e for e in events if not isinstance(e, OperatorEvent)])
         self.script.sort(key=lambda e: e.t)
         self.line_on = False
+        self._line_relay: bool | None = None   # the relay the operator was last asked about
         self.t = 0.0
         self.pdu, self.ncu, self.tcu = Pdu(self), Ncu(self), Tcu(self)
         self.rcu, self.ocu, self.ucu = Rcu(self), Ocu(self), Ucu(self)
@@ -859,7 +883,8 @@ class DbwSimulation:
             raise ValueError(f"time went backwards or is not a number: {t} after {self.t}")
         self._receive()
         queue, units, script = self._queue, self.units, self.script
-        pdu, ncu, line_on = self.pdu, self.ncu, self.operator.line_on
+        pdu, ncu, operator = self.pdu, self.ncu, self.operator
+        line_on, line_relay = operator.line_on, self._line_relay
         heapreplace = heapq.heapreplace
         while True:
             tl, index = queue[0]
@@ -871,11 +896,19 @@ class DbwSimulation:
             unit = units[index]
             if unit is ncu:
                 self._advance_nozzle(tl)   # the target changes only in the NCU's own loop
-            self.line_on = line_on(tl, pdu.relay and tl >= pdu.off_until)
+            # 12 V Auto before every pass, and after the PDU's; the operator is asked only when
+            # the relay changed or their answer may have (see Operator.steady_until)
+            relay = pdu.relay and tl >= pdu.off_until
+            if relay is not line_relay or tl >= operator.steady_until:
+                self.line_on = line_on(tl, relay)
+                self._line_relay = line_relay = relay
             if unit.rx or tl >= unit.idle_until:   # a sleeping unit's pass would do nothing
                 unit.run(tl)
             if unit is pdu:
-                self.line_on = line_on(tl, pdu.relay and tl >= pdu.off_until)
+                relay = pdu.relay and tl >= pdu.off_until
+                if relay is not line_relay or tl >= operator.steady_until:
+                    self.line_on = line_on(tl, relay)
+                    self._line_relay = line_relay = relay
             unit.next_loop = next_loop = tl + unit.loop_s
             heapreplace(queue, (next_loop, index))
         self._advance_nozzle(t)
@@ -884,8 +917,9 @@ class DbwSimulation:
     def _advance_nozzle(self, t: float) -> None:
         dt = t - self._actuator_t
         if dt > 0:
-            if self.ncu.motor_moves:
-                self.ncu.actuator.step(self.ncu.target_deg, dt)
+            ncu = self.ncu
+            if ncu.motor_moves:
+                ncu.actuator.step(ncu.target_deg, dt)
             self._actuator_t = t
 
     def _apply(self, event: OperatorEvent) -> None:

@@ -10,6 +10,7 @@ unit faults at given times.
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 from typing import Iterable
@@ -96,6 +97,10 @@ class Operator:
 
     12 V Auto is on when the PDU's relay is closed, the pedal is held and blue has been pressed
     since the relay closed (the latch drops with the relay, the pedal or red).
+
+    ``steady_until``: before this time ``line_on`` with the relay of its last call gives the
+    same answer and changes nothing, unless one of the operator's methods is called meanwhile.
+    The DbW scheduler needs the line before every unit pass and asks only when it may have changed.
     """
 
     def __init__(self, reaction_s: float = 0.8, cooperative: bool = True) -> None:
@@ -106,34 +111,43 @@ class Operator:
         self.pedal = True
         self.engaged = False
         self._relay_since: float | None = None
+        self.steady_until = -math.inf
 
     def line_on(self, t: float, relay: bool) -> bool:
         """Whether 12 V Auto is on the line at ``t`` given the PDU's relay."""
+        self.steady_until = math.inf   # unless still waiting to press blue, below
         if not relay:
             self._relay_since = None
             self.engaged = False
             return False
         if self._relay_since is None:
             self._relay_since = t
-        if self.engaged:   # latched: only the pedal matters now (asked ~1000 times a simulated second)
+        if self.engaged:   # latched: only the pedal matters now
             return self.pedal
-        if self.cooperative and self.pedal and t - self._relay_since >= self.reaction_s:
-            self.engaged = True
+        if self.cooperative and self.pedal:
+            if t - self._relay_since >= self.reaction_s:
+                self.engaged = True
+            else:   # early rather than late: the press itself is decided above
+                self.steady_until = self._relay_since + self.reaction_s - 1e-6
         return self.engaged and self.pedal
 
     def engage(self, relay: bool) -> None:
         self.pedal = True
         self.cooperative = True
         self.engaged = relay
+        self.steady_until = -math.inf
 
     def takeover(self) -> None:
         self.pedal = False
         self.engaged = False
         self.cooperative = False
+        self.steady_until = -math.inf
 
     def red_button(self) -> None:
         self.engaged = False
         self.cooperative = False
+        self.steady_until = -math.inf
 
     def hold_pedal(self) -> None:
         self.pedal = True
+        self.steady_until = -math.inf

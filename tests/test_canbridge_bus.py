@@ -102,6 +102,35 @@ def test_the_frame_sender_delivers_exactly_what_sending_a_standard_frame_deliver
             bus.shutdown()
 
 
+@pytest.mark.parametrize("frame", [
+    dict(arbitration_id=33, data=b"\x01\x02\x03\x04\x05\x06"),
+    dict(arbitration_id=0x18FF0001, is_extended_id=True, data=b"\xff"),
+    dict(arbitration_id=673, is_remote_frame=True, dlc=3),
+    dict(arbitration_id=1, is_error_frame=True),
+    dict(arbitration_id=5, is_fd=True, bitrate_switch=True, error_state_indicator=True, data=bytes(range(12))),
+], ids=["standard", "extended", "remote", "error", "fd"])
+def test_a_frame_reaches_a_reader_as_python_cans_own_virtual_bus_delivers_it(frame):
+    """The light bus builds each receiver's copy without Message's constructor: the copy must be
+    the same message, owning its data, whatever python-can version is installed."""
+    from can.interfaces.virtual import VirtualBus
+
+    channel = _channel()
+    light = open_bus("virtual", channel, preserve_timestamps=True)
+    own = VirtualBus(channel=channel, preserve_timestamps=True)
+    reader = open_bus("virtual", channel, preserve_timestamps=True)
+    try:
+        msg = can.Message(timestamp=4.5, **frame)
+        light.send(msg, timeout=0)
+        own.send(msg, timeout=0)
+        a, b = reader.recv(timeout=0), reader.recv(timeout=0)
+        assert type(a) is type(b) is can.Message
+        assert _fields(a) == _fields(b) and a.data is not b.data and a.data is not msg.data
+        assert isinstance(a.data, bytearray) and a.equals(b, timestamp_delta=0.0)
+    finally:
+        for bus in (light, own, reader):
+            bus.shutdown()
+
+
 def test_draining_gives_every_waiting_frame_in_order_and_leaves_the_queue_empty():
     channel = _channel()
     writer, reader = open_bus("virtual", channel), open_bus("virtual", channel)
