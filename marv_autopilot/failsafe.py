@@ -91,7 +91,8 @@ class FailsafeManager:
 
     def loop_limit(self) -> float:
         period = 1.0 / self.params["MARV_LOOP_HZ"]
-        return max(self.params["MARV_FS_LOOP_S"], LOOP_MIN_PERIODS * period)
+        limit, floor = self.params["MARV_FS_LOOP_S"], LOOP_MIN_PERIODS * period
+        return floor if floor > limit else limit   # max() without the builtin's call cost (every tick)
 
     # --- detection ---------------------------------------------------------------------------
     def _loop(self, t: float, inputs: Inputs) -> str | None:

@@ -15,8 +15,11 @@ from marv_autopilot.params import ParamStore
 from marv_autopilot.types import ActuatorCommand
 
 
+_NUMBER = (int, float)
+
+
 def _finite(x: float) -> bool:
-    return isinstance(x, (int, float)) and math.isfinite(x)
+    return isinstance(x, _NUMBER) and math.isfinite(x)
 
 
 def clamp(value: float, lo: float, hi: float) -> float:
@@ -52,8 +55,14 @@ class Limiter:
 
     def apply(self, command: ActuatorCommand, dt: float) -> ActuatorCommand:
         """The command as it may go to the DbW units, ``dt`` seconds after the previous one."""
-        throttle, steering, reverse = command.throttle_pct, command.steering_deg, command.reverse_pct
-        if not (_finite(throttle) and _finite(steering) and _finite(reverse)):
+        return self.limit(command.throttle_pct, command.steering_deg, command.reverse_pct, dt)
+
+    def limit(self, throttle: float, steering: float, reverse: float, dt: float) -> ActuatorCommand:
+        """``apply`` on the values of a command (the vehicle's controllers hand over plain floats)."""
+        isfinite = math.isfinite
+        # _finite() of each, written out: three calls fewer per tick
+        if not (isinstance(throttle, _NUMBER) and isfinite(throttle) and isinstance(steering, _NUMBER)
+                and isfinite(steering) and isinstance(reverse, _NUMBER) and isfinite(reverse)):
             self.rejected += 1
             throttle, reverse = 0.0, 0.0
             steering = steering if _finite(steering) else self.last_steering_deg

@@ -536,11 +536,11 @@ class Vehicle:
     def _failsafes(self, t: float, position_ok: bool) -> Decision:
         """Ask the failsafe manager and apply its action (it never acts once the operator has taken over)."""
         controlling = self._armed or self._want_control
+        mode = self.mode
+        # positional: passing six keywords costs as much as building the record (every tick)
         decision = self.failsafe.update(t, Inputs(
-            controlling=controlling, position_ok=position_ok,
-            needs_position=self.mode != INITIALISING and self.modes[self.mode].requires_position,
-            in_auto=self.mode == AUTO, dbw_problems=self._dbw_problems(self.dbw),
-            fence_breach=self.fence_breach()))
+            controlling, position_ok, mode != INITIALISING and self.modes[mode].requires_position,
+            mode == AUTO, self._dbw_problems(self.dbw), self.fence_breach()))
         for severity, text in decision.texts:
             self._text(severity, text)
         if not decision.action:   # Action.NONE: the usual tick
@@ -599,8 +599,8 @@ class Vehicle:
             if not self._engaged:
                 self.autopilot.engage(self.nav, self.last_output.command if self.last_output else ZERO_COMMAND)
                 self._engaged = True
-            raw = self.autopilot.update(speed_ref, heading_ref, self.nav)
-            command = self.limiter.apply(raw, dt)
+            throttle, steering = self.autopilot.outputs(speed_ref, heading_ref, self.nav)
+            command = self.limiter.limit(throttle, steering, 0.0, dt)
             self.autopilot.applied(command)
             speed_tracked = self.autopilot.surge.reference
         else:
@@ -611,17 +611,19 @@ class Vehicle:
         if g is not None:
             self._steered = g
         seq = self.sequencer
+        # positional, in field order: fifteen keywords would cost more than building the record
         out = VehicleOutput(
-            command=command, want_control=self._want_control, armed=self._armed, mode=self.mode,
-            mission_state=int(seq.state), mission_seq=seq.current, mission_total=seq.total,
-            failsafe=bool(self.failsafe.active), scenario_state=self._scenario_state(),
-            speed_ref=speed_ref, speed_tracked=speed_tracked, heading_ref=heading_ref,
-            xtrack=g.xtrack if g else 0.0, wp_dist=g.wp_dist if g else 0.0,
-            target_bearing=g.target_bearing if g else 0.0)
+            command, self._want_control, self._armed, self.mode,
+            int(seq.state), seq.current, seq.total,
+            bool(self.failsafe.active), self._scenario_state(),
+            speed_ref, speed_tracked, heading_ref,
+            g.xtrack if g else 0.0, g.wp_dist if g else 0.0, g.target_bearing if g else 0.0)
         self.last_output = out
         return out
 
     def _collect_sequencer_events(self, t: float) -> None:
+        if not self.sequencer.events:   # the usual tick: no drain, no new list
+            return
         for event in self.sequencer.drain():
             if isinstance(event, Reached):
                 self._events.append(ItemReached(event.seq))

@@ -209,3 +209,21 @@ def test_the_leg_follows_a_new_local_frame_and_a_new_speed_at_the_next_update():
     s.speed = 3.0
     assert s.update(0.06, (0.0, 0.0), moved).leg.speed == 3.0
     assert s.update(0.08, (0.0, 0.0), FRAME).leg.end == pytest.approx((100.0, 0.0), abs=0.01)
+
+
+
+def test_a_reused_leg_follows_a_parameter_change_and_the_jump_counters():
+    params = ParamStore()
+    s = Sequencer(params)
+    s.load(mission(lambda q: wp(q, 100, 0), lambda q: item(q, DO_JUMP, p1=1, p2=2), lambda q: wp(q, 0, 100)))
+    s.start(0.0, (0.0, 0.0), FRAME)
+    assert s.update(0.0, (0.0, 0.0), FRAME).leg.radius == params["WP_RADIUS"]
+    params.set("WP_RADIUS", 9.0, persist=False)
+    assert s.update(0.02, (1.0, 0.0), FRAME).leg.radius == 9.0
+    nexts = []
+    for k in range(2):   # item 1 again and again: the same leg, but the look-ahead runs out of jumps
+        s.leg_reached(1.0 + k, (100.0, 0.0), FRAME)
+        nexts.append((s.current, s.update(1.0 + k, (100.0, 0.0), FRAME).leg.next))
+    assert [c for c, _ in nexts] == [1, 1]
+    assert nexts[0][1] == pytest.approx((100.0, 0.0), abs=0.01)
+    assert nexts[1][1] == pytest.approx((0.0, 100.0), abs=0.01)

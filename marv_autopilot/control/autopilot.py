@@ -115,6 +115,11 @@ class Autopilot:
         self.heading.reset(nav.psi, nav.r, command.steering_deg)
 
     def update(self, speed_ref: float, heading_ref: float, nav: NavState) -> ActuatorCommand:
+        return ActuatorCommand(*self.outputs(speed_ref, heading_ref, nav))
+
+    def outputs(self, speed_ref: float, heading_ref: float, nav: NavState) -> tuple[float, float]:
+        """(throttle %, steering deg) before limits: ``update`` without a command built only for
+        the limiter to take apart again (the vehicle's tick, at 50 Hz)."""
         if self._stale:
             self._stale = False
             self._rebuild_bumpless()
@@ -122,7 +127,7 @@ class Autopilot:
             self.heading.set_gains(self._scheduled_heading_gains(nav.u))
         throttle = self.surge.update(speed_ref, nav.u)
         steering = self.heading.update(heading_ref, nav.psi, nav.r)
-        return ActuatorCommand(throttle, steering)
+        return throttle, steering
 
     def applied(self, command: ActuatorCommand) -> None:
         """The command after ``limits``: the anti-windup acts on the difference."""

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from marv_autopilot.vehicle import Vehicle
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)   # not frozen: one per control tick, and a frozen one costs five times as much to build
 class Steer:
     """Follow a speed and heading reference (through the surge and heading regulators)."""
 
