@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 
 class NavSource(enum.IntEnum):
@@ -19,9 +20,12 @@ class NavSource(enum.IntEnum):
     EKF = 2
 
 
-@dataclass(frozen=True, slots=True)
-class NavState:
-    """The navigation state the vehicle acts on, in local NED about the reference position."""
+class NavState(NamedTuple):
+    """The navigation state the vehicle acts on, in local NED about the reference position.
+
+    Immutable; a NamedTuple rather than a frozen dataclass because the navigator builds one per
+    control tick and a frozen dataclass's ``__init__`` sets each of the 15 fields through
+    ``object.__setattr__`` (five times the cost)."""
 
     t: float
     north: float

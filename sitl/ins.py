@@ -214,7 +214,7 @@ class InsSimulator:
         pos_err = self._pos_err
         pos_err[0] += -a * pos_err[0] + k * nz[0]
         pos_err[1] += -a * pos_err[1] + k * nz[1]
-        since = self._outage_since(t)
+        since = self._outage_since(t) if self.faults else None   # (no call per frame without faults)
         if since is None:
             self._drift_v = self._drift_p = _NO_DRIFT
         else:  # dead reckoning without GNSS: the velocity error grows, the position follows
@@ -229,7 +229,7 @@ class InsSimulator:
         ve = s * ub + c * vb + sv * nz[3] + drift_v[1]
         n_imu = north + c * lx - s * ly + pos_err[0] + drift_p[0]
         e_imu = east + s * lx + c * ly + pos_err[1] + drift_p[1]
-        lat, lon = self._to_geodetic(n_imu, e_imu)
+        lat, lon = self._to_geodetic(n_imu, e_imu)   # floats (NedToGeodetic's anchor is)
         status = self._status_word(t)
         us = int(round(t * 1e6)) & 0xFFFFFFFF
         yaw = (psi + syaw * nz[4] + math.pi) % (2 * math.pi) - math.pi
@@ -241,7 +241,7 @@ class InsSimulator:
         # IMU_DATA, EKF_EULER, EKF_NAV: the fields of ImuData, EkfEuler and EkfNav in payload order
         return (_IMU.pack(us, 0x03FF, ax, ay, -G, 0.0, 0.0, gz, 30.0, ax, ay, -G, 0.0, 0.0, gz)
                 + _EULER.pack(us, 0.0, 0.0, yaw, 0.003, 0.003, self._yaw_std, status)
-                + _NAV.pack(us, vn, ve, 0.0, sv, sv, 2 * sv, float(lat), float(lon), 0.0, 38.0,
+                + _NAV.pack(us, vn, ve, 0.0, sv, sv, 2 * sv, lat, lon, 0.0, 38.0,
                             pstd, pstd, 2 * pstd, status))
 
     def _gnss_frames(self, t: float, north: float, east: float, psi: float, u: float, v: float, r: float) -> bytes:

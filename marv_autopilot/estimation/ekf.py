@@ -37,8 +37,9 @@ DEAD_RECKONING_S = 1.0  # s without an accepted position or velocity fix: the fa
 # Where the prediction's Jacobian A can be non-zero (row, column), in the order predict() lists them
 _JACOBIAN = ((N, PSI), (N, U), (N, V), (E, PSI), (E, U), (E, V), (PSI, R), (U, U), (U, R), (U, ST), (U, BA), (U, V),
              (V, U), (V, V), (V, R), (V, BV), (V, KB), (R, U), (R, R))
-_JACOBIAN_FLAT = np.array([i * DIM_X + j for i, j in _JACOBIAN])
+_JACOBIAN_FLAT = tuple(i * DIM_X + j for i, j in _JACOBIAN)
 _JACOBIAN_EYE = tuple(1.0 if i == j else 0.0 for i, j in _JACOBIAN)
+_DIAGONAL = tuple(range(0, DIM_X * DIM_X, DIM_X + 1))   # flat indices of the diagonal
 
 
 def wrap_pi(a: float) -> float:
@@ -88,8 +89,15 @@ class FallbackEkf:
         self.initialised = False
         self.cmd = ActuatorCommand()
         self._rejected: dict[str, int] = {}
-        self._eye = np.eye(DIM_X)
-        self._q2: tuple[EkfNoise | None, np.ndarray, np.ndarray] = (None, np.zeros(DIM_X), np.zeros(DIM_X))
+        # F = I + A dt of the prediction's step, refilled in place at the Jacobian's entries (the
+        # rest stays I) through a flat view: element stores, where a new array per step and a
+        # fancy-indexed assignment cost more than the F P F' product itself
+        self._F = np.eye(DIM_X)
+        # the measurement matrices, refilled per update where they depend on the state
+        self._h_position = np.zeros((2, DIM_X))
+        self._h_position[0, N] = self._h_position[1, E] = 1.0
+        self._h_velocity = np.zeros((2, DIM_X))
+        self._q2: tuple[EkfNoise | None, list[float], list[float]] = (None, [0.0] * DIM_X, [0.0] * DIM_X)
         self._inertia: tuple = (None,)
         self.unaided_s = math.inf  # time since the last accepted position or velocity update
 
@@ -155,6 +163,8 @@ class FallbackEkf:
         inv_mu, inv_mv, inv_ir = self._inverse_inertia(m)
         inv_tc = 1.0 / noise.sway_tc
         q2 = self._process_noise(reverse > 0)
+        F = self._F
+        F_flat = _flat(F)
         h = 1e-3
         while True:
             step = max_step if max_step < dt else dt
@@ -188,13 +198,15 @@ class FallbackEkf:
                         ((N2 - Nm) - (m.yaw_damping(r, u + h) - damp)) / h * inv_ir,
                         -(m.yaw_damping(r + h, u) - damp) / h * inv_ir)
             # F = I + A dt, entry by entry as numpy would form it (identity element + A_ij dt)
-            F = self._eye.copy()
-            F.flat[_JACOBIAN_FLAT] = [i + a * step for i, a in zip(_JACOBIAN_EYE, jacobian)]
+            for k, i, a in zip(_JACOBIAN_FLAT, _JACOBIAN_EYE, jacobian):
+                F_flat[k] = i + a * step
             # x + xdot dt (xdot is zero beyond the body rates: the biases only walk)
             x = [x[N] + (u * c - v * s) * step, x[E] + (u * s + v * c) * step, wrap_pi(psi + r * step),
                  u + au * step, v + av * step, r + ar * step, *x[BR:]]
             P = np.dot(np.dot(F, P), F.T)
-            P.flat[::DIM_X + 1] += q2 * step   # + Q, diagonal
+            P_flat = _flat(P)   # element by element as an array sum would: P_ii + q2_i dt
+            for k, q in zip(_DIAGONAL, q2):
+                P_flat[k] += q * step   # + Q, diagonal
             # dead reckoning: the model's speed error is not white but holds for seconds at a time, a
             # constant unknown velocity of 1-sigma speed_dr in NED, whose position variance
             # (speed_dr t)^2 grows by 2 t speed_dr^2 dt (without it the claimed sigma was half the
@@ -203,12 +215,12 @@ class FallbackEkf:
             self.unaided_s += step
             if self.unaided_s > DEAD_RECKONING_S:
                 grow = 2.0 * (self.unaided_s - DEAD_RECKONING_S) * noise.speed_dr**2 * step
-                P[N, N] += grow
-                P[E, E] += grow
+                P_flat[_DIAGONAL[N]] += grow
+                P_flat[_DIAGONAL[E]] += grow
             dt -= step
             if not dt > 1e-9:
                 break
-        kf.F = F
+        kf.F = F.copy()   # the last step's, as an array of its own
         kf.x = np.array(x)[:, None]
         kf.P = P
 
@@ -219,7 +231,7 @@ class FallbackEkf:
             cached = self._inertia = (m, 1.0 / m.m_u, 1.0 / m.m_v, 1.0 / m.I_r)
         return cached[1:]
 
-    def _process_noise(self, reversing: bool) -> np.ndarray:
+    def _process_noise(self, reversing: bool) -> list[float]:
         """Squared process noise densities, rebuilt only when the noise settings change."""
         noise, ahead, astern = self._q2
         if noise is not self.noise and noise != self.noise:   # the navigator hands the same object on
@@ -228,37 +240,37 @@ class FallbackEkf:
                               n.q_ba, n.q_kb]) ** 2
             astern = ahead.copy()
             astern[U] = (n.q_u * 5.0) ** 2  # the bucket is the least known part of any model (or absent)
-            self._q2 = (noise, ahead, astern)
+            self._q2 = (noise, ahead.tolist(), astern.tolist())
         return astern if reversing else ahead
 
     # --- measurements -----------------------------------------------------------------------
-    def _update(self, kind: str, z: np.ndarray, hx: np.ndarray, H: np.ndarray, Rm: np.ndarray,
+    def _update(self, kind: str, y: np.ndarray, H: np.ndarray, r2: float,
                 gate: bool = True, reset: tuple[int, ...] = ()) -> Innovation:
-        """Gated update. A measurement rejected RESET_AFTER times in a row means the filter, not
-        the sensor, has gone wrong (after a long outage): the ``reset`` states are then given the
-        innovation as variance and the measurement is taken."""
-        y = z - hx
+        """Gated update with the innovation ``y`` (z - h(x)) of two components of variance ``r2``
+        each, independent (R = r2 I). A measurement rejected RESET_AFTER times in a row means the
+        filter, not the sensor, has gone wrong (after a long outage): the ``reset`` states are then
+        given the innovation as variance and the measurement is taken."""
         kf = self.kf
         dot = np.dot   # cheaper than @ on these small arrays
         PHT = dot(kf.P, H.T)
-        SI = _inverse(dot(H, PHT) + Rm)
+        SI = _inverse(dot(H, PHT), r2)
         if SI is None:
-            return Innovation(kind, math.inf, len(z), False)
+            return Innovation(kind, math.inf, len(y), False)
         d2 = float(dot(dot(y, SI), y))
         dist = math.sqrt(max(d2, 0.0))
         # chi-square-like gate scaled with the dimension: gate_sigma per degree of freedom
-        if gate and dist > self.noise.gate_sigma * math.sqrt(len(z)):
+        if gate and dist > self.noise.gate_sigma * math.sqrt(len(y)):
             count = self._rejected.get(kind, 0) + 1
             self._rejected[kind] = count
             if not reset or count < RESET_AFTER:
-                return Innovation(kind, dist, len(z), False)
+                return Innovation(kind, dist, len(y), False)
             kf.P = kf.P.copy()   # a new P for a changed one, as everywhere here (the navigator relies on it)
             for j in reset:
                 kf.P[j, j] += float(np.max(np.abs(y))) ** 2
             PHT = dot(kf.P, H.T)
-            SI = _inverse(dot(H, PHT) + Rm)
+            SI = _inverse(dot(H, PHT), r2)
             if SI is None:
-                return Innovation(kind, dist, len(z), False)
+                return Innovation(kind, dist, len(y), False)
         self._rejected[kind] = 0
         # K = P H' S^-1, x += K y; with this optimal K filterpy's Joseph form (I-KH) P (I-KH)' + K R K'
         # is exactly P - K (P H')', and the symmetrising below keeps the round-off in check
@@ -268,7 +280,7 @@ class FallbackEkf:
         P = kf.P - dot(K, PHT.T)
         kf.x = x
         kf.P = 0.5 * (P + P.T)
-        return Innovation(kind, dist, len(z), True)
+        return Innovation(kind, dist, len(y), True)
 
     def innovation_position(self, north: float, east: float, sigma: float, lever: tuple[float, float] = (0.0, 0.0),
                             apply: bool = True, gate: bool = True) -> Innovation:
@@ -276,15 +288,13 @@ class FallbackEkf:
         north0, east0, psi = self.kf.x[:PSI + 1, 0].tolist()
         c, s = math.cos(psi), math.sin(psi)
         lx, ly = lever
-        hx = np.array([north0 + c * lx - s * ly, east0 + s * lx + c * ly])
-        H = np.zeros((2, DIM_X))
-        H[0, N] = H[1, E] = 1.0
+        # y = z - h(x) on floats (the same differences as on arrays, and two arrays fewer)
+        y = np.array([north - (north0 + c * lx - s * ly), east - (east0 + s * lx + c * ly)])
+        H = self._h_position   # only its heading column changes; _update and _test keep no reference
         H[0, PSI], H[1, PSI] = -s * lx - c * ly, c * lx - s * ly
-        Rm = _diag2(sigma**2)
-        z = np.array([north, east])
         if not apply:
-            return self._test("position", z, hx, H, Rm)
-        return self._aided(self._update("position", z, hx, H, Rm, gate=gate, reset=(N, E)))
+            return self._test("position", y, H, sigma**2)
+        return self._aided(self._update("position", y, H, sigma**2, gate=gate, reset=(N, E)))
 
     def innovation_velocity(self, vel_n: float, vel_e: float, sigma: float, lever: tuple[float, float] = (0.0, 0.0),
                             apply: bool = True, gate: bool = True) -> Innovation:
@@ -293,16 +303,12 @@ class FallbackEkf:
         c, s = math.cos(psi), math.sin(psi)
         lx, ly = lever
         ub, vb = u - r * ly, v + r * lx
-        hx = np.array([c * ub - s * vb, s * ub + c * vb])
-        H = np.zeros((2, DIM_X))
-        H[0, PSI], H[1, PSI] = -s * ub - c * vb, c * ub - s * vb
-        H[0, U], H[0, V], H[0, R] = c, -s, -c * ly - s * lx
-        H[1, U], H[1, V], H[1, R] = s, c, -s * ly + c * lx
-        Rm = _diag2(sigma**2)
-        z = np.array([vel_n, vel_e])
+        y = np.array([vel_n - (c * ub - s * vb), vel_e - (s * ub + c * vb)])   # z - h(x), as for the position
+        H = self._h_velocity   # columns psi, u, v, r change (see innovation_position)
+        H[:, PSI:R + 1] = ((-s * ub - c * vb, c, -s, -c * ly - s * lx), (c * ub - s * vb, s, c, -s * ly + c * lx))
         if not apply:
-            return self._test("velocity", z, hx, H, Rm)
-        return self._aided(self._update("velocity", z, hx, H, Rm, gate=gate, reset=(U, V)))
+            return self._test("velocity", y, H, sigma**2)
+        return self._aided(self._update("velocity", y, H, sigma**2, gate=gate, reset=(U, V)))
 
     def _aided(self, innovation: Innovation) -> Innovation:
         if innovation.accepted:
@@ -341,16 +347,15 @@ class FallbackEkf:
         K = PHT / s
         x = kf.x + (K * y)[:, None]
         x[PSI, 0] = wrap_pi(float(x[PSI, 0]))
-        P = P - np.outer(K, PHT)
+        P = P - K[:, None] * PHT   # np.outer(K, PHT), without its wrapper
         kf.x = x
         kf.P = 0.5 * (P + P.T)
         return Innovation(kind, dist, 1, True)
 
-    def _test(self, kind: str, z: np.ndarray, hx: np.ndarray, H: np.ndarray, Rm: np.ndarray) -> Innovation:
-        y = z - hx
-        SI = _inverse(np.dot(np.dot(H, self.kf.P), H.T) + Rm)
+    def _test(self, kind: str, y: np.ndarray, H: np.ndarray, r2: float) -> Innovation:
+        SI = _inverse(np.dot(np.dot(H, self.kf.P), H.T), r2)
         dist = math.inf if SI is None else math.sqrt(max(float(np.dot(np.dot(y, SI), y)), 0.0))
-        return Innovation(kind, dist, len(z), False)
+        return Innovation(kind, dist, len(y), False)
 
     # --- reporting --------------------------------------------------------------------------
     @property
@@ -367,6 +372,12 @@ class FallbackEkf:
         return math.sqrt(max(_largest_eigenvalue(self.kf.P, U), 0.0))
 
 
+def _flat(a: np.ndarray) -> memoryview:
+    """A flat view of the float64 elements of C-contiguous ``a``: storing one there is a plain
+    store, where numpy's item assignment costs several times as much."""
+    return memoryview(a).cast("B").cast("d")
+
+
 def _column_sum(P: np.ndarray, cols: tuple[int, ...]) -> tuple[np.ndarray, float]:
     """P H' and H P H' for H a row of ones at ``cols`` (one or two of them): a column of P, or
     the sum of two, added element by element exactly as a sum over the columns would."""
@@ -379,15 +390,12 @@ def _column_sum(P: np.ndarray, cols: tuple[int, ...]) -> tuple[np.ndarray, float
     return PHT, float(PHT[cols[0]]) + float(PHT[cols[1]])
 
 
-def _diag2(value: float) -> np.ndarray:
-    """The 2x2 measurement covariance of two independent components of equal variance."""
-    return np.array([[value, 0.0], [0.0, value]])
-
-
-def _inverse(S: np.ndarray) -> np.ndarray | None:
-    """Inverse of a 2x2 innovation covariance in closed form; None if it is singular
-    or not finite (the measurement is then refused, not applied)."""
-    a, b, c, d = S.ravel().tolist()
+def _inverse(HPHT: np.ndarray, r2: float) -> np.ndarray | None:
+    """Inverse of the 2x2 innovation covariance S = H P H' + r2 I in closed form; None if it is
+    singular or not finite (the measurement is then refused, not applied)."""
+    a, b, c, d = HPHT.ravel().tolist()
+    # + R on floats, element by element as the array sum would (the 0.0 turns a -0.0 into 0.0 there too)
+    a, b, c, d = a + r2, b + 0.0, c + 0.0, d + r2
     det = a * d - b * c
     if det == 0.0 or not math.isfinite(det):
         return None

@@ -110,6 +110,39 @@ def _std(*values: float) -> float:
     return best
 
 
+def _std2(a: float, b: float) -> float:
+    """``_std(a, b)`` without the argument tuple and loop: three of these every control tick."""
+    best = a if a > 0.0 and math.isfinite(a) else 0.0
+    return b if b > best and math.isfinite(b) else best
+
+
+@dataclass(slots=True)
+class _InsSample:
+    """The INS solution at the CoG in local NED (``Navigator._ins_state``), once per control tick:
+    slots, not a dict, as a dozen of its fields are read per tick."""
+
+    finite: bool
+    t: float = math.nan          # arrival time of the EKF_NAV
+    north: float = math.nan
+    east: float = math.nan
+    n_point: float = math.nan    # the INS's own position (at its IMU)
+    e_point: float = math.nan
+    psi: float = math.nan
+    u: float = math.nan
+    v: float = math.nan
+    r: float = math.nan
+    vel_n: float = math.nan      # NED velocity at the IMU
+    vel_e: float = math.nan
+    vel_std: float = 0.0
+    pos_std: float = 0.0
+    yaw_std: float = 0.0
+    heading_valid: bool = False
+    t_euler: float = math.nan    # arrival time of the EKF_EULER
+
+
+_NOT_FINITE = _InsSample(False)   # a sample with a non-finite or impossible field (never changed)
+
+
 @dataclass(slots=True)
 class _Stamped:
     t: float
@@ -241,7 +274,7 @@ class Navigator:
         return out
 
     # --- INS as the boat sees it ------------------------------------------------------------
-    def _ins_state(self, t: float) -> dict | None:
+    def _ins_state(self, t: float) -> _InsSample | None:
         """The INS solution at the CoG in local NED, or None if there is no usable sample."""
         if self._nav is None or self._euler is None:
             return None
@@ -249,52 +282,53 @@ class Navigator:
         eul: sbg.EkfEuler = self._euler.log
         isfinite = math.isfinite
         vn, ve = nav.velocity[0], nav.velocity[1]
-        if not (isfinite(nav.lat) and isfinite(nav.lon) and isfinite(vn) and isfinite(ve) and isfinite(eul.yaw)
-                and abs(nav.lat) <= 90 and abs(nav.lon) <= 180):
-            return {"finite": False}
-        n_p, e_p = self._frame.to_ned(nav.lat, nav.lon)
-        psi = wrap_pi(eul.yaw)
+        lat, lon, yaw = nav.lat, nav.lon, eul.yaw
+        if not (isfinite(lat) and isfinite(lon) and isfinite(vn) and isfinite(ve) and isfinite(yaw)
+                and abs(lat) <= 90 and abs(lon) <= 180):
+            return _NOT_FINITE
+        n_p, e_p = self._frame.to_ned(lat, lon)
+        psi = wrap_pi(yaw)
         c, s = math.cos(psi), math.sin(psi)
         lx, ly = self.ins_point
         r = self._gyro_r()
         u_p, v_p = c * vn + s * ve, -s * vn + c * ve
-        return {
-            "finite": True, "t": self._nav.t, "north": n_p - (c * lx - s * ly), "east": e_p - (s * lx + c * ly),
-            "n_point": n_p, "e_point": e_p, "psi": psi, "u": u_p + r * ly, "v": v_p - r * lx, "r": r,
-            "vel_n": vn, "vel_e": ve, "vel_std": _std(*nav.velocity_std[:2]),
-            "pos_std": _std(*nav.position_std[:2]), "yaw_std": _std(eul.yaw_std),
-            "heading_valid": bool(eul.status & sbg.EKF_HEADING_VALID) and math.isfinite(eul.yaw),
-            "t_euler": self._euler.t,
-        }
+        vel_std, pos_std, yaw_std = nav.velocity_std, nav.position_std, eul.yaw_std
+        return _InsSample(True, self._nav.t, n_p - (c * lx - s * ly), e_p - (s * lx + c * ly), n_p, e_p, psi,
+                          u_p + r * ly, v_p - r * lx, r, vn, ve, _std2(vel_std[0], vel_std[1]),
+                          _std2(pos_std[0], pos_std[1]),
+                          yaw_std if yaw_std > 0.0 and isfinite(yaw_std) else 0.0,   # _std(yaw_std)
+                          bool(eul.status & sbg.EKF_HEADING_VALID),   # and the yaw is finite (tested above)
+                          self._euler.t)
 
     def _gyro_r(self) -> float:
         if self._imu is not None and math.isfinite(self._imu.log.gyro[2]):
             return float(self._imu.log.gyro[2])
         return float(self.ekf.x[5]) if self.ekf.initialised else 0.0
 
-    def _ins_reason(self, t: float, ins: dict | None) -> str:
+    def _ins_reason(self, t: float, ins: _InsSample | None) -> str:
         """Why the INS is not to be trusted right now ("" if it is)."""
         p = self._p
         if self._nav is None:
             return "no INS data"
         if ins is None:
             return "no INS attitude"
-        if not ins["finite"]:
+        if not ins.finite:
             return "INS data not finite"
         stale = p["EST_STALE_S"]
-        if t - self._nav.t > stale or t - ins["t_euler"] > stale:
+        if t - self._nav.t > stale or t - ins.t_euler > stale:
             return "INS data stale"
         if t - self._nav_ts_changed_t > stale:
             return "INS output frozen"
-        status = self._nav.log.status
-        mode = sbg.solution_mode(status)
+        # handle() keeps the status's mode and HVP those of the latest EKF_NAV (self._nav)
+        mode = self.status.solution_mode
         if mode < p["EST_INS_MODE"]:
             return f"INS solution mode {mode}"
-        if sbg.hvp(status) != 111 or not ins["heading_valid"]:
-            return f"INS HVP {sbg.hvp(status)}"
+        hvp = self.status.hvp
+        if hvp != 111 or not ins.heading_valid:
+            return f"INS HVP {hvp}"
         if t - self._aided_t > p["EST_AID_TMO"]:
             return "INS without GNSS aiding"
-        if math.hypot(ins["vel_n"], ins["vel_e"]) > p["EST_SPEED_MAX"]:
+        if math.hypot(ins.vel_n, ins.vel_e) > p["EST_SPEED_MAX"]:
             return "INS speed implausible"
         if self._innov_lp > p["EST_INNOV_MAX"]:
             return "INS innovation check failed"
@@ -312,20 +346,20 @@ class Navigator:
         self._noise_current = self._p is not self.params
         return cached[1]
 
-    def _step_ekf(self, t: float, ins: dict | None) -> None:
+    def _step_ekf(self, t: float, ins: _InsSample | None) -> None:
         p = self._p
         ekf = self.ekf
         if not ekf.initialised:
-            if ins and ins["finite"] and "nav" in self._fresh and self._ins_reason(t, ins) == "":
-                ekf.initialise(ins["north"], ins["east"], ins["psi"], ins["u"], ins["v"], ins["r"],
-                               pos_sigma=max(ins["pos_std"], p["EST_R_POS_MIN"]),
-                               psi_sigma=max(ins["yaw_std"], math.radians(p["EST_R_HDG_MIN"])))
+            if ins and ins.finite and "nav" in self._fresh and self._ins_reason(t, ins) == "":
+                ekf.initialise(ins.north, ins.east, ins.psi, ins.u, ins.v, ins.r,
+                               pos_sigma=max(ins.pos_std, p["EST_R_POS_MIN"]),
+                               psi_sigma=max(ins.yaw_std, math.radians(p["EST_R_HDG_MIN"])))
                 self._t_ekf = t
                 self._fresh.clear()
             return
         hz = p["EST_EKF_HZ"]
         if self.status.ins_trusted:
-            hz = min(hz, SHADOW_HZ)
+            hz = SHADOW_HZ if SHADOW_HZ < hz else hz   # min(hz, SHADOW_HZ), without the builtin's call (every tick)
         period = 1.0 / hz
         if t - self._t_ekf < period - 1e-9:
             return
@@ -344,9 +378,9 @@ class Navigator:
         hdg_min = math.radians(p["EST_R_HDG_MIN"])
         compass = None
         euler_new = "euler" in fresh and self._euler.log.time_us != self._euler_ts_used
-        if ins and ins["finite"] and ins["heading_valid"] and euler_new:
+        if ins and ins.finite and ins.heading_valid and euler_new:
             self._euler_ts_used = self._euler.log.time_us  # a frozen INS repeats its stamp
-            compass = ekf.update_heading(ins["psi"], max(ins["yaw_std"], hdg_min))
+            compass = ekf.update_heading(ins.psi, max(ins.yaw_std, hdg_min))
         elif "hdt" in fresh and self._hdt.log.valid and math.isfinite(self._hdt.log.heading_deg):
             h = self._hdt.log
             compass = ekf.update_heading(wrap_pi(math.radians(h.heading_deg)), max(math.radians(_std(h.heading_acc_deg)), hdg_min))
@@ -357,14 +391,14 @@ class Navigator:
         pos_i = vel_i = None
         if raw_gnss:
             pos_i, vel_i = self._update_from_gnss(t, fresh)
-        if ins and ins["finite"] and "nav" in fresh:
+        if ins and ins.finite and "nav" in fresh:
             # the INS feeds the fallback only while trusted and no raw GNSS is there; otherwise it
             # is only compared with it (that comparison is the innovation check)
             feed = self.status.ins_trusted and not raw_gnss
-            lag = t - ins["t"]
-            pi = ekf.innovation_position(ins["n_point"] + ins["vel_n"] * lag, ins["e_point"] + ins["vel_e"] * lag,
-                                         max(ins["pos_std"], p["EST_R_POS_MIN"]), self.ins_point, apply=feed)
-            vi = ekf.innovation_velocity(ins["vel_n"], ins["vel_e"], max(ins["vel_std"], p["EST_R_VEL_MIN"]),
+            lag = t - ins.t
+            pi = ekf.innovation_position(ins.n_point + ins.vel_n * lag, ins.e_point + ins.vel_e * lag,
+                                         max(ins.pos_std, p["EST_R_POS_MIN"]), self.ins_point, apply=feed)
+            vi = ekf.innovation_velocity(ins.vel_n, ins.vel_e, max(ins.vel_std, p["EST_R_VEL_MIN"]),
                                          self.ins_point, apply=feed)
             # the comparison is evidence only against an anchored fallback (fed by the INS until
             # now, or by raw GNSS); against a dead-reckoning one any old evidence fades instead
@@ -397,11 +431,11 @@ class Navigator:
                                             self.gnss_point)
         return pos_i, vel_i
 
-    def _screen(self, t: float, ins: dict | None) -> None:
+    def _screen(self, t: float, ins: _InsSample | None) -> None:
         """Every INS sample, not only at EKF steps: a jump far outside the fallback's covariance
         is caught before it is published (a cheap scalar test on the extrapolated fallback)."""
         ekf = self.ekf
-        if not (ekf.initialised and ins and ins["finite"] and "nav" in self._fresh and self.status.ins_trusted):
+        if not (ekf.initialised and ins and ins.finite and "nav" in self._fresh and self.status.ins_trusted):
             return
         kf = ekf.kf
         cached = self._screen_basis
@@ -412,10 +446,11 @@ class Navigator:
                                            float(kf.P[0, 0] + kf.P[1, 1]))
         _, _, north, east, vn, ve, pos_var = cached
         dt = t - self._t_ekf
-        lag = t - ins["t"]
-        dn = ins["north"] + ins["vel_n"] * lag - (north + vn * dt)
-        de = ins["east"] + ins["vel_e"] * lag - (east + ve * dt)
-        sigma2 = pos_var + 2.0 * max(ins["pos_std"], self._p["EST_R_POS_MIN"]) ** 2
+        lag = t - ins.t
+        dn = ins.north + ins.vel_n * lag - (north + vn * dt)
+        de = ins.east + ins.vel_e * lag - (east + ve * dt)
+        floor = self._p["EST_R_POS_MIN"]
+        sigma2 = pos_var + 2.0 * (floor if floor > ins.pos_std else ins.pos_std) ** 2   # max(pos_std, floor)
         wild = 3.0 * self._p["EST_GATE"]
         if math.hypot(dn, de) / math.sqrt(sigma2) >= wild:
             self._innov_lp = wild
@@ -433,7 +468,7 @@ class Navigator:
         self._innov_t = t
 
     # --- selection --------------------------------------------------------------------------
-    def _select(self, t: float, ins: dict | None, reason: str) -> None:
+    def _select(self, t: float, ins: _InsSample | None, reason: str) -> None:
         st = self.status
         prev_source = st.source
         if reason:
@@ -447,9 +482,9 @@ class Navigator:
                                        or st.source == NavSource.NONE):
                 st.ins_trusted = True
                 if self.ekf.initialised:  # restart the fallback from the INS it will shadow
-                    self.ekf.initialise(ins["north"], ins["east"], ins["psi"], ins["u"], ins["v"], ins["r"],
-                                        pos_sigma=max(ins["pos_std"], self._p["EST_R_POS_MIN"]),
-                                        psi_sigma=max(ins["yaw_std"], math.radians(self._p["EST_R_HDG_MIN"])))
+                    self.ekf.initialise(ins.north, ins.east, ins.psi, ins.u, ins.v, ins.r,
+                                        pos_sigma=max(ins.pos_std, self._p["EST_R_POS_MIN"]),
+                                        psi_sigma=max(ins.yaw_std, math.radians(self._p["EST_R_HDG_MIN"])))
                     self._innov_lp = 0.0
         st.ins_reason = reason
         if st.ins_trusted:
@@ -467,7 +502,7 @@ class Navigator:
             self._events.append(st.changed)
             self._start_blend(t, source, ins)
 
-    def _start_blend(self, t: float, source: NavSource, ins: dict | None) -> None:
+    def _start_blend(self, t: float, source: NavSource, ins: _InsSample | None) -> None:
         last = self._last
         if last is None or source == NavSource.NONE or self._p["EST_BLEND_S"] <= 0:
             self._blend = None
@@ -475,9 +510,9 @@ class Navigator:
         n, e, psi = self._raw(source, ins)
         self._blend = (t, last.north - n, last.east - e, wrap_pi(last.psi - psi))
 
-    def _raw(self, source: NavSource, ins: dict | None) -> tuple[float, float, float]:
+    def _raw(self, source: NavSource, ins: _InsSample | None) -> tuple[float, float, float]:
         if source == NavSource.INS:
-            return ins["north"], ins["east"], ins["psi"]
+            return ins.north, ins.east, ins.psi
         n, e, psi, _, _, _ = self.fallback_state(self._t)
         return n, e, psi
 
@@ -503,17 +538,19 @@ class Navigator:
             st.pos_sigma_m, st.vel_sigma_mps, st.heading_sigma_rad = ekf.pos_sigma, ekf.vel_sigma, ekf.psi_sigma
 
     # --- output -----------------------------------------------------------------------------
-    def _publish(self, t: float, ins: dict | None) -> NavState | None:
+    def _publish(self, t: float, ins: _InsSample | None) -> NavState | None:
         st = self.status
         p = self._p
         if st.source == NavSource.NONE:
             return None
         if st.source == NavSource.INS:
-            n, e, psi, u, v, r = ins["north"], ins["east"], ins["psi"], ins["u"], ins["v"], ins["r"]
+            n, e, psi, u, v, r = ins.north, ins.east, ins.psi, ins.u, ins.v, ins.r
             c, s = math.cos(psi), math.sin(psi)
             vel_n, vel_e = c * u - s * v, s * u + c * v
-            pos_sigma = max(ins["pos_std"], p["EST_R_POS_MIN"])
-            hdg_sigma = max(ins["yaw_std"], math.radians(p["EST_R_HDG_MIN"]))
+            # max(std, floor) as the builtin picks (the first unless the second is larger), inline: every tick
+            pos_floor, hdg_floor = p["EST_R_POS_MIN"], math.radians(p["EST_R_HDG_MIN"])
+            pos_sigma = pos_floor if pos_floor > ins.pos_std else ins.pos_std
+            hdg_sigma = hdg_floor if hdg_floor > ins.yaw_std else ins.yaw_std
             trusted = True
         else:
             n, e, psi, u, v, r = self.fallback_state(t)
@@ -528,7 +565,6 @@ class Navigator:
                 self._blend = None
             else:
                 n, e, psi = n + k * dn, e + k * de, wrap_pi(psi + k * dpsi)
-        lat, lon = self._to_geodetic(n, e)
+        lat, lon = self._to_geodetic(n, e)   # floats: n and e are, and so is NedToGeodetic's anchor
         # positional, in NavState's field order: once per control tick, and keywords cost a third more
-        return NavState(t, n, e, psi, u, v, r, float(lat), float(lon), vel_n, vel_e, st.source, trusted,
-                        pos_sigma, hdg_sigma)
+        return NavState(t, n, e, psi, u, v, r, lat, lon, vel_n, vel_e, st.source, trusted, pos_sigma, hdg_sigma)

@@ -13,6 +13,7 @@ unreflected CRC of the bit-reversed input; a per-byte Python loop would cap the 
 from __future__ import annotations
 
 import binascii
+import functools
 import struct
 from dataclasses import dataclass
 from typing import ClassVar, Union
@@ -103,7 +104,7 @@ class Status:
                              self.aiding_status, 0, 0, self.uptime_s)
 
     @classmethod
-    def unpack(cls, p: bytes) -> "Status":
+    def unpack(cls, p: bytes | memoryview) -> "Status":
         if len(p) < cls.FMT.size:  # 22-byte payloads from protocol < 1.7 carry no uptime
             p = bytes(p[:22]) + b"\x00" * 4
         ts, gen, com2, com, aid, _r2, _r3, up = cls.FMT.unpack_from(p)
@@ -147,7 +148,7 @@ class UtcTime:
                              self.minute, self.second, self.nanosecond, self.gps_tow_ms)
 
     @classmethod
-    def unpack(cls, p: bytes) -> "UtcTime":
+    def unpack(cls, p: bytes | memoryview) -> "UtcTime":
         return cls(*cls.FMT.unpack_from(p))
 
 
@@ -171,7 +172,7 @@ class ImuData:
                              *self.delta_velocity, *self.delta_angle)
 
     @classmethod
-    def unpack(cls, p: bytes) -> "ImuData":
+    def unpack(cls, p: bytes | memoryview) -> "ImuData":
         f = cls.FMT.unpack_from(p)
         return cls(f[0], f[1], f[2:5], f[5:8], f[8], f[9:12], f[12:15])
 
@@ -197,7 +198,7 @@ class EkfEuler:
                              self.pitch_std, self.yaw_std, self.status)
 
     @classmethod
-    def unpack(cls, p: bytes) -> "EkfEuler":
+    def unpack(cls, p: bytes | memoryview) -> "EkfEuler":
         return cls(*cls.FMT.unpack_from(p))
 
 
@@ -223,7 +224,7 @@ class EkfNav:
                              self.alt, self.undulation, *self.position_std, self.status)
 
     @classmethod
-    def unpack(cls, p: bytes) -> "EkfNav":
+    def unpack(cls, p: bytes | memoryview) -> "EkfNav":
         f = cls.FMT.unpack_from(p)
         return cls(f[0], f[1:4], f[4:7], f[7], f[8], f[9], f[10], f[11:14], f[14])
 
@@ -252,7 +253,7 @@ class Gps1Vel:
                              *self.velocity_acc, self.course_deg, self.course_acc_deg)
 
     @classmethod
-    def unpack(cls, p: bytes) -> "Gps1Vel":
+    def unpack(cls, p: bytes | memoryview) -> "Gps1Vel":
         f = cls.FMT.unpack_from(p)
         return cls(f[0], f[1], f[2], f[3:6], f[6:9], f[9], f[10])
 
@@ -290,7 +291,7 @@ class Gps1Pos:
                              self.differential_age)
 
     @classmethod
-    def unpack(cls, p: bytes) -> "Gps1Pos":
+    def unpack(cls, p: bytes | memoryview) -> "Gps1Pos":
         if len(p) < cls.FMT.size:  # pre-1.4 payload: no satellite count or differential info
             p = bytes(p[:52]) + b"\x00\xff\xff\xff\xff"
         f = cls.FMT.unpack_from(p)
@@ -322,7 +323,7 @@ class Gps1Hdt:
                              self.heading_acc_deg, self.pitch_deg, self.pitch_acc_deg, self.baseline_m)
 
     @classmethod
-    def unpack(cls, p: bytes) -> "Gps1Hdt":
+    def unpack(cls, p: bytes | memoryview) -> "Gps1Hdt":
         if len(p) < cls.FMT.size:
             p = bytes(p[:26]) + b"\x00" * 4
         return cls(*cls.FMT.unpack_from(p))
@@ -366,12 +367,14 @@ class LogPacker:
 
     def __init__(self, log_type: type) -> None:
         payload = log_type.FMT
-        self._frame = struct.Struct("<2sBBH" + payload.format.lstrip("<"))
-        self._head = (SYNC, log_type.MSG_ID, CLASS_LOG_ECOM_0, payload.size)
+        head = SYNC + struct.pack("<BBH", log_type.MSG_ID, CLASS_LOG_ECOM_0, payload.size)
+        # the header as one constant field bound in C: no argument list to build per frame
+        self._pack_frame = functools.partial(struct.Struct("<6s" + payload.format.lstrip("<")).pack, head)
 
     def pack(self, *fields: float) -> bytes:
-        frame = self._frame.pack(*self._head, *fields)
-        return frame + self._TRAILER.pack(crc16(frame[2:]), ETX)
+        frame = self._pack_frame(*fields)
+        c = binascii.crc_hqx(frame[2:].translate(_REVERSE8), 0)   # crc16(frame[2:]), without its call
+        return frame + self._TRAILER.pack((_REVERSE8[c & 0xFF] << 8) | _REVERSE8[c >> 8], ETX)
 
 
 def encode_log(log: Log | UnknownFrame) -> bytes:
@@ -426,7 +429,11 @@ class SbgParser:
         # zero exactly when the CRC matches (the CRC of a message followed by its own CRC,
         # big-endian, is zero; the reversed stored bytes are the unreflected CRC big-endian).
         reversed_buf = memoryview(buf.translate(_REVERSE8))
-        crc_hqx, header = binascii.crc_hqx, _HEADER.unpack_from
+        # and the logs are decoded from views of one immutable copy of it (the buffer itself could
+        # not be resized below while a view of it is alive): no copy per payload
+        frozen_buf = memoryview(bytes(buf))
+        crc_hqx, header, log_types = binascii.crc_hqx, _HEADER.unpack_from, LOG_TYPES
+        frames = 0   # counted here, added to self.frames at the end: three or more a call
         while True:
             start = buf.find(SYNC, pos)
             if start < 0:
@@ -434,7 +441,8 @@ class SbgParser:
                 self.dropped_bytes += keep - pos
                 pos = keep
                 break
-            self.dropped_bytes += start - pos
+            if start > pos:
+                self.dropped_bytes += start - pos
             pos = start
             if n - pos < 8:
                 break
@@ -452,15 +460,20 @@ class SbgParser:
                 self.crc_errors += 1
                 pos = self._reject(pos)
                 continue
+            cls = log_types.get(msg_id) if msg_class == CLASS_LOG_ECOM_0 else None
             try:
-                log = decode_payload(msg_class, msg_id, bytes(buf[pos + HEADER_LEN:end - 3]))
+                if cls is not None and length >= cls.MIN_LEN:   # decode_payload's own path, inline
+                    log = cls.unpack(frozen_buf[pos + HEADER_LEN:end - 3])
+                else:
+                    log = decode_payload(msg_class, msg_id, bytes(buf[pos + HEADER_LEN:end - 3]))
             except ValueError:
                 self.format_errors += 1
                 pos = self._reject(pos)
                 continue
             out.append(log)
-            self.frames += 1
+            frames += 1
             pos = end
+        self.frames += frames
         del buf[:pos]
         return out
 
