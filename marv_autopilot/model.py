@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import asdict, dataclass, fields, replace
+from functools import cached_property
 from pathlib import Path
 
 import yaml
@@ -111,7 +112,8 @@ class VesselModel:
         au = abs(u)
         drag = self.d3 * au**3 + self.d2 * au**2 + self.d1 * au
         if self.x_hump:
-            drag += self.x_hump * math.exp(-(((au - self.u_hump) / self.w_hump) ** 2)) * min(1.0, au)
+            fade = au if au < 1.0 else 1.0   # min(1.0, au) without the builtin's call (the EKF's hot path)
+            drag += self.x_hump * math.exp(-(((au - self.u_hump) / self.w_hump) ** 2)) * fade
         return math.copysign(drag, u)
 
     def sway_damping(self, v: float) -> float:
@@ -152,7 +154,9 @@ class VesselModel:
         at 34 %). The factor min(1, |u|) fades the term out near rest so it never drives a
         stopped boat.
         """
-        return self.x_rr * r * r * max(-1.0, min(1.0, u))
+        fade = u if u < 1.0 else 1.0      # max(-1.0, min(1.0, u)) as comparisons: the EKF calls this
+        fade = fade if fade > -1.0 else -1.0   # six times per prediction step
+        return self.x_rr * r * r * fade
 
     def effective_throttle(self, throttle_pct: float) -> float:
         """The jet's throttle (%) for a DbW command: the idle share plus the rest of the range.
@@ -161,7 +165,8 @@ class VesselModel:
         seconds where a thrust-free model stops in two. 0 % idle is the thesis model.
         """
         idle = self.throttle_idle_pct
-        return idle + (1.0 - idle / 100.0) * min(max(throttle_pct, 0.0), 100.0)
+        u_tr = 0.0 if 0.0 > throttle_pct else throttle_pct   # min(max(., 0), 100) as comparisons
+        return idle + (1.0 - idle / 100.0) * (100.0 if 100.0 < u_tr else u_tr)
 
     def thrust(self, throttle_pct: float, u: float) -> float:
         """Jet thrust F_t (N) for throttle u_tr in % at surge speed u (jet inflow v1 = u)."""
@@ -169,8 +174,17 @@ class VesselModel:
         if self.thrust_model == "linear":
             return self.F_k * u_tr
         v2 = math.sqrt(2.0 * self.u_rel * u_tr / self.rho)
-        q = (self.d_nozzle / 2.0) ** 2 * math.pi * v2
+        q = self._nozzle_area * v2
         return self.rho * q * (v2 - u) * self.k_ft
+
+    @cached_property
+    def _nozzle_area(self) -> float:
+        """(d/2)^2 pi, worked out once (the fields are frozen): ``thrust`` is on the EKF's hot path."""
+        return (self.d_nozzle / 2.0) ** 2 * math.pi
+
+    @cached_property
+    def _steering_bias_rad(self) -> float:
+        return math.radians(self.steering_bias_deg)
 
     def reversing(self, reverse_pct: float) -> bool:
         """Whether the bucket is down: a modelled bucket (k_rev > 0) and the reverse lever pulled."""
@@ -183,10 +197,10 @@ class VesselModel:
         With the bucket down (``reversing``) see ``tau_reverse``; the forward lever is then
         ignored, as the RiDE system gives the reverse lever priority.
         """
-        if self.reversing(reverse_pct):
+        if self.k_rev > 0.0 and reverse_pct > 0.0:   # self.reversing(reverse_pct), inlined
             return self.tau_reverse(reverse_pct, steering_rad, u)
         F = self.thrust(throttle_pct, u)
-        psi_n = steering_rad - math.radians(self.steering_bias_deg)
+        psi_n = steering_rad - self._steering_bias_rad
         s = math.sin(psi_n)
         return (math.cos(psi_n) * F, -s * F * self.k_sway, -s * F * self.l_nozzle * self.k_yaw)
 
