@@ -16,10 +16,9 @@ from typing import Any, Protocol
 import can
 
 from canbridge import codec
-from canbridge.bus import frame_sender
+from canbridge.bus import LightVirtualBus, frame_sender
 from canbridge.codec import ScenarioState
 from canbridge.sender import ZERO_PAYLOAD, CommandSender
-from marv_autopilot.limits import clamp
 from marv_autopilot.params import ParamStore
 from marv_autopilot.types import ActuatorCommand, CommandSource, DbwStatus, UnitState
 
@@ -38,7 +37,7 @@ VALID_HVP = frozenset({0, 1, 10, 11, 100, 101, 110, 111})
 # 833/865 go out with every INS solution (50 Hz) and carry a handful of values: encoded once
 _EKF_STATUS_PAYLOAD = {mode: codec.encode_s8(mode) for mode in (-1, 0, 1, 2, 3, 4)}
 _INS_STATUS_PAYLOAD = {value: codec.encode_u8(value) for value in VALID_HVP}
-_SCENARIO_STATES = {int(s): s for s in ScenarioState if s <= ScenarioState.FINISHED}
+_SCENARIO_STATES = {int(s): s for s in ScenarioState if ScenarioState.WAITING <= s <= ScenarioState.FINISHED}
 # members the per-tick paths compare with, as module names (an enum class attribute costs ~0.1 us)
 _NC = UnitState.NC
 _UNIT_STATES = tuple(UnitState)          # by value
@@ -46,7 +45,6 @@ _SOURCES = tuple(CommandSource)          # by value
 _MAX_STATE, _MAX_SOURCE = max(UnitState), max(CommandSource)
 _RUNNING = frozenset({ScenarioState.WAITING, ScenarioState.EXECUTING})
 _ENDED = frozenset({ScenarioState.FINISHED, ScenarioState.FAULT})
-_MIN_GIVEN, _MAX_GIVEN = ScenarioState.WAITING, ScenarioState.FINISHED
 _STATE_PAYLOAD = {s: codec.encode_u8(int(s)) for s in ScenarioState}
 SCENARIO_SLOTS = 8
 LOG_MARKER_MAX = 127  # the real counter reached 128 and overflowed the int8 marker
@@ -121,13 +119,19 @@ class AcuBridge:
         codec.scenario_config_frame(scenario_id, 0, scenario_name)  # refuses a name the OCU cannot show
         self.bus = bus
         self._put = frame_sender(bus)
+        # a LightVirtualBus (the SITL) hands over every waiting frame in one call; any other bus
+        # is read frame by frame, so that a receive error keeps the frames read before it
+        self._drain = bus.drain if isinstance(bus, LightVirtualBus) else None
         self.params = params
         self.sender = sender
         self.day_start_s = day_start_s
         self.scenario_id = scenario_id
         self.scenario_name = scenario_name
         self.status = DbwStatus()
-        self.counters: Counter[str] = Counter()
+        # frames sent and handled are counted in ints: a Counter's += costs seven times as much,
+        # on every frame; ``counters`` adds them to the rest
+        self._tx = self._rx = 0
+        self._counts: Counter[str] = Counter()
         self._raw_logs: dict[int, bytes] = {}
         self.steering_ref_deg: float | None = None
         self.power_request: int | None = None
@@ -162,22 +166,44 @@ class AcuBridge:
         self._lengths = {m.frame_id: m.length for m in codec.load_database().messages}
         params.subscribe(self._on_param)
 
+    @property
+    def counters(self) -> Counter[str]:
+        """Frames sent (tx) and handled (rx), and every anomaly by kind, so far (a snapshot)."""
+        counts = self._counts.copy()
+        if self._tx:
+            counts["tx"] = self._tx
+        if self._rx:
+            counts["rx"] = self._rx
+        return counts
+
     # ------------------------------------------------------------------ receiving
     def poll(self, t: float) -> None:
         """Drain every frame waiting on the bus, then apply the NC timeouts. Never raises."""
         self._now = t
-        while True:
+        if self._drain is not None:
             try:
-                msg = self.bus.recv(timeout=0)
+                received = self._drain()
             except (can.CanError, OSError):
-                self.counters["recv_error"] += 1
-                self.status.bus_ok = False
-                break
-            if msg is None:
-                break
-            self._handle(t, msg)
+                self._recv_failed()
+                received = ()
+            for msg in received:
+                self._handle(t, msg)
+        else:
+            while True:
+                try:
+                    msg = self.bus.recv(timeout=0)
+                except (can.CanError, OSError):
+                    self._recv_failed()
+                    break
+                if msg is None:
+                    break
+                self._handle(t, msg)
         if t >= self._nc_check:
             self._nc_check = self._expire(t)
+
+    def _recv_failed(self) -> None:
+        self._counts["recv_error"] += 1
+        self.status.bus_ok = False
 
     def _expire(self, t: float) -> float:
         """Units silent for MARV_CAN_NC_MS go NC; returns when the next one could (less a margin)."""
@@ -205,30 +231,30 @@ class AcuBridge:
 
     def _handle(self, t: float, msg: can.Message) -> None:
         if msg.is_error_frame:
-            self.counters["error_frame"] += 1
+            self._counts["error_frame"] += 1
             return
         if msg.is_remote_frame or msg.is_extended_id or msg.is_fd:
-            self.counters["unexpected_format"] += 1
+            self._counts["unexpected_format"] += 1
             return
         frame_id = msg.arbitration_id
         handler = self._handlers.get(frame_id)
         if handler is None:
             # Ids in the DBC that the ACU does not act on (the commands on the bus, its own frames,
             # the OCU loop tick) are ignored like the real ACU did; anything else is unknown.
-            self.counters["ignored" if frame_id in self._lengths else "unknown_id"] += 1
+            self._counts["ignored" if frame_id in self._lengths else "unknown_id"] += 1
             return
         data = bytes(msg.data)
         if len(data) != self._lengths[frame_id]:
-            self.counters["wrong_dlc"] += 1
+            self._counts["wrong_dlc"] += 1
             return
         try:
             handler(t, frame_id, data)
         except codec.CodecError:
-            self.counters["undecodable"] += 1
+            self._counts["undecodable"] += 1
         except ValueError:   # a value outside what the DBC and the firmware define
-            self.counters["bad_value"] += 1
+            self._counts["bad_value"] += 1
         else:
-            self.counters["rx"] += 1
+            self._rx += 1
 
     def _on_auto(self, t: float, frame_id: int, data: bytes) -> None:
         on = data[0] == 1
@@ -312,19 +338,23 @@ class AcuBridge:
         try:
             self._put(self._now, frame_id, data)
         except (can.CanError, OSError):
-            self.counters["send_error"] += 1
+            self._counts["send_error"] += 1
             self.status.bus_ok = False
             return
         self.status.bus_ok = True
-        self.counters["tx"] += 1
+        self._tx += 1
 
     def command_payload(self, command: ActuatorCommand) -> bytes:
         """The 33 payload: clamped to the DBC ranges; a non-finite command becomes all zero."""
         aps, rps, angle = command.throttle_pct, command.reverse_pct, command.steering_deg
         if not (math.isfinite(aps) and math.isfinite(rps) and math.isfinite(angle)):
-            self.counters["bad_command"] += 1
+            self._counts["bad_command"] += 1
             return codec.encode_steering(0.0, 0.0, 0.0)
-        return codec.encode_steering(clamp(aps, 0.0, 100.0), clamp(rps, 0.0, 100.0), clamp(angle, -327.68, 327.67))
+        # clamp() written out: this runs every control tick
+        aps = 0.0 if 0.0 > aps else (100.0 if 100.0 < aps else aps)
+        rps = 0.0 if 0.0 > rps else (100.0 if 100.0 < rps else rps)
+        angle = -327.68 if -327.68 > angle else (327.67 if 327.67 < angle else angle)
+        return codec.encode_steering(aps, rps, angle)
 
     def tick(self, t: float, out: VehicleOutput) -> None:
         """Send what is due at ``t`` for the vehicle output ``out``."""
@@ -360,10 +390,12 @@ class AcuBridge:
     def _scenario_of(self, out: VehicleOutput) -> ScenarioState:
         """The vehicle's own ``scenario_state`` when it gives one (docs/interfaces.md), else the mapping."""
         given = getattr(out, "scenario_state", None)
-        if isinstance(given, int) and _MIN_GIVEN <= given <= _MAX_GIVEN:
-            return _SCENARIO_STATES[given]
+        if isinstance(given, int):
+            state = _SCENARIO_STATES.get(given)   # holds exactly the states a vehicle may give
+            if state is not None:
+                return state
         if given is not None:
-            self.counters["bad_scenario_state"] += 1
+            self._counts["bad_scenario_state"] += 1
         return scenario_state(out, self.status.auto_12v)
 
     def _tick_progress(self, t: float, state: ScenarioState, out: VehicleOutput) -> None:
@@ -388,9 +420,9 @@ class AcuBridge:
     def _tick_command(self, t: float, out: VehicleOutput) -> None:
         """33 at the command rate while commanding, zeros at the idle rate while waiting for 12 V Auto."""
         if out.want_control and self.status.auto_12v:
-            rate, payload = self._settings()[0], self.command_payload(out.command)
+            rate, payload = (self._rates or self._settings())[0], self.command_payload(out.command)
         elif out.want_control:
-            rate, payload = self._settings()[1], ZERO_PAYLOAD
+            rate, payload = (self._rates or self._settings())[1], ZERO_PAYLOAD
         else:
             rate, payload = 0.0, b""
         active = rate > 0
@@ -431,7 +463,7 @@ class AcuBridge:
     def notify(self, text: str) -> bool:
         """Popup on the OCU (897, ten frames); at most one per second like the real ACU, else dropped."""
         if self._now - self._last_notify < NOTIFY_MIN_INTERVAL:
-            self.counters["notify_dropped"] += 1
+            self._counts["notify_dropped"] += 1
             return False
         self._send_notification(codec.format_notification(text))
         return True
@@ -446,7 +478,7 @@ class AcuBridge:
         if code not in (1, 2, 3, 4):
             raise ValueError(f"buzzer code {code!r} is not 1..4")
         if self._now - self._last_buzzer < BUZZER_MIN_INTERVAL:
-            self.counters["buzzer_dropped"] += 1
+            self._counts["buzzer_dropped"] += 1
             return False
         self._last_buzzer = self._now
         self._send(codec.BUZZER_ACU, codec.encode_u8(code))

@@ -15,7 +15,7 @@ overhead on 3-vectors would dominate the whole-stack benchmark.
 from __future__ import annotations
 
 import math
-from typing import Protocol
+from typing import Callable, Protocol
 
 from marv_autopilot.model import THESIS_MODEL, VesselModel
 
@@ -83,6 +83,7 @@ class VesselSim:
         # a calm environment (current only) is not asked for its zero forces every step
         self._forced = environment is not None and getattr(environment, "exerts_forces", True)
         self._t0, self._steps = 0.0, 0
+        self._rhs = self._derivatives()
         self.reset(eta, nu, t)
 
     # --- state ---------------------------------------------------------------------------
@@ -100,7 +101,7 @@ class VesselSim:
         self._north, self._east, self._psi = (float(x) for x in eta)
         uc, vc = self._current_body(self._psi)
         self._ur, self._vr, self._r = float(nu[0]) - uc, float(nu[1]) - vc, float(nu[2])
-        self._f = None
+        self._jet = None   # the last step's jet force coefficients (ax0, ax1, ay0, ay1, an0, an1)
 
     def _current_body(self, psi: float) -> tuple[float, float]:
         cn, ce = self._vc
@@ -132,7 +133,8 @@ class VesselSim:
     def nu_dot(self) -> tuple[float, float, float]:
         """d/dt of the over-ground nu at the end of the last step (body-frame derivative)."""
         uc, vc = self._current_body(self._psi)
-        ud, vd, rd = (0.0, 0.0, 0.0) if self._f is None else self._f(self._ur, self._vr, self._r, self._psi)[:3]
+        jet = self._jet
+        ud, vd, rd = (0.0, 0.0, 0.0) if jet is None else self._rhs(self._ur, self._vr, self._r, self._psi, *jet)[:3]
         return (ud + self._r * vc, vd - self._r * uc, rd)
 
     @property
@@ -152,6 +154,41 @@ class VesselSim:
         return (c * self._ur - s * self._vr + self._vc[0], s * self._ur + c * self._vr + self._vc[1])
 
     # --- the model ------------------------------------------------------------------------
+    def _derivatives(self) -> Callable[..., tuple[float, float, float, float, float]]:
+        """The right-hand side f(u_r, v_r, r, psi, jet...) -> (u_r, v_r, r, north, east) rates.
+
+        Built once: the model's constants live in its closure (a closure per step cost more than
+        the integration's arithmetic); the jet's force, affine in u_r, comes in as arguments.
+        """
+        d3, d2, d1 = self._d
+        y1, y0 = self._y
+        n1, n0 = self._n
+        x_rr, n_u = self._turn
+        y_ur, n_uv = self._couple                           # model.turn_coupling
+        x_hump, u_hump, k_hump = self._hump
+        exp = math.exp
+        imu, imv, imr = self._inv_mu, self._inv_mv, self._inv_Ir
+        vcn, vce = self._vc
+        cos, sin = math.cos, math.sin
+
+        def f(ur: float, vr: float, r: float, psi: float, ax0: float, ax1: float, ay0: float, ay1: float,
+              an0: float, an1: float) -> tuple[float, float, float, float, float]:
+            au = abs(ur)
+            drag = (d3 * au * au + d2 * au + d1) * ur      # odd in u_r: F_d(|u|) sign(u)
+            fade = ur if au < 1.0 else (1.0 if ur > 0.0 else -1.0)
+            drag += x_rr * r * r * fade                     # model.turn_drag
+            if x_hump:                                      # the planing hump of model.surge_drag
+                x = (au - u_hump) * k_hump
+                drag += x_hump * exp(-x * x) * fade
+            c, s = cos(psi), sin(psi)
+            return ((ax0 + ax1 * ur - drag) * imu,
+                    (ay0 + ay1 * ur - (y1 * abs(vr) + y0) * vr - y_ur * ur * r) * imv,
+                    (an0 + an1 * ur - (n1 * abs(r) + n0 + n_u * au) * r - n_uv * ur * vr) * imr,
+                    c * ur - s * vr + vcn,
+                    s * ur + c * vr + vce)
+
+        return f
+
     def step(self, throttle_pct: float, steering_deg: float, reverse_pct: float = 0.0) -> None:
         """Advance by ``dt`` holding the jet input: throttle and reverse lever in % (0-100), nozzle
         angle in deg. The reverse lever counts only for a model with a bucket (``model.reversing``)."""
@@ -163,7 +200,9 @@ class VesselSim:
         if k_rev > 0.0 and reverse_pct > 0.0:
             ax0, ax1, ay0, ay1, an0, an1 = self._astern(reverse_pct, steering_deg)
         else:
-            u_tr = self._idle + self._idle_gain * min(max(throttle_pct, 0.0), 100.0)   # model.effective_throttle
+            # model.effective_throttle; min(max(throttle, 0), 100) as comparisons, at a tenth of the cost
+            throttle = 0.0 if 0.0 > throttle_pct else throttle_pct
+            u_tr = self._idle + self._idle_gain * (100.0 if 100.0 < throttle else throttle)
             psi_n = math.radians(steering_deg) - self._bias
             cs, sn = math.cos(psi_n), math.sin(psi_n)
             if self._linear:
@@ -180,48 +219,26 @@ class VesselSim:
         else:
             xe = ye = ne = 0.0
         ax0, ay0, an0 = ax0 + xe, ay0 + ye, an0 + ne
-        d3, d2, d1 = self._d
-        y1, y0 = self._y
-        n1, n0 = self._n
-        x_rr, n_u = self._turn
-        y_ur, n_uv = self._couple                           # model.turn_coupling
-        x_hump, u_hump, k_hump = self._hump
-        exp = math.exp
-        imu, imv, imr = self._inv_mu, self._inv_mv, self._inv_Ir
-        vcn, vce = self._vc
-        cos, sin = math.cos, math.sin
-
-        def f(ur: float, vr: float, r: float, psi: float) -> tuple[float, ...]:
-            au = abs(ur)
-            drag = (d3 * au * au + d2 * au + d1) * ur      # odd in u_r: F_d(|u|) sign(u)
-            fade = ur if au < 1.0 else (1.0 if ur > 0.0 else -1.0)
-            drag += x_rr * r * r * fade                     # model.turn_drag
-            if x_hump:                                      # the planing hump of model.surge_drag
-                x = (au - u_hump) * k_hump
-                drag += x_hump * exp(-x * x) * fade
-            c, s = cos(psi), sin(psi)
-            return ((ax0 + ax1 * ur - drag) * imu,
-                    (ay0 + ay1 * ur - (y1 * abs(vr) + y0) * vr - y_ur * ur * r) * imv,
-                    (an0 + an1 * ur - (n1 * abs(r) + n0 + n_u * au) * r - n_uv * ur * vr) * imr,
-                    c * ur - s * vr + vcn,
-                    s * ur + c * vr + vce,
-                    r)
-
+        f = self._rhs
         h = self.dt
         u0, v0, r0, x0, e0, p0 = self._ur, self._vr, self._r, self._north, self._east, self._psi
-        k1 = f(u0, v0, r0, p0)
+        # RK4; psi_dot is the stage's own r
+        k1u, k1v, k1r, k1n, k1e = f(u0, v0, r0, p0, ax0, ax1, ay0, ay1, an0, an1)
         hh = 0.5 * h
-        k2 = f(u0 + hh * k1[0], v0 + hh * k1[1], r0 + hh * k1[2], p0 + hh * k1[5])
-        k3 = f(u0 + hh * k2[0], v0 + hh * k2[1], r0 + hh * k2[2], p0 + hh * k2[5])
-        k4 = f(u0 + h * k3[0], v0 + h * k3[1], r0 + h * k3[2], p0 + h * k3[5])
+        r2 = r0 + hh * k1r
+        k2u, k2v, k2r, k2n, k2e = f(u0 + hh * k1u, v0 + hh * k1v, r2, p0 + hh * r0, ax0, ax1, ay0, ay1, an0, an1)
+        r3 = r0 + hh * k2r
+        k3u, k3v, k3r, k3n, k3e = f(u0 + hh * k2u, v0 + hh * k2v, r3, p0 + hh * r2, ax0, ax1, ay0, ay1, an0, an1)
+        r4 = r0 + h * k3r
+        k4u, k4v, k4r, k4n, k4e = f(u0 + h * k3u, v0 + h * k3v, r4, p0 + h * r3, ax0, ax1, ay0, ay1, an0, an1)
         w = h / 6.0
-        self._ur = u0 + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-        self._vr = v0 + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-        self._r = r0 + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
-        self._north = x0 + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
-        self._east = e0 + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
-        self._psi = p0 + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
-        self._f = f
+        self._ur = u0 + w * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
+        self._vr = v0 + w * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+        self._r = r0 + w * (k1r + 2.0 * k2r + 2.0 * k3r + k4r)
+        self._north = x0 + w * (k1n + 2.0 * k2n + 2.0 * k3n + k4n)
+        self._east = e0 + w * (k1e + 2.0 * k2e + 2.0 * k3e + k4e)
+        self._psi = p0 + w * (r0 + 2.0 * r2 + 2.0 * r3 + r4)
+        self._jet = (ax0, ax1, ay0, ay1, an0, an1)
         self._steps += 1
 
     def _astern(self, reverse_pct: float, steering_deg: float) -> tuple[float, ...]:

@@ -11,16 +11,34 @@ import math
 import numpy as np
 
 
-def distance_to_segment(p: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
-    """Shortest distance from p to the segment a-b (all local NED, metres)."""
+Leg = tuple[float, float, float, float, float]
+"""A segment as ``distance_to_leg`` takes it: start (ax, ay), extent (dx, dy) and its squared length."""
+
+
+def leg(a: tuple[float, float], b: tuple[float, float]) -> Leg:
+    """The segment a-b for ``distance_to_leg``."""
     ax, ay = a
     bx, by = b
     dx, dy = bx - ax, by - ay
-    length2 = dx * dx + dy * dy
+    return ax, ay, dx, dy, dx * dx + dy * dy
+
+
+def distance_to_leg(x: float, y: float, segment: Leg) -> float:
+    """Shortest distance from (x, y) to the segment (all local NED, metres)."""
+    ax, ay, dx, dy, length2 = segment
+    px, py = x - ax, y - ay
     if length2 == 0.0:
-        return math.hypot(p[0] - ax, p[1] - ay)
-    s = max(0.0, min(1.0, ((p[0] - ax) * dx + (p[1] - ay) * dy) / length2))
-    return math.hypot(p[0] - ax - s * dx, p[1] - ay - s * dy)
+        return math.hypot(px, py)
+    # max(0, min(1, s)) as comparisons: the builtins cost more than the rest (50 times a second)
+    s = (px * dx + py * dy) / length2
+    s = s if s < 1.0 else 1.0
+    s = s if s > 0.0 else 0.0
+    return math.hypot(px - s * dx, py - s * dy)
+
+
+def distance_to_segment(p: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+    """Shortest distance from p to the segment a-b (all local NED, metres)."""
+    return distance_to_leg(p[0], p[1], leg(a, b))
 
 
 class CourseScorer:
@@ -40,10 +58,10 @@ class CourseScorer:
         """``waypoints`` maps mission seq -> (north, east) of each NAV_WAYPOINT, in mission order."""
         self.order = list(waypoints)
         self.waypoints = waypoints
-        self._leg_start = {}
+        self._legs: dict[int, Leg] = {}   # seq -> the leg flown towards it
         prev = start
         for seq in self.order:
-            self._leg_start[seq] = prev
+            self._legs[seq] = leg(prev, waypoints[seq])
             prev = waypoints[seq]
         self._wp = np.array([waypoints[s] for s in self.order], dtype=float).reshape(-1, 2)
         self._min2 = np.full(len(self.order), np.inf)
@@ -58,15 +76,19 @@ class CourseScorer:
     def sample(self, north: float, east: float, u: float, active_seq: int | None, speed_ref: float | None,
                speed_demand: float | None = None) -> None:
         """``speed_ref``: the reference the surge loop tracks; ``speed_demand``: the guidance's raw demand."""
-        self._track.append((north, east))
-        if len(self._track) >= self.BLOCK:
+        track = self._track
+        track.append((north, east))
+        if len(track) >= self.BLOCK:
             self._closest()
-        if active_seq in self.waypoints:
-            xte = distance_to_segment((north, east), self._leg_start[active_seq], self.waypoints[active_seq])
-            self._xte_hist[min(int(xte / self.XTE_BIN_M), self.XTE_BINS - 1)] += 1
+        active = self._legs.get(active_seq)
+        if active is not None:
+            xte = distance_to_leg(north, east, active)
+            bin_ = int(xte / self.XTE_BIN_M)
+            self._xte_hist[bin_ if bin_ < self.XTE_BINS - 1 else self.XTE_BINS - 1] += 1
             self._xte_n += 1
             self._xte_sq += xte * xte
-            self._xte_max = max(self._xte_max, xte)
+            if xte > self._xte_max:   # max() as a comparison, as above
+                self._xte_max = xte
             if speed_ref is not None and math.isfinite(speed_ref):   # written out: 50 times a second
                 acc = self._speed
                 acc[0] += 1
