@@ -179,19 +179,25 @@ class Link:
 
     def send(self, msg: Any, peer: Peer | None = None) -> None:
         """Send to one peer or, with ``peer`` None, to every peer of this link."""
-        targets = [peer] if peer is not None else list(self.peers)
+        if peer is None and len(self.peers) == 1:
+            peer = self.peers[0]   # the usual link (one GCS): one frame, no per-version cache
+        if peer is not None:
+            self._deliver(peer, self.encode(msg, peer.mavlink1_only))
+            return
         frames: dict[bool, bytes | None] = {}
-        for p in targets:
+        for p in list(self.peers):
             v1 = p.mavlink1_only
             if v1 not in frames:
                 frames[v1] = self.encode(msg, v1)
-            data = frames[v1]
-            if data is None:
-                continue
-            if self._write(p, data):
-                self.stats.sent += 1
-            else:
-                self.stats.dropped += 1
+            self._deliver(p, frames[v1])
+
+    def _deliver(self, peer: Peer, data: bytes | None) -> None:
+        if data is None:
+            return
+        if self._write(peer, data):
+            self.stats.sent += 1
+        else:
+            self.stats.dropped += 1
 
     def receive(self) -> list[tuple[Peer, Any]]:
         """Everything that has arrived, decoded, with the peer it came from."""
@@ -231,11 +237,13 @@ class _UdpLink(Link):
     def filenos(self) -> list[int]:
         return [self.sock.fileno()]
 
+    def _waiting(self) -> bool:
+        """Whether a receive can find anything (always, where there is no poll)."""
+        return self._poller is None or bool(self._poller.poll(0))
+
     def _datagrams(self) -> list[tuple[bytes, Any]]:
         """Everything waiting on the socket; an ICMP 'refused' (a peer not listening) is skipped."""
         got = []
-        if self._poller is not None and not self._poller.poll(0):
-            return got
         while True:
             try:
                 got.append(self.sock.recvfrom(65535))
@@ -273,8 +281,9 @@ class UdpInLink(_UdpLink):
     def receive(self) -> list[tuple[Peer, Any]]:
         t = time.monotonic()
         out: list[tuple[Peer, Any]] = []
-        for data, addr in self._datagrams():
-            out.extend(self._parse(self._peer(addr, t), data, t))
+        if self._waiting():
+            for data, addr in self._datagrams():
+                out.extend(self._parse(self._peer(addr, t), data, t))
         self.peers = [p for p in self.peers if t - p.last_heard < UDP_PEER_EXPIRY_S]
         return out
 
@@ -289,6 +298,8 @@ class UdpOutLink(_UdpLink):
         self._peer(self.address, 0.0)
 
     def receive(self) -> list[tuple[Peer, Any]]:
+        if not self._waiting():
+            return []   # the usual control tick: nothing has arrived, not even the clock is read
         t = time.monotonic()
         out: list[tuple[Peer, Any]] = []
         peer = self.peers[0]

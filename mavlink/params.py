@@ -96,11 +96,12 @@ class ParamService:
 
     def tick(self, t: float) -> list[Out]:
         """Stream list downloads, paced to ``rate_hz`` shared by all requesters."""
-        dt = 0.0 if self._last_tick is None else max(0.0, t - self._last_tick)
-        self._last_tick = t
-        if not self._streams:
+        if not self._streams:   # the usual tick: no download under way
+            self._last_tick = t
             self._budget = 0.0
             return []
+        dt = 0.0 if self._last_tick is None else max(0.0, t - self._last_tick)
+        self._last_tick = t
         gained = dt * self.rate_hz if dt > 0 else 1.0   # stepped without time: one per tick
         self._budget = min(self._budget + gained, max(1.0, self.rate_hz * 0.1))
         out: list[Out] = []

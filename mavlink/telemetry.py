@@ -145,20 +145,28 @@ class Telemetry:
 
     def tick(self, t: float) -> list[Out]:
         self.now = t
+        soon = t + 1e-9
+        if soon < self._wake:
+            return []
         out: list[Out] = []
-        if t + 1e-9 < self._wake:
-            return out
         wake = math.inf
+        next_due, builders = self._next, self.builders
+        # min()/max() spelled as comparisons (same results: no NaN here), a call less per stream
         for msg_id, interval in self.intervals.items():
             if interval is None:
                 continue
-            due = self._next.get(msg_id, t)
-            if t + 1e-9 < due:
-                wake = min(wake, due)
+            due = next_due.get(msg_id, t)
+            if soon < due:
+                if due < wake:
+                    wake = due
                 continue
-            self._next[msg_id] = due = max(due + interval, t)   # keep cadence; never burst after a stall
-            wake = min(wake, due)
-            msg = self.builders[msg_id](t)
+            due += interval
+            if t > due:
+                due = t   # keep cadence; never burst after a stall
+            next_due[msg_id] = due
+            if due < wake:
+                wake = due
+            msg = builders[msg_id](t)
             if msg is not None:
                 out.append(Out(msg))
         self._wake = wake
