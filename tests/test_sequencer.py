@@ -211,7 +211,6 @@ def test_the_leg_follows_a_new_local_frame_and_a_new_speed_at_the_next_update():
     assert s.update(0.08, (0.0, 0.0), FRAME).leg.end == pytest.approx((100.0, 0.0), abs=0.01)
 
 
-
 def test_a_reused_leg_follows_a_parameter_change_and_the_jump_counters():
     params = ParamStore()
     s = Sequencer(params)
