@@ -19,6 +19,7 @@ from canbridge import codec
 from canbridge.bus import LightVirtualBus, frame_sender
 from canbridge.codec import ScenarioState
 from canbridge.sender import ZERO_PAYLOAD, CommandSender
+from marv_autopilot.limits import clamp
 from marv_autopilot.params import ParamStore
 from marv_autopilot.types import ActuatorCommand, CommandSource, DbwStatus, UnitState
 
@@ -350,11 +351,7 @@ class AcuBridge:
         if not (math.isfinite(aps) and math.isfinite(rps) and math.isfinite(angle)):
             self._counts["bad_command"] += 1
             return codec.encode_steering(0.0, 0.0, 0.0)
-        # clamp() written out: this runs every control tick
-        aps = 0.0 if 0.0 > aps else (100.0 if 100.0 < aps else aps)
-        rps = 0.0 if 0.0 > rps else (100.0 if 100.0 < rps else rps)
-        angle = -327.68 if -327.68 > angle else (327.67 if 327.67 < angle else angle)
-        return codec.encode_steering(aps, rps, angle)
+        return codec.encode_steering(clamp(aps, 0.0, 100.0), clamp(rps, 0.0, 100.0), clamp(angle, -327.68, 327.67))
 
     def tick(self, t: float, out: VehicleOutput) -> None:
         """Send what is due at ``t`` for the vehicle output ``out``."""

@@ -373,8 +373,7 @@ class LogPacker:
 
     def pack(self, *fields: float) -> bytes:
         frame = self._pack_frame(*fields)
-        c = binascii.crc_hqx(frame[2:].translate(_REVERSE8), 0)   # crc16(frame[2:]), without its call
-        return frame + self._TRAILER.pack((_REVERSE8[c & 0xFF] << 8) | _REVERSE8[c >> 8], ETX)
+        return frame + self._TRAILER.pack(crc16(frame[2:]), ETX)
 
 
 def encode_log(log: Log | UnknownFrame) -> bytes:
