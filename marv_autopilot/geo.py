@@ -52,11 +52,7 @@ class LocalFrame:
 
     def to_ned(self, lat: float, lon: float, alt: float = 0.0) -> tuple[float, float]:
         """(north, east) in metres of a geodetic position."""
-        # geodetic_to_ecef written out (the same operations): this runs for every INS sample
-        lat_r, lon_r = math.radians(lat), math.radians(lon)
-        cl, sl = math.cos(lat_r), math.sin(lat_r)
-        n = _A2 / math.hypot(_A * cl, _B * sl)
-        x, y, z = (n + alt) * cl * math.cos(lon_r), (n + alt) * cl * math.sin(lon_r), (n * _B2_A2 + alt) * sl
+        x, y, z = geodetic_to_ecef(lat, lon, alt)
         x0, y0, z0, clat, slat, clon, slon = self._rot
         dx, dy, dz = x - x0, y - y0, z - z0
         t = clon * dx + slon * dy

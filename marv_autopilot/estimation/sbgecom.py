@@ -383,14 +383,15 @@ def encode_log(log: Log | UnknownFrame) -> bytes:
     return encode_frame(CLASS_LOG_ECOM_0, log.MSG_ID, log.pack())
 
 
-def decode_payload(msg_class: int, msg_id: int, payload: bytes) -> Log | UnknownFrame:
-    """Typed log for a known class-0 id with a long enough payload, else :class:`UnknownFrame`."""
+def decode_payload(msg_class: int, msg_id: int, payload: bytes | memoryview) -> Log | UnknownFrame:
+    """Typed log for a known class-0 id with a long enough payload, else :class:`UnknownFrame`.
+    A view is decoded in place (the parser's frames); an unknown frame keeps a copy of it."""
     cls = LOG_TYPES.get(msg_id) if msg_class == CLASS_LOG_ECOM_0 else None
     if cls is None:
         return UnknownFrame(msg_class, msg_id, bytes(payload))
     if len(payload) < cls.MIN_LEN:
         raise ValueError(f"{cls.__name__}: payload of {len(payload)} bytes, need at least {cls.MIN_LEN}")
-    return cls.unpack(bytes(payload))
+    return cls.unpack(payload)
 
 
 # --- parser -------------------------------------------------------------------------------
@@ -431,7 +432,7 @@ class SbgParser:
         # and the logs are decoded from views of one immutable copy of it (the buffer itself could
         # not be resized below while a view of it is alive): no copy per payload
         frozen_buf = memoryview(bytes(buf))
-        crc_hqx, header, log_types = binascii.crc_hqx, _HEADER.unpack_from, LOG_TYPES
+        crc_hqx, header = binascii.crc_hqx, _HEADER.unpack_from
         frames = 0   # counted here, added to self.frames at the end: three or more a call
         while True:
             start = buf.find(SYNC, pos)
@@ -459,12 +460,8 @@ class SbgParser:
                 self.crc_errors += 1
                 pos = self._reject(pos)
                 continue
-            cls = log_types.get(msg_id) if msg_class == CLASS_LOG_ECOM_0 else None
             try:
-                if cls is not None and length >= cls.MIN_LEN:   # decode_payload's own path, inline
-                    log = cls.unpack(frozen_buf[pos + HEADER_LEN:end - 3])
-                else:
-                    log = decode_payload(msg_class, msg_id, bytes(buf[pos + HEADER_LEN:end - 3]))
+                log = decode_payload(msg_class, msg_id, frozen_buf[pos + HEADER_LEN:end - 3])
             except ValueError:
                 self.format_errors += 1
                 pos = self._reject(pos)
