@@ -15,16 +15,12 @@ from marv_autopilot.params import ParamStore
 from marv_autopilot.types import ActuatorCommand
 
 
-_NUMBER = (int, float)
-
-
 def _finite(x: float) -> bool:
-    return isinstance(x, _NUMBER) and math.isfinite(x)
+    return isinstance(x, (int, float)) and math.isfinite(x)
 
 
 def clamp(value: float, lo: float, hi: float) -> float:
-    """``min(max(value, lo), hi)`` exactly (NaN stays NaN) without the builtins' argument parsing,
-    which costs ten times the comparison: the control tick clamps some twenty values."""
+    """``min(max(value, lo), hi)`` exactly (NaN stays NaN), at a quarter of the builtins' cost."""
     value = lo if lo > value else value
     return hi if hi < value else value
 
@@ -55,14 +51,8 @@ class Limiter:
 
     def apply(self, command: ActuatorCommand, dt: float) -> ActuatorCommand:
         """The command as it may go to the DbW units, ``dt`` seconds after the previous one."""
-        return self.limit(command.throttle_pct, command.steering_deg, command.reverse_pct, dt)
-
-    def limit(self, throttle: float, steering: float, reverse: float, dt: float) -> ActuatorCommand:
-        """``apply`` on the values of a command (the vehicle's controllers hand over plain floats)."""
-        isfinite = math.isfinite
-        # _finite() of each, written out: three calls fewer per tick
-        if not (isinstance(throttle, _NUMBER) and isfinite(throttle) and isinstance(steering, _NUMBER)
-                and isfinite(steering) and isinstance(reverse, _NUMBER) and isfinite(reverse)):
+        throttle, steering, reverse = command.throttle_pct, command.steering_deg, command.reverse_pct
+        if not (_finite(throttle) and _finite(steering) and _finite(reverse)):
             self.rejected += 1
             throttle, reverse = 0.0, 0.0
             steering = steering if _finite(steering) else self.last_steering_deg

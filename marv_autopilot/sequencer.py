@@ -32,9 +32,6 @@ class MissionState(enum.IntEnum):
     COMPLETE = 5
 
 
-_ACTIVE = MissionState.ACTIVE   # tested every tick: a module name is cheaper than the class attribute
-
-
 # --- what the vehicle is told to do --------------------------------------------------------
 @dataclass(frozen=True, slots=True)
 class FollowLeg:
@@ -108,23 +105,16 @@ class Sequencer:
         self._gate: tuple[MissionItem, float, list[MissionItem]] | None = None  # condition, t0, held DOs
         self._ned_frame: LocalFrame | None = None
         self._ned: dict[tuple[float, float], Point] = {}  # item positions in _ned_frame, converted once
-        self._directive: FollowLeg | None = None          # the last one, handed out again while unchanged
-        self._leg_key: tuple | None = None   # what _directive was worked out from (see update)
-        params.subscribe(self._on_param)
-
-    def _on_param(self, _name: str, _value: float) -> None:
-        self._leg_key = None   # WP_RADIUS, RTL_SPEED, CRUISE_SPEED shape the leg
+        self._leg: tuple[tuple, FollowLeg] | None = None   # the current leg and what it was worked out from
 
     # --- loading and cursor -------------------------------------------------------------
     @property
     def total(self) -> int:
         """Items excluding home."""
-        n = len(self.items) - 1
-        return 0 if 0 > n else n   # max(n, 0) without the builtin's call cost (read every tick)
+        return max(len(self.items) - 1, 0)
 
     def load(self, items: list[MissionItem]) -> None:
         self.items = list(items)
-        self._leg_key = None
         self._jumps = {}
         self._gate = None
         self.leg_start = None
@@ -132,7 +122,6 @@ class Sequencer:
         self.state = MissionState.NOT_STARTED if self.total else MissionState.NO_MISSION
 
     def _reset_jumps(self) -> None:
-        self._leg_key = None   # the look-ahead follows the jump counters
         self._jumps = {i.seq: int(i.param2) for i in self.items if i.command == DO_JUMP}
 
     def _speed_before(self, seq: int) -> float:
@@ -199,7 +188,6 @@ class Sequencer:
 
     def _enter(self, seq: int, t: float) -> None:
         """Run DO/CONDITION items from ``seq`` on until a NAV item, which becomes current."""
-        self._leg_key = None   # a new item, or the jump counters the look-ahead follows have moved
         guard = 10 * len(self.items) + 10
         held: list[MissionItem] | None = None
         i = seq
@@ -332,7 +320,7 @@ class Sequencer:
 
     def update(self, t: float, pos: Point, frame: LocalFrame) -> Directive | None:
         """What to do now; None when the mission is not running."""
-        if self.state != _ACTIVE:
+        if self.state != MissionState.ACTIVE:
             return None
         self._check_gate(t, pos, frame)
         item = self.items[self.current]
@@ -349,23 +337,18 @@ class Sequencer:
             return LoiterAt(item.seq, self._nav_point(item, frame, pos), self._loiter_radius(item))
         if self.leg_start is None:
             self.leg_start = pos
-        # The leg follows from these, the items, the jump counters and the parameters (a change of
-        # those clears _leg_key); the look-ups below are skipped while none of them moves.
-        key = (self.current, frame, self.home, self.leg_start, self.speed)
-        if key == self._leg_key:
-            return self._directive
-        end = self._nav_point(item, frame, pos)
-        speed = self.speed if item.command != NAV_RETURN_TO_LAUNCH else self._rtl_speed()
-        radius, nxt = self._radius(item), self._peek_next_waypoint(frame, pos)
-        last = self._directive
-        leg = last.leg if last is not None and last.seq == item.seq else None
-        if leg is None or not (leg.start == self.leg_start and leg.end == end and leg.speed == speed
-                               and leg.radius == radius and leg.next == nxt):
-            self._directive = FollowLeg(item.seq, Leg(self.leg_start, end, speed, radius, nxt))
-        # (else the same leg as before: no new objects at 50 Hz); without a frame, or for a
-        # NAV_DELAY's point, the leg follows the boat: it is worked out again at every tick
-        self._leg_key = key if frame is not None and item.command != NAV_DELAY else None
-        return self._directive
+        # Everything the leg follows from; without a frame, or for a NAV_DELAY's point, it also
+        # follows the boat and is worked out again at every update.
+        p = self.params
+        key = (self.items, self.current, tuple(self._jumps.items()), frame, self.home, self.leg_start,
+               self.speed, p["WP_RADIUS"], p["RTL_SPEED"], p["CRUISE_SPEED"])
+        follows_boat = frame is None or item.command == NAV_DELAY
+        if self._leg is None or self._leg[0] != key or follows_boat:
+            end = self._nav_point(item, frame, pos)
+            speed = self.speed if item.command != NAV_RETURN_TO_LAUNCH else self._rtl_speed()
+            leg = Leg(self.leg_start, end, speed, self._radius(item), self._peek_next_waypoint(frame, pos))
+            self._leg = (key, FollowLeg(item.seq, leg))
+        return self._leg[1]
 
     def _rtl_speed(self) -> float:
         return self.params["RTL_SPEED"] or self.params["CRUISE_SPEED"]

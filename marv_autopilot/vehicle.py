@@ -46,8 +46,6 @@ SCENARIO_WAITING, SCENARIO_EXECUTING, SCENARIO_FAULT, SCENARIO_STOPPED, SCENARIO
 WP_NAV_SCENARIO = 7          # the OCU's startScenario id of waypoint navigation
 ARM_WAIT_S = 30.0            # the ACU's handler gave up waiting for 12 V Auto after 30 s
 CONTROL_UNITS = arming.CONTROL_UNITS
-_ACU, _COMPLETE = CommandSource.ACU, MissionState.COMPLETE   # compared every tick; a module name is cheaper
-_NUMBER = (int, float)
 
 
 # --- results and events ------------------------------------------------------------------
@@ -112,7 +110,7 @@ class NavStatus:
     xtrack: float = 0.0
 
 
-@dataclass(slots=True)   # not frozen: one per control tick, and a frozen one costs five times as much to build
+@dataclass(slots=True)
 class VehicleOutput:
     command: ActuatorCommand
     want_control: bool
@@ -245,10 +243,9 @@ class Vehicle:
         nav = self.nav
         if nav is None or not nav.trusted or self.frame is None:
             return False
-        isfinite = math.isfinite
-        for x in (nav.lat, nav.lon, nav.psi, nav.u, nav.r):   # a loop, not all(): asked often each tick
-            if not (isinstance(x, _NUMBER) and isfinite(x)):
-                return False
+        values = (nav.lat, nav.lon, nav.psi, nav.u, nav.r)
+        if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in values):
+            return False
         return self._t is None or self._t - nav.t <= self._p["FS_TIMEOUT"]
 
     # --- checks ------------------------------------------------------------------------
@@ -508,7 +505,7 @@ class Vehicle:
         sources = dbw.sources
         latched = dbw.auto_12v
         for name in CONTROL_UNITS:
-            latched = latched and sources.get(name) == _ACU
+            latched = latched and sources.get(name) == CommandSource.ACU
         if self._had_auto and not dbw.auto_12v and self._want_control:
             self._want_control = False
             self._soft_disarmed = False
@@ -536,14 +533,14 @@ class Vehicle:
     def _failsafes(self, t: float, position_ok: bool) -> Decision:
         """Ask the failsafe manager and apply its action (it never acts once the operator has taken over)."""
         controlling = self._armed or self._want_control
-        mode = self.mode
-        # positional: passing six keywords costs as much as building the record (every tick)
         decision = self.failsafe.update(t, Inputs(
-            controlling, position_ok, mode != INITIALISING and self.modes[mode].requires_position,
-            mode == AUTO, self._dbw_problems(self.dbw), self.fence_breach()))
+            controlling=controlling, position_ok=position_ok,
+            needs_position=self.mode != INITIALISING and self.modes[self.mode].requires_position,
+            in_auto=self.mode == AUTO, dbw_problems=self._dbw_problems(self.dbw),
+            fence_breach=self.fence_breach()))
         for severity, text in decision.texts:
             self._text(severity, text)
-        if not decision.action:   # Action.NONE: the usual tick
+        if decision.action == Action.NONE:
             return decision
         if decision.action == Action.RTL and self.mode != RTL:
             self.sequencer.pause()
@@ -573,7 +570,7 @@ class Vehicle:
             return SCENARIO_STOPPED
         if self.failsafe.active:
             return SCENARIO_FAULT
-        if self._soft_disarmed or self.sequencer.state == _COMPLETE:
+        if self._soft_disarmed or self.sequencer.state == MissionState.COMPLETE:
             return SCENARIO_FINISHED
         return SCENARIO_EXECUTING if self._armed else SCENARIO_WAITING
 
@@ -599,8 +596,7 @@ class Vehicle:
             if not self._engaged:
                 self.autopilot.engage(self.nav, self.last_output.command if self.last_output else ZERO_COMMAND)
                 self._engaged = True
-            throttle, steering = self.autopilot.outputs(speed_ref, heading_ref, self.nav)
-            command = self.limiter.limit(throttle, steering, 0.0, dt)
+            command = self.limiter.apply(self.autopilot.update(speed_ref, heading_ref, self.nav), dt)
             self.autopilot.applied(command)
             speed_tracked = self.autopilot.surge.reference
         else:
@@ -611,19 +607,17 @@ class Vehicle:
         if g is not None:
             self._steered = g
         seq = self.sequencer
-        # positional, in field order: fifteen keywords would cost more than building the record
         out = VehicleOutput(
-            command, self._want_control, self._armed, self.mode,
-            int(seq.state), seq.current, seq.total,
-            bool(self.failsafe.active), self._scenario_state(),
-            speed_ref, speed_tracked, heading_ref,
-            g.xtrack if g else 0.0, g.wp_dist if g else 0.0, g.target_bearing if g else 0.0)
+            command=command, want_control=self._want_control, armed=self._armed, mode=self.mode,
+            mission_state=int(seq.state), mission_seq=seq.current, mission_total=seq.total,
+            failsafe=bool(self.failsafe.active), scenario_state=self._scenario_state(),
+            speed_ref=speed_ref, speed_tracked=speed_tracked, heading_ref=heading_ref,
+            xtrack=g.xtrack if g else 0.0, wp_dist=g.wp_dist if g else 0.0,
+            target_bearing=g.target_bearing if g else 0.0)
         self.last_output = out
         return out
 
     def _collect_sequencer_events(self, t: float) -> None:
-        if not self.sequencer.events:   # the usual tick: no drain, no new list
-            return
         for event in self.sequencer.drain():
             if isinstance(event, Reached):
                 self._events.append(ItemReached(event.seq))

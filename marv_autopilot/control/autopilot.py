@@ -115,11 +115,7 @@ class Autopilot:
         self.heading.reset(nav.psi, nav.r, command.steering_deg)
 
     def update(self, speed_ref: float, heading_ref: float, nav: NavState) -> ActuatorCommand:
-        return ActuatorCommand(*self.outputs(speed_ref, heading_ref, nav))
-
-    def outputs(self, speed_ref: float, heading_ref: float, nav: NavState) -> tuple[float, float]:
-        """(throttle %, steering deg) before limits: ``update`` without a command built only for
-        the limiter to take apart again (the vehicle's tick, at 50 Hz)."""
+        """Throttle and steering for the references, before ``limits``."""
         if self._stale:
             self._stale = False
             self._rebuild_bumpless()
@@ -127,7 +123,7 @@ class Autopilot:
             self.heading.set_gains(self._scheduled_heading_gains(nav.u))
         throttle = self.surge.update(speed_ref, nav.u)
         steering = self.heading.update(heading_ref, nav.psi, nav.r)
-        return throttle, steering
+        return ActuatorCommand(throttle_pct=throttle, steering_deg=steering)
 
     def applied(self, command: ActuatorCommand) -> None:
         """The command after ``limits``: the anti-windup acts on the difference."""
