@@ -113,19 +113,14 @@ class MavlinkEndpoint:
             self._next_heartbeat = t + HEARTBEAT_S
             out.append(Out(self._heartbeat()))
         protocol_t = self._protocol_time(t)   # read once for all the transfer services
-        telemetry = self.telemetry
         for service in self._services:
             try:
-                out += service.tick(t if service is telemetry else protocol_t)
+                out += service.tick(t if service is self.telemetry else protocol_t)
             except Exception:   # a bug in one service must not stop the heartbeat or the others
                 self.errors += 1
-        events = self._drain_events()
-        if events:
-            out += self._events(events, t)
-        if not self.vehicle.armed and t >= self._next_prearm_report:
-            out += self._prearm_report(t)
-        if out:   # most ticks send nothing
-            self._send_all(out)
+        out += self._events(t)
+        out += self._prearm_report(t)
+        self._send_all(out)
         self._report_state(t)
 
     def wait(self, timeout: float) -> bool:
@@ -196,18 +191,16 @@ class MavlinkEndpoint:
 
     # --- send ---------------------------------------------------------------------------------
     def _send_all(self, out: list[Out]) -> None:
-        links, tlog = self.links, self.tlog
         for o in out:
-            to = o.to
-            if to is None:
-                for link in links:
+            if o.to is None:
+                for link in self.links:
                     link.send(o.msg)
-            elif to.route is not None:
-                to.route.link.send(o.msg, to.route)
+            elif o.to.route is not None:
+                o.to.route.link.send(o.msg, o.to.route)
             else:
                 continue
-            if tlog is not None:
-                tlog.record(o.msg, self._unix_time())
+            if self.tlog is not None:
+                self.tlog.record(o.msg, self._unix_time())
 
     def _heartbeat(self) -> Any:
         v = self.vehicle
@@ -216,17 +209,6 @@ class MavlinkEndpoint:
 
     def _report_state(self, t: float) -> None:
         """HEARTBEAT at once on a mode/arm/failsafe change; MISSION_CURRENT and HOME on change."""
-        v = self.vehicle
-        reported, mission = self._reported, self._mission_report
-        # Twice a tick and nearly always unchanged: each value is compared as read, without the
-        # conversions and tuples of ``_report_changes``, which decides (and sends) on any difference.
-        if (reported is None or v.mode != reported[0] or v.armed != reported[1]
-                or bool(v.failsafes_active) != reported[2] or mission is None
-                or v.mission_seq != mission[0] or v.mission_state != mission[1]
-                or len(v.missions.get(0) or ()) != mission[2] or v.home != self._home_report):
-            self._report_changes(t)
-
-    def _report_changes(self, t: float) -> None:
         v = self.vehicle
         out: list[Out] = []
         state = (int(v.mode), bool(v.armed), bool(v.failsafes_active))
@@ -246,12 +228,11 @@ class MavlinkEndpoint:
             msg = self.telemetry.home_position(t)
             if msg is not None:
                 out.append(Out(msg))
-        if out:
-            self._send_all(out)
+        self._send_all(out)
 
-    def _events(self, events: list, t: float) -> list[Out]:
+    def _events(self, t: float) -> list[Out]:
         out: list[Out] = []
-        for event in events:
+        for event in self._drain_events():
             kind = type(event).__name__
             if kind == "StatusText":
                 out += [Out(m) for m in statustext(event.text, int(event.severity))]
@@ -262,7 +243,9 @@ class MavlinkEndpoint:
         return out
 
     def _prearm_report(self, t: float) -> list[Out]:
-        """The failing pre-arm checks, every ``PREARM_REPORT_S`` while disarmed (the caller checks when)."""
+        """The failing pre-arm checks, every ``PREARM_REPORT_S`` while disarmed."""
+        if self.vehicle.armed or t < self._next_prearm_report:
+            return []
         failures = list(self.vehicle.prearm_failures())
         if not failures:
             return []

@@ -179,13 +179,8 @@ class Link:
 
     def send(self, msg: Any, peer: Peer | None = None) -> None:
         """Send to one peer or, with ``peer`` None, to every peer of this link."""
-        if peer is None and len(self.peers) == 1:
-            peer = self.peers[0]   # the usual link (one GCS): one frame, no per-version cache
-        if peer is not None:
-            self._deliver(peer, self.encode(msg, peer.mavlink1_only))
-            return
-        frames: dict[bool, bytes | None] = {}
-        for p in list(self.peers):
+        frames: dict[bool, bytes | None] = {}   # one frame per MAVLink version the peers speak
+        for p in [peer] if peer is not None else list(self.peers):
             v1 = p.mavlink1_only
             if v1 not in frames:
                 frames[v1] = self.encode(msg, v1)
@@ -299,7 +294,7 @@ class UdpOutLink(_UdpLink):
 
     def receive(self) -> list[tuple[Peer, Any]]:
         if not self._waiting():
-            return []   # the usual control tick: nothing has arrived, not even the clock is read
+            return []   # nothing has arrived
         t = time.monotonic()
         out: list[tuple[Peer, Any]] = []
         peer = self.peers[0]

@@ -145,28 +145,20 @@ class Telemetry:
 
     def tick(self, t: float) -> list[Out]:
         self.now = t
-        soon = t + 1e-9
-        if soon < self._wake:
-            return []
         out: list[Out] = []
+        if t + 1e-9 < self._wake:
+            return out
         wake = math.inf
-        next_due, builders = self._next, self.builders
-        # min()/max() spelled as comparisons (same results: no NaN here), a call less per stream
         for msg_id, interval in self.intervals.items():
             if interval is None:
                 continue
-            due = next_due.get(msg_id, t)
-            if soon < due:
-                if due < wake:
-                    wake = due
+            due = self._next.get(msg_id, t)
+            if t + 1e-9 < due:
+                wake = min(wake, due)
                 continue
-            due += interval
-            if t > due:
-                due = t   # keep cadence; never burst after a stall
-            next_due[msg_id] = due
-            if due < wake:
-                wake = due
-            msg = builders[msg_id](t)
+            self._next[msg_id] = due = max(due + interval, t)   # keep cadence; never burst after a stall
+            wake = min(wake, due)
+            msg = self.builders[msg_id](t)
             if msg is not None:
                 out.append(Out(msg))
         self._wake = wake
@@ -186,12 +178,8 @@ class Telemetry:
         nav = self.vehicle.nav
         if nav is None:
             return None
-        isfinite = math.isfinite
-        for x in (nav.lat, nav.lon, nav.psi, nav.u, nav.r, nav.vel_n, nav.vel_e, nav.pos_sigma_m,
-                  nav.heading_sigma_rad):   # a loop, not all() over a generator
-            if not isfinite(x):
-                return None
-        return nav
+        values = (nav.lat, nav.lon, nav.psi, nav.u, nav.r, nav.vel_n, nav.vel_e, nav.pos_sigma_m, nav.heading_sigma_rad)
+        return nav if all(math.isfinite(x) for x in values) else None
 
     def sensors(self) -> tuple[int, int, int]:
         """SYS_STATUS present/enabled/health from the INS (or EKF), DbW units and pre-arm checks."""
