@@ -47,7 +47,7 @@ _FS_ACTION = {0: Action.NONE, 1: Action.RTL, 2: Action.HOLD}
 _EKF_ACTION = {0: Action.NONE, 1: Action.HOLD, 2: Action.DISARM}
 
 
-@dataclass(slots=True)   # not frozen: one per control tick, and a frozen one costs five times as much to build
+@dataclass(slots=True)
 class Inputs:
     """What the vehicle knows this tick."""
 
@@ -91,8 +91,7 @@ class FailsafeManager:
 
     def loop_limit(self) -> float:
         period = 1.0 / self.params["MARV_LOOP_HZ"]
-        limit, floor = self.params["MARV_FS_LOOP_S"], LOOP_MIN_PERIODS * period
-        return floor if floor > limit else limit   # max() without the builtin's call cost (every tick)
+        return max(self.params["MARV_FS_LOOP_S"], LOOP_MIN_PERIODS * period)
 
     # --- detection ---------------------------------------------------------------------------
     def _loop(self, t: float, inputs: Inputs) -> str | None:

@@ -182,24 +182,23 @@ class Sitl:
 
     def step(self) -> None:
         """One 10 ms tick of the world; the autopilot runs every ``MARV_LOOP_HZ`` tick."""
-        self._k = k = self._k + 1
-        t = k * SIM_DT
-        dbw, vessel = self.dbw, self.vessel
+        self._k += 1
+        t = self._k * SIM_DT
         # the world
-        dbw.step(t)
-        throttle = self.engine.step(dbw.throttle_pct, SIM_DT)
+        self.dbw.step(t)
+        throttle = self.engine.step(self.dbw.throttle_pct, SIM_DT)
         # the TCU's RPS drives the hull's bucket if its model has one (no engine lag modelled
         # astern: the autopilot's modes never back up)
-        vessel.step(throttle, dbw.steering_deg, dbw.reverse_pct)
+        self.vessel.step(throttle, self.dbw.steering_deg, self.dbw.reverse_pct)
         # the autopilot: the true state is read out only on the ticks the INS or the loop run
-        ins_due, control = self.ins.due(t), k % self._control_every == 0
+        ins_due, control = self.ins.due(t), self._k % self._control_every == 0
         if not (ins_due or control):
             return
-        north, east, psi = vessel.eta
-        u, v, r = vessel.nu
+        north, east, psi = self.vessel.eta
+        u, v, r = self.vessel.nu
         stack = self.stack
         if ins_due:   # the accelerations (one more model evaluation) only when the INS sends
-            data = self.ins.step(t, north, east, psi, u, v, r, *vessel.nu_dot)
+            data = self.ins.step(t, north, east, psi, u, v, r, *self.vessel.nu_dot)
             if data:
                 stack.feed_ins(data, t)
         if control:
@@ -210,7 +209,7 @@ class Sitl:
             if stack.signals is not None:
                 stack.log_signals(t, {"true_north": north, "true_east": east, "true_psi": psi, "true_u": u,
                                       "true_v": v, "true_r": r, "throttle_actual_pct": throttle,
-                                      "steering_actual_deg": dbw.steering_deg})
+                                      "steering_actual_deg": self.dbw.steering_deg})
             if self._completed_at is None and out.mission_state == MISSION_COMPLETE:
                 self._completed_at = t
             stack.communicate(t)
@@ -219,34 +218,33 @@ class Sitl:
     def done(self) -> bool:
         if self._stop.is_set():
             return True
-        t = self._k * SIM_DT   # self.t, asked every tick
-        opts = self.opts
-        if opts.duration is not None and t >= opts.duration:
+        t = self.t
+        if self.opts.duration is not None and t >= self.opts.duration:
             return True
-        limit = opts.wall_limit_s
+        limit = self.opts.wall_limit_s
         if limit is not None and time.monotonic() - self._wall0 > limit:
             self._failure = f"{WALL_LIMIT_FAILURE} of {limit:g} s exceeded at {t:.1f} s simulated"
             return True
-        if opts.until_done:
+        if self.opts.until_done:
             if self._completed_at is not None:
                 return True
-            if t >= opts.max_duration:
-                self._failure = f"not completed within {opts.max_duration:g} s"
+            if t >= self.opts.max_duration:
+                self._failure = f"not completed within {self.opts.max_duration:g} s"
                 return True
         return False
 
     def run(self) -> dict:
         """Run to the end (or Ctrl-C / ``stop()``) and return the report."""
         self._wall0 = time.monotonic()
-        done, step, wait_until = self.done, self.step, self.clock.wait_until   # bound once: 100 times a second
+        clock = self.clock
         # Everything built so far (modules, the stack, the world) lives as long as the run; frozen,
         # the collector stops re-scanning it in every full collection. The loop itself makes few
         # reference cycles, so what is left to collect is small.
         gc.freeze()
         try:
-            while not done():
-                wait_until((self._k + 1) * SIM_DT)
-                step()
+            while not self.done():
+                clock.wait_until((self._k + 1) * SIM_DT)
+                self.step()
         finally:
             gc.unfreeze()
         return self.report()

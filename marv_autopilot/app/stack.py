@@ -95,8 +95,7 @@ class AutopilotStack:
         self.navigator_state = nav
         status = self.navigator.status
         if status.solution_mode >= 0:
-            hvp = status.hvp
-            bridge.ins_update(status.solution_mode, hvp if hvp > 0 else 0)   # max(0, hvp) without the builtin's cost
+            bridge.ins_update(status.solution_mode, max(0, status.hvp))
         for text in self.navigator.drain_events():
             self.vehicle.report(text)
         self.vehicle.estimator = status

@@ -69,7 +69,7 @@ class EkfNoise:
     speed_dr: float = 0.3    # m/s, 1-sigma speed error of the model while dead reckoning
 
 
-@dataclass(slots=True)   # not frozen: four per EKF step, and a frozen one costs five times as much to build
+@dataclass(slots=True)
 class Innovation:
     """What one measurement update saw: normalised distance and whether it was applied."""
 
@@ -167,7 +167,7 @@ class FallbackEkf:
         F_flat = _flat(F)
         h = 1e-3
         while True:
-            step = max_step if max_step < dt else dt
+            step = min(dt, max_step)
             psi, u, v, r, st, bv, kb = x[PSI], x[U], x[V], x[R], x[ST], x[BV], x[KB]
             c, s = math.cos(psi), math.sin(psi)
             X, Y, Nm = m.tau(throttle, steering, u, reverse)

@@ -110,16 +110,9 @@ def _std(*values: float) -> float:
     return best
 
 
-def _std2(a: float, b: float) -> float:
-    """``_std(a, b)`` without the argument tuple and loop: three of these every control tick."""
-    best = a if a > 0.0 and math.isfinite(a) else 0.0
-    return b if b > best and math.isfinite(b) else best
-
-
 @dataclass(slots=True)
 class _InsSample:
-    """The INS solution at the CoG in local NED (``Navigator._ins_state``), once per control tick:
-    slots, not a dict, as a dozen of its fields are read per tick."""
+    """The INS solution at the CoG in local NED (``Navigator._ins_state``), once per control tick."""
 
     finite: bool
     t: float = math.nan          # arrival time of the EKF_NAV
@@ -215,12 +208,12 @@ class Navigator:
     def command(self, t: float, cmd: ActuatorCommand) -> None:
         """The throttle/steering sent to the DbW units: the model's input for prediction."""
         self._cmd = cmd
-        self._t = t if t > self._t else self._t
+        self._t = max(self._t, t)
 
     def handle(self, log: object, t: float | None = None) -> None:
         """Take one parsed log; ``t`` is its arrival time (default: the latest time seen)."""
         t = self._t if t is None else t
-        self._t = t if t > self._t else self._t   # max() without the builtin's argument parsing: 150 logs a second
+        self._t = max(self._t, t)
         st = _Stamped(t, log)
         if isinstance(log, sbg.EkfNav):
             if self._nav is None or log.time_us != self._nav.log.time_us:
@@ -260,7 +253,7 @@ class Navigator:
 
     # --- the step ---------------------------------------------------------------------------
     def update(self, t: float) -> NavState | None:
-        self._t = t if t > self._t else self._t
+        self._t = max(self._t, t)
         self.status.changed = None
         self.ekf.noise = self._noise()   # live parameter changes apply at the next step
         ins = self._ins_state(t)
@@ -280,11 +273,9 @@ class Navigator:
             return None
         nav: sbg.EkfNav = self._nav.log
         eul: sbg.EkfEuler = self._euler.log
-        isfinite = math.isfinite
         vn, ve = nav.velocity[0], nav.velocity[1]
         lat, lon, yaw = nav.lat, nav.lon, eul.yaw
-        if not (isfinite(lat) and isfinite(lon) and isfinite(vn) and isfinite(ve) and isfinite(yaw)
-                and abs(lat) <= 90 and abs(lon) <= 180):
+        if not (all(math.isfinite(x) for x in (lat, lon, vn, ve, yaw)) and abs(lat) <= 90 and abs(lon) <= 180):
             return _NOT_FINITE
         n_p, e_p = self._frame.to_ned(lat, lon)
         psi = wrap_pi(yaw)
@@ -292,13 +283,13 @@ class Navigator:
         lx, ly = self.ins_point
         r = self._gyro_r()
         u_p, v_p = c * vn + s * ve, -s * vn + c * ve
-        vel_std, pos_std, yaw_std = nav.velocity_std, nav.position_std, eul.yaw_std
-        return _InsSample(True, self._nav.t, n_p - (c * lx - s * ly), e_p - (s * lx + c * ly), n_p, e_p, psi,
-                          u_p + r * ly, v_p - r * lx, r, vn, ve, _std2(vel_std[0], vel_std[1]),
-                          _std2(pos_std[0], pos_std[1]),
-                          yaw_std if yaw_std > 0.0 and isfinite(yaw_std) else 0.0,   # _std(yaw_std)
-                          bool(eul.status & sbg.EKF_HEADING_VALID),   # and the yaw is finite (tested above)
-                          self._euler.t)
+        return _InsSample(
+            finite=True, t=self._nav.t, north=n_p - (c * lx - s * ly), east=e_p - (s * lx + c * ly),
+            n_point=n_p, e_point=e_p, psi=psi, u=u_p + r * ly, v=v_p - r * lx, r=r, vel_n=vn, vel_e=ve,
+            vel_std=_std(nav.velocity_std[0], nav.velocity_std[1]),
+            pos_std=_std(nav.position_std[0], nav.position_std[1]), yaw_std=_std(eul.yaw_std),
+            heading_valid=bool(eul.status & sbg.EKF_HEADING_VALID),   # and the yaw is finite (tested above)
+            t_euler=self._euler.t)
 
     def _gyro_r(self) -> float:
         if self._imu is not None and math.isfinite(self._imu.log.gyro[2]):
@@ -359,7 +350,7 @@ class Navigator:
             return
         hz = p["EST_EKF_HZ"]
         if self.status.ins_trusted:
-            hz = SHADOW_HZ if SHADOW_HZ < hz else hz   # min(hz, SHADOW_HZ), without the builtin's call (every tick)
+            hz = min(hz, SHADOW_HZ)
         period = 1.0 / hz
         if t - self._t_ekf < period - 1e-9:
             return
@@ -440,7 +431,7 @@ class Navigator:
         kf = ekf.kf
         cached = self._screen_basis
         if cached[0] is not kf.x or cached[1] is not kf.P:   # the EKF has stepped (it replaces x and P)
-            x = kf.x[:6, 0].tolist()   # plain floats: the same values, cheaper arithmetic
+            x = kf.x[:6, 0].tolist()
             c, s = math.cos(x[2]), math.sin(x[2])
             cached = self._screen_basis = (kf.x, kf.P, x[0], x[1], c * x[3] - s * x[4], s * x[3] + c * x[4],
                                            float(kf.P[0, 0] + kf.P[1, 1]))
@@ -449,8 +440,7 @@ class Navigator:
         lag = t - ins.t
         dn = ins.north + ins.vel_n * lag - (north + vn * dt)
         de = ins.east + ins.vel_e * lag - (east + ve * dt)
-        floor = self._p["EST_R_POS_MIN"]
-        sigma2 = pos_var + 2.0 * (floor if floor > ins.pos_std else ins.pos_std) ** 2   # max(pos_std, floor)
+        sigma2 = pos_var + 2.0 * max(ins.pos_std, self._p["EST_R_POS_MIN"]) ** 2
         wild = 3.0 * self._p["EST_GATE"]
         if math.hypot(dn, de) / math.sqrt(sigma2) >= wild:
             self._innov_lp = wild
@@ -547,10 +537,8 @@ class Navigator:
             n, e, psi, u, v, r = ins.north, ins.east, ins.psi, ins.u, ins.v, ins.r
             c, s = math.cos(psi), math.sin(psi)
             vel_n, vel_e = c * u - s * v, s * u + c * v
-            # max(std, floor) as the builtin picks (the first unless the second is larger), inline: every tick
-            pos_floor, hdg_floor = p["EST_R_POS_MIN"], math.radians(p["EST_R_HDG_MIN"])
-            pos_sigma = pos_floor if pos_floor > ins.pos_std else ins.pos_std
-            hdg_sigma = hdg_floor if hdg_floor > ins.yaw_std else ins.yaw_std
+            pos_sigma = max(ins.pos_std, p["EST_R_POS_MIN"])
+            hdg_sigma = max(ins.yaw_std, math.radians(p["EST_R_HDG_MIN"]))
             trusted = True
         else:
             n, e, psi, u, v, r = self.fallback_state(t)
@@ -566,5 +554,5 @@ class Navigator:
             else:
                 n, e, psi = n + k * dn, e + k * de, wrap_pi(psi + k * dpsi)
         lat, lon = self._to_geodetic(n, e)   # floats: n and e are, and so is NedToGeodetic's anchor
-        # positional, in NavState's field order: once per control tick, and keywords cost a third more
-        return NavState(t, n, e, psi, u, v, r, lat, lon, vel_n, vel_e, st.source, trusted, pos_sigma, hdg_sigma)
+        return NavState(t=t, north=n, east=e, psi=psi, u=u, v=v, r=r, lat=lat, lon=lon, vel_n=vel_n, vel_e=vel_e,
+                        source=st.source, trusted=trusted, pos_sigma_m=pos_sigma, heading_sigma_rad=hdg_sigma)

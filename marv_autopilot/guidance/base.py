@@ -30,7 +30,7 @@ class Leg:
         return self.next is None
 
 
-@dataclass(slots=True)   # not frozen: one per control tick, and a frozen one costs five times as much to build
+@dataclass(slots=True)
 class GuidanceOutput:
     speed_ref: float        # m/s
     heading_ref: float      # rad, clockwise from north
@@ -91,8 +91,8 @@ def heading_error_speed(h_e: float, b_v: float, a: Adaptation, clamp: bool = Fal
     if abs(h_e) <= a.v_diff:
         return b_v
     v_red = math.sin(0.5 * abs(h_e) - a.v_diff) * (b_v - a.u_min)
-    if clamp and 0.0 > v_red:   # max(v_red, 0.0) without the builtin's call cost (50 Hz)
-        v_red = 0.0
+    if clamp:
+        v_red = max(v_red, 0.0)
     return b_v - v_red
 
 

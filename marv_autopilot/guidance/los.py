@@ -65,7 +65,7 @@ class LosGuidance:
 
     def update(self, t: float, p: Point, psi: float, leg: Leg, a: Adaptation, lookahead: float,
                ki: float, turn_rate: float, lag: float = 0.0, crab: float = 0.0) -> GuidanceOutput:
-        if leg is not self._leg and leg != self._leg:   # the sequencer hands the same leg on
+        if leg != self._leg:
             self._leg, self.y_int, self._finished, self._turning, self._missed = leg, 0.0, False, False, False
             self._dist = None
             self._geometry = self._leg_geometry(leg)
@@ -103,9 +103,8 @@ class LosGuidance:
                 return GuidanceOutput(0.0, psi, y_e, dist, bearing, reached=True, finished=True)
             if length >= 1e-6 and remaining <= 0.0:
                 psi_d = bearing  # past W_n outside its circle: go back to it
-            v_r = self._finish_turn(heading_error_speed(heading_error(psi, psi_d), b_v, a, True), psi, psi_d)
-            v_a = self.approach_speed(remaining, INNER * leg.radius, a.u_min, a)
-            v_r = v_a if v_a < v_r else v_r   # min() without the builtin's call cost, as below (50 Hz)
+            v_r = self._finish_turn(heading_error_speed(heading_error(psi, psi_d), b_v, a, clamp=True), psi, psi_d)
+            v_r = min(v_r, self.approach_speed(remaining, INNER * leg.radius, a.u_min, a))
             return GuidanceOutput(self._ramp(v_r, a.s_r, dt), psi_d, y_e, dist, bearing)
         turn_key = (a, turn_rate, lag)
         if turn_key != self._turn_key:
@@ -125,21 +124,21 @@ class LosGuidance:
         receding = hairpin and self._turning and self._dist is not None and dist > self._dist
         self._dist = dist
         # so close that the corner's geometry no longer matters (a slow or stationary boat)
-        close_m = CLOSE * leg.radius
-        close = dist < (CLOSE_MIN_M if CLOSE_MIN_M > close_m else close_m)
+        close = dist < max(CLOSE * leg.radius, CLOSE_MIN_M)
         reached = inside and (crossed or aligned or receding or close)
         if (crossed or aligned) and not inside:
             self._missed = True
         if self._missed:              # passed W_n outside its circle: back to it before going on
             psi_d = bearing
-        v_r = heading_error_speed(heading_error(psi, psi_d), b_v, a, True)
+        v_r = heading_error_speed(heading_error(psi, psi_d), b_v, a, clamp=True)
         v_r = self._finish_turn(v_r, psi, psi_d)
         if reached:
             self._carry = u_turn
-        v_max = u_turn if self._turning or self._missed else \
-            self.approach_speed(remaining - anticipation, 0.0, u_turn, a)
-        v_r = v_max if v_max < v_r else v_r
-        return GuidanceOutput(self._ramp(v_r, a.s_r, dt), psi_d, y_e, dist, bearing, reached)
+        if self._turning or self._missed:
+            v_r = min(v_r, u_turn)
+        else:
+            v_r = min(v_r, self.approach_speed(remaining - anticipation, 0.0, u_turn, a))
+        return GuidanceOutput(self._ramp(v_r, a.s_r, dt), psi_d, y_e, dist, bearing, reached=reached)
 
     @staticmethod
     def _leg_geometry(leg: Leg) -> tuple:
@@ -173,9 +172,8 @@ class LosGuidance:
     def _finish_turn(self, v_r: float, psi: float, psi_d: float) -> float:
         """A corner switched mid-turn (a hairpin at its closest approach) is finished at its turn
         speed: speeding up before the heading is round would widen the arc."""
-        carry = self._carry
-        if carry is not None and abs(heading_error(psi, psi_d)) > ALIGNED:
-            return carry if carry < v_r else v_r
+        if self._carry is not None and abs(heading_error(psi, psi_d)) > ALIGNED:
+            return min(v_r, self._carry)
         self._carry = None
         return v_r
 
@@ -192,8 +190,7 @@ class LosGuidance:
     def approach_speed(distance: float, margin: float, v_end: float, a: Adaptation) -> float:
         """The fastest speed from which slowing at s_r (after delta_t) reaches v_end ``distance``
         further on (less ``margin``): the deceleration curve v^2 = v_end^2 + 2 s_r d."""
-        d = distance - margin - a.delta_t * v_end
-        d = 0.0 if 0.0 > d else d
+        d = max(distance - margin - a.delta_t * v_end, 0.0)
         return math.sqrt(v_end**2 + 2.0 * a.s_r * d)
 
     @staticmethod

@@ -29,7 +29,7 @@ class ThesisGuidance:
         self._leg, self._inside, self._finished = None, False, False
 
     def update(self, t: float, p: Point, psi: float, leg: Leg, a: Adaptation) -> GuidanceOutput:
-        if leg is not self._leg and leg != self._leg:   # the sequencer hands the same leg on
+        if leg != self._leg:
             self._leg, self._inside, self._finished = leg, False, False
         h_wp = (leg.end[0] - p[0], leg.end[1] - p[1])            # eq. 4.14
         h_r = math.atan2(h_wp[1], h_wp[0])                        # eq. 4.15
