@@ -170,4 +170,5 @@ class FailsafeManager:
             if action == Action.RTL and not inputs.position_ok:
                 action = Action.HOLD
         zero = "LOOP" in self.active or "DBW" in self.active
-        return Decision(frozenset(self.active), action, zero, entered, cleared, tuple(texts))
+        return Decision(active=frozenset(self.active), action=action, zero_throttle=zero, entered=entered,
+                        cleared=cleared, texts=tuple(texts))

@@ -20,7 +20,7 @@ def _finite(x: float) -> bool:
 
 
 def clamp(value: float, lo: float, hi: float) -> float:
-    """``min(max(value, lo), hi)`` exactly (NaN stays NaN), at a quarter of the builtins' cost."""
+    """``value`` within [lo, hi]: ``min(max(value, lo), hi)`` exactly (NaN stays NaN)."""
     value = lo if lo > value else value
     return hi if hi < value else value
 

@@ -269,14 +269,12 @@ class Sequencer:
         cur = self.items[self.current]
         if cur.command != NAV_WAYPOINT or cur.param1 > 0:
             return None
-        jumps = None   # the counters as this look-ahead would leave them: copied at the first DO_JUMP
+        jumps = dict(self._jumps)   # the counters as this look-ahead would leave them
         i, guard = self.current + 1, 10 * len(self.items) + 10
         while i < len(self.items) and guard > 0:
             guard -= 1
             item = self.items[i]
             if item.command == DO_JUMP:
-                if jumps is None:
-                    jumps = dict(self._jumps)
                 left = jumps.get(i, int(item.param2))
                 if left != 0:
                     jumps[i] = left - 1 if left > 0 else left

@@ -202,7 +202,8 @@ class Vehicle:
         g = self._steered
         if g is None:
             return NavStatus()
-        return NavStatus(math.degrees(g.heading_ref), math.degrees(g.target_bearing), g.wp_dist, g.xtrack)
+        return NavStatus(nav_bearing=math.degrees(g.heading_ref), target_bearing=math.degrees(g.target_bearing),
+                         wp_dist=g.wp_dist, xtrack=g.xtrack)
 
     @property
     def mission_seq(self) -> int:

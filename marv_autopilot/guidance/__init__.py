@@ -47,9 +47,8 @@ class Guidance:
         """Track the crab angle (course over ground minus heading) that current and wind cause."""
         dt = 0.0 if self._crab_t is None else clamp(nav.t - self._crab_t, 0.0, 1.0)
         self._crab_t = nav.t
-        isfinite = math.isfinite
-        if nav.sog < CRAB_MIN_SOG or abs(nav.r) > CRAB_MAX_R or not (
-                isfinite(nav.vel_n) and isfinite(nav.vel_e) and isfinite(nav.psi) and isfinite(nav.r)):
+        if nav.sog < CRAB_MIN_SOG or abs(nav.r) > CRAB_MAX_R or \
+                not all(map(math.isfinite, (nav.vel_n, nav.vel_e, nav.psi, nav.r))):
             return
         beta = wrap_pi(math.atan2(nav.vel_e, nav.vel_n) - nav.psi)
         self.crab += dt / (CRAB_TAU + dt) * (beta - self.crab)

@@ -100,12 +100,14 @@ class LosGuidance:
             if self._finished or dist < INNER * leg.radius:
                 self._finished = True
                 self._v = 0.0
-                return GuidanceOutput(0.0, psi, y_e, dist, bearing, reached=True, finished=True)
+                return GuidanceOutput(speed_ref=0.0, heading_ref=psi, xtrack=y_e, wp_dist=dist,
+                                      target_bearing=bearing, reached=True, finished=True)
             if length >= 1e-6 and remaining <= 0.0:
                 psi_d = bearing  # past W_n outside its circle: go back to it
             v_r = self._finish_turn(heading_error_speed(heading_error(psi, psi_d), b_v, a, clamp=True), psi, psi_d)
             v_r = min(v_r, self.approach_speed(remaining, INNER * leg.radius, a.u_min, a))
-            return GuidanceOutput(self._ramp(v_r, a.s_r, dt), psi_d, y_e, dist, bearing)
+            return GuidanceOutput(speed_ref=self._ramp(v_r, a.s_r, dt), heading_ref=psi_d, xtrack=y_e,
+                                  wp_dist=dist, target_bearing=bearing)
         turn_key = (a, turn_rate, lag)
         if turn_key != self._turn_key:
             self._turn_key, self._turn = turn_key, self._corner(leg, a, turn_rate, lag, alpha, hairpin, length)
@@ -138,7 +140,8 @@ class LosGuidance:
             v_r = min(v_r, u_turn)
         else:
             v_r = min(v_r, self.approach_speed(remaining - anticipation, 0.0, u_turn, a))
-        return GuidanceOutput(self._ramp(v_r, a.s_r, dt), psi_d, y_e, dist, bearing, reached=reached)
+        return GuidanceOutput(speed_ref=self._ramp(v_r, a.s_r, dt), heading_ref=psi_d, xtrack=y_e, wp_dist=dist,
+                              target_bearing=bearing, reached=reached)
 
     @staticmethod
     def _leg_geometry(leg: Leg) -> tuple:

@@ -40,9 +40,11 @@ class ThesisGuidance:
         if leg.is_last:
             if self._finished or dist < leg.radius:
                 self._finished = True
-                return GuidanceOutput(0.0, psi, xtrack, dist, bearing, reached=True, finished=True)
+                return GuidanceOutput(speed_ref=0.0, heading_ref=psi, xtrack=xtrack, wp_dist=dist,
+                                      target_bearing=bearing, reached=True, finished=True)
             v_r = heading_error_speed(heading_error(psi, h_r), b_v, a)
-            return GuidanceOutput(v_r, h_r, xtrack, dist, bearing)
+            return GuidanceOutput(speed_ref=v_r, heading_ref=h_r, xtrack=xtrack, wp_dist=dist,
+                                  target_bearing=bearing)
         v_turn = turn_reduction(bridge_angle(leg), b_v, a)       # eqs. 4.17-4.19, 4.23
         if dist < change_radius(leg.radius, b_v, v_turn, a):      # eq. 4.24
             v_r = b_v - v_turn
@@ -55,4 +57,5 @@ class ThesisGuidance:
         elif self._inside:
             reached = True
             h_r = math.atan2(leg.next[1] - leg.end[1], leg.next[0] - leg.end[0])
-        return GuidanceOutput(v_r, h_r, xtrack, dist, bearing, reached=reached)
+        return GuidanceOutput(speed_ref=v_r, heading_ref=h_r, xtrack=xtrack, wp_dist=dist,
+                              target_bearing=bearing, reached=reached)
