@@ -80,8 +80,7 @@ def crc16(data: bytes | bytearray | memoryview) -> int:
 
 
 # --- logs ---------------------------------------------------------------------------------
-# Plain (not frozen) slotted dataclasses: the parser builds three of them per INS epoch, and a
-# frozen one costs five times as much to build. Nothing changes a log after it is decoded.
+# Slotted dataclasses; nothing changes a log after it is decoded.
 Vec3 = tuple[float, float, float]
 
 
@@ -432,8 +431,6 @@ class SbgParser:
         # and the logs are decoded from views of one immutable copy of it (the buffer itself could
         # not be resized below while a view of it is alive): no copy per payload
         frozen_buf = memoryview(bytes(buf))
-        crc_hqx, header = binascii.crc_hqx, _HEADER.unpack_from
-        frames = 0   # counted here, added to self.frames at the end: three or more a call
         while True:
             start = buf.find(SYNC, pos)
             if start < 0:
@@ -446,7 +443,7 @@ class SbgParser:
             pos = start
             if n - pos < 8:
                 break
-            msg_id, msg_class, length = header(buf, pos + 2)
+            msg_id, msg_class, length = _HEADER.unpack_from(buf, pos + 2)
             if length > MAX_PAYLOAD:
                 pos = self._reject(pos)
                 continue
@@ -456,7 +453,7 @@ class SbgParser:
             if buf[end - 1] != ETX:
                 pos = self._reject(pos)
                 continue
-            if crc_hqx(reversed_buf[pos + 2:end - 1], 0):
+            if binascii.crc_hqx(reversed_buf[pos + 2:end - 1], 0):
                 self.crc_errors += 1
                 pos = self._reject(pos)
                 continue
@@ -467,9 +464,8 @@ class SbgParser:
                 pos = self._reject(pos)
                 continue
             out.append(log)
-            frames += 1
+            self.frames += 1
             pos = end
-        self.frames += frames
         del buf[:pos]
         return out
 
