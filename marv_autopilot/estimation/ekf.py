@@ -234,7 +234,7 @@ class FallbackEkf:
     def _process_noise(self, reversing: bool) -> list[float]:
         """Squared process noise densities, rebuilt only when the noise settings change."""
         noise, ahead, astern = self._q2
-        if noise is not self.noise and noise != self.noise:   # the navigator hands the same object on
+        if noise != self.noise:
             n = noise = self.noise
             ahead = np.array([n.q_pos, n.q_pos, n.q_psi, n.q_u, n.q_v, n.q_r, n.q_br, n.q_thrust, n.q_bv,
                               n.q_ba, n.q_kb]) ** 2
