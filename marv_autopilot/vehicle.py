@@ -30,7 +30,7 @@ from marv_autopilot.fence import Fence, FenceError
 from marv_autopilot.geo import LocalFrame, wrap_pi
 from marv_autopilot.guidance import Guidance
 from marv_autopilot.guidance.base import GuidanceOutput, Point
-from marv_autopilot.limits import Limiter
+from marv_autopilot.limits import Limiter, clamp
 from marv_autopilot.mission import RALLY_POINT, MissionItem, MissionType, validate_mission
 from marv_autopilot.model import VesselModel
 from marv_autopilot.modes import AUTO, GUIDED, HOLD, INITIALISING, LOITER, MANUAL, RTL, Idle, Steer, make_modes
@@ -387,7 +387,7 @@ class Vehicle:
             if self.sequencer.state == MissionState.NO_MISSION and self.mode == AUTO:
                 self._set_mode(HOLD, t, reason="Mission cleared: HOLD")
             elif running and self.mode == AUTO and self.position_ok:
-                self.sequencer.start(t, self.position, self.frame, min(max(seq, 1), self.sequencer.total))
+                self.sequencer.start(t, self.position, self.frame, clamp(seq, 1, self.sequencer.total))
         return ACCEPTED
 
     def goto(self, lat: float, lon: float, speed: float | None = None, t: float | None = None) -> Result:

@@ -15,6 +15,7 @@ import numpy as np
 from marv_autopilot.control.regulators import HeadingRegulator, SurgeRegulator
 from marv_autopilot.control.synthesis import (BOAT_HEADING_GAINS, BOAT_SURGE_GAINS, heading_gains,
                                               surge_gains)
+from marv_autopilot.limits import clamp
 from marv_autopilot.model import VesselModel
 from marv_autopilot.params import ParamStore
 from marv_autopilot.types import ActuatorCommand, NavState
@@ -102,7 +103,7 @@ class Autopilot:
 
     def _scheduled_heading_gains(self, u: float) -> tuple[float, float, float]:
         assert self.schedule is not None
-        uc = float(np.clip(u, SCHEDULE_SPEEDS[0], SCHEDULE_SPEEDS[-1]))
+        uc = float(clamp(u, SCHEDULE_SPEEDS[0], SCHEDULE_SPEEDS[-1]))
         return tuple(float(np.interp(uc, SCHEDULE_SPEEDS, self.schedule[:, i])) for i in range(3))
 
     # --- running -----------------------------------------------------------------------

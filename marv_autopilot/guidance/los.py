@@ -169,7 +169,7 @@ class LosGuidance:
             u_turn = a.u_min if a.u_hairpin is None else a.u_hairpin
         else:
             u_turn = max(b_v - turn_reduction(alpha, b_v, a), a.u_min)
-        u_turn = min(max(u_turn, U_FLOOR), b_v) if b_v > 0.0 else 0.0
+        u_turn = clamp(u_turn, U_FLOOR, b_v) if b_v > 0.0 else 0.0
         return u_turn, self.anticipation(alpha, u_turn, turn_rate, lag, length, leg.radius)
 
     def _finish_turn(self, v_r: float, psi: float, psi_d: float) -> float:
