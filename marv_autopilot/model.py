@@ -10,10 +10,31 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import asdict, dataclass, fields, replace
-from functools import cached_property
 from pathlib import Path
+from typing import NamedTuple
 
 import yaml
+
+from marv_autopilot.limits import clamp
+
+
+class JetForce(NamedTuple):
+    """The jet's [X, Y, N] at inflow speed u, tau_0 + tau_u u, for one throttle, nozzle and bucket.
+
+    The jet's force is affine in u, so a simulator that holds the inputs over a step works the
+    square root and the nozzle's sine and cosine out once and not at each integration stage.
+    """
+
+    X_0: float
+    X_u: float
+    Y_0: float
+    Y_u: float
+    N_0: float
+    N_u: float
+
+    def at(self, u: float) -> tuple[float, float, float]:
+        """[X, Y, N] (N, N, N m) at surge speed u through the water."""
+        return (self.X_0 + self.X_u * u, self.Y_0 + self.Y_u * u, self.N_0 + self.N_u * u)
 
 
 @dataclass(frozen=True)
@@ -100,6 +121,11 @@ class VesselModel:
         """Effective yaw inertia I_z - N_rdot k_mr."""
         return self.I_z - self.N_rdot * self.k_mr
 
+    @property
+    def M(self) -> tuple[float, float, float]:
+        """The diagonal of M = M_RB + M_A: the thesis's strip-theory hull has no off-diagonal terms."""
+        return (self.m_u, self.m_v, self.I_r)
+
     # --- force laws ---------------------------------------------------------------------
     def surge_drag(self, u: float) -> float:
         """Drag force F_d(u) (N), odd in u so that the model stays sane when reversing.
@@ -110,11 +136,11 @@ class VesselModel:
         the first 1 m/s, as ``turn_drag``, so that the drag stays odd and smooth through rest.
         """
         au = abs(u)
-        drag = self.d3 * au**3 + self.d2 * au**2 + self.d1 * au
+        drag = (self.d3 * au * au + self.d2 * au + self.d1) * u
         if self.x_hump:
-            fade = au if au < 1.0 else 1.0   # min(1.0, au) without the builtin's call (the EKF's hot path)
-            drag += self.x_hump * math.exp(-(((au - self.u_hump) / self.w_hump) ** 2)) * fade
-        return math.copysign(drag, u)
+            x = (au - self.u_hump) / self.w_hump
+            drag += self.x_hump * math.exp(-x * x) * clamp(u, -1.0, 1.0)
+        return drag
 
     def sway_damping(self, v: float) -> float:
         """Sway resistance force (N) opposing v: -Y_v(|v|) v with Y_v = -(y1 |v| + y0).
@@ -136,16 +162,6 @@ class VesselModel:
         """
         return (self.n1 * abs(r) + self.n0 + self.n_u * abs(u)) * r
 
-    def turn_coupling(self, u: float, v: float, r: float) -> tuple[float, float]:
-        """Sway force and yaw moment (N, N m) the turning hull makes on itself: (-y_ur u r, -n_uv u v).
-
-        The thesis drops the Coriolis terms, so its boat turns without sideslip; the logged boat
-        slips outward in every turn (v ~ -0.45 u r over 2-9 m/s) and keeps turning for a second
-        after the nozzle is centred, which is what the centripetal term m u r (y_ur) and the
-        destabilising moment of the sideslipping hull (n_uv, Fossen's Munk moment) give.
-        """
-        return -self.y_ur * u * r, -self.n_uv * u * v
-
     def turn_drag(self, u: float, r: float) -> float:
         """Surge resistance (N) of turning at r: x_rr r^2, against the motion.
 
@@ -154,9 +170,22 @@ class VesselModel:
         at 34 %). The factor min(1, |u|) fades the term out near rest so it never drives a
         stopped boat.
         """
-        fade = u if u < 1.0 else 1.0      # max(-1.0, min(1.0, u)) as comparisons: the EKF calls this
-        fade = fade if fade > -1.0 else -1.0   # six times per prediction step
-        return self.x_rr * r * r * fade
+        return self.x_rr * r * r * clamp(u, -1.0, 1.0)
+
+    def damping(self, u: float, v: float, r: float) -> tuple[float, float, float]:
+        """D(nu) nu = [X, Y, N] (N, N, N m): the hull's resistance to moving at nu = (u, v, r)."""
+        return (self.surge_drag(u) + self.turn_drag(u, r), self.sway_damping(v), self.yaw_damping(r, u))
+
+    def coriolis(self, u: float, v: float, r: float) -> tuple[float, float, float]:
+        """C(nu) nu = [X, Y, N] (N, N, N m): the centripetal sway force y_ur u r and the Munk moment n_uv u v.
+
+        The thesis drops the Coriolis terms, so its boat turns without sideslip; the logged boat
+        slips outward in every turn (v ~ -0.45 u r over 2-9 m/s) and keeps turning for a second
+        after the nozzle is centred, which is what the centripetal term m u r (y_ur) and the
+        destabilising moment of the sideslipping hull (n_uv, Fossen's Munk moment) give. Surge
+        has none: what a turn costs in speed is ``turn_drag``.
+        """
+        return (0.0, self.y_ur * u * r, self.n_uv * u * v)
 
     def effective_throttle(self, throttle_pct: float) -> float:
         """The jet's throttle (%) for a DbW command: the idle share plus the rest of the range.
@@ -165,67 +194,62 @@ class VesselModel:
         seconds where a thrust-free model stops in two. 0 % idle is the thesis model.
         """
         idle = self.throttle_idle_pct
-        u_tr = 0.0 if 0.0 > throttle_pct else throttle_pct   # min(max(., 0), 100) as comparisons
-        return idle + (1.0 - idle / 100.0) * (100.0 if 100.0 < u_tr else u_tr)
+        return idle + (1.0 - idle / 100.0) * clamp(throttle_pct, 0.0, 100.0)
+
+    def thrust_coefficients(self, u_tr: float) -> tuple[float, float]:
+        """(F_0, F_u) of the jet's thrust F_t = F_0 + F_u u at jet throttle u_tr (%) and inflow u.
+
+        The jet (eq. 3.13) leaves the nozzle of area A at v2 = sqrt(2 u_rel u_tr / rho) and takes
+        its water in at u: F_t = k_ft rho A v2 (v2 - u), affine in u. The linear model
+        (eq. 3.18) is F_k u_tr whatever the speed.
+        """
+        if self.thrust_model == "linear":
+            return self.F_k * u_tr, 0.0
+        v2 = math.sqrt(2.0 * self.u_rel / self.rho * u_tr)
+        F_u = -self.rho * math.pi * (self.d_nozzle / 2.0) ** 2 * self.k_ft * v2
+        return -F_u * v2, F_u
 
     def thrust(self, throttle_pct: float, u: float) -> float:
         """Jet thrust F_t (N) for throttle u_tr in % at surge speed u (jet inflow v1 = u)."""
-        u_tr = self.effective_throttle(throttle_pct)
-        if self.thrust_model == "linear":
-            return self.F_k * u_tr
-        v2 = math.sqrt(2.0 * self.u_rel * u_tr / self.rho)
-        q = self._nozzle_area * v2
-        return self.rho * q * (v2 - u) * self.k_ft
-
-    @cached_property
-    def _nozzle_area(self) -> float:
-        """(d/2)^2 pi, worked out once (the fields are frozen): ``thrust`` is on the EKF's hot path."""
-        return (self.d_nozzle / 2.0) ** 2 * math.pi
-
-    @cached_property
-    def _steering_bias_rad(self) -> float:
-        return math.radians(self.steering_bias_deg)
+        F_0, F_u = self.thrust_coefficients(self.effective_throttle(throttle_pct))
+        return F_0 + F_u * u
 
     def reversing(self, reverse_pct: float) -> bool:
         """Whether the bucket is down: a modelled bucket (k_rev > 0) and the reverse lever pulled."""
         return self.k_rev > 0.0 and reverse_pct > 0.0
 
+    def jet(self, throttle_pct: float, steering_rad: float, reverse_pct: float = 0.0) -> "JetForce":
+        """The jet's generalised force [X, Y, N] (eq. 3.19) as tau_0 + tau_u u: affine in the inflow u.
+
+        Steering is positive to port. The nozzle turns the jet by psi_n (the angle less the
+        straight-running bias): X = cos(psi_n) F_t, Y = -sin(psi_n) F_t k_sway and the moment of
+        the side force at the nozzle N = -sin(psi_n) F_t l_nozzle k_yaw.
+
+        With the bucket down (``reversing``; the forward lever is then ignored, as the RiDE
+        system gives the reverse lever priority) the pump runs at ``k_rev_thr`` x the reverse
+        lever and the jet leaves at v2 with momentum flux F_0 = k_ft rho A v2^2. The bucket sends
+        the share ``k_rev`` of it forward, while the water taken in at u still costs
+        k_ft rho A v2 u (F_u), so X = -k_rev cos(psi_r) F_0 + F_u u: a boat running ahead brakes
+        harder than one backing up. The nozzle still deflects the jet sideways before the bucket,
+        with its own straight-running angle and yaw coupling.
+        """
+        if self.reversing(reverse_pct):
+            u_tr = self.effective_throttle(self.k_rev_thr * clamp(reverse_pct, 0.0, 100.0))
+            F_0, F_u = self.thrust_coefficients(u_tr)
+            psi_r = steering_rad - math.radians(self.steering_bias_rev_deg)
+            c, s = math.cos(psi_r), math.sin(psi_r)
+            return JetForce(-self.k_rev * c * F_0, F_u, -s * self.k_sway * F_0, 0.0,
+                            -s * (self.k_yaw_rev * self.l_nozzle) * F_0, 0.0)
+        F_0, F_u = self.thrust_coefficients(self.effective_throttle(throttle_pct))
+        psi_n = steering_rad - math.radians(self.steering_bias_deg)
+        c, s = math.cos(psi_n), math.sin(psi_n)
+        y, n = -s * self.k_sway, -s * (self.k_yaw * self.l_nozzle)
+        return JetForce(c * F_0, c * F_u, y * F_0, y * F_u, n * F_0, n * F_u)
+
     def tau(self, throttle_pct: float, steering_rad: float, u: float,
             reverse_pct: float = 0.0) -> tuple[float, float, float]:
-        """Generalised force [X, Y, N] of the jet (eq. 3.19), steering positive to port.
-
-        With the bucket down (``reversing``) see ``tau_reverse``; the forward lever is then
-        ignored, as the RiDE system gives the reverse lever priority.
-        """
-        if self.k_rev > 0.0 and reverse_pct > 0.0:   # self.reversing(reverse_pct), inlined
-            return self.tau_reverse(reverse_pct, steering_rad, u)
-        F = self.thrust(throttle_pct, u)
-        psi_n = steering_rad - self._steering_bias_rad
-        s = math.sin(psi_n)
-        return (math.cos(psi_n) * F, -s * F * self.k_sway, -s * F * self.l_nozzle * self.k_yaw)
-
-    def tau_reverse(self, reverse_pct: float, steering_rad: float, u: float) -> tuple[float, float, float]:
-        """[X, Y, N] with the bucket down: the jet's momentum turned forward, the intake's kept.
-
-        The pump runs at ``k_rev_thr`` x the reverse lever; the jet leaves at v2 with momentum
-        flux rho A v2^2. The bucket sends the share ``k_rev`` of it forward, while the water
-        taken in at u still costs rho A v2 u, so X = -k_ft rho A v2 (k_rev cos(psi_r) v2 + u): a
-        boat running ahead brakes harder than one backing up. The nozzle still deflects the jet
-        sideways before the bucket, with its own straight-running angle and coupling. The linear
-        thrust model has no intake term: X = -k_rev cos(psi_r) F_k u_tr.
-        """
-        u_tr = self.effective_throttle(self.k_rev_thr * min(max(reverse_pct, 0.0), 100.0))
-        psi_r = steering_rad - math.radians(self.steering_bias_rev_deg)
-        c, s = math.cos(psi_r), math.sin(psi_r)
-        if self.thrust_model == "linear":
-            side = self.F_k * u_tr
-            X = -self.k_rev * c * side
-        else:
-            v2 = math.sqrt(2.0 * self.u_rel * u_tr / self.rho)
-            flux = self.rho * (self.d_nozzle / 2.0) ** 2 * math.pi * v2 * self.k_ft   # k_ft rho A v2
-            side = flux * v2
-            X = -flux * (self.k_rev * c * v2 + u)
-        return (X, -s * side * self.k_sway, -s * side * self.l_nozzle * self.k_yaw_rev)
+        """Generalised force [X, Y, N] of the jet at surge speed u (see ``jet``)."""
+        return self.jet(throttle_pct, steering_rad, reverse_pct).at(u)
 
     # --- files --------------------------------------------------------------------------
     def to_dict(self) -> dict:

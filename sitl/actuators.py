@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from itertools import islice
+
+from marv_autopilot.limits import clamp
 
 NCU_LOOP_S = 0.017
 """NCU main loop: one velocity command to the stepper driver per pass."""
@@ -53,7 +56,7 @@ class SteeringActuator:
         if not (math.isfinite(angle_deg) and math.isfinite(limit_deg) and limit_deg > 0):
             raise ValueError(f"bad steering actuator set-up: angle={angle_deg!r} limit={limit_deg!r}")
         self.limit_deg = float(limit_deg)
-        self._angle = min(max(float(angle_deg), -self.limit_deg), self.limit_deg)
+        self._angle = clamp(float(angle_deg), -self.limit_deg, self.limit_deg)
         self._samples: deque[float] = deque([self._angle] * 2 * NCU_SAMPLES_PER_LOOP,
                                             maxlen=2 * NCU_SAMPLES_PER_LOOP)
         self._rate = 0.0          # handlebar deg/s now
@@ -87,9 +90,7 @@ class SteeringActuator:
     @property
     def measured_deg(self) -> float:
         """The NCU's filtered feedback angle (what log1NCU and the CAN status report)."""
-        s = self._samples
-        # sum(islice(s, 5)) / 5 term by term (sum adds floats to 0.0 in order): a third cheaper
-        return (0.0 + s[0] + s[1] + s[2] + s[3] + s[4]) / NCU_SAMPLES_PER_LOOP
+        return sum(islice(self._samples, NCU_SAMPLES_PER_LOOP)) / NCU_SAMPLES_PER_LOOP
 
     def step(self, target_deg: float, dt: float) -> float:
         """Run the NCU for ``dt`` seconds towards ``target_deg``; return the true angle."""
@@ -98,11 +99,10 @@ class SteeringActuator:
         if not dt >= 0.0:
             raise ValueError(f"dt must be >= 0, got {dt!r}")
         remaining = dt
-        # the state is kept in locals between samples: this runs ~160 times a simulated second
         until, angle, rate, rate_cmd = self._until_sample, self._angle, self._rate, self._rate_cmd
         accel, limit = self._accel, self.limit_deg
         while remaining > 1e-12:
-            h = remaining if remaining <= until else until
+            h = min(remaining, until)
             if rate or rate_cmd:   # at rest and told to stay (the deadband) nothing moves
                 # the driver ramps the stepper towards the commanded rate at its acceleration
                 dv = rate_cmd - rate
@@ -147,8 +147,7 @@ class ThrottleActuator:
         if not (tau_s >= 0.0 and math.isfinite(tau_s)):
             raise ValueError(f"engine time constant must be >= 0, got {tau_s!r}")
         self.tau_s = float(tau_s)
-        self._value = min(max(float(throttle_pct), 0.0), 100.0)
-        self._gain = (-1.0, 0.0, 0.0)   # (dt, tau, 1 - exp(-dt/tau)) of the last step: dt rarely changes
+        self._value = clamp(float(throttle_pct), 0.0, 100.0)
 
     @property
     def throttle_pct(self) -> float:
@@ -160,12 +159,9 @@ class ThrottleActuator:
             raise ValueError(f"throttle target must be finite, got {target_pct!r}")
         if not dt >= 0.0:
             raise ValueError(f"dt must be >= 0, got {dt!r}")
-        target = 0.0 if 0.0 > target_pct else target_pct   # min(max(target_pct, 0), 100) without the builtins' cost
-        target = 100.0 if 100.0 < target else target
+        target = clamp(target_pct, 0.0, 100.0)
         if self.tau_s == 0.0:
             self._value = target
         else:
-            if self._gain[0] != dt or self._gain[1] != self.tau_s:
-                self._gain = (dt, self.tau_s, 1.0 - math.exp(-dt / self.tau_s))
-            self._value += self._gain[2] * (target - self._value)
+            self._value += (1.0 - math.exp(-dt / self.tau_s)) * (target - self._value)
         return self._value

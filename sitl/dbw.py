@@ -35,7 +35,7 @@ from canbridge import codec
 from canbridge.bus import frame_drainer, frame_sender
 from canbridge.codec import ScenarioState
 from marv_autopilot.types import CommandSource, UnitState
-from sitl.actuators import DEG_PER_MICROSTEP, MICROSTEPS_PER_REV, SteeringActuator
+from sitl.actuators import SteeringActuator
 from sitl.operator import POWER, Operator, OperatorEvent, parse_script
 
 # Enum members as module names: a class attribute costs ~0.1 us per use and the loops below run
@@ -478,9 +478,8 @@ class Ncu(DriveUnit):
     def start(self, t: float) -> bool:
         """Motor configuration at 12 V Auto rise; the simulated driver always answers."""
         self.motor_config = dict(self.requested_config)
-        steps = max(self.motor_config["FULLSTEP_RESOLUTION"], 1)
-        deg_per_microstep = DEG_PER_MICROSTEP * (MICROSTEPS_PER_REV / (steps * 32))
-        self.actuator._accel = self.motor_config["MAX_ACCELERATION"] * deg_per_microstep  # seam: driver ramp
+        self.actuator.configure(fullstep_resolution=max(self.motor_config["FULLSTEP_RESOLUTION"], 1),
+                                max_acceleration=max(self.motor_config["MAX_ACCELERATION"], 1))
         self.configurations += 1
         self.target_deg = 0.0
         return True

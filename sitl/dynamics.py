@@ -1,23 +1,28 @@
 """The simulated hull: the thesis 3-DoF manoeuvring model integrated with fixed-step RK4.
 
-    (M_RB + M_A) nu_r_dot + D(nu_r) nu_r = tau(u_tr, Psi, u_r) + tau_env
+In Fossen's notation, with eta = [N, E, psi] and nu = [u, v, r]:
+
+    M nu_r_dot + C(nu_r) nu_r + D(nu_r) nu_r = tau(u_tr, Psi, u_r) + tau_env
     eta_dot = R(psi) nu_r + V_c                         (NED, V_c the steady current)
 
-The model is the thesis's decoupled one (no Coriolis), so for an irrotational steady current the
-water-relative velocity nu_r = nu - nu_c obeys the current-free equations and the current only
-adds to the kinematics (Fossen's relative-velocity current model). The integrator state is therefore (eta, nu_r);
-the over-ground nu that an INS sees is derived. The jet inflow is the water-relative surge u_r.
+M, C(nu) nu, D(nu) nu and the jet's tau are the model's (``marv_autopilot.model``): the hull
+only adds them up and integrates. The current enters as Fossen's relative-velocity model: for
+an irrotational steady current the water-relative velocity nu_r = nu - nu_c obeys the
+current-free equations and the current only adds to the kinematics. The integrator state is
+therefore (eta, nu_r); the over-ground nu that an INS sees is derived. The jet inflow is the
+water-relative surge u_r.
 
-The hot path uses plain floats and ``math``: the 3x3 systems are diagonal, and numpy's per-call
-overhead on 3-vectors would dominate the whole-stack benchmark.
+The state is plain floats: the 3x3 M is diagonal, and numpy's per-call overhead on 3-vectors
+would dominate the whole-stack benchmark.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Callable, Protocol
+from dataclasses import fields
+from typing import Protocol
 
-from marv_autopilot.model import THESIS_MODEL, VesselModel
+from marv_autopilot.model import THESIS_MODEL, JetForce, VesselModel
 
 MAX_DT = 0.01
 """Largest step accepted (100 Hz): well inside RK4's stability for the ~0.4 s yaw and ~1.8 s surge
@@ -51,39 +56,20 @@ class VesselSim:
             raise ValueError(f"dt must be in (0, {MAX_DT}] s (>= 100 Hz), got {dt!r}")
         if model.thrust_model not in ("jet", "linear"):
             raise ValueError(f"unknown thrust_model {model.thrust_model!r} (expected 'jet' or 'linear')")
+        if model.x_hump and not model.w_hump > 0.0:
+            raise ValueError(f"the planing hump needs a width w_hump > 0 m/s, got {model.w_hump!r}")
+        numbers = [getattr(model, f.name) for f in fields(model) if f.name != "thrust_model"]
+        if not (model.m_u > 0 and model.m_v > 0 and model.I_r > 0 and all(math.isfinite(x) for x in numbers)):
+            raise ValueError("model parameters must be finite, with positive effective masses")
         self.model = model
         self.dt = float(dt)
         self.environment = environment
-        m = model
-        self._inv_mu = 1.0 / m.m_u
-        self._inv_mv = 1.0 / m.m_v
-        self._inv_Ir = 1.0 / m.I_r
-        self._d = (m.d3, m.d2, m.d1)
-        self._y = (m.y1, m.y0)
-        self._n = (m.n1, m.n0)
-        self._turn = (m.x_rr, m.n_u)
-        self._couple = (m.y_ur, m.n_uv)
-        if m.x_hump and not m.w_hump > 0.0:
-            raise ValueError(f"the planing hump needs a width w_hump > 0 m/s, got {m.w_hump!r}")
-        self._hump = (m.x_hump, m.u_hump, 1.0 / m.w_hump if m.x_hump else 0.0)
-        self._idle, self._idle_gain = m.throttle_idle_pct, 1.0 - m.throttle_idle_pct / 100.0
-        self._linear = m.thrust_model == "linear"
-        # jet: F = rho q (v2 - u) k_ft with q = A v2, v2 = sqrt(2 u_rel u_tr / rho)
-        self._jet_k = m.rho * math.pi * (m.d_nozzle / 2.0) ** 2 * m.k_ft
-        self._v2_per_pct = 2.0 * m.u_rel / m.rho
-        self._bias = math.radians(m.steering_bias_deg)
-        self._ky = m.k_sway
-        self._kn = m.k_yaw * m.l_nozzle
-        self._reverse = (m.k_rev, m.k_rev_thr, math.radians(m.steering_bias_rev_deg), m.k_yaw_rev * m.l_nozzle)
-        constants = (self._jet_k, self._v2_per_pct, self._bias, self._ky, self._kn, m.F_k, *self._reverse,
-                     *self._d, *self._y, *self._n, *self._turn, *self._couple, *self._hump, self._idle)
-        if not (m.m_u > 0 and m.m_v > 0 and m.I_r > 0 and all(math.isfinite(c) for c in constants)):
-            raise ValueError("model parameters must be finite, with positive effective masses")
+        m_u, m_v, I_r = model.M
+        self._M_inv = (1.0 / m_u, 1.0 / m_v, 1.0 / I_r)   # M is diagonal
         self._vc = (0.0, 0.0) if environment is None else tuple(map(float, environment.current_ned))
         # a calm environment (current only) is not asked for its zero forces every step
         self._forced = environment is not None and getattr(environment, "exerts_forces", True)
         self._t0, self._steps = 0.0, 0
-        self._rhs = self._derivatives()
         self.reset(eta, nu, t)
 
     # --- state ---------------------------------------------------------------------------
@@ -101,7 +87,7 @@ class VesselSim:
         self._north, self._east, self._psi = (float(x) for x in eta)
         uc, vc = self._current_body(self._psi)
         self._ur, self._vr, self._r = float(nu[0]) - uc, float(nu[1]) - vc, float(nu[2])
-        self._jet = None   # the last step's jet force coefficients (ax0, ax1, ay0, ay1, an0, an1)
+        self._tau: JetForce | None = None   # the last step's tau_0 + tau_u u_r (jet and environment)
 
     def _current_body(self, psi: float) -> tuple[float, float]:
         cn, ce = self._vc
@@ -133,8 +119,8 @@ class VesselSim:
     def nu_dot(self) -> tuple[float, float, float]:
         """d/dt of the over-ground nu at the end of the last step (body-frame derivative)."""
         uc, vc = self._current_body(self._psi)
-        jet = self._jet
-        ud, vd, rd = (0.0, 0.0, 0.0) if jet is None else self._rhs(self._ur, self._vr, self._r, self._psi, *jet)[:3]
+        tau = self._tau
+        ud, vd, rd = (0.0, 0.0, 0.0) if tau is None else self._nu_r_dot(self._ur, self._vr, self._r, tau)
         return (ud + self._r * vc, vd - self._r * uc, rd)
 
     @property
@@ -153,41 +139,19 @@ class VesselSim:
         c, s = math.cos(self._psi), math.sin(self._psi)
         return (c * self._ur - s * self._vr + self._vc[0], s * self._ur + c * self._vr + self._vc[1])
 
-    # --- the model ------------------------------------------------------------------------
-    def _derivatives(self) -> Callable[..., tuple[float, float, float, float, float]]:
-        """The right-hand side f(u_r, v_r, r, psi, jet...) -> (u_r, v_r, r, north, east) rates.
+    # --- the equations of motion -----------------------------------------------------------
+    def _nu_r_dot(self, u: float, v: float, r: float, tau: JetForce) -> tuple[float, float, float]:
+        """nu_r_dot = M^-1 (tau - C(nu_r) nu_r - D(nu_r) nu_r) at nu_r = (u, v, r)."""
+        X, Y, N = tau.at(u)
+        X_C, Y_C, N_C = self.model.coriolis(u, v, r)
+        X_D, Y_D, N_D = self.model.damping(u, v, r)
+        M_inv_u, M_inv_v, M_inv_r = self._M_inv
+        return ((X - X_D - X_C) * M_inv_u, (Y - Y_D - Y_C) * M_inv_v, (N - N_D - N_C) * M_inv_r)
 
-        Built once: the model's constants live in its closure (a closure per step cost more than
-        the integration's arithmetic); the jet's force, affine in u_r, comes in as arguments.
-        """
-        d3, d2, d1 = self._d
-        y1, y0 = self._y
-        n1, n0 = self._n
-        x_rr, n_u = self._turn
-        y_ur, n_uv = self._couple                           # model.turn_coupling
-        x_hump, u_hump, k_hump = self._hump
-        exp = math.exp
-        imu, imv, imr = self._inv_mu, self._inv_mv, self._inv_Ir
-        vcn, vce = self._vc
-        cos, sin = math.cos, math.sin
-
-        def f(ur: float, vr: float, r: float, psi: float, ax0: float, ax1: float, ay0: float, ay1: float,
-              an0: float, an1: float) -> tuple[float, float, float, float, float]:
-            au = abs(ur)
-            drag = (d3 * au * au + d2 * au + d1) * ur      # odd in u_r: F_d(|u|) sign(u)
-            fade = ur if au < 1.0 else (1.0 if ur > 0.0 else -1.0)
-            drag += x_rr * r * r * fade                     # model.turn_drag
-            if x_hump:                                      # the planing hump of model.surge_drag
-                x = (au - u_hump) * k_hump
-                drag += x_hump * exp(-x * x) * fade
-            c, s = cos(psi), sin(psi)
-            return ((ax0 + ax1 * ur - drag) * imu,
-                    (ay0 + ay1 * ur - (y1 * abs(vr) + y0) * vr - y_ur * ur * r) * imv,
-                    (an0 + an1 * ur - (n1 * abs(r) + n0 + n_u * au) * r - n_uv * ur * vr) * imr,
-                    c * ur - s * vr + vcn,
-                    s * ur + c * vr + vce)
-
-        return f
+    def _eta_dot(self, u: float, v: float, psi: float) -> tuple[float, float]:
+        """(N_dot, E_dot) = R(psi) nu_r + V_c; psi_dot is r."""
+        c, s = math.cos(psi), math.sin(psi)
+        return (c * u - s * v + self._vc[0], s * u + c * v + self._vc[1])
 
     def step(self, throttle_pct: float, steering_deg: float, reverse_pct: float = 0.0) -> None:
         """Advance by ``dt`` holding the jet input: throttle and reverse lever in % (0-100), nozzle
@@ -195,62 +159,32 @@ class VesselSim:
         if not (math.isfinite(throttle_pct) and math.isfinite(steering_deg) and math.isfinite(reverse_pct)):
             raise ValueError(f"inputs must be finite, got throttle={throttle_pct!r} steering={steering_deg!r} "
                              f"reverse={reverse_pct!r}")
-        # the jet's generalised force is affine in u_r per axis: a + b u_r (model.tau)
-        k_rev = self._reverse[0]
-        if k_rev > 0.0 and reverse_pct > 0.0:
-            ax0, ax1, ay0, ay1, an0, an1 = self._astern(reverse_pct, steering_deg)
-        else:
-            # model.effective_throttle; min(max(throttle, 0), 100) as comparisons, at a tenth of the cost
-            throttle = 0.0 if 0.0 > throttle_pct else throttle_pct
-            u_tr = self._idle + self._idle_gain * (100.0 if 100.0 < throttle else throttle)
-            psi_n = math.radians(steering_deg) - self._bias
-            cs, sn = math.cos(psi_n), math.sin(psi_n)
-            if self._linear:
-                f0, f1 = self.model.F_k * u_tr, 0.0            # F = f0 + f1 u_r
-            else:
-                v2 = math.sqrt(self._v2_per_pct * u_tr)
-                f1 = -self._jet_k * v2
-                f0 = -f1 * v2
-            ax0, ax1 = cs * f0, cs * f1
-            ay0, ay1 = -sn * self._ky * f0, -sn * self._ky * f1
-            an0, an1 = -sn * self._kn * f0, -sn * self._kn * f1
+        jet = self.model.jet(throttle_pct, math.radians(steering_deg), reverse_pct)
         if self._forced:
-            xe, ye, ne = self.environment.tau_env(self.t, self.eta, self.nu)
+            X_env, Y_env, N_env = self.environment.tau_env(self.t, self.eta, self.nu)
         else:
-            xe = ye = ne = 0.0
-        ax0, ay0, an0 = ax0 + xe, ay0 + ye, an0 + ne
-        f = self._rhs
+            X_env = Y_env = N_env = 0.0
+        tau = jet._replace(X_0=jet.X_0 + X_env, Y_0=jet.Y_0 + Y_env, N_0=jet.N_0 + N_env)
+        # RK4 on (u_r, v_r, r, N, E, psi); psi_dot is the stage's own r
         h = self.dt
-        u0, v0, r0, x0, e0, p0 = self._ur, self._vr, self._r, self._north, self._east, self._psi
-        # RK4; psi_dot is the stage's own r
-        k1u, k1v, k1r, k1n, k1e = f(u0, v0, r0, p0, ax0, ax1, ay0, ay1, an0, an1)
-        hh = 0.5 * h
-        r2 = r0 + hh * k1r
-        k2u, k2v, k2r, k2n, k2e = f(u0 + hh * k1u, v0 + hh * k1v, r2, p0 + hh * r0, ax0, ax1, ay0, ay1, an0, an1)
-        r3 = r0 + hh * k2r
-        k3u, k3v, k3r, k3n, k3e = f(u0 + hh * k2u, v0 + hh * k2v, r3, p0 + hh * r2, ax0, ax1, ay0, ay1, an0, an1)
-        r4 = r0 + h * k3r
-        k4u, k4v, k4r, k4n, k4e = f(u0 + h * k3u, v0 + h * k3v, r4, p0 + h * r3, ax0, ax1, ay0, ay1, an0, an1)
+        u0, v0, r0, n0, e0, p0 = self._ur, self._vr, self._r, self._north, self._east, self._psi
+        k1u, k1v, k1r = self._nu_r_dot(u0, v0, r0, tau)
+        k1n, k1e = self._eta_dot(u0, v0, p0)
+        u2, v2, r2, p2 = u0 + 0.5 * h * k1u, v0 + 0.5 * h * k1v, r0 + 0.5 * h * k1r, p0 + 0.5 * h * r0
+        k2u, k2v, k2r = self._nu_r_dot(u2, v2, r2, tau)
+        k2n, k2e = self._eta_dot(u2, v2, p2)
+        u3, v3, r3, p3 = u0 + 0.5 * h * k2u, v0 + 0.5 * h * k2v, r0 + 0.5 * h * k2r, p0 + 0.5 * h * r2
+        k3u, k3v, k3r = self._nu_r_dot(u3, v3, r3, tau)
+        k3n, k3e = self._eta_dot(u3, v3, p3)
+        u4, v4, r4, p4 = u0 + h * k3u, v0 + h * k3v, r0 + h * k3r, p0 + h * r3
+        k4u, k4v, k4r = self._nu_r_dot(u4, v4, r4, tau)
+        k4n, k4e = self._eta_dot(u4, v4, p4)
         w = h / 6.0
         self._ur = u0 + w * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
         self._vr = v0 + w * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
         self._r = r0 + w * (k1r + 2.0 * k2r + 2.0 * k3r + k4r)
-        self._north = x0 + w * (k1n + 2.0 * k2n + 2.0 * k3n + k4n)
+        self._north = n0 + w * (k1n + 2.0 * k2n + 2.0 * k3n + k4n)
         self._east = e0 + w * (k1e + 2.0 * k2e + 2.0 * k3e + k4e)
         self._psi = p0 + w * (r0 + 2.0 * r2 + 2.0 * r3 + r4)
-        self._jet = (ax0, ax1, ay0, ay1, an0, an1)
+        self._tau = tau
         self._steps += 1
-
-    def _astern(self, reverse_pct: float, steering_deg: float) -> tuple[float, ...]:
-        """The bucket's (a, b) per axis, X = a + b u_r etc. (``model.tau_reverse``)."""
-        k_rev, k_thr, bias, kn = self._reverse
-        u_tr = self._idle + self._idle_gain * min(k_thr * min(reverse_pct, 100.0), 100.0)
-        psi_r = math.radians(steering_deg) - bias
-        cs, sn = math.cos(psi_r), math.sin(psi_r)
-        if self._linear:
-            side = self.model.F_k * u_tr
-            return (-k_rev * cs * side, 0.0, -sn * self._ky * side, 0.0, -sn * kn * side, 0.0)
-        v2 = math.sqrt(self._v2_per_pct * u_tr)
-        flux = self._jet_k * v2
-        side = flux * v2
-        return (-k_rev * cs * side, -flux, -sn * self._ky * side, 0.0, -sn * kn * side, 0.0)

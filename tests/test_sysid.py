@@ -114,8 +114,8 @@ def test_the_turning_hull_slips_outward_and_the_integrated_law_is_the_models() -
     from sitl.dynamics import VesselSim
 
     coupled = THESIS_MODEL.with_(y_ur=500.0, n_uv=300.0)
-    assert coupled.turn_coupling(4.0, -0.5, 0.4) == pytest.approx((-800.0, 600.0))
-    assert THESIS_MODEL.turn_coupling(4.0, -0.5, 0.4) == (0.0, 0.0)
+    assert coupled.coriolis(4.0, -0.5, 0.4) == pytest.approx((0.0, 800.0, -600.0))
+    assert THESIS_MODEL.coriolis(4.0, -0.5, 0.4) == (0.0, 0.0, 0.0)
     slips = {}
     for name, model in (("thesis", THESIS_MODEL), ("coupled", coupled)):
         sim = VesselSim(model, nu=(4.0, 0.0, 0.0))
@@ -129,8 +129,8 @@ def test_the_turning_hull_slips_outward_and_the_integrated_law_is_the_models() -
     sim.step(40.0, -12.0)
     vdot = sim.nu_dot[1]
     side = coupled.tau(40.0, math.radians(-12.0), u)[1]
-    y_coupling, _ = coupled.turn_coupling(u, v, r)
-    assert vdot * coupled.m_v == pytest.approx(side - coupled.sway_damping(v) + y_coupling, abs=2.0)
+    _, y_coupling, _ = coupled.coriolis(u, v, r)
+    assert vdot * coupled.m_v == pytest.approx(side - coupled.sway_damping(v) - y_coupling, abs=2.0)
 
 
 def _day_model(day: str) -> VesselModel:
