@@ -164,6 +164,37 @@ def test_the_bucket_forces_are_the_models_in_both_thrust_models() -> None:
         assert sim.nu_dot == pytest.approx(expected, rel=1e-12)
 
 
+
+EVERY_TERM = THESIS_MODEL.with_(x_rr=1100.0, n_u=120.0, throttle_idle_pct=8.0, y_ur=450.0, n_uv=250.0,
+                                x_hump=300.0, u_hump=4.5, w_hump=1.2, steering_bias_deg=2.5, k_yaw=0.8,
+                                k_sway=1.3, k_mv=0.4, k_rev=0.15, k_rev_thr=0.6, k_yaw_rev=-1.5,
+                                steering_bias_rev_deg=-3.0)
+"""A model with every term the thesis leaves at zero switched on (turning drag, speed damping,
+idle thrust, sway-yaw coupling, planing hump, nozzle biases and couplings, reverse bucket)."""
+
+
+@pytest.mark.parametrize("thrust_model", ["jet", "linear"])
+def test_the_hull_integrates_the_models_force_laws_and_nothing_else(thrust_model: str) -> None:
+    """Across speeds from backing up to 15 m/s, sideslip and yaw of both signs, the whole throttle
+    range, full lock and the reverse lever: nu_dot = M^-1 (tau - C(nu) nu - D(nu) nu), each term
+    from the model's own law."""
+    m = EVERY_TERM.with_(thrust_model=thrust_model)
+    rng = np.random.default_rng(16)
+    states = [(u, v, r) for u in (-2.0, -0.4, 0.0, 0.6, 3.0, 4.5, 9.0, 15.0) for v in (-0.8, 0.0, 0.5)
+              for r in (-0.6, 0.0, 0.3)]
+    for u0, v0, r0 in states:
+        throttle, steering = rng.uniform(-10.0, 110.0), rng.uniform(-24.0, 24.0)
+        reverse = float(rng.choice([0.0, 45.0, 100.0]))
+        sim = VesselSim(m, nu=(u0, v0, r0))
+        sim.step(throttle, steering, reverse)
+        u, v, r = sim.nu
+        X, Y, N = m.tau(throttle, math.radians(steering), u, reverse)
+        damping = (m.surge_drag(u) + m.turn_drag(u, r), m.sway_damping(v), m.yaw_damping(r, u))
+        coriolis = m.coriolis(u, v, r)
+        expected = [(f - c - d) / mass for f, c, d, mass in zip((X, Y, N), coriolis, damping, (m.m_u, m.m_v, m.I_r))]
+        assert sim.nu_dot == pytest.approx(expected, rel=1e-12, abs=1e-12), (u0, v0, r0, throttle, steering, reverse)
+
+
 def test_throttle_is_clamped_to_the_dbw_range() -> None:
     over, full = VesselSim(nu=(5.0, 0, 0)), VesselSim(nu=(5.0, 0, 0))
     under, idle = VesselSim(nu=(5.0, 0, 0)), VesselSim(nu=(5.0, 0, 0))
