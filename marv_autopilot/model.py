@@ -11,31 +11,14 @@ import json
 import math
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
-from typing import NamedTuple
 
 import yaml
 
 from marv_autopilot.limits import clamp
 
 
-class JetForce(NamedTuple):
-    """The jet's [X, Y, N] at inflow speed u, tau_0 + tau_u u, for one throttle, nozzle and bucket.
-
-    The jet's force is affine in u, so a simulator that holds the inputs over a step works the
-    square root and the nozzle's sine and cosine out once and not at each integration stage.
-    """
-
-    X_0: float
-    X_u: float
-    Y_0: float
-    Y_u: float
-    N_0: float
-    N_u: float
-
-    def at(self, u: float) -> tuple[float, float, float]:
-        """[X, Y, N] (N, N, N m) at surge speed u through the water."""
-        return (self.X_0 + self.X_u * u, self.Y_0 + self.Y_u * u, self.N_0 + self.N_u * u)
-
+Vector3 = tuple[float, float, float]
+"""[X, Y, N] or (u, v, r): the plain floats the hot paths use instead of 3-element arrays."""
 
 @dataclass(frozen=True)
 class VesselModel:
@@ -122,7 +105,7 @@ class VesselModel:
         return self.I_z - self.N_rdot * self.k_mr
 
     @property
-    def M(self) -> tuple[float, float, float]:
+    def M(self) -> Vector3:
         """The diagonal of M = M_RB + M_A: the thesis's strip-theory hull has no off-diagonal terms."""
         return (self.m_u, self.m_v, self.I_r)
 
@@ -172,11 +155,11 @@ class VesselModel:
         """
         return self.x_rr * r * r * clamp(u, -1.0, 1.0)
 
-    def damping(self, u: float, v: float, r: float) -> tuple[float, float, float]:
+    def damping(self, u: float, v: float, r: float) -> Vector3:
         """D(nu) nu = [X, Y, N] (N, N, N m): the hull's resistance to moving at nu = (u, v, r)."""
         return (self.surge_drag(u) + self.turn_drag(u, r), self.sway_damping(v), self.yaw_damping(r, u))
 
-    def coriolis(self, u: float, v: float, r: float) -> tuple[float, float, float]:
+    def coriolis(self, u: float, v: float, r: float) -> Vector3:
         """C(nu) nu = [X, Y, N] (N, N, N m): the centripetal sway force y_ur u r and the Munk moment n_uv u v.
 
         The thesis drops the Coriolis terms, so its boat turns without sideslip; the logged boat
@@ -218,9 +201,11 @@ class VesselModel:
         """Whether the bucket is down: a modelled bucket (k_rev > 0) and the reverse lever pulled."""
         return self.k_rev > 0.0 and reverse_pct > 0.0
 
-    def jet(self, throttle_pct: float, steering_rad: float, reverse_pct: float = 0.0) -> "JetForce":
-        """The jet's generalised force [X, Y, N] (eq. 3.19) as tau_0 + tau_u u: affine in the inflow u.
+    def jet(self, throttle_pct: float, steering_rad: float, reverse_pct: float = 0.0) -> tuple[Vector3, Vector3]:
+        """The jet's generalised force [X, Y, N] (eq. 3.19) as (tau_0, tau_u), tau = tau_0 + tau_u u.
 
+        The force is affine in the inflow speed u, so a simulator that holds the inputs over a
+        step works the square root and the nozzle's sine and cosine out once, not per stage.
         Steering is positive to port. The nozzle turns the jet by psi_n (the angle less the
         straight-running bias): X = cos(psi_n) F_t, Y = -sin(psi_n) F_t k_sway and the moment of
         the side force at the nozzle N = -sin(psi_n) F_t l_nozzle k_yaw.
@@ -238,18 +223,18 @@ class VesselModel:
             F_0, F_u = self.thrust_coefficients(u_tr)
             psi_r = steering_rad - math.radians(self.steering_bias_rev_deg)
             c, s = math.cos(psi_r), math.sin(psi_r)
-            return JetForce(-self.k_rev * c * F_0, F_u, -s * self.k_sway * F_0, 0.0,
-                            -s * (self.k_yaw_rev * self.l_nozzle) * F_0, 0.0)
+            y, n = -s * self.k_sway, -s * (self.k_yaw_rev * self.l_nozzle)
+            return (-self.k_rev * c * F_0, y * F_0, n * F_0), (F_u, 0.0, 0.0)
         F_0, F_u = self.thrust_coefficients(self.effective_throttle(throttle_pct))
         psi_n = steering_rad - math.radians(self.steering_bias_deg)
         c, s = math.cos(psi_n), math.sin(psi_n)
         y, n = -s * self.k_sway, -s * (self.k_yaw * self.l_nozzle)
-        return JetForce(c * F_0, c * F_u, y * F_0, y * F_u, n * F_0, n * F_u)
+        return (c * F_0, y * F_0, n * F_0), (c * F_u, y * F_u, n * F_u)
 
-    def tau(self, throttle_pct: float, steering_rad: float, u: float,
-            reverse_pct: float = 0.0) -> tuple[float, float, float]:
-        """Generalised force [X, Y, N] of the jet at surge speed u (see ``jet``)."""
-        return self.jet(throttle_pct, steering_rad, reverse_pct).at(u)
+    def tau(self, throttle_pct: float, steering_rad: float, u: float, reverse_pct: float = 0.0) -> Vector3:
+        """Generalised force [X, Y, N] (N, N, N m) of the jet at surge speed u (see ``jet``)."""
+        (X_0, Y_0, N_0), (X_u, Y_u, N_u) = self.jet(throttle_pct, steering_rad, reverse_pct)
+        return (X_0 + X_u * u, Y_0 + Y_u * u, N_0 + N_u * u)
 
     # --- files --------------------------------------------------------------------------
     def to_dict(self) -> dict:

@@ -22,7 +22,7 @@ import math
 from dataclasses import fields
 from typing import Protocol
 
-from marv_autopilot.model import THESIS_MODEL, JetForce, VesselModel
+from marv_autopilot.model import THESIS_MODEL, Vector3, VesselModel
 
 MAX_DT = 0.01
 """Largest step accepted (100 Hz): well inside RK4's stability for the ~0.4 s yaw and ~1.8 s surge
@@ -33,6 +33,10 @@ class Disturbance(Protocol):
     """What the hull needs from an environment (``sitl.environment.Environment`` is one)."""
 
     current_ned: tuple[float, float]
+
+    @property
+    def exerts_forces(self) -> bool:
+        """False when ``tau_env`` is zero at all times (a current alone): the hull then skips it."""
 
     def tau_env(self, t: float, eta: tuple[float, float, float],
                 nu: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -67,8 +71,7 @@ class VesselSim:
         m_u, m_v, I_r = model.M
         self._M_inv = (1.0 / m_u, 1.0 / m_v, 1.0 / I_r)   # M is diagonal
         self._vc = (0.0, 0.0) if environment is None else tuple(map(float, environment.current_ned))
-        # a calm environment (current only) is not asked for its zero forces every step
-        self._forced = environment is not None and getattr(environment, "exerts_forces", True)
+        self._forced = environment is not None and environment.exerts_forces
         self._t0, self._steps = 0.0, 0
         self.reset(eta, nu, t)
 
@@ -87,7 +90,7 @@ class VesselSim:
         self._north, self._east, self._psi = (float(x) for x in eta)
         uc, vc = self._current_body(self._psi)
         self._ur, self._vr, self._r = float(nu[0]) - uc, float(nu[1]) - vc, float(nu[2])
-        self._tau: JetForce | None = None   # the last step's tau_0 + tau_u u_r (jet and environment)
+        self._tau: tuple[Vector3, Vector3] | None = None   # the last step's (tau_0, tau_u): jet and environment
 
     def _current_body(self, psi: float) -> tuple[float, float]:
         cn, ce = self._vc
@@ -120,7 +123,7 @@ class VesselSim:
         """d/dt of the over-ground nu at the end of the last step (body-frame derivative)."""
         uc, vc = self._current_body(self._psi)
         tau = self._tau
-        ud, vd, rd = (0.0, 0.0, 0.0) if tau is None else self._nu_r_dot(self._ur, self._vr, self._r, tau)
+        ud, vd, rd = (0.0, 0.0, 0.0) if tau is None else self._rates(self._ur, self._vr, self._r, self._psi, *tau)[:3]
         return (ud + self._r * vc, vd - self._r * uc, rd)
 
     @property
@@ -140,18 +143,26 @@ class VesselSim:
         return (c * self._ur - s * self._vr + self._vc[0], s * self._ur + c * self._vr + self._vc[1])
 
     # --- the equations of motion -----------------------------------------------------------
-    def _nu_r_dot(self, u: float, v: float, r: float, tau: JetForce) -> tuple[float, float, float]:
-        """nu_r_dot = M^-1 (tau - C(nu_r) nu_r - D(nu_r) nu_r) at nu_r = (u, v, r)."""
-        X, Y, N = tau.at(u)
+    def _rates(self, u: float, v: float, r: float, psi: float, tau_0: Vector3,
+               tau_u: Vector3) -> tuple[float, float, float, float, float]:
+        """(nu_r_dot, N_dot, E_dot) at nu_r = (u, v, r), heading psi and tau = tau_0 + tau_u u:
+
+            nu_r_dot = M^-1 (tau - C(nu_r) nu_r - D(nu_r) nu_r),  [N_dot, E_dot] = R(psi) nu_r + V_c
+
+        (psi_dot is r). One call per RK4 stage, so the kinematics share it.
+        """
+        X_0, Y_0, N_0 = tau_0
+        X_u, Y_u, N_u = tau_u
         X_C, Y_C, N_C = self.model.coriolis(u, v, r)
         X_D, Y_D, N_D = self.model.damping(u, v, r)
         M_inv_u, M_inv_v, M_inv_r = self._M_inv
-        return ((X - X_D - X_C) * M_inv_u, (Y - Y_D - Y_C) * M_inv_v, (N - N_D - N_C) * M_inv_r)
-
-    def _eta_dot(self, u: float, v: float, psi: float) -> tuple[float, float]:
-        """(N_dot, E_dot) = R(psi) nu_r + V_c; psi_dot is r."""
+        V_cn, V_ce = self._vc
         c, s = math.cos(psi), math.sin(psi)
-        return (c * u - s * v + self._vc[0], s * u + c * v + self._vc[1])
+        return ((X_0 + X_u * u - X_D - X_C) * M_inv_u,
+                (Y_0 + Y_u * u - Y_D - Y_C) * M_inv_v,
+                (N_0 + N_u * u - N_D - N_C) * M_inv_r,
+                c * u - s * v + V_cn,
+                s * u + c * v + V_ce)
 
     def step(self, throttle_pct: float, steering_deg: float, reverse_pct: float = 0.0) -> None:
         """Advance by ``dt`` holding the jet input: throttle and reverse lever in % (0-100), nozzle
@@ -159,26 +170,22 @@ class VesselSim:
         if not (math.isfinite(throttle_pct) and math.isfinite(steering_deg) and math.isfinite(reverse_pct)):
             raise ValueError(f"inputs must be finite, got throttle={throttle_pct!r} steering={steering_deg!r} "
                              f"reverse={reverse_pct!r}")
-        jet = self.model.jet(throttle_pct, math.radians(steering_deg), reverse_pct)
-        if self._forced:
+        tau_0, tau_u = self.model.jet(throttle_pct, math.radians(steering_deg), reverse_pct)
+        if self._forced:   # wind and waves: a slowly varying force, held over the step
             X_env, Y_env, N_env = self.environment.tau_env(self.t, self.eta, self.nu)
-        else:
-            X_env = Y_env = N_env = 0.0
-        tau = jet._replace(X_0=jet.X_0 + X_env, Y_0=jet.Y_0 + Y_env, N_0=jet.N_0 + N_env)
+            tau_0 = (tau_0[0] + X_env, tau_0[1] + Y_env, tau_0[2] + N_env)
         # RK4 on (u_r, v_r, r, N, E, psi); psi_dot is the stage's own r
         h = self.dt
         u0, v0, r0, n0, e0, p0 = self._ur, self._vr, self._r, self._north, self._east, self._psi
-        k1u, k1v, k1r = self._nu_r_dot(u0, v0, r0, tau)
-        k1n, k1e = self._eta_dot(u0, v0, p0)
-        u2, v2, r2, p2 = u0 + 0.5 * h * k1u, v0 + 0.5 * h * k1v, r0 + 0.5 * h * k1r, p0 + 0.5 * h * r0
-        k2u, k2v, k2r = self._nu_r_dot(u2, v2, r2, tau)
-        k2n, k2e = self._eta_dot(u2, v2, p2)
-        u3, v3, r3, p3 = u0 + 0.5 * h * k2u, v0 + 0.5 * h * k2v, r0 + 0.5 * h * k2r, p0 + 0.5 * h * r2
-        k3u, k3v, k3r = self._nu_r_dot(u3, v3, r3, tau)
-        k3n, k3e = self._eta_dot(u3, v3, p3)
-        u4, v4, r4, p4 = u0 + h * k3u, v0 + h * k3v, r0 + h * k3r, p0 + h * r3
-        k4u, k4v, k4r = self._nu_r_dot(u4, v4, r4, tau)
-        k4n, k4e = self._eta_dot(u4, v4, p4)
+        k1u, k1v, k1r, k1n, k1e = self._rates(u0, v0, r0, p0, tau_0, tau_u)
+        r2 = r0 + 0.5 * h * k1r
+        k2u, k2v, k2r, k2n, k2e = self._rates(u0 + 0.5 * h * k1u, v0 + 0.5 * h * k1v, r2, p0 + 0.5 * h * r0,
+                                              tau_0, tau_u)
+        r3 = r0 + 0.5 * h * k2r
+        k3u, k3v, k3r, k3n, k3e = self._rates(u0 + 0.5 * h * k2u, v0 + 0.5 * h * k2v, r3, p0 + 0.5 * h * r2,
+                                              tau_0, tau_u)
+        r4 = r0 + h * k3r
+        k4u, k4v, k4r, k4n, k4e = self._rates(u0 + h * k3u, v0 + h * k3v, r4, p0 + h * r3, tau_0, tau_u)
         w = h / 6.0
         self._ur = u0 + w * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
         self._vr = v0 + w * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
@@ -186,5 +193,5 @@ class VesselSim:
         self._north = n0 + w * (k1n + 2.0 * k2n + 2.0 * k3n + k4n)
         self._east = e0 + w * (k1e + 2.0 * k2e + 2.0 * k3e + k4e)
         self._psi = p0 + w * (r0 + 2.0 * r2 + 2.0 * r3 + r4)
-        self._tau = tau
+        self._tau = (tau_0, tau_u)
         self._steps += 1
