@@ -38,8 +38,7 @@ class Disturbance(Protocol):
     def exerts_forces(self) -> bool:
         """False when ``tau_env`` is zero at all times (a current alone): the hull then skips it."""
 
-    def tau_env(self, t: float, eta: tuple[float, float, float],
-                nu: tuple[float, float, float]) -> tuple[float, float, float]:
+    def tau_env(self, t: float, eta: Vector3, nu: Vector3) -> Vector3:
         """Body forces/moment [X, Y, N] from wind and waves at time t."""
 
 
@@ -53,8 +52,7 @@ class VesselSim:
     """
 
     def __init__(self, model: VesselModel = THESIS_MODEL, dt: float = MAX_DT,
-                 eta: tuple[float, float, float] = (0.0, 0.0, 0.0),
-                 nu: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 eta: Vector3 = (0.0, 0.0, 0.0), nu: Vector3 = (0.0, 0.0, 0.0),
                  environment: Disturbance | None = None, t: float = 0.0) -> None:
         if not (0.0 < dt <= MAX_DT * (1.0 + 1e-9)):
             raise ValueError(f"dt must be in (0, {MAX_DT}] s (>= 100 Hz), got {dt!r}")
@@ -76,8 +74,7 @@ class VesselSim:
         self.reset(eta, nu, t)
 
     # --- state ---------------------------------------------------------------------------
-    def reset(self, eta: tuple[float, float, float], nu: tuple[float, float, float],
-              t: float | None = None) -> None:
+    def reset(self, eta: Vector3, nu: Vector3, t: float | None = None) -> None:
         """Place the boat at ``eta`` moving at over-ground ``nu`` (e.g. a logged INS state).
 
         The clock keeps running unless ``t`` is given.
@@ -103,23 +100,23 @@ class VesselSim:
         return self._t0 + self._steps * self.dt
 
     @property
-    def eta(self) -> tuple[float, float, float]:
+    def eta(self) -> Vector3:
         """(north, east, psi); psi is unwrapped (continuous) so that its integral is exact."""
         return (self._north, self._east, self._psi)
 
     @property
-    def nu_r(self) -> tuple[float, float, float]:
+    def nu_r(self) -> Vector3:
         """Velocity relative to the water (u_r, v_r, r)."""
         return (self._ur, self._vr, self._r)
 
     @property
-    def nu(self) -> tuple[float, float, float]:
+    def nu(self) -> Vector3:
         """Over-ground body velocity (u, v, r): what the INS measures."""
         uc, vc = self._current_body(self._psi)
         return (self._ur + uc, self._vr + vc, self._r)
 
     @property
-    def nu_dot(self) -> tuple[float, float, float]:
+    def nu_dot(self) -> Vector3:
         """d/dt of the over-ground nu at the end of the last step (body-frame derivative)."""
         uc, vc = self._current_body(self._psi)
         tau = self._tau
