@@ -1,8 +1,10 @@
-"""The vessel model parameter set shared by the simulator, the controller synthesis and sysid.
+"""The vessel model: its parameter set and its force laws, shared by the simulator, the EKF,
+the controller synthesis and sysid.
 
 One declared set (thesis chapter 3, tables 3.2-3.7) that a fitted model file replaces
-everywhere: ``sitl`` integrates it, ``control`` linearises it, ``sysid`` fits it. Notation is
-Fossen's: M_RB + M_A, D(nu), tau = [X, Y, N].
+everywhere: ``sitl`` integrates it, the EKF predicts with it, ``control`` linearises it,
+``sysid`` fits it. Each force law is written here once. Notation is Fossen's:
+M nu_dot + C(nu) nu + D(nu) nu = tau, with M = M_RB + M_A and tau = [X, Y, N].
 """
 
 from __future__ import annotations
