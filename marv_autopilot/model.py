@@ -22,6 +22,7 @@ from marv_autopilot.limits import clamp
 Vector3 = tuple[float, float, float]
 """[X, Y, N] or (u, v, r): the plain floats the hot paths use instead of 3-element arrays."""
 
+
 @dataclass(frozen=True)
 class VesselModel:
     """3-DoF manoeuvring model parameters (SI units; steering angle in rad, throttle in %)."""
@@ -218,7 +219,8 @@ class VesselModel:
         the share ``k_rev`` of it forward, while the water taken in at u still costs
         k_ft rho A v2 u (F_u), so X = -k_rev cos(psi_r) F_0 + F_u u: a boat running ahead brakes
         harder than one backing up. The nozzle still deflects the jet sideways before the bucket,
-        with its own straight-running angle and yaw coupling.
+        with its own straight-running angle and yaw coupling. The linear thrust model has no
+        intake term (F_u = 0): X = -k_rev cos(psi_r) F_k u_tr.
         """
         if self.reversing(reverse_pct):
             u_tr = self.effective_throttle(self.k_rev_thr * clamp(reverse_pct, 0.0, 100.0))
