@@ -1,7 +1,7 @@
 """MAVLink command to CAN frame latency: a mode change by a pymavlink GCS until cmdSteeringACU shows it.
 
 The SITL runs in real time; a GCS flips the armed boat between AUTO and HOLD with
-MAV_CMD_DO_SET_MODE; a second listener on the virtual CAN bus times the first 33 frame whose
+MAV_CMD_DO_SET_MODE; a second listener on the SITL's CAN channel times the first 33 frame whose
 throttle reflects the new mode (zero in HOLD, non-zero in AUTO).
 """
 
@@ -11,12 +11,12 @@ import argparse
 import threading
 import time
 
-import can
 import numpy as np
 from pymavlink import mavutil
 
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
 from canbridge import codec
+from sitl.canbus import SimBus
 
 AUTO, HOLD = 10, 4
 
@@ -27,7 +27,7 @@ def main() -> None:
     args = ap.parse_args()
     port = 14593
     sitl = Sitl(SitlOptions(auto=True, speedup=1.0, mavlink=[f"udpin:127.0.0.1:{port}"]))
-    listener = can.Bus(interface="virtual", channel=sitl.channel, receive_own_messages=False)
+    listener = SimBus(sitl.channel)
     sitl.start()
     gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255)
     latencies: list[float] = []

@@ -2,8 +2,9 @@
 
 - ``marv.dbc``: the project's own DBC; same bytes as the boat's, differences listed in it.
 - ``codec``: cantools for everything, precompiled struct codecs for the frequent frames.
-- ``bus.open_bus``: python-can only (``virtual`` in tests and SITL, ``socketcan`` on the boat),
-  optional candump/ASC/BLF logging; ``CanBusError`` when the bus cannot be opened.
+- ``bus.open_bus``: python-can only (``socketcan`` on the boat, ``virtual`` in tests; the SITL
+  hands in its own back end, ``sitl.canbus.SimBus``), optional candump/ASC/BLF logging
+  (``bus.logged``); ``CanBusError`` when the bus cannot be opened. The bridge knows ``can.BusABC``.
 - ``acu.AcuBridge``: unit monitor, 12 V Auto, OCU requests and the ACU's periodic frames.
 - ``sender.CommandSender``: the real-time thread that keeps cmdSteeringACU going.
 

@@ -16,7 +16,7 @@ from typing import Any, Protocol
 import can
 
 from canbridge import codec
-from canbridge.bus import LightVirtualBus, frame_sender
+from canbridge.bus import standard_frame
 from canbridge.codec import ScenarioState
 from canbridge.sender import ZERO_PAYLOAD, CommandSender
 from marv_autopilot.limits import clamp
@@ -119,10 +119,6 @@ class AcuBridge:
             raise ValueError(f"scenario id {scenario_id} outside 0..{SCENARIO_SLOTS - 1}")
         codec.scenario_config_frame(scenario_id, 0, scenario_name)  # refuses a name the OCU cannot show
         self.bus = bus
-        self._put = frame_sender(bus)
-        # a LightVirtualBus (the SITL) hands over every waiting frame in one call; any other bus
-        # is read frame by frame, so that a receive error keeps the frames read before it
-        self._drain = bus.drain if isinstance(bus, LightVirtualBus) else None
         self.params = params
         self.sender = sender
         self.day_start_s = day_start_s
@@ -181,24 +177,15 @@ class AcuBridge:
     def poll(self, t: float) -> None:
         """Drain every frame waiting on the bus, then apply the NC timeouts. Never raises."""
         self._now = t
-        if self._drain is not None:
+        while True:
             try:
-                received = self._drain()
+                msg = self.bus.recv(timeout=0)
             except (can.CanError, OSError):
                 self._recv_failed()
-                received = ()
-            for msg in received:
-                self._handle(t, msg)
-        else:
-            while True:
-                try:
-                    msg = self.bus.recv(timeout=0)
-                except (can.CanError, OSError):
-                    self._recv_failed()
-                    break
-                if msg is None:
-                    break
-                self._handle(t, msg)
+                break
+            if msg is None:
+                break
+            self._handle(t, msg)
         if t >= self._nc_check:
             self._nc_check = self._expire(t)
 
@@ -337,7 +324,7 @@ class AcuBridge:
     # ------------------------------------------------------------------ sending
     def _send(self, frame_id: int, data: bytes) -> None:
         try:
-            self._put(self._now, frame_id, data)
+            self.bus.send(standard_frame(self._now, frame_id, data), timeout=0)
         except (can.CanError, OSError):
             self._counts["send_error"] += 1
             self.status.bus_ok = False

@@ -119,42 +119,20 @@ def _raw(value: float, scale: float, lo: int, hi: int, what: str) -> int:
 
 def encode_steering(aps_pct: float, rps_pct: float, angle_deg: float) -> bytes:
     """cmdSteering 33/34 payload: APS and RPS 0..100 % and angle (+ port) in 0.01 units."""
-    try:   # _raw's rounding without its calls (~50 a simulated second); _raw says what is wrong
-        aps, rps, angle = round(aps_pct / 0.01), round(rps_pct / 0.01), round(angle_deg / 0.01)
-        if 0 <= aps <= 10000 and 0 <= rps <= 10000 and -32768 <= angle <= 32767:
-            return _STEERING.pack(aps, rps, angle)
-    except (OverflowError, ValueError):   # round() of an infinity or a NaN
-        pass
     return _STEERING.pack(_raw(aps_pct, 0.01, 0, 10000, "APS %"), _raw(rps_pct, 0.01, 0, 10000, "RPS %"),
                           _raw(angle_deg, 0.01, -32768, 32767, "angle deg"))
 
 
-# The last cmdSteering payload decoded and its values: the NCU and the TCU read every frame.
-_last_steering: tuple[bytes | None, tuple[float, float, float]] = (None, (0.0, 0.0, 0.0))
-
-
 def decode_steering(data: bytes) -> tuple[float, float, float]:
     """(APS %, RPS %, angle deg) from a 6-byte cmdSteering payload."""
-    global _last_steering
-    last_data, values = _last_steering
-    if data == last_data:
-        return values
     if len(data) != 6:
         raise CodecError(f"cmdSteering needs 6 bytes, got {len(data)}")
     aps, rps, angle = _STEERING.unpack(bytes(data))
-    values = aps * 0.01, rps * 0.01, angle * 0.01
-    _last_steering = (bytes(data), values)
-    return values
+    return aps * 0.01, rps * 0.01, angle * 0.01
 
 
 def encode_log1ncu(angle_deg: float, angle_ref_deg: float) -> bytes:
     """log1NCU 965: measured and commanded angle; the two velocity fields are always 0 on the boat."""
-    try:   # as in encode_steering
-        angle, ref = round(angle_deg / 0.01), round(angle_ref_deg / 0.01)
-        if -32768 <= angle <= 32767 and -32768 <= ref <= 32767:
-            return _LOG1NCU.pack(angle, ref, 0, 0)
-    except (OverflowError, ValueError):
-        pass
     return _LOG1NCU.pack(_raw(angle_deg, 0.01, -32768, 32767, "angle deg"),
                          _raw(angle_ref_deg, 0.01, -32768, 32767, "angle ref deg"), 0, 0)
 

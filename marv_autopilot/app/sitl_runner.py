@@ -62,10 +62,11 @@ class Sitl:
     """One simulated MARV with its autopilot. ``run()`` to the end, or ``start()`` in a thread."""
 
     def __init__(self, opts: SitlOptions) -> None:
-        from canbridge.bus import open_bus
+        from canbridge.bus import logged
         from marv_autopilot.app.stack import AutopilotStack
         from marv_autopilot.missionfiles import MissionFileError, load_mission
         from sitl.actuators import ThrottleActuator
+        from sitl.canbus import SimBus
         from sitl.dbw import DbwSimulation
         from sitl.dynamics import VesselSim
         from sitl.environment import Environment
@@ -100,12 +101,12 @@ class Sitl:
         frame = LocalFrame(lat, lon)
 
         channel = f"marv-sitl-{next(_channels)}-{id(self)}"
-        self.channel = channel     # the virtual CAN channel: tools may listen on it like a CAN sniffer
-        self._units_bus = open_bus("virtual", channel)
+        self.channel = channel     # the SITL's CAN channel: a SimBus on it listens like a CAN sniffer
+        self._units_bus = SimBus(channel)
         acu_log = str(Path(opts.log_dir) / "can.log") if opts.log_dir else None
         if opts.log_dir:
             Path(opts.log_dir).mkdir(parents=True, exist_ok=True)
-        self._acu_bus = open_bus("virtual", channel, log_path=acu_log)
+        self._acu_bus = logged(SimBus(channel), acu_log)
 
         # --- the simulated world -------------------------------------------------------------
         try:

@@ -1,0 +1,247 @@
+"""What every simulated DbW unit shares: the timing constants, the unit with its main loop, RX
+ring, faults and power, a receiver's heartbeat monitor, and the source latch and 12 V Auto sense
+of the drive units (NCU and TCU)."""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from canbridge import codec
+from marv_autopilot.types import CommandSource, UnitState
+
+if TYPE_CHECKING:
+    from sitl.dbw.simulation import DbwSimulation
+
+COMMAND_TIMEOUT_S = 0.3
+NC_TIMEOUT_S = 3.0
+HEARTBEAT_PERIOD_S = 0.5
+LINE_V = 12.0
+RISING_V = 11.0
+FALLING_V = 9.0
+OCU_PASS_S = 0.0011      # OCU main loop: 1 ms sleep plus its work
+EFUSE_OFF_S = 0.5
+
+Frame = tuple[float, int, bytes]   # (time it reached the receiver, id, data)
+
+
+class UnitMode(enum.IntEnum):
+    STANDBY = 0
+    ENABLED = 1   # PDU only: relay on, waiting for 12 V Auto
+    RUNNING = 2
+    ERROR = 3
+
+
+@dataclass
+class DbwOptions:
+    """Switches for the real bus's oddities (defaults = the boat as documented)."""
+
+    pdu_transmits: bool = False
+    ucu_transmits: bool = False
+    ocu_sends_39: bool = True
+    ocu_flood: bool = True
+    ocu_flood_on_bus: bool = False
+    rcu_present: bool = True
+    ncu_honours_config: bool = True
+    clock_tolerance: float = 0.01   # units run on internal RC oscillators: loop periods differ by up to 1 %
+    operator_reaction_s: float = 0.8
+    rc_sticks: tuple[float, float, float] = (0.0, 0.0, 0.0)   # APS %, RPS %, angle deg the radio sends
+
+
+def _hb_source(data: bytes) -> int:
+    # The firmware copies byte 2 whatever the DLC (1.6 item 4); beyond the frame it reads 0.
+    return data[2] if len(data) > 2 else 0
+
+
+class Unit:
+    """One DbW unit: main loop period, receive filter, RX ring, faults and power."""
+
+    name = ""
+    loop_s = 0.01
+    rx_size = 10
+
+    def __init__(self, sim: "DbwSimulation") -> None:
+        self.sim = sim
+        self.rx: deque[Frame] = deque(maxlen=self.rx_size)
+        self.next_loop = 0.0
+        self.fault: str | None = None
+        self.off_until = -1.0
+        self.reset(0.0)
+
+    def reset(self, t: float) -> None:
+        """State at boot."""
+        self.rx.clear()
+        self.next_hb = t
+        self.idle_until = -math.inf
+
+    def sleep_until(self, t: float) -> None:
+        """The loop has nothing to do before ``t`` unless a frame arrives or the simulation acts
+        on the unit (a fault, power, the radio link): the scheduler skips its passes till then.
+        A babbling unit floods in every pass, so it never sleeps."""
+        if self.fault != "babble":
+            self.idle_until = t - 1e-6   # early rather than late: the loop's timers allow 1e-9
+
+    def accepts(self, frame_id: int) -> bool:
+        raise NotImplementedError
+
+    def powered(self, t: float) -> bool:
+        return t >= self.off_until
+
+    def send(self, t: float, frame_id: int, data: bytes, local: bool = True) -> None:
+        if self.fault == "silent" or t < self.off_until:   # silent, or not powered
+            return
+        self.sim.transmit(self, t, frame_id, data, local)
+
+    def heartbeat_payload(self) -> bytes:
+        raise NotImplementedError
+
+    def send_heartbeat(self, t: float) -> None:
+        data = self.heartbeat_payload()
+        if self.fault == "dlc":
+            data = data[:-1] if len(data) > 1 else data + b"\x00"
+        self.send(t, codec.HEARTBEAT[self.name], data)
+        self.next_hb = t + HEARTBEAT_PERIOD_S
+
+    def babble(self, t: float) -> None:
+        """A babbling unit floods its heartbeat id with random bytes, one frame per millisecond."""
+        rng = self.sim.rng
+        for _ in range(max(1, round(self.loop_s / 0.001))):
+            self.send(t, codec.HEARTBEAT[self.name], bytes(rng.randrange(256) for _ in range(rng.randrange(9))))
+
+    def run(self, t: float) -> None:
+        if t < self.off_until:   # not powered
+            self.rx.clear()
+            return
+        if self.fault == "babble":
+            self.babble(t)
+        self.loop(t)
+
+    def loop(self, t: float) -> None:
+        raise NotImplementedError
+
+    def set_fault(self, t: float, fault: str) -> None:
+        self.fault = None if fault == "ok" else fault
+        if fault == "er":
+            self.enter_error(t)
+
+    def enter_error(self, t: float) -> None:
+        """Units without a state machine report ER in their heartbeat from now on."""
+
+
+class Monitor:
+    """A receiver's view of one unit's heartbeat: state, source, NC after 3 s of silence."""
+
+    __slots__ = ("state", "source", "seen")
+
+    def __init__(self) -> None:
+        self.state, self.source, self.seen = UnitState.NC, CommandSource.NONE, None
+
+    def heard(self, t: float, data: bytes) -> None:
+        if data and data[0] <= UnitState.NC:
+            self.state, self.seen = UnitState(data[0]), t
+            src = _hb_source(data)
+            self.source = CommandSource(src) if src <= CommandSource.TESTING else CommandSource.NONE
+
+    def check(self, t: float, timeout: float = NC_TIMEOUT_S) -> None:
+        if self.seen is None or t - self.seen > timeout:
+            self.state = UnitState.NC
+
+
+class CommandLatch:
+    """The source latch shared by PDU, NCU and TCU: first source wins, a second one is fatal."""
+
+    def __init__(self) -> None:
+        self.source = CommandSource.NONE
+        self.last_t = 0.0
+
+    def timed_out(self, t: float) -> bool:
+        return self.source != CommandSource.NONE and t - self.last_t > COMMAND_TIMEOUT_S
+
+    def receive(self, t: float, source: CommandSource) -> bool:
+        """Latch or refresh; False when another source is latched (the caller goes to ERROR)."""
+        if self.source == source:
+            self.last_t = t
+        elif self.source == CommandSource.NONE:
+            self.source, self.last_t = source, t
+        else:
+            return False
+        return True
+
+
+CMD_SOURCE = {codec.CMD_STEERING_ACU: CommandSource.ACU, codec.CMD_STEERING_RCU: CommandSource.RCU}
+
+class DriveUnit(Unit):
+    """NCU and TCU: STANDBY/RUNNING/ERROR on their own 12 V Auto sense and the source latch."""
+
+    k_filter = 2.0
+
+    def reset(self, t: float) -> None:
+        super().reset(t)
+        self.mode = UnitMode.STANDBY
+        self.sense_v = 0.0
+        self.latch = CommandLatch()
+        self.command = (0.0, 0.0, 0.0)
+        self.hb_sent = (None, None)
+
+    def accepts(self, frame_id: int) -> bool:
+        return frame_id >> 5 == 1
+
+    def heartbeat_payload(self) -> bytes:
+        return bytes((0 if self.mode == UnitMode.ERROR else 1, 0, int(self.latch.source)))
+
+    def start(self, t: float) -> bool:
+        return True
+
+    def loop(self, t: float) -> None:
+        frames = list(self.rx)
+        self.rx.clear()
+        self.sense_v += self.k_filter * self.loop_s * ((LINE_V if self.sim.line_on else 0.0) - self.sense_v)
+        sense_v = self.sense_v
+        latch = self.latch
+        timeout = latch.timed_out(t)
+        mode = self.mode
+        if mode is UnitMode.STANDBY:
+            if sense_v > RISING_V:
+                if latch.source is CommandSource.NONE or not self.start(t):
+                    self.enter_error(t)
+                else:
+                    self.mode = UnitMode.RUNNING
+                    self.command = (0.0, 0.0, 0.0)   # nothing from before this run carries over
+            elif timeout:
+                latch.source = CommandSource.NONE
+        elif mode is UnitMode.RUNNING:
+            if sense_v < FALLING_V:
+                self.mode = UnitMode.STANDBY
+                latch.source = CommandSource.NONE
+            elif timeout:
+                self.enter_error(t)
+        mode = self.mode
+        if frames and mode is not UnitMode.ERROR:
+            for _, fid, data in frames:
+                source = CMD_SOURCE.get(fid)
+                if source is None:
+                    continue
+                if not latch.receive(t, source):
+                    self.enter_error(t)
+                    mode = UnitMode.ERROR
+                    break
+                if mode is UnitMode.RUNNING and len(data) >= 6:
+                    self.command = codec.decode_steering(data[:6])
+        state = (mode is UnitMode.ERROR, latch.source)
+        if t >= self.next_hb - 1e-9 or state != self.hb_sent:
+            self.send_heartbeat(t)
+            self.hb_sent = state
+        self.transmit_logs(t)
+
+    def enter_error(self, t: float) -> None:
+        self.mode = UnitMode.ERROR
+        self.latch.source = CommandSource.NONE
+        self.command = (0.0, 0.0, self.command[2])
+
+    def transmit_logs(self, t: float) -> None:
+        raise NotImplementedError
+
+

@@ -1,0 +1,59 @@
+"""The NCU: nozzle control, the stepper's motor configuration at every 12 V Auto rise (configNCU
+641 honoured, unlike the boat's firmware), target from cmdSteering 33/34, log1NCU every 2nd loop."""
+
+from __future__ import annotations
+
+from canbridge import codec
+from sitl.actuators import DEG_PER_MICROSTEP, MICROSTEPS_PER_REV, SteeringActuator
+from sitl.dbw.base import DriveUnit, UnitMode
+
+
+class Ncu(DriveUnit):
+    """Nozzle control: motor configuration at 12 V Auto rise, target from 33/34, log1NCU every 2nd loop."""
+
+    name = "NCU"
+    loop_s = 0.017
+
+    def __init__(self, sim: "DbwSimulation") -> None:
+        self.actuator = SteeringActuator()
+        super().__init__(sim)
+
+    def reset(self, t: float) -> None:
+        super().reset(t)
+        self.target_deg = 0.0
+        self.loop_count = 0
+        self.motor_config = {"MAX_CURRENT": 255, "FULLSTEP_RESOLUTION": 200, "MAX_ACCELERATION": 25000}
+        self.requested_config = dict(self.motor_config)
+        self.configurations = 0
+
+    def accepts(self, frame_id: int) -> bool:
+        return frame_id >> 5 == 1 or (frame_id == codec.CONFIG_NCU and self.sim.options.ncu_honours_config)
+
+    def loop(self, t: float) -> None:
+        for _, fid, data in self.rx:   # read in place: DriveUnit.loop drains the ring
+            if fid == codec.CONFIG_NCU and len(data) >= 5 and data[0] <= 2:
+                key = ("MAX_CURRENT", "FULLSTEP_RESOLUTION", "MAX_ACCELERATION")[data[0]]
+                self.requested_config[key] = int.from_bytes(data[1:5], "big")
+        super().loop(t)
+
+    def start(self, t: float) -> bool:
+        """Motor configuration at 12 V Auto rise; the simulated driver always answers."""
+        self.motor_config = dict(self.requested_config)
+        steps = max(self.motor_config["FULLSTEP_RESOLUTION"], 1)
+        deg_per_microstep = DEG_PER_MICROSTEP * (MICROSTEPS_PER_REV / (steps * 32))
+        self.actuator._accel = self.motor_config["MAX_ACCELERATION"] * deg_per_microstep  # seam: driver ramp
+        self.configurations += 1
+        self.target_deg = 0.0
+        return True
+
+    @property
+    def motor_moves(self) -> bool:
+        """The stepper is powered by 12 V Auto and driven only while RUNNING with some current."""
+        return self.mode == UnitMode.RUNNING and self.sim.line_on and self.motor_config["MAX_CURRENT"] > 0
+
+    def transmit_logs(self, t: float) -> None:
+        if self.mode == UnitMode.RUNNING:
+            self.target_deg = self.command[2]
+        self.loop_count += 1
+        if self.loop_count % 2 == 0:
+            self.send(t, codec.LOG1_NCU, codec.encode_log1ncu(self.actuator.measured_deg, self.target_deg))

@@ -1,0 +1,167 @@
+"""The PDU: power distribution, owner of the 12 V Auto relay and of the STANDBY/ENABLED/RUNNING/ERROR
+rules (reference section 2), and the 10-entry RX ring the OCU's ~1.1 ms 1319 flood competes for."""
+
+from __future__ import annotations
+
+import math
+
+from canbridge import codec
+from marv_autopilot.types import CommandSource, UnitState
+from sitl.dbw.base import (CMD_SOURCE, EFUSE_OFF_S, FALLING_V, LINE_V, NC_TIMEOUT_S, OCU_PASS_S, RISING_V,
+                           CommandLatch, Frame, Monitor, Unit, UnitMode)
+
+
+class Pdu(Unit):
+    """Power distribution: owns the 12 V Auto relay and the STANDBY/ENABLED/RUNNING/ERROR rules."""
+
+    name = "PDU"
+    loop_s = 0.010
+    k_filter = 4.0
+
+    def reset(self, t: float) -> None:
+        super().reset(t)
+        self.mode = UnitMode.STANDBY
+        self.relay = False
+        self.sense_v = 0.0
+        self.latch = CommandLatch()
+        self.monitors = {u: Monitor() for u in ("NCU", "TCU", "ACU", "RCU")}
+        self.stale_check = -math.inf   # no heartbeat can go stale (NC) before this
+        self.hb_sent = (None, None)
+        self.next_35 = t
+        self.flood_from = t
+        self.lost_frames: list[Frame] = []   # overwritten in the RX ring before the PDU read them
+
+    def accepts(self, frame_id: int) -> bool:
+        return frame_id >> 5 == 40 or 32 <= frame_id <= 63 or frame_id & 31 == codec.NODE["OCU"]
+
+    def heartbeat_payload(self) -> bytes:
+        return bytes((0 if self.mode == UnitMode.ERROR else 1, 0, int(self.latch.source)))
+
+    def _drain(self, t: float) -> list[Frame]:
+        flood_from, self.flood_from = self.flood_from, t
+        if not self.rx:
+            return []
+        frames = list(self.rx)
+        self.rx.clear()
+        ocu = self.sim.ocu
+        if not self.sim.options.ocu_flood or t < ocu.off_until or ocu.fault == "silent":   # no flood
+            return frames
+        # The OCU's 1319 frames since the last drain, one per pass, share the ring: a frame is
+        # still there only if fewer than rx_size frames (floods or others) arrived after it. The
+        # frames came in time order, so the ones overwritten are the oldest: once one is kept,
+        # so are all after it.
+        first = math.ceil(flood_from / OCU_PASS_S - 1e-9)
+        last = math.floor(t / OCU_PASS_S + 1e-9)
+        later = len(frames) - 1 - self.rx_size   # + floods_after - i: < 0 if frames[i] is kept
+        for i, frame in enumerate(frames):
+            flooded_from = math.floor(frame[0] / OCU_PASS_S + 1e-9) + 1
+            floods_after = max(last - max(first, flooded_from) + 1, 0)
+            if floods_after + later - i < 0:
+                if not i:
+                    return frames
+                self.lost_frames.extend(frames[:i])
+                return frames[i:]
+        self.lost_frames.extend(frames)
+        return []
+
+    def loop(self, t: float) -> None:
+        commands: list[CommandSource] = []
+        mon = self.monitors
+        for _, fid, data in self._drain(t):
+            if fid >> 5 == 40:
+                unit = codec.HEARTBEAT_UNIT.get(fid)
+                if unit in mon:
+                    mon[unit].heard(t, data)
+                    self.stale_check = min(self.stale_check, t + NC_TIMEOUT_S - 1e-9)
+            elif fid in CMD_SOURCE:
+                commands.append(CMD_SOURCE[fid])
+            elif fid == codec.POWER_PDU and data:
+                self.power(t, data[0])
+                if not self.powered(t):
+                    return
+        if t >= self.stale_check:
+            self.stale_check = self._expire(t)
+        self.sense_v += self.k_filter * self.loop_s * ((LINE_V if self.sim.line_on else 0.0) - self.sense_v)
+        sense_v = self.sense_v
+        latch = self.latch
+        src = latch.source
+        timeout = latch.timed_out(t)
+        mode = self.mode
+        if mode is UnitMode.STANDBY:
+            for source, unit in ((CommandSource.ACU, "ACU"), (CommandSource.RCU, "RCU")):
+                if (src == source and mon["NCU"].state == mon["TCU"].state == mon[unit].state == UnitState.OK
+                        and mon["NCU"].source == mon["TCU"].source == source):
+                    self.mode, self.relay = UnitMode.ENABLED, True   # rules 1, 2
+                    break
+            else:
+                if timeout:
+                    latch.source = CommandSource.NONE   # rule 6
+                elif sense_v > RISING_V:
+                    self._error()   # rule 9
+        elif mode is UnitMode.ENABLED:
+            if sense_v > RISING_V:
+                if src is CommandSource.NONE:
+                    self._error()
+                else:
+                    self.mode = UnitMode.RUNNING   # rule 3
+            elif timeout:
+                self.mode, self.relay = UnitMode.STANDBY, False   # rule 7
+                latch.source = CommandSource.NONE
+        elif mode is UnitMode.RUNNING:
+            commander = "ACU" if src is CommandSource.ACU else "RCU"
+            if sense_v < FALLING_V:
+                self.mode, self.relay = UnitMode.STANDBY, False   # rule 4
+                latch.source = CommandSource.NONE
+            elif timeout:
+                self._error()   # rule 5
+            elif not mon["NCU"].state == mon["TCU"].state == mon[commander].state == UnitState.OK:
+                self._error()   # rule 8
+        if commands and self.mode is not UnitMode.ERROR:
+            for source in commands:
+                if not latch.receive(t, source):
+                    self._error()
+                    break
+        if self.sim.options.pdu_transmits:
+            self._transmit(t)
+
+    def _expire(self, t: float) -> float:
+        """``Monitor.check`` of every unit; returns when the next heartbeat could go stale (a
+        monitor never heard is NC already, and only a heartbeat heard makes one fresh again)."""
+        due = math.inf
+        for m in self.monitors.values():
+            if m.seen is None or t - m.seen > NC_TIMEOUT_S:
+                m.state = UnitState.NC
+            else:
+                due = min(due, m.seen + NC_TIMEOUT_S - 1e-9)
+        return due
+
+    def _error(self) -> None:
+        self.mode, self.relay = UnitMode.ERROR, False
+        self.latch.source = CommandSource.NONE
+
+    def enter_error(self, t: float) -> None:
+        self._error()
+
+    def power(self, t: float, option: int) -> None:
+        """powerPDU 615: 0 data-bus eFuses cycle, 1 PDU reset (both refused while RUNNING), 2 kill."""
+        if option == 2:
+            self.relay = False
+            self.sim.kill(t)
+        elif self.mode == UnitMode.RUNNING:
+            return
+        elif option == 0:
+            self.sim.cycle_data_bus(t)
+        elif option == 1:
+            self.reset(t)
+            self.off_until = t + EFUSE_OFF_S
+            self.sim.cycle_data_bus(t)   # every eFuse re-enables 500 ms after the PDU boots
+
+    def _transmit(self, t: float) -> None:
+        state = (self.mode == UnitMode.ERROR, self.latch.source)
+        if t >= self.next_hb - 1e-9 or state != self.hb_sent:
+            self.send_heartbeat(t)
+            self.hb_sent = state
+        if t >= self.next_35 - 1e-9:
+            self.send(t, codec.STATUS_12V_AUTO, codec.encode_u8(int(self.mode == UnitMode.RUNNING)))
+            self.send(t, codec.LOG1_PDU, bytes(8))
+            self.next_35 = t + 0.1
