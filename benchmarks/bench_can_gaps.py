@@ -3,8 +3,8 @@
 The bridge runs the autopilot's 50 Hz loop in the main thread, which every couple of seconds
 does a burst of slow work (pure Python, holding the GIL in 5 ms slices); the simulated DbW units
 run at real time in their own thread, as the boat's units would on their own MCUs; a spy on
-the same virtual bus timestamps every 33. The PDU, NCU and TCU time out after 300 ms, so the
-maximum gap must stay far below that. Also prints how fast bridge + units run in lockstep.
+the same SITL bus (``sitl.canbus.SimBus``) timestamps every 33. The PDU, NCU and TCU time out
+after 300 ms, so the maximum gap must stay far below that. Also prints how fast bridge + units run in lockstep.
 
     .venv/bin/python benchmarks/bench_can_gaps.py [--seconds 20] [--burst-ms 250]
 """
@@ -20,11 +20,11 @@ import uuid
 from dataclasses import dataclass, field
 
 from canbridge.acu import MISSION_STATE_ACTIVE, AcuBridge
-from canbridge.bus import open_bus
 from canbridge.sender import CommandSender
 from marv_autopilot.clock import LockstepClock, RealTimeClock
 from marv_autopilot.params import ParamStore
 from marv_autopilot.types import ActuatorCommand
+from sitl.canbus import SimBus
 from sitl.dbw import DbwSimulation, UnitMode
 
 
@@ -57,7 +57,7 @@ def slow_work(seconds: float) -> None:
 
 def realtime(seconds: float, burst_s: float, every_s: float) -> None:
     channel = f"bench-{uuid.uuid4().hex}"
-    acu_bus, sim_bus, spy = (open_bus("virtual", channel) for _ in range(3))
+    acu_bus, sim_bus, spy = (SimBus(channel) for _ in range(3))
     sender = CommandSender(acu_bus)
     bridge = AcuBridge(acu_bus, ParamStore(), sender=sender)
     sim = DbwSimulation(sim_bus, seed=1, operator=["start@1s"])
@@ -134,7 +134,7 @@ def realtime(seconds: float, burst_s: float, every_s: float) -> None:
 
 def lockstep(seconds: float) -> None:
     channel = f"bench-{uuid.uuid4().hex}"
-    acu_bus, sim_bus = open_bus("virtual", channel), open_bus("virtual", channel)
+    acu_bus, sim_bus = SimBus(channel), SimBus(channel)
     bridge = AcuBridge(acu_bus, ParamStore())
     sim = DbwSimulation(sim_bus, seed=1, operator=["start@1s"])
     clock, out = LockstepClock(), Output()

@@ -3,8 +3,8 @@
 The SITL puts the simulated DbW units on one bus and the autopilot's bridge on another, on the
 same channel, and the bridge sees nothing but ``can.BusABC``. python-can's ``virtual`` interface
 would do, and gives the same messages (a test holds the two equal), but it deep-copies every
-message for every receiver (about 20 us), which at the lockstep SITL's tens of thousands of
-frames per wall second would be most of its budget. This back end follows python-can's rule for
+message for every receiver (about 20 us), which at the lockstep SITL's thousands of frames per
+wall second would be most of its budget. This back end follows python-can's rule for
 one: it implements ``send`` and ``_recv_internal`` and leaves ``recv``, filtering and the rest to
 ``BusABC``. Each receiver gets its own message, built once by the constructor, in a deque of its
 own; a poll that finds the deque empty takes no lock.
@@ -19,9 +19,28 @@ from typing import Any
 
 import can
 
-# channel name -> the buses open on it; replaced (never changed in place) under the lock, so a
-# sender iterates over a tuple no other thread can alter
-_channels: dict[str, tuple["SimBus", ...]] = {}
+
+class _Inbox:
+    """One bus's received frames, and the condition a reader blocked in ``recv`` waits on. The
+    channel holds inboxes rather than buses, so a bus nobody shut down can still be collected
+    (``BusABC.__del__`` shuts it down and its inbox leaves the channel)."""
+
+    __slots__ = ("frames", "arrived", "open")
+
+    def __init__(self) -> None:
+        self.frames: deque[can.Message] = deque()
+        self.arrived = threading.Condition()
+        self.open = True
+
+    def put(self, msg: can.Message) -> None:
+        with self.arrived:
+            self.frames.append(msg)
+            self.arrived.notify()
+
+
+# channel name -> the inboxes of the buses open on it; replaced (never changed in place) under
+# the lock, so a sender iterates over a tuple no other thread can alter
+_channels: dict[str, tuple[_Inbox, ...]] = {}
 _channels_lock = threading.Lock()
 
 
@@ -39,57 +58,49 @@ class SimBus(can.BusABC):
         self.channel_info = f"MARV SITL bus {channel!r}"
         self.receive_own_messages = receive_own_messages
         self.preserve_timestamps = preserve_timestamps
-        self._frames: deque[can.Message] = deque()
-        self._arrived = threading.Condition()
-        self._open = True
+        self._inbox = _Inbox()
         with _channels_lock:
-            _channels[channel] = _channels.get(channel, ()) + (self,)
+            _channels[channel] = _channels.get(channel, ()) + (self._inbox,)
         super().__init__(channel=channel, **kwargs)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Deliver a copy of ``msg`` to every other bus on the channel; never blocks."""
-        self._check_open()
+        own = self._inbox
+        if not own.open:
+            raise can.CanOperationError("Cannot operate on a closed bus")
         timestamp = msg.timestamp if self.preserve_timestamps else time.time()
         data = bytes(msg.data)
-        for bus in _channels.get(self.channel_id, ()):
-            if bus is self and not self.receive_own_messages:
+        for inbox in _channels.get(self.channel_id, ()):
+            if inbox is own and not self.receive_own_messages:
                 continue
             # positional, in Message's documented order: keywords cost twice as much per frame
-            bus._arrive(can.Message(timestamp, msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame,
-                                    msg.is_error_frame, self.channel_id, msg.dlc, data, msg.is_fd,
-                                    bus is not self, msg.bitrate_switch, msg.error_state_indicator))
-
-    def _arrive(self, msg: can.Message) -> None:
-        with self._arrived:
-            self._frames.append(msg)
-            self._arrived.notify()
+            inbox.put(can.Message(timestamp, msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame,
+                                  msg.is_error_frame, self.channel_id, msg.dlc, data, msg.is_fd, inbox is not own,
+                                  msg.bitrate_switch, msg.error_state_indicator))
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        self._check_open()
-        frames = self._frames
-        if not frames and timeout != 0:
-            with self._arrived:
-                self._arrived.wait_for(lambda: frames or not self._open, timeout)
-            self._check_open()
+        inbox = self._inbox
+        if inbox.open and not inbox.frames and timeout != 0:
+            with inbox.arrived:
+                inbox.arrived.wait_for(lambda: inbox.frames or not inbox.open, timeout)
+        if not inbox.open:
+            raise can.CanOperationError("Cannot operate on a closed bus")
         try:
-            return frames.popleft(), False   # BusABC.recv applies the filters
+            return inbox.frames.popleft(), False   # BusABC.recv applies the filters
         except IndexError:
             return None, False
 
-    def _check_open(self) -> None:
-        if not self._open:
-            raise can.CanOperationError("Cannot operate on a closed bus")
-
     def shutdown(self) -> None:
         """Leave the channel; a reader waiting in ``recv`` is woken and told the bus is closed."""
-        if self._open:
+        inbox = self._inbox
+        if inbox.open:
             with _channels_lock:
-                rest = tuple(bus for bus in _channels.get(self.channel_id, ()) if bus is not self)
+                rest = tuple(other for other in _channels.get(self.channel_id, ()) if other is not inbox)
                 if rest:
                     _channels[self.channel_id] = rest
                 else:
                     _channels.pop(self.channel_id, None)
-            with self._arrived:
-                self._open = False
-                self._arrived.notify_all()
+            with inbox.arrived:
+                inbox.open = False
+                inbox.arrived.notify_all()
         super().shutdown()

@@ -128,11 +128,9 @@ class InsSimulator:
         return row
 
     def _active(self, kind: str, t: float) -> bool:
-        return bool(self.faults) and any(f.kind == kind and f.active(t) for f in self.faults)
+        return any(f.kind == kind and f.active(t) for f in self.faults)
 
     def _outage_since(self, t: float) -> float | None:
-        if not self.faults:
-            return None
         starts = [f.start for f in self.faults if f.kind == "gnss_outage" and f.active(t)]
         return min(starts) if starts else None
 
@@ -194,8 +192,6 @@ class InsSimulator:
         w = EKF_NOMINAL
         if t - self._last_gnss > USED_HOLD_S:
             w &= ~(sbg.EKF_GPS1_VEL_USED | sbg.EKF_GPS1_POS_USED | sbg.EKF_GPS1_HDT_USED)
-        if not self.faults:
-            return w
         since = self._outage_since(t)
         if since is not None and t - since > 60.0:  # error beyond the validity thresholds eventually
             w &= ~(sbg.EKF_VELOCITY_VALID | sbg.EKF_POSITION_VALID)
@@ -214,7 +210,7 @@ class InsSimulator:
         pos_err = self._pos_err
         pos_err[0] += -a * pos_err[0] + k * nz[0]
         pos_err[1] += -a * pos_err[1] + k * nz[1]
-        since = self._outage_since(t) if self.faults else None   # (no call per frame without faults)
+        since = self._outage_since(t)
         if since is None:
             self._drift_v = self._drift_p = _NO_DRIFT
         else:  # dead reckoning without GNSS: the velocity error grows, the position follows

@@ -3,9 +3,11 @@ bus would deliver, and the bridge and the simulated units working on either."""
 
 from __future__ import annotations
 
+import gc
 import threading
 import time
 import uuid
+import weakref
 
 import can
 import pytest
@@ -99,3 +101,14 @@ def test_a_closed_bus_says_so_and_leaves_the_channel():
     peer.send(standard_frame(0.0, 33, b"\x00"))   # nobody left to hear it: not an error
     peer.shutdown()
     peer.shutdown()   # twice is harmless, as on any python-can bus
+
+
+def test_a_bus_nobody_shut_down_is_collected_and_stops_receiving(caplog):
+    channel = _channel()
+    peer = SimBus(channel)
+    forgotten = weakref.ref(SimBus(channel))
+    gc.collect()
+    assert forgotten() is None   # the channel does not keep it (and its frames) alive
+    assert "was not properly shut down" in caplog.text   # python-can's own warning
+    peer.send(standard_frame(0.0, 33, b"\x00"))
+    peer.shutdown()

@@ -78,7 +78,7 @@ class DbwSimulation:
         """Put a unit's frame on the python-can bus and (``local``) into every other unit's filter."""
         if local:
             frame = (t, frame_id, data)
-            for unit in self._routes.get(frame_id) or self._route(frame_id):
+            for unit in self._route(frame_id):
                 if unit is not sender:
                     unit.rx.append(frame)
         try:
@@ -89,14 +89,11 @@ class DbwSimulation:
     def _receive(self) -> None:
         # What arrived since the last step was sent after it (the ACU ticks after the units), so
         # it reaches the rings stamped with the last step's time, before this step's loops.
-        t = self.t
-        routes = self._routes
         while (msg := self.bus.recv(timeout=0)) is not None:
             if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
                 continue
-            fid = msg.arbitration_id
-            frame = (t, fid, bytes(msg.data))
-            for unit in routes.get(fid) or self._route(fid):
+            frame = (self.t, msg.arbitration_id, bytes(msg.data))
+            for unit in self._route(msg.arbitration_id):
                 unit.rx.append(frame)
 
     def _route(self, frame_id: int) -> tuple[Unit, ...]:
@@ -112,37 +109,34 @@ class DbwSimulation:
         if not t >= self.t:
             raise ValueError(f"time went backwards or is not a number: {t} after {self.t}")
         self._receive()
-        queue, units, script = self._queue, self.units, self.script
-        pdu, ncu, operator = self.pdu, self.ncu, self.operator
-        line_on, line_relay = operator.line_on, self._line_relay
-        heapreplace = heapq.heapreplace
+        queue, script = self._queue, self.script
         while True:
             tl, index = queue[0]
-            if script and script[0].t <= (tl if tl < t else t):
+            if script and script[0].t <= min(tl, t):
                 self._apply(script.pop(0))   # operator actions and faults at their own time
                 continue
             if tl > t:
                 break
-            unit = units[index]
-            if unit is ncu:
+            unit = self.units[index]
+            if unit is self.ncu:
                 self._advance_nozzle(tl)   # the target changes only in the NCU's own loop
-            # 12 V Auto before every pass, and after the PDU's; the operator is asked only when
-            # the relay changed or their answer may have (see Operator.steady_until)
-            relay = pdu.relay and tl >= pdu.off_until
-            if relay is not line_relay or tl >= operator.steady_until:
-                self.line_on = line_on(tl, relay)
-                self._line_relay = line_relay = relay
+            self._update_line(tl)   # 12 V Auto before every pass, and after the PDU's
             if unit.rx or tl >= unit.idle_until:   # a sleeping unit's pass would do nothing
                 unit.run(tl)
-            if unit is pdu:
-                relay = pdu.relay and tl >= pdu.off_until
-                if relay is not line_relay or tl >= operator.steady_until:
-                    self.line_on = line_on(tl, relay)
-                    self._line_relay = line_relay = relay
-            unit.next_loop = next_loop = tl + unit.loop_s
-            heapreplace(queue, (next_loop, index))
+            if unit is self.pdu:
+                self._update_line(tl)
+            unit.next_loop = tl + unit.loop_s
+            heapq.heapreplace(queue, (unit.next_loop, index))
         self._advance_nozzle(t)
         self.t = t
+
+    def _update_line(self, t: float) -> None:
+        """12 V Auto at ``t``: the operator is asked only when the PDU's relay changed or their
+        answer may have (see ``Operator.steady_until``)."""
+        relay = self.pdu.relay and t >= self.pdu.off_until
+        if relay is not self._line_relay or t >= self.operator.steady_until:
+            self.line_on = self.operator.line_on(t, relay)
+            self._line_relay = relay
 
     def _advance_nozzle(self, t: float) -> None:
         dt = t - self._actuator_t
