@@ -4,7 +4,8 @@ The bridge runs the autopilot's 50 Hz loop in the main thread, which every coupl
 does a burst of slow work (pure Python, holding the GIL in 5 ms slices); the simulated DbW units
 run at real time in their own thread, as the boat's units would on their own MCUs; a spy on
 the same SITL bus (``sitl.canbus.SimBus``) timestamps every 33. The PDU, NCU and TCU time out
-after 300 ms, so the maximum gap must stay far below that. Also prints how fast bridge + units run in lockstep.
+after 300 ms, so the maximum gap must stay far below that. Also prints how fast bridge + units
+run in lockstep.
 
     .venv/bin/python benchmarks/bench_can_gaps.py [--seconds 20] [--burst-ms 250]
 """

@@ -8,7 +8,6 @@ throttle reflects the new mode (zero in HOLD, non-zero in AUTO).
 from __future__ import annotations
 
 import argparse
-import threading
 import time
 
 import numpy as np

@@ -1,6 +1,6 @@
 """Headless real-time factor of the full stack flying the thesis course (simulated s per wall s).
 
-Full stack = simulated vessel, DbW units on a python-can virtual bus, INS as sbgECom bytes, and
+Full stack = simulated vessel, DbW units on the SITL's python-can bus, INS as sbgECom bytes, and
 the autopilot (estimator, vehicle, CAN bridge, MAVLink endpoint sending telemetry over UDP),
 in lockstep on one core. Prints the factor and where the time goes. The factor on CPU time is
 the one to compare between changes: on a shared machine the wall clock also counts the others.

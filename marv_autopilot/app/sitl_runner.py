@@ -1,7 +1,7 @@
 """The SITL wiring: simulated boat, DbW units, INS and the autopilot, meeting where the boat meets it.
 
 The simulator side (``sitl``) and the autopilot side (estimation, vehicle, CAN bridge, MAVLink)
-share nothing but a python-can virtual bus, the INS's sbgECom byte stream and the MAVLink
+share nothing but a python-can bus (``sitl.canbus``), the INS's sbgECom byte stream and the MAVLink
 sockets — exactly the boat's seams. One clock drives both: lockstep (``speedup=0``) advances
 as fast as the work allows, deterministically; otherwise the clock follows the wall clock.
 """
