@@ -7,7 +7,7 @@ message for every receiver (about 20 us), which at the lockstep SITL's thousands
 wall second would be most of its budget. This back end follows python-can's rule for
 one: it implements ``send`` and ``_recv_internal`` and leaves ``recv``, filtering and the rest to
 ``BusABC``. Each receiver gets its own message, built once by the constructor, in a deque of its
-own; a poll that finds the deque empty takes no lock.
+own; no lock is taken unless a reader is blocked waiting.
 """
 
 from __future__ import annotations
@@ -23,19 +23,34 @@ import can
 class _Inbox:
     """One bus's received frames, and the condition a reader blocked in ``recv`` waits on. The
     channel holds inboxes rather than buses, so a bus nobody shut down can still be collected
-    (``BusABC.__del__`` shuts it down and its inbox leaves the channel)."""
+    (``BusABC.__del__`` shuts it down and its inbox leaves the channel).
 
-    __slots__ = ("frames", "arrived", "open")
+    Appending to a deque needs no lock; the condition is taken only when a reader waits (it says
+    so under the condition, before it looks at the frames, so no frame can slip past it).
+    """
+
+    __slots__ = ("frames", "arrived", "waiting", "open")
 
     def __init__(self) -> None:
         self.frames: deque[can.Message] = deque()
         self.arrived = threading.Condition()
+        self.waiting = False
         self.open = True
 
     def put(self, msg: can.Message) -> None:
+        self.frames.append(msg)
+        if self.waiting:
+            with self.arrived:
+                self.arrived.notify()
+
+    def wait(self, timeout: float | None) -> None:
+        """Until a frame is here, the bus is closed or ``timeout`` has passed."""
         with self.arrived:
-            self.frames.append(msg)
-            self.arrived.notify()
+            self.waiting = True
+            try:
+                self.arrived.wait_for(lambda: self.frames or not self.open, timeout)
+            finally:
+                self.waiting = False
 
 
 # channel name -> the inboxes of the buses open on it; replaced (never changed in place) under
@@ -79,16 +94,14 @@ class SimBus(can.BusABC):
                                   msg.bitrate_switch, msg.error_state_indicator))
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        """The oldest frame waiting, if any; ``BusABC.recv`` applies the filters. One reader per
+        bus, as on python-can's other back ends (``can.ThreadSafeBus`` is for more)."""
         inbox = self._inbox
         if inbox.open and not inbox.frames and timeout != 0:
-            with inbox.arrived:
-                inbox.arrived.wait_for(lambda: inbox.frames or not inbox.open, timeout)
+            inbox.wait(timeout)
         if not inbox.open:
             raise can.CanOperationError("Cannot operate on a closed bus")
-        try:
-            return inbox.frames.popleft(), False   # BusABC.recv applies the filters
-        except IndexError:
-            return None, False
+        return (inbox.frames.popleft() if inbox.frames else None), False
 
     def shutdown(self) -> None:
         """Leave the channel; a reader waiting in ``recv`` is woken and told the bus is closed."""
