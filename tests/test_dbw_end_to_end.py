@@ -1,4 +1,4 @@
-"""The ACU bridge against the simulated DbW units on one python-can virtual bus, in lockstep.
+"""The ACU bridge against the simulated DbW units on one python-can bus, in lockstep.
 
 The vehicle side is driven by hand: a small state machine below plays the part of
 ``marv_autopilot.vehicle`` (consume the OCU's start, want control, run the mission, finish).
@@ -17,6 +17,7 @@ from canbridge.bus import open_bus
 from marv_autopilot.clock import LockstepClock
 from marv_autopilot.params import ParamStore
 from marv_autopilot.types import ActuatorCommand, CommandSource, UnitState
+from sitl.canbus import SimBus
 from sitl.dbw import DbwOptions, DbwSimulation, UnitMode
 
 DT = 0.02
@@ -37,11 +38,14 @@ class Out:
 class Boat:
     """Bridge + simulated units + a hand-driven vehicle output, stepped by a LockstepClock."""
 
-    def __init__(self, operator=(), options: DbwOptions | None = None, mission_s: float = 20.0) -> None:
+    def __init__(self, operator=(), options: DbwOptions | None = None, mission_s: float = 20.0,
+                 interface: str = "virtual") -> None:
         channel = f"e2e-{uuid.uuid4().hex}"
-        self.acu_bus = open_bus("virtual", channel, preserve_timestamps=True)
-        self.sim_bus = open_bus("virtual", channel, preserve_timestamps=True)
-        self.spy = open_bus("virtual", channel, preserve_timestamps=True)
+        if interface == "virtual":   # python-can's own
+            self.acu_bus, self.sim_bus, self.spy = (open_bus("virtual", channel, preserve_timestamps=True)
+                                                    for _ in range(3))
+        else:                        # the SITL's
+            self.acu_bus, self.sim_bus, self.spy = (SimBus(channel, preserve_timestamps=True) for _ in range(3))
         self.bridge = AcuBridge(self.acu_bus, ParamStore())
         self.sim = DbwSimulation(self.sim_bus, seed=1, options=options, operator=operator)
         self.clock = LockstepClock()
@@ -86,11 +90,15 @@ class Boat:
             self.run_until(self.clock.now() + DT)
         return self.clock.now()
 
-    def spied(self, frame_id: int) -> list[tuple[float, bytes]]:
-        """Every frame with this id seen so far by a third bus on the channel."""
+    def frames(self) -> list[tuple[float, int, bytes]]:
+        """Every frame seen so far by a third bus on the channel."""
         while (m := self.spy.recv(timeout=0)) is not None:
             self._spied.append((m.timestamp, m.arbitration_id, bytes(m.data)))
-        return [(t, d) for t, i, d in self._spied if i == frame_id]
+        return self._spied
+
+    def spied(self, frame_id: int) -> list[tuple[float, bytes]]:
+        """Every frame with this id seen so far by a third bus on the channel."""
+        return [(t, d) for t, i, d in self.frames() if i == frame_id]
 
     def close(self) -> None:
         for b in (self.acu_bus, self.sim_bus, self.spy):
@@ -229,3 +237,13 @@ def test_bridge_notifications_pop_up_on_the_simulated_ocu(boat):
     b.run_until(1.5)
     assert b.sim.ocu.messages == ["MISSION#UPLOADED:#12 ITEMS#"]
     assert (1, "OCU") in [(c, s) for _, c, s in b.sim.ucu.played]
+
+
+def test_a_mission_goes_frame_for_frame_the_same_on_python_cans_virtual_bus_and_the_sitls(boat):
+    runs = []
+    for interface in ("virtual", "sitl"):
+        b = boat(operator=["start@1s", "ncu:silent@12s", "ncu:ok@13s"], mission_s=8.0, interface=interface)
+        b.run_until(25.0)
+        runs.append((b.history, b.frames()))
+    assert runs[0] == runs[1]
+    assert ScenarioState.FINISHED in _states(runs[0][0]) and len(runs[0][1]) > 1000
