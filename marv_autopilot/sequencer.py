@@ -384,3 +384,23 @@ class Sequencer:
             self._phase, self._until = "loiter", None
         else:
             self._advance(t, frame, pos)
+
+
+def nav_order(items: list[MissionItem], limit: int = 10_000) -> list[int]:
+    """The NAV items' seqs in the order the sequencer sails them, jumps followed as it follows them.
+
+    Cut at ``limit`` items (a DO_JUMP repeating forever has no end). What a scorer, a progress
+    line or a mission check needs to know of a non-linear mission, without sailing it.
+    """
+    sequencer = Sequencer(ParamStore(None))   # its own store: the order depends on no parameter
+    sequencer.load(items)
+    if not sequencer.total:
+        return []
+    sequencer.state = MissionState.ACTIVE
+    sequencer._reset_jumps()
+    sequencer._enter(1, 0.0)
+    order = []
+    while sequencer.state == MissionState.ACTIVE and len(order) < limit:
+        order.append(sequencer.current)
+        sequencer._enter(sequencer.current + 1, 0.0)
+    return order

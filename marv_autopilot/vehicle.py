@@ -88,6 +88,13 @@ class ArmedChanged:
 
 
 @dataclass(frozen=True, slots=True)
+class Takeover:
+    """The operator took the boat back (12 V Auto off); ``cause`` says whether a DbW failure forced it."""
+
+    cause: str
+
+
+@dataclass(frozen=True, slots=True)
 class MissionChanged:
     mission_type: int
 
@@ -99,7 +106,7 @@ class HomeChanged:
     alt: float
 
 
-Event = StatusText | ItemReached | ModeChanged | ArmedChanged | MissionChanged | HomeChanged
+Event = StatusText | ItemReached | ModeChanged | ArmedChanged | Takeover | MissionChanged | HomeChanged
 
 
 @dataclass(frozen=True, slots=True)
@@ -516,6 +523,7 @@ class Vehicle:
             self.sequencer.pause()
             self._set_mode(MANUAL, t)
             cause = "PDU after DbW failure" if "DBW" in self.failsafe.active else "Operator takeover"
+            self._events.append(Takeover(cause))
             self._text(WARNING, f"{cause}: 12 V Auto off, MANUAL")
         self._had_auto = dbw.auto_12v
         if self._want_control and not dbw.auto_12v and self._arm_requested_at is not None \

@@ -44,6 +44,10 @@ def distance_to_segment(p: tuple[float, float], a: tuple[float, float], b: tuple
 class CourseScorer:
     """Accumulates XTE to the active leg, speed error and the closest approach to each waypoint.
 
+    The leg is the one actually sailed: from the waypoint the boat sailed from (the start, first)
+    to the active one, so that a DO_JUMP back to an earlier waypoint, or a cursor moved from the
+    ground station, is scored against the line the sequencer steers, not the file's next leg.
+
     The closest approaches are worked out in blocks of positions rather than per sample: one
     numpy pass per few thousand samples instead of five per control tick, the same minima.
     Memory stays constant however long the run (a soak flies for hours): RMS figures are running
@@ -58,11 +62,11 @@ class CourseScorer:
         """``waypoints`` maps mission seq -> (north, east) of each NAV_WAYPOINT, in mission order."""
         self.order = list(waypoints)
         self.waypoints = waypoints
-        self._legs: dict[int, Leg] = {}   # seq -> the leg flown towards it
-        prev = start
-        for seq in self.order:
-            self._legs[seq] = leg(prev, waypoints[seq])
-            prev = waypoints[seq]
+        self._start = start
+        self._legs: dict[tuple[int | None, int], Leg] = {}   # (sailed from, towards) -> the leg
+        self._from: int | None = None    # the waypoint the active leg starts at (None: the start)
+        self._towards: int | None = None
+        self._leg: Leg | None = None
         self._wp = np.array([waypoints[s] for s in self.order], dtype=float).reshape(-1, 2)
         self._min2 = np.full(len(self.order), np.inf)
         self._track: list[tuple[float, float]] = []   # positions not yet in _min2
@@ -80,7 +84,9 @@ class CourseScorer:
         track.append((north, east))
         if len(track) >= self.BLOCK:
             self._closest()
-        active = self._legs.get(active_seq)
+        if active_seq != self._towards and active_seq is not None:
+            self._sail_towards(active_seq)
+        active = self._leg if active_seq is not None else None
         if active is not None:
             xte = distance_to_leg(north, east, active)
             bin_ = int(xte / self.XTE_BIN_M)
@@ -97,6 +103,26 @@ class CourseScorer:
                 acc = self._demand
                 acc[0] += 1
                 acc[1] += (speed_demand - u) ** 2
+
+    def _sail_towards(self, seq: int) -> None:
+        """The active item changed: the new leg starts at the waypoint just sailed to."""
+        if seq not in self.waypoints:   # a loiter, RTL or delay item: no leg to score
+            self._leg = None
+            return
+        if self._towards is not None:
+            self._from = self._towards
+        self._towards = seq
+        key = (self._from, seq)
+        found = self._legs.get(key)
+        if found is None:
+            start = self._start if self._from is None else self.waypoints[self._from]
+            found = self._legs[key] = leg(start, self.waypoints[seq])
+        self._leg = found
+
+    @property
+    def xte_rms(self) -> float:
+        """The XTE RMS so far (cheap: for progress lines during a run)."""
+        return math.sqrt(self._xte_sq / self._xte_n) if self._xte_n else 0.0
 
     def _xte_percentile(self, q: float) -> float:
         """The q-quantile of the XTE samples, to the middle of its 1 cm bin (never above the max)."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 
@@ -24,8 +25,14 @@ def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mission", metavar="FILE",
                    help="QGC .plan, QGC WPL 110 or MARV course CSV (default: missions/thesis_course.plan)")
-    p.add_argument("--auto", action="store_true",
-                   help="arm and start the mission without a ground station (the operator starts WP_NAV on the OCU)")
+    start = p.add_mutually_exclusive_group()
+    start.add_argument("--auto", dest="auto", action="store_true", default=True,
+                       help="arm and start the mission at once, as the operator pressing WP_NAV on the OCU "
+                            "(the default; kept for scripts)")
+    start.add_argument("--wait", dest="auto", action="store_false",
+                       help="start disarmed in MANUAL and wait for a ground station to arm and start the mission")
+    p.add_argument("--quiet", action="store_true",
+                   help="print only errors and the final summary line (no banner, no event lines)")
     p.add_argument("--speedup", type=float, default=1.0, metavar="X",
                    help="simulated seconds per wall second; 0 = lockstep as fast as possible (default 1)")
     p.add_argument("--until-done", action="store_true", help="exit when the mission completes or fails")
@@ -52,6 +59,30 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="simulated INS faults, e.g. degrade@60s+30s, gnss_outage@100s+60s")
     p.add_argument("--state-dir", metavar="DIR",
                    help="where parameters and missions persist (default: none, every run starts from defaults)")
+
+
+def say(line: str) -> None:
+    """A line for the person at the terminal, out at once even when stderr is a pipe."""
+    print(line, file=sys.stderr, flush=True)
+
+
+def connect_hints(mavlink: list[str], auto: bool) -> list[str]:
+    """How to reach the boat, and whether it flies or waits."""
+    lines = []
+    for url in mavlink:
+        kind, _, where = url.partition(":")
+        host, _, port = where.rpartition(":")
+        if kind == "udpout":
+            lines.append(f"sending MAVLink to {host}:{port}: QGroundControl there listens on UDP {port}")
+        elif kind == "udpin":
+            lines.append(f"listening for MAVLink on UDP {port}: MAVSDK udp://:{port}, pymavlink udpout:127.0.0.1:{port}")
+        else:
+            lines.append(f"MAVLink on {url}")
+    if mavlink:
+        lines.append("a ground station on another machine: --mavlink udpout:HOST:14550")
+    lines.append("flying the mission: armed, AUTO; take over from the ground station (MANUAL/HOLD) at any time"
+                 if auto else "waiting disarmed in MANUAL: arm and start the mission from the ground station")
+    return lines
 
 
 def run(args: argparse.Namespace) -> int:
@@ -81,12 +112,17 @@ def run(args: argparse.Namespace) -> int:
     except (SitlError, ValueError, FileNotFoundError) as exc:
         print(f"marv sitl: {exc}", file=sys.stderr)
         return 2
-    print(f"marv sitl: {sitl.describe()}", file=sys.stderr)
+    if not args.quiet:
+        for line in [sitl.describe(), *connect_hints(mavlink, args.auto)]:
+            say(f"marv sitl: {line}")
+        sitl.watch(say)
+    previous = signal.signal(signal.SIGTERM, lambda _sig, _frame: sitl.interrupt("terminated (SIGTERM)"))
     try:
         report = sitl.run()
     except KeyboardInterrupt:
         report = sitl.report(interrupted=True)
     finally:
+        signal.signal(signal.SIGTERM, previous)
         sitl.close()
     text = json.dumps(report, indent=2)
     if args.report:

@@ -15,13 +15,16 @@ import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Callable
 
 from marv_autopilot import PRODUCT_NAME, __version__
+from marv_autopilot.app.run_events import RunWatcher
 from marv_autopilot.clock import LockstepClock, RealTimeClock
 from marv_autopilot.geo import LocalFrame
 from marv_autopilot.mission import NAV_WAYPOINT, MissionType
 from marv_autopilot.model import THESIS_MODEL, VesselModel
 from marv_autopilot.params import ParamStore, load_param_file
+from marv_autopilot.sequencer import nav_order
 
 DEFAULT_MISSION = Path(__file__).resolve().parents[2] / "missions" / "thesis_course.plan"
 SIM_DT = 0.01          # dynamics and DbW units at 100 Hz
@@ -157,6 +160,8 @@ class Sitl:
         self._thread: threading.Thread | None = None
         self._wall0 = time.monotonic()
         self.output = None
+        self._say: Callable[[str], None] | None = None
+        self.watcher: RunWatcher | None = None
 
     # ------------------------------------------------------------------------------------
     def _initial_heading(self) -> float:
@@ -169,6 +174,24 @@ class Sitl:
                 n, e = LocalFrame(*ref).to_ned(item.lat, item.lon)
                 return math.degrees(math.atan2(e, n)) % 360.0
         return 0.0
+
+    def watch(self, say: Callable[[str], None]) -> None:
+        """Report arming, modes, waypoints, failsafes, takeovers and completion through ``say``, one line each."""
+        legs = sum(1 for seq in nav_order(self.plan.items) if seq in set(self.waypoint_seqs))
+        self.watcher = RunWatcher({n: m.name for n, m in self.vehicle.modes.items()}, self.waypoint_seqs,
+                                  legs, lambda: self.scorer.xte_rms)
+        self._say = say
+        self.stack.event_sink = lambda events: self._tell(self.watcher.events(self.t, events))
+
+    def interrupt(self, why: str) -> None:
+        """End the run at the next tick as Ctrl-C would (a signal handler calls this)."""
+        if self._failure is None:
+            self._failure = why
+        self._stop.set()
+
+    def _tell(self, lines: list[str]) -> None:
+        for line in lines:
+            self._say(line)
 
     def describe(self) -> str:
         mode = "lockstep" if self.opts.speedup == 0 else f"real time x{self.opts.speedup:g}"
@@ -214,6 +237,8 @@ class Sitl:
             if self._completed_at is None and out.mission_state == MISSION_COMPLETE:
                 self._completed_at = t
             stack.communicate(t)
+            if self.watcher is not None:
+                self._tell(self.watcher.state(t, self.vehicle.failsafe.active, out.mission_state))
 
     # ------------------------------------------------------------------------------------
     def done(self) -> bool:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Callable
 
 import can
 
@@ -64,6 +65,7 @@ class AutopilotStack:
                                             tlog=self.tlog, unix_time=self.unix_time)
         self.output: VehicleOutput | None = None
         self.navigator_state = None
+        self.event_sink: Callable[[list], None] | None = None   # e.g. the SITL's terminal lines
 
     def load_missions(self, missions: dict[int, list[MissionItem]]) -> list[str]:
         """Give the vehicle its missions (stored ones win unless given explicitly); errors as text."""
@@ -117,6 +119,8 @@ class AutopilotStack:
     def _drain_events(self) -> list:
         """The vehicle's events for MAVLink; warnings and worse also go to the OCU's popup."""
         events = self.vehicle.drain_events()
+        if events and self.event_sink is not None:
+            self.event_sink(events)
         for event in events:
             if isinstance(event, StatusText) and event.severity <= OCU_SEVERITY:
                 self.bridge.notify(event.text)
