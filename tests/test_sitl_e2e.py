@@ -33,6 +33,8 @@ def test_the_default_mission_is_the_thesis_course_and_it_is_flown_to_the_end(tmp
     assert report["seed"] == 0 and report["options"]["auto"] is True
     # every waypoint was really approached within its 15 m acceptance radius
     assert max(report["min_wp_distance_m"]) <= 15.0
+    # and the terminal was told: the last waypoint, then the completion with its one-line summary
+    assert "waypoint 26/26 reached" in proc.stderr and "mission complete: 26 waypoints reached in " in proc.stderr
 
 
 @pytest.mark.timeout(120)

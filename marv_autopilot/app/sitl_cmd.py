@@ -85,7 +85,20 @@ def connect_hints(mavlink: list[str], auto: bool) -> list[str]:
     return lines
 
 
+def _terminated(_signum: int, _frame: object) -> None:
+    """SIGTERM before the run has started: leave as Ctrl-C would."""
+    raise KeyboardInterrupt
+
+
 def run(args: argparse.Namespace) -> int:
+    previous = signal.signal(signal.SIGTERM, _terminated)
+    try:
+        return _run(args)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args: argparse.Namespace) -> int:
     from marv_autopilot.app.sitl_runner import Sitl, SitlError, SitlOptions
 
     try:
@@ -116,13 +129,13 @@ def run(args: argparse.Namespace) -> int:
         for line in [sitl.describe(), *connect_hints(mavlink, args.auto)]:
             say(f"marv sitl: {line}")
         sitl.watch(say)
-    previous = signal.signal(signal.SIGTERM, lambda _sig, _frame: sitl.interrupt("terminated (SIGTERM)"))
+    # from here on SIGTERM ends the run at the next tick: summary, report and logs as after Ctrl-C
+    signal.signal(signal.SIGTERM, lambda _signum, _frame: sitl.interrupt("terminated (SIGTERM)"))
     try:
         report = sitl.run()
     except KeyboardInterrupt:
         report = sitl.report(interrupted=True)
     finally:
-        signal.signal(signal.SIGTERM, previous)
         sitl.close()
     text = json.dumps(report, indent=2)
     if args.report:
