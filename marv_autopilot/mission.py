@@ -132,8 +132,55 @@ def home_item(lat: float, lon: float, alt: float = 0.0) -> MissionItem:
     return MissionItem(0, NAV_WAYPOINT, FRAME_GLOBAL, x=round(lat * 1e7), y=round(lon * 1e7), z=alt)
 
 
-def validate_item(item: MissionItem, mission_type: int = MissionType.MISSION) -> tuple[MissionError, str] | None:
-    """The precise MISSION_ACK error and a reason, or None if the vehicle can execute it."""
+def position_problem(lat: float, lon: float, null_island_ok: bool = False) -> tuple[MissionError, str] | None:
+    """Why (lat, lon) in degrees is no position, as the MISSION_ACK error of its coordinate and a reason.
+
+    The one validity check of a coordinate: mission items and files, the guided go-to, home and
+    the MAVLink commands all ask it. (0, 0) is what an unset position looks like, so it is refused
+    unless ``null_island_ok`` (an item's home placeholder).
+    """
+    if not (isinstance(lat, (int, float)) and math.isfinite(lat) and -90.0 <= lat <= 90.0):
+        return MissionError.INVALID_PARAM5_X, f"latitude {lat:g} outside -90..90"
+    if not (isinstance(lon, (int, float)) and math.isfinite(lon) and -180.0 <= lon <= 180.0):
+        return MissionError.INVALID_PARAM6_Y, f"longitude {lon:g} outside -180..180"
+    if lat == 0 and lon == 0 and not null_island_ok:
+        return MissionError.INVALID_PARAM5_X, "latitude 0, longitude 0 is an unset position"
+    return None
+
+
+def command_name(command: int) -> str:
+    """MAV_CMD_... as common.xml names it (pymavlink's enums), else the bare number."""
+    from pymavlink.dialects.v20 import common
+
+    entry = common.enums["MAV_CMD"].get(command)
+    return entry.name if entry is not None and entry.name.startswith("MAV_CMD_") else f"command {command}"
+
+
+def unsupported_items(items: list[MissionItem], mission_type: int = MissionType.MISSION) -> str | None:
+    """Every item the vehicle cannot execute, named at once by its seq and command, or None."""
+    if mission_type not in ALLOWED_COMMANDS:
+        return None   # validate_item says the type itself is not supported
+    allowed = ALLOWED_COMMANDS[MissionType(mission_type)]
+    bad = [item for item in items
+           if item.command not in allowed and not (mission_type == MissionType.MISSION and item.seq == 0)]
+    if not bad:
+        return None
+    names = ", ".join(f"item {item.seq} {command_name(item.command)} ({item.command})" for item in bad)
+    return f"{'item' if len(bad) == 1 else f'{len(bad)} items'} not supported: {names}"
+
+
+def has_nav_item(items: list[MissionItem]) -> bool:
+    """Whether AUTO has anything to sail: a NAV item after home."""
+    return any(item.command in NAV_COMMANDS for item in items[1:])
+
+
+def validate_item(item: MissionItem, mission_type: int = MissionType.MISSION,
+                  check_command: bool = True) -> tuple[MissionError, str] | None:
+    """The precise MISSION_ACK error and a reason, or None if the vehicle can execute it.
+
+    ``check_command=False`` leaves an unsupported command to ``validate_mission``, which names
+    all of them at once (an upload checks each item on arrival, the list at the end).
+    """
     params = (item.param1, item.param2, item.param3, item.param4)
     errors = (MissionError.INVALID_PARAM1, MissionError.INVALID_PARAM2,
               MissionError.INVALID_PARAM3, MissionError.INVALID_PARAM4)
@@ -146,18 +193,19 @@ def validate_item(item: MissionItem, mission_type: int = MissionType.MISSION) ->
     if allowed is None:
         return MissionError.UNSUPPORTED, f"mission type {mission_type} not supported"
     is_home = mission_type == MissionType.MISSION and item.seq == 0
-    if not is_home and item.command not in allowed:
-        return MissionError.UNSUPPORTED, f"item {item.seq}: command {item.command} not supported"
+    if not is_home and item.command not in allowed:   # its parameters mean nothing to this vehicle
+        if not check_command:
+            return None
+        return MissionError.UNSUPPORTED, f"item {item.seq}: {command_name(item.command)} ({item.command}) not supported"
     if item.frame not in SUPPORTED_FRAMES:
         return MissionError.UNSUPPORTED_FRAME, f"item {item.seq}: frame {item.frame} not supported"
     positional = is_home or item.command in POSITIONAL
     if positional:
         if item.frame not in GLOBAL_FRAMES:
             return MissionError.UNSUPPORTED_FRAME, f"item {item.seq}: position needs a global frame"
-        if not -900_000_000 <= item.x <= 900_000_000 or (item.x == 0 and item.y == 0 and not is_home):
-            return MissionError.INVALID_PARAM5_X, f"item {item.seq}: latitude {item.x / 1e7} invalid"
-        if not -1_800_000_000 <= item.y <= 1_800_000_000:
-            return MissionError.INVALID_PARAM6_Y, f"item {item.seq}: longitude {item.y / 1e7} invalid"
+        problem = position_problem(item.x / 1e7, item.y / 1e7, null_island_ok=is_home)
+        if problem:
+            return problem[0], f"item {item.seq}: {problem[1]}"
     # QGC sends NaN for "unchanged" in NAV items' param3/param4 (e.g. yaw); elsewhere NaN is invalid
     nan_ok = (errors[2], errors[3]) if item.command in NAV_COMMANDS else ()
     for value, err in zip(params, errors):
@@ -180,10 +228,14 @@ def validate_item(item: MissionItem, mission_type: int = MissionType.MISSION) ->
 
 
 def validate_mission(items: list[MissionItem], mission_type: int = MissionType.MISSION) -> tuple[MissionError, str] | None:
-    """Item-wise validation plus whole-mission checks (sequence, jump targets)."""
+    """Item-wise validation plus whole-mission checks (sequence, jump targets, every unsupported item)."""
     for i, item in enumerate(items):
         if item.seq != i:
             return MissionError.INVALID_SEQUENCE, f"item {i} has seq {item.seq}"
+    unsupported = unsupported_items(items, mission_type)
+    if unsupported:
+        return MissionError.UNSUPPORTED, unsupported
+    for i, item in enumerate(items):
         err = validate_item(item, mission_type)
         if err:
             return err

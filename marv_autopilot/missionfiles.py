@@ -29,9 +29,10 @@ from marv_autopilot.mission import (
     DO_CHANGE_SPEED, DO_JUMP, FENCE_CIRCLE_EXCLUSION, FENCE_CIRCLE_INCLUSION, FENCE_POLYGON_EXCLUSION,
     FENCE_POLYGON_INCLUSION, FENCE_RETURN_POINT, FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT,
     FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_GLOBAL_TERRAIN_ALT, FRAME_GLOBAL_TERRAIN_ALT_INT, GLOBAL_FRAMES,
-    NAV_WAYPOINT, RALLY_POINT, MissionItem, MissionType, change_speed, home_item, validate_item,
-    validate_mission, waypoint,
+    NAV_WAYPOINT, RALLY_POINT, MissionError, MissionItem, MissionType, change_speed, command_name, home_item, position_problem,
+    validate_item, validate_mission, waypoint,
 )
+from marv_autopilot.mission_checks import Finding, check_distances, check_for_auto
 from marv_autopilot.storage import atomic_write_text
 
 # The thesis course's reference (Gothenburg); also the stand-in where a course's is unknown.
@@ -104,10 +105,9 @@ def _finite(value: object, what: str, where: str) -> float:
 
 
 def _check_latlon(lat: float, lon: float, where: str) -> None:
-    if not -90.0 <= lat <= 90.0:
-        raise MissionFileError(f"{where}: latitude {lat:g} outside -90..90")
-    if not -180.0 <= lon <= 180.0:
-        raise MissionFileError(f"{where}: longitude {lon:g} outside -180..180")
+    problem = position_problem(lat, lon, null_island_ok=True)   # (0, 0) items: validate_item refuses them
+    if problem:
+        raise MissionFileError(f"{where}: {problem[1]}")
 
 
 def check_reference(reference: tuple[float, float], where: str = "reference") -> tuple[float, float]:
@@ -123,10 +123,10 @@ def check_reference(reference: tuple[float, float], where: str = "reference") ->
 def _validated(items: list[MissionItem], mission_type: int, where: list[str], source: str) -> list[MissionItem]:
     """Run the vehicle's own acceptance checks so a file that loads is a mission that uploads."""
     for item, loc in zip(items, where):
-        err = validate_item(item, mission_type)
+        err = validate_item(item, mission_type, check_command=False)
         if err:
             raise MissionFileError(f"{loc}: {err[1]}")
-    err = validate_mission(items, mission_type)  # whole-mission checks; the reason names the item
+    err = validate_mission(items, mission_type)  # whole-mission checks (every unsupported item); names the items
     if err:
         raise MissionFileError(f"{source}: {err[1]}")
     return items
@@ -223,7 +223,7 @@ def format_course_csv(plan: MissionPlan, reference: tuple[float, float] | None =
                 speed = item.param2
             continue
         if item.command != NAV_WAYPOINT or item.param1 != 0:
-            raise MissionFileError(f"item {item.seq}: command {item.command}"
+            raise MissionFileError(f"item {item.seq}: {command_name(item.command)} ({item.command})"
                                    f"{' with a hold time' if item.command == NAV_WAYPOINT else ''}"
                                    " cannot be written as a MARV course")
         if speed is None:
@@ -373,8 +373,8 @@ def parse_plan(text: str, source: str = "<plan>") -> MissionPlan:
     where = [f"{source}: mission.plannedHomePosition"]
     raw_items = _get(mission, "items", list, f"{source}: mission")
     jump_ids: dict[int, int] = {}
-    for i, raw in enumerate(raw_items):
-        loc = f"{source}: mission.items[{i}]"
+    for raw in raw_items:   # named by the seq each gets (home is 0), the numbering the vehicle reports
+        loc = f"{source}: item {len(items)}"
         kind = _get(raw, "type", str, loc)
         if kind != "SimpleItem":
             name = raw.get("complexItemType", kind)
@@ -396,12 +396,12 @@ def parse_plan(text: str, source: str = "<plan>") -> MissionPlan:
         jump_id = _get(raw, "doJumpId", int, loc, len(items))
         jump_ids[jump_id] = len(items)
         items.append(_item(len(items), command, frame, values, autocontinue, 0, MissionType.MISSION, loc))
-        where.append(loc)
+        where.append(source)   # validate_item's reasons begin "item N:" already
     for n, item in enumerate(items):  # QGC's DO_JUMP names the doJumpId, the vehicle wants the seq
         if item.command == DO_JUMP and n > 0:
             target = item.param1
             if not (math.isfinite(target) and int(target) in jump_ids):
-                raise MissionFileError(f"{where[n]}: DO_JUMP to doJumpId {target:g}, which no item has")
+                raise MissionFileError(f"{source}: item {n}: DO_JUMP to doJumpId {target:g}, which no item has")
             items[n] = replace(item, param1=float(jump_ids[int(target)]))
     _validated(items, MissionType.MISSION, where, source)
 
@@ -547,6 +547,13 @@ def _format_fence(fence: list[MissionItem]) -> dict:
     if breach:
         fence_doc["breachReturn"] = breach
     return fence_doc
+
+
+def check_plan(plan: MissionPlan, warn_m: float, max_m: float) -> list[Finding]:
+    """What the vehicle would warn about or refuse in the plan's mission: nothing to sail, legs too long."""
+    empty = check_for_auto(plan.items)
+    found = [Finding(0, MissionError.DENIED, empty, refuse=True)] if empty else []
+    return found + check_distances(plan.items, plan.home[:2], warn_m, max_m)
 
 
 def describe(plan: MissionPlan) -> dict:

@@ -71,6 +71,8 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("LOIT_SPEED", FLOAT, 3.0, 0.0, 10.0, "m/s", "LOITER: re-approach speed"),
     _p("RTL_SPEED", FLOAT, 0.0, 0.0, 15.0, "m/s", "RTL speed; 0 uses CRUISE_SPEED"),
     _p("MIS_DONE_BEHAVE", INT, 0, 0, 3, "", "At mission end: 0 HOLD, 1 LOITER, 2 ACRO (HOLD here), 3 MANUAL"),
+    _p("MARV_LEG_WARN", FLOAT, 10_000.0, 100.0, 1_000_000.0, "m", "A mission leg, or a mission point's distance from home, longer than this is warned about (mission check, upload STATUSTEXT): a latitude typo or swapped lat/lon looks like this"),
+    _p("MARV_LEG_MAX", FLOAT, 100_000.0, 100.0, 10_000_000.0, "m", "A mission leg, or a mission point's distance from home, longer than this is refused (upload NACK INVALID_PARAM5_X/6_Y): beyond a day's range of the boat"),
     _p("MARV_GUIDANCE", INT, 2, 0, 2, "", "Guidance law: 0 thesis pure pursuit, 1 LOS, 2 integral LOS (default: as good as LOS in calm water, and current and wind leave LOS a steady offset)"),
     _p("MARV_U_MIN", FLOAT, 3.0, 0.0, 10.0, "m/s", "Minimum speed in turns (thesis u_min)"),
     _p("MARV_DELTA_T", FLOAT, 1.0, 0.0, 10.0, "s", "Response delay in the slow-down radius (thesis delta_t)"),

@@ -31,7 +31,8 @@ from marv_autopilot.geo import LocalFrame, wrap_pi
 from marv_autopilot.guidance import Guidance
 from marv_autopilot.guidance.base import GuidanceOutput, Point
 from marv_autopilot.limits import Limiter
-from marv_autopilot.mission import RALLY_POINT, MissionItem, MissionType, validate_mission
+from marv_autopilot.mission import RALLY_POINT, MissionItem, MissionType, position_problem, validate_mission
+from marv_autopilot.mission_checks import Finding, check_distances, check_for_auto
 from marv_autopilot.model import VesselModel
 from marv_autopilot.modes import AUTO, GUIDED, HOLD, INITIALISING, LOITER, MANUAL, RTL, Idle, Steer, make_modes
 from marv_autopilot.params import ParamStore
@@ -139,8 +140,7 @@ class VehicleOutput:
 
 
 def _valid_position(lat: float, lon: float) -> bool:
-    return math.isfinite(lat) and math.isfinite(lon) and -90 <= lat <= 90 and -180 <= lon <= 180 \
-        and not (lat == 0 and lon == 0)
+    return position_problem(lat, lon) is None
 
 
 class Vehicle:
@@ -294,6 +294,10 @@ class Vehicle:
         new = self.modes[number]
         if new.requires_position and not self.position_ok:
             return Result("FAILED", f"{new.name} requires a position estimate")
+        if number == AUTO:
+            empty = check_for_auto(self.missions[MissionType.MISSION])
+            if empty:
+                return Result("DENIED", f"AUTO: {empty}")
         if number == self.mode:
             return ACCEPTED
         refusal = new.enter(self, t)
@@ -350,8 +354,9 @@ class Vehicle:
 
     def start_mission(self, first: int | None = None, t: float | None = None) -> Result:
         t = self._now(t)
-        if self.sequencer.state == MissionState.NO_MISSION:
-            return Result("FAILED", "no mission loaded")
+        empty = check_for_auto(self.missions[MissionType.MISSION])
+        if empty:
+            return Result("DENIED", empty)
         if first is not None and not 1 <= first <= self.sequencer.total:
             return Result("DENIED", f"item {first} is not in the mission")
         if self.mode == AUTO and self.sequencer.state == MissionState.ACTIVE and first is None:
@@ -379,6 +384,10 @@ class Vehicle:
         problem = validate_mission(list(items), mission_type) if items else None
         if problem:
             return Result("FAILED", problem[1])
+        findings = self.mission_findings(list(items)) if mission_type == MissionType.MISSION else []
+        refused = [f for f in findings if f.refuse]
+        if refused:
+            return Result("FAILED", refused[0].text)
         if mission_type == MissionType.FENCE:
             try:   # checked in any frame now, so that a later change of frame cannot fail
                 fence = Fence.from_items(list(items), self.frame or LocalFrame(items[0].lat, items[0].lon)) \
@@ -388,6 +397,8 @@ class Vehicle:
             self.fence = fence if self.frame is not None else Fence()
         self.missions[mission_type] = list(items)
         self._events.append(MissionChanged(mission_type))
+        for finding in findings:
+            self._text(WARNING, f"Mission: {finding.text}")
         if mission_type == MissionType.MISSION:
             running = self.sequencer.state == MissionState.ACTIVE
             seq = self.sequencer.current
@@ -398,6 +409,15 @@ class Vehicle:
             elif running and self.mode == AUTO and self.position_ok:
                 self.sequencer.start(t, self.position, self.frame, min(max(seq, 1), self.sequencer.total))
         return ACCEPTED
+
+    def mission_findings(self, items: list[MissionItem]) -> list[Finding]:
+        """Legs and distances from home beyond MARV_LEG_WARN / MARV_LEG_MAX in a valid MISSION list."""
+        if len(items) < 2:
+            return []
+        home = self.home[:2] if self.home is not None else (items[0].lat, items[0].lon)
+        if position_problem(*home):
+            return []   # no home to measure from (a placeholder seq 0 and no fix yet)
+        return check_distances(items, home, self._p["MARV_LEG_WARN"], self._p["MARV_LEG_MAX"])
 
     def goto(self, lat: float, lon: float, speed: float | None = None, t: float | None = None) -> Result:
         t = self._now(t)

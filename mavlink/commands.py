@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from marv_autopilot.mission import GLOBAL_FRAMES
+from marv_autopilot.mission import GLOBAL_FRAMES, position_problem
 from mavlink import heartbeat as hb
 from mavlink.core import Out, Sender, reply, statustext
 from mavlink.dialect import MAV_RESULT_CODES, mav
@@ -213,7 +213,7 @@ class CommandService:
     def _reposition(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
         if cmd.frame is not None and cmd.frame not in GLOBAL_FRAMES:
             return [command_ack(cmd.command, UNSUPPORTED_MAV_FRAME, sender)]
-        if not _finite(cmd.lat, cmd.lon) or not (-90 <= cmd.lat <= 90 and -180 <= cmd.lon <= 180):
+        if position_problem(cmd.lat, cmd.lon, null_island_ok=True):
             return [command_ack(cmd.command, DENIED, sender)]
         speed, flags = cmd.p[0], cmd.p[1]
         change_mode = _finite(flags) and int(flags) & mav.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
@@ -227,8 +227,7 @@ class CommandService:
             result = self.vehicle.set_home(0.0, 0.0, use_current=True)
         else:
             alt = cmd.alt if _finite(cmd.alt) else 0.0
-            if not _finite(cmd.lat, cmd.lon) or not (-90 <= cmd.lat <= 90 and -180 <= cmd.lon <= 180) \
-                    or (cmd.lat == 0 and cmd.lon == 0):
+            if position_problem(cmd.lat, cmd.lon):
                 return [command_ack(cmd.command, DENIED, sender)]
             result = self.vehicle.set_home(cmd.lat, cmd.lon, alt)
         out = self._result(cmd, result, sender, "Set home: ")
@@ -321,6 +320,6 @@ class CommandService:
         if msg.coordinate_frame not in GLOBAL_FRAMES:
             return []
         lat, lon = msg.lat_int / 1e7, msg.lon_int / 1e7
-        if -90 <= lat <= 90 and -180 <= lon <= 180 and (lat, lon) != (0.0, 0.0):
+        if position_problem(lat, lon) is None:
             self.vehicle.goto(lat, lon)
         return []

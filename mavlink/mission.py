@@ -352,7 +352,7 @@ class MissionService:
         fell_back = up.fell_back_to(t) if msg.seq == up.last else None
         up.old_min = None
         item = item_from_msg(msg, mission_type)
-        err = validate_item(item, mission_type)
+        err = validate_item(item, mission_type, check_command=False)   # unsupported ones: all named at the end
         if err:
             del self.uploads[mission_type]
             return [ack(sender, mission_type, err[0])] + [reply(s, sender) for s in statustext(
@@ -396,7 +396,12 @@ class MissionService:
         if err:
             return [ack(sender, mission_type, err[0])] + [reply(s, sender) for s in statustext(
                 f"Mission rejected: {err[1]}", mav.MAV_SEVERITY_WARNING)]
-        result = self.vehicle.set_mission(mission_type, items)
+        if mission_type == MissionType.MISSION:   # legs too long: refused with the coordinate that is off
+            refused = [f for f in self.vehicle.mission_findings(items) if f.refuse]
+            if refused:
+                return [ack(sender, mission_type, refused[0].code)] + [reply(s, sender) for s in statustext(
+                    f"Mission rejected: {refused[0].text}", mav.MAV_SEVERITY_WARNING)]
+        result = self.vehicle.set_mission(mission_type, items)   # its warnings go out as STATUSTEXT
         if result.code != "ACCEPTED":
             code = _RESULT_TO_ACK.get(result.code, MissionError.ERROR)
             return [ack(sender, mission_type, code)] + [reply(s, sender) for s in statustext(

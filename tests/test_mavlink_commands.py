@@ -129,7 +129,9 @@ def test_arm_then_disarm_then_arm_again_is_not_mistaken_for_a_retry():
 def test_mission_start_needs_a_mission_and_refuses_partial_ranges():
     vehicle = stepped_vehicle()
     service = make(vehicle)
-    assert run(service, long(300))[0] == FAILED
+    code, out = run(service, long(300))
+    assert code == DENIED
+    assert "Mission start: the mission has no NAV item" in " ".join(m.text for m in out if m.get_type() == "STATUSTEXT")
     load_mission(vehicle)
     assert run(service, long(300, 2, 3))[0] == DENIED
     assert run(service, long(300), t=0.1)[0] == ACCEPTED and vehicle.mode == 10

@@ -132,7 +132,7 @@ def test_an_intact_file_holding_an_invalid_mission_falls_back_to_the_last_good_c
     write_checked(path, doc)  # checksum valid; OCKERO moves to .bak
     store = MissionStore(tmp_path)
     assert store.load(m.MissionType.MISSION) == OCKERO
-    assert "command 22 not supported; using the last good copy" in store.warnings[0]
+    assert "item 1 MAV_CMD_NAV_TAKEOFF (22); using the last good copy" in store.warnings[0]
 
 
 def test_a_file_of_another_mission_type_is_not_loaded_as_this_one(tmp_path):

@@ -148,7 +148,7 @@ def test_course_without_a_reference_asks_for_one_unless_it_is_a_known_course(tmp
 
 
 @pytest.mark.parametrize("item, message", [
-    (m.MissionItem(2, m.NAV_LOITER_UNLIM, x=576700000, y=118400000), "item 2: command 17 cannot be written"),
+    (m.MissionItem(2, m.NAV_LOITER_UNLIM, x=576700000, y=118400000), "item 2: MAV_CMD_NAV_LOITER_UNLIM (17) cannot be written"),
     (m.waypoint(2, 57.67, 11.84, radius=10, hold_s=5), "with a hold time cannot be written"),
     (m.waypoint(2, 57.67, 11.84, radius=0), "no acceptance radius (param2 = 0); give one with --radius R"),
 ])
@@ -260,7 +260,7 @@ GOOD_ROW = "1\t0\t3\t16\t0\t5\t0\t0\t57.51\t11.51\t0\t1"
     ("QGC WPL 110\n0\t0\t0\t16\t0\t0\t0\t0\t57.5\t11.5\t0\t1\n" + GOOD_ROW.replace("11.51", "nan"),
      "x.txt:3: param6/longitude is nan"),
     ("QGC WPL 110\n0\t0\t0\t16\t0\t0\t0\t0\t57.5\t11.5\t0\t1\n" + GOOD_ROW.replace("3\t16", "3\t22"),
-     "x.txt:3: item 1: command 22 not supported"),
+     "x.txt: item not supported: item 1 MAV_CMD_NAV_TAKEOFF (22)"),
     ("QGC WPL 110\n0\t0\t0\t16\t0\t0\t0\t0\t57.5\t11.5\t0\t1\n" + GOOD_ROW.replace("0\t5\t0", "0\tx\t0"),
      "x.txt:3: param2 'x' is not a number"),
     ("QGC WPL 110\n0\t0\t0\t16\t0\t0\t0\t0\t57.5\t11.5\t0\t1\n" + GOOD_ROW.replace("0\t5\t0", "0\tnan\t0"),
@@ -365,13 +365,13 @@ def _broken(path: list, value) -> str:
     (_broken(["mission", "version"], 1), "mission version 1 not supported"),
     (_broken(["mission", "plannedHomePosition"], [95, 11.8, 0]), "plannedHomePosition: latitude 95 outside"),
     (_broken(["mission", "items"], KeyError), "x.plan: mission: missing 'items'"),
-    (_broken(["mission", "items", 0, "type"], "ComplexItem"), "mission.items[0]: ComplexItem items are not supported"),
-    (_broken(["mission", "items", 0, "params"], [0, 0, 0]), "mission.items[0]: params must have 7 values, has 3"),
-    (_broken(["mission", "items", 1, "params", 1], "fast"), "mission.items[1]: param2 'fast' is not a number"),
-    (_broken(["mission", "items", 1, "params", 1], 99), "mission.items[1]: item 2: speed 99.0 m/s out of range"),
-    (_broken(["mission", "items", 0, "command"], 22), "mission.items[0]: item 1: command 22 not supported"),
-    (_broken(["mission", "items", 0, "command"], "16"), "mission.items[0].command: unexpected value '16'"),
-    (_broken(["mission", "items", 2, "params", 0], 42), "mission.items[2]: DO_JUMP to doJumpId 42, which no item has"),
+    (_broken(["mission", "items", 0, "type"], "ComplexItem"), "x.plan: item 1: ComplexItem items are not supported"),
+    (_broken(["mission", "items", 0, "params"], [0, 0, 0]), "x.plan: item 1: params must have 7 values, has 3"),
+    (_broken(["mission", "items", 1, "params", 1], "fast"), "x.plan: item 2: param2 'fast' is not a number"),
+    (_broken(["mission", "items", 1, "params", 1], 99), "x.plan: item 2: speed 99.0 m/s out of range"),
+    (_broken(["mission", "items", 0, "command"], 22), "x.plan: item not supported: item 1 MAV_CMD_NAV_TAKEOFF (22)"),
+    (_broken(["mission", "items", 0, "command"], "16"), "x.plan: item 1.command: unexpected value '16'"),
+    (_broken(["mission", "items", 2, "params", 0], 42), "x.plan: item 3: DO_JUMP to doJumpId 42, which no item has"),
     (_broken(["geoFence", "polygons", 0, "polygon"], [[57.6, 11.8], [57.7, 11.8]]),
      "geoFence.polygons[0]: a polygon needs at least 3 vertices, has 2"),
     (_broken(["geoFence", "circles", 0, "circle", "radius"], -5), "item 3: circle radius must be positive"),

@@ -131,7 +131,9 @@ def test_initialising_and_unknown_modes_cannot_be_selected():
 def test_auto_refuses_without_a_mission():
     h = ready()
     result = h.vehicle.request_mode(AUTO)
-    assert result.code == "FAILED" and "mission" in result.reason
+    assert result.code == "DENIED" and result.reason == "AUTO: the mission has no NAV item: nothing for AUTO to sail"
+    h.vehicle.set_mission(0, [home_item(*HOME[:2]), change_speed(1, 4.0)])   # a DO item alone sails nowhere either
+    assert h.vehicle.request_mode(AUTO).code == "DENIED" and h.vehicle.start_mission().code == "DENIED"
 
 
 # --- arming through the interlock ------------------------------------------------------------
@@ -457,7 +459,7 @@ def test_bad_requests_get_a_reason_and_never_crash():
     assert h.vehicle.set_mission(7, []).code == "UNSUPPORTED"
     bad = [home_item(*HOME), waypoint(5, *FRAME.to_geodetic(10.0, 10.0))]
     assert h.vehicle.set_mission(0, bad).code == "FAILED"
-    assert h.vehicle.start_mission().code == "FAILED"
+    assert h.vehicle.start_mission().code == "DENIED"
 
 
 def test_a_non_finite_navigation_state_is_not_trusted_and_gives_zero_commands():
