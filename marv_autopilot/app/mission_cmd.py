@@ -44,7 +44,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     c.add_argument("--radius", type=_radius, metavar="R",
                    help="acceptance radius (m) for waypoints that have none (param2 = 0)")
     c.add_argument("--note", help="a note stored in the .plan (e.g. where the reference came from)")
-    for name, text in (("check", "validate a mission file as the vehicle would accept it"),
+    for name, text in (("check", "validate a mission file as the vehicle would accept it and fly it in AUTO: "
+                                 "unsupported items, nothing to sail, legs or distances from home beyond "
+                                 "MARV_LEG_WARN (warning) or MARV_LEG_MAX (refused), swapped lat/lon"),
                        ("info", "describe a mission file: home, waypoints, speeds, radii, length")):
         s = sub.add_parser(name, help=text, description=text)
         s.add_argument("file", metavar="FILE")
@@ -57,7 +59,9 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from marv_autopilot.mission import NAV_WAYPOINT
-    from marv_autopilot.missionfiles import MissionFileError, check_reference, describe, load_mission, save_mission
+    from marv_autopilot.missionfiles import (MissionFileError, check_plan, check_reference, describe, load_mission,
+                                             save_mission)
+    from marv_autopilot.params import definition
 
     try:
         if args.ref is not None:
@@ -79,7 +83,14 @@ def run(args: argparse.Namespace) -> int:
         plan = load_mission(args.file, reference=args.ref)
         info = describe(plan)
         if args.action == "check":
-            print(f"{args.file}: OK ({info['items']} items, {info['waypoints']} waypoints)")
+            findings = check_plan(plan, definition("MARV_LEG_WARN").default, definition("MARV_LEG_MAX").default)
+            for finding in findings:
+                print(f"marv mission: {args.file}: {'' if finding.refuse else 'warning: '}{finding.text}",
+                      file=sys.stderr)
+            if any(f.refuse for f in findings):
+                return 1
+            print(f"{args.file}: OK ({info['items']} items, {info['waypoints']} waypoints"
+                  f"{f', {len(findings)} warnings' if findings else ''})")
         elif args.json:
             print(json.dumps(info, indent=2))
         else:

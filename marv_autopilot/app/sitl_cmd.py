@@ -126,7 +126,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"marv sitl: {exc}", file=sys.stderr)
         return 2
     if not args.quiet:
-        for line in [sitl.describe(), *connect_hints(mavlink, args.auto)]:
+        for line in [sitl.describe(), *(f"warning: {w}" for w in sitl.warnings), *connect_hints(mavlink, args.auto)]:
             say(f"marv sitl: {line}")
         sitl.watch(say)
     # from here on SIGTERM ends the run at the next tick: summary, report and logs as after Ctrl-C

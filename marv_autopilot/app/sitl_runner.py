@@ -94,6 +94,7 @@ class Sitl:
             self.plan = load_mission(mission_path)
         except MissionFileError as exc:
             raise SitlError(str(exc)) from None
+        self.warnings = self._check_plan(mission_path, skip=bool(state and not opts.mission))
         ref = self.plan.reference or self.plan.home[:2]
         if opts.home:
             lat, lon, heading = opts.home
@@ -164,6 +165,19 @@ class Sitl:
         self.watcher: RunWatcher | None = None
 
     # ------------------------------------------------------------------------------------
+    def _check_plan(self, path: str, skip: bool) -> list[str]:
+        """Refuse what the vehicle would (nothing to sail in AUTO, legs past MARV_LEG_MAX); the warnings."""
+        from marv_autopilot.missionfiles import check_plan
+        from marv_autopilot.mission_checks import NOTHING_TO_SAIL
+
+        if skip:   # the stored mission flies, checked by the vehicle as it loads
+            return []
+        findings = check_plan(self.plan, self.params["MARV_LEG_WARN"], self.params["MARV_LEG_MAX"])
+        for finding in findings:
+            if finding.refuse and (self.opts.auto or finding.text != NOTHING_TO_SAIL):
+                raise SitlError(f"{path}: {finding.text}")
+        return [f.text for f in findings if not f.refuse]
+
     def _initial_heading(self) -> float:
         """Face the first waypoint, as the boat did when the operator handed over."""
         from marv_autopilot.geo import LocalFrame
