@@ -235,13 +235,12 @@ def test_the_scorer_measures_a_jump_back_against_the_leg_sailed():
 
 
 def square_with_jump(home: tuple[float, float]) -> MissionPlan:
-    """A 150 m square whose last leg jumps back to the first corner once: corners 2-5, then 2-5 again."""
+    """Three sides of a 150 m square, then a jump back to the first corner once: the diagonal 4-2 is sailed."""
     lat, lon = home
     dlat, dlon = 150 / 111_320, 150 / (111_320 * 0.5354)   # cos(57.67 deg)
     items = [m.home_item(lat, lon), m.change_speed(1, 4.0), m.waypoint(2, lat + dlat, lon, radius=10),
              m.waypoint(3, lat + dlat, lon + dlon, radius=10), m.waypoint(4, lat, lon + dlon, radius=10),
-             m.waypoint(5, lat, lon, radius=10),
-             MissionItem(6, m.DO_JUMP, m.FRAME_MISSION, param1=2.0, param2=1.0)]
+             MissionItem(5, m.DO_JUMP, m.FRAME_MISSION, param1=2.0, param2=1.0)]
     return MissionPlan((lat, lon, 0.0), items)
 
 
@@ -256,5 +255,5 @@ def test_a_do_jump_mission_is_scored_leg_by_leg_as_it_was_sailed(tmp_path):
     finally:
         sitl.close()
     assert report["completed"] is True, report
-    assert report["completion_time_s"] > 2 * 4 * 150 / 4.0 * 0.8    # the square twice, not once
-    assert report["xte_rms_m"] < 5.0, report                          # against the legs sailed
+    assert report["completion_time_s"] > (5 * 150 + 212) / 4.0 * 0.8    # the diagonal and the sides again
+    assert report["xte_rms_m"] < 3.0, report    # against the diagonal sailed, not the file's start-2 leg
