@@ -93,14 +93,18 @@ def test_a_vehicle_warning_pops_up_on_the_operators_panel_as_on_the_real_boat():
 @pytest.mark.timeout(60)
 def test_ctrl_c_stops_a_real_time_run_cleanly_and_still_writes_the_report(tmp_path):
     import signal
-    import time
 
     report = tmp_path / "r.json"
     proc = subprocess.Popen([*MARV, "sitl", "--mavlink", "udpout:127.0.0.1:14594", "--report", str(report)],
                             cwd=ROOT, stderr=subprocess.PIPE, text=True)
-    time.sleep(6)
+    seen = []
+    for line in proc.stderr:          # flying (the default): interrupt once it is armed, however slow the start
+        seen.append(line)
+        if line.rstrip().endswith("] armed"):
+            break
     proc.send_signal(signal.SIGINT)
-    _out, err = proc.communicate(timeout=30)
+    _out, rest = proc.communicate(timeout=30)
+    err = "".join(seen) + rest
     assert proc.returncode == 0, err
     assert "Traceback" not in err
     assert json.loads(report.read_text())["completed"] is False
