@@ -40,7 +40,7 @@ class SitlError(ValueError):
 @dataclass
 class SitlOptions:
     mission: str | None = None
-    auto: bool = False
+    auto: bool = False               # the library waits for a ground station; `marv sitl` flies unless --wait
     speedup: float = 1.0
     until_done: bool = False
     duration: float | None = None
