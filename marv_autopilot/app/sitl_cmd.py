@@ -80,8 +80,11 @@ def connect_hints(mavlink: list[str], auto: bool) -> list[str]:
             lines.append(f"MAVLink on {url}")
     if mavlink:
         lines.append("a ground station on another machine: --mavlink udpout:HOST:14550")
-    lines.append("flying the mission: armed, AUTO; take over from the ground station (MANUAL/HOLD) at any time"
-                 if auto else "waiting disarmed in MANUAL: arm and start the mission from the ground station")
+        lines.append("flying the mission: armed, AUTO; take over from the ground station (MANUAL/HOLD) at any time"
+                     if auto else "waiting disarmed in MANUAL: arm and start the mission from the ground station")
+    else:
+        lines.append("flying the mission: armed, AUTO (no MAVLink: --operator takeover@TIME scripts a takeover)"
+                     if auto else "waiting disarmed in MANUAL, and no MAVLink to arm it: --operator start@TIME")
     return lines
 
 
