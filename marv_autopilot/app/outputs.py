@@ -1,0 +1,101 @@
+"""Output paths, checked before the work starts, so that no run or fit is lost to one.
+
+Every ``marv`` subcommand that writes (``--report``, ``--log``, ``--out``, a convert or write
+target) asks here first: the folder exists or can be created and can be written to, or the
+command stops at once with a one-line ``OutputError`` naming the path, exit status 2. Only then
+does the work begin. ``--log DIR`` never overwrites: each run gets a folder of its own inside DIR
+(``run_folder``), named after its start time.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from pathlib import Path
+
+
+STAMP_FORMAT = "%Y-%m-%dT%H-%M-%S"
+STAMP_LENGTH = len("2026-12-24T10-31-05")
+
+
+class OutputError(ValueError):
+    """An output path cannot be written; the message names it and says why."""
+
+
+def _reason(exc: OSError) -> str:
+    return exc.strerror or str(exc)
+
+
+def check_folder(path: str | Path, what: str) -> Path:
+    """``path`` as a folder that exists (created if need be) and can be written to."""
+    folder = Path(path)
+    _writable(folder, f"{what} {folder}")
+    return folder
+
+
+def check_file(path: str | Path, what: str) -> Path:
+    """``path`` as a file that can be written (atomically, beside itself): not a folder, and
+    its folder exists or can be created and is writable. An existing file is replaced later."""
+    target = Path(path)
+    name = f"{what} {target}"
+    if target.is_dir():
+        raise OutputError(f"{name}: is a folder, expected a file name")
+    if target.exists() and not os.access(target, os.W_OK):
+        raise OutputError(f"{name}: file is not writable")
+    _writable(target.parent, name)
+    return target
+
+
+def _writable(folder: Path, name: str) -> None:
+    """Create ``folder`` if need be and probe it with a file created and removed: a mode check
+    says nothing for root or on a read-only mount (``os.access`` is asked first all the same)."""
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"{name}: {folder} is not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{name}: cannot create the folder {folder}: {_reason(exc)}") from None
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise OutputError(f"{name}: folder {folder} is not writable")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".marv-write-check.", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise OutputError(f"{name}: folder {folder} is not writable: {_reason(exc)}") from None
+
+
+def run_folder(parent: str | Path, now: float | None = None) -> Path:
+    """A new folder for one run's logs inside ``parent``: ``YYYY-MM-DDTHH-MM-SS`` (local time),
+    ``-2``, ``-3``... when a run started in the same second. Never an existing one."""
+    base = check_folder(parent, "--log")
+    stamp = time.strftime(STAMP_FORMAT, time.localtime(time.time() if now is None else now))
+    for n in range(1, 1000):
+        folder = base / (stamp if n == 1 else f"{stamp}-{n}")
+        try:
+            folder.mkdir()
+            return folder
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise OutputError(f"--log {folder}: cannot create the folder: {_reason(exc)}") from None
+    raise OutputError(f"--log {base}: a thousand runs started at {stamp}; choose another folder")
+
+
+def latest_run_folder(parent: str | Path) -> Path | None:
+    """The newest run folder ``run_folder`` made inside ``parent`` (None if there is none)."""
+    def key(p: Path) -> tuple[str, int]:
+        suffix = p.name[STAMP_LENGTH:].lstrip("-")
+        return p.name[:STAMP_LENGTH], int(suffix) if suffix.isdigit() else 1
+
+    runs = [p for p in Path(parent).iterdir() if p.is_dir() and _is_stamp(p.name[:STAMP_LENGTH])]
+    return max(runs, key=key, default=None)
+
+
+def _is_stamp(text: str) -> bool:
+    try:
+        time.strptime(text, STAMP_FORMAT)
+    except ValueError:
+        return False
+    return True
