@@ -32,12 +32,17 @@ class LoggedBus(can.BusABC):
     """A bus that writes every frame sent and received to a python-can log writer.
 
     A wrapper rather than a Notifier because the bridge reads with ``recv(timeout=0)`` in its
-    own loop, and a Notifier would start a second reader on the same bus.
+    own loop, and a Notifier would start a second reader on the same bus. A write error (a full
+    disk) stops the logging, never the bus: it is kept in ``error`` and reported once through
+    ``on_error``.
     """
 
-    def __init__(self, bus: can.BusABC, writer: can.Listener) -> None:
+    def __init__(self, bus: can.BusABC, writer: can.Listener, path: str = "") -> None:
         self._bus = bus
         self._writer = writer
+        self.path = path
+        self.error: str | None = None
+        self.on_error: Callable[[str], None] | None = None
         self.channel_info = f"logged {bus.channel_info}"
         super().__init__(channel=getattr(bus, "channel", None))
 
@@ -62,11 +67,24 @@ class LoggedBus(can.BusABC):
                               is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
                               is_error_frame=msg.is_error_frame, dlc=msg.dlc, data=msg.data,
                               is_rx=msg.is_rx, channel=None, check=False)
-        self._writer.on_message_received(msg)
+        if self.error is not None:
+            return
+        try:
+            self._writer.on_message_received(msg)
+        except OSError as exc:
+            self._failed(exc, "; logging stopped")
+
+    def _failed(self, exc: OSError, what_next: str = "") -> None:
+        if self.error is None:
+            self.error = f"CAN log {self.path}: {exc.strerror or exc}{what_next}"
+            if self.on_error is not None:
+                self.on_error(self.error)
 
     def shutdown(self) -> None:
         try:
             self._writer.stop()
+        except OSError as exc:     # the last flush onto a full disk
+            self._failed(exc)
         finally:
             self._bus.shutdown()
             super().shutdown()
@@ -228,4 +246,4 @@ def open_bus(interface: str, channel: str, bitrate: int | None = None, log_path:
     except Exception as exc:
         bus.shutdown()
         raise CanBusError(f"cannot open CAN log {log_path!r}: {exc}") from None
-    return LoggedBus(bus, writer)
+    return LoggedBus(bus, writer, str(log_path))

@@ -25,8 +25,23 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+def version() -> str:
+    """The installed distribution's version; the source tree's when it is not installed."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as installed
+
+    from marv_autopilot import __version__
+
+    try:
+        return installed("marv-autopilot")
+    except PackageNotFoundError:
+        return __version__
+
+
 def build_parser(load: list[str] | None = None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="marv", description="MARV Autopilot: MAVLink autopilot and SITL for MARV")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}",
+                        help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module_name, help_text) in SUBCOMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
@@ -47,7 +62,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0 if not argv else 2
     try:
         return int(args._run(args) or 0)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:   # commands that write say themselves what they wrote
+        print(f"marv {args.command}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:   # `marv ... | head` closed the pipe: nothing more to say, and no traceback
         devnull = os.open(os.devnull, os.O_WRONLY)

@@ -27,6 +27,7 @@ from matplotlib.patches import Circle
 
 from marv_autopilot.io.segments import Segment
 from marv_autopilot.logs.signals import marker_intervals
+from marv_autopilot.storage import atomic_save
 
 DEFAULT_RADIUS_M = 6.0
 """Acceptance radius drawn when a waypoint carries none (the thesis courses use 6 m)."""
@@ -121,7 +122,7 @@ def _markers(ax, segment: Segment) -> None:
 def _save(fig: Figure, out: Path, name: str, written: list[Path]) -> None:
     path = out / name
     fig.tight_layout()
-    fig.savefig(path)
+    atomic_save(path, lambda tmp: fig.savefig(tmp, format="png"))
     written.append(path)
 
 

@@ -13,6 +13,7 @@ import os
 import stat
 import tempfile
 import threading
+from collections.abc import Callable
 from pathlib import Path
 
 
@@ -60,6 +61,19 @@ def atomic_write_text(path: Path, text: str) -> None:
         os.fsync(dir_fd)
     finally:
         os.close(dir_fd)
+
+
+def atomic_save(path: Path, save: Callable[[Path], None]) -> None:
+    """``save(tmp)`` writes the file (e.g. a figure's ``savefig``) beside ``path``, which it then
+    replaces: a reader never sees half a file, and a failure leaves the previous one."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        save(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def _digest(payload: str) -> str:

@@ -275,7 +275,9 @@ def fit_model(base: VesselModel, windows: Sequence[Window], simulate: Simulator,
 
     ``progress(n)`` is called after each simulated evaluation of all windows (n so far), so
     the caller can show a bar; the Jacobian is by finite differences, one evaluation per
-    parameter.
+    parameter. ``max_nfev`` bounds every evaluation, those of the Jacobian and of the per-group
+    refit included (SciPy's own ``max_nfev`` leaves the Jacobian's out): when it is spent, the
+    best parameters evaluated so far are the result.
     """
     names = check_names(names)
     local = tuple(n for n in names if n in set(per_group))
@@ -293,6 +295,8 @@ def fit_model(base: VesselModel, windows: Sequence[Window], simulate: Simulator,
     n_samples = sum(int(np.isfinite(w.reference[1:, 3:]).sum()) for w in windows)
     norm = 1.0 / math.sqrt(n_samples)
     count = 0
+    budget = max_nfev if not local else max(1, max_nfev * 3 // 4)   # the rest for the day-free refit
+    best: list = [math.inf, x0, None]   # cost, parameters, residuals of the best evaluation
 
     def models_at(x: np.ndarray) -> dict[str, VesselModel]:
         common = {n: float(v) for (n, g), v in zip(slots, x) if g is None}
@@ -304,29 +308,47 @@ def fit_model(base: VesselModel, windows: Sequence[Window], simulate: Simulator,
 
     def residuals(x: np.ndarray) -> np.ndarray:
         nonlocal count
+        if count >= budget:
+            raise _EvaluationsSpent
         models = models_at(x)
         e = np.concatenate([_weighted_errors(model_of(models, w), w, simulate) for w in windows]) * norm
         count += 1
         if progress is not None:
             progress(count)
-        return np.concatenate([e] + [drag_penalty(m, FIT_MARGIN) for m in models.values()])
+        r = np.concatenate([e] + [drag_penalty(m, FIT_MARGIN) for m in models.values()])
+        cost = float(np.sum(r ** 2))
+        if cost < best[0]:
+            best[:] = cost, np.array(x, dtype=float), r
+        return r
 
     r0 = residuals(x0)
-    sol = least_squares(residuals, x0, bounds=(lo, hi), x_scale=scale, diff_step=1e-3,
-                        method="trf", max_nfev=max_nfev, xtol=1e-4, ftol=1e-5)
-    fitted = models_at(sol.x)
+    try:
+        sol = least_squares(residuals, x0, bounds=(lo, hi), x_scale=scale, diff_step=1e-3,
+                            method="trf", max_nfev=budget, xtol=1e-4, ftol=1e-5)
+        x, fun, message = sol.x, sol.fun, sol.message
+    except _EvaluationsSpent:
+        x, fun, message = best[1], best[2], f"the limit of {budget} evaluations was reached"
+    fitted = models_at(x)
     n_err = len(r0) - len(drag_penalty(base)) * len(fitted)
     if not local:
-        return FitResult(fitted[""], names, float(np.sum(r0[:n_err] ** 2)), float(np.sum(sol.fun[:n_err] ** 2)),
-                         count, sol.message)
+        return FitResult(fitted[""], names, float(np.sum(r0[:n_err] ** 2)), float(np.sum(fun[:n_err] ** 2)),
+                         count, message)
     # the day-free model: the shared hull with the one calibration that fits every day best (a
     # mean of the days' values can be far off when one day is unlike the others)
     weight = {g: sum(int(np.isfinite(w.reference[1:, 3:]).sum()) for w in windows if w.group == g) for g in groups}
     mean = {n: sum(weight[g] * getattr(fitted[g], n) for g in groups) / n_samples for n in local}
-    common = fit_model(fitted[groups[0]].with_(**mean), windows, simulate, local, max_nfev=max_nfev,
+    start = fitted[groups[0]].with_(**mean)
+    if max_nfev - count < 1:   # no evaluation left to refit: the weighted mean it would start from
+        return FitResult(start, names, float(np.sum(r0[:n_err] ** 2)), float(np.sum(fun[:n_err] ** 2)),
+                         count, message, local, fitted)
+    common = fit_model(start, windows, simulate, local, max_nfev=max_nfev - count,
                        progress=None if progress is None else lambda n: progress(count + n))
-    return FitResult(common.model, names, float(np.sum(r0[:n_err] ** 2)), float(np.sum(sol.fun[:n_err] ** 2)),
-                     count + common.nfev, sol.message, local, fitted)
+    return FitResult(common.model, names, float(np.sum(r0[:n_err] ** 2)), float(np.sum(fun[:n_err] ** 2)),
+                     count + common.nfev, message, local, fitted)
+
+
+class _EvaluationsSpent(Exception):
+    """Raised inside the residuals to stop SciPy at the evaluation limit."""
 
 
 def with_design_constants(model: VesselModel, reference: VesselModel) -> VesselModel:

@@ -60,7 +60,11 @@ class MavlinkEndpoint:
         self.links: list[Link] = []
         try:
             for i, url in enumerate(urls):
-                self.links.append(open_link(url, self.identity.sysid, self.identity.compid, signing, link_id=i))
+                try:
+                    link = open_link(url, self.identity.sysid, self.identity.compid, signing, link_id=i)
+                except OSError as exc:   # "Address already in use" says nothing of which one
+                    raise OSError(exc.errno, f"{url}: {exc.strerror or exc}") from None
+                self.links.append(link)
         except Exception:
             self.close()
             raise

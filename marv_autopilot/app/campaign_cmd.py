@@ -30,6 +30,7 @@ def _rerun(spec: object, runs: list, run_id: str, report_path: str | None) -> in
     from marv_autopilot.campaign.design import command_line, sitl_options
     from marv_autopilot.campaign.execute import execute
     from marv_autopilot.campaign.results import OK
+    from marv_autopilot.storage import atomic_write_text
 
     match = [r for r in runs if r.run_id == run_id]
     if not match:
@@ -41,7 +42,10 @@ def _rerun(spec: object, runs: list, run_id: str, report_path: str | None) -> in
         text = json.dumps(report, indent=2)
         print(text)
         if report_path:
-            Path(report_path).write_text(text + "\n")
+            try:
+                atomic_write_text(Path(report_path), text + "\n")
+            except OSError as exc:
+                return _fail(f"--report {report_path}: {exc.strerror or exc} (the report is printed above)", 1)
     if status != OK:
         return _fail(f"run {run_id} failed: {error}", 1)
     return 0
@@ -73,6 +77,7 @@ def _start_client(args: argparse.Namespace) -> tuple[object, object | None]:
 def run(args: argparse.Namespace) -> int:
     import signal
 
+    from marv_autopilot.app.outputs import OutputError, check_file, check_folder
     from marv_autopilot.campaign.design import command_line, expand
     from marv_autopilot.campaign.results import (RESULTS_FILE, ResultsError, ResultsTable, columns_for,
                                                  read_results)
@@ -86,6 +91,13 @@ def run(args: argparse.Namespace) -> int:
         spec = load_spec(args.spec)
         runs = expand(spec)
     except (CampaignSpecError, ValueError) as exc:
+        return _fail(str(exc))
+    try:
+        if args.report:
+            check_file(args.report, "--report")
+        if not (args.rerun or args.list):
+            check_folder(args.out or f"{spec.name}-campaign", "--out")
+    except OutputError as exc:
         return _fail(str(exc))
     if args.rerun:
         return _rerun(spec, runs, args.rerun, args.report)

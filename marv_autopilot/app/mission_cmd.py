@@ -1,6 +1,7 @@
 """``marv mission``: convert between QGC .plan, QGC WPL 110 and MARV course CSV; check and describe files.
 
-Exit status 0 on success, 1 when a file is bad (the message names the file, line and reason).
+Exit status 0 on success, 1 when a file is bad (the message names the file, line and reason), 2 when
+the output cannot be written.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     c = sub.add_parser("convert", help="convert IN to OUT, the formats chosen by content and extension",
                        description="Convert a mission between QGC .plan, QGC WPL 110 (.waypoints) and "
                                    "MARV course CSV (.csv); speeds and acceptance radii are kept.")
-    c.add_argument("input", metavar="IN")
+    c.add_argument("input", metavar="IN", help="mission file to read: .plan, .waypoints (or .txt) or course .csv")
     c.add_argument("output", metavar="OUT", help="output file: .plan, .waypoints (or .txt) or .csv")
     c.add_argument("--ref", type=_latlon, metavar="LAT,LON", help=ref_help)
     c.add_argument("--radius", type=_radius, metavar="R",
@@ -47,7 +48,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     for name, text in (("check", "validate a mission file as the vehicle would accept it"),
                        ("info", "describe a mission file: home, waypoints, speeds, radii, length")):
         s = sub.add_parser(name, help=text, description=text)
-        s.add_argument("file", metavar="FILE")
+        s.add_argument("file", metavar="FILE", help="mission file: .plan, .waypoints (or .txt) or course .csv")
         s.add_argument("--ref", type=_latlon, metavar="LAT,LON", help=ref_help)
         if name == "info":
             s.add_argument("--json", action="store_true", help="print the description as JSON")
@@ -56,6 +57,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
+    from marv_autopilot.app.outputs import OutputError, check_file
     from marv_autopilot.mission import NAV_WAYPOINT
     from marv_autopilot.missionfiles import MissionFileError, check_reference, describe, load_mission, save_mission
 
@@ -63,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
         if args.ref is not None:
             check_reference(args.ref, "--ref")
         if args.action == "convert":
+            check_file(args.output, "OUT")
             plan = load_mission(args.input, reference=args.ref)
             if args.radius:
                 plan.items = [replace(it, param2=args.radius) if it.command == NAV_WAYPOINT and it.seq > 0
@@ -89,3 +92,10 @@ def run(args: argparse.Namespace) -> int:
     except MissionFileError as exc:
         print(f"marv mission: {exc}", file=sys.stderr)
         return 1
+    except OutputError as exc:
+        print(f"marv mission: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:   # the checked target failed all the same (a full disk)
+        print(f"marv mission: {getattr(args, 'output', None) or exc.filename}: {exc.strerror or exc}",
+              file=sys.stderr)
+        return 2

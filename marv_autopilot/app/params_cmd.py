@@ -19,11 +19,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     lst = sub.add_parser("list", help="print the parameters; with PATH, the values of that parameter file",
                          description="Print every parameter; with PATH (MAVProxy, Mission Planner or QGC "
                                      "format) show its values and check each line against the table.")
-    lst.add_argument("path", nargs="?", metavar="PATH")
-    md = sub.add_parser("markdown", help="write the parameter reference as Markdown (stdout without PATH)")
-    md.add_argument("path", nargs="?", metavar="PATH")
-    wd = sub.add_parser("write-defaults", help=f"write the defaults as a NAME VALUE file (default {DEFAULTS_FILE})")
-    wd.add_argument("path", nargs="?", metavar="PATH", default=str(DEFAULTS_FILE))
+    lst.add_argument("path", nargs="?", metavar="PATH", help="parameter file to show and check")
+    text = "write the parameter reference as Markdown (stdout without PATH)"
+    md = sub.add_parser("markdown", help=text, description=text)
+    md.add_argument("path", nargs="?", metavar="PATH", help="file to write, e.g. docs/parameters.md")
+    text = f"write the defaults as a NAME VALUE file (default {DEFAULTS_FILE})"
+    wd = sub.add_parser("write-defaults", help=text, description=text)
+    wd.add_argument("path", nargs="?", metavar="PATH", default=str(DEFAULTS_FILE),
+                    help=f"file to write (default {DEFAULTS_FILE})")
 
 
 def markdown_document() -> str:
@@ -50,19 +53,27 @@ def markdown_document() -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from marv_autopilot.app.outputs import OutputError, check_file
     from marv_autopilot.params import INT, PARAMETERS, definition, load_param_file, write_defaults_file
     from marv_autopilot.storage import atomic_write_text
 
-    if args.action == "write-defaults":
-        write_defaults_file(args.path)
+    if args.action in ("write-defaults", "markdown") and args.path:
+        try:
+            check_file(args.path, args.action)
+            if args.action == "write-defaults":
+                write_defaults_file(args.path)
+            else:
+                atomic_write_text(Path(args.path), markdown_document())
+        except OSError as exc:
+            print(f"marv params: {args.path}: {exc.strerror or exc}", file=sys.stderr)
+            return 2
+        except OutputError as exc:
+            print(f"marv params: {exc}", file=sys.stderr)
+            return 2
         print(f"{args.path}: {len(PARAMETERS)} parameters")
         return 0
     if args.action == "markdown":
-        if args.path:
-            atomic_write_text(Path(args.path), markdown_document())
-            print(f"{args.path}: {len(PARAMETERS)} parameters")
-        else:
-            sys.stdout.write(markdown_document())
+        sys.stdout.write(markdown_document())
         return 0
     values = {}
     if args.path:

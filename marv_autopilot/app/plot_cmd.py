@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 
 def _latlon(text: str) -> tuple[float, float]:
@@ -36,11 +37,13 @@ def run(args: argparse.Namespace) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
+    from marv_autopilot.app.outputs import check_folder
     from marv_autopilot.io.logs import load_log
     from marv_autopilot.missionfiles import load_mission
     from marv_autopilot.plots import origin_of, plot_log, waypoints_from_mission
 
     try:
+        check_folder(args.out, "--out")   # before the log is read, not after
         segment = load_log(args.log, args.start, args.end)
         waypoints, origin = None, None
         if args.mission:
@@ -53,6 +56,10 @@ def run(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as exc:
         print(f"marv plot: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        done = sorted(p.name for p in Path(args.out).glob("*.png"))
+        print(f"marv plot: interrupted; in {args.out}: {', '.join(done) or 'no figure'}", file=sys.stderr)
+        return 130
     for path in written:
         print(path)
     return 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 from pathlib import Path
 
@@ -23,41 +24,63 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--state-dir", default=str(Path.home() / ".marv"), metavar="DIR",
                    help="where parameters and missions persist (default ~/.marv)")
     p.add_argument("--model", metavar="FILE", help="vessel model file for the controllers and the estimator")
-    p.add_argument("--log", metavar="DIR", help="write logs here: MAVLink .tlog, CAN (candump), signals CSV")
+    p.add_argument("--log", metavar="DIR", help="write logs (MAVLink .tlog, CAN candump, signals CSV) into a new folder inside DIR "
+                        "named after the start time; never over an earlier run's")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
 
 
 def run(args: argparse.Namespace) -> int:
     from canbridge.bus import CanBusError, open_bus
     from marv_autopilot.app.boat import BoatApp, BoatError
+    from marv_autopilot.app.outputs import OutputError, check_folder, run_folder
 
     try:
         lat, lon = (float(x) for x in args.ref.split(","))
     except ValueError:
         print(f"marv run: --ref {args.ref!r}: expected LAT,LON", file=sys.stderr)
         return 2
-    log_path = str(Path(args.log) / "can.log") if args.log else None
-    if args.log:
-        Path(args.log).mkdir(parents=True, exist_ok=True)
     try:
-        bus = open_bus(args.can_interface, args.can_channel, args.can_bitrate, log_path=log_path)
+        check_folder(args.state_dir, "--state-dir")
+        log_dir = run_folder(args.log) if args.log else None
+    except OutputError as exc:
+        print(f"marv run: {exc}", file=sys.stderr)
+        return 2
+    try:
+        bus = open_bus(args.can_interface, args.can_channel, args.can_bitrate,
+                       log_path=str(log_dir / "can.log") if log_dir else None)
     except CanBusError as exc:
+        _discard(log_dir)
         print(f"marv run: cannot open the CAN bus ({args.can_interface} {args.can_channel}): {exc}",
               file=sys.stderr)
         return 2
     try:
         app = BoatApp(bus, (lat, lon), ins_port=None if args.ins == "none" else args.ins,
                       ins_baud=args.ins_baud, mavlink=args.mavlink, state_dir=Path(args.state_dir),
-                      model_file=args.model, log_dir=Path(args.log) if args.log else None)
-    except BoatError as exc:
+                      model_file=args.model, log_dir=log_dir)
+    except BaseException as exc:
         bus.shutdown()
+        _discard(log_dir)
+        if not isinstance(exc, BoatError):
+            raise
         print(f"marv run: {exc}", file=sys.stderr)
         return 2
     print(f"marv run: {app.describe()}", file=sys.stderr)
+    if log_dir:
+        print(f"marv run: logging to {log_dir}", file=sys.stderr)
     try:
         app.run(duration=args.duration)
     except KeyboardInterrupt:
         pass
     finally:
         app.close()
+        for error in app.stack.log_errors:
+            print(f"marv run: {error}", file=sys.stderr)
+        if log_dir:
+            print(f"marv run: logs in {log_dir}", file=sys.stderr)
     return 0
+
+
+def _discard(log_dir: Path | None) -> None:
+    """Remove the run's log folder when the run never started (it holds nothing)."""
+    if log_dir is not None:
+        shutil.rmtree(log_dir, ignore_errors=True)

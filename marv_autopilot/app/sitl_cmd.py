@@ -21,6 +21,21 @@ def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
     return values
 
 
+def write_report(report: dict, path: str, who: str) -> bool:
+    """Write the report atomically; if that fails (a full disk) say so in one line and print it
+    on stdout instead, so the result of the run is not lost."""
+    from marv_autopilot.storage import atomic_write_text
+
+    text = json.dumps(report, indent=2) + "\n"
+    try:
+        atomic_write_text(Path(path), text)
+        return True
+    except OSError as exc:
+        print(f"{who}: --report {path}: {exc.strerror or exc}; the report follows on stdout", file=sys.stderr)
+        sys.stdout.write(text)
+        return False
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mission", metavar="FILE",
                    help="QGC .plan, QGC WPL 110 or MARV course CSV (default: missions/thesis_course.plan)")
@@ -43,7 +58,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--params", metavar="FILE", help="parameter file (NAME VALUE per line)")
     p.add_argument("--model", metavar="FILE", help="vessel model file (YAML/JSON), e.g. from marv sysid")
     p.add_argument("--report", metavar="FILE.json", help="write the run report here")
-    p.add_argument("--log", metavar="DIR", help="write logs (tlog, CAN, signals) here")
+    p.add_argument("--log", metavar="DIR",
+                   help="write logs (tlog, CAN, signals) into a new folder inside DIR named after the start time")
     p.add_argument("--mavlink", action="append", metavar="URL",
                    help=f"MAVLink endpoint (repeatable; default {' '.join(DEFAULT_MAVLINK)}); 'none' for no MAVLink")
     p.add_argument("--operator", action="append", default=[], metavar="ACTION@TIME",
@@ -55,9 +71,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from marv_autopilot.app.outputs import check_file, check_folder
     from marv_autopilot.app.sitl_runner import Sitl, SitlError, SitlOptions
 
     try:
+        if args.report:
+            check_file(args.report, "--report")
+        if args.state_dir:
+            check_folder(args.state_dir, "--state-dir")
         overrides = {}
         for item in args.param:
             name, sep, value = item.partition("=")
@@ -82,16 +103,19 @@ def run(args: argparse.Namespace) -> int:
         print(f"marv sitl: {exc}", file=sys.stderr)
         return 2
     print(f"marv sitl: {sitl.describe()}", file=sys.stderr)
+    if sitl.log_dir:
+        print(f"marv sitl: logging to {sitl.log_dir}", file=sys.stderr)
     try:
         report = sitl.run()
     except KeyboardInterrupt:
         report = sitl.report(interrupted=True)
     finally:
         sitl.close()
-    text = json.dumps(report, indent=2)
-    if args.report:
-        Path(args.report).write_text(text + "\n")
     print(sitl.summary_line(report), file=sys.stderr)
+    for error in report["log_errors"]:
+        print(f"marv sitl: {error}", file=sys.stderr)
+    if args.report and not write_report(report, args.report, "marv sitl"):
+        return 1
     if args.until_done and not report["completed"]:
         print(f"marv sitl: mission not completed: {report.get('failure') or 'stopped before the end'}",
               file=sys.stderr)

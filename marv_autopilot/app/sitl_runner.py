@@ -11,12 +11,14 @@ from __future__ import annotations
 import gc
 import itertools
 import math
+import shutil
 import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from marv_autopilot import PRODUCT_NAME, __version__
+from marv_autopilot.app.outputs import run_folder
 from marv_autopilot.clock import LockstepClock, RealTimeClock
 from marv_autopilot.geo import LocalFrame
 from marv_autopilot.mission import NAV_WAYPOINT, MissionType
@@ -62,6 +64,20 @@ class Sitl:
     """One simulated MARV with its autopilot. ``run()`` to the end, or ``start()`` in a thread."""
 
     def __init__(self, opts: SitlOptions) -> None:
+        self._buses: list = []
+        self.log_dir: Path | None = None   # this run's own folder inside opts.log_dir
+        try:
+            self._build(opts)
+        except BaseException:   # nothing ran: no socket or bus left open, no empty log folder left behind
+            if getattr(self, "stack", None) is not None:
+                self.stack.close()
+            for bus in self._buses:
+                bus.shutdown()
+            if self.log_dir is not None:
+                shutil.rmtree(self.log_dir, ignore_errors=True)
+            raise
+
+    def _build(self, opts: SitlOptions) -> None:
         from canbridge.bus import open_bus
         from marv_autopilot.app.stack import AutopilotStack
         from marv_autopilot.missionfiles import MissionFileError, load_mission
@@ -101,11 +117,12 @@ class Sitl:
 
         channel = f"marv-sitl-{next(_channels)}-{id(self)}"
         self.channel = channel     # the virtual CAN channel: tools may listen on it like a CAN sniffer
-        self._units_bus = open_bus("virtual", channel)
-        acu_log = str(Path(opts.log_dir) / "can.log") if opts.log_dir else None
         if opts.log_dir:
-            Path(opts.log_dir).mkdir(parents=True, exist_ok=True)
-        self._acu_bus = open_bus("virtual", channel, log_path=acu_log)
+            self.log_dir = run_folder(opts.log_dir)
+        self._units_bus = open_bus("virtual", channel)
+        self._buses.append(self._units_bus)
+        self._acu_bus = open_bus("virtual", channel, log_path=str(self.log_dir / "can.log") if self.log_dir else None)
+        self._buses.append(self._acu_bus)
 
         # --- the simulated world -------------------------------------------------------------
         try:
@@ -129,10 +146,10 @@ class Sitl:
             epoch = time.time()
             self.stack = AutopilotStack(self.params, self.model, (lat, lon), self._acu_bus, opts.mavlink, state,
                                         protocol_clock=protocol_clock,
-                                        log_dir=Path(opts.log_dir) if opts.log_dir else None,
+                                        log_dir=self.log_dir,
                                         unix_time=lambda: epoch + self.t)
         except (OSError, ValueError) as exc:
-            raise SitlError(f"--mavlink: {exc}") from None
+            raise SitlError(f"--mavlink: {getattr(exc, 'strerror', None) or exc}") from None
         given = {} if (state and not opts.mission) else {
             int(MissionType.MISSION): self.plan.items, int(MissionType.FENCE): self.plan.fence,
             int(MissionType.RALLY): self.plan.rally}
@@ -283,6 +300,8 @@ class Sitl:
             **self.scorer.result(),
             "failure": None if completed else (self._failure or ("interrupted" if interrupted else None)),
             "seed": self.opts.seed,
+            "log_dir": str(self.log_dir) if self.log_dir else None,
+            "log_errors": self.stack.log_errors,
             "options": {k: v for k, v in asdict(self.opts).items()},
             "version": __version__,
         }

@@ -12,6 +12,7 @@ from pathlib import Path
 import can
 
 from canbridge.acu import AcuBridge
+from canbridge.bus import LoggedBus
 from canbridge.sender import CommandSender
 from marv_autopilot.estimation.navigator import Navigator
 from marv_autopilot.estimation.sbgecom import SbgParser
@@ -46,6 +47,9 @@ class AutopilotStack:
         self.vehicle = Vehicle(params, model, home=(ref[0], ref[1], 0.0))
         self.store = MissionStore(state_dir) if state_dir else None
         self.bridge = AcuBridge(bus, params, sender=sender)
+        self.can_log = bus if isinstance(bus, LoggedBus) else None
+        if self.can_log is not None:
+            self.can_log.on_error = self._log_error
         self.endpoint = None
         self.unix_time = unix_time or time.time
         self.tlog = None
@@ -59,9 +63,13 @@ class AutopilotStack:
         if mavlink_urls:
             from mavlink.endpoint import MavlinkEndpoint
 
-            self.endpoint = MavlinkEndpoint(mavlink_urls, self.vehicle, params, store=self.store,
-                                            protocol_clock=protocol_clock, events=self._drain_events,
-                                            tlog=self.tlog, unix_time=self.unix_time)
+            try:
+                self.endpoint = MavlinkEndpoint(mavlink_urls, self.vehicle, params, store=self.store,
+                                                protocol_clock=protocol_clock, events=self._drain_events,
+                                                tlog=self.tlog, unix_time=self.unix_time)
+            except BaseException:
+                self.close()
+                raise
         self.output: VehicleOutput | None = None
         self.navigator_state = None
 
@@ -125,6 +133,11 @@ class AutopilotStack:
     def _log_error(self, message: str) -> None:
         """A full disk or a broken log file is reported, never fatal."""
         self.vehicle.report(f"Log: {message}"[:200], severity=4)
+
+    @property
+    def log_errors(self) -> list[str]:
+        """What went wrong with each log (a full disk, a broken file), one line each."""
+        return [log.error for log in (self.tlog, self.signals, self.can_log) if log is not None and log.error]
 
     def log_signals(self, t: float, extra: dict | None = None) -> None:
         """One signal-log row of the control tick just run (``extra``: e.g. the SITL's true state)."""

@@ -78,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from marv_autopilot import sysid
+    from marv_autopilot.app.outputs import check_file
     from marv_autopilot.io.logs import load_log
     from marv_autopilot.model import THESIS_MODEL, VesselModel
     from sitl.replay import prepare_inputs, replay_segment, reverse_input, simulate
@@ -92,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
     if args.max_evals < 1:
         return fail("--max-evals must be >= 1")
     try:
+        check_file(args.out, "--out")   # before the fit, not after it
         base = VesselModel.load(args.model) if args.model else THESIS_MODEL
         train = [load_log(p, args.start, args.end) for p in args.logs]
         names = sysid.check_names(args.fit or sysid.default_fit(any(uses_reverse(seg) for seg in train)))
@@ -131,14 +133,19 @@ def run(args: argparse.Namespace) -> int:
     total_s = sum((w.stop - w.start - 1) * prepared[w.source].ts for w in windows)
     what = {"open-loop": "open-loop runs", "windows": "windows", "both": "open-loop runs and windows"}[args.objective]
     print(f"fitting {', '.join(names)} on {len(windows)} {what} ({total_s:.0f} s of data)", file=sys.stderr)
-    with tqdm(total=args.max_evals, unit="eval", desc="sysid", disable=args.no_progress,
-              file=sys.stderr) as bar:
+    with tqdm(total=args.max_evals, desc="sysid", disable=args.no_progress, file=sys.stderr,
+              bar_format="{desc}: eval {n}/{total} {bar} [{elapsed}<{remaining}]") as bar:
         try:
             result = sysid.fit_model(base, windows, sim, names, max_nfev=args.max_evals,
                                      progress=lambda n: bar.update(1), per_group=args.per_day)
         except (ValueError, FloatingPointError) as exc:
             print(f"marv sysid: fit failed: {exc}", file=sys.stderr)
             return 1
+        except KeyboardInterrupt:
+            bar.close()
+            print(f"marv sysid: interrupted after {bar.n} of at most {args.max_evals} evaluations; "
+                  f"nothing written ({args.out} untouched)", file=sys.stderr)
+            return 130
     models = {"": result.model, **result.groups}
     problems = [f"{day or 'mean'}: {p}" for day, m in models.items() for p in sysid.physical_problems(m)]
     print(f"cost (mean squared error in units of 0.5 m/s, 3 deg/s): {result.cost_start:.3f} -> "
@@ -160,18 +167,24 @@ def run(args: argparse.Namespace) -> int:
         day = sysid.day_of(seg["unix_time"]) if "unix_time" in seg else ""
         return models.get(day, model) if result.groups else model
 
-    _table(train, check, model_for, THESIS_MODEL if args.thesis_compare else None, args.steering, replay_segment)
     out = Path(args.out)
-    try:
-        model.save(out)
-        written = [out]
-        for day, m in models.items():
-            if day:
-                written.append(out.with_name(f"{out.stem}.{day}{out.suffix}"))
-                m.save(written[-1])
-    except OSError as exc:
-        return fail(f"{args.out}: {exc.strerror or exc}")
+    targets = [out] + [out.with_name(f"{out.stem}.{day}{out.suffix}") for day in models if day]
+    written: list[Path] = []
+    try:   # the files first, so that the fit is kept whatever happens to the table
+        for path, m in zip(targets, [model] + [m for day, m in models.items() if day]):
+            m.save(path)
+            written.append(path)
+    except (OSError, KeyboardInterrupt) as exc:
+        why = exc.strerror or exc if isinstance(exc, OSError) else "interrupted"
+        done = f"; wrote {', '.join(map(str, written))}" if written else "; nothing written"
+        print(f"marv sysid: error: {targets[len(written)]}: {why}{done}", file=sys.stderr)
+        return 130 if isinstance(exc, KeyboardInterrupt) else 1
     print(f"wrote {', '.join(map(str, written))}")
+    try:
+        _table(train, check, model_for, THESIS_MODEL if args.thesis_compare else None, args.steering, replay_segment)
+    except KeyboardInterrupt:
+        print("marv sysid: interrupted while scoring; the model files are written", file=sys.stderr)
+        return 130
     return 0
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from marv_autopilot.campaign.results import OK
-from marv_autopilot.storage import atomic_write_text
+from marv_autopilot.storage import atomic_save, atomic_write_text
 
 FACTOR_COLUMNS = ["mission", "model", "guidance", "sea_state"]
 SUMMARY_COLUMNS = ["factor", "level", "runs", "failed", "completion_rate", "xte_rms_p50_m", "xte_rms_p95_m",
@@ -129,7 +129,7 @@ def plot_xte(rows: list[dict[str, str]], path: Path, title: str) -> None:
     axes[0].legend(title="guidance", loc="upper left")
     failed = len(rows) - len(ok)
     fig.suptitle(f"{title}: {len(rows)} runs" + (f", {failed} failed" if failed else ""))
-    fig.savefig(path, dpi=110)
+    atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     plt.close(fig)
 
 
