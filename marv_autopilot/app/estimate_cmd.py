@@ -52,7 +52,19 @@ def run(args: argparse.Namespace) -> int:
         print(f"  GNSS outage {outage.start:g}+{outage.duration:g} s: drift {_f(result['drift_at_10s_m'])} m at 10 s, "
               f"{_f(result['drift_at_30s_m'])} m at 30 s, {_f(result['drift_end_m'])} m at the end "
               f"(claimed 1-sigma {_f(result['sigma_at_10s_m'])} / {_f(result['sigma_at_30s_m'])} m)")
+    else:
+        print("  GNSS outage: none requested, so no drift figures (--gnss-outage START:DURATION)")
     print(f"  switches: {result['switches']}; max published speed {_f(result['max_speed_mps'])} m/s")
+    shown = {"position_rms_m": "fallback tracking", "heading_rms_deg": "heading rms",
+             "max_speed_mps": "max published speed", "drift_at_10s_m": "drift at 10 s",
+             "drift_at_30s_m": "drift at 30 s", "drift_end_m": "drift at the end", "sigma_at_10s_m": "1-sigma at 10 s",
+             "sigma_at_30s_m": "1-sigma at 30 s"}
+    by_reason: dict[str, list[str]] = {}
+    for key, label in shown.items():
+        if key in result["why_na"]:
+            by_reason.setdefault(result["why_na"][key], []).append(label)
+    for why, figures in by_reason.items():
+        print(f"  n/a ({', '.join(figures)}): {why}")
     return 0
 
 

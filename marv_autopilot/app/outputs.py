@@ -11,12 +11,9 @@ from __future__ import annotations
 
 import os
 import tempfile
-import time
 from pathlib import Path
 
-
-STAMP_FORMAT = "%Y-%m-%dT%H-%M-%S"
-STAMP_LENGTH = len("2026-12-24T10-31-05")
+from marv_autopilot.logs.runs import new_run_folder
 
 
 class OutputError(ValueError):
@@ -66,36 +63,11 @@ def _writable(folder: Path, name: str) -> None:
         raise OutputError(f"{name}: folder {folder} is not writable: {_reason(exc)}") from None
 
 
-def run_folder(parent: str | Path, now: float | None = None) -> Path:
-    """A new folder for one run's logs inside ``parent``: ``YYYY-MM-DDTHH-MM-SS`` (local time),
-    ``-2``, ``-3``... when a run started in the same second. Never an existing one."""
+def run_folder(parent: str | Path) -> Path:
+    """A new folder for one run's logs inside ``parent`` (see ``marv_autopilot.logs.runs``):
+    never an existing one, so a run never overwrites another's logs."""
     base = check_folder(parent, "--log")
-    stamp = time.strftime(STAMP_FORMAT, time.localtime(time.time() if now is None else now))
-    for n in range(1, 1000):
-        folder = base / (stamp if n == 1 else f"{stamp}-{n}")
-        try:
-            folder.mkdir()
-            return folder
-        except FileExistsError:
-            continue
-        except OSError as exc:
-            raise OutputError(f"--log {folder}: cannot create the folder: {_reason(exc)}") from None
-    raise OutputError(f"--log {base}: a thousand runs started at {stamp}; choose another folder")
-
-
-def latest_run_folder(parent: str | Path) -> Path | None:
-    """The newest run folder ``run_folder`` made inside ``parent`` (None if there is none)."""
-    def key(p: Path) -> tuple[str, int]:
-        suffix = p.name[STAMP_LENGTH:].lstrip("-")
-        return p.name[:STAMP_LENGTH], int(suffix) if suffix.isdigit() else 1
-
-    runs = [p for p in Path(parent).iterdir() if p.is_dir() and _is_stamp(p.name[:STAMP_LENGTH])]
-    return max(runs, key=key, default=None)
-
-
-def _is_stamp(text: str) -> bool:
     try:
-        time.strptime(text, STAMP_FORMAT)
-    except ValueError:
-        return False
-    return True
+        return new_run_folder(base)
+    except OSError as exc:
+        raise OutputError(f"--log {base}: cannot create a run folder: {_reason(exc)}") from None

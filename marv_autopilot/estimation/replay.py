@@ -125,7 +125,47 @@ def run_segment(seg: Segment, params, model: VesselModel, outage: Outage | None 
         if nav.ekf.initialised:
             out["ekf_n"][i], out["ekf_e"][i], out["ekf_psi"][i] = nav.fallback_state(ti)[:3]
 
-    return _score(seg, t, tn, te, yaw, out, nav, outage)
+    result = _score(seg, t, tn, te, yaw, out, nav, outage)
+    result["why_na"] = why_not_available(seg, result, outage)
+    return result
+
+
+def why_not_available(seg: Segment, result: dict, outage: Outage | None) -> dict[str, str]:
+    """Why each figure of ``result`` that is None could not be worked out, one reason a field."""
+    def present(*names: str) -> bool:
+        return all(n in seg and np.isfinite(np.asarray(seg[n], float)).any() for n in names)
+
+    if not present("vel_n", "vel_e"):
+        published = ("the log has no INS velocity (vel_n, vel_e): the estimator replays the INS's own "
+                     "messages, which a signal log (the autopilot's output) does not hold")
+    elif not present("yaw"):
+        published = "the log has no INS heading (yaw)"
+    else:
+        published = "the estimator published no state over the segment"
+    if published.startswith("the log"):
+        fallback = published
+    elif not (present("ekf_solution_mode", "gps1_pos_used") and np.any(np.asarray(seg["gps1_pos_used"]) == 1)):
+        fallback = ("the log never flags GNSS in use (gps1_pos_used): no stand-in GNSS fixes, so the "
+                    "fallback estimator is never compared with the INS")
+    else:
+        fallback = "the fallback estimator never initialised"
+    reasons = {k: published for k in ("published_position_rms_m", "published_position_max_m",
+                                      "published_heading_rms_deg", "max_speed_mps")}
+    reasons.update({k: fallback for k in ("position_rms_m", "position_max_m", "heading_rms_deg", "ekf_biases")})
+    if outage is not None:
+        end = min(outage.end, float(seg.t[-1]))
+        reasons["tracking_before_outage_max_m"] = fallback if outage.start > seg.t[0] else "the outage starts the log"
+        for key, dt in (("drift_at_10s_m", 10.0), ("drift_at_30s_m", 30.0), ("drift_end_m", end - outage.start),
+                        ("sigma_at_10s_m", 10.0), ("sigma_at_30s_m", 30.0)):
+            if outage.duration < dt:
+                reasons[key] = f"the outage lasts only {outage.duration:g} s"
+            elif outage.start + dt > end + 1e-6:
+                reasons[key] = f"the log ends {end - outage.start:.1f} s into the outage"
+            else:
+                reasons[key] = published
+        for key in ("outage_max_m", "outage_heading_rms_deg", "outage_mean_speed_mps"):
+            reasons[key] = published
+    return {k: why for k, why in reasons.items() if k in result and result[k] is None}
 
 
 def _score(seg: Segment, t, tn, te, yaw, out, nav: Navigator, outage: Outage | None) -> dict:

@@ -13,10 +13,12 @@ from marv_autopilot.io.segments import Segment, load_segment
 def load_log(path: str | Path, start: float | None = None, end: float | None = None) -> Segment:
     """Read ``path`` and keep start <= t <= end (seconds from the log's start; t re-based to 0).
 
-    A folder (or a ``.db3``/``metadata.yaml`` in one) is a rosbag2; a file starting with the
+    A folder (or a ``.db3``/``metadata.yaml`` in one) is a rosbag2, or else a run's log folder
+    (or a ``--log DIR``: its newest run) whose signal log is read; a file starting with the
     signal-log magic line is a signal log; any other file is a sea-trial segment CSV.
     """
     from marv_autopilot.io.bags import is_bag, load_bag
+    from marv_autopilot.logs.runs import SIGNAL_LOG, signal_log_in
     from marv_autopilot.logs.signals import is_signal_log, read_signal_log
 
     path = Path(path)
@@ -27,6 +29,11 @@ def load_log(path: str | Path, start: float | None = None, end: float | None = N
         raise ValueError(f"empty window: end {end} s <= start {start} s")
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such segment or log")
+    if path.is_dir() and not is_bag(path):   # a run's log folder, or a --log DIR: its newest run
+        found = signal_log_in(path)
+        if found is None:
+            raise ValueError(f"{path}: a folder that is neither a ROS 2 bag nor holds a run's {SIGNAL_LOG}")
+        path = found
     if is_bag(path):
         segment = load_bag(path, start, end)
     else:
