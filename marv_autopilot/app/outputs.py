@@ -47,20 +47,21 @@ def check_file(path: str | Path, what: str) -> Path:
 def _writable(folder: Path, name: str) -> None:
     """Create ``folder`` if need be and probe it with a file created and removed: a mode check
     says nothing for root or on a read-only mount (``os.access`` is asked first all the same)."""
+    folder_ = "the folder" if name.endswith(str(folder)) else f"the folder {folder}"
     if folder.exists() and not folder.is_dir():
         raise OutputError(f"{name}: {folder} is not a folder")
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise OutputError(f"{name}: cannot create the folder {folder}: {_reason(exc)}") from None
+        raise OutputError(f"{name}: cannot create {folder_}: {_reason(exc)}") from None
     if not os.access(folder, os.W_OK | os.X_OK):
-        raise OutputError(f"{name}: folder {folder} is not writable")
+        raise OutputError(f"{name}: {folder_} is not writable")
     try:
         fd, probe = tempfile.mkstemp(prefix=".marv-write-check.", dir=folder)
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise OutputError(f"{name}: folder {folder} is not writable: {_reason(exc)}") from None
+        raise OutputError(f"{name}: {folder_} is not writable: {_reason(exc)}") from None
 
 
 def run_folder(parent: str | Path) -> Path:
