@@ -344,3 +344,53 @@ def test_a_hump_without_a_width_is_refused_clearly() -> None:
     with pytest.raises(ValueError, match="w_hump"):
         VesselSim(THESIS_MODEL.with_(x_hump=300.0, w_hump=0.0))
     assert any("w_hump" in p for p in sysid.physical_problems(THESIS_MODEL.with_(w_hump=9.0)))
+
+
+def test_max_evals_bounds_every_evaluation_the_jacobians_and_the_day_free_refit_included() -> None:
+    truth = THESIS_MODEL.with_(k_ft=0.33, n_u=120.0)
+    windows, sim = _windows([_synthetic("dev_0623_accel_coast_3", truth, 40.0),
+                             _synthetic("dev_0623_turning_circles", truth, 20.0)], 10.0)
+    calls = []
+    result = sysid.fit_model(THESIS_MODEL, windows, sim, ["k_ft", "n_u", "x_rr", "steering_bias_deg"],
+                             max_nfev=12, progress=calls.append)
+    assert result.nfev == 12 and calls == list(range(1, 13))     # SciPy alone would spend 5 per step
+    assert "limit of 12 evaluations" in result.status
+    assert result.cost < result.cost_start                       # the best point evaluated is kept
+    days = [sysid.Window(w.source, w.start, w.stop, w.reference, group=w.source) for w in windows]
+    calls.clear()
+    result = sysid.fit_model(THESIS_MODEL, days, sim, ["k_ft", "n_u"], max_nfev=10, per_group=["k_ft"],
+                             progress=calls.append)
+    assert result.nfev == len(calls) <= 10 and calls == list(range(1, result.nfev + 1))
+    assert len(result.groups) == 2
+
+
+def test_marv_sysid_shows_its_evaluations_against_the_limit(tmp_path, capsys) -> None:
+    out = tmp_path / "fit.yaml"
+    assert _sysid([f"{SEA_TRIALS}/dev_0623_accel_coast_3.csv", "--out", str(out), "--fit", "k_ft,steering_bias_deg",
+                   "--window", "6", "--max-evals", "7"]) == 0
+    captured = capsys.readouterr()
+    assert "eval 7/7" in captured.err and "after 7 evaluations" in captured.out
+    assert f"wrote {out}" in captured.out
+
+
+@pytest.mark.slow
+def test_ctrl_c_in_marv_sysid_says_nothing_was_written(tmp_path) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "fit.yaml"
+    proc = subprocess.Popen([sys.executable, "-m", "marv_autopilot.cli", "sysid",
+                             f"{SEA_TRIALS}/dev_0623_turning_circles.csv", "--out", str(out), "--max-evals", "400"],
+                            stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stderr.readline().startswith("fitting ")
+        time.sleep(2.0)                                         # into the fit
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130 and not out.exists()
+    assert f"of at most 400 evaluations; nothing written ({out} untouched)" in stderr
+    assert "Traceback" not in stderr

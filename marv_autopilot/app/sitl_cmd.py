@@ -116,6 +116,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"marv sitl: {error}", file=sys.stderr)
     if args.report and not write_report(report, args.report, "marv sitl"):
         return 1
+    if report["failure"] == "interrupted":
+        kept = [f"the report {args.report}"] * bool(args.report) + [f"the logs in {sitl.log_dir}"] * bool(sitl.log_dir)
+        print(f"marv sitl: interrupted; kept {' and '.join(kept) or 'nothing (no --report, no --log)'}",
+              file=sys.stderr)
     if args.until_done and not report["completed"]:
         print(f"marv sitl: mission not completed: {report.get('failure') or 'stopped before the end'}",
               file=sys.stderr)
