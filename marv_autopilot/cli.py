@@ -38,10 +38,20 @@ def version() -> str:
         return __version__
 
 
+class _Version(argparse.Action):
+    """``--version``, with the package metadata read only when it is asked for."""
+
+    def __init__(self, option_strings: list[str], dest: str, **kwargs) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, *args: object) -> None:
+        print(f"{parser.prog} {version()}")
+        parser.exit()
+
+
 def build_parser(load: list[str] | None = None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="marv", description="MARV Autopilot: MAVLink autopilot and SITL for MARV")
-    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}",
-                        help="print the version and exit")
+    parser.add_argument("--version", action=_Version, help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module_name, help_text) in SUBCOMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
