@@ -24,8 +24,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--state-dir", default=str(Path.home() / ".marv"), metavar="DIR",
                    help="where parameters and missions persist (default ~/.marv)")
     p.add_argument("--model", metavar="FILE", help="vessel model file for the controllers and the estimator")
-    p.add_argument("--log", metavar="DIR", help="write logs (MAVLink .tlog, CAN candump, signals CSV) into a new folder inside DIR "
-                        "named after the start time; never over an earlier run's")
+    p.add_argument("--log", metavar="DIR",
+                   help="write logs (MAVLink .tlog, CAN candump, signals CSV) into a new folder inside DIR "
+                        "named after the start time, never over an earlier run's")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
 
 

@@ -117,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
     if args.report and not write_report(report, args.report, "marv sitl"):
         return 1
     if report["failure"] == "interrupted":
-        kept = [f"the report {args.report}"] * bool(args.report) + [f"the logs in {sitl.log_dir}"] * bool(sitl.log_dir)
+        kept = ([f"the report {args.report}"] if args.report else []) + \
+            ([f"the logs in {sitl.log_dir}"] if sitl.log_dir else [])
         print(f"marv sitl: interrupted; kept {' and '.join(kept) or 'nothing (no --report, no --log)'}",
               file=sys.stderr)
     if args.until_done and not report["completed"]:
