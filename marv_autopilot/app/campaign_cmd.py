@@ -153,7 +153,10 @@ def run(args: argparse.Namespace) -> int:
 
     rows = [table.rows[r.run_id] for r in runs if r.run_id in table.rows]
     failed = sum(1 for r in rows if r["status"] != "ok")
-    print(write_summary(rows, out, spec.name))
+    try:
+        print(write_summary(rows, out, spec.name))
+    except OSError as exc:   # e.g. a full disk: the results table holds every finished run all the same
+        return _fail(f"{out}: summary not written: {exc.strerror or exc}; the results are in {out / RESULTS_FILE}", 1)
     print(f"marv campaign: {len(rows)}/{len(runs)} runs in {out / RESULTS_FILE}, {failed} failed; "
           f"summary in {out / 'summary.md'}, plot {out / PLOT_FILE}", file=sys.stderr)
     if interrupted:
