@@ -15,7 +15,6 @@ import pytest
 
 from marv_autopilot import cli
 from marv_autopilot.app.outputs import OutputError, check_file, check_folder, run_folder
-from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
 from marv_autopilot.logs.runs import latest_run_folder, new_run_folder, signal_log_in
 from marv_autopilot.logs.signals import SignalLog, read_signal_log
 from marv_autopilot.storage import atomic_write_text
@@ -33,13 +32,14 @@ def free_udp_port() -> int:
 
 @pytest.fixture(scope="module")
 def signal_log(tmp_path_factory) -> Path:
-    """A short SITL run's signal log, for the commands that read one."""
-    sitl = Sitl(SitlOptions(auto=True, speedup=0, duration=12, log_dir=str(tmp_path_factory.mktemp("log"))))
-    try:
-        sitl.run()
-    finally:
-        sitl.close()
-    return sitl.log_dir / "signals.csv"
+    """A signal log of 20 s straight ahead at 3 m/s, for the commands that read one."""
+    path = tmp_path_factory.mktemp("log") / "signals.csv"
+    columns = ["t", "true_north", "true_east", "true_psi", "true_u", "true_v", "true_r",
+               "throttle_actual_pct", "steering_actual_deg"]
+    with SignalLog(path, columns) as log:
+        for k in range(1000):
+            log.write([k * 0.02, 3.0 * k * 0.02, 0.0, 0.0, 3.0, 0.0, 0.0, 20.0, 0.0])
+    return path
 
 
 @pytest.fixture(scope="module")
@@ -116,6 +116,7 @@ def test_the_checks_name_the_path_and_the_reason(tmp_path):
 
 # --- --log DIR: a folder per run --------------------------------------------------------
 
+@pytest.mark.slow
 def test_two_runs_into_the_same_log_folder_keep_both_and_readers_take_the_newest(tmp_path, capsys):
     reports = []
     for _ in range(2):
@@ -140,6 +141,7 @@ def test_runs_started_in_the_same_second_get_numbered_folders(tmp_path):
     assert run_folder(tmp_path) not in folders
 
 
+@pytest.mark.slow
 def test_marv_run_logs_into_a_run_folder_of_its_own(tmp_path, capsys):
     argv = ["run", "--can-interface", "virtual", "--can-channel", "outputs-boat", "--ins", "none",
             "--mavlink", f"udpout:127.0.0.1:{free_udp_port()}", "--duration", "0.3",
@@ -160,6 +162,7 @@ def no_space(*args, **kwargs):
     raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
 
+@pytest.mark.slow
 def test_a_full_disk_while_logging_is_reported_and_the_run_its_summary_and_report_survive(
         tmp_path, monkeypatch, capsys):
     # every log's writes fail as on a full disk: the signal log, the tlog and the CAN log
@@ -181,6 +184,7 @@ def test_a_full_disk_while_logging_is_reported_and_the_run_its_summary_and_repor
         assert f"marv sitl: {e}" in err                                    # one line each
 
 
+@pytest.mark.slow
 def test_a_report_that_cannot_be_written_at_the_end_is_printed_instead(tmp_path, monkeypatch, capsys):
     import marv_autopilot.storage as storage
 
