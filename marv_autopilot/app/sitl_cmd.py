@@ -22,6 +22,21 @@ def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
     return values
 
 
+def write_report(report: dict, path: str, who: str) -> bool:
+    """Write the report atomically; if that fails (a full disk) say so in one line and print it
+    on stdout instead, so the result of the run is not lost."""
+    from marv_autopilot.storage import atomic_write_text
+
+    text = json.dumps(report, indent=2) + "\n"
+    try:
+        atomic_write_text(Path(path), text)
+        return True
+    except OSError as exc:
+        print(f"{who}: --report {path}: {exc.strerror or exc}; the report follows on stdout", file=sys.stderr)
+        sys.stdout.write(text)
+        return False
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mission", metavar="FILE",
                    help="QGC .plan, QGC WPL 110 or MARV course CSV (default: missions/thesis_course.plan)")
@@ -50,7 +65,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--params", metavar="FILE", help="parameter file (NAME VALUE per line)")
     p.add_argument("--model", metavar="FILE", help="vessel model file (YAML/JSON), e.g. from marv sysid")
     p.add_argument("--report", metavar="FILE.json", help="write the run report here")
-    p.add_argument("--log", metavar="DIR", help="write logs (tlog, CAN, signals) here")
+    p.add_argument("--log", metavar="DIR",
+                   help="write logs (tlog, CAN, signals) into a new folder inside DIR named after the start time")
     p.add_argument("--mavlink", action="append", metavar="URL",
                    help=f"MAVLink endpoint (repeatable; default {' '.join(DEFAULT_MAVLINK)}); 'none' for no MAVLink")
     p.add_argument("--operator", action="append", default=[], metavar="ACTION@TIME",
@@ -102,9 +118,14 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from marv_autopilot.app.outputs import check_file, check_folder
     from marv_autopilot.app.sitl_runner import Sitl, SitlError, SitlOptions
 
     try:
+        if args.report:
+            check_file(args.report, "--report")
+        if args.state_dir:
+            check_folder(args.state_dir, "--state-dir")
         overrides = {}
         for item in args.param:
             name, sep, value = item.partition("=")
@@ -131,6 +152,8 @@ def _run(args: argparse.Namespace) -> int:
     if not args.quiet:
         for line in [sitl.describe(), *(f"warning: {w}" for w in sitl.warnings), *connect_hints(mavlink, args.auto)]:
             say(f"marv sitl: {line}")
+        if sitl.log_dir:
+            say(f"marv sitl: logging to {sitl.log_dir}")
         sitl.watch(say)
     # from here on SIGTERM ends the run at the next tick: summary, report and logs as after Ctrl-C
     signal.signal(signal.SIGTERM, lambda _signum, _frame: sitl.interrupt("terminated (SIGTERM)"))
@@ -140,10 +163,16 @@ def _run(args: argparse.Namespace) -> int:
         report = sitl.report(interrupted=True)
     finally:
         sitl.close()
-    text = json.dumps(report, indent=2)
-    if args.report:
-        Path(args.report).write_text(text + "\n")
     print(sitl.summary_line(report), file=sys.stderr)
+    for error in report["log_errors"]:
+        print(f"marv sitl: {error}", file=sys.stderr)
+    if args.report and not write_report(report, args.report, "marv sitl"):
+        return 1
+    if report["failure"] in ("interrupted", "terminated (SIGTERM)"):
+        kept = ([f"the report {args.report}"] if args.report else []) + \
+            ([f"the logs in {sitl.log_dir}"] if sitl.log_dir else [])
+        print(f"marv sitl: interrupted; kept {' and '.join(kept) or 'nothing (no --report, no --log)'}",
+              file=sys.stderr)
     if args.until_done and not report["completed"]:
         print(f"marv sitl: mission not completed: {report.get('failure') or 'stopped before the end'}",
               file=sys.stderr)
