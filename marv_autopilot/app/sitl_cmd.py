@@ -163,16 +163,17 @@ def _run(args: argparse.Namespace) -> int:
         report = sitl.report(interrupted=True)
     finally:
         sitl.close()
-    print(sitl.summary_line(report), file=sys.stderr)
     for error in report["log_errors"]:
         print(f"marv sitl: {error}", file=sys.stderr)
     if args.report and not write_report(report, args.report, "marv sitl"):
+        print(sitl.summary_line(report), file=sys.stderr)
         return 1
     if report["failure"] in ("interrupted", "terminated (SIGTERM)"):
         kept = ([f"the report {args.report}"] if args.report else []) + \
             ([f"the logs in {sitl.log_dir}"] if sitl.log_dir else [])
-        print(f"marv sitl: interrupted; kept {' and '.join(kept) or 'nothing (no --report, no --log)'}",
+        print(f"marv sitl: {report['failure']}; kept {' and '.join(kept) or 'nothing (no --report, no --log)'}",
               file=sys.stderr)
+    print(sitl.summary_line(report), file=sys.stderr)   # the last line: what the run did
     if args.until_done and not report["completed"]:
         print(f"marv sitl: mission not completed: {report.get('failure') or 'stopped before the end'}",
               file=sys.stderr)
