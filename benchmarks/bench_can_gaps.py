@@ -19,12 +19,13 @@ import time
 import uuid
 from dataclasses import dataclass, field
 
-from canbridge.acu import MISSION_STATE_ACTIVE, AcuBridge
+from canbridge.acu import AcuBridge
 from canbridge.bus import open_bus
 from canbridge.sender import CommandSender
 from marv_autopilot.clock import LockstepClock, RealTimeClock
 from marv_autopilot.params import ParamStore
-from marv_autopilot.types import ActuatorCommand
+from marv_autopilot.sequencer import MissionState
+from marv_autopilot.types import ActuatorCommand, ScenarioState
 from sitl.dbw import DbwSimulation, UnitMode
 
 
@@ -37,13 +38,19 @@ class Output:
     mission_seq: int = 0
     mission_total: int = 10
     failsafe: bool = False
+    wp_dist: float = 0.0
+
+    @property
+    def scenario_state(self) -> int:
+        return ScenarioState.of(self.want_control, self.armed, self.failsafe,
+                                self.mission_state == MissionState.COMPLETE)
 
 
 def drive(bridge: AcuBridge, out: Output, t: float) -> None:
     """The vehicle's part, by hand: take the OCU's start, command once 12 V Auto is on."""
     if bridge.status.start_requested is not None:
         bridge.status.start_requested = None
-        out.want_control, out.mission_state, out.mission_seq = True, MISSION_STATE_ACTIVE, 1
+        out.want_control, out.mission_state, out.mission_seq = True, MissionState.ACTIVE, 1
     out.armed = out.want_control and bridge.status.auto_12v
     out.command = ActuatorCommand(30.0, 10.0 * ((int(t) % 4) - 1.5)) if out.armed else ActuatorCommand()
 

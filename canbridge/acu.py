@@ -17,11 +17,11 @@ import can
 
 from canbridge import codec
 from canbridge.bus import LightVirtualBus, frame_sender
-from canbridge.codec import ScenarioState
 from canbridge.sender import ZERO_PAYLOAD, CommandSender
 from marv_autopilot.limits import clamp
 from marv_autopilot.params import ParamStore
-from marv_autopilot.types import ActuatorCommand, CommandSource, DbwStatus, UnitState
+from marv_autopilot.sequencer import MissionState
+from marv_autopilot.types import ActuatorCommand, CommandSource, DbwStatus, ScenarioState, UnitState
 
 HEARTBEAT_PERIOD = 0.1
 STATE_PERIOD = 0.1
@@ -51,10 +51,6 @@ SCENARIO_SLOTS = 8
 LOG_MARKER_MAX = 127  # the real counter reached 128 and overflowed the int8 marker
 _EPS = 1e-9
 
-# MAVLink MISSION_STATE
-MISSION_STATE_ACTIVE = 3
-MISSION_STATE_COMPLETE = 5
-
 
 class VehicleOutput(Protocol):
     """What the bridge reads from the vehicle each tick (``marv_autopilot.vehicle.VehicleOutput``)."""
@@ -66,25 +62,8 @@ class VehicleOutput(Protocol):
     mission_seq: int
     mission_total: int
     failsafe: bool
-
-
-def scenario_state(out: VehicleOutput, auto_12v: bool) -> ScenarioState:
-    """The 673 state the real handler would show for this vehicle output.
-
-    The handler was WAITING from an accepted start until 12 V Auto came on, EXECUTING in
-    external mode, FAULT or FINISHED (still in external mode, commanding zero throttle) when the
-    scenario failed or ended, and STOPPED whenever it was not driving, including every manual
-    period after a run.
-    """
-    if not out.want_control:
-        return ScenarioState.STOPPED
-    if not auto_12v:
-        return ScenarioState.WAITING
-    if out.failsafe:
-        return ScenarioState.FAULT
-    if out.mission_state == MISSION_STATE_COMPLETE:
-        return ScenarioState.FINISHED
-    return ScenarioState.EXECUTING
+    scenario_state: int   # a ScenarioState, worked out by the vehicle with ``ScenarioState.of``
+    wp_dist: float        # m to the waypoint, WP_NAV's data 2
 
 
 def hvp_value(heading_valid: bool, velocity_valid: bool, position_valid: bool) -> int:
@@ -385,15 +364,15 @@ class AcuBridge:
             nxt["time"] = _next_due(nxt["time"], t, SYSTEM_TIME_PERIOD)
 
     def _scenario_of(self, out: VehicleOutput) -> ScenarioState:
-        """The vehicle's own ``scenario_state`` when it gives one (docs/interfaces.md), else the mapping."""
-        given = getattr(out, "scenario_state", None)
-        if isinstance(given, int):
-            state = _SCENARIO_STATES.get(given)   # holds exactly the states a vehicle may give
-            if state is not None:
-                return state
-        if given is not None:
+        """The vehicle's own ``scenario_state``. One outside WAITING..FINISHED is a bug in the
+        vehicle: counted, and ``ScenarioState.of`` decides from the output's fields instead."""
+        given = out.scenario_state
+        state = _SCENARIO_STATES.get(given) if isinstance(given, int) else None
+        if state is None:
             self._counts["bad_scenario_state"] += 1
-        return scenario_state(out, self.status.auto_12v)
+            state = ScenarioState.of(out.want_control, out.armed, out.failsafe,
+                                     out.mission_state == MissionState.COMPLETE)
+        return state
 
     def _tick_progress(self, t: float, state: ScenarioState, out: VehicleOutput) -> None:
         """Progress "seq/total" at <= 5 Hz while running, and its last change at FINISHED/FAULT;
@@ -407,8 +386,8 @@ class AcuBridge:
                     self._last_progress = progress
                 self._next["progress"] = _next_due(self._next["progress"], t, PROGRESS_PERIOD)
         if running and t >= self._next["data"] - _EPS:
-            wp_dist = getattr(out, "wp_dist", None)   # optional in the vehicle output
-            if wp_dist is not None and math.isfinite(wp_dist):
+            wp_dist = out.wp_dist
+            if math.isfinite(wp_dist):
                 text = f"{wp_dist:.0f}"
                 if len(text) <= codec.SCENARIO_TEXT_CHARS:
                     self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 5, text))

@@ -8,7 +8,6 @@ costs tens of microseconds per frame; tests check them against cantools bit for 
 
 from __future__ import annotations
 
-import enum
 import math
 import struct
 from functools import lru_cache
@@ -56,17 +55,6 @@ NODE = {"ACU": 1, "RCU": 2, "PDU": 3, "TCU": 4, "NCU": 5, "UCU": 6, "OCU": 7}
 NOTIFICATION_CHARS = 70
 NOTIFICATION_FRAMES = 10
 SCENARIO_TEXT_CHARS = 7
-
-
-class ScenarioState(enum.IntEnum):
-    """stateScenario 673 values (the DBC's value table), as the ROS scenario handler used them."""
-
-    WAITING = 0
-    EXECUTING = 1
-    FAULT = 2
-    STOPPED = 3
-    FINISHED = 4
-    REQ_SENT = 5  # OCU-local; never sent by an ACU
 
 
 class CodecError(ValueError):

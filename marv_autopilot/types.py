@@ -75,6 +75,34 @@ class CommandSource(enum.IntEnum):
     TESTING = 3
 
 
+class ScenarioState(enum.IntEnum):
+    """stateScenario 673 values (the DBC's value table), as the ROS scenario handler used them."""
+
+    WAITING = 0
+    EXECUTING = 1
+    FAULT = 2
+    STOPPED = 3
+    FINISHED = 4
+    REQ_SENT = 5  # OCU-local; never sent by an ACU
+
+    @classmethod
+    def of(cls, want_control: bool, armed: bool, failsafe: bool, finished: bool) -> "ScenarioState":
+        """The state the real handler would show: the one mapping, for the vehicle and any stand-in.
+
+        STOPPED whenever the ACU is not driving (every manual period after a run included); FAULT
+        while a failsafe is active, also while still waiting for 12 V Auto; FINISHED (still in
+        external mode, commanding zero throttle) once the mission ended or a disarm left 12 V Auto
+        on; EXECUTING once armed (12 V Auto on, NCU and TCU on the ACU); WAITING until then.
+        """
+        if not want_control:
+            return cls.STOPPED
+        if failsafe:
+            return cls.FAULT
+        if finished:
+            return cls.FINISHED
+        return cls.EXECUTING if armed else cls.WAITING
+
+
 @dataclass(slots=True)
 class DbwStatus:
     """What the CAN bridge knows about the drive-by-wire system at one instant."""

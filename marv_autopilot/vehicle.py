@@ -36,13 +36,11 @@ from marv_autopilot.model import VesselModel
 from marv_autopilot.modes import AUTO, GUIDED, HOLD, INITIALISING, LOITER, MANUAL, RTL, Idle, Steer, make_modes
 from marv_autopilot.params import ParamStore
 from marv_autopilot.sequencer import Completed, MissionState, Reached, Sequencer, SetHome, Text
-from marv_autopilot.types import ZERO_COMMAND, ActuatorCommand, CommandSource, DbwStatus, NavState
+from marv_autopilot.types import ZERO_COMMAND, ActuatorCommand, CommandSource, DbwStatus, NavState, ScenarioState
 
 # MAV_SEVERITY
 EMERGENCY, ALERT, CRITICAL, ERROR, WARNING, NOTICE, INFO = 0, 1, 2, 3, 4, 5, 6
 
-# ACU scenario handler states (CAN 673), as the OCU shows them
-SCENARIO_WAITING, SCENARIO_EXECUTING, SCENARIO_FAULT, SCENARIO_STOPPED, SCENARIO_FINISHED = 0, 1, 2, 3, 4
 WP_NAV_SCENARIO = 7          # the OCU's startScenario id of waypoint navigation
 ARM_WAIT_S = 30.0            # the ACU's handler gave up waiting for 12 V Auto after 30 s
 CONTROL_UNITS = arming.CONTROL_UNITS
@@ -568,14 +566,9 @@ class Vehicle:
             self.sequencer.pause()
             self._set_mode(HOLD, t)
 
-    def _scenario_state(self) -> int:
-        if not self._want_control:
-            return SCENARIO_STOPPED
-        if self.failsafe.active:
-            return SCENARIO_FAULT
-        if self._soft_disarmed or self.sequencer.state == _COMPLETE:
-            return SCENARIO_FINISHED
-        return SCENARIO_EXECUTING if self._armed else SCENARIO_WAITING
+    def _scenario_state(self) -> ScenarioState:
+        finished = self._soft_disarmed or self.sequencer.state == _COMPLETE
+        return ScenarioState.of(self._want_control, self._armed, bool(self.failsafe.active), finished)
 
     def step(self, t: float, nav: NavState | None, dbw: DbwStatus) -> VehicleOutput:
         """One control tick: read the state, run the mode, control, limit, report."""

@@ -33,8 +33,7 @@ import can
 
 from canbridge import codec
 from canbridge.bus import frame_drainer, frame_sender
-from canbridge.codec import ScenarioState
-from marv_autopilot.types import CommandSource, UnitState
+from marv_autopilot.types import CommandSource, ScenarioState, UnitState
 from sitl.actuators import DEG_PER_MICROSTEP, MICROSTEPS_PER_REV, SteeringActuator
 from sitl.operator import POWER, Operator, OperatorEvent, parse_script
 

@@ -9,10 +9,11 @@ import can
 import pytest
 
 from canbridge import codec
-from canbridge.acu import AcuBridge, ScenarioState, hvp_value, scenario_state
+from canbridge.acu import AcuBridge, hvp_value
 from canbridge.bus import open_bus
 from marv_autopilot.params import ParamStore
-from marv_autopilot.types import ActuatorCommand, CommandSource, UnitState
+from marv_autopilot.sequencer import MissionState
+from marv_autopilot.types import ActuatorCommand, CommandSource, ScenarioState, UnitState
 
 
 @dataclass
@@ -26,6 +27,13 @@ class Out:
     mission_seq: int = 0
     mission_total: int = 0
     failsafe: bool = False
+    wp_dist: float = 0.0
+
+    @property
+    def scenario_state(self) -> int:
+        """What the vehicle would give: the one mapping, from the fields driven by hand."""
+        return ScenarioState.of(self.want_control, self.armed, self.failsafe,
+                                self.mission_state == MissionState.COMPLETE)
 
 
 class Rig:
@@ -230,21 +238,21 @@ def test_reset_power_and_log_requests_are_reported(rig):
     assert [e.kind for e in rig.bridge.drain_events()] == ["reset", "power_acu", "power_pdu", "log"]
 
 
-@pytest.mark.parametrize("want, auto, failsafe, mission_state, expected", [
-    (False, False, False, 2, ScenarioState.STOPPED),
-    (False, True, False, 3, ScenarioState.STOPPED),
-    (True, False, False, 3, ScenarioState.WAITING),
-    (True, True, False, 3, ScenarioState.EXECUTING),
-    (True, True, True, 3, ScenarioState.FAULT),
-    (True, True, False, 5, ScenarioState.FINISHED),
-    (True, False, False, 5, ScenarioState.WAITING),
+@pytest.mark.parametrize("want, armed, failsafe, finished, expected", [
+    (False, False, False, False, ScenarioState.STOPPED),
+    (False, True, True, True, ScenarioState.STOPPED),
+    (True, False, False, False, ScenarioState.WAITING),
+    (True, True, False, False, ScenarioState.EXECUTING),
+    (True, True, True, False, ScenarioState.FAULT),
+    (True, False, True, False, ScenarioState.FAULT),   # a failsafe while waiting for 12 V Auto
+    (True, True, False, True, ScenarioState.FINISHED),
+    (True, False, False, True, ScenarioState.FINISHED),
 ])
-def test_scenario_state_maps_the_vehicle_output_like_the_ros_handler(want, auto, failsafe, mission_state, expected):
-    out = Out(want_control=want, failsafe=failsafe, mission_state=mission_state)
-    assert scenario_state(out, auto) == expected
+def test_scenario_state_maps_the_vehicle_like_the_ros_handler(want, armed, failsafe, finished, expected):
+    assert ScenarioState.of(want, armed, failsafe, finished) == expected
 
 
-def test_the_vehicles_own_scenario_state_is_sent_when_it_gives_one(rig):
+def test_the_bridge_sends_the_vehicles_own_scenario_state(rig):
     @dataclass
     class VehicleOut(Out):
         scenario_state: int = int(ScenarioState.FINISHED)
@@ -253,6 +261,11 @@ def test_the_vehicles_own_scenario_state_is_sent_when_it_gives_one(rig):
     assert rig.of(673)[-1][1] == b"\x04"
     rig.run(0.06, 0.1, VehicleOut(want_control=True, scenario_state=9))   # nonsense: the mapping decides
     assert rig.of(673)[-1][1] == b"\x00" and rig.bridge.counters["bad_scenario_state"] > 0
+
+
+def test_a_failsafe_while_waiting_for_12v_auto_is_sent_as_fault(rig):
+    rig.run(0, 0.05, Out(want_control=True, failsafe=True))
+    assert not rig.bridge.status.auto_12v and rig.of(673)[-1][1] == bytes([ScenarioState.FAULT])
 
 
 def test_state_scenario_every_100_ms_and_at_once_on_change(rig):

@@ -107,6 +107,8 @@ def test_bridge_hands_its_commands_to_the_sender_instead_of_sending_them(buses):
         mission_seq = 1
         mission_total = 4
         failsafe = False
+        scenario_state = 1
+        wp_dist = 0.0
 
     bridge.tick(0.0, Out())
     assert [i for i in (m.arbitration_id for m in iter(lambda: rx.recv(timeout=0), None))].count(33) == 0

@@ -12,11 +12,12 @@ from dataclasses import dataclass, field
 import can
 import pytest
 
-from canbridge.acu import MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE, AcuBridge, ScenarioState
+from canbridge.acu import AcuBridge
 from canbridge.bus import open_bus
 from marv_autopilot.clock import LockstepClock
 from marv_autopilot.params import ParamStore
-from marv_autopilot.types import ActuatorCommand, CommandSource, UnitState
+from marv_autopilot.sequencer import MissionState
+from marv_autopilot.types import ActuatorCommand, CommandSource, ScenarioState, UnitState
 from sitl.dbw import DbwOptions, DbwSimulation, UnitMode
 
 DT = 0.02
@@ -32,6 +33,11 @@ class Out:
     mission_total: int = 4
     failsafe: bool = False
     wp_dist: float = 123.4
+
+    @property
+    def scenario_state(self) -> int:
+        return ScenarioState.of(self.want_control, self.armed, self.failsafe,
+                                self.mission_state == MissionState.COMPLETE)
 
 
 class Boat:
@@ -55,17 +61,17 @@ class Boat:
         st, out = self.bridge.status, self.out
         if st.start_requested is not None:
             st.start_requested = None
-            out.want_control, out.mission_state, out.mission_seq = True, MISSION_STATE_ACTIVE, 1
+            out.want_control, out.mission_state, out.mission_seq = True, MissionState.ACTIVE, 1
         if out.want_control and not out.armed and st.auto_12v:
             out.armed = True
         if out.armed and not st.auto_12v:      # takeover: disarm, mission pauses where it was
             out.armed, out.want_control, out.command = False, False, ActuatorCommand()
-        if out.armed and out.mission_state == MISSION_STATE_ACTIVE:
+        if out.armed and out.mission_state == MissionState.ACTIVE:
             self.executing_since = self.executing_since if self.executing_since is not None else t
             out.command = ActuatorCommand(35.0, 8.0)
             out.mission_seq = 1 + min(3, int((t - self.executing_since) / (self.mission_s / 3)))
             if t - self.executing_since >= self.mission_s:
-                out.mission_state, out.command = MISSION_STATE_COMPLETE, ActuatorCommand(0.0, 8.0)
+                out.mission_state, out.command = MissionState.COMPLETE, ActuatorCommand(0.0, 8.0)
         unit_bad = any(st.units[u] != UnitState.OK for u in ("NCU", "TCU"))
         out.failsafe = out.armed and unit_bad
 

@@ -10,8 +10,7 @@ import pytest
 
 from canbridge import codec
 from canbridge.bus import open_bus
-from marv_autopilot.types import CommandSource, UnitState
-from canbridge.codec import ScenarioState
+from marv_autopilot.types import CommandSource, ScenarioState, UnitState
 from sitl.dbw import DbwOptions, DbwSimulation, UnitMode
 from sitl.operator import OperatorScriptError, parse_event, parse_script
 

@@ -17,9 +17,8 @@ from marv_autopilot.geo import LocalFrame
 from marv_autopilot.mission import DO_SET_HOME, MissionItem, change_speed, home_item, waypoint
 from marv_autopilot.model import THESIS_MODEL
 from marv_autopilot.params import ParamStore
-from marv_autopilot.types import CommandSource, DbwStatus, NavState, UnitState
-from marv_autopilot.vehicle import (SCENARIO_EXECUTING, SCENARIO_FINISHED, SCENARIO_STOPPED, SCENARIO_WAITING,
-                                    ArmedChanged, ItemReached, ModeChanged, StatusText, Vehicle)
+from marv_autopilot.types import CommandSource, DbwStatus, NavState, ScenarioState, UnitState
+from marv_autopilot.vehicle import ArmedChanged, ItemReached, ModeChanged, StatusText, Vehicle
 from sitl.dynamics import VesselSim
 
 HOME = (57.7, 11.65)
@@ -139,12 +138,23 @@ def test_arming_asks_for_control_and_arms_only_when_12v_auto_is_on_with_the_acu_
     h = ready()
     assert h.vehicle.request_arm(True).ok
     h.run(1.0)
-    assert h.out.want_control and not h.out.armed and h.out.scenario_state == SCENARIO_WAITING
+    assert h.out.want_control and not h.out.armed and h.out.scenario_state == ScenarioState.WAITING
     assert h.dbw.sources["NCU"] == CommandSource.ACU
     h.operator_auto = True
     h.run(0.04)
-    assert h.out.armed and h.out.scenario_state == SCENARIO_EXECUTING
+    assert h.out.armed and h.out.scenario_state == ScenarioState.EXECUTING
     assert ArmedChanged(True) in h.events
+
+
+def test_a_failsafe_while_waiting_for_12v_auto_shows_fault_not_waiting():
+    h = ready()
+    assert h.vehicle.request_arm(True).ok
+    h.run(1.0)
+    assert h.out.scenario_state == ScenarioState.WAITING
+    h.dbw.units["NCU"] = UnitState.ER   # a DbW failure before the operator engaged 12 V Auto
+    h.run(0.1)
+    assert h.out.want_control and not h.dbw.auto_12v and h.out.failsafe
+    assert h.out.scenario_state == ScenarioState.FAULT
 
 
 def test_prearm_failures_name_each_reason_and_refuse_arming():
@@ -267,10 +277,10 @@ def test_mavlink_disarm_with_12v_auto_on_keeps_sending_zero_commands():
     h.run(0.5)
     assert not h.out.armed and h.out.want_control and h.dbw.auto_12v
     assert h.out.command.throttle_pct == 0.0 and h.out.command.steering_deg == 0.0
-    assert h.out.scenario_state == SCENARIO_FINISHED
+    assert h.out.scenario_state == ScenarioState.FINISHED
     h.operator_auto = False
     h.run(0.1)
-    assert not h.out.want_control and h.out.scenario_state == SCENARIO_STOPPED
+    assert not h.out.want_control and h.out.scenario_state == ScenarioState.STOPPED
 
 
 def test_navigation_loss_in_auto_holds_and_recovers_the_report():
@@ -294,11 +304,11 @@ def test_ocu_start_scenario_arms_and_starts_the_loaded_mission():
     h.dbw.start_requested = 7
     h.run(0.5)
     assert h.dbw.start_requested is None            # consumed
-    assert h.out.mode == AUTO and h.out.want_control and h.out.scenario_state == SCENARIO_WAITING
+    assert h.out.mode == AUTO and h.out.want_control and h.out.scenario_state == ScenarioState.WAITING
     h.operator_auto = True
     assert h.run(150.0, until=lambda h: h.out.mission_state == 5)
     assert h.reached() == [2, 4, 6, 8] and h.out.mode == HOLD
-    assert h.out.scenario_state == SCENARIO_FINISHED
+    assert h.out.scenario_state == ScenarioState.FINISHED
 
 
 def test_ocu_start_of_another_scenario_is_refused_with_a_notification():
