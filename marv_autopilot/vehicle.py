@@ -33,7 +33,7 @@ from marv_autopilot.guidance.base import GuidanceOutput, Point
 from marv_autopilot.limits import Limiter
 from marv_autopilot.mission import RALLY_POINT, MissionItem, MissionType, validate_mission
 from marv_autopilot.model import VesselModel
-from marv_autopilot.modes import AUTO, GUIDED, HOLD, INITIALISING, LOITER, MANUAL, RTL, Idle, Steer, make_modes
+from marv_autopilot.modes import Idle, ModeNumber, Steer, make_modes
 from marv_autopilot.params import ParamStore
 from marv_autopilot.sequencer import Completed, MissionState, Reached, Sequencer, SetHome, Text
 from marv_autopilot.types import ZERO_COMMAND, ActuatorCommand, CommandSource, DbwStatus, NavState, ScenarioState
@@ -146,7 +146,7 @@ class Vehicle:
         params.subscribe(self._on_param)
         self.model = model
         self.modes = make_modes()
-        self.mode = INITIALISING
+        self.mode = ModeNumber.INITIALISING
         self.home: tuple[float, float, float] | None = None
         self.frame: LocalFrame | None = None
         self.missions: dict[int, list[MissionItem]] = {int(m): [] for m in MissionType}
@@ -252,7 +252,7 @@ class Vehicle:
     # --- checks ------------------------------------------------------------------------
     def arming_state(self) -> arming.ArmingState:
         return arming.ArmingState(
-            position_ok=self.position_ok, dbw=self.dbw, auto_selected=self.mode == AUTO,
+            position_ok=self.position_ok, dbw=self.dbw, auto_selected=self.mode == ModeNumber.AUTO,
             mission_loaded=self.sequencer.state != MissionState.NO_MISSION, params=self.params,
             model=self.model, fence=self.fence, position=self.position if self.position_ok else None)
 
@@ -345,7 +345,7 @@ class Vehicle:
             return Result("FAILED", "no mission loaded")
         if first is not None and not 1 <= first <= self.sequencer.total:
             return Result("DENIED", f"item {first} is not in the mission")
-        if self.mode == AUTO and self.sequencer.state == MissionState.ACTIVE and first is None:
+        if self.mode == ModeNumber.AUTO and self.sequencer.state == MissionState.ACTIVE and first is None:
             return ACCEPTED
         if first is not None:
             self.sequencer.set_current(first, self.position if self.position_ok else None, t)
@@ -353,7 +353,7 @@ class Vehicle:
                 return ACCEPTED
         elif self.sequencer.state == MissionState.COMPLETE:
             self.sequencer.set_current(1, None, t)
-        return self._set_mode(AUTO, t, requested=True)
+        return self._set_mode(ModeNumber.AUTO, t, requested=True)
 
     def set_mission_current(self, seq: int, t: float | None = None) -> Result:
         t = self._now(t)
@@ -384,9 +384,9 @@ class Vehicle:
             seq = self.sequencer.current
             self.sequencer.load(list(items))
             self.guidance.reset()
-            if self.sequencer.state == MissionState.NO_MISSION and self.mode == AUTO:
-                self._set_mode(HOLD, t, reason="Mission cleared: HOLD")
-            elif running and self.mode == AUTO and self.position_ok:
+            if self.sequencer.state == MissionState.NO_MISSION and self.mode == ModeNumber.AUTO:
+                self._set_mode(ModeNumber.HOLD, t, reason="Mission cleared: HOLD")
+            elif running and self.mode == ModeNumber.AUTO and self.position_ok:
                 self.sequencer.start(t, self.position, self.frame, min(max(seq, 1), self.sequencer.total))
         return ACCEPTED
 
@@ -398,11 +398,11 @@ class Vehicle:
             return Result("DENIED", f"invalid speed {speed}")
         if not self.position_ok:
             return Result("FAILED", "GUIDED requires a position estimate")
-        guided = self.modes[GUIDED]
+        guided = self.modes[ModeNumber.GUIDED]
         guided.set_target(self, self.frame.to_ned(lat, lon), speed if speed and speed > 0 else None)
-        if self.mode != GUIDED:
+        if self.mode != ModeNumber.GUIDED:
             self.guided_target_fresh = True
-            result = self._set_mode(GUIDED, t, requested=True)
+            result = self._set_mode(ModeNumber.GUIDED, t, requested=True)
             if not result.ok:
                 return result
         self.guidance.reset()
@@ -412,9 +412,9 @@ class Vehicle:
         if not (isinstance(speed, (int, float)) and math.isfinite(speed)) or speed <= 0 \
                 or speed > self.params["MARV_SPEED_MAX"]:
             return Result("DENIED", f"speed {speed} m/s outside 0..{self.params['MARV_SPEED_MAX']:g}")
-        if self.mode == AUTO or self.sequencer.state == MissionState.ACTIVE:
+        if self.mode == ModeNumber.AUTO or self.sequencer.state == MissionState.ACTIVE:
             self.sequencer.speed = float(speed)
-        self.modes[GUIDED].speed = float(speed)
+        self.modes[ModeNumber.GUIDED].speed = float(speed)
         return ACCEPTED
 
     def set_home(self, lat: float, lon: float, alt: float = 0.0, use_current: bool = False,
@@ -459,15 +459,15 @@ class Vehicle:
         """MIS_DONE_BEHAVE: 0 HOLD, 1 LOITER (where the boat arrived), 2 ACRO (HOLD here), 3 MANUAL."""
         behave = self.params.get_int("MIS_DONE_BEHAVE")
         if behave == 1:
-            self.modes[LOITER].next_center = where
-            target = LOITER
+            self.modes[ModeNumber.LOITER].next_center = where
+            target = ModeNumber.LOITER
         elif behave == 3:
-            target = MANUAL
+            target = ModeNumber.MANUAL
         else:
-            target = HOLD
+            target = ModeNumber.HOLD
         result = self._set_mode(target, t)
         if not result.ok:
-            self._set_mode(HOLD, t)
+            self._set_mode(ModeNumber.HOLD, t)
         self._text(INFO, f"{text}: {self.modes[self.mode].name}")
 
     def report_reached_target(self) -> None:
@@ -493,7 +493,7 @@ class Vehicle:
             if scenario != WP_NAV_SCENARIO:
                 self._text(WARNING, f"OCU scenario {scenario} not supported; 7 WP_NAV is")
             else:
-                result = self._set_mode(AUTO, t, requested=True)
+                result = self._set_mode(ModeNumber.AUTO, t, requested=True)
                 if result.ok:
                     result = self.request_arm(True, t=t)
                 if not result.ok:
@@ -512,7 +512,7 @@ class Vehicle:
             self._soft_disarmed = False
             self._set_armed(False)
             self.sequencer.pause()
-            self._set_mode(MANUAL, t)
+            self._set_mode(ModeNumber.MANUAL, t)
             cause = "PDU after DbW failure" if "DBW" in self.failsafe.active else "Operator takeover"
             self._text(WARNING, f"{cause}: 12 V Auto off, MANUAL")
         self._had_auto = dbw.auto_12v
@@ -537,15 +537,15 @@ class Vehicle:
         mode = self.mode
         # positional: passing six keywords costs as much as building the record (every tick)
         decision = self.failsafe.update(t, Inputs(
-            controlling, position_ok, mode != INITIALISING and self.modes[mode].requires_position,
-            mode == AUTO, self._dbw_problems(self.dbw), self.fence_breach()))
+            controlling, position_ok, mode != ModeNumber.INITIALISING and self.modes[mode].requires_position,
+            mode == ModeNumber.AUTO, self._dbw_problems(self.dbw), self.fence_breach()))
         for severity, text in decision.texts:
             self._text(severity, text)
         if not decision.action:   # Action.NONE: the usual tick
             return decision
-        if decision.action == Action.RTL and self.mode != RTL:
+        if decision.action == Action.RTL and self.mode != ModeNumber.RTL:
             self.sequencer.pause()
-            if not self._set_mode(RTL, t).ok:
+            if not self._set_mode(ModeNumber.RTL, t).ok:
                 self._failsafe_hold(t)
         elif decision.action in (Action.HOLD, Action.DISARM):
             self._failsafe_hold(t)
@@ -562,9 +562,9 @@ class Vehicle:
         return self._dbw_found
 
     def _failsafe_hold(self, t: float) -> None:
-        if self.mode not in (HOLD, MANUAL, INITIALISING):
+        if self.mode not in (ModeNumber.HOLD, ModeNumber.MANUAL, ModeNumber.INITIALISING):
             self.sequencer.pause()
-            self._set_mode(HOLD, t)
+            self._set_mode(ModeNumber.HOLD, t)
 
     def _scenario_state(self) -> ScenarioState:
         finished = self._soft_disarmed or self.sequencer.state == _COMPLETE
@@ -577,8 +577,8 @@ class Vehicle:
         self.dbw = dbw
         self._update_nav(t, nav)
         position_ok = self.position_ok   # nav, t and frame stay as they are until the mode has run
-        if self.mode == INITIALISING and position_ok:
-            self._set_mode(MANUAL, t)
+        if self.mode == ModeNumber.INITIALISING and position_ok:
+            self._set_mode(ModeNumber.MANUAL, t)
         self._handle_ocu(t, dbw)
         self._interlock(t, dbw)
         decision = self._failsafes(t, position_ok)
@@ -628,5 +628,5 @@ class Vehicle:
                 else:
                     self.set_home(event.lat, event.lon, event.alt)
             elif isinstance(event, Completed):
-                if self.mode == AUTO:
+                if self.mode == ModeNumber.AUTO:
                     self.mission_done_behaviour(t, self.position, "Mission complete")

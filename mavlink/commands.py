@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from marv_autopilot.mission import GLOBAL_FRAMES
+from marv_autopilot.modes import ModeNumber
 from mavlink import heartbeat as hb
 from mavlink.core import Out, Sender, reply, statustext
 from mavlink.dialect import MAV_RESULT_CODES, mav
@@ -26,7 +27,7 @@ RETRY_S = 3.0
 ARM_FORCE_MAGIC = 21196
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
 UNSUPPORTED_MAV_FRAME = 9
-STANDARD_TO_CUSTOM = {1: hb.LOITER, 5: hb.RTL, 6: hb.AUTO}
+STANDARD_TO_CUSTOM = {1: ModeNumber.LOITER, 5: ModeNumber.RTL, 6: ModeNumber.AUTO}
 LATLON_IGNORED = 0b11   # SET_POSITION_TARGET type_mask bits "ignore x" and "ignore y"
 
 
@@ -186,7 +187,7 @@ class CommandService:
         return self._result(cmd, self.vehicle.start_mission(), sender, "Mission start: ")
 
     def _rtl(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
-        return self._mode(float(hb.RTL), cmd, sender, t)
+        return self._mode(float(ModeNumber.RTL), cmd, sender, t)
 
     def _set_current(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
         seq = cmd.p[0]
@@ -217,7 +218,7 @@ class CommandService:
             return [command_ack(cmd.command, DENIED, sender)]
         speed, flags = cmd.p[0], cmd.p[1]
         change_mode = _finite(flags) and int(flags) & mav.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
-        if int(self.vehicle.mode) != hb.GUIDED and not change_mode:
+        if int(self.vehicle.mode) != ModeNumber.GUIDED and not change_mode:
             return [command_ack(cmd.command, DENIED, sender)]   # ArduPilot: only in GUIDED unless asked
         speed_arg = float(speed) if _finite(speed) and speed > 0 else None
         return self._result(cmd, self.vehicle.goto(cmd.lat, cmd.lon, speed=speed_arg), sender, "Go-to: ")
@@ -316,7 +317,7 @@ class CommandService:
     # --- messages -----------------------------------------------------------------------------
     def _position_target(self, msg: Any, t: float) -> list[Out]:
         """SET_POSITION_TARGET_GLOBAL_INT: a new GUIDED target; ignored in other modes (no reply defined)."""
-        if int(self.vehicle.mode) != hb.GUIDED or msg.type_mask & LATLON_IGNORED == LATLON_IGNORED:
+        if int(self.vehicle.mode) != ModeNumber.GUIDED or msg.type_mask & LATLON_IGNORED == LATLON_IGNORED:
             return []
         if msg.coordinate_frame not in GLOBAL_FRAMES:
             return []

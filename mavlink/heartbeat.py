@@ -14,20 +14,15 @@ from pathlib import Path
 from typing import Any
 
 import marv_autopilot
+from marv_autopilot.modes import ModeNumber
 from mavlink.dialect import mav
 
-# Rover custom-mode numbers
-MANUAL, ACRO, STEERING, HOLD, LOITER, FOLLOW, SIMPLE, DOCK, CIRCLE = 0, 1, 3, 4, 5, 6, 7, 8, 9
-AUTO, RTL, SMART_RTL, GUIDED, INITIALISING = 10, 11, 12, 15, 16
-MODE_NAMES: dict[int, str] = {
-    MANUAL: "MANUAL", ACRO: "ACRO", STEERING: "STEERING", HOLD: "HOLD", LOITER: "LOITER",
-    FOLLOW: "FOLLOW", SIMPLE: "SIMPLE", DOCK: "DOCK", CIRCLE: "CIRCLE", AUTO: "AUTO", RTL: "RTL",
-    SMART_RTL: "SMART_RTL", GUIDED: "GUIDED", INITIALISING: "INITIALISING",
-}
-GUIDED_FLAG_MODES = frozenset({AUTO, GUIDED, LOITER, RTL, SMART_RTL, FOLLOW, CIRCLE, DOCK})
-MANUAL_FLAG_MODES = frozenset({MANUAL, ACRO, STEERING, INITIALISING})
+MODE_NAMES: dict[int, str] = {int(m): m.name for m in ModeNumber}
+GUIDED_FLAG_MODES = frozenset({ModeNumber.AUTO, ModeNumber.GUIDED, ModeNumber.LOITER, ModeNumber.RTL,
+                               ModeNumber.SMART_RTL, ModeNumber.FOLLOW, ModeNumber.CIRCLE, ModeNumber.DOCK})
+MANUAL_FLAG_MODES = frozenset({ModeNumber.MANUAL, ModeNumber.ACRO, ModeNumber.STEERING, ModeNumber.INITIALISING})
 # standard modes (MAVLink standard_modes): the rest are NON_STANDARD
-STANDARD_MODE = {LOITER: 1, RTL: 5, AUTO: 6}
+STANDARD_MODE = {ModeNumber.LOITER: 1, ModeNumber.RTL: 5, ModeNumber.AUTO: 6}
 
 CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
                 | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
@@ -79,7 +74,7 @@ def base_mode(mode: int, armed: bool) -> int:
         flags |= mav.MAV_MODE_FLAG_GUIDED_ENABLED
     if mode in MANUAL_FLAG_MODES:
         flags |= mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
-    if armed and mode != INITIALISING:
+    if armed and mode != ModeNumber.INITIALISING:
         flags |= mav.MAV_MODE_FLAG_SAFETY_ARMED
     return flags
 
@@ -88,9 +83,9 @@ def system_status(mode: int, failsafe: bool) -> int:
     """CRITICAL under any failsafe, CALIBRATING while initialising, STANDBY in HOLD, else ACTIVE."""
     if failsafe:
         return mav.MAV_STATE_CRITICAL
-    if mode == INITIALISING:
+    if mode == ModeNumber.INITIALISING:
         return mav.MAV_STATE_CALIBRATING
-    if mode == HOLD:
+    if mode == ModeNumber.HOLD:
         return mav.MAV_STATE_STANDBY
     return mav.MAV_STATE_ACTIVE
 
@@ -119,14 +114,14 @@ def autopilot_version(identity: Identity) -> Any:
 
 def selectable_modes(implemented: list[int]) -> list[int]:
     """The modes offered in AVAILABLE_MODES: the vehicle's, INITIALISING last (not selectable)."""
-    return [m for m in implemented if m != INITIALISING] + [INITIALISING]
+    return [m for m in implemented if m != ModeNumber.INITIALISING] + [ModeNumber.INITIALISING]
 
 
 def available_modes(modes: list[int]) -> list[Any]:
     """One AVAILABLE_MODES per mode, mode_index from 1, as the standard-modes service wants."""
     out = []
     for i, m in enumerate(modes, 1):
-        props = mav.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE if m == INITIALISING else 0
+        props = mav.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE if m == ModeNumber.INITIALISING else 0
         out.append(mav.MAVLink_available_modes_message(len(modes), i, STANDARD_MODE.get(m, 0), m, props,
                                                       MODE_NAMES[m].encode()))
     return out

@@ -9,6 +9,7 @@ from dataclasses import replace
 import pytest
 
 from marv_autopilot.mission import home_item, waypoint
+from marv_autopilot.modes import ModeNumber
 from marv_autopilot.types import ActuatorCommand, DbwStatus, NavState, UnitState
 from mavlink import heartbeat as hb
 from mavlink.core import statustext
@@ -21,27 +22,27 @@ F = mav
 
 
 @pytest.mark.parametrize("mode,armed,expected", [
-    (hb.MANUAL, False, F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | F.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED),
-    (hb.HOLD, True, F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | F.MAV_MODE_FLAG_SAFETY_ARMED),
-    (hb.AUTO, True, F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | F.MAV_MODE_FLAG_GUIDED_ENABLED | F.MAV_MODE_FLAG_SAFETY_ARMED),
-    (hb.RTL, False, F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | F.MAV_MODE_FLAG_GUIDED_ENABLED),
-    (hb.LOITER, False, F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | F.MAV_MODE_FLAG_GUIDED_ENABLED),
-    (hb.GUIDED, False, F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | F.MAV_MODE_FLAG_GUIDED_ENABLED),
-    (hb.INITIALISING, True, F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | F.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED),
+    (ModeNumber.MANUAL, False, F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | F.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED),
+    (ModeNumber.HOLD, True, F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | F.MAV_MODE_FLAG_SAFETY_ARMED),
+    (ModeNumber.AUTO, True, F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | F.MAV_MODE_FLAG_GUIDED_ENABLED | F.MAV_MODE_FLAG_SAFETY_ARMED),
+    (ModeNumber.RTL, False, F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | F.MAV_MODE_FLAG_GUIDED_ENABLED),
+    (ModeNumber.LOITER, False, F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | F.MAV_MODE_FLAG_GUIDED_ENABLED),
+    (ModeNumber.GUIDED, False, F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | F.MAV_MODE_FLAG_GUIDED_ENABLED),
+    (ModeNumber.INITIALISING, True, F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | F.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED),
 ])
 def test_base_mode_flags_follow_ardupilot_rover(mode, armed, expected):
     assert hb.base_mode(mode, armed) == expected
 
 
 def test_system_status_is_critical_under_failsafe_calibrating_initialising_standby_in_hold():
-    assert hb.system_status(hb.AUTO, True) == F.MAV_STATE_CRITICAL
-    assert hb.system_status(hb.INITIALISING, False) == F.MAV_STATE_CALIBRATING
-    assert hb.system_status(hb.HOLD, False) == F.MAV_STATE_STANDBY
-    assert hb.system_status(hb.AUTO, False) == F.MAV_STATE_ACTIVE
+    assert hb.system_status(ModeNumber.AUTO, True) == F.MAV_STATE_CRITICAL
+    assert hb.system_status(ModeNumber.INITIALISING, False) == F.MAV_STATE_CALIBRATING
+    assert hb.system_status(ModeNumber.HOLD, False) == F.MAV_STATE_STANDBY
+    assert hb.system_status(ModeNumber.AUTO, False) == F.MAV_STATE_ACTIVE
 
 
 def test_heartbeat_says_surface_boat_ardupilot_with_the_rover_mode_number():
-    msg = hb.heartbeat(hb.GUIDED, True, False)
+    msg = hb.heartbeat(ModeNumber.GUIDED, True, False)
     assert (msg.type, msg.autopilot, msg.custom_mode, msg.mavlink_version) == (11, 3, 15, 3)
 
 

@@ -6,10 +6,14 @@ import pytest
 
 from marv_autopilot.geo import LocalFrame
 from marv_autopilot.model import THESIS_MODEL
-from marv_autopilot.modes import AUTO, GUIDED, HOLD, INITIALISING, LOITER, MANUAL, RTL, Idle, LoiterBehaviour, Steer, make_modes
+from marv_autopilot.modes import Idle, LoiterBehaviour, ModeNumber, Steer, make_modes
 from marv_autopilot.params import ParamStore
 from marv_autopilot.types import DbwStatus, NavState
 from marv_autopilot.vehicle import Vehicle
+
+MANUAL, HOLD, LOITER, AUTO, RTL, GUIDED, INITIALISING = (
+    ModeNumber.MANUAL, ModeNumber.HOLD, ModeNumber.LOITER, ModeNumber.AUTO, ModeNumber.RTL, ModeNumber.GUIDED,
+    ModeNumber.INITIALISING)
 
 FRAME = LocalFrame(57.7, 11.65)
 

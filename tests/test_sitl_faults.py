@@ -21,13 +21,15 @@ from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
 from marv_autopilot.geo import wrap_pi
 from marv_autopilot.mission import (FENCE_POLYGON_INCLUSION, FRAME_GLOBAL_INT, MissionItem, MissionType, home_item,
                                     waypoint)
+from marv_autopilot.modes import ModeNumber
 from marv_autopilot.types import NavSource
 from marv_autopilot.vehicle import ItemReached, StatusText
 from sitl.dbw import UnitMode
 from sitl.ins import Fault
 from sitl.operator import parse_event
 
-MANUAL, HOLD, LOITER, AUTO, RTL, GUIDED = 0, 4, 5, 10, 11, 15
+MANUAL, HOLD, LOITER, AUTO, RTL, GUIDED = (
+    ModeNumber.MANUAL, ModeNumber.HOLD, ModeNumber.LOITER, ModeNumber.AUTO, ModeNumber.RTL, ModeNumber.GUIDED)
 MAV_STATE_CRITICAL = 5
 PREARM_CHECK = 1 << 28   # SYS_STATUS health bit: pre-arm checks pass
 

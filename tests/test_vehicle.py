@@ -16,6 +16,7 @@ import pytest
 from marv_autopilot.geo import LocalFrame
 from marv_autopilot.mission import DO_SET_HOME, MissionItem, change_speed, home_item, waypoint
 from marv_autopilot.model import THESIS_MODEL
+from marv_autopilot.modes import ModeNumber
 from marv_autopilot.params import ParamStore
 from marv_autopilot.types import CommandSource, DbwStatus, NavState, ScenarioState, UnitState
 from marv_autopilot.vehicle import ArmedChanged, ItemReached, ModeChanged, StatusText, Vehicle
@@ -23,7 +24,9 @@ from sitl.dynamics import VesselSim
 
 HOME = (57.7, 11.65)
 FRAME = LocalFrame(*HOME)
-MANUAL, HOLD, LOITER, AUTO, RTL, GUIDED, INITIALISING = 0, 4, 5, 10, 11, 15, 16
+MANUAL, HOLD, LOITER, AUTO, RTL, GUIDED, INITIALISING = (
+    ModeNumber.MANUAL, ModeNumber.HOLD, ModeNumber.LOITER, ModeNumber.AUTO, ModeNumber.RTL, ModeNumber.GUIDED,
+    ModeNumber.INITIALISING)
 DT = 0.02
 
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from marv_autopilot.modes.base import IDLE, Demand, LoiterBehaviour, Mode, Steer
-from marv_autopilot.sequencer import Drift, FollowLeg, LoiterAt, MissionState
+from marv_autopilot.modes.base import IDLE, Demand, LoiterBehaviour, Mode, ModeNumber, Steer
+from marv_autopilot.sequencer import FollowLeg, LoiterAt, MissionState
 
 if TYPE_CHECKING:
     from marv_autopilot.vehicle import Vehicle
@@ -15,9 +15,8 @@ _WAITING = frozenset({MissionState.NOT_STARTED, MissionState.PAUSED})   # built 
 
 
 class Auto(Mode):
-    number, name = 10, "AUTO"
+    number = ModeNumber.AUTO
     requires_position = True
-    is_autopilot = True
 
     def __init__(self) -> None:
         self.behaviour = LoiterBehaviour()
@@ -52,6 +51,4 @@ class Auto(Mode):
             return Steer(out.speed_ref, out.heading_ref, out)
         if isinstance(directive, LoiterAt):
             return self.behaviour.update(v, t, directive.center, directive.radius, v.params["LOIT_SPEED"])
-        if isinstance(directive, Drift):
-            return IDLE
-        return IDLE
+        return IDLE   # Drift (NAV_DELAY), or the mission has just ended

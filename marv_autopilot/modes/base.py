@@ -8,6 +8,7 @@ sequencer and the vehicle's loiter behaviour; modes never produce actuator value
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -16,6 +17,26 @@ from marv_autopilot.guidance.base import GuidanceOutput, Leg, Point
 
 if TYPE_CHECKING:
     from marv_autopilot.vehicle import Vehicle
+
+
+class ModeNumber(enum.IntEnum):
+    """ArduPilot Rover's custom-mode numbers (its ``Mode::Number``), the ones MARV runs and the rest
+    a ground station may name; HEARTBEAT, SET_MODE and AVAILABLE_MODES carry these."""
+
+    MANUAL = 0
+    ACRO = 1
+    STEERING = 3
+    HOLD = 4
+    LOITER = 5
+    FOLLOW = 6
+    SIMPLE = 7
+    DOCK = 8
+    CIRCLE = 9
+    AUTO = 10
+    RTL = 11
+    SMART_RTL = 12
+    GUIDED = 15
+    INITIALISING = 16
 
 
 @dataclass(slots=True)   # not frozen: one per control tick, and a frozen one costs five times as much to build
@@ -37,12 +58,14 @@ IDLE = Idle()
 
 
 class Mode:
-    number: int = -1
-    name: str = ""
+    number: ModeNumber
     requires_position = False
     allows_arming = True
-    is_autopilot = False
     user_selectable = True
+
+    @property
+    def name(self) -> str:
+        return self.number.name
 
     def enter(self, v: "Vehicle", t: float) -> str | None:
         """None if the mode can start now, else the reason it refuses."""

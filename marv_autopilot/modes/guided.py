@@ -5,16 +5,15 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from marv_autopilot.guidance.base import Leg, Point
-from marv_autopilot.modes.base import Demand, LoiterBehaviour, Mode, Steer
+from marv_autopilot.modes.base import Demand, LoiterBehaviour, Mode, ModeNumber, Steer
 
 if TYPE_CHECKING:
     from marv_autopilot.vehicle import Vehicle
 
 
 class Guided(Mode):
-    number, name = 15, "GUIDED"
+    number = ModeNumber.GUIDED
     requires_position = True
-    is_autopilot = True
 
     def __init__(self) -> None:
         self.target: Point | None = None

@@ -1,7 +1,7 @@
 """HOLD: zero throttle, steering centred; the boat drifts (the default failsafe action)."""
 
-from marv_autopilot.modes.base import Mode
+from marv_autopilot.modes.base import Mode, ModeNumber
 
 
 class Hold(Mode):
-    number, name = 4, "HOLD"
+    number = ModeNumber.HOLD

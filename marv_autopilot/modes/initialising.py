@@ -1,9 +1,9 @@
 """INITIALISING: from boot until the estimator gives a trusted state; not selectable."""
 
-from marv_autopilot.modes.base import Mode
+from marv_autopilot.modes.base import Mode, ModeNumber
 
 
 class Initialising(Mode):
-    number, name = 16, "INITIALISING"
+    number = ModeNumber.INITIALISING
     allows_arming = False
     user_selectable = False

@@ -5,16 +5,15 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from marv_autopilot.guidance.base import Point
-from marv_autopilot.modes.base import Demand, LoiterBehaviour, Mode
+from marv_autopilot.modes.base import Demand, LoiterBehaviour, Mode, ModeNumber
 
 if TYPE_CHECKING:
     from marv_autopilot.vehicle import Vehicle
 
 
 class Loiter(Mode):
-    number, name = 5, "LOITER"
+    number = ModeNumber.LOITER
     requires_position = True
-    is_autopilot = True
 
     def __init__(self) -> None:
         self.center: Point | None = None

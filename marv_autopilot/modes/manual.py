@@ -1,7 +1,7 @@
 """MANUAL: the operator rides; the autopilot commands nothing."""
 
-from marv_autopilot.modes.base import Mode
+from marv_autopilot.modes.base import Mode, ModeNumber
 
 
 class Manual(Mode):
-    number, name = 0, "MANUAL"
+    number = ModeNumber.MANUAL

@@ -6,17 +6,16 @@ from typing import TYPE_CHECKING
 
 from marv_autopilot.geo import distance
 from marv_autopilot.guidance.base import Leg, Point
-from marv_autopilot.modes.base import IDLE, Demand, Mode, Steer
+from marv_autopilot.modes.base import IDLE, Demand, Mode, ModeNumber, Steer
 
 if TYPE_CHECKING:
     from marv_autopilot.vehicle import Vehicle
 
 
 class Rtl(Mode):
-    number, name = 11, "RTL"
+    number = ModeNumber.RTL
     requires_position = True
     allows_arming = False
-    is_autopilot = True
 
     def __init__(self) -> None:
         self.target: Point | None = None
