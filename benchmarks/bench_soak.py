@@ -19,8 +19,9 @@ import sys
 import time
 from pathlib import Path
 
-from marv_autopilot.app.sitl_runner import MISSION_COMPLETE, Sitl, SitlOptions
+from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
 from marv_autopilot.mission import DO_JUMP, NAV_WAYPOINT, MissionItem
+from marv_autopilot.sequencer import MissionState
 
 ROOT = Path(__file__).resolve().parents[1]
 AUTO = 10
@@ -86,7 +87,7 @@ def main() -> int:
         was_auto = auto
         if sitl.vehicle.failsafes_active:
             failsafe_s += step_s
-        completed = completed or out.mission_state == MISSION_COMPLETE
+        completed = completed or out.mission_state == MissionState.COMPLETE
         if sitl.t >= next_sample:
             next_sample += args.sample
             samples.append((sitl.t, rss_mib()))

@@ -28,12 +28,11 @@ import enum
 from dataclasses import dataclass
 from typing import Mapping
 
+from marv_autopilot.types import Severity
+
 PRIORITY = ("LOOP", "DBW", "EKF", "FENCE", "GCS")
 LOOP_RECOVER_S = 1.0      # the loop must keep time this long before LOOP clears
 LOOP_MIN_PERIODS = 1.5    # a gap is never shorter than this many control periods
-
-# MAV_SEVERITY
-CRITICAL, INFO = 2, 6
 
 
 class Action(enum.IntEnum):
@@ -159,8 +158,8 @@ class FailsafeManager:
             return QUIET   # the usual tick: nothing active before or now
         entered = tuple(n for n in PRIORITY if n in found and n not in self.active)
         cleared = tuple(n for n in PRIORITY if n in self.active and n not in found)
-        texts = [(CRITICAL, f"Failsafe: {found[n]}") for n in entered]
-        texts += [(INFO, f"Failsafe cleared: {n}") for n in cleared]
+        texts = [(Severity.CRITICAL, f"Failsafe: {found[n]}") for n in entered]
+        texts += [(Severity.INFO, f"Failsafe cleared: {n}") for n in cleared]
         self.active = {n: found[n] for n in PRIORITY if n in found}
         action = Action.NONE
         if entered and inputs.controlling:

@@ -27,9 +27,8 @@ import pymap3d
 
 from marv_autopilot.mission import (
     DO_CHANGE_SPEED, DO_JUMP, FENCE_CIRCLE_EXCLUSION, FENCE_CIRCLE_INCLUSION, FENCE_POLYGON_EXCLUSION,
-    FENCE_POLYGON_INCLUSION, FENCE_RETURN_POINT, FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT,
-    FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_GLOBAL_TERRAIN_ALT, FRAME_GLOBAL_TERRAIN_ALT_INT, GLOBAL_FRAMES,
-    NAV_WAYPOINT, RALLY_POINT, MissionItem, MissionType, change_speed, home_item, validate_item,
+    FENCE_POLYGON_INCLUSION, FENCE_RETURN_POINT, FLOAT_FRAME, FRAME_GLOBAL, FRAME_GLOBAL_INT,
+    FRAME_GLOBAL_RELATIVE_ALT_INT, GLOBAL_FRAMES, INT_FRAME, NAV_WAYPOINT, RALLY_POINT, MissionItem, MissionType, change_speed, home_item, validate_item,
     validate_mission, waypoint,
 )
 from marv_autopilot.storage import atomic_write_text
@@ -50,10 +49,6 @@ MAX_COURSE_OFFSET_M = 100_000.0
 MAX_LEG_SPEED = 20.0
 MAX_RADIUS = 1000.0
 
-# file frame (float degrees) <-> item frame (degE7)
-_TO_INT_FRAME = {FRAME_GLOBAL: FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT: FRAME_GLOBAL_RELATIVE_ALT_INT,
-                 FRAME_GLOBAL_TERRAIN_ALT: FRAME_GLOBAL_TERRAIN_ALT_INT}
-_TO_FILE_FRAME = {v: k for k, v in _TO_INT_FRAME.items()}
 
 _PLAN_FIRMWARE = 3   # MAV_AUTOPILOT_ARDUPILOTMEGA: the identity the boat presents
 _PLAN_VEHICLE = 11   # MAV_TYPE_SURFACE_BOAT
@@ -145,7 +140,7 @@ def _item(seq: int, command: int, frame: int, params: list[float], autocontinue:
     """An item from file values (float degrees in a file frame)."""
     if autocontinue not in (0, 1) or current not in (0, 1):
         raise MissionFileError(f"{where}: autocontinue and current must be 0 or 1, are {autocontinue} and {current}")
-    frame = _TO_INT_FRAME.get(frame, frame)
+    frame = INT_FRAME.get(frame, frame)
     p5 = _finite(params[4], "param5/latitude", where)
     p6 = _finite(params[5], "param6/longitude", where)
     if frame in GLOBAL_FRAMES:
@@ -319,7 +314,7 @@ def format_wpl(plan: MissionPlan) -> str:
         raise MissionFileError("QGC WPL holds no fence or rally points; write a .plan instead")
     lines = ["QGC WPL 110"]
     for item in plan.items:
-        frame = _TO_FILE_FRAME.get(item.frame, item.frame)
+        frame = FLOAT_FRAME.get(item.frame, item.frame)
         lat, lon = _from_x(item.x, item.frame), _from_x(item.y, item.frame)
         pos = (f"{lat:.7f}", f"{lon:.7f}") if item.frame in GLOBAL_FRAMES else (_num(lat), _num(lon))
         lines.append("\t".join([str(item.seq), str(item.current), str(frame), str(item.command),
@@ -478,7 +473,7 @@ def format_plan(plan: MissionPlan) -> str:
     """The plan as QGroundControl writes it (home as plannedHomePosition, not as an item)."""
     items = []
     for item in plan.items[1:]:
-        frame = _TO_FILE_FRAME.get(item.frame, item.frame)
+        frame = FLOAT_FRAME.get(item.frame, item.frame)
         params = [item.param1, item.param2, item.param3, item.param4,
                   _from_x(item.x, item.frame), _from_x(item.y, item.frame), item.z]
         items.append({

@@ -20,6 +20,7 @@ from marv_autopilot.mission import (CONDITION_DELAY, CONDITION_DISTANCE, DO_CHAN
                                     DO_SET_HOME, NAV_COMMANDS, NAV_DELAY, NAV_LOITER_TIME,
                                     NAV_LOITER_UNLIM, NAV_RETURN_TO_LAUNCH, NAV_WAYPOINT, MissionItem)
 from marv_autopilot.params import ParamStore
+from marv_autopilot.types import Severity
 
 
 class MissionState(enum.IntEnum):
@@ -86,8 +87,9 @@ class Completed:
 
 SequencerEvent = Reached | Text | SetHome | Completed
 
-MAV_SEVERITY_WARNING = 4
-MAV_SEVERITY_INFO = 6
+def rtl_speed(params: ParamStore) -> float:
+    """The speed home, for RTL and NAV_RETURN_TO_LAUNCH alike: RTL_SPEED, or CRUISE_SPEED when it is 0."""
+    return params["RTL_SPEED"] or params["CRUISE_SPEED"]
 
 
 class Sequencer:
@@ -194,7 +196,7 @@ class Sequencer:
         elif item.command == DO_SET_HOME:
             self.events.append(SetHome(item.param1 == 1, item.lat, item.lon, item.z))
         else:
-            self.events.append(Text(MAV_SEVERITY_WARNING, f"Skipped unsupported mission item {item.seq} "
+            self.events.append(Text(Severity.WARNING, f"Skipped unsupported mission item {item.seq} "
                                                           f"(command {item.command})"))
 
     def _enter(self, seq: int, t: float) -> None:
@@ -213,7 +215,7 @@ class Sequencer:
             item = self.items[i]
             if item.command in NAV_COMMANDS:
                 if item.command == NAV_DELAY and item.param1 < 0:
-                    self.events.append(Text(MAV_SEVERITY_WARNING, f"Skipped mission item {i}: "
+                    self.events.append(Text(Severity.WARNING, f"Skipped mission item {i}: "
                                                                   "NAV_DELAY by time of day is not supported"))
                     i += 1
                     continue
@@ -240,7 +242,7 @@ class Sequencer:
             else:
                 self._run_do(item)
             i += 1
-        self.events.append(Text(MAV_SEVERITY_WARNING, "Mission stopped: DO_JUMP loop without a NAV item"))
+        self.events.append(Text(Severity.WARNING, "Mission stopped: DO_JUMP loop without a NAV item"))
         self._complete()
 
     def _complete(self) -> None:
@@ -355,7 +357,7 @@ class Sequencer:
         if key == self._leg_key:
             return self._directive
         end = self._nav_point(item, frame, pos)
-        speed = self.speed if item.command != NAV_RETURN_TO_LAUNCH else self._rtl_speed()
+        speed = self.speed if item.command != NAV_RETURN_TO_LAUNCH else rtl_speed(self.params)
         radius, nxt = self._radius(item), self._peek_next_waypoint(frame, pos)
         last = self._directive
         leg = last.leg if last is not None and last.seq == item.seq else None
@@ -366,9 +368,6 @@ class Sequencer:
         # NAV_DELAY's point, the leg follows the boat: it is worked out again at every tick
         self._leg_key = key if frame is not None and item.command != NAV_DELAY else None
         return self._directive
-
-    def _rtl_speed(self) -> float:
-        return self.params["RTL_SPEED"] or self.params["CRUISE_SPEED"]
 
     def leg_reached(self, t: float, pos: Point, frame: LocalFrame) -> None:
         """The guidance says the current NAV item's point is reached."""

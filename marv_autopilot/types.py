@@ -75,6 +75,19 @@ class CommandSource(enum.IntEnum):
     TESTING = 3
 
 
+class Severity(enum.IntEnum):
+    """MAVLink MAV_SEVERITY: how a STATUSTEXT is shown (WARNING and worse also pop up on the OCU)."""
+
+    EMERGENCY = 0
+    ALERT = 1
+    CRITICAL = 2
+    ERROR = 3
+    WARNING = 4
+    NOTICE = 5
+    INFO = 6
+    DEBUG = 7
+
+
 class ScenarioState(enum.IntEnum):
     """stateScenario 673 values (the DBC's value table), as the ROS scenario handler used them."""
 

@@ -36,10 +36,9 @@ from marv_autopilot.model import VesselModel
 from marv_autopilot.modes import Idle, ModeNumber, Steer, make_modes
 from marv_autopilot.params import ParamStore
 from marv_autopilot.sequencer import Completed, MissionState, Reached, Sequencer, SetHome, Text
-from marv_autopilot.types import ZERO_COMMAND, ActuatorCommand, CommandSource, DbwStatus, NavState, ScenarioState
+from marv_autopilot.types import (ZERO_COMMAND, ActuatorCommand, CommandSource, DbwStatus, NavState, ScenarioState,
+                                  Severity)
 
-# MAV_SEVERITY
-EMERGENCY, ALERT, CRITICAL, ERROR, WARNING, NOTICE, INFO = 0, 1, 2, 3, 4, 5, 6
 
 WP_NAV_SCENARIO = 7          # the OCU's startScenario id of waypoint navigation
 ARM_WAIT_S = 30.0            # the ACU's handler gave up waiting for 12 V Auto after 30 s
@@ -230,7 +229,7 @@ class Vehicle:
         out, self._events = self._events, []
         return out
 
-    def report(self, text: str, severity: int = 6) -> None:
+    def report(self, text: str, severity: int = Severity.INFO) -> None:
         """A message from another room (e.g. the estimator switching source) for the GCS and OCU."""
         self._text(severity, text)
 
@@ -294,7 +293,7 @@ class Vehicle:
         self.mode = number
         self._events.append(ModeChanged(number))
         if reason:
-            self._text(WARNING if not requested else INFO, reason)
+            self._text(Severity.WARNING if not requested else Severity.INFO, reason)
         return ACCEPTED
 
     def request_arm(self, arm: bool, force: bool = False, t: float | None = None) -> Result:
@@ -307,18 +306,18 @@ class Vehicle:
         if not mode.allows_arming:
             return Result("FAILED", f"Arming not allowed in {mode.name}")
         if not self.params.get_int("ARMING_CHECK"):
-            self._text(WARNING, "Arming checks disabled (ARMING_CHECK 0)")
+            self._text(Severity.WARNING, "Arming checks disabled (ARMING_CHECK 0)")
         elif not force:
             failures = self.prearm_failures()
             if failures:
                 for text in failures:
-                    self._text(CRITICAL, text)
+                    self._text(Severity.CRITICAL, text)
                 return Result("FAILED", failures[0])
         self._soft_disarmed = False
         if not self._want_control:
             self._want_control = True
             self._arm_requested_at = t
-            self._text(INFO, "Arming: engage 12 V Auto")
+            self._text(Severity.INFO, "Arming: engage 12 V Auto")
         return ACCEPTED
 
     def _disarm(self, t: float, text: str) -> Result:
@@ -337,7 +336,7 @@ class Vehicle:
             self._armed = armed
             self._events.append(ArmedChanged(armed))
             if text:
-                self._text(INFO if armed else NOTICE, text)
+                self._text(Severity.INFO if armed else Severity.NOTICE, text)
 
     def start_mission(self, first: int | None = None, t: float | None = None) -> Result:
         t = self._now(t)
@@ -468,10 +467,10 @@ class Vehicle:
         result = self._set_mode(target, t)
         if not result.ok:
             self._set_mode(ModeNumber.HOLD, t)
-        self._text(INFO, f"{text}: {self.modes[self.mode].name}")
+        self._text(Severity.INFO, f"{text}: {self.modes[self.mode].name}")
 
     def report_reached_target(self) -> None:
-        self._text(INFO, "Reached destination")
+        self._text(Severity.INFO, "Reached destination")
 
     # --- the loop ------------------------------------------------------------------------
     def _update_nav(self, t: float, nav: NavState | None) -> None:
@@ -482,7 +481,7 @@ class Vehicle:
             self._set_frame(LocalFrame(nav.lat, nav.lon))
         if self.home is None:
             self._apply_home(nav.lat, nav.lon, 0.0)
-            self._text(INFO, "Home set at the first trusted fix")
+            self._text(Severity.INFO, "Home set at the first trusted fix")
         self.position = self.frame.to_ned(nav.lat, nav.lon)
         self.sequencer.home = self.home_point
         self.guidance.observe(nav)
@@ -491,13 +490,13 @@ class Vehicle:
         if dbw.start_requested is not None:
             scenario, dbw.start_requested = dbw.start_requested, None
             if scenario != WP_NAV_SCENARIO:
-                self._text(WARNING, f"OCU scenario {scenario} not supported; 7 WP_NAV is")
+                self._text(Severity.WARNING, f"OCU scenario {scenario} not supported; 7 WP_NAV is")
             else:
                 result = self._set_mode(ModeNumber.AUTO, t, requested=True)
                 if result.ok:
                     result = self.request_arm(True, t=t)
                 if not result.ok:
-                    self._text(WARNING, f"COULD NOT START: {result.reason}")
+                    self._text(Severity.WARNING, f"COULD NOT START: {result.reason}")
         if dbw.reset_requested:
             dbw.reset_requested = False
             self._disarm(t, "OCU reset: disarmed")
@@ -514,18 +513,18 @@ class Vehicle:
             self.sequencer.pause()
             self._set_mode(ModeNumber.MANUAL, t)
             cause = "PDU after DbW failure" if "DBW" in self.failsafe.active else "Operator takeover"
-            self._text(WARNING, f"{cause}: 12 V Auto off, MANUAL")
+            self._text(Severity.WARNING, f"{cause}: 12 V Auto off, MANUAL")
         self._had_auto = dbw.auto_12v
         if self._want_control and not dbw.auto_12v and self._arm_requested_at is not None \
                 and t - self._arm_requested_at > ARM_WAIT_S:
             self._want_control = False
             self._arm_requested_at = None
-            self._text(WARNING, "Arming timed out: 12 V Auto not engaged")
+            self._text(Severity.WARNING, "Arming timed out: 12 V Auto not engaged")
         if self._armed and not latched and self._want_control and not self._soft_disarmed:
             # NCU/TCU dropped the ACU (12 V Auto falling, a unit error): never re-arm on our own
             self._soft_disarmed = True
             self.sequencer.pause()
-            self._text(WARNING, "Disarmed: NCU/TCU released the ACU")
+            self._text(Severity.WARNING, "Disarmed: NCU/TCU released the ACU")
         armed = self._want_control and latched and not self._soft_disarmed
         if armed:
             self._arm_requested_at = None

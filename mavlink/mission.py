@@ -50,8 +50,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from marv_autopilot.mission import (
-    FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_GLOBAL_TERRAIN_ALT,
-    FRAME_GLOBAL_TERRAIN_ALT_INT, GLOBAL_FRAMES, MissionError, MissionItem, MissionType, validate_item,
+    FRAME_GLOBAL, GLOBAL_FRAMES, INT_FRAME, MissionError, MissionItem, MissionType, validate_item,
     validate_mission,
 )
 from mavlink.core import Out, Sender, reply, statustext
@@ -71,8 +70,6 @@ GAP_FILL = 4            # unrequested items below a pipelined request that are s
 LIST_AGAIN_S = 2.0      # a second MISSION_REQUEST_LIST this soon, with no item asked for between: a retry
 CAPACITY = 10_000       # items per store (seq is uint16)
 MISSION_TYPES = frozenset(int(t) for t in MissionType)
-_TO_INT_FRAME = {FRAME_GLOBAL: FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT: FRAME_GLOBAL_RELATIVE_ALT_INT,
-                 FRAME_GLOBAL_TERRAIN_ALT: FRAME_GLOBAL_TERRAIN_ALT_INT}
 _RESULT_TO_ACK = {"ACCEPTED": MissionError.ACCEPTED, "DENIED": MissionError.DENIED,
                   "TEMPORARILY_REJECTED": MissionError.DENIED}
 
@@ -88,7 +85,7 @@ def item_from_msg(msg: Any, mission_type: int) -> MissionItem:
         y = int(msg.y) if math.isfinite(msg.y) else 2**31
     else:
         x, y = int(msg.x), int(msg.y)
-    return MissionItem(int(msg.seq), int(msg.command), _TO_INT_FRAME.get(frame, frame), float(msg.param1),
+    return MissionItem(int(msg.seq), int(msg.command), INT_FRAME.get(frame, frame), float(msg.param1),
                        float(msg.param2), float(msg.param3), float(msg.param4), x, y, float(msg.z),
                        int(msg.autocontinue), int(msg.current), mission_type)
 

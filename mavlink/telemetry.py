@@ -13,6 +13,7 @@ import time
 from typing import Any, Callable
 
 from marv_autopilot.modes import ModeNumber
+from marv_autopilot.sequencer import MissionState
 from marv_autopilot.types import UnitState
 from mavlink import heartbeat as hb
 from mavlink.core import Out, Sender
@@ -279,7 +280,7 @@ class Telemetry:
         v = self.vehicle
         total = mission_total(v)
         state = int(v.mission_state)
-        mode = 1 if int(v.mode) == ModeNumber.AUTO else (2 if state in (3, 4) else 0)
+        mode = 1 if int(v.mode) == ModeNumber.AUTO else (2 if state in (MissionState.ACTIVE, MissionState.PAUSED) else 0)
         return M.MAVLink_mission_current_message(int(v.mission_seq), total, state, mode)
 
     def nav_controller_output(self, t: float) -> Any | None:

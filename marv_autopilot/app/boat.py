@@ -17,6 +17,7 @@ from marv_autopilot.app.stack import AutopilotStack
 from marv_autopilot.clock import RealTimeClock
 from marv_autopilot.model import THESIS_MODEL, VesselModel
 from marv_autopilot.params import ParamStore
+from marv_autopilot.types import Severity
 
 DEFAULT_MAVLINK = ["udpout:127.0.0.1:14550", "udpin:0.0.0.0:14540"]
 
@@ -54,7 +55,7 @@ class BoatApp:
             self.sender.stop()
             raise BoatError(f"--mavlink: {exc}") from None
         for warning in self.stack.load_missions({}):
-            self.stack.vehicle.report(warning, severity=4)
+            self.stack.vehicle.report(warning, severity=Severity.WARNING)
         self.clock = RealTimeClock(1.0)
         self.period = 1.0 / params["MARV_LOOP_HZ"]
         self.ticks = 0

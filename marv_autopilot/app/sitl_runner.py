@@ -22,10 +22,10 @@ from marv_autopilot.geo import LocalFrame
 from marv_autopilot.mission import NAV_WAYPOINT, MissionType
 from marv_autopilot.model import THESIS_MODEL, VesselModel
 from marv_autopilot.params import ParamStore, load_param_file
+from marv_autopilot.sequencer import MissionState
 
 DEFAULT_MISSION = Path(__file__).resolve().parents[2] / "missions" / "thesis_course.plan"
 SIM_DT = 0.01          # dynamics and DbW units at 100 Hz
-MISSION_COMPLETE = 5   # MAVLink MISSION_STATE_COMPLETE
 WALL_LIMIT_FAILURE = "wall time limit"   # how a report says SitlOptions.wall_limit_s stopped the run
 _channels = itertools.count()
 
@@ -205,13 +205,13 @@ class Sitl:
         if control:
             out = stack.control(t)
             self.output = out
-            active = out.mission_seq if (out.armed and out.mission_state == 3) else None
+            active = out.mission_seq if (out.armed and out.mission_state == MissionState.ACTIVE) else None
             self.scorer.sample(north, east, u, active, out.speed_tracked, out.speed_ref)
             if stack.signals is not None:
                 stack.log_signals(t, {"true_north": north, "true_east": east, "true_psi": psi, "true_u": u,
                                       "true_v": v, "true_r": r, "throttle_actual_pct": throttle,
                                       "steering_actual_deg": dbw.steering_deg})
-            if self._completed_at is None and out.mission_state == MISSION_COMPLETE:
+            if self._completed_at is None and out.mission_state == MissionState.COMPLETE:
                 self._completed_at = t
             stack.communicate(t)
 

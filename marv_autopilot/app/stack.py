@@ -19,6 +19,7 @@ from marv_autopilot.mission import MissionItem, MissionType
 from marv_autopilot.mission_store import MissionStore
 from marv_autopilot.model import VesselModel
 from marv_autopilot.params import ParamStore
+from marv_autopilot.types import Severity
 from marv_autopilot.vehicle import StatusText, Vehicle, VehicleOutput
 
 
@@ -30,7 +31,7 @@ SIGNAL_COLUMNS = (
     "steering_actual_deg",
 )
 """Signal-log columns; ``true_*`` and ``*_actual_*`` are filled by the SITL only."""
-OCU_SEVERITY = 4   # MAV_SEVERITY_WARNING: what is worth a popup on the operator's panel
+OCU_SEVERITY = Severity.WARNING   # what is worth a popup on the operator's panel
 
 
 class AutopilotStack:
@@ -124,7 +125,7 @@ class AutopilotStack:
 
     def _log_error(self, message: str) -> None:
         """A full disk or a broken log file is reported, never fatal."""
-        self.vehicle.report(f"Log: {message}"[:200], severity=4)
+        self.vehicle.report(f"Log: {message}"[:200], severity=Severity.WARNING)
 
     def log_signals(self, t: float, extra: dict | None = None) -> None:
         """One signal-log row of the control tick just run (``extra``: e.g. the SITL's true state)."""

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
+from marv_autopilot.geo import wrap_pi
 from marv_autopilot.model import VesselModel
 from marv_autopilot.types import ActuatorCommand
 
@@ -40,11 +41,6 @@ _JACOBIAN = ((N, PSI), (N, U), (N, V), (E, PSI), (E, U), (E, V), (PSI, R), (U, U
 _JACOBIAN_FLAT = tuple(i * DIM_X + j for i, j in _JACOBIAN)
 _JACOBIAN_EYE = tuple(1.0 if i == j else 0.0 for i, j in _JACOBIAN)
 _DIAGONAL = tuple(range(0, DIM_X * DIM_X, DIM_X + 1))   # flat indices of the diagonal
-
-
-def wrap_pi(a: float) -> float:
-    """Angle in [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True, slots=True)

@@ -21,9 +21,9 @@ from operator import itemgetter
 from typing import Mapping
 
 from marv_autopilot.estimation import sbgecom as sbg
-from marv_autopilot.estimation.ekf import EkfNoise, FallbackEkf, wrap_pi
+from marv_autopilot.estimation.ekf import EkfNoise, FallbackEkf
 from marv_autopilot.estimation.geodesy import NedToGeodetic, check_reference, geodetic_to_ned
-from marv_autopilot.geo import LocalFrame
+from marv_autopilot.geo import LocalFrame, wrap_pi
 from marv_autopilot.model import VesselModel
 from marv_autopilot.types import ActuatorCommand, NavSource, NavState
 

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 from marv_autopilot.geo import distance
 from marv_autopilot.guidance.base import Leg, Point
 from marv_autopilot.modes.base import IDLE, Demand, Mode, ModeNumber, Steer
+from marv_autopilot.sequencer import rtl_speed
 
 if TYPE_CHECKING:
     from marv_autopilot.vehicle import Vehicle
@@ -32,8 +33,7 @@ class Rtl(Mode):
 
     def update(self, v: "Vehicle", t: float) -> Demand:
         assert self.target is not None
-        speed = v.params["RTL_SPEED"] or v.params["CRUISE_SPEED"]
-        leg = Leg(self._start or v.position, self.target, speed, v.params["WP_RADIUS"])
+        leg = Leg(self._start or v.position, self.target, rtl_speed(v.params), v.params["WP_RADIUS"])
         out = v.guidance.update(t, v.position, v.nav.psi, leg)
         if out.finished:
             v.mission_done_behaviour(t, self.target, "RTL: arrived")
