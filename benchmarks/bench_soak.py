@@ -21,10 +21,10 @@ from pathlib import Path
 
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
 from marv_autopilot.mission import DO_JUMP, NAV_WAYPOINT, MissionItem
+from marv_autopilot.modes import ModeNumber
 from marv_autopilot.sequencer import MissionState
 
 ROOT = Path(__file__).resolve().parents[1]
-AUTO = 10
 PAGE = os.sysconf("SC_PAGE_SIZE")
 CAN_ANOMALIES = ("unknown_id", "wrong_dlc", "undecodable", "bad_value", "recv_error", "error_frame",
                  "unexpected_format")
@@ -81,7 +81,7 @@ def main() -> int:
         if prev_seq == last_wp and seq < prev_seq:
             laps += 1
         prev_seq = seq
-        auto = sitl.vehicle.mode == AUTO and sitl.vehicle.armed
+        auto = sitl.vehicle.mode == ModeNumber.AUTO and sitl.vehicle.armed
         if was_auto and not auto:
             left_auto += 1
         was_auto = auto

@@ -11,6 +11,7 @@ import pytest
 from marv_autopilot.geo import LocalFrame
 from marv_autopilot.mission import home_item, waypoint
 from marv_autopilot.model import THESIS_MODEL
+from marv_autopilot.modes import ModeNumber
 from marv_autopilot.params import ParamStore
 from marv_autopilot.types import ActuatorCommand, CommandSource, DbwStatus, NavState, UnitState
 from marv_autopilot.vehicle import StatusText, Vehicle
@@ -18,7 +19,7 @@ from mavlink.heartbeat import system_status
 
 HOME = (57.7, 11.65)
 FRAME = LocalFrame(*HOME)
-MANUAL, HOLD, AUTO, RTL, GUIDED = 0, 4, 10, 11, 15
+MANUAL, HOLD, AUTO, RTL, GUIDED = ModeNumber.MANUAL, ModeNumber.HOLD, ModeNumber.AUTO, ModeNumber.RTL, ModeNumber.GUIDED
 DT = 0.02
 MAV_STATE_CRITICAL = 5
 
