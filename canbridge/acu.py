@@ -128,9 +128,11 @@ class AcuBridge:
         self._commanding = False
         self._last_notify = -math.inf
         self._last_buzzer = -math.inf
-        self._config_pending = False
+        self._ncu = params.view(NCU_CONFIG_PARAMS)
+        self._ncu_sent = self._ncu.version   # a change since the last configNCU: sent at the next tick
         self._last_progress: str | None = None
-        self._rates: tuple[float, float, float] | None = None   # read again after a parameter change
+        self._can = params.view(("MARV_CAN_CMD_HZ", "MARV_CAN_IDLE_HZ", "MARV_CAN_NC_MS"))
+        self._can_seen = self._can.version
         self._nc_check = -math.inf   # no unit can go NC before this: the silence check waits till then
         self._handlers = {
             codec.STATUS_12V_AUTO: self._on_auto, codec.STATUS_12V_AUTO_TEMP: self._on_auto,
@@ -144,7 +146,6 @@ class AcuBridge:
             if frame_id != codec.HEARTBEAT["ACU"]:
                 self._handlers[frame_id] = self._on_heartbeat
         self._lengths = {m.frame_id: m.length for m in codec.load_database().messages}
-        params.subscribe(self._on_param)
 
     @property
     def counters(self) -> Counter[str]:
@@ -187,7 +188,7 @@ class AcuBridge:
 
     def _expire(self, t: float) -> float:
         """Units silent for MARV_CAN_NC_MS go NC; returns when the next one could (less a margin)."""
-        nc_s = self._settings()[2]
+        nc_s = self._can.MARV_CAN_NC_MS / 1000.0
         due = math.inf
         for unit in self.UNITS:
             seen = self._last_seen.get(unit)
@@ -200,14 +201,6 @@ class AcuBridge:
             else:
                 due = min(due, seen + nc_s - _EPS)
         return due
-
-    def _settings(self) -> tuple[float, float, float]:
-        """(MARV_CAN_CMD_HZ, MARV_CAN_IDLE_HZ, MARV_CAN_NC_MS in s), read once per parameter change."""
-        rates = self._rates   # a local: a parameter set from another thread may clear the cache meanwhile
-        if rates is None:
-            p = self.params
-            rates = self._rates = (p["MARV_CAN_CMD_HZ"], p["MARV_CAN_IDLE_HZ"], p["MARV_CAN_NC_MS"] / 1000.0)
-        return rates
 
     def _handle(self, t: float, msg: can.Message) -> None:
         if msg.is_error_frame:
@@ -249,7 +242,7 @@ class AcuBridge:
         if data[0] > _MAX_STATE or (len(data) == 3 and data[2] > _MAX_SOURCE):
             raise ValueError(f"heartbeat {list(data)} outside status 0..2 / source 0..3")
         self._last_seen[unit] = t
-        self._nc_check = min(self._nc_check, t + self._settings()[2] - _EPS)
+        self._nc_check = min(self._nc_check, t + self._can.MARV_CAN_NC_MS / 1000.0 - _EPS)
         state = _UNIT_STATES[data[0]]
         if state != self.status.units[unit]:
             self.status.units[unit] = state
@@ -336,8 +329,11 @@ class AcuBridge:
         """Send what is due at ``t`` for the vehicle output ``out``."""
         self._now = t
         nxt = self._next
-        if self._config_pending:
+        if self._ncu.version != self._ncu_sent:   # a PARAM_SET, sent from the bridge's own thread
             self.send_ncu_config()
+        if self._can.version != self._can_seen:   # a new MARV_CAN_NC_MS: the next silence check now
+            self._can_seen = self._can.version
+            self._nc_check = -math.inf
         if t >= nxt["hb"] - _EPS:
             self._send(codec.HEARTBEAT["ACU"], b"\x01\x00")
             nxt["hb"] = _next_due(nxt["hb"], t, HEARTBEAT_PERIOD)
@@ -396,9 +392,9 @@ class AcuBridge:
     def _tick_command(self, t: float, out: VehicleOutput) -> None:
         """33 at the command rate while commanding, zeros at the idle rate while waiting for 12 V Auto."""
         if out.want_control and self.status.auto_12v:
-            rate, payload = (self._rates or self._settings())[0], self.command_payload(out.command)
+            rate, payload = self._can.MARV_CAN_CMD_HZ, self.command_payload(out.command)
         elif out.want_control:
-            rate, payload = (self._rates or self._settings())[1], ZERO_PAYLOAD
+            rate, payload = self._can.MARV_CAN_IDLE_HZ, ZERO_PAYLOAD
         else:
             rate, payload = 0.0, b""
         active = rate > 0
@@ -475,12 +471,6 @@ class AcuBridge:
 
     def send_ncu_config(self) -> None:
         """configNCU 641, three frames: max current, full-step resolution, max acceleration."""
-        self._config_pending = False
+        self._ncu_sent = self._ncu.version
         for config_type, name in enumerate(NCU_CONFIG_PARAMS):
-            self._send(codec.CONFIG_NCU, codec.encode_config_ncu(config_type, self.params.get_int(name)))
-
-    def _on_param(self, name: str, value: float) -> None:
-        self._rates = None
-        self._nc_check = -math.inf
-        if name in NCU_CONFIG_PARAMS:
-            self._config_pending = True  # sent at the next tick, from the bridge's own thread
+            self._send(codec.CONFIG_NCU, codec.encode_config_ncu(config_type, self._ncu.get_int(name)))

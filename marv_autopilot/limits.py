@@ -36,22 +36,13 @@ class Limiter:
         self.params = params
         self.last_steering_deg = 0.0
         self.rejected = 0  # non-finite commands replaced by zero throttle
-        self._limits: tuple[float, float, float, float] | None = None   # read again after a parameter change
-        params.subscribe(self._on_param)
-
-    def _on_param(self, _name: str, _value: float) -> None:
-        self._limits = None
-
-    def _read_limits(self) -> tuple[float, float, float, float]:
-        p = self.params
-        self._limits = (p["MARV_THR_MAX"], p["MARV_STEER_MAX"], p["MARV_STEER_RATE"], p["MARV_SPEED_MAX"])
-        return self._limits
+        self._p = params.view(("MARV_THR_MAX", "MARV_STEER_MAX", "MARV_STEER_RATE", "MARV_SPEED_MAX"))
 
     def speed_ref(self, speed: float) -> float:
         """A speed reference within [0, MARV_SPEED_MAX]; NaN becomes 0."""
         if not _finite(speed):
             return 0.0
-        return clamp(speed, 0.0, (self._limits or self._read_limits())[3])
+        return clamp(speed, 0.0, self._p.MARV_SPEED_MAX)
 
     def apply(self, command: ActuatorCommand, dt: float) -> ActuatorCommand:
         """The command as it may go to the DbW units, ``dt`` seconds after the previous one."""
@@ -66,7 +57,8 @@ class Limiter:
             self.rejected += 1
             throttle, reverse = 0.0, 0.0
             steering = steering if _finite(steering) else self.last_steering_deg
-        throttle_max, steer_max, steer_rate, _ = self._limits or self._read_limits()
+        p = self._p
+        throttle_max, steer_max, steer_rate = p.MARV_THR_MAX, p.MARV_STEER_MAX, p.MARV_STEER_RATE
         throttle = clamp(throttle, 0.0, throttle_max)
         reverse = clamp(reverse, 0.0, 100.0)
         if throttle > 0.0:

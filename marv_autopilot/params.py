@@ -9,9 +9,10 @@ at run time (clients cache indices).
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Callable, Iterable, Iterator, Mapping
 
 from marv_autopilot.storage import read_checked_or_backup, write_checked
 
@@ -169,12 +170,46 @@ def definition(name: str) -> ParamDef:
         raise KeyError(f"unknown parameter {name!r}") from None
 
 
+class ParamView(Mapping[str, float]):
+    """The current values of some parameters, kept so by their store: ``view.WP_RADIUS`` or
+    ``view["WP_RADIUS"]``. ``version`` moves at every change of one of them, so whatever is worked
+    out from them is worked out again when the version differs from the one it was made at."""
+
+    def __init__(self, values: dict[str, float]) -> None:
+        self._values = values
+        self.version = 0
+
+    def __getitem__(self, name: str) -> float:
+        return self._values[name]
+
+    def __getattr__(self, name: str) -> float:   # asked only for what is not a normal attribute
+        try:
+            return self.__dict__["_values"][name]
+        except KeyError:
+            raise AttributeError(f"parameter {name!r} is not in this view") from None
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._values)
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+    def get_int(self, name: str) -> int:
+        return int(self._values[name])
+
+    def _changed(self, name: str, value: float) -> None:
+        if name in self._values:
+            self._values[name] = value
+            self.version += 1
+
+
 class ParamStore:
-    """Current values, range-checked sets, atomic persistence, and listeners for live changes."""
+    """Current values, range-checked sets, atomic persistence, and live views and listeners."""
 
     def __init__(self, path: Path | None = None) -> None:
         self._values = {p.name: p.default for p in PARAMETERS}
         self._listeners: list[Callable[[str, float], None]] = []
+        self._views: list[weakref.ref[ParamView]] = []   # weak: a view lives as long as its reader
         self.path = Path(path) if path else None
         self.warnings: list[str] = []
         if self.path:
@@ -212,6 +247,11 @@ class ParamStore:
             self._values[name] = value
             if persist:
                 self.save()
+            self._views = [ref for ref in self._views if ref() is not None]
+            for ref in self._views:
+                view = ref()
+                if view is not None:
+                    view._changed(name, value)
             for listener in list(self._listeners):
                 listener(name, value)
         return value
@@ -223,7 +263,16 @@ class ParamStore:
         self.save()
 
     def subscribe(self, listener: Callable[[str, float], None]) -> None:
+        """``listener(name, value)`` after every change, for edges that must act on one (e.g. log it)."""
         self._listeners.append(listener)
+
+    def view(self, names: Iterable[str] | None = None) -> ParamView:
+        """A live view of ``names`` (all parameters if None) for what reads them often: plain reads
+        instead of a look-up through the store, current after every ``set``."""
+        chosen = tuple(self._values) if names is None else tuple(names)
+        view = ParamView({definition(n).name: self._values[n] for n in chosen})
+        self._views.append(weakref.ref(view))
+        return view
 
     def save(self) -> None:
         if self.path:

@@ -139,10 +139,8 @@ class Vehicle:
     def __init__(self, params: ParamStore, model: VesselModel,
                  home: tuple[float, float, float] | None = None) -> None:
         self.params = params
-        # the values as a plain dict, kept current through the store's listener, for what reads
-        # them every tick (the failsafe manager, position_ok, fence_breach): no call per read
-        self._p: dict[str, float] = params.as_dict()
-        params.subscribe(self._on_param)
+        # a live view for what reads them every tick (the failsafe manager, position_ok, fence_breach)
+        self._p = params.view()
         self.model = model
         self.modes = make_modes()
         self.mode = ModeNumber.INITIALISING
@@ -175,9 +173,6 @@ class Vehicle:
         self._home_ned: tuple = (None, None)   # ((home, frame), home in that frame)
         if home is not None:
             self._apply_home(*home)
-
-    def _on_param(self, name: str, value: float) -> None:
-        self._p[name] = value
 
     # --- state -------------------------------------------------------------------------
     @property

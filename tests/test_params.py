@@ -88,6 +88,32 @@ def test_listeners_hear_changes_but_not_refusals_or_repeats():
     assert heard == [("CRUISE_SPEED", 6.0)]
 
 
+def test_a_view_holds_the_current_values_and_its_version_moves_only_with_them():
+    store = ParamStore()
+    view = store.view(("CRUISE_SPEED", "WP_RADIUS"))
+    assert view.CRUISE_SPEED == view["CRUISE_SPEED"] == definition("CRUISE_SPEED").default
+    before = view.version
+    store.set("LOIT_RADIUS", 7.0)                 # not in the view
+    assert view.version == before
+    store.set("CRUISE_SPEED", 6.0)
+    store.set("CRUISE_SPEED", 6.0)                # a repeat is no change
+    with pytest.raises(ValueError):
+        store.set("WP_RADIUS", -1.0)              # nor is a refusal
+    assert view.CRUISE_SPEED == 6.0 and view.version == before + 1
+    with pytest.raises(AttributeError, match="LOIT_RADIUS"):
+        view.LOIT_RADIUS
+    with pytest.raises(KeyError, match="NO_SUCH"):
+        store.view(("NO_SUCH",))
+
+
+def test_a_view_of_everything_follows_every_parameter():
+    store = ParamStore()
+    view = store.view()
+    assert dict(view) == store.as_dict()
+    store.set_many({"CRUISE_SPEED": 6.0, "WP_RADIUS": 3.0})
+    assert dict(view) == store.as_dict()
+
+
 def test_set_many_applies_all_or_nothing():
     store = ParamStore()
     with pytest.raises(ValueError):

@@ -35,23 +35,18 @@ class Autopilot:
     def __init__(self, params: ParamStore, model: VesselModel) -> None:
         self.params = params
         self.model = model
-        self._stale = False
         self.resyntheses = 0
+        self._control = params.view(CONTROL_PARAMS)
         self._build()
-        params.subscribe(self._on_param)
 
     # --- synthesis ---------------------------------------------------------------------
     @property
     def dt(self) -> float:
         return 1.0 / self.params["MARV_LOOP_HZ"]
 
-    def _on_param(self, name: str, _value: float) -> None:
-        if name in CONTROL_PARAMS:
-            self._stale = True
-
-    def set_model(self, model: VesselModel) -> None:
-        self.model = model
-        self._stale = True
+    @property
+    def _stale(self) -> bool:
+        return self._control.version != self._built_at
 
     def _weights(self) -> tuple[tuple[float, float], float, tuple[float, float, float], float]:
         p = self.params
@@ -74,6 +69,7 @@ class Autopilot:
         return surge, heading
 
     def _build(self) -> None:
+        self._built_at = self._control.version   # a change of CONTROL_PARAMS since: synthesise again
         p = self.params
         surge, heading = self._synthesise()
         self.surge_gains, self.heading_gains = surge, heading
@@ -88,17 +84,8 @@ class Autopilot:
         old_s, old_h = self.surge, self.heading
         self._build()
         self.resyntheses += 1
-        s, h = self.surge, self.heading
-        s.prefilter.reset(old_s.prefilter.value, old_s.prefilter.rate)
-        s.prefilter.limiter.reset(old_s.prefilter.limiter.value)
-        s.error, s.raw, s.excess, s.integral = old_s.error, old_s.raw, old_s.excess, old_s.integral
-        h.prefilter.reset(old_h.prefilter.value, old_h.prefilter.rate)
-        h.prefilter.limiter.reset(old_h.prefilter.limiter.value)
-        h.yaw_filter.reset(old_h.yaw_filter.value)
-        h.error, h.rate_term, h.raw, h.excess = old_h.error, old_h.rate_term, old_h.raw, old_h.excess
-        # re-solve the integrators so that the new gains give the old outputs
-        s.set_gains(self.surge_gains)
-        h.set_gains(self.heading_gains)
+        self.surge.take_over(old_s)
+        self.heading.take_over(old_h)
 
     def _scheduled_heading_gains(self, u: float) -> tuple[float, float, float]:
         assert self.schedule is not None
@@ -109,7 +96,6 @@ class Autopilot:
     def engage(self, nav: NavState, command: ActuatorCommand) -> None:
         """Start steering from the current state and the command now on the actuators."""
         if self._stale:
-            self._stale = False
             self._build()
         self.surge.reset(nav.u, command.throttle_pct)
         self.heading.reset(nav.psi, nav.r, command.steering_deg)
@@ -121,7 +107,6 @@ class Autopilot:
         """(throttle %, steering deg) before limits: ``update`` without a command built only for
         the limiter to take apart again (the vehicle's tick, at 50 Hz)."""
         if self._stale:
-            self._stale = False
             self._rebuild_bumpless()
         if self.schedule is not None:
             self.heading.set_gains(self._scheduled_heading_gains(nav.u))

@@ -43,6 +43,14 @@ class SurgeRegulator:
             self.integral = (self.raw - k_p * self.error) / k_i
         self.k_i, self.k_p = k_i, k_p
 
+    def take_over(self, old: "SurgeRegulator") -> None:
+        """Continue from ``old`` (new gains or filters after a PARAM_SET): its shaped reference and
+        state carried across, the integrator re-solved so that these gains give its output."""
+        self.prefilter.reset(old.prefilter.value, old.prefilter.rate)
+        self.prefilter.limiter.reset(old.prefilter.limiter.value)
+        self.error, self.raw, self.excess, self.integral = old.error, old.raw, old.excess, old.integral
+        self.set_gains((self.k_i, self.k_p))
+
     @property
     def reference(self) -> float:
         return self.prefilter.value
@@ -94,6 +102,15 @@ class HeadingRegulator:
         if k_i:
             self.integral = (self.raw - k_psi * self.error + k_r * self.rate_term) / k_i
         self.k_i, self.k_psi, self.k_r = k_i, k_psi, k_r
+
+    def take_over(self, old: "HeadingRegulator") -> None:
+        """Continue from ``old``: its shaped reference, yaw-rate filter and state carried across,
+        the integrator re-solved so that these gains give its output (bumpless)."""
+        self.prefilter.reset(old.prefilter.value, old.prefilter.rate)
+        self.prefilter.limiter.reset(old.prefilter.limiter.value)
+        self.yaw_filter.reset(old.yaw_filter.value)
+        self.error, self.rate_term, self.raw, self.excess = old.error, old.rate_term, old.raw, old.excess
+        self.set_gains((self.k_i, self.k_psi, self.k_r))
 
     @property
     def reference(self) -> float:

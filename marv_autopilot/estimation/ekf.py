@@ -22,12 +22,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Mapping
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from marv_autopilot.geo import wrap_pi
 from marv_autopilot.model import VesselModel
+from marv_autopilot.params import definition
 from marv_autopilot.types import ActuatorCommand
 
 N, E, PSI, U, V, R, BR, ST, BV, BA, KB = range(11)
@@ -43,26 +45,57 @@ _JACOBIAN_EYE = tuple(1.0 if i == j else 0.0 for i, j in _JACOBIAN)
 _DIAGONAL = tuple(range(0, DIM_X * DIM_X, DIM_X + 1))   # flat indices of the diagonal
 
 
-@dataclass(frozen=True, slots=True)
-class EkfNoise:
-    """Process noise spectral densities (per sqrt(s)) and measurement floors."""
+# Each EkfNoise field and the parameter it is; the parameter table holds the units and defaults
+NOISE_PARAMS = {
+    "q_pos": "EST_Q_POS",          # m/sqrt(s)
+    "q_psi": "EST_Q_PSI",          # rad/sqrt(s)
+    "q_u": "EST_Q_U",              # m/s/sqrt(s)
+    "q_v": "EST_Q_V",              # m/s/sqrt(s)
+    "q_r": "EST_Q_R",              # rad/s/sqrt(s)
+    "q_br": "EST_Q_BR",            # rad/s/sqrt(s), gyro z bias walk
+    "q_thrust": "EST_Q_THRUST",    # relative jet thrust correction walk
+    "q_bv": "EST_Q_BV",            # m/s^2/sqrt(s), sway acceleration bias walk
+    "gyro_sigma": "EST_R_GYRO",    # rad/s
+    "q_ba": "EST_Q_BA",            # m/s^2/sqrt(s), accelerometer bias walk
+    "accel_weight": "EST_ACC_W",   # share of the IMU (vs the thrust/drag model) in the surge prediction
+    "gate_sigma": "EST_GATE",      # Mahalanobis distance beyond which a measurement is rejected
+    "q_kb": "EST_Q_KB",            # s/rad/sqrt(s), sway drift coefficient walk
+    "sway_tc": "EST_SWAY_TC",      # s, time over which sway settles to the drift law
+    "kb_prior": "EST_SWAY_K",      # s/rad, drift coefficient before anything is learnt
+    "speed_dr": "EST_DR_SPEED",    # m/s, 1-sigma speed error of the model while dead reckoning
+}
 
-    q_pos: float = 0.05      # m
-    q_psi: float = 0.002     # rad
-    q_u: float = 0.1         # m/s
-    q_v: float = 0.1         # m/s
-    q_r: float = 0.2         # rad/s
-    q_br: float = 0.0005     # rad/s
-    q_thrust: float = 0.003  # relative jet thrust correction
-    q_bv: float = 0.01       # m/s^2
-    gyro_sigma: float = 0.005  # rad/s
-    q_ba: float = 0.002      # m/s^2, accelerometer bias walk
-    accel_weight: float = 0.5  # share of the IMU (vs the thrust/drag model) in the surge prediction
-    gate_sigma: float = 5.0  # Mahalanobis distance beyond which a measurement is rejected
-    q_kb: float = 0.01       # s/rad, random walk of the sway drift coefficient
-    sway_tc: float = 1.0     # s, time over which sway settles to the drift law
-    kb_prior: float = -0.4   # s/rad, drift coefficient before anything is learnt
-    speed_dr: float = 0.3    # m/s, 1-sigma speed error of the model while dead reckoning
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class EkfNoise:
+    """Process noise spectral densities (per sqrt(s)) and measurement floors: the EST_* parameters
+    named in NOISE_PARAMS, built from a parameter mapping (``from_params``), never by position."""
+
+    q_pos: float
+    q_psi: float
+    q_u: float
+    q_v: float
+    q_r: float
+    q_br: float
+    q_thrust: float
+    q_bv: float
+    gyro_sigma: float
+    q_ba: float
+    accel_weight: float
+    gate_sigma: float
+    q_kb: float
+    sway_tc: float
+    kb_prior: float
+    speed_dr: float
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, float]) -> "EkfNoise":
+        return cls(**{name: params[param] for name, param in NOISE_PARAMS.items()})
+
+    @classmethod
+    def defaults(cls) -> "EkfNoise":
+        """The noise the parameter table's defaults give."""
+        return cls(**{name: definition(param).default for name, param in NOISE_PARAMS.items()})
 
 
 @dataclass(slots=True)   # not frozen: four per EKF step, and a frozen one costs five times as much to build
@@ -78,9 +111,9 @@ class Innovation:
 class FallbackEkf:
     """Model-predicted EKF; ``predict`` with the commands, ``update_*`` with what was measured."""
 
-    def __init__(self, model: VesselModel, noise: EkfNoise = EkfNoise()) -> None:
+    def __init__(self, model: VesselModel, noise: EkfNoise | None = None) -> None:
         self.model = model
-        self.noise = noise
+        self.noise = noise if noise is not None else EkfNoise.defaults()
         self.kf = ExtendedKalmanFilter(dim_x=DIM_X, dim_z=2)
         self.initialised = False
         self.cmd = ActuatorCommand()

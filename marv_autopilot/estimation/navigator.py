@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from operator import itemgetter
 from typing import Mapping
 
 from marv_autopilot.estimation import sbgecom as sbg
@@ -25,6 +24,7 @@ from marv_autopilot.estimation.ekf import EkfNoise, FallbackEkf
 from marv_autopilot.estimation.geodesy import NedToGeodetic, check_reference, geodetic_to_ned
 from marv_autopilot.geo import LocalFrame, wrap_pi
 from marv_autopilot.model import VesselModel
+from marv_autopilot.params import ParamStore, ParamView
 from marv_autopilot.types import ActuatorCommand, NavSource, NavState
 
 # Body-frame positions (x forward, y starboard, m) relative to the centre of mass, which is the
@@ -52,11 +52,6 @@ from the first step after the INS is distrusted, with the published state slidin
 
 EULER_STEP_S = 0.05
 """The fallback's prediction runs in Euler steps of at most this (an EKF step spans up to 200 ms)."""
-
-# The parameters behind EkfNoise, in its field order
-_NOISE_PARAMS = itemgetter("EST_Q_POS", "EST_Q_PSI", "EST_Q_U", "EST_Q_V", "EST_Q_R", "EST_Q_BR", "EST_Q_THRUST",
-                            "EST_Q_BV", "EST_R_GYRO", "EST_Q_BA", "EST_ACC_W", "EST_GATE", "EST_Q_KB",
-                            "EST_SWAY_TC", "EST_SWAY_K", "EST_DR_SPEED")
 
 # MAVLink GPS_FIX_TYPE by sbgECom position type (NO_SOLUTION .. FIXED)
 _FIX_TYPE = (1, 3, 3, 4, 4, 4, 5, 6, 4, 4, 3)
@@ -156,18 +151,13 @@ class Navigator:
                  ins_point: tuple[float, float] = MARV_IMU_POSITION,
                  gnss_point: tuple[float, float] = MARV_GNSS1_POSITION) -> None:
         self.params = params
-        # a plain dict of the values, kept current through the store's listener: the navigator
-        # reads some 30 of them per control tick (a mapping that cannot notify is read live)
-        self._p: Mapping[str, float] = params
-        if callable(getattr(params, "subscribe", None)) and callable(getattr(params, "as_dict", None)):
-            self._p = params.as_dict()
-            params.subscribe(self._on_param)
+        # some 30 values are read per control tick: from a store, through its live view
+        self._p: Mapping[str, float] = params.view() if isinstance(params, ParamStore) else params
         self.model = model
         self.ins_point = ins_point
         self.gnss_point = gnss_point
         self.set_reference(ref_lat, ref_lon)
-        self._noise_cache: tuple[tuple[float, ...], EkfNoise] | None = None
-        self._noise_current = False
+        self._noise_cache: tuple[int | None, EkfNoise] | None = None   # (the view's version, the noise)
         self.ekf = FallbackEkf(model, self._noise())
         self.status = EstimatorStatus()
         self._events: list[str] = []
@@ -192,10 +182,6 @@ class Navigator:
         self._sigma_t: float | None = None
 
     # --- inputs -----------------------------------------------------------------------------
-    def _on_param(self, name: str, value: float) -> None:
-        self._p[name] = value
-        self._noise_current = False
-
     def set_reference(self, lat: float, lon: float) -> None:
         """New origin of the local NED frame; the published north/east jump with it, by design."""
         check_reference(lat, lon)
@@ -336,14 +322,12 @@ class Navigator:
 
     # --- fallback EKF -----------------------------------------------------------------------
     def _noise(self) -> EkfNoise:
+        """The EKF's noise from the parameters: built again after a change (from a plain mapping,
+        which cannot tell of one, at every step)."""
+        version = self._p.version if isinstance(self._p, ParamView) else None
         cached = self._noise_cache
-        if cached is not None and self._noise_current:
-            return cached[1]
-        values = _NOISE_PARAMS(self._p)
-        if cached is None or cached[0] != values:
-            cached = self._noise_cache = (values, EkfNoise(*values))
-        # from a store that notifies, the values hold until its next change; a plain mapping is read again
-        self._noise_current = self._p is not self.params
+        if cached is None or version is None or cached[0] != version:
+            cached = self._noise_cache = (version, EkfNoise.from_params(self._p))
         return cached[1]
 
     def _step_ekf(self, t: float, ins: _InsSample | None) -> None:

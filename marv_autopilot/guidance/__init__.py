@@ -18,6 +18,9 @@ CRAB_MAX = math.radians(30.0)   # beyond this the estimate is not a crab angle
 CRAB_MIN_SOG = 1.0              # m/s, below this course over ground means nothing
 CRAB_MAX_R = 0.05               # rad/s, only straight running shows the crab (turns add sideslip)
 NAMES = {THESIS: "thesis", LOS: "LOS", ILOS: "ILOS"}
+# what a step reads: the law, its adaptation, lookahead and gains, and the heading prefilter's lag
+SETTINGS_PARAMS = ("MARV_GUIDANCE", "MARV_U_MIN", "MARV_DELTA_T", "MARV_U_RATE", "MARV_V_DIFF", "MARV_U_HAIRPIN",
+                   "MARV_LOS_LA", "MARV_ILOS_KI", "MARV_TURN_RATE", "MARV_H_REF_Z", "MARV_H_REF_W")
 
 
 class Guidance:
@@ -29,19 +32,20 @@ class Guidance:
         self.active = params.get_int("MARV_GUIDANCE")
         self.crab = 0.0
         self._crab_t: float | None = None
-        self._settings: tuple | None = None   # the parameters a step needs, read again after a change
-        params.subscribe(self._on_param)
-
-    def _on_param(self, _name: str, _value: float) -> None:
-        self._settings = None
+        self._p = params.view(SETTINGS_PARAMS)
+        self._settings: tuple[int, tuple] | None = None   # (view version, what _read_settings gave)
 
     def _read_settings(self) -> tuple:
-        """(law, adaptation, lookahead, ILOS gain, turn rate rad/s, heading lag): 11 parameter reads
-        that would otherwise be repeated at 50 Hz although they change only on a PARAM_SET."""
+        """(law, adaptation, lookahead, ILOS gain, turn rate rad/s, heading lag), worked out again
+        after a change of one of SETTINGS_PARAMS (a PARAM_SET), not at each of the 50 steps a second."""
+        cached = self._settings
+        if cached is not None and cached[0] == self._p.version:
+            return cached[1]
         p = self.params
-        self._settings = (p.get_int("MARV_GUIDANCE"), self.adaptation(), p["MARV_LOS_LA"], p["MARV_ILOS_KI"],
-                          math.radians(p["MARV_TURN_RATE"]), self.heading_lag())
-        return self._settings
+        settings = (p.get_int("MARV_GUIDANCE"), self.adaptation(), p["MARV_LOS_LA"], p["MARV_ILOS_KI"],
+                    math.radians(p["MARV_TURN_RATE"]), self.heading_lag())
+        self._settings = (self._p.version, settings)
+        return settings
 
     def observe(self, nav: NavState) -> None:
         """Track the crab angle (course over ground minus heading) that current and wind cause."""
@@ -65,7 +69,7 @@ class Guidance:
             law.reset()
 
     def update(self, t: float, p: Point, psi: float, leg: Leg) -> GuidanceOutput:
-        kind, a, lookahead, ki, turn_rate, lag = self._settings or self._read_settings()
+        kind, a, lookahead, ki, turn_rate, lag = self._read_settings()
         if kind != self.active:
             self.laws[kind].reset()
             self.active = kind
