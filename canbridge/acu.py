@@ -188,7 +188,7 @@ class AcuBridge:
 
     def _expire(self, t: float) -> float:
         """Units silent for MARV_CAN_NC_MS go NC; returns when the next one could (less a margin)."""
-        nc_s = self._can.MARV_CAN_NC_MS / 1000.0
+        nc_s = self._can["MARV_CAN_NC_MS"] / 1000.0
         due = math.inf
         for unit in self.UNITS:
             seen = self._last_seen.get(unit)
@@ -242,7 +242,7 @@ class AcuBridge:
         if data[0] > _MAX_STATE or (len(data) == 3 and data[2] > _MAX_SOURCE):
             raise ValueError(f"heartbeat {list(data)} outside status 0..2 / source 0..3")
         self._last_seen[unit] = t
-        self._nc_check = min(self._nc_check, t + self._can.MARV_CAN_NC_MS / 1000.0 - _EPS)
+        self._nc_check = min(self._nc_check, t + self._can["MARV_CAN_NC_MS"] / 1000.0 - _EPS)
         state = _UNIT_STATES[data[0]]
         if state != self.status.units[unit]:
             self.status.units[unit] = state
@@ -392,9 +392,9 @@ class AcuBridge:
     def _tick_command(self, t: float, out: VehicleOutput) -> None:
         """33 at the command rate while commanding, zeros at the idle rate while waiting for 12 V Auto."""
         if out.want_control and self.status.auto_12v:
-            rate, payload = self._can.MARV_CAN_CMD_HZ, self.command_payload(out.command)
+            rate, payload = self._can["MARV_CAN_CMD_HZ"], self.command_payload(out.command)
         elif out.want_control:
-            rate, payload = self._can.MARV_CAN_IDLE_HZ, ZERO_PAYLOAD
+            rate, payload = self._can["MARV_CAN_IDLE_HZ"], ZERO_PAYLOAD
         else:
             rate, payload = 0.0, b""
         active = rate > 0

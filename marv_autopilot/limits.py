@@ -42,7 +42,7 @@ class Limiter:
         """A speed reference within [0, MARV_SPEED_MAX]; NaN becomes 0."""
         if not _finite(speed):
             return 0.0
-        return clamp(speed, 0.0, self._p.MARV_SPEED_MAX)
+        return clamp(speed, 0.0, self._p["MARV_SPEED_MAX"])
 
     def apply(self, command: ActuatorCommand, dt: float) -> ActuatorCommand:
         """The command as it may go to the DbW units, ``dt`` seconds after the previous one."""
@@ -58,7 +58,7 @@ class Limiter:
             throttle, reverse = 0.0, 0.0
             steering = steering if _finite(steering) else self.last_steering_deg
         p = self._p
-        throttle_max, steer_max, steer_rate = p.MARV_THR_MAX, p.MARV_STEER_MAX, p.MARV_STEER_RATE
+        throttle_max, steer_max, steer_rate = p["MARV_THR_MAX"], p["MARV_STEER_MAX"], p["MARV_STEER_RATE"]
         throttle = clamp(throttle, 0.0, throttle_max)
         reverse = clamp(reverse, 0.0, 100.0)
         if throttle > 0.0:

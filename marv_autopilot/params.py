@@ -12,7 +12,7 @@ import math
 import weakref
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterable, Iterator, Mapping
+from typing import Callable, Iterable, Iterator
 
 from marv_autopilot.storage import read_checked_or_backup, write_checked
 
@@ -170,36 +170,27 @@ def definition(name: str) -> ParamDef:
         raise KeyError(f"unknown parameter {name!r}") from None
 
 
-class ParamView(Mapping[str, float]):
-    """The current values of some parameters, kept so by their store: ``view.WP_RADIUS`` or
-    ``view["WP_RADIUS"]``. ``version`` moves at every change of one of them, so whatever is worked
-    out from them is worked out again when the version differs from the one it was made at."""
+class ParamView(dict):
+    """The current values of some parameters, kept so by their store: ``view["WP_RADIUS"]``, read
+    at the cost of a plain dict. ``version`` moves at every change of one of them, so whatever is
+    worked out from them is worked out again when the version differs from the one it was made at.
+    Read-only: values are set in the store, which range-checks, persists and tells every view."""
 
     def __init__(self, values: dict[str, float]) -> None:
-        self._values = values
+        super().__init__(values)
         self.version = 0
 
-    def __getitem__(self, name: str) -> float:
-        return self._values[name]
+    def _refuse(self, *_args: object, **_kwargs: object) -> None:
+        raise TypeError("a parameter view is read-only: set the value in its ParamStore")
 
-    def __getattr__(self, name: str) -> float:   # asked only for what is not a normal attribute
-        try:
-            return self.__dict__["_values"][name]
-        except KeyError:
-            raise AttributeError(f"parameter {name!r} is not in this view") from None
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._values)
-
-    def __len__(self) -> int:
-        return len(self._values)
+    __setitem__ = __delitem__ = __ior__ = update = pop = popitem = clear = setdefault = _refuse
 
     def get_int(self, name: str) -> int:
-        return int(self._values[name])
+        return int(self[name])
 
     def _changed(self, name: str, value: float) -> None:
-        if name in self._values:
-            self._values[name] = value
+        if name in self:
+            dict.__setitem__(self, name, value)
             self.version += 1
 
 

@@ -91,7 +91,7 @@ def test_listeners_hear_changes_but_not_refusals_or_repeats():
 def test_a_view_holds_the_current_values_and_its_version_moves_only_with_them():
     store = ParamStore()
     view = store.view(("CRUISE_SPEED", "WP_RADIUS"))
-    assert view.CRUISE_SPEED == view["CRUISE_SPEED"] == definition("CRUISE_SPEED").default
+    assert view["CRUISE_SPEED"] == definition("CRUISE_SPEED").default
     before = view.version
     store.set("LOIT_RADIUS", 7.0)                 # not in the view
     assert view.version == before
@@ -99,9 +99,10 @@ def test_a_view_holds_the_current_values_and_its_version_moves_only_with_them():
     store.set("CRUISE_SPEED", 6.0)                # a repeat is no change
     with pytest.raises(ValueError):
         store.set("WP_RADIUS", -1.0)              # nor is a refusal
-    assert view.CRUISE_SPEED == 6.0 and view.version == before + 1
-    with pytest.raises(AttributeError, match="LOIT_RADIUS"):
-        view.LOIT_RADIUS
+    assert view["CRUISE_SPEED"] == 6.0 and view.version == before + 1
+    assert "LOIT_RADIUS" not in view
+    with pytest.raises(TypeError, match="read-only"):
+        view["CRUISE_SPEED"] = 7.0
     with pytest.raises(KeyError, match="NO_SUCH"):
         store.view(("NO_SUCH",))
 
