@@ -238,13 +238,6 @@ def physical_problems(model: VesselModel) -> list[str]:
     return problems
 
 
-def mean_cost(model: VesselModel, windows: Sequence[Window], simulate: Simulator) -> float:
-    """Mean squared weighted error over all window samples (1 = at the design tolerance)."""
-    e = np.concatenate([_weighted_errors(model, w, simulate) for w in windows])
-    logged = sum(int(np.isfinite(w.reference[1:, 3:]).sum()) for w in windows)
-    return float(np.sum(e * e) / max(1, logged))
-
-
 def check_names(names: Sequence[str]) -> tuple[str, ...]:
     """The fit's parameter names, checked against the model and the bounds table."""
     known = {f.name for f in fields(VesselModel)}

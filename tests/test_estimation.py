@@ -148,11 +148,9 @@ def test_a_non_finite_ins_solution_is_refused_without_crashing():
 def test_no_ins_data_means_no_state_and_then_a_stale_ins_means_the_fallback():
     nav = Navigator(ParamStore(), THESIS_MODEL, *REF)
     assert nav.update(0.0) is None and nav.status.ins_reason == "no INS data"
-    assert nav.status.ekf_flags() == 128  # ESTIMATOR_CONST_POS_MODE
     rows, nav = fly(10.0)
     nav.update(10.5)
     assert nav.status.source == NavSource.EKF and nav.status.ins_reason == "INS data stale"
-    assert nav.status.ekf_flags() & 2  # still a velocity estimate from dead reckoning
 
 
 def test_the_reference_must_be_a_real_position():

@@ -100,7 +100,6 @@ class AutopilotStack:
             bridge.ins_update(status.solution_mode, hvp if hvp > 0 else 0)   # max(0, hvp) without the builtin's cost
         for text in self.navigator.drain_events():
             self.vehicle.report(text)
-        self.vehicle.estimator = status
         out = self.vehicle.step(t, nav, bridge.status)
         self.output = out
         self.navigator.command(t, out.command)

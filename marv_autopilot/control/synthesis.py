@@ -10,8 +10,6 @@ the printed variant only so that a test can show where the boat's commented-out 
 
 from __future__ import annotations
 
-import math
-
 import control
 import numpy as np
 
@@ -77,8 +75,3 @@ def heading_gains(model: VesselModel, q: tuple[float, float, float], r: float, d
     A, B = heading_plant(model, u_ss)
     K = lqr_gains(A, B, np.diag(q), np.array([[r]]), dt)
     return float(K[0]), float(K[1]), float(K[2])
-
-
-def integral_gain_bound(q_int: float, r: float) -> float:
-    """For this structure the heading integral gain is -sqrt(Q11/R) (a check on the synthesis)."""
-    return -math.sqrt(q_int / r)

@@ -34,16 +34,6 @@ from marv_autopilot.types import ActuatorCommand, NavSource, NavState
 MARV_IMU_POSITION = (1.13, 0.03)
 MARV_GNSS1_POSITION = (1.13, 0.06)
 
-# MAVLink ESTIMATOR_STATUS_FLAGS (EKF_STATUS_REPORT.flags)
-ESTIMATOR_ATTITUDE = 1
-ESTIMATOR_VELOCITY_HORIZ = 2
-ESTIMATOR_POS_HORIZ_REL = 8
-ESTIMATOR_POS_HORIZ_ABS = 16
-ESTIMATOR_CONST_POS_MODE = 128
-ESTIMATOR_PRED_POS_HORIZ_REL = 256
-ESTIMATOR_PRED_POS_HORIZ_ABS = 512
-ESTIMATOR_GPS_GLITCH = 1024
-
 SHADOW_HZ = 5
 """Fallback EKF step rate (at most) while the INS is trusted. It then only shadows the INS
 (fed by it, compared with it), and half the EST_EKF_HZ default is enough; its prediction still runs in
@@ -81,19 +71,6 @@ class EstimatorStatus:
     utc: sbg.UtcTime | None = None
     changed: str | None = None       # STATUSTEXT for a switch made in the last update, else None
     switches: list[tuple[float, str, str]] = field(default_factory=list)  # (t, source, reason)
-
-    def ekf_flags(self) -> int:
-        """EKF_STATUS_REPORT flags for the published solution."""
-        if self.source == NavSource.NONE:
-            return ESTIMATOR_CONST_POS_MODE
-        flags = ESTIMATOR_ATTITUDE | ESTIMATOR_PRED_POS_HORIZ_REL | ESTIMATOR_PRED_POS_HORIZ_ABS
-        if self.source == NavSource.INS or self.gnss_aided:
-            flags |= ESTIMATOR_VELOCITY_HORIZ | ESTIMATOR_POS_HORIZ_REL | ESTIMATOR_POS_HORIZ_ABS
-        elif math.isfinite(self.pos_sigma_m):
-            flags |= ESTIMATOR_VELOCITY_HORIZ | ESTIMATOR_POS_HORIZ_REL  # dead reckoning
-        if self.pos_horiz_ratio > 1.0:
-            flags |= ESTIMATOR_GPS_GLITCH
-        return flags
 
 
 def _std(*values: float) -> float:
