@@ -11,13 +11,14 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import can
 
 from canbridge import codec
 from canbridge.bus import LightVirtualBus, frame_sender
 from canbridge.sender import ZERO_PAYLOAD, CommandSender
+from marv_autopilot.interfaces import BridgeOutput
 from marv_autopilot.limits import clamp
 from marv_autopilot.params import ParamStore
 from marv_autopilot.sequencer import MissionState
@@ -50,20 +51,6 @@ _STATE_PAYLOAD = {s: codec.encode_u8(int(s)) for s in ScenarioState}
 SCENARIO_SLOTS = 8
 LOG_MARKER_MAX = 127  # the real counter reached 128 and overflowed the int8 marker
 _EPS = 1e-9
-
-
-class VehicleOutput(Protocol):
-    """What the bridge reads from the vehicle each tick (``marv_autopilot.vehicle.VehicleOutput``)."""
-
-    command: ActuatorCommand
-    want_control: bool
-    armed: bool
-    mission_state: int
-    mission_seq: int
-    mission_total: int
-    failsafe: bool
-    scenario_state: int   # a ScenarioState, worked out by the vehicle with ``ScenarioState.of``
-    wp_dist: float        # m to the waypoint, WP_NAV's data 2
 
 
 def hvp_value(heading_valid: bool, velocity_valid: bool, position_valid: bool) -> int:
@@ -325,7 +312,7 @@ class AcuBridge:
             return codec.encode_steering(0.0, 0.0, 0.0)
         return codec.encode_steering(clamp(aps, 0.0, 100.0), clamp(rps, 0.0, 100.0), clamp(angle, -327.68, 327.67))
 
-    def tick(self, t: float, out: VehicleOutput) -> None:
+    def tick(self, t: float, out: BridgeOutput) -> None:
         """Send what is due at ``t`` for the vehicle output ``out``."""
         self._now = t
         nxt = self._next
@@ -359,7 +346,7 @@ class AcuBridge:
             self._send(codec.SYSTEM_TIME, codec.encode_system_time(int(self.day_start_s + t)))
             nxt["time"] = _next_due(nxt["time"], t, SYSTEM_TIME_PERIOD)
 
-    def _scenario_of(self, out: VehicleOutput) -> ScenarioState:
+    def _scenario_of(self, out: BridgeOutput) -> ScenarioState:
         """The vehicle's own ``scenario_state``. One outside WAITING..FINISHED is a bug in the
         vehicle: counted, and ``ScenarioState.of`` decides from the output's fields instead."""
         given = out.scenario_state
@@ -370,7 +357,7 @@ class AcuBridge:
                                      out.mission_state == MissionState.COMPLETE)
         return state
 
-    def _tick_progress(self, t: float, state: ScenarioState, out: VehicleOutput) -> None:
+    def _tick_progress(self, t: float, state: ScenarioState, out: BridgeOutput) -> None:
         """Progress "seq/total" at <= 5 Hz while running, and its last change at FINISHED/FAULT;
         the waypoint distance as data 2 at <= 2 Hz while running, as WP_NAV showed it."""
         running = state in _RUNNING
@@ -389,7 +376,7 @@ class AcuBridge:
                     self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 5, text))
                 self._next["data"] = _next_due(self._next["data"], t, DATA_PERIOD)
 
-    def _tick_command(self, t: float, out: VehicleOutput) -> None:
+    def _tick_command(self, t: float, out: BridgeOutput) -> None:
         """33 at the command rate while commanding, zeros at the idle rate while waiting for 12 V Auto."""
         if out.want_control and self.status.auto_12v:
             rate, payload = self._can["MARV_CAN_CMD_HZ"], self.command_payload(out.command)

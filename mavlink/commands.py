@@ -16,8 +16,10 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable
 
+from marv_autopilot.interfaces import MavlinkVehicle
 from marv_autopilot.mission import GLOBAL_FRAMES
 from marv_autopilot.modes import ModeNumber
+from marv_autopilot.params import ParamStore
 from mavlink import heartbeat as hb
 from mavlink.core import Out, Sender, reply, statustext
 from mavlink.dialect import MAV_RESULT_CODES, mav
@@ -68,7 +70,7 @@ def _finite(*values: float) -> bool:
 class CommandService:
     """Executes commands on the vehicle; answers requests from telemetry and identity."""
 
-    def __init__(self, vehicle: Any, params: Any, telemetry: Telemetry, identity: hb.Identity,
+    def __init__(self, vehicle: MavlinkVehicle, params: ParamStore, telemetry: Telemetry, identity: hb.Identity,
                  mission: Any | None = None, reboot: Callable[[], None] | None = None) -> None:
         self.vehicle = vehicle
         self.params = params

@@ -14,7 +14,9 @@ import time
 import weakref
 from typing import TYPE_CHECKING, Any, Callable
 
+from marv_autopilot.interfaces import MavlinkVehicle
 from marv_autopilot.params import ParamStore
+from marv_autopilot.vehicle import Event, ItemReached, MissionChanged, StatusText
 
 from mavlink import heartbeat as hb
 from mavlink.commands import CommandService
@@ -28,7 +30,6 @@ from mavlink.telemetry import Telemetry
 
 if TYPE_CHECKING:
     from marv_autopilot.mission_store import MissionStore
-    from marv_autopilot.vehicle import Vehicle
     from mavlink.tlog import TlogWriter
 
 HEARTBEAT_S = 1.0
@@ -40,11 +41,11 @@ GCS_CONTROL_MESSAGES = frozenset({"HEARTBEAT", "MANUAL_CONTROL", "RC_CHANNELS_OV
 class MavlinkEndpoint:
     """The vehicle on MAVLink. ``urls`` are pymavlink-style link URLs (see ``mavlink.links``)."""
 
-    def __init__(self, urls: list[str], vehicle: "Vehicle", params: ParamStore, identity: hb.Identity | None = None,
+    def __init__(self, urls: list[str], vehicle: MavlinkVehicle, params: ParamStore, identity: hb.Identity | None = None,
                  store: "MissionStore | None" = None, signing: SigningConfig | None = None,
                  reboot: Callable[[], None] | None = None, unix_time: Callable[[], float] = time.time,
                  protocol_clock: Callable[[], float] | None = None,
-                 events: Callable[[], list] | None = None, tlog: "TlogWriter | None" = None) -> None:
+                 events: Callable[[], list[Event]] | None = None, tlog: "TlogWriter | None" = None) -> None:
         """``protocol_clock`` (e.g. ``time.monotonic``) runs transfer timers on the wall clock; by
         default they follow the vehicle time ``t``, which is the same thing at real time and keeps
         lockstep runs deterministic."""
@@ -186,9 +187,7 @@ class MavlinkEndpoint:
         is_gcs = msg.get_type() != "HEARTBEAT" or msg.type == mav.MAV_TYPE_GCS
         if not is_gcs:
             return []
-        feed = getattr(self.vehicle, "gcs_heartbeat", None)
-        if feed is not None:
-            feed(t, sender.sysid)
+        self.vehicle.gcs_heartbeat(t, sender.sysid)
         if sender.route is None or sender.route in self._gcs_peers:
             return []
         self._gcs_peers.add(sender.route)
@@ -249,15 +248,14 @@ class MavlinkEndpoint:
         if out:
             self._send_all(out)
 
-    def _events(self, events: list, t: float) -> list[Out]:
+    def _events(self, events: list[Event], t: float) -> list[Out]:
         out: list[Out] = []
         for event in events:
-            kind = type(event).__name__
-            if kind == "StatusText":
+            if isinstance(event, StatusText):
                 out += [Out(m) for m in statustext(event.text, int(event.severity))]
-            elif kind == "ItemReached":
+            elif isinstance(event, ItemReached):
                 out.append(Out(mav.MAVLink_mission_item_reached_message(int(event.seq))))
-            elif kind == "MissionChanged":
+            elif isinstance(event, MissionChanged):
                 out.append(Out(self.telemetry.mission_current(t)))
         return out
 

@@ -47,14 +47,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from marv_autopilot.interfaces import MavlinkVehicle
 from marv_autopilot.mission import (
     FRAME_GLOBAL, GLOBAL_FRAMES, INT_FRAME, MissionError, MissionItem, MissionType, validate_item,
     validate_mission,
 )
 from mavlink.core import Out, Sender, reply, statustext
 from mavlink.dialect import mav
+
+if TYPE_CHECKING:
+    from marv_autopilot.mission_store import MissionStore
+    from mavlink.telemetry import Telemetry
 
 REREQUEST_S = 0.4       # below MAVSDK's 0.5 s silence tick (five ticks or sends end an item), above radio RTT
 MAX_RETRIES = 10
@@ -195,7 +200,8 @@ class AckRepeat:
 class MissionService:
     """The mission microservice over ``vehicle.missions`` / ``vehicle.set_mission``."""
 
-    def __init__(self, vehicle: Any, store: Any | None = None, telemetry: Any | None = None) -> None:
+    def __init__(self, vehicle: MavlinkVehicle, store: MissionStore | None = None,
+                 telemetry: Telemetry | None = None) -> None:
         """``store`` (a MissionStore) persists accepted lists; ``telemetry`` builds MISSION_CURRENT."""
         self.vehicle = vehicle
         self.store = store

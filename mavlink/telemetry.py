@@ -12,7 +12,9 @@ import math
 import time
 from typing import Any, Callable
 
+from marv_autopilot.interfaces import MavlinkVehicle
 from marv_autopilot.modes import ModeNumber
+from marv_autopilot.params import ParamStore
 from marv_autopilot.sequencer import MissionState
 from marv_autopilot.types import UnitState
 from mavlink import heartbeat as hb
@@ -65,7 +67,7 @@ def _cdeg(rad: float) -> int:
     return int(round(math.degrees(rad) % 360.0 * 100)) % 36000
 
 
-def mission_total(vehicle: Any) -> int:
+def mission_total(vehicle: MavlinkVehicle) -> int:
     """Items excluding home; 65535 when there is no mission."""
     items = vehicle.missions.get(0, [])
     return len(items) - 1 if len(items) > 1 else UNKNOWN_U16
@@ -74,7 +76,8 @@ def mission_total(vehicle: Any) -> int:
 class Telemetry:
     """Builds the streamed messages and keeps their rates."""
 
-    def __init__(self, vehicle: Any, params: Any, link_stats: Callable[[], tuple[int, int]] | None = None,
+    def __init__(self, vehicle: MavlinkVehicle, params: ParamStore,
+                 link_stats: Callable[[], tuple[int, int]] | None = None,
                  unix_time: Callable[[], float] = time.time) -> None:
         self.vehicle = vehicle
         self.params = params
@@ -297,7 +300,8 @@ class Telemetry:
 
     def servo_output_raw(self, t: float) -> Any:
         """Rover channel layout: SERVO1 steering (1000 = full port), SERVO3 throttle (1500 neutral)."""
-        cmd = getattr(self.vehicle.last_output, "command", None)
+        out = self.vehicle.last_output
+        cmd = out.command if out is not None else None
         steer_max = float(self.params["MARV_STEER_MAX"])
         if cmd is None:
             steer_pwm, thr_pwm = 1500, 1500

@@ -14,6 +14,7 @@ import math
 import pytest
 
 from marv_autopilot.geo import LocalFrame
+from marv_autopilot.interfaces import BridgeOutput, MavlinkVehicle
 from marv_autopilot.mission import DO_SET_HOME, MissionItem, change_speed, home_item, waypoint
 from marv_autopilot.model import THESIS_MODEL
 from marv_autopilot.modes import ModeNumber
@@ -121,6 +122,11 @@ def test_modes_that_need_a_position_refuse_without_one():
         result = h.vehicle.request_mode(mode)
         assert result.code == "FAILED" and "position" in result.reason
     assert h.vehicle.request_mode(HOLD).ok and h.vehicle.mode == HOLD
+
+
+def test_the_vehicle_and_its_output_offer_what_the_edges_read():
+    h = ready()
+    assert isinstance(h.vehicle, MavlinkVehicle) and isinstance(h.out, BridgeOutput)
 
 
 def test_initialising_and_unknown_modes_cannot_be_selected():
