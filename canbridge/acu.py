@@ -22,7 +22,8 @@ from marv_autopilot.interfaces import BridgeOutput
 from marv_autopilot.limits import clamp
 from marv_autopilot.params import ParamStore
 from marv_autopilot.sequencer import MissionState
-from marv_autopilot.types import ActuatorCommand, CommandSource, DbwStatus, ScenarioState, UnitState
+from marv_autopilot.types import (WP_NAV_SCENARIO, ActuatorCommand, CommandSource, DbwStatus, ScenarioState,
+                                  UnitState)
 
 HEARTBEAT_PERIOD = 0.1
 STATE_PERIOD = 0.1
@@ -80,7 +81,7 @@ class AcuBridge:
     UNITS = ("RCU", "PDU", "TCU", "NCU", "UCU", "OCU")
 
     def __init__(self, bus: can.BusABC, params: ParamStore, *, sender: CommandSender | None = None,
-                 day_start_s: float = 0.0, scenario_id: int = 7, scenario_name: str = "WP_NAV") -> None:
+                 day_start_s: float = 0.0, scenario_id: int = WP_NAV_SCENARIO, scenario_name: str = "WP_NAV") -> None:
         if not 0 <= scenario_id < SCENARIO_SLOTS:
             raise ValueError(f"scenario id {scenario_id} outside 0..{SCENARIO_SLOTS - 1}")
         codec.scenario_config_frame(scenario_id, 0, scenario_name)  # refuses a name the OCU cannot show

@@ -28,8 +28,8 @@ import pymap3d
 from marv_autopilot.mission import (
     DO_CHANGE_SPEED, DO_JUMP, FENCE_CIRCLE_EXCLUSION, FENCE_CIRCLE_INCLUSION, FENCE_POLYGON_EXCLUSION,
     FENCE_POLYGON_INCLUSION, FENCE_RETURN_POINT, FLOAT_FRAME, FRAME_GLOBAL, FRAME_GLOBAL_INT,
-    FRAME_GLOBAL_RELATIVE_ALT_INT, GLOBAL_FRAMES, INT_FRAME, NAV_WAYPOINT, RALLY_POINT, MissionItem, MissionType, change_speed, home_item, validate_item,
-    validate_mission, waypoint,
+    FRAME_GLOBAL_RELATIVE_ALT_INT, GLOBAL_FRAMES, INT_FRAME, NAV_WAYPOINT, RALLY_POINT, MissionItem, MissionType,
+    change_speed, home_item, validate_item, validate_mission, waypoint,
 )
 from marv_autopilot.storage import atomic_write_text
 

@@ -88,6 +88,9 @@ class Severity(enum.IntEnum):
     DEBUG = 7
 
 
+WP_NAV_SCENARIO = 7   # the OCU's startScenario slot of waypoint navigation, the one scenario the ACU runs
+
+
 class ScenarioState(enum.IntEnum):
     """stateScenario 673 values (the DBC's value table), as the ROS scenario handler used them."""
 

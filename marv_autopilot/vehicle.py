@@ -36,11 +36,10 @@ from marv_autopilot.model import VesselModel
 from marv_autopilot.modes import Idle, ModeNumber, Steer, make_modes
 from marv_autopilot.params import ParamStore
 from marv_autopilot.sequencer import Completed, MissionState, Reached, Sequencer, SetHome, Text
-from marv_autopilot.types import (ZERO_COMMAND, ActuatorCommand, CommandSource, DbwStatus, NavState, ScenarioState,
-                                  Severity)
+from marv_autopilot.types import (WP_NAV_SCENARIO, ZERO_COMMAND, ActuatorCommand, CommandSource, DbwStatus, NavState,
+                                  ScenarioState, Severity)
 
 
-WP_NAV_SCENARIO = 7          # the OCU's startScenario id of waypoint navigation
 ARM_WAIT_S = 30.0            # the ACU's handler gave up waiting for 12 V Auto after 30 s
 CONTROL_UNITS = arming.CONTROL_UNITS
 _ACU, _COMPLETE = CommandSource.ACU, MissionState.COMPLETE   # compared every tick; a module name is cheaper

@@ -41,7 +41,8 @@ GCS_CONTROL_MESSAGES = frozenset({"HEARTBEAT", "MANUAL_CONTROL", "RC_CHANNELS_OV
 class MavlinkEndpoint:
     """The vehicle on MAVLink. ``urls`` are pymavlink-style link URLs (see ``mavlink.links``)."""
 
-    def __init__(self, urls: list[str], vehicle: MavlinkVehicle, params: ParamStore, identity: hb.Identity | None = None,
+    def __init__(self, urls: list[str], vehicle: MavlinkVehicle, params: ParamStore,
+                 identity: hb.Identity | None = None,
                  store: "MissionStore | None" = None, signing: SigningConfig | None = None,
                  reboot: Callable[[], None] | None = None, unix_time: Callable[[], float] = time.time,
                  protocol_clock: Callable[[], float] | None = None,

@@ -283,7 +283,8 @@ class Telemetry:
         v = self.vehicle
         total = mission_total(v)
         state = int(v.mission_state)
-        mode = 1 if int(v.mode) == ModeNumber.AUTO else (2 if state in (MissionState.ACTIVE, MissionState.PAUSED) else 0)
+        running = state in (MissionState.ACTIVE, MissionState.PAUSED)
+        mode = 1 if int(v.mode) == ModeNumber.AUTO else (2 if running else 0)
         return M.MAVLink_mission_current_message(int(v.mission_seq), total, state, mode)
 
     def nav_controller_output(self, t: float) -> Any | None:

@@ -33,7 +33,7 @@ import can
 
 from canbridge import codec
 from canbridge.bus import frame_drainer, frame_sender
-from marv_autopilot.types import CommandSource, ScenarioState, UnitState
+from marv_autopilot.types import WP_NAV_SCENARIO, CommandSource, ScenarioState, UnitState
 from sitl.actuators import DEG_PER_MICROSTEP, MICROSTEPS_PER_REV, SteeringActuator
 from sitl.operator import POWER, Operator, OperatorEvent, parse_script
 
@@ -794,7 +794,7 @@ class DbwSimulation:
     """All six units, the operator and the 12 V Auto line, stepped from one clock."""
 
     def __init__(self, bus: can.BusABC, seed: int = 0, options: DbwOptions | None = None,
-                 operator: Sequence[str] | Iterable[OperatorEvent] = (), scenario_id: int = 7) -> None:
+                 operator: Sequence[str] | Iterable[OperatorEvent] = (), scenario_id: int = WP_NAV_SCENARIO) -> None:
         self.bus = bus
         self._put, self._drain = frame_sender(bus), frame_drainer(bus)
         self.options = options or DbwOptions()
