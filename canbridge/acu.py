@@ -11,17 +11,19 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import can
 
 from canbridge import codec
 from canbridge.bus import standard_frame
-from canbridge.codec import ScenarioState
 from canbridge.sender import ZERO_PAYLOAD, CommandSender
+from marv_autopilot.interfaces import BridgeOutput
 from marv_autopilot.limits import clamp
 from marv_autopilot.params import ParamStore
-from marv_autopilot.types import ActuatorCommand, CommandSource, DbwStatus, UnitState
+from marv_autopilot.sequencer import MissionState
+from marv_autopilot.types import (WP_NAV_SCENARIO, ActuatorCommand, CommandSource, DbwStatus, ScenarioState,
+                                  UnitState)
 
 HEARTBEAT_PERIOD = 0.1
 STATE_PERIOD = 0.1
@@ -51,41 +53,6 @@ SCENARIO_SLOTS = 8
 LOG_MARKER_MAX = 127  # the real counter reached 128 and overflowed the int8 marker
 _EPS = 1e-9
 
-# MAVLink MISSION_STATE
-MISSION_STATE_ACTIVE = 3
-MISSION_STATE_COMPLETE = 5
-
-
-class VehicleOutput(Protocol):
-    """What the bridge reads from the vehicle each tick (``marv_autopilot.vehicle.VehicleOutput``)."""
-
-    command: ActuatorCommand
-    want_control: bool
-    armed: bool
-    mission_state: int
-    mission_seq: int
-    mission_total: int
-    failsafe: bool
-
-
-def scenario_state(out: VehicleOutput, auto_12v: bool) -> ScenarioState:
-    """The 673 state the real handler would show for this vehicle output.
-
-    The handler was WAITING from an accepted start until 12 V Auto came on, EXECUTING in
-    external mode, FAULT or FINISHED (still in external mode, commanding zero throttle) when the
-    scenario failed or ended, and STOPPED whenever it was not driving, including every manual
-    period after a run.
-    """
-    if not out.want_control:
-        return ScenarioState.STOPPED
-    if not auto_12v:
-        return ScenarioState.WAITING
-    if out.failsafe:
-        return ScenarioState.FAULT
-    if out.mission_state == MISSION_STATE_COMPLETE:
-        return ScenarioState.FINISHED
-    return ScenarioState.EXECUTING
-
 
 def hvp_value(heading_valid: bool, velocity_valid: bool, position_valid: bool) -> int:
     """insStatus 865 value: 100 heading + 10 velocity + 1 position."""
@@ -114,7 +81,7 @@ class AcuBridge:
     UNITS = ("RCU", "PDU", "TCU", "NCU", "UCU", "OCU")
 
     def __init__(self, bus: can.BusABC, params: ParamStore, *, sender: CommandSender | None = None,
-                 day_start_s: float = 0.0, scenario_id: int = 7, scenario_name: str = "WP_NAV") -> None:
+                 day_start_s: float = 0.0, scenario_id: int = WP_NAV_SCENARIO, scenario_name: str = "WP_NAV") -> None:
         if not 0 <= scenario_id < SCENARIO_SLOTS:
             raise ValueError(f"scenario id {scenario_id} outside 0..{SCENARIO_SLOTS - 1}")
         codec.scenario_config_frame(scenario_id, 0, scenario_name)  # refuses a name the OCU cannot show
@@ -145,9 +112,11 @@ class AcuBridge:
         self._commanding = False
         self._last_notify = -math.inf
         self._last_buzzer = -math.inf
-        self._config_pending = False
+        self._ncu = params.view(NCU_CONFIG_PARAMS)
+        self._ncu_sent = self._ncu.version   # a change since the last configNCU: sent at the next tick
         self._last_progress: str | None = None
-        self._rates: tuple[float, float, float] | None = None   # read again after a parameter change
+        self._can = params.view(("MARV_CAN_CMD_HZ", "MARV_CAN_IDLE_HZ", "MARV_CAN_NC_MS"))
+        self._can_seen = self._can.version
         self._nc_check = -math.inf   # no unit can go NC before this: the silence check waits till then
         self._handlers = {
             codec.STATUS_12V_AUTO: self._on_auto, codec.STATUS_12V_AUTO_TEMP: self._on_auto,
@@ -161,7 +130,6 @@ class AcuBridge:
             if frame_id != codec.HEARTBEAT["ACU"]:
                 self._handlers[frame_id] = self._on_heartbeat
         self._lengths = {m.frame_id: m.length for m in codec.load_database().messages}
-        params.subscribe(self._on_param)
 
     @property
     def counters(self) -> Counter[str]:
@@ -195,7 +163,7 @@ class AcuBridge:
 
     def _expire(self, t: float) -> float:
         """Units silent for MARV_CAN_NC_MS go NC; returns when the next one could (less a margin)."""
-        nc_s = self._settings()[2]
+        nc_s = self._can["MARV_CAN_NC_MS"] / 1000.0
         due = math.inf
         for unit in self.UNITS:
             seen = self._last_seen.get(unit)
@@ -208,14 +176,6 @@ class AcuBridge:
             else:
                 due = min(due, seen + nc_s - _EPS)
         return due
-
-    def _settings(self) -> tuple[float, float, float]:
-        """(MARV_CAN_CMD_HZ, MARV_CAN_IDLE_HZ, MARV_CAN_NC_MS in s), read once per parameter change."""
-        rates = self._rates   # a local: a parameter set from another thread may clear the cache meanwhile
-        if rates is None:
-            p = self.params
-            rates = self._rates = (p["MARV_CAN_CMD_HZ"], p["MARV_CAN_IDLE_HZ"], p["MARV_CAN_NC_MS"] / 1000.0)
-        return rates
 
     def _handle(self, t: float, msg: can.Message) -> None:
         if msg.is_error_frame:
@@ -257,7 +217,7 @@ class AcuBridge:
         if data[0] > _MAX_STATE or (len(data) == 3 and data[2] > _MAX_SOURCE):
             raise ValueError(f"heartbeat {list(data)} outside status 0..2 / source 0..3")
         self._last_seen[unit] = t
-        self._nc_check = min(self._nc_check, t + self._settings()[2] - _EPS)
+        self._nc_check = min(self._nc_check, t + self._can["MARV_CAN_NC_MS"] / 1000.0 - _EPS)
         state = _UNIT_STATES[data[0]]
         if state != self.status.units[unit]:
             self.status.units[unit] = state
@@ -340,12 +300,15 @@ class AcuBridge:
             return codec.encode_steering(0.0, 0.0, 0.0)
         return codec.encode_steering(clamp(aps, 0.0, 100.0), clamp(rps, 0.0, 100.0), clamp(angle, -327.68, 327.67))
 
-    def tick(self, t: float, out: VehicleOutput) -> None:
+    def tick(self, t: float, out: BridgeOutput) -> None:
         """Send what is due at ``t`` for the vehicle output ``out``."""
         self._now = t
         nxt = self._next
-        if self._config_pending:
+        if self._ncu.version != self._ncu_sent:   # a PARAM_SET, sent from the bridge's own thread
             self.send_ncu_config()
+        if self._can.version != self._can_seen:   # a new MARV_CAN_NC_MS: the next silence check now
+            self._can_seen = self._can.version
+            self._nc_check = -math.inf
         if t >= nxt["hb"] - _EPS:
             self._send(codec.HEARTBEAT["ACU"], b"\x01\x00")
             nxt["hb"] = _next_due(nxt["hb"], t, HEARTBEAT_PERIOD)
@@ -371,18 +334,18 @@ class AcuBridge:
             self._send(codec.SYSTEM_TIME, codec.encode_system_time(int(self.day_start_s + t)))
             nxt["time"] = _next_due(nxt["time"], t, SYSTEM_TIME_PERIOD)
 
-    def _scenario_of(self, out: VehicleOutput) -> ScenarioState:
-        """The vehicle's own ``scenario_state`` when it gives one (docs/interfaces.md), else the mapping."""
-        given = getattr(out, "scenario_state", None)
-        if isinstance(given, int):
-            state = _SCENARIO_STATES.get(given)   # holds exactly the states a vehicle may give
-            if state is not None:
-                return state
-        if given is not None:
+    def _scenario_of(self, out: BridgeOutput) -> ScenarioState:
+        """The vehicle's own ``scenario_state``. One outside WAITING..FINISHED is a bug in the
+        vehicle: counted, and ``ScenarioState.of`` decides from the output's fields instead."""
+        given = out.scenario_state
+        state = _SCENARIO_STATES.get(given) if isinstance(given, int) else None
+        if state is None:
             self._counts["bad_scenario_state"] += 1
-        return scenario_state(out, self.status.auto_12v)
+            state = ScenarioState.of(out.want_control, out.armed, out.failsafe,
+                                     out.mission_state == MissionState.COMPLETE)
+        return state
 
-    def _tick_progress(self, t: float, state: ScenarioState, out: VehicleOutput) -> None:
+    def _tick_progress(self, t: float, state: ScenarioState, out: BridgeOutput) -> None:
         """Progress "seq/total" at <= 5 Hz while running, and its last change at FINISHED/FAULT;
         the waypoint distance as data 2 at <= 2 Hz while running, as WP_NAV showed it."""
         running = state in _RUNNING
@@ -394,19 +357,19 @@ class AcuBridge:
                     self._last_progress = progress
                 self._next["progress"] = _next_due(self._next["progress"], t, PROGRESS_PERIOD)
         if running and t >= self._next["data"] - _EPS:
-            wp_dist = getattr(out, "wp_dist", None)   # optional in the vehicle output
-            if wp_dist is not None and math.isfinite(wp_dist):
+            wp_dist = out.wp_dist
+            if math.isfinite(wp_dist):
                 text = f"{wp_dist:.0f}"
                 if len(text) <= codec.SCENARIO_TEXT_CHARS:
                     self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 5, text))
                 self._next["data"] = _next_due(self._next["data"], t, DATA_PERIOD)
 
-    def _tick_command(self, t: float, out: VehicleOutput) -> None:
+    def _tick_command(self, t: float, out: BridgeOutput) -> None:
         """33 at the command rate while commanding, zeros at the idle rate while waiting for 12 V Auto."""
         if out.want_control and self.status.auto_12v:
-            rate, payload = (self._rates or self._settings())[0], self.command_payload(out.command)
+            rate, payload = self._can["MARV_CAN_CMD_HZ"], self.command_payload(out.command)
         elif out.want_control:
-            rate, payload = (self._rates or self._settings())[1], ZERO_PAYLOAD
+            rate, payload = self._can["MARV_CAN_IDLE_HZ"], ZERO_PAYLOAD
         else:
             rate, payload = 0.0, b""
         active = rate > 0
@@ -483,12 +446,6 @@ class AcuBridge:
 
     def send_ncu_config(self) -> None:
         """configNCU 641, three frames: max current, full-step resolution, max acceleration."""
-        self._config_pending = False
+        self._ncu_sent = self._ncu.version
         for config_type, name in enumerate(NCU_CONFIG_PARAMS):
-            self._send(codec.CONFIG_NCU, codec.encode_config_ncu(config_type, self.params.get_int(name)))
-
-    def _on_param(self, name: str, value: float) -> None:
-        self._rates = None
-        self._nc_check = -math.inf
-        if name in NCU_CONFIG_PARAMS:
-            self._config_pending = True  # sent at the next tick, from the bridge's own thread
+            self._send(codec.CONFIG_NCU, codec.encode_config_ncu(config_type, self._ncu.get_int(name)))

@@ -9,6 +9,7 @@ extension: ``.log`` candump, ``.asc`` Vector ASC, ``.blf`` Vector BLF).
 from __future__ import annotations
 
 import time
+from typing import Callable
 
 import can
 

@@ -34,17 +34,13 @@ from marv_autopilot.limits import Limiter, clamp
 from marv_autopilot.mission import RALLY_POINT, MissionItem, MissionType, position_problem, validate_mission
 from marv_autopilot.mission_checks import Finding, check_distances, check_for_auto
 from marv_autopilot.model import VesselModel
-from marv_autopilot.modes import AUTO, GUIDED, HOLD, INITIALISING, LOITER, MANUAL, RTL, Idle, Steer, make_modes
+from marv_autopilot.modes import Idle, ModeNumber, Steer, make_modes
 from marv_autopilot.params import ParamStore
 from marv_autopilot.sequencer import Completed, MissionState, Reached, Sequencer, SetHome, Text
-from marv_autopilot.types import ZERO_COMMAND, ActuatorCommand, CommandSource, DbwStatus, NavState
+from marv_autopilot.types import (WP_NAV_SCENARIO, ZERO_COMMAND, ActuatorCommand, CommandSource, DbwStatus, NavState,
+                                  ScenarioState, Severity)
 
-# MAV_SEVERITY
-EMERGENCY, ALERT, CRITICAL, ERROR, WARNING, NOTICE, INFO = 0, 1, 2, 3, 4, 5, 6
 
-# ACU scenario handler states (CAN 673), as the OCU shows them
-SCENARIO_WAITING, SCENARIO_EXECUTING, SCENARIO_FAULT, SCENARIO_STOPPED, SCENARIO_FINISHED = 0, 1, 2, 3, 4
-WP_NAV_SCENARIO = 7          # the OCU's startScenario id of waypoint navigation
 ARM_WAIT_S = 30.0            # the ACU's handler gave up waiting for 12 V Auto after 30 s
 CONTROL_UNITS = arming.CONTROL_UNITS
 
@@ -147,13 +143,11 @@ class Vehicle:
     def __init__(self, params: ParamStore, model: VesselModel,
                  home: tuple[float, float, float] | None = None) -> None:
         self.params = params
-        # the values as a plain dict, kept current through the store's listener, for what reads
-        # them every tick (the failsafe manager, position_ok, fence_breach): no call per read
-        self._p: dict[str, float] = params.as_dict()
-        params.subscribe(self._on_param)
+        # a live view for what reads them every tick (the failsafe manager, position_ok, fence_breach)
+        self._p = params.view()
         self.model = model
         self.modes = make_modes()
-        self.mode = INITIALISING
+        self.mode = ModeNumber.INITIALISING
         self.home: tuple[float, float, float] | None = None
         self.frame: LocalFrame | None = None
         self.missions: dict[int, list[MissionItem]] = {int(m): [] for m in MissionType}
@@ -183,9 +177,6 @@ class Vehicle:
         self._home_ned: tuple = (None, None)   # ((home, frame), home in that frame)
         if home is not None:
             self._apply_home(*home)
-
-    def _on_param(self, name: str, value: float) -> None:
-        self._p[name] = value
 
     # --- state -------------------------------------------------------------------------
     @property
@@ -238,7 +229,7 @@ class Vehicle:
         out, self._events = self._events, []
         return out
 
-    def report(self, text: str, severity: int = 6) -> None:
+    def report(self, text: str, severity: int = Severity.INFO) -> None:
         """A message from another room (e.g. the estimator switching source) for the GCS and OCU."""
         self._text(severity, text)
 
@@ -259,7 +250,7 @@ class Vehicle:
     # --- checks ------------------------------------------------------------------------
     def arming_state(self) -> arming.ArmingState:
         return arming.ArmingState(
-            position_ok=self.position_ok, dbw=self.dbw, auto_selected=self.mode == AUTO,
+            position_ok=self.position_ok, dbw=self.dbw, auto_selected=self.mode == ModeNumber.AUTO,
             mission_loaded=self.sequencer.state != MissionState.NO_MISSION, params=self.params,
             model=self.model, fence=self.fence, position=self.position if self.position_ok else None)
 
@@ -292,7 +283,7 @@ class Vehicle:
         new = self.modes[number]
         if new.requires_position and not self.position_ok:
             return Result("FAILED", f"{new.name} requires a position estimate")
-        if number == AUTO:
+        if number == ModeNumber.AUTO:
             empty = check_for_auto(self.missions[MissionType.MISSION])
             if empty:
                 return Result("DENIED", f"AUTO: {empty}")
@@ -305,7 +296,7 @@ class Vehicle:
         self.mode = number
         self._events.append(ModeChanged(number))
         if reason:
-            self._text(WARNING if not requested else INFO, reason)
+            self._text(Severity.WARNING if not requested else Severity.INFO, reason)
         return ACCEPTED
 
     def request_arm(self, arm: bool, force: bool = False, t: float | None = None) -> Result:
@@ -318,18 +309,18 @@ class Vehicle:
         if not mode.allows_arming:
             return Result("FAILED", f"Arming not allowed in {mode.name}")
         if not self.params.get_int("ARMING_CHECK"):
-            self._text(WARNING, "Arming checks disabled (ARMING_CHECK 0)")
+            self._text(Severity.WARNING, "Arming checks disabled (ARMING_CHECK 0)")
         elif not force:
             failures = self.prearm_failures()
             if failures:
                 for text in failures:
-                    self._text(CRITICAL, text)
+                    self._text(Severity.CRITICAL, text)
                 return Result("FAILED", failures[0])
         self._soft_disarmed = False
         if not self._want_control:
             self._want_control = True
             self._arm_requested_at = t
-            self._text(INFO, "Arming: engage 12 V Auto")
+            self._text(Severity.INFO, "Arming: engage 12 V Auto")
         return ACCEPTED
 
     def _disarm(self, t: float, text: str) -> Result:
@@ -348,7 +339,7 @@ class Vehicle:
             self._armed = armed
             self._events.append(ArmedChanged(armed))
             if text:
-                self._text(INFO if armed else NOTICE, text)
+                self._text(Severity.INFO if armed else Severity.NOTICE, text)
 
     def start_mission(self, first: int | None = None, t: float | None = None) -> Result:
         t = self._now(t)
@@ -357,7 +348,7 @@ class Vehicle:
             return Result("DENIED", empty)
         if first is not None and not 1 <= first <= self.sequencer.total:
             return Result("DENIED", f"item {first} is not in the mission")
-        if self.mode == AUTO and self.sequencer.state == MissionState.ACTIVE and first is None:
+        if self.mode == ModeNumber.AUTO and self.sequencer.state == MissionState.ACTIVE and first is None:
             return ACCEPTED
         if first is not None:
             self.sequencer.set_current(first, self.position if self.position_ok else None, t)
@@ -365,7 +356,7 @@ class Vehicle:
                 return ACCEPTED
         elif self.sequencer.state == MissionState.COMPLETE:
             self.sequencer.set_current(1, None, t)
-        return self._set_mode(AUTO, t, requested=True)
+        return self._set_mode(ModeNumber.AUTO, t, requested=True)
 
     def set_mission_current(self, seq: int, t: float | None = None) -> Result:
         t = self._now(t)
@@ -396,15 +387,15 @@ class Vehicle:
         self.missions[mission_type] = list(items)
         self._events.append(MissionChanged(mission_type))
         for finding in findings:
-            self._text(WARNING, f"Mission: {finding.text}")
+            self._text(Severity.WARNING, f"Mission: {finding.text}")
         if mission_type == MissionType.MISSION:
             running = self.sequencer.state == MissionState.ACTIVE
             seq = self.sequencer.current
             self.sequencer.load(list(items))
             self.guidance.reset()
-            if self.sequencer.state == MissionState.NO_MISSION and self.mode == AUTO:
-                self._set_mode(HOLD, t, reason="Mission cleared: HOLD")
-            elif running and self.mode == AUTO and self.position_ok:
+            if self.sequencer.state == MissionState.NO_MISSION and self.mode == ModeNumber.AUTO:
+                self._set_mode(ModeNumber.HOLD, t, reason="Mission cleared: HOLD")
+            elif running and self.mode == ModeNumber.AUTO and self.position_ok:
                 self.sequencer.start(t, self.position, self.frame, clamp(seq, 1, self.sequencer.total))
         return ACCEPTED
 
@@ -425,11 +416,11 @@ class Vehicle:
             return Result("DENIED", f"invalid speed {speed}")
         if not self.position_ok:
             return Result("FAILED", "GUIDED requires a position estimate")
-        guided = self.modes[GUIDED]
+        guided = self.modes[ModeNumber.GUIDED]
         guided.set_target(self, self.frame.to_ned(lat, lon), speed if speed and speed > 0 else None)
-        if self.mode != GUIDED:
+        if self.mode != ModeNumber.GUIDED:
             self.guided_target_fresh = True
-            result = self._set_mode(GUIDED, t, requested=True)
+            result = self._set_mode(ModeNumber.GUIDED, t, requested=True)
             if not result.ok:
                 return result
         self.guidance.reset()
@@ -439,9 +430,9 @@ class Vehicle:
         if not (isinstance(speed, (int, float)) and math.isfinite(speed)) or speed <= 0 \
                 or speed > self.params["MARV_SPEED_MAX"]:
             return Result("DENIED", f"speed {speed} m/s outside 0..{self.params['MARV_SPEED_MAX']:g}")
-        if self.mode == AUTO or self.sequencer.state == MissionState.ACTIVE:
+        if self.mode == ModeNumber.AUTO or self.sequencer.state == MissionState.ACTIVE:
             self.sequencer.speed = float(speed)
-        self.modes[GUIDED].speed = float(speed)
+        self.modes[ModeNumber.GUIDED].speed = float(speed)
         return ACCEPTED
 
     def set_home(self, lat: float, lon: float, alt: float = 0.0, use_current: bool = False,
@@ -486,19 +477,19 @@ class Vehicle:
         """MIS_DONE_BEHAVE: 0 HOLD, 1 LOITER (where the boat arrived), 2 ACRO (HOLD here), 3 MANUAL."""
         behave = self.params.get_int("MIS_DONE_BEHAVE")
         if behave == 1:
-            self.modes[LOITER].next_center = where
-            target = LOITER
+            self.modes[ModeNumber.LOITER].next_center = where
+            target = ModeNumber.LOITER
         elif behave == 3:
-            target = MANUAL
+            target = ModeNumber.MANUAL
         else:
-            target = HOLD
+            target = ModeNumber.HOLD
         result = self._set_mode(target, t)
         if not result.ok:
-            self._set_mode(HOLD, t)
-        self._text(INFO, f"{text}: {self.modes[self.mode].name}")
+            self._set_mode(ModeNumber.HOLD, t)
+        self._text(Severity.INFO, f"{text}: {self.modes[self.mode].name}")
 
     def report_reached_target(self) -> None:
-        self._text(INFO, "Reached destination")
+        self._text(Severity.INFO, "Reached destination")
 
     # --- the loop ------------------------------------------------------------------------
     def _update_nav(self, t: float, nav: NavState | None) -> None:
@@ -509,7 +500,7 @@ class Vehicle:
             self._set_frame(LocalFrame(nav.lat, nav.lon))
         if self.home is None:
             self._apply_home(nav.lat, nav.lon, 0.0)
-            self._text(INFO, "Home set at the first trusted fix")
+            self._text(Severity.INFO, "Home set at the first trusted fix")
         self.position = self.frame.to_ned(nav.lat, nav.lon)
         self.sequencer.home = self.home_point
         self.guidance.observe(nav)
@@ -518,13 +509,13 @@ class Vehicle:
         if dbw.start_requested is not None:
             scenario, dbw.start_requested = dbw.start_requested, None
             if scenario != WP_NAV_SCENARIO:
-                self._text(WARNING, f"OCU scenario {scenario} not supported; 7 WP_NAV is")
+                self._text(Severity.WARNING, f"OCU scenario {scenario} not supported; 7 WP_NAV is")
             else:
-                result = self._set_mode(AUTO, t, requested=True)
+                result = self._set_mode(ModeNumber.AUTO, t, requested=True)
                 if result.ok:
                     result = self.request_arm(True, t=t)
                 if not result.ok:
-                    self._text(WARNING, f"COULD NOT START: {result.reason}")
+                    self._text(Severity.WARNING, f"COULD NOT START: {result.reason}")
         if dbw.reset_requested:
             dbw.reset_requested = False
             self._disarm(t, "OCU reset: disarmed")
@@ -539,21 +530,21 @@ class Vehicle:
             self._soft_disarmed = False
             self._set_armed(False)
             self.sequencer.pause()
-            self._set_mode(MANUAL, t)
+            self._set_mode(ModeNumber.MANUAL, t)
             cause = "PDU after DbW failure" if "DBW" in self.failsafe.active else "Operator takeover"
             self._events.append(Takeover(cause))
-            self._text(WARNING, f"{cause}: 12 V Auto off, MANUAL")
+            self._text(Severity.WARNING, f"{cause}: 12 V Auto off, MANUAL")
         self._had_auto = dbw.auto_12v
         if self._want_control and not dbw.auto_12v and self._arm_requested_at is not None \
                 and t - self._arm_requested_at > ARM_WAIT_S:
             self._want_control = False
             self._arm_requested_at = None
-            self._text(WARNING, "Arming timed out: 12 V Auto not engaged")
+            self._text(Severity.WARNING, "Arming timed out: 12 V Auto not engaged")
         if self._armed and not latched and self._want_control and not self._soft_disarmed:
             # NCU/TCU dropped the ACU (12 V Auto falling, a unit error): never re-arm on our own
             self._soft_disarmed = True
             self.sequencer.pause()
-            self._text(WARNING, "Disarmed: NCU/TCU released the ACU")
+            self._text(Severity.WARNING, "Disarmed: NCU/TCU released the ACU")
         armed = self._want_control and latched and not self._soft_disarmed
         if armed:
             self._arm_requested_at = None
@@ -564,16 +555,16 @@ class Vehicle:
         controlling = self._armed or self._want_control
         decision = self.failsafe.update(t, Inputs(
             controlling=controlling, position_ok=position_ok,
-            needs_position=self.mode != INITIALISING and self.modes[self.mode].requires_position,
-            in_auto=self.mode == AUTO, dbw_problems=self._dbw_problems(self.dbw),
+            needs_position=self.mode != ModeNumber.INITIALISING and self.modes[self.mode].requires_position,
+            in_auto=self.mode == ModeNumber.AUTO, dbw_problems=self._dbw_problems(self.dbw),
             fence_breach=self.fence_breach()))
         for severity, text in decision.texts:
             self._text(severity, text)
         if decision.action == Action.NONE:
             return decision
-        if decision.action == Action.RTL and self.mode != RTL:
+        if decision.action == Action.RTL and self.mode != ModeNumber.RTL:
             self.sequencer.pause()
-            if not self._set_mode(RTL, t).ok:
+            if not self._set_mode(ModeNumber.RTL, t).ok:
                 self._failsafe_hold(t)
         elif decision.action in (Action.HOLD, Action.DISARM):
             self._failsafe_hold(t)
@@ -590,18 +581,13 @@ class Vehicle:
         return self._dbw_found
 
     def _failsafe_hold(self, t: float) -> None:
-        if self.mode not in (HOLD, MANUAL, INITIALISING):
+        if self.mode not in (ModeNumber.HOLD, ModeNumber.MANUAL, ModeNumber.INITIALISING):
             self.sequencer.pause()
-            self._set_mode(HOLD, t)
+            self._set_mode(ModeNumber.HOLD, t)
 
-    def _scenario_state(self) -> int:
-        if not self._want_control:
-            return SCENARIO_STOPPED
-        if self.failsafe.active:
-            return SCENARIO_FAULT
-        if self._soft_disarmed or self.sequencer.state == MissionState.COMPLETE:
-            return SCENARIO_FINISHED
-        return SCENARIO_EXECUTING if self._armed else SCENARIO_WAITING
+    def _scenario_state(self) -> ScenarioState:
+        finished = self._soft_disarmed or self.sequencer.state == MissionState.COMPLETE
+        return ScenarioState.of(self._want_control, self._armed, bool(self.failsafe.active), finished)
 
     def step(self, t: float, nav: NavState | None, dbw: DbwStatus) -> VehicleOutput:
         """One control tick: read the state, run the mode, control, limit, report."""
@@ -610,8 +596,8 @@ class Vehicle:
         self.dbw = dbw
         self._update_nav(t, nav)
         position_ok = self.position_ok   # nav, t and frame stay as they are until the mode has run
-        if self.mode == INITIALISING and position_ok:
-            self._set_mode(MANUAL, t)
+        if self.mode == ModeNumber.INITIALISING and position_ok:
+            self._set_mode(ModeNumber.MANUAL, t)
         self._handle_ocu(t, dbw)
         self._interlock(t, dbw)
         decision = self._failsafes(t, position_ok)
@@ -658,5 +644,5 @@ class Vehicle:
                 else:
                     self.set_home(event.lat, event.lon, event.alt)
             elif isinstance(event, Completed):
-                if self.mode == AUTO:
+                if self.mode == ModeNumber.AUTO:
                     self.mission_done_behaviour(t, self.position, "Mission complete")

@@ -21,6 +21,7 @@ from marv_autopilot.mission import MissionItem, MissionType
 from marv_autopilot.mission_store import MissionStore
 from marv_autopilot.model import VesselModel
 from marv_autopilot.params import ParamStore
+from marv_autopilot.types import Severity
 from marv_autopilot.vehicle import StatusText, Vehicle, VehicleOutput
 
 
@@ -32,7 +33,7 @@ SIGNAL_COLUMNS = (
     "steering_actual_deg",
 )
 """Signal-log columns; ``true_*`` and ``*_actual_*`` are filled by the SITL only."""
-OCU_SEVERITY = 4   # MAV_SEVERITY_WARNING: what is worth a popup on the operator's panel
+OCU_SEVERITY = Severity.WARNING   # what is worth a popup on the operator's panel
 
 
 class AutopilotStack:
@@ -108,7 +109,6 @@ class AutopilotStack:
             bridge.ins_update(status.solution_mode, max(0, status.hvp))
         for text in self.navigator.drain_events():
             self.vehicle.report(text)
-        self.vehicle.estimator = status
         out = self.vehicle.step(t, nav, bridge.status)
         self.output = out
         self.navigator.command(t, out.command)
@@ -135,7 +135,7 @@ class AutopilotStack:
 
     def _log_error(self, message: str) -> None:
         """A full disk or a broken log file is reported, never fatal."""
-        self.vehicle.report(f"Log: {message}"[:200], severity=4)
+        self.vehicle.report(f"Log: {message}"[:200], severity=Severity.WARNING)
 
     @property
     def log_errors(self) -> list[str]:

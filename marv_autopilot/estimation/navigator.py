@@ -17,14 +17,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from operator import itemgetter
 from typing import Mapping
 
 from marv_autopilot.estimation import sbgecom as sbg
-from marv_autopilot.estimation.ekf import EkfNoise, FallbackEkf, wrap_pi
+from marv_autopilot.estimation.ekf import EkfNoise, FallbackEkf
 from marv_autopilot.estimation.geodesy import NedToGeodetic, check_reference, geodetic_to_ned
-from marv_autopilot.geo import LocalFrame
+from marv_autopilot.geo import LocalFrame, wrap_pi
 from marv_autopilot.model import VesselModel
+from marv_autopilot.params import ParamStore, ParamView
 from marv_autopilot.types import ActuatorCommand, NavSource, NavState
 
 # Body-frame positions (x forward, y starboard, m) relative to the centre of mass, which is the
@@ -34,16 +34,6 @@ from marv_autopilot.types import ActuatorCommand, NavSource, NavState
 MARV_IMU_POSITION = (1.13, 0.03)
 MARV_GNSS1_POSITION = (1.13, 0.06)
 
-# MAVLink ESTIMATOR_STATUS_FLAGS (EKF_STATUS_REPORT.flags)
-ESTIMATOR_ATTITUDE = 1
-ESTIMATOR_VELOCITY_HORIZ = 2
-ESTIMATOR_POS_HORIZ_REL = 8
-ESTIMATOR_POS_HORIZ_ABS = 16
-ESTIMATOR_CONST_POS_MODE = 128
-ESTIMATOR_PRED_POS_HORIZ_REL = 256
-ESTIMATOR_PRED_POS_HORIZ_ABS = 512
-ESTIMATOR_GPS_GLITCH = 1024
-
 SHADOW_HZ = 5
 """Fallback EKF step rate (at most) while the INS is trusted. It then only shadows the INS
 (fed by it, compared with it), and half the EST_EKF_HZ default is enough; its prediction still runs in
@@ -52,11 +42,6 @@ from the first step after the INS is distrusted, with the published state slidin
 
 EULER_STEP_S = 0.05
 """The fallback's prediction runs in Euler steps of at most this (an EKF step spans up to 200 ms)."""
-
-# The parameters behind EkfNoise, in its field order
-_NOISE_PARAMS = itemgetter("EST_Q_POS", "EST_Q_PSI", "EST_Q_U", "EST_Q_V", "EST_Q_R", "EST_Q_BR", "EST_Q_THRUST",
-                            "EST_Q_BV", "EST_R_GYRO", "EST_Q_BA", "EST_ACC_W", "EST_GATE", "EST_Q_KB",
-                            "EST_SWAY_TC", "EST_SWAY_K", "EST_DR_SPEED")
 
 # MAVLink GPS_FIX_TYPE by sbgECom position type (NO_SOLUTION .. FIXED)
 _FIX_TYPE = (1, 3, 3, 4, 4, 4, 5, 6, 4, 4, 3)
@@ -86,19 +71,6 @@ class EstimatorStatus:
     utc: sbg.UtcTime | None = None
     changed: str | None = None       # STATUSTEXT for a switch made in the last update, else None
     switches: list[tuple[float, str, str]] = field(default_factory=list)  # (t, source, reason)
-
-    def ekf_flags(self) -> int:
-        """EKF_STATUS_REPORT flags for the published solution."""
-        if self.source == NavSource.NONE:
-            return ESTIMATOR_CONST_POS_MODE
-        flags = ESTIMATOR_ATTITUDE | ESTIMATOR_PRED_POS_HORIZ_REL | ESTIMATOR_PRED_POS_HORIZ_ABS
-        if self.source == NavSource.INS or self.gnss_aided:
-            flags |= ESTIMATOR_VELOCITY_HORIZ | ESTIMATOR_POS_HORIZ_REL | ESTIMATOR_POS_HORIZ_ABS
-        elif math.isfinite(self.pos_sigma_m):
-            flags |= ESTIMATOR_VELOCITY_HORIZ | ESTIMATOR_POS_HORIZ_REL  # dead reckoning
-        if self.pos_horiz_ratio > 1.0:
-            flags |= ESTIMATOR_GPS_GLITCH
-        return flags
 
 
 def _std(*values: float) -> float:
@@ -149,18 +121,13 @@ class Navigator:
                  ins_point: tuple[float, float] = MARV_IMU_POSITION,
                  gnss_point: tuple[float, float] = MARV_GNSS1_POSITION) -> None:
         self.params = params
-        # a plain dict of the values, kept current through the store's listener: the navigator
-        # reads some 30 of them per control tick (a mapping that cannot notify is read live)
-        self._p: Mapping[str, float] = params
-        if callable(getattr(params, "subscribe", None)) and callable(getattr(params, "as_dict", None)):
-            self._p = params.as_dict()
-            params.subscribe(self._on_param)
+        # some 30 values are read per control tick: from a store, through its live view
+        self._p: Mapping[str, float] = params.view() if isinstance(params, ParamStore) else params
         self.model = model
         self.ins_point = ins_point
         self.gnss_point = gnss_point
         self.set_reference(ref_lat, ref_lon)
-        self._noise_cache: tuple[tuple[float, ...], EkfNoise] | None = None
-        self._noise_current = False
+        self._noise_cache: tuple[int | None, EkfNoise] | None = None   # (the view's version, the noise)
         self.ekf = FallbackEkf(model, self._noise())
         self.status = EstimatorStatus()
         self._events: list[str] = []
@@ -185,10 +152,6 @@ class Navigator:
         self._sigma_t: float | None = None
 
     # --- inputs -----------------------------------------------------------------------------
-    def _on_param(self, name: str, value: float) -> None:
-        self._p[name] = value
-        self._noise_current = False
-
     def set_reference(self, lat: float, lon: float) -> None:
         """New origin of the local NED frame; the published north/east jump with it, by design."""
         check_reference(lat, lon)
@@ -327,14 +290,12 @@ class Navigator:
 
     # --- fallback EKF -----------------------------------------------------------------------
     def _noise(self) -> EkfNoise:
+        """The EKF's noise from the parameters: built again after a change (from a plain mapping,
+        which cannot tell of one, at every step)."""
+        version = self._p.version if isinstance(self._p, ParamView) else None
         cached = self._noise_cache
-        if cached is not None and self._noise_current:
-            return cached[1]
-        values = _NOISE_PARAMS(self._p)
-        if cached is None or cached[0] != values:
-            cached = self._noise_cache = (values, EkfNoise(*values))
-        # from a store that notifies, the values hold until its next change; a plain mapping is read again
-        self._noise_current = self._p is not self.params
+        if cached is None or version is None or cached[0] != version:
+            cached = self._noise_cache = (version, EkfNoise.from_params(self._p))
         return cached[1]
 
     def _step_ekf(self, t: float, ins: _InsSample | None) -> None:

@@ -6,17 +6,17 @@ from typing import TYPE_CHECKING
 
 from marv_autopilot.geo import distance
 from marv_autopilot.guidance.base import Leg, Point
-from marv_autopilot.modes.base import IDLE, Demand, Mode, Steer
+from marv_autopilot.modes.base import IDLE, Demand, Mode, ModeNumber, Steer
+from marv_autopilot.sequencer import rtl_speed
 
 if TYPE_CHECKING:
     from marv_autopilot.vehicle import Vehicle
 
 
 class Rtl(Mode):
-    number, name = 11, "RTL"
+    number = ModeNumber.RTL
     requires_position = True
     allows_arming = False
-    is_autopilot = True
 
     def __init__(self) -> None:
         self.target: Point | None = None
@@ -33,8 +33,7 @@ class Rtl(Mode):
 
     def update(self, v: "Vehicle", t: float) -> Demand:
         assert self.target is not None
-        speed = v.params["RTL_SPEED"] or v.params["CRUISE_SPEED"]
-        leg = Leg(self._start or v.position, self.target, speed, v.params["WP_RADIUS"])
+        leg = Leg(self._start or v.position, self.target, rtl_speed(v.params), v.params["WP_RADIUS"])
         out = v.guidance.update(t, v.position, v.nav.psi, leg)
         if out.finished:
             v.mission_done_behaviour(t, self.target, "RTL: arrived")

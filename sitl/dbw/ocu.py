@@ -4,7 +4,7 @@ state, display and the requests its buttons and menus send."""
 from __future__ import annotations
 
 from canbridge import codec
-from canbridge.codec import ScenarioState
+from marv_autopilot.types import ScenarioState
 from marv_autopilot.types import UnitState
 from sitl.dbw.base import NC_TIMEOUT_S, OCU_PASS_S, Monitor, Unit
 

@@ -12,6 +12,7 @@ import can
 
 from canbridge import codec
 from canbridge.bus import standard_frame
+from marv_autopilot.types import WP_NAV_SCENARIO
 from sitl.dbw.base import EFUSE_OFF_S, DbwOptions, Unit
 from sitl.dbw.ncu import Ncu
 from sitl.dbw.ocu import Ocu
@@ -26,7 +27,7 @@ class DbwSimulation:
     """All six units, the operator and the 12 V Auto line, stepped from one clock."""
 
     def __init__(self, bus: can.BusABC, seed: int = 0, options: DbwOptions | None = None,
-                 operator: Sequence[str] | Iterable[OperatorEvent] = (), scenario_id: int = 7) -> None:
+                 operator: Sequence[str] | Iterable[OperatorEvent] = (), scenario_id: int = WP_NAV_SCENARIO) -> None:
         self.bus = bus
         self.options = options or DbwOptions()
         self.rng = random.Random(seed)
