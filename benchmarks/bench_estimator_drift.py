@@ -30,10 +30,8 @@ FAST = (6.0, 10.0)  # m/s, the mean speeds the 8 m/s goal is judged on
 
 
 def segments_dir() -> Path:
-    import os
-
-    shared = Path(os.environ.get("MARV_SHARED", ROOT.parent / "shared"))
-    return shared / "data" / "sea-trials"
+    """The repository's sea-trial segments (``data/sea-trials``)."""
+    return ROOT / "data" / "sea-trials"
 
 
 def windows(duration: float) -> list[float]:

@@ -18,16 +18,16 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # the repository root: `tests` is a package
 
 import can  # noqa: E402
 from hypothesis import HealthCheck, given, seed, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-import test_robust_fuzz as fz  # noqa: E402
+from tests import test_robust_fuzz as fz  # noqa: E402
 from canbridge.acu import AcuBridge  # noqa: E402
 from marv_autopilot.params import ParamStore  # noqa: E402
-from mavlink_harness import Gcs, VehicleHarness  # noqa: E402
+from tests.support.mavlink_harness import Gcs, VehicleHarness  # noqa: E402
 
 
 class Tally:

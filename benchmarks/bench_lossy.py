@@ -1,7 +1,7 @@
 """MAVSDK and MAVProxy over the lossy link, 20 seeds each: success count, median and worst time.
 
 The sessions of ``tests/test_robust_lossy.py`` (a 100-item mission uploaded and downloaded,
-a float and an integer parameter set and read back) through ``tests/lossy_proxy.py`` at 20 %
+a float and an integer parameter set and read back) through ``tests/support/lossy_proxy.py`` at 20 %
 loss, 5 % duplication and 5 % reordering both ways. A session succeeds if every operation
 ends with the right values on both sides within its attempts; the retries it needed are
 reported alongside.
@@ -17,9 +17,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # the repository root: `tests` is a package
 
-import test_robust_lossy as lossy  # noqa: E402
+from tests import test_robust_lossy as lossy  # noqa: E402
 
 
 def main() -> int:

@@ -3,7 +3,7 @@
 The mission protocol is one request per item, so an upload or download of n items (plus home)
 cannot finish faster than about (n + 1) round trips; the parameter list is streamed, bounded by
 the vehicle's pacing (``mavlink.params.STREAM_RATE_HZ``). The vehicle here is the real Vehicle,
-ParamStore and MavlinkEndpoint of ``tests/mavlink_harness.py`` with event-driven I/O.
+ParamStore and MavlinkEndpoint of ``tests/support/mavlink_harness.py`` with event-driven I/O.
 
     .venv/bin/python benchmarks/bench_mavlink.py [--sizes 10 100 1000]
 """
@@ -17,9 +17,9 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # the repository root: `tests` is a package
 
-from mavlink_harness import HOME, Gcs, VehicleHarness  # noqa: E402
+from tests.support.mavlink_harness import HOME, Gcs, VehicleHarness  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 from mavlink.params import STREAM_RATE_HZ  # noqa: E402

@@ -1,7 +1,7 @@
 """Regenerate missions/ from the MARV-ROS courses: one `marv mission convert` per course, plus README.md.
 
 Run from the repository root: `.venv/bin/python missions/regenerate.py [COURSES_DIR]`
-(default `../shared/data/marv-ros-courses`). The reference positions are those of the courses'
+(default `data/marv-ros-courses`, the repository's copy). The reference positions are those of the courses'
 README; where a course's is not known the thesis course's is used, and the plan's note says so.
 """
 
@@ -17,7 +17,7 @@ from marv_autopilot.cli import main as marv
 from marv_autopilot.missionfiles import DEFAULT_REFERENCE, describe, load_mission
 
 MISSIONS = Path(__file__).resolve().parent
-DEFAULT_COURSES = MISSIONS.parent.parent / "shared" / "data" / "marv-ros-courses"
+DEFAULT_COURSES = MISSIONS.parent / "data" / "marv-ros-courses"
 VASTERVIK = (57.76027778, 16.68234722)
 
 
@@ -79,12 +79,12 @@ def readme(courses_dir: Path) -> str:
         speeds = "/".join(f"{s:g}" for s in info["speeds_mps"])
         rows.append(f"| `{c.name}.plan` | `{c.csv}` | {info['waypoints']} | {radii} | {speeds} | "
                     f"{info['length_m']:.0f} | {c.reference[0]} N, {c.reference[1]} E ({c.origin}) | {c.what} |")
-    commands = [".venv/bin/marv " + shlex.join(convert_args(c, Path("../shared/data/marv-ros-courses")))
+    commands = [".venv/bin/marv " + shlex.join(convert_args(c, Path("data/marv-ros-courses")))
                 for c in COURSES] + [".venv/bin/marv " + shlex.join(WPL_ARGS)]
     return "\n".join([
         "# Missions",
         "",
-        "The MARV-ROS waypoint courses (`../shared/data/marv-ros-courses/`, MIT licence, CASE Lab) as "
+        "The MARV-ROS waypoint courses (`data/marv-ros-courses/`, MIT licence, CASE Lab) as "
         "QGroundControl plans. Each course's home (`plannedHomePosition`) is its reference position: the "
         "real boat started there, and so does `marv sitl`. A course row becomes a `DO_CHANGE_SPEED` "
         "wherever the leg speed changes (always before the first waypoint) and a `NAV_WAYPOINT` with the "

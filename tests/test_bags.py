@@ -15,7 +15,7 @@ from marv_autopilot.io.logs import load_log
 from marv_autopilot.io.segments import load_segment
 from sitl import replay
 
-from shared_data import BAGS as _BAGS, SEA_TRIALS as _SEA
+from tests.support import BAGS as _BAGS, SEA_TRIALS as _SEA
 
 BAGS = str(_BAGS)
 SEA_TRIALS = str(_SEA)

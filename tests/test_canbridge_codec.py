@@ -9,8 +9,7 @@ import cantools
 import pytest
 
 from canbridge import codec
-
-from shared_data import BOAT_DBC
+from tests.support import BOAT_DBC
 
 REAL_DBC = BOAT_DBC
 RENAMED = {"configNUC_Type": "configNCU_Type"}   # D3
@@ -18,7 +17,7 @@ RENAMED = {"configNUC_Type": "configNCU_Type"}   # D3
 
 @pytest.fixture(scope="module")
 def real() -> cantools.database.can.Database:
-    if not REAL_DBC.exists():  # the CI copy of shared/ sits beside the clone
+    if not REAL_DBC.exists():
         pytest.fail(f"boat DBC not found at {REAL_DBC}")
     return cantools.database.load_file(str(REAL_DBC), strict=True)
 

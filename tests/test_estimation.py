@@ -20,7 +20,7 @@ from sitl.dynamics import VesselSim
 from sitl.ins import InsSimulator
 
 REF = (57.671382, 11.848504)
-from shared_data import SEA_TRIALS
+from tests.support import SEA_TRIALS
 
 SEGMENTS = SEA_TRIALS
 

@@ -15,7 +15,7 @@ from mavlink.dialect import mav
 from mavlink.heartbeat import CAPABILITIES, Identity
 from mavlink.mission import MissionService
 from mavlink.telemetry import Telemetry
-from mavlink_harness import HOME, healthy_dbw, stepped_vehicle
+from tests.support.mavlink_harness import HOME, healthy_dbw, stepped_vehicle
 from marv_autopilot.mission import home_item, waypoint
 
 GCS = Sender(245, 190)

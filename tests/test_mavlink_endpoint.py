@@ -13,7 +13,7 @@ from marv_autopilot.types import DbwStatus, NavState
 from mavlink.dialect import mav
 from mavlink.endpoint import MavlinkEndpoint
 from mavlink.links import SigningConfig
-from mavlink_harness import HOME, healthy_dbw, stepped_vehicle
+from tests.support.mavlink_harness import HOME, healthy_dbw, stepped_vehicle
 
 pytestmark = pytest.mark.timeout(20)
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from mavlink_harness import HOME, VehicleHarness
+from tests.support.mavlink_harness import HOME, VehicleHarness
 
 MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
 pytestmark = pytest.mark.timeout(90)

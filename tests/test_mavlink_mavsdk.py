@@ -15,7 +15,7 @@ from mavsdk.plugins.mission_raw.mission_raw import MissionItem  # noqa: E402
 from mavsdk.plugins.param import Param  # noqa: E402
 from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
 
-from mavlink_harness import HOME, VehicleHarness  # noqa: E402
+from tests.support.mavlink_harness import HOME, VehicleHarness  # noqa: E402
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 LAT0, LON0 = round(HOME[0] * 1e7), round(HOME[1] * 1e7)

@@ -13,7 +13,7 @@ from mavlink.core import Sender
 from mavlink.dialect import mav
 from mavlink.mission import ABANDON_S, CAPACITY, MAX_RETRIES, REREQUEST_MIN_S, REREQUEST_S, MissionService
 from mavlink.telemetry import Telemetry
-from mavlink_harness import HOME, stepped_vehicle
+from tests.support.mavlink_harness import HOME, stepped_vehicle
 
 GCS = Sender(255, 190)
 OTHER = Sender(254, 190)

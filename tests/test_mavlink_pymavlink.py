@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from mavlink_harness import HOME, Gcs, VehicleHarness  # first: it selects MAVLink 2 for pymavlink
+from tests.support.mavlink_harness import HOME, Gcs, VehicleHarness  # first: it selects MAVLink 2 for pymavlink
 from pymavlink import mavutil  # noqa: E402
 
 M = mavutil.mavlink

@@ -14,7 +14,7 @@ from mavlink import heartbeat as hb
 from mavlink.core import statustext
 from mavlink.dialect import mav
 from mavlink.telemetry import AHRS, GPS, MOTORS, PREARM, RC, Telemetry
-from mavlink_harness import HOME, healthy_dbw, stepped_vehicle
+from tests.support.mavlink_harness import HOME, healthy_dbw, stepped_vehicle
 
 pytestmark = pytest.mark.timeout(10)
 F = mav

@@ -17,9 +17,7 @@ from marv_autopilot.missionfiles import (
     MissionFileError, MissionPlan, describe, detect_format, format_course_csv, format_plan, format_wpl,
     load_mission, parse_course_csv, parse_mission, parse_plan, parse_wpl, save_mission,
 )
-
-ROOT = Path(__file__).resolve().parents[1]
-from shared_data import COURSES  # noqa: E402
+from tests.support import COURSES, REPO as ROOT
 THESIS_REF = (57.6667, 11.8333)
 COURSE = "100,0,5,15\r\n100,100,5,10\r\n0,100,3,10\r\n"
 

@@ -13,7 +13,7 @@ from marv_autopilot.mission import change_speed, home_item, waypoint
 from marv_autopilot.missionfiles import MissionPlan, save_mission
 from marv_autopilot.plots import waypoints_from_mission
 
-from shared_data import BAGS, SEA_TRIALS as _SEA
+from tests.support import BAGS, SEA_TRIALS as _SEA
 
 SEA_TRIALS = str(_SEA)
 REF = (57.6667, 11.8333)
@@ -73,7 +73,7 @@ def test_mission_waypoints_are_placed_in_local_ned_about_the_reference(tmp_path)
 
 
 @pytest.mark.parametrize("source", [f"{SEA_TRIALS}/dev_0923_vastervik_sok_auto.csv",
-                                    str(BAGS / "marv_2021_07_20_zcourse_auto")])
+                                    str(BAGS / "marv_2021_07_20_zcourse_auto")], ids=["csv", "bag"])
 def test_a_sea_trial_csv_or_a_bag_plots_what_it_carries(tmp_path, source: str) -> None:
     assert _plot([source, "--out", str(tmp_path), "--start", "10", "--end", "60"]) == 0
     assert _pngs(tmp_path) == sorted(ALL)

@@ -13,9 +13,7 @@ from marv_autopilot.io.segments import Segment, load_segment
 from marv_autopilot.model import THESIS_MODEL
 from sitl.dynamics import VesselSim
 from sitl.replay import replay_segment
-
-MARV = "/work/main/.venv/bin/marv"
-from shared_data import SEA_TRIALS as _SEA
+from tests.support import SEA_TRIALS as _SEA, marv_command
 
 SEA_TRIALS = str(_SEA)
 
@@ -34,7 +32,7 @@ KEYS = {"rms_u", "rms_v", "rms_r", "rms_yaw_deg", "final_position_error_m", "res
 
 
 def marv_replay(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([MARV, "replay", *args], capture_output=True, text=True, timeout=60)
+    return subprocess.run([*marv_command(), "replay", *args], capture_output=True, text=True, timeout=60)
 
 
 @pytest.mark.parametrize("name", sorted(REFERENCE))

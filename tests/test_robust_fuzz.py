@@ -27,7 +27,7 @@ from canbridge.acu import AcuBridge
 from marv_autopilot.estimation import sbgecom as sbg
 from marv_autopilot.params import PARAMETERS, ParamStore
 from mavlink.dialect import mav
-from mavlink_harness import HOME, Gcs, VehicleHarness
+from tests.support.mavlink_harness import HOME, Gcs, VehicleHarness
 
 pytestmark = pytest.mark.timeout(120)
 CI = settings(max_examples=120, deadline=None, derandomize=True, database=None,

@@ -1,6 +1,6 @@
 """MAVSDK and MAVProxy still move missions and parameters over a bad link.
 
-Between the client and the running vehicle sits ``tests/lossy_proxy.py`` at 20 % loss, 5 %
+Between the client and the running vehicle sits ``tests/support/lossy_proxy.py`` at 20 % loss, 5 %
 duplication and 5 % reordering in both directions. Each session uploads a 100-item mission,
 downloads it back, sets a float and an integer parameter and reads them back, and checks every
 value against what the vehicle holds. An operation a client reports as failed is tried again,
@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from lossy_proxy import Impairment, LossyProxy
-from mavlink_harness import HOME, VehicleHarness
+from tests.support.lossy_proxy import Impairment, LossyProxy
+from tests.support.mavlink_harness import HOME, VehicleHarness
 
 LINK = Impairment(loss=0.20, duplicate=0.05, reorder=0.05, delay_s=(0.0, 0.005))
 N_ITEMS = 100
@@ -239,7 +239,7 @@ def service(tmp_path):
     from marv_autopilot.params import ParamStore
     from mavlink.mission import MissionService
     from mavlink.telemetry import Telemetry
-    from mavlink_harness import stepped_vehicle
+    from tests.support.mavlink_harness import stepped_vehicle
 
     vehicle = stepped_vehicle()
     return MissionService(vehicle, MissionStore(tmp_path), Telemetry(vehicle, ParamStore()))

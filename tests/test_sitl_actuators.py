@@ -11,7 +11,7 @@ from marv_autopilot.io.segments import load_segment
 from sitl.actuators import (DEG_PER_MICROSTEP, NCU_GAIN, STEERING_LIMIT_DEG, SteeringActuator,
                             ThrottleActuator)
 
-from shared_data import SEA_TRIALS as _SEA
+from tests.support import SEA_TRIALS as _SEA
 
 SEA_TRIALS = str(_SEA)
 

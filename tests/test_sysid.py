@@ -14,7 +14,7 @@ from marv_autopilot.io.segments import Segment, load_segment
 from marv_autopilot.model import THESIS_MODEL, VesselModel
 from sitl.replay import prepare_inputs, replay_segment, simulate
 
-from shared_data import BAGS, SEA_TRIALS as _SEA
+from tests.support import BAGS, SEA_TRIALS as _SEA
 
 SEA_TRIALS = str(_SEA)
 FITTED = "params/marv_fitted.yaml"

@@ -2,7 +2,7 @@
 
 The boat's driver and the SITL's INS simulator both go through this module, so the simulator
 exercises the very parser the boat runs. Layouts, ids and the CRC are those of sbgECom 1.11
-(``shared/reference/sbgecom.md``); payloads longer than the 1.11 size are accepted (newer
+(SBG's sbgECom reference); payloads longer than the 1.11 size are accepted (newer
 firmware appends fields) and unknown ids are handed on as :class:`UnknownFrame`.
 
 The CRC is CRC-16/KERMIT. It is computed with the C-speed ``binascii.crc_hqx`` (CRC-16/XMODEM)

@@ -1,4 +1,4 @@
-"""Sea-trial segments: the 20 Hz CSV + JSON pairs of ``shared/data/sea-trials`` (see its README).
+"""Sea-trial segments: the 20 Hz CSV + JSON pairs of ``data/sea-trials`` (see its README).
 
 Empty fields become NaN. The segment is returned as named numpy columns so that replay,
 estimation and system identification read the same thing.
