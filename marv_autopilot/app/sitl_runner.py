@@ -22,8 +22,9 @@ from marv_autopilot.geo import LocalFrame
 from marv_autopilot.mission import NAV_WAYPOINT, MissionType
 from marv_autopilot.model import THESIS_MODEL, VesselModel
 from marv_autopilot.params import ParamStore, load_param_file
+from marv_autopilot.resources import shipped_file
 
-DEFAULT_MISSION = Path(__file__).resolve().parents[2] / "missions" / "thesis_course.plan"
+DEFAULT_MISSION = shipped_file("missions/thesis_course.plan")
 SIM_DT = 0.01          # dynamics and DbW units at 100 Hz
 MISSION_COMPLETE = 5   # MAVLink MISSION_STATE_COMPLETE
 WALL_LIMIT_FAILURE = "wall time limit"   # how a report says SitlOptions.wall_limit_s stopped the run
