@@ -19,6 +19,8 @@ from marv_autopilot.mission import MissionType
 from sitl.dbw import DbwSimulation
 from sitl.ins import InsSimulator
 
+pytestmark = pytest.mark.slow
+
 REF = (57.6667, 11.8333)
 
 

@@ -23,6 +23,8 @@ from marv_autopilot.campaign.results import encode, read_results
 from marv_autopilot.campaign.spec import load_spec
 from marv_autopilot.missionfiles import parse_course_csv, save_mission
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 MARV = str(BIN / "marv")

@@ -8,6 +8,8 @@ import pytest
 
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.mark.timeout(120)
 def test_a_mission_keeps_to_its_leg_through_a_30_s_ins_degradation_and_recovers_without_a_jump():

@@ -8,6 +8,8 @@ import pytest
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
 from marv_autopilot.geo import LocalFrame
 
+pytestmark = pytest.mark.slow
+
 HOME = (57.70, 11.65)
 RADIUS = 15.0
 # north, east (m): north 150 m, a right angle east, a 169 deg hairpin back west, then south

@@ -14,7 +14,7 @@ import pytest
 from tests.support.mavlink_harness import HOME, VehicleHarness
 
 MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
-pytestmark = pytest.mark.timeout(90)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(90)]
 
 
 class MavProxy:

@@ -20,7 +20,7 @@ from tests.support.mavlink_harness import HOME, VehicleHarness  # noqa: E402
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 LAT0, LON0 = round(HOME[0] * 1e7), round(HOME[1] * 1e7)
 MANUAL, HOLD, MISSION, RTL, OFFBOARD = 9, 3, 4, 5, 7   # MAVSDK FlightMode values
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(60)]
 
 
 class Client:

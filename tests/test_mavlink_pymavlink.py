@@ -14,7 +14,7 @@ from pymavlink import mavutil  # noqa: E402
 
 M = mavutil.mavlink
 LAT0, LON0 = round(HOME[0] * 1e7), round(HOME[1] * 1e7)
-pytestmark = pytest.mark.timeout(40)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(40)]
 
 
 @pytest.fixture(scope="module")

@@ -24,7 +24,7 @@ from marv_autopilot.mission import MissionType
 from marv_autopilot.mission_store import MissionStore
 from marv_autopilot.params import ParamStore
 
-pytestmark = pytest.mark.timeout(90)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(90)]
 TRIALS = 50
 LAT0, LON0 = 576667000, 118333000
 

@@ -27,7 +27,7 @@ ATTEMPTS = 3
 LAT0, LON0 = round(HOME[0] * 1e7), round(HOME[1] * 1e7)
 CI_SEEDS = (1,)
 CI_ITEMS = 25
-pytestmark = pytest.mark.timeout(400)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(400)]
 
 
 @dataclass

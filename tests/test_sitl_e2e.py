@@ -9,6 +9,8 @@ import pytest
 
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 MARV = [sys.executable, "-m", "marv_autopilot.cli"]
 

@@ -31,7 +31,7 @@ MANUAL, HOLD, LOITER, AUTO, RTL, GUIDED = 0, 4, 5, 10, 11, 15
 MAV_STATE_CRITICAL = 5
 PREARM_CHECK = 1 << 28   # SYS_STATUS health bit: pre-arm checks pass
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(120)]
 
 
 class Scenario:

@@ -10,6 +10,8 @@ from marv_autopilot.app import plot_cmd
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
 from marv_autopilot.logs.signals import read_signal_log
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.mark.timeout(120)
 def test_a_sitl_run_logs_mavlink_can_and_signals_in_readable_standard_formats(tmp_path):
