@@ -203,6 +203,7 @@ def test_a_model_file_is_a_factor_and_goes_to_marv_sitl_as_model(tmp_path: Path)
     assert sitl_options(spec, runs[0])["model_file"] is None
 
 
+@pytest.mark.slow
 def test_listing_into_a_pipe_that_closes_early_ends_quietly() -> None:
     """`marv campaign SPEC --list | head -1` ends without a traceback."""
     import subprocess

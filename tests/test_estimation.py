@@ -163,6 +163,7 @@ def test_the_reference_must_be_a_real_position():
         nav.set_reference(91.0, 0.0)
 
 
+@pytest.mark.slow
 def test_marv_estimate_runs_on_a_shipped_segment_and_reports_the_drift():
     seg = SEGMENTS / "dev_0923_vastervik_sok_auto.csv"
     out = subprocess.run([sys.executable, "-m", "marv_autopilot.cli", "estimate", str(seg),
@@ -179,6 +180,7 @@ def test_marv_estimate_runs_on_a_shipped_segment_and_reports_the_drift():
     assert result["max_speed_mps"] < 10.0
 
 
+@pytest.mark.slow
 def test_marv_estimate_refuses_a_malformed_outage_with_a_clear_error():
     seg = SEGMENTS / "dev_0720_heading_test_auto.csv"
     out = subprocess.run([sys.executable, "-m", "marv_autopilot.cli", "estimate", str(seg),
@@ -243,6 +245,7 @@ REPO = Path(__file__).resolve().parents[1]
 FITTED = REPO / "params" / "marv_fitted.yaml"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model_file", [None, FITTED], ids=["thesis", "fitted"])
 def test_a_30_s_gnss_outage_at_8_m_s_drifts_under_10_m_with_either_model_and_within_the_claimed_sigma(model_file):
     # dev_0623_turning_fast from 10 s: a starboard circle at 7.7 m/s, heading, IMU and commands only

@@ -189,6 +189,7 @@ def test_tcp_and_udp_links_serve_at_once(tmp_path):
         tcp.close(), udp.close(), endpoint.close()
 
 
+@pytest.mark.slow
 def test_failing_pre_arm_checks_are_repeated_every_30_s_while_disarmed():
     vehicle = stepped_vehicle()
     vehicle.step(0.01, vehicle.nav, DbwStatus())          # DbW units silent: NCU/TCU not connected

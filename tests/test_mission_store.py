@@ -91,6 +91,7 @@ def test_a_bit_flip_falls_back_to_the_last_good_copy_with_a_warning(tmp_path):
     assert "checksum mismatch; using the last good copy" in store.warnings[0]
 
 
+@pytest.mark.slow
 def test_every_single_bit_flip_in_the_newest_copy_is_caught(tmp_path):
     _, path = _two_saves(tmp_path)
     good = path.read_bytes()

@@ -45,6 +45,7 @@ def _mission(path) -> None:
     save_mission(MissionPlan(home=(*REF, 0.0), items=items), path)
 
 
+@pytest.mark.slow
 def test_a_signal_log_with_a_mission_gives_all_five_figures(tmp_path, capsys) -> None:
     log_path = tmp_path / "run.csv"
     cols = ["t", "north", "east", "psi", "u", "u_ref", "psi_ref", "throttle_cmd_pct", "throttle_actual_pct",
@@ -72,6 +73,7 @@ def test_mission_waypoints_are_placed_in_local_ned_about_the_reference(tmp_path)
                                                                                 (100, 100, 8.0, 5.0)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("source", [f"{SEA_TRIALS}/dev_0923_vastervik_sok_auto.csv",
                                     str(BAGS / "marv_2021_07_20_zcourse_auto")], ids=["csv", "bag"])
 def test_a_sea_trial_csv_or_a_bag_plots_what_it_carries(tmp_path, source: str) -> None:

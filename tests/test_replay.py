@@ -35,6 +35,7 @@ def marv_replay(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([*marv_command(), "replay", *args], capture_output=True, text=True, timeout=60)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(REFERENCE))
 def test_the_thesis_model_replays_each_sea_trial_as_the_independent_implementation_does(name: str) -> None:
     done = marv_replay(f"{SEA_TRIALS}/{name}.csv", "--json")
@@ -100,6 +101,7 @@ def test_the_reverse_lever_drives_a_bucket_and_only_a_real_pull_engages_it() -> 
     assert replay_segment(idle, bucket)["rms_u"] < 1e-9
 
 
+@pytest.mark.slow
 def test_the_model_file_is_the_model_replayed(tmp_path) -> None:
     path = tmp_path / "fitted.yaml"
     THESIS_MODEL.with_(thrust_model="linear", steering_bias_deg=2.5).save(path)
@@ -118,6 +120,7 @@ def test_commanded_steering_through_the_ncu_model_stays_close_to_the_measured_re
     assert commanded["rms_r"] == pytest.approx(measured["rms_r"], rel=0.15)
 
 
+@pytest.mark.slow
 def test_a_time_window_replays_only_that_part() -> None:
     done = marv_replay(f"{SEA_TRIALS}/dev_0623_turning_circles.csv", "--start", "20", "--end", "45", "--json")
     assert done.returncode == 0, done.stderr
@@ -125,12 +128,14 @@ def test_a_time_window_replays_only_that_part() -> None:
     assert result["duration_s"] == pytest.approx(25.0) and result["restart10_windows"] == 2
 
 
+@pytest.mark.slow
 def test_commanded_steering_on_a_manual_drive_is_refused_clearly() -> None:
     done = marv_replay(f"{SEA_TRIALS}/dev_0623_accel_coast_1.csv", "--steering", "cmd")
     assert done.returncode == 2
     assert "no steering_cmd" in done.stderr and "Traceback" not in done.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("content, message", [
     ("t,north\n0.0,abc\n", "not a number"),
     ("north,east\n1,2\n", "no 't' column"),
@@ -143,6 +148,7 @@ def test_malformed_segments_get_an_error_not_a_traceback(tmp_path, content: str,
     assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
 
 
+@pytest.mark.slow
 def test_a_step_that_does_not_divide_the_sample_period_is_refused() -> None:
     done = marv_replay(f"{SEA_TRIALS}/dev_0623_accel_coast_1.csv", "--dt", "0.003")
     assert done.returncode == 2 and "divide" in done.stderr

@@ -170,6 +170,7 @@ def settle_uploads(harness: VehicleHarness, timeout: float = 12.0) -> bool:
     return False
 
 
+@pytest.mark.slow
 def test_the_endpoint_survives_fuzzed_mavlink_and_then_still_serves_mavsdk(vehicle):
     harness, sock, probe = vehicle
 
@@ -188,6 +189,7 @@ def test_the_endpoint_survives_fuzzed_mavlink_and_then_still_serves_mavsdk(vehic
     mavsdk_round_trip(harness.port)
 
 
+@pytest.mark.slow
 def test_nan_inf_and_out_of_range_values_in_every_handled_message_get_an_answer_not_a_crash(vehicle):
     """The deterministic corner of the fuzz: each handled type with all-NaN floats and maximal ints."""
     harness, sock, probe = vehicle
@@ -253,6 +255,7 @@ def run_can_case(bridge: AcuBridge, tx: can.BusABC, frames: list[can.Message], t
     assert counted(bridge) - before == len(frames), f"frames went uncounted: {dict(bridge.counters)}"
 
 
+@pytest.mark.slow
 def test_the_can_bridge_counts_every_random_frame_and_never_raises(bridge_on_bus):
     bridge, tx = bridge_on_bus
     clock = iter(range(1, 10**9))
@@ -337,6 +340,7 @@ def check_sbg_case(data: bytes, cuts: list[int]) -> None:
     assert parser.buffered < len(RECOVERY)
 
 
+@pytest.mark.slow
 @CI
 @given(sbg_streams(), st.lists(st.integers(0, 10_000), max_size=5))
 def test_the_sbg_parser_survives_random_and_mutated_streams_in_any_chunking(data, cuts):

@@ -195,6 +195,7 @@ def test_steps_slower_than_100_hz_and_bad_states_are_refused() -> None:
         VesselSim(THESIS_MODEL.with_(I_z=-300.0))
 
 
+@pytest.mark.slow
 def test_time_is_counted_in_whole_steps_and_reset_can_restart_it() -> None:
     sim = VesselSim(dt=0.01)
     run(sim, 1000.0, 10.0, 0.0)

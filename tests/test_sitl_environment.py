@@ -19,6 +19,7 @@ def drift(env: Environment, seconds: float, eta=(0.0, 0.0, 0.0), nu=(0.0, 0.0, 0
     return sim
 
 
+@pytest.mark.slow
 def test_the_same_seed_gives_the_same_run_and_another_seed_another() -> None:
     sea = dict(wind=(7.0, 200.0), waves=(0.8, 4.0, 120.0), current=(0.4, 30.0))
     a = drift(Environment(seed=7, **sea), 30.0, throttle=30.0, steering=3.0)
@@ -88,6 +89,7 @@ def test_waves_have_the_significant_height_asked_for() -> None:
     assert 4.0 * z.std() == pytest.approx(1.2, rel=0.05)
 
 
+@pytest.mark.slow
 def test_waves_rock_the_boat_and_drift_it_away_from_where_they_come_from() -> None:
     sim = VesselSim(environment=Environment(seed=4, waves=(1.0, 4.0, 90.0)))
     v = []

@@ -44,6 +44,7 @@ def _windows(segments: list[Segment], length_s: float) -> tuple[list[sysid.Windo
     return windows, lambda model, w: simulate(prepared[w.source], model, w.start, w.stop)
 
 
+@pytest.mark.slow
 def test_the_fit_recovers_known_parameters_from_their_simulated_response() -> None:
     truth = THESIS_MODEL.with_(k_ft=0.33, steering_bias_deg=2.5, n_u=120.0, x_rr=900.0)
     data = [_synthetic("dev_0623_accel_coast_3", truth, None), _synthetic("dev_0623_turning_circles", truth, 45.0)]
@@ -151,6 +152,7 @@ def test_the_shipped_fit_and_its_day_models_are_physical_and_share_one_hull() ->
     assert np.all(np.diff(drag[u > mean.u_hump + 2 * mean.w_hump]) > 0)   # grows again past the hump
 
 
+@pytest.mark.slow
 def test_the_shipped_fit_beats_the_thesis_on_every_run_it_saw() -> None:
     """Yaw rate on all six, surge on all but the heading test: on 2021-07-20 30 % throttle held
     3.4 m/s there and planed at 7 m/s in the Z course, and one hull is wrong on one of them."""
@@ -163,6 +165,7 @@ def test_the_shipped_fit_beats_the_thesis_on_every_run_it_saw() -> None:
             assert fitted["rms_u"] < 0.85 * thesis["rms_u"], name
 
 
+@pytest.mark.slow
 def test_the_shipped_fit_halves_both_errors_on_the_held_out_fast_turns() -> None:
     """The issue's criterion on the shipped split, scored as ``marv replay --model`` scores it with
     the day's model: the only turns above 6 m/s in the set (7-9 m/s, both directions), never seen by
@@ -176,6 +179,7 @@ def test_the_shipped_fit_halves_both_errors_on_the_held_out_fast_turns() -> None
     assert mean["rms_u"] <= 0.5 * thesis["rms_u"] and mean["rms_r"] <= 0.55 * thesis["rms_r"]
 
 
+@pytest.mark.slow
 def test_the_shipped_bucket_halves_both_errors_on_the_held_out_braking_steps() -> None:
     """The 2022 throttle steps, each ended by full reverse-lever braking, on a day the hull never
     saw and scored with the day-free model: from 2.18 to 0.73 m/s RMS in surge, 9.9 to 4.1 deg/s."""
@@ -193,6 +197,7 @@ def _sysid(argv: list[str]) -> int:
     return sysid_cmd.run(parser.parse_args(argv))
 
 
+@pytest.mark.slow
 def test_marv_sysid_fits_writes_a_model_file_and_prints_the_table(tmp_path, capsys) -> None:
     out = tmp_path / "fit.yaml"
     code = _sysid([f"{SEA_TRIALS}/dev_0623_accel_coast_3.csv", "--out", str(out), "--fit", "k_ft,steering_bias_deg",
@@ -210,6 +215,7 @@ def test_marv_sysid_fits_writes_a_model_file_and_prints_the_table(tmp_path, caps
     assert float(fit_row[4]) == pytest.approx(0.462, abs=0.01)          # the thesis column
 
 
+@pytest.mark.slow
 def test_marv_sysid_fits_the_bucket_by_default_only_from_runs_that_use_it(tmp_path, capsys) -> None:
     hull = tmp_path / "hull.yaml"
     VesselModel.load(FITTED).with_(k_rev=0.0).save(hull)
@@ -222,6 +228,7 @@ def test_marv_sysid_fits_the_bucket_by_default_only_from_runs_that_use_it(tmp_pa
         assert (VesselModel.load(out).k_rev > 0.0) is fitted       # the fit starts the bucket inside its bounds
 
 
+@pytest.mark.slow
 def test_marv_sysid_reads_a_bag_window(tmp_path, capsys) -> None:
     out = tmp_path / "bag.yaml"
     assert _sysid([str(BAGS / "marv_2021_07_20_zcourse_auto"), "--start", "20", "--end", "40",
@@ -285,6 +292,7 @@ def test_the_open_loop_residuals_are_the_replay_scores() -> None:
         sysid.whole_run("run", gap, 105)
 
 
+@pytest.mark.slow
 def test_per_day_parameters_get_one_value_per_day_and_the_hull_is_shared() -> None:
     truth = {"d1": THESIS_MODEL.with_(k_ft=0.33, n_u=120.0), "d2": THESIS_MODEL.with_(k_ft=0.45, n_u=120.0)}
     data = {"d1": _synthetic("dev_0623_accel_coast_3", truth["d1"], None),
@@ -321,6 +329,7 @@ def test_the_planing_hump_holds_two_speeds_on_one_throttle() -> None:
     assert speeds[0] < 4.0 < 6.0 < speeds[1]
 
 
+@pytest.mark.slow
 def test_marv_sysid_writes_one_model_per_day_with_per_day_parameters(tmp_path, capsys) -> None:
     out = tmp_path / "fit.yaml"
     assert _sysid([f"{SEA_TRIALS}/dev_0623_accel_coast_3.csv", f"{SEA_TRIALS}/dev_0720_heading_test_auto.csv",

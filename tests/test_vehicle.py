@@ -197,6 +197,7 @@ def test_arming_is_refused_in_rtl():
     assert result.code == "FAILED" and "RTL" in result.reason
 
 
+@pytest.mark.slow
 def test_waiting_for_12v_auto_times_out_after_30_s():
     h = ready()
     h.vehicle.request_arm(True, t=h.t)
@@ -218,6 +219,7 @@ def test_not_armed_means_zero_throttle_and_centred_steering():
 
 
 # --- takeover, disarm and failures -------------------------------------------------------------
+@pytest.mark.slow
 def test_operator_takeover_mid_mission_is_manual_at_once_and_the_mission_resumes_there():
     h = ready()
     h.vehicle.set_mission(0, square_mission())
@@ -288,6 +290,7 @@ def test_navigation_loss_in_auto_holds_and_recovers_the_report():
 
 
 # --- the OCU's panel ---------------------------------------------------------------------------
+@pytest.mark.slow
 def test_ocu_start_scenario_arms_and_starts_the_loaded_mission():
     h = ready()
     h.vehicle.set_mission(0, square_mission(100.0))
@@ -316,6 +319,7 @@ def test_ocu_start_without_a_mission_is_refused():
 
 
 # --- missions on the water ----------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("law", [0, 1, 2])
 def test_every_guidance_law_sails_the_square_and_holds_at_the_end(law):
     params = ParamStore()
@@ -330,6 +334,7 @@ def test_every_guidance_law_sails_the_square_and_holds_at_the_end(law):
     assert math.hypot(*h.pos) < 25.0
 
 
+@pytest.mark.slow
 def test_guidance_law_can_be_changed_mid_mission():
     h = ready()
     h.vehicle.set_mission(0, square_mission())
@@ -343,6 +348,7 @@ def test_guidance_law_can_be_changed_mid_mission():
     assert h.reached() == [2, 4, 6, 8]
 
 
+@pytest.mark.slow
 def test_mission_end_can_loiter_instead_of_holding():
     params = ParamStore()
     params.set("MIS_DONE_BEHAVE", 1, persist=False)
@@ -366,6 +372,7 @@ def test_do_set_home_in_a_mission_moves_home():
     assert h.vehicle.home[:2] == pytest.approx((lat, lon), abs=1e-7)
 
 
+@pytest.mark.slow
 def test_start_mission_from_an_item_switches_to_auto_there():
     h = ready()
     h.vehicle.set_mission(0, square_mission())
@@ -386,6 +393,7 @@ def test_set_mission_current_refuses_items_outside_the_mission():
 
 
 # --- GUIDED, RTL, LOITER ------------------------------------------------------------------------
+@pytest.mark.slow
 def test_guided_goto_reaches_the_point_and_stays_near_it():
     h = ready()
     h.vehicle.request_mode(HOLD)
@@ -406,6 +414,7 @@ def test_guided_goto_is_refused_for_invalid_targets():
     assert h.vehicle.goto(*HOME, speed=math.inf).code == "DENIED"
 
 
+@pytest.mark.slow
 def test_rtl_returns_home_then_holds():
     h = ready()
     h.vehicle.request_mode(HOLD)
@@ -419,6 +428,7 @@ def test_rtl_returns_home_then_holds():
     assert any(text.startswith("RTL: arrived") for text in h.texts())
 
 
+@pytest.mark.slow
 def test_rtl_goes_to_the_nearest_rally_point():
     h = ready()
     rally = (150.0, 150.0)
@@ -433,6 +443,7 @@ def test_rtl_goes_to_the_nearest_rally_point():
     assert math.dist(h.pos, rally) < h.params["WP_RADIUS"] + 5.0
 
 
+@pytest.mark.slow
 def test_loiter_keeps_the_boat_near_the_point_against_a_current():
     from sitl.environment import Environment
     h = ready(environment=Environment(current=(0.4, 90.0)))   # 0.4 m/s setting east
