@@ -17,6 +17,8 @@ from sitl import replay
 
 from tests.support import BAGS as _BAGS, SEA_TRIALS as _SEA
 
+pytestmark = pytest.mark.slow
+
 BAGS = str(_BAGS)
 SEA_TRIALS = str(_SEA)
 PAIRS = [("marv_2021_07_20_zcourse_auto", "dev_0720_zcourse_auto"),
@@ -40,7 +42,6 @@ def _window_of(bag: str, csv_name: str) -> tuple[float, float]:
     return float(csv["unix_time"][0] - t0), float(csv["unix_time"][-1] - t0)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("bag,csv_name", PAIRS)
 def test_a_bag_resamples_to_the_columns_of_its_segment_csv(bag: str, csv_name: str) -> None:
     start, end = _window_of(bag, csv_name)
@@ -68,7 +69,6 @@ def test_a_bag_and_its_csv_give_the_same_replay_figures(bag: str, csv_name: str)
         assert from_bag[key] == pytest.approx(from_csv[key], rel=0.02), key
 
 
-@pytest.mark.slow
 def test_marv_replay_takes_a_bag_folder_with_a_window(capsys) -> None:
     bag, csv_name = PAIRS[0]
     start, end = _window_of(bag, csv_name)
@@ -91,7 +91,6 @@ def test_the_whole_bag_reads_with_its_time_from_the_first_message_and_its_topic_
     assert _whole("marv_2021_07_20_zcourse_auto").meta["topic_prefix"] == "/waverunner"
 
 
-@pytest.mark.slow
 def test_load_log_picks_the_bag_reader_for_a_folder_or_the_db3_in_it() -> None:
     bag = f"{BAGS}/{PAIRS[0][0]}"
     seg = load_log(f"{bag}/{PAIRS[0][0]}.db3", 10.0, 20.0)
