@@ -118,7 +118,7 @@ NO_PROGRESS_S = 10.0
 
 
 def mavproxy_session(directory: Path, seed: int, n: int = N_ITEMS) -> Session:
-    from test_mavlink_mavproxy import MavProxy, write_wpl
+    from tests.test_mavlink_mavproxy import MavProxy, write_wpl
 
     session = Session("mavproxy", seed)
     directory.mkdir(parents=True, exist_ok=True)
@@ -251,7 +251,7 @@ def requested(outs) -> list[int]:
 
 def test_a_client_whose_cursor_fell_back_is_walked_forward_to_the_expected_item(service):
     from mavlink.mission import PACE_MAX_S, RESYNC_S
-    from test_mavlink_mission import GCS, wp
+    from tests.test_mavlink_mission import GCS, wp
 
     from mavlink.dialect import mav
 
@@ -271,7 +271,7 @@ def test_a_client_whose_cursor_fell_back_is_walked_forward_to_the_expected_item(
 
 
 def test_a_clean_link_is_not_paced_and_a_lagging_one_is_paced_beyond_its_lag(service):
-    from test_mavlink_mission import GCS, wp
+    from tests.test_mavlink_mission import GCS, wp
 
     from mavlink.dialect import mav
 
@@ -286,7 +286,7 @@ def test_a_clean_link_is_not_paced_and_a_lagging_one_is_paced_beyond_its_lag(ser
 
 def test_an_upload_that_ends_after_the_client_re_sent_an_old_item_walks_its_cursor_to_the_end_before_the_ack(service):
     """MAVSDK fails an upload if the ACK finds its cursor short of the last item."""
-    from test_mavlink_mission import GCS, wp
+    from tests.test_mavlink_mission import GCS, wp
 
     from mavlink.dialect import mav
 
@@ -303,7 +303,7 @@ def test_an_upload_that_ends_after_the_client_re_sent_an_old_item_walks_its_curs
 
 
 def test_a_download_on_a_losing_link_answers_twice_and_fills_gaps_in_pipelined_requests(service):
-    from test_mavlink_mission import GCS
+    from tests.test_mavlink_mission import GCS
 
     from mavlink.dialect import mav
 
@@ -321,7 +321,7 @@ def test_a_download_on_a_losing_link_answers_twice_and_fills_gaps_in_pipelined_r
 
 
 def test_a_count_asked_for_again_before_any_item_is_sent_twice(service):
-    from test_mavlink_mission import GCS
+    from tests.test_mavlink_mission import GCS
 
     from mavlink.dialect import mav
 
@@ -337,7 +337,7 @@ def test_a_count_asked_for_again_before_any_item_is_sent_twice(service):
 
 def test_the_final_ack_is_repeated_until_the_client_moves_on(service):
     from mavlink.mission import ACK_REPEAT_S, ACK_REPEATS
-    from test_mavlink_mission import GCS, wp
+    from tests.test_mavlink_mission import GCS, wp
 
     from mavlink.dialect import mav
 
@@ -357,7 +357,7 @@ def test_the_final_ack_is_repeated_until_the_client_moves_on(service):
 
 
 def test_an_item_asked_for_twice_in_a_row_is_sent_twice(service):
-    from test_mavlink_mission import GCS
+    from tests.test_mavlink_mission import GCS
 
     from mavlink.dialect import mav
 
@@ -368,7 +368,7 @@ def test_an_item_asked_for_twice_in_a_row_is_sent_twice(service):
 
 def test_the_re_request_timer_follows_a_fast_link_after_two_clean_round_trips(service):
     from mavlink.mission import REREQUEST_MIN_S, REREQUEST_S
-    from test_mavlink_mission import GCS, wp
+    from tests.test_mavlink_mission import GCS, wp
 
     from mavlink.dialect import mav
 
@@ -381,7 +381,7 @@ def test_the_re_request_timer_follows_a_fast_link_after_two_clean_round_trips(se
 
 
 def test_a_pipelined_download_whose_first_requests_were_lost_gets_them_with_the_first_that_arrives(service):
-    from test_mavlink_mission import GCS
+    from tests.test_mavlink_mission import GCS
 
     from mavlink.dialect import mav
 
