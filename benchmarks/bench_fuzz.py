@@ -1,4 +1,4 @@
-"""The fuzz cases of ``tests/test_robust_fuzz.py``, run long: cases per second and crashes found.
+"""The fuzz cases of ``tests/test_fuzz_decoders.py``, run long: cases per second and crashes found.
 
 A crash is an exception out of ``AcuBridge.poll`` or ``SbgParser.feed``, a frame the bridge did
 not count, a parser that will not resynchronise, a MAVLink handler that raised (the endpoint's
@@ -24,7 +24,7 @@ import can  # noqa: E402
 from hypothesis import HealthCheck, given, seed, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from tests import test_robust_fuzz as fz  # noqa: E402
+from tests import test_fuzz_decoders as fz  # noqa: E402
 from canbridge.acu import AcuBridge  # noqa: E402
 from marv_autopilot.params import ParamStore  # noqa: E402
 from tests.support.mavlink_harness import Gcs, VehicleHarness  # noqa: E402

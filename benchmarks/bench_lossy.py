@@ -1,6 +1,6 @@
 """MAVSDK and MAVProxy over the lossy link, 20 seeds each: success count, median and worst time.
 
-The sessions of ``tests/test_robust_lossy.py`` (a 100-item mission uploaded and downloaded,
+The sessions of ``tests/test_mavlink_lossy_link.py`` (a 100-item mission uploaded and downloaded,
 a float and an integer parameter set and read back) through ``tests/support/lossy_proxy.py`` at 20 %
 loss, 5 % duplication and 5 % reordering both ways. A session succeeds if every operation
 ends with the right values on both sides within its attempts; the retries it needed are
@@ -19,7 +19,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # the repository root: `tests` is a package
 
-from tests import test_robust_lossy as lossy  # noqa: E402
+from tests import test_mavlink_lossy_link as lossy  # noqa: E402
 
 
 def main() -> int:
