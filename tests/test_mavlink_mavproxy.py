@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from mavlink_harness import HOME, VehicleHarness
+from tests.support.mavlink_harness import HOME, VehicleHarness
 
 MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
-pytestmark = pytest.mark.timeout(90)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(90)]
 
 
 class MavProxy:

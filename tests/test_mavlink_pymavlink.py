@@ -9,12 +9,12 @@ import time
 
 import pytest
 
-from mavlink_harness import HOME, Gcs, VehicleHarness  # first: it selects MAVLink 2 for pymavlink
+from tests.support.mavlink_harness import HOME, Gcs, VehicleHarness  # first: it selects MAVLink 2 for pymavlink
 from pymavlink import mavutil  # noqa: E402
 
 M = mavutil.mavlink
 LAT0, LON0 = round(HOME[0] * 1e7), round(HOME[1] * 1e7)
-pytestmark = pytest.mark.timeout(40)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(40)]
 
 
 @pytest.fixture(scope="module")

@@ -33,7 +33,7 @@ MANUAL, HOLD, LOITER, AUTO, RTL, GUIDED = (
 MAV_STATE_CRITICAL = 5
 PREARM_CHECK = 1 << 28   # SYS_STATUS health bit: pre-arm checks pass
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(120)]
 
 
 class Scenario:

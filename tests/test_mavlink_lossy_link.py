@@ -1,6 +1,6 @@
 """MAVSDK and MAVProxy still move missions and parameters over a bad link.
 
-Between the client and the running vehicle sits ``tests/lossy_proxy.py`` at 20 % loss, 5 %
+Between the client and the running vehicle sits ``tests/support/lossy_proxy.py`` at 20 % loss, 5 %
 duplication and 5 % reordering in both directions. Each session uploads a 100-item mission,
 downloads it back, sets a float and an integer parameter and reads them back, and checks every
 value against what the vehicle holds. An operation a client reports as failed is tried again,
@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from lossy_proxy import Impairment, LossyProxy
-from mavlink_harness import HOME, VehicleHarness
+from tests.support.lossy_proxy import Impairment, LossyProxy
+from tests.support.mavlink_harness import HOME, VehicleHarness
 
 LINK = Impairment(loss=0.20, duplicate=0.05, reorder=0.05, delay_s=(0.0, 0.005))
 N_ITEMS = 100
@@ -27,7 +27,7 @@ ATTEMPTS = 3
 LAT0, LON0 = round(HOME[0] * 1e7), round(HOME[1] * 1e7)
 CI_SEEDS = (1,)
 CI_ITEMS = 25
-pytestmark = pytest.mark.timeout(400)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(400)]
 
 
 @dataclass
@@ -118,7 +118,7 @@ NO_PROGRESS_S = 10.0
 
 
 def mavproxy_session(directory: Path, seed: int, n: int = N_ITEMS) -> Session:
-    from test_mavlink_mavproxy import MavProxy, write_wpl
+    from tests.test_mavlink_mavproxy import MavProxy, write_wpl
 
     session = Session("mavproxy", seed)
     directory.mkdir(parents=True, exist_ok=True)
@@ -239,7 +239,7 @@ def service(tmp_path):
     from marv_autopilot.params import ParamStore
     from mavlink.mission import MissionService
     from mavlink.telemetry import Telemetry
-    from mavlink_harness import stepped_vehicle
+    from tests.support.mavlink_harness import stepped_vehicle
 
     vehicle = stepped_vehicle()
     return MissionService(vehicle, MissionStore(tmp_path), Telemetry(vehicle, ParamStore()))
@@ -251,7 +251,7 @@ def requested(outs) -> list[int]:
 
 def test_a_client_whose_cursor_fell_back_is_walked_forward_to_the_expected_item(service):
     from mavlink.mission import PACE_MAX_S, RESYNC_S
-    from test_mavlink_mission import GCS, wp
+    from tests.test_mavlink_mission import GCS, wp
 
     from mavlink.dialect import mav
 
@@ -271,7 +271,7 @@ def test_a_client_whose_cursor_fell_back_is_walked_forward_to_the_expected_item(
 
 
 def test_a_clean_link_is_not_paced_and_a_lagging_one_is_paced_beyond_its_lag(service):
-    from test_mavlink_mission import GCS, wp
+    from tests.test_mavlink_mission import GCS, wp
 
     from mavlink.dialect import mav
 
@@ -286,7 +286,7 @@ def test_a_clean_link_is_not_paced_and_a_lagging_one_is_paced_beyond_its_lag(ser
 
 def test_an_upload_that_ends_after_the_client_re_sent_an_old_item_walks_its_cursor_to_the_end_before_the_ack(service):
     """MAVSDK fails an upload if the ACK finds its cursor short of the last item."""
-    from test_mavlink_mission import GCS, wp
+    from tests.test_mavlink_mission import GCS, wp
 
     from mavlink.dialect import mav
 
@@ -303,7 +303,7 @@ def test_an_upload_that_ends_after_the_client_re_sent_an_old_item_walks_its_curs
 
 
 def test_a_download_on_a_losing_link_answers_twice_and_fills_gaps_in_pipelined_requests(service):
-    from test_mavlink_mission import GCS
+    from tests.test_mavlink_mission import GCS
 
     from mavlink.dialect import mav
 
@@ -321,7 +321,7 @@ def test_a_download_on_a_losing_link_answers_twice_and_fills_gaps_in_pipelined_r
 
 
 def test_a_count_asked_for_again_before_any_item_is_sent_twice(service):
-    from test_mavlink_mission import GCS
+    from tests.test_mavlink_mission import GCS
 
     from mavlink.dialect import mav
 
@@ -337,7 +337,7 @@ def test_a_count_asked_for_again_before_any_item_is_sent_twice(service):
 
 def test_the_final_ack_is_repeated_until_the_client_moves_on(service):
     from mavlink.mission import ACK_REPEAT_S, ACK_REPEATS
-    from test_mavlink_mission import GCS, wp
+    from tests.test_mavlink_mission import GCS, wp
 
     from mavlink.dialect import mav
 
@@ -357,7 +357,7 @@ def test_the_final_ack_is_repeated_until_the_client_moves_on(service):
 
 
 def test_an_item_asked_for_twice_in_a_row_is_sent_twice(service):
-    from test_mavlink_mission import GCS
+    from tests.test_mavlink_mission import GCS
 
     from mavlink.dialect import mav
 
@@ -368,7 +368,7 @@ def test_an_item_asked_for_twice_in_a_row_is_sent_twice(service):
 
 def test_the_re_request_timer_follows_a_fast_link_after_two_clean_round_trips(service):
     from mavlink.mission import REREQUEST_MIN_S, REREQUEST_S
-    from test_mavlink_mission import GCS, wp
+    from tests.test_mavlink_mission import GCS, wp
 
     from mavlink.dialect import mav
 
@@ -381,7 +381,7 @@ def test_the_re_request_timer_follows_a_fast_link_after_two_clean_round_trips(se
 
 
 def test_a_pipelined_download_whose_first_requests_were_lost_gets_them_with_the_first_that_arrives(service):
-    from test_mavlink_mission import GCS
+    from tests.test_mavlink_mission import GCS
 
     from mavlink.dialect import mav
 
