@@ -61,7 +61,8 @@ PARAMETERS: tuple[ParamDef, ...] = (
     # --- identity and links ---------------------------------------------------------------
     _p("SYSID_THISMAV", INT, 1, 1, 254, "", "MAVLink system id of this vehicle"),
     _p("SYSID_MYGCS", INT, 255, 1, 255, "", "System id of the ground station whose heartbeats count for FS_GCS"),
-    _p("MARV_SIGN_REQ", INT, 0, 0, 1, "", "1: accept only signed MAVLink 2 packets (key file given at start)"),
+    _p("MARV_SIGN_REQ", INT, 1, 0, 1, "", "Once a signing key is set: 1 drops unsigned packets (but RADIO_STATUS "
+       "and on ?unsigned=1 links); 0 accepts them too (commissioning; wrong signatures and replays still dropped)"),
     # --- navigation and mission -----------------------------------------------------------
     _p("WP_SPEED", FLOAT, 5.0, 0.0, 15.0, "m/s", "Default leg speed when a mission item gives none"),
     _p("WP_RADIUS", FLOAT, 15.0, 0.5, 100.0, "m", "Default waypoint acceptance radius"),

@@ -21,9 +21,10 @@ from mavlink.commands import CommandService
 from mavlink.core import AUTOPILOT_COMPID, Out, Sender, Service, addressed_to, reply, statustext
 from mavlink.dialect import mav
 from mavlink.ftp import FtpService
-from mavlink.links import Link, SerialLink, SigningConfig, open_link
+from mavlink.links import Link, SerialLink, open_link
 from mavlink.mission import MissionService
 from mavlink.params import STREAM_RATE_HZ, ParamService
+from mavlink.signing import Signing, SigningService
 from mavlink.telemetry import Telemetry
 
 if TYPE_CHECKING:
@@ -41,13 +42,14 @@ class MavlinkEndpoint:
     """The vehicle on MAVLink. ``urls`` are pymavlink-style link URLs (see ``mavlink.links``)."""
 
     def __init__(self, urls: list[str], vehicle: "Vehicle", params: ParamStore, identity: hb.Identity | None = None,
-                 store: "MissionStore | None" = None, signing: SigningConfig | None = None,
+                 store: "MissionStore | None" = None, signing: Signing | None = None,
                  reboot: Callable[[], None] | None = None, unix_time: Callable[[], float] = time.time,
                  protocol_clock: Callable[[], float] | None = None,
                  events: Callable[[], list] | None = None, tlog: "TlogWriter | None" = None) -> None:
         """``protocol_clock`` (e.g. ``time.monotonic``) runs transfer timers on the wall clock; by
         default they follow the vehicle time ``t``, which is the same thing at real time and keeps
-        lockstep runs deterministic."""
+        lockstep runs deterministic. ``signing`` is the vehicle's signing state (default: in
+        memory, off until a ground station sends SETUP_SIGNING)."""
         self.vehicle = vehicle
         self._drain_events = events or vehicle.drain_events   # the stack fans events out to the CAN side too
         self.tlog = tlog
@@ -55,12 +57,11 @@ class MavlinkEndpoint:
         self.params = params
         self.protocol_clock = protocol_clock
         self.identity = identity or hb.Identity(sysid=params.get_int("SYSID_THISMAV"))
-        if signing is not None and params.get_int("MARV_SIGN_REQ") and not signing.require:
-            signing = SigningConfig(signing.key, require=True)
+        self.signing = signing if signing is not None else Signing(params=params)
         self.links: list[Link] = []
         try:
             for i, url in enumerate(urls):
-                self.links.append(open_link(url, self.identity.sysid, self.identity.compid, signing, link_id=i))
+                self.links.append(open_link(url, self.identity.sysid, self.identity.compid, self.signing, link_id=i))
         except Exception:
             self.close()
             raise
@@ -70,6 +71,7 @@ class MavlinkEndpoint:
         self.mission = MissionService(vehicle, store, self.telemetry)
         self.ftp = FtpService()
         self.commands = CommandService(vehicle, params, self.telemetry, self.identity, self.mission, reboot)
+        self.signing_service = SigningService(self.signing, self.links, lambda: bool(vehicle.armed))
         self._routes: dict[str, Service] = {}
         for names, service in (
             (("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"), self.param_service),
@@ -79,10 +81,12 @@ class MavlinkEndpoint:
             (("FILE_TRANSFER_PROTOCOL",), self.ftp),
             (("COMMAND_LONG", "COMMAND_INT", "SET_MODE", "SET_POSITION_TARGET_GLOBAL_INT"), self.commands),
             (("REQUEST_DATA_STREAM",), self.telemetry),
+            (("SETUP_SIGNING",), self.signing_service),
         ):
             for name in names:
                 self._routes[name] = service
-        self._services: tuple[Service, ...] = (self.telemetry, self.param_service, self.mission, self.ftp, self.commands)
+        self._services: tuple[Service, ...] = (self.telemetry, self.param_service, self.mission, self.ftp, self.commands,
+                                               self.signing_service)
         self._next_heartbeat = float("-inf")
         self._reported: tuple | None = None    # (mode, armed, failsafe) last sent in a HEARTBEAT
         self._mission_report: tuple | None = None
@@ -141,6 +145,9 @@ class MavlinkEndpoint:
         return bool(ready)
 
     def close(self) -> None:
+        service = getattr(self, "signing_service", None)
+        if service is not None:
+            service.close()
         for link in self.links:
             link.close()
         self.links = []
@@ -149,15 +156,20 @@ class MavlinkEndpoint:
     def bad_frames(self) -> int:
         return sum(link.stats.bad for link in self.links)
 
+    @property
+    def rejected(self) -> int:
+        """Packets refused by signing on all links (unsigned, bad signature, replayed)."""
+        return sum(s.unsigned + s.bad_signature + s.replayed for s in (link.stats for link in self.links))
+
     # --- receive ------------------------------------------------------------------------------
     def _dispatch(self, peer: Any, msg: Any, t: float) -> None:
-        if self.tlog is not None:
+        kind = msg.get_type()
+        if self.tlog is not None and kind != "SETUP_SIGNING":   # the key never goes into a log
             self.tlog.record(msg, self._unix_time())
         src_sys, src_comp = msg.get_srcSystem(), msg.get_srcComponent()
         if src_sys == self.identity.sysid and src_comp == AUTOPILOT_COMPID:
             return   # our own packets looped back by a router
         sender = Sender(src_sys, src_comp, peer)
-        kind = msg.get_type()
         out: list[Out] = []
         if kind in GCS_CONTROL_MESSAGES:
             out += self._gcs_presence(msg, sender, t)

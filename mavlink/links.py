@@ -14,14 +14,16 @@ import select
 import socket
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mavlink.dialect import mav
+
+if TYPE_CHECKING:
+    from mavlink.signing import Signing
 
 UDP_PEER_EXPIRY_S = 30.0     # wall seconds a udpin peer may be silent before it is forgotten (GCS closed)
 TCP_RECONNECT_S = 1.0
 MAX_TX_BUFFER = 1 << 20      # bytes queued per stream peer before frames are dropped
-MAVLINK_EPOCH_UNIX = 1420070400  # 2015-01-01, the signing timestamp origin
 
 
 class LinkError(ValueError):
@@ -35,46 +37,15 @@ class LinkStats:
     unknown: int = 0
     sent: int = 0
     dropped: int = 0
+    unsigned: int = 0        # rejected by signing: no signature
+    bad_signature: int = 0   # rejected by signing: a signature that does not verify
+    replayed: int = 0        # rejected by signing: a timestamp not newer than its stream's
 
 
-@dataclass(frozen=True)
-class SigningConfig:
-    """MAVLink 2 signing: a 32-byte secret; ``require`` rejects unsigned packets."""
-
-    key: bytes
-    require: bool = False
-
-    @classmethod
-    def from_file(cls, path: str, require: bool = False) -> "SigningConfig":
-        """Read a key file: 64 hex characters, 32 raw bytes, or a passphrase (SHA-256 of it, as MAVProxy)."""
-        import hashlib
-        from pathlib import Path
-
-        raw = Path(path).read_bytes()
-        text = raw.strip()
-        try:
-            if len(text) == 64:
-                return cls(bytes.fromhex(text.decode()), require)
-        except (ValueError, UnicodeDecodeError):
-            pass
-        if len(raw) == 32:
-            return cls(raw, require)
-        if not text:
-            raise ValueError(f"{path}: empty signing key file")
-        return cls(hashlib.sha256(text).digest(), require)
-
-
-def _new_parser(signing: SigningConfig | None, shared: Any | None) -> Any:
+def _new_parser() -> Any:
+    """A parser per peer; it verifies no signature (``Signing.accept`` does, vehicle-wide)."""
     parser = mav.MAVLink(None)
     parser.robust_parsing = True
-    if signing:
-        if shared is not None:
-            parser.signing = shared
-        else:
-            parser.signing.secret_key = signing.key
-            parser.signing.timestamp = int((time.time() - MAVLINK_EPOCH_UNIX) * 1e5)
-            parser.signing.allow_unsigned_callback = (lambda _m, _id: False) if signing.require \
-                else (lambda _m, _id: True)
     return parser
 
 
@@ -105,31 +76,28 @@ class Link:
 
     datagram = True
 
-    def __init__(self, url: str, sysid: int, compid: int, signing: SigningConfig | None = None,
-                 link_id: int = 0) -> None:
+    def __init__(self, url: str, sysid: int, compid: int, signing: "Signing | None" = None,
+                 link_id: int = 0, unsigned_ok: bool = False) -> None:
         self.url = url
         self.stats = LinkStats()
         self.peers: list[Peer] = []
         self.signing = signing
+        self.link_id = link_id
+        self.unsigned_ok = unsigned_ok   # ``?unsigned=1``: a trusted link, exempt from signing checks
         self.encoder = mav.MAVLink(None, sysid, compid)
-        if signing:
-            self.encoder.signing.secret_key = signing.key
-            self.encoder.signing.sign_outgoing = True
-            self.encoder.signing.link_id = link_id
-            self.encoder.signing.timestamp = int((time.time() - MAVLINK_EPOCH_UNIX) * 1e5)
-        self._shared_signing = _new_parser(signing, None).signing if signing else None
 
     def _peer(self, address: Any, t: float, sock: socket.socket | None = None) -> Peer:
         for peer in self.peers:
             if peer.address == address:
                 return peer
-        peer = Peer(self, address, _new_parser(self.signing, self._shared_signing), last_heard=t, sock=sock)
+        peer = Peer(self, address, _new_parser(), last_heard=t, sock=sock)
         self.peers.append(peer)
         return peer
 
     def _parse(self, peer: Peer, data: bytes, t: float) -> list[tuple[Peer, Any]]:
         """Decode bytes from ``peer``; bad frames are counted, never raised."""
         out: list[tuple[Peer, Any]] = []
+        signing = self.signing if self.signing is not None and self.signing.active else None
         try:
             msgs = peer.parser.parse_buffer(data) or []
         except Exception:  # pymavlink raises assorted errors on hostile input
@@ -144,6 +112,8 @@ class Link:
             if kind == "UNKNOWN" or msg.get_msgId() < 0:
                 self.stats.unknown += 1
                 continue
+            if signing is not None and not signing.accept(self, msg):
+                continue   # counted by ``accept``; never acted on, never heard
             self.stats.received += 1
             peer.last_heard = t
             if msg.get_msgbuf()[:1] == b"\xfd":
@@ -167,6 +137,9 @@ class Link:
         if mavlink1 and msg.get_msgId() > 255:
             return None
         encoder = self.encoder
+        signing = self.signing
+        if signing is not None and (signing.active or encoder.signing.sign_outgoing):
+            signing.prepare(encoder, self.link_id)
         try:
             data = bytes(msg.pack(encoder, force_mavlink1=mavlink1))
         except Exception:  # a field out of its wire range is a bug upstream: drop, count
@@ -284,7 +257,8 @@ class UdpInLink(_UdpLink):
         if self._waiting():
             for data, addr in self._datagrams():
                 out.extend(self._parse(self._peer(addr, t), data, t))
-        self.peers = [p for p in self.peers if t - p.last_heard < UDP_PEER_EXPIRY_S]
+        # a sender is a peer (and gets telemetry) once one of its packets was accepted
+        self.peers = [p for p in self.peers if (p.heard_v1 or p.heard_v2) and t - p.last_heard < UDP_PEER_EXPIRY_S]
         return out
 
 
@@ -490,22 +464,35 @@ class SerialLink(Link):
         self.port.close()
 
 
-def open_link(url: str, sysid: int, compid: int, signing: SigningConfig | None = None,
+def _link_options(url: str) -> tuple[str, dict[str, Any]]:
+    """The URL without its ``?name=value&...`` options, and the options as keyword arguments."""
+    base, _sep, query = url.partition("?")
+    options: dict[str, Any] = {}
+    for item in filter(None, query.split("&")):
+        name, _eq, value = item.partition("=")
+        if name != "unsigned" or value not in ("0", "1"):
+            raise LinkError(f"{url!r}: unknown link option {item!r} (known: unsigned=0|1)")
+        options["unsigned_ok"] = value == "1"
+    return base, options
+
+
+def open_link(url: str, sysid: int, compid: int, signing: "Signing | None" = None,
               link_id: int = 0) -> Link:
-    """Open one link from a pymavlink-style URL."""
-    kw = dict(sysid=sysid, compid=compid, signing=signing, link_id=link_id)
-    scheme, sep, rest = url.partition(":")
+    """Open one link from a pymavlink-style URL, with options after ``?`` (``unsigned=1``)."""
+    base, options = _link_options(url)
+    kw = dict(sysid=sysid, compid=compid, signing=signing, link_id=link_id, **options)
+    scheme, sep, rest = base.partition(":")
     if sep and scheme in ("udpin", "udp"):
-        return UdpInLink(url, *_host_port(rest, url), **kw)
+        return UdpInLink(url, *_host_port(rest, base), **kw)
     if sep and scheme == "udpout":
-        return UdpOutLink(url, *_host_port(rest, url), **kw)
+        return UdpOutLink(url, *_host_port(rest, base), **kw)
     if sep and scheme == "tcpin":
-        return TcpServerLink(url, *_host_port(rest, url), **kw)
+        return TcpServerLink(url, *_host_port(rest, base), **kw)
     if sep and scheme == "tcp":
-        return TcpClientLink(url, *_host_port(rest, url), **kw)
-    device, baud = url, 57600
+        return TcpClientLink(url, *_host_port(rest, base), **kw)
+    device, baud = base, 57600
     for s in (",", ":"):
-        head, sep2, tail = url.rpartition(s)
+        head, sep2, tail = base.rpartition(s)
         if sep2 and tail.isdigit():
             device, baud = head, int(tail)
             break

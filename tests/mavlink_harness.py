@@ -26,6 +26,7 @@ from marv_autopilot.params import ParamStore  # noqa: E402
 from marv_autopilot.types import CommandSource, DbwStatus, NavState, UnitState  # noqa: E402
 from marv_autopilot.vehicle import Vehicle  # noqa: E402
 from mavlink.endpoint import MavlinkEndpoint  # noqa: E402
+from mavlink.signing import STORE_NAME, Signing  # noqa: E402
 
 HOME = (57.6667, 11.8333)
 LOOP_HZ = 50.0
@@ -49,7 +50,7 @@ class VehicleHarness:
         self.store = MissionStore(directory / "missions")
         self.vehicle = Vehicle(self.params, VesselModel())
         self.endpoint = MavlinkEndpoint(["udpin:127.0.0.1:0"] + list(extra_urls or []), self.vehicle, self.params,
-                                        store=self.store)
+                                        store=self.store, signing=Signing(directory / STORE_NAME, params=self.params))
         self.port = self.endpoint.links[0].port
         self.lat, self.lon, self.psi = lat, lon, psi
         self.nav_enabled = nav

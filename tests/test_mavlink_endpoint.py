@@ -12,7 +12,7 @@ from marv_autopilot.params import ParamStore
 from marv_autopilot.types import DbwStatus, NavState
 from mavlink.dialect import mav
 from mavlink.endpoint import MavlinkEndpoint
-from mavlink.links import SigningConfig
+from mavlink.signing import Signing, read_key_file
 from mavlink_harness import HOME, healthy_dbw, stepped_vehicle
 
 pytestmark = pytest.mark.timeout(20)
@@ -154,7 +154,7 @@ def test_required_signing_answers_only_signed_packets(tmp_path):
     params.set("MARV_SIGN_REQ", 1)
     vehicle = stepped_vehicle(params)
     endpoint = MavlinkEndpoint(["udpin:127.0.0.1:0"], vehicle, params,
-                               signing=SigningConfig.from_file(str(key_file)))
+                               signing=Signing(key=read_key_file(key_file), params=params))
     plain = Client(endpoint.links[0].port, sysid=250)
     signed = Client(endpoint.links[0].port, sysid=251, signing_key=bytes(range(32)))
     try:
@@ -164,7 +164,7 @@ def test_required_signing_answers_only_signed_packets(tmp_path):
         endpoint.poll(0.0)
         assert "PARAM_VALUE" in kinds(signed.received())
         assert "PARAM_VALUE" not in kinds(plain.received())
-        assert endpoint.bad_frames >= 1
+        assert endpoint.links[0].stats.unsigned == 1 and endpoint.rejected == 1
     finally:
         plain.close(), signed.close(), endpoint.close()
 

@@ -9,7 +9,8 @@ import time
 import pytest
 
 from mavlink.dialect import mav
-from mavlink.links import LinkError, SigningConfig, open_link
+from mavlink.links import LinkError, open_link
+from mavlink.signing import Signing, read_key_file
 
 pytestmark = pytest.mark.timeout(20)
 
@@ -168,13 +169,13 @@ def test_serial_link_on_a_pty_exchanges_frames():
 def test_signed_link_rejects_unsigned_packets_when_signing_is_required(tmp_path):
     key_file = tmp_path / "key"
     key_file.write_text("a" * 64)
-    cfg = SigningConfig.from_file(str(key_file), require=True)
-    link = open_link("udpin:127.0.0.1:0", 1, 1, signing=cfg)
+    key = read_key_file(key_file)
+    link = open_link("udpin:127.0.0.1:0", 1, 1, signing=Signing(key=key))
     s = udp_client()
     try:
         s.sendto(gcs_heartbeat(gcs_encoder()), ("127.0.0.1", link.port))
         signed = gcs_encoder(252)
-        signed.signing.secret_key = cfg.key
+        signed.signing.secret_key = key
         signed.signing.sign_outgoing = True
         signed.signing.timestamp = int((time.time() - 1420070400) * 1e5)
         s.sendto(gcs_heartbeat(signed), ("127.0.0.1", link.port))

@@ -28,7 +28,8 @@ class BoatError(RuntimeError):
 class BoatApp:
     def __init__(self, bus: can.BusABC, ref: tuple[float, float], ins_port: str | None, ins_baud: int = 460800,
                  mavlink: list[str] | None = None, state_dir: Path | None = None,
-                 model_file: str | None = None, ins_stream=None, log_dir: Path | None = None) -> None:
+                 model_file: str | None = None, ins_stream=None, log_dir: Path | None = None,
+                 signing_key: bytes | None = None) -> None:
         from marv_autopilot.drivers.sbg_serial import SbgSerialReader
 
         self.bus = bus
@@ -49,7 +50,7 @@ class BoatApp:
         self.sender = CommandSender(bus).start()
         try:
             self.stack = AutopilotStack(params, model, ref, bus, DEFAULT_MAVLINK if mavlink is None else mavlink,
-                                        state_dir, sender=self.sender, log_dir=log_dir)
+                                        state_dir, sender=self.sender, log_dir=log_dir, signing_key=signing_key)
         except (OSError, ValueError) as exc:
             self.sender.stop()
             raise BoatError(f"--mavlink: {exc}") from None

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from marv_autopilot.app.sitl_cmd import SIGNING_KEY_HELP
+
 DEFAULT_REF = "57.725028,11.649762"   # the reference the boat's ACU used (Öckerö)
 
 
@@ -25,16 +27,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", metavar="FILE", help="vessel model file for the controllers and the estimator")
     p.add_argument("--log", metavar="DIR", help="write logs here: MAVLink .tlog, CAN (candump), signals CSV")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+    p.add_argument("--signing-key", metavar="FILE", help=SIGNING_KEY_HELP)
 
 
 def run(args: argparse.Namespace) -> int:
     from canbridge.bus import CanBusError, open_bus
     from marv_autopilot.app.boat import BoatApp, BoatError
+    from mavlink.signing import SigningError, read_key_file
 
     try:
         lat, lon = (float(x) for x in args.ref.split(","))
     except ValueError:
         print(f"marv run: --ref {args.ref!r}: expected LAT,LON", file=sys.stderr)
+        return 2
+    try:
+        signing_key = read_key_file(args.signing_key) if args.signing_key else None
+    except SigningError as exc:
+        print(f"marv run: --signing-key: {exc}", file=sys.stderr)
         return 2
     log_path = str(Path(args.log) / "can.log") if args.log else None
     if args.log:
@@ -48,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         app = BoatApp(bus, (lat, lon), ins_port=None if args.ins == "none" else args.ins,
                       ins_baud=args.ins_baud, mavlink=args.mavlink, state_dir=Path(args.state_dir),
-                      model_file=args.model, log_dir=Path(args.log) if args.log else None)
+                      model_file=args.model, log_dir=Path(args.log) if args.log else None,
+                      signing_key=signing_key)
     except BoatError as exc:
         bus.shutdown()
         print(f"marv run: {exc}", file=sys.stderr)

@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 
 DEFAULT_MAVLINK = ["udpout:127.0.0.1:14550", "udpin:0.0.0.0:14540"]
+SIGNING_KEY_HELP = ("MAVLink 2 signing key (64 hex digits, 32 bytes, or a passphrase as for MAVProxy's "
+                    "'signing setup'); replaces the key stored in --state-dir")
 
 
 def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
@@ -52,6 +54,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="simulated INS faults, e.g. degrade@60s+30s, gnss_outage@100s+60s")
     p.add_argument("--state-dir", metavar="DIR",
                    help="where parameters and missions persist (default: none, every run starts from defaults)")
+    p.add_argument("--signing-key", metavar="FILE", help=SIGNING_KEY_HELP)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -75,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
             duration=args.duration, seed=args.seed, wind=args.wind, current=args.current, waves=args.waves,
             home=args.home, params=overrides, params_file=args.params, model_file=args.model,
             log_dir=args.log, mavlink=mavlink, operator=args.operator, ins_faults=args.ins_fault,
-            state_dir=args.state_dir,
+            state_dir=args.state_dir, signing_key=args.signing_key,
         )
         sitl = Sitl(opts)
     except (SitlError, ValueError, FileNotFoundError) as exc:

@@ -54,6 +54,7 @@ class SitlOptions:
     operator: list[str] = field(default_factory=list)
     ins_faults: list[str] = field(default_factory=list)
     state_dir: str | None = None
+    signing_key: str | None = None   # a key file (--signing-key)
     max_duration: float = 3600.0     # --until-done gives up after this much simulated time
     wall_limit_s: float | None = None  # a campaign's per-run limit: stop a runaway run after this much wall time
 
@@ -127,8 +128,9 @@ class Sitl:
             # transfer timers follow the wall clock unless simulated time is wall time
             protocol_clock = None if opts.speedup == 1.0 else time.monotonic
             epoch = time.time()
+            key = self._signing_key()
             self.stack = AutopilotStack(self.params, self.model, (lat, lon), self._acu_bus, opts.mavlink, state,
-                                        protocol_clock=protocol_clock,
+                                        protocol_clock=protocol_clock, signing_key=key,
                                         log_dir=Path(opts.log_dir) if opts.log_dir else None,
                                         unix_time=lambda: epoch + self.t)
         except (OSError, ValueError) as exc:
@@ -159,6 +161,14 @@ class Sitl:
         self.output = None
 
     # ------------------------------------------------------------------------------------
+    def _signing_key(self) -> bytes | None:
+        from mavlink.signing import SigningError, read_key_file
+
+        try:
+            return read_key_file(self.opts.signing_key) if self.opts.signing_key else None
+        except SigningError as exc:
+            raise SitlError(f"--signing-key: {exc}") from None
+
     def _initial_heading(self) -> float:
         """Face the first waypoint, as the boat did when the operator handed over."""
         from marv_autopilot.geo import LocalFrame

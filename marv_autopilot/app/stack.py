@@ -27,9 +27,10 @@ SIGNAL_COLUMNS = (
     "source", "trusted", "north", "east", "psi", "u", "v", "r", "lat", "lon",
     "speed_ref", "psi_ref", "xtrack", "wp_dist", "throttle_cmd_pct", "steering_cmd_deg", "steering_measured_deg",
     "true_north", "true_east", "true_psi", "true_u", "true_v", "true_r", "throttle_actual_pct",
-    "steering_actual_deg",
+    "steering_actual_deg", "mavlink_rejected",
 )
-"""Signal-log columns; ``true_*`` and ``*_actual_*`` are filled by the SITL only."""
+"""Signal-log columns; ``true_*`` and ``*_actual_*`` are filled by the SITL only; ``mavlink_rejected``
+counts the packets signing has refused so far."""
 OCU_SEVERITY = 4   # MAV_SEVERITY_WARNING: what is worth a popup on the operator's panel
 
 
@@ -39,7 +40,8 @@ class AutopilotStack:
     def __init__(self, params: ParamStore, model: VesselModel, ref: tuple[float, float], bus: can.BusABC,
                  mavlink_urls: list[str], state_dir: Path | None = None,
                  sender: CommandSender | None = None, protocol_clock=None, log_dir: Path | None = None,
-                 unix_time=None) -> None:
+                 unix_time=None, signing_key: bytes | None = None) -> None:
+        """``signing_key`` (``--signing-key``) replaces the stored MAVLink signing key."""
         self.params = params
         self.parser = SbgParser()
         self.navigator = Navigator(params, model, ref[0], ref[1])
@@ -58,8 +60,10 @@ class AutopilotStack:
             self.signals = SignalLog(log_dir / "signals.csv", SIGNAL_COLUMNS, on_error=self._log_error)
         if mavlink_urls:
             from mavlink.endpoint import MavlinkEndpoint
+            from mavlink.signing import STORE_NAME, Signing
 
-            self.endpoint = MavlinkEndpoint(mavlink_urls, self.vehicle, params, store=self.store,
+            signing = Signing(state_dir / STORE_NAME if state_dir else None, signing_key, params)
+            self.endpoint = MavlinkEndpoint(mavlink_urls, self.vehicle, params, store=self.store, signing=signing,
                                             protocol_clock=protocol_clock, events=self._drain_events,
                                             tlog=self.tlog, unix_time=self.unix_time)
         self.output: VehicleOutput | None = None
@@ -138,6 +142,7 @@ class AutopilotStack:
             "speed_ref": out.speed_ref, "psi_ref": out.heading_ref, "xtrack": out.xtrack, "wp_dist": out.wp_dist,
             "throttle_cmd_pct": cmd.throttle_pct, "steering_cmd_deg": cmd.steering_deg,
             "steering_measured_deg": self.bridge.status.steering_measured_deg,
+            "mavlink_rejected": self.endpoint.rejected if self.endpoint is not None else 0,
         }
         if nav is not None:
             row.update({"source": int(nav.source), "trusted": nav.trusted, "north": nav.north, "east": nav.east,
