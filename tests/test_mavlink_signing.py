@@ -451,3 +451,15 @@ def test_a_key_given_at_start_replaces_the_stored_one_and_the_timestamp_resumes(
     assert second.key == WRONG_KEY and second.timestamp == first.timestamp + 60 * 100_000
     assert Signing(tmp_path / STORE_NAME).key == WRONG_KEY
     assert os.stat(tmp_path / STORE_NAME).st_mode & 0o077 == 0
+
+
+@pytest.mark.parametrize("command", [["sitl", "--speedup", "0", "--duration", "1", "--mavlink", "none"],
+                                     ["run", "--ins", "none", "--can-interface", "virtual"]])
+def test_a_missing_or_empty_key_file_is_refused_clearly(tmp_path, capsys, command):
+    from marv_autopilot.cli import main
+
+    (tmp_path / "empty.key").write_text("")
+    for path, message in ((tmp_path / "nope.key", "nope.key"), (tmp_path / "empty.key", "empty signing key")):
+        assert main([*command, "--signing-key", str(path)]) == 2
+        err = capsys.readouterr().err
+        assert "--signing-key" in err and message in err

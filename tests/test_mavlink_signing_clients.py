@@ -233,14 +233,3 @@ def test_pymavlink_signs_against_marv_sitl_with_a_key_file_and_the_key_and_times
         gcs.close(), plain.close()
         if proc.poll() is None:
             stop_sitl(proc)
-
-
-@pytest.mark.parametrize("command", [["sitl", "--speedup", "0", "--duration", "1", "--mavlink", "none"],
-                                     ["run", "--ins", "none", "--can-interface", "virtual"]])
-def test_a_missing_or_empty_key_file_is_refused_clearly(tmp_path, command):
-    (tmp_path / "empty.key").write_text("")
-    for path, message in ((tmp_path / "nope.key", "nope.key"), (tmp_path / "empty.key", "empty signing key")):
-        proc = subprocess.run([sys.executable, "-m", "marv_autopilot.cli", *command, "--signing-key", str(path)],
-                              cwd=ROOT, capture_output=True, text=True, timeout=60)
-        assert proc.returncode == 2 and "--signing-key" in proc.stderr and message in proc.stderr
-        assert "Traceback" not in proc.stderr

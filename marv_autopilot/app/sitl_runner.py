@@ -87,6 +87,7 @@ class Sitl:
         except KeyError as exc:
             raise SitlError(str(exc.args[0])) from None
         self.model = VesselModel.load(opts.model_file) if opts.model_file else THESIS_MODEL
+        key = self._signing_key()
         mission_path = opts.mission or str(DEFAULT_MISSION)
         try:
             self.plan = load_mission(mission_path)
@@ -128,7 +129,6 @@ class Sitl:
             # transfer timers follow the wall clock unless simulated time is wall time
             protocol_clock = None if opts.speedup == 1.0 else time.monotonic
             epoch = time.time()
-            key = self._signing_key()
             self.stack = AutopilotStack(self.params, self.model, (lat, lon), self._acu_bus, opts.mavlink, state,
                                         protocol_clock=protocol_clock, signing_key=key,
                                         log_dir=Path(opts.log_dir) if opts.log_dir else None,
