@@ -6,7 +6,7 @@ packet sent on every link is signed, and a packet that arrives unsigned, with a 
 does not verify, or with a timestamp not newer than the last one seen from its stream is
 dropped before anything reads it: it is counted on its link and reported, never acted on.
 
-What passes unsigned (the decisions, see ``docs/interfaces.md``):
+What passes unsigned (the decisions; the README's "Signing the link" says it for operators):
 - RADIO_STATUS and RADIO on every link: a telemetry radio injects them itself and has no key
   (ArduPilot's rule).
 - Everything on a link opened with the option ``?unsigned=1`` (e.g. a loopback ``udpin`` for
