@@ -4,7 +4,10 @@ Each link keeps one parser per peer (a ground station at one address or connecti
 several GCSs can share a port, and remembers whether a peer only ever spoke MAVLink 1 so it can
 be answered in kind. Links keep wall-clock time (peer expiry, reconnects) because they are I/O,
 whatever speed the vehicle's clock runs at. Receiving never blocks and never raises for what
-arrives: a malformed datagram or frame is counted in ``stats.bad`` and dropped.
+arrives: a malformed datagram or frame is counted in ``stats.bad`` and dropped; once a signing
+key is set, what ``mavlink.signing`` refuses is counted in ``stats.unsigned``, ``bad_signature``
+and ``replayed`` and dropped too. A URL may end in options: ``?unsigned=1`` exempts the link from
+signing checks (a trusted link such as a loopback port for an onboard companion).
 """
 
 from __future__ import annotations

@@ -463,3 +463,27 @@ def test_a_missing_or_empty_key_file_is_refused_clearly(tmp_path, capsys, comman
         assert main([*command, "--signing-key", str(path)]) == 2
         err = capsys.readouterr().err
         assert "--signing-key" in err and message in err
+
+
+def test_a_sitl_run_with_a_key_file_counts_what_it_rejected_in_its_signal_log(tmp_path):
+    from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
+    from marv_autopilot.logs.signals import read_signal_log
+
+    (tmp_path / "key").write_text(KEY.hex())
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    sitl = Sitl(SitlOptions(speedup=0, duration=2.0, log_dir=str(tmp_path / "log"), signing_key=str(tmp_path / "key"),
+                            mavlink=[f"udpin:127.0.0.1:{port}"]))
+    attacker = Station(port, sysid=250)
+    try:
+        for _ in range(5):
+            attacker.param_set(b"WP_SPEED", 7.0)   # waiting on the socket when the run starts
+        time.sleep(0.05)
+        sitl.run()
+    finally:
+        sitl.close(), attacker.close()
+    signals = read_signal_log(tmp_path / "log" / "signals.csv")
+    assert signals["mavlink_rejected"][-1] == 5
+    assert sitl.params["WP_SPEED"] == 5.0
