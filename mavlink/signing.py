@@ -184,16 +184,27 @@ class Signing:
     def _fresh(self, stream: Stream, timestamp: int) -> bool:
         last = self.streams.get(stream)
         if last is None:
-            if timestamp + NEW_STREAM_WINDOW < max(self.timestamp, self.wall_ticks()):
+            # "now" is the clock or the latest time heard, not our own timestamp: after a restart
+            # that runs a minute ahead (the margin) and would refuse every station a while
+            now = max(self.wall_ticks(), max(self.streams.values(), default=0))
+            if timestamp + NEW_STREAM_WINDOW < now:
                 return False   # a new stream that starts in the past: a recording
             if len(self.streams) >= MAX_STREAMS:
-                return False
+                self._forget_stale(now)
+                if len(self.streams) >= MAX_STREAMS:
+                    return False
         elif timestamp <= last:
             return False
         self.streams[stream] = timestamp
         if timestamp > self.timestamp:
             self.timestamp = timestamp   # as the C library: never sign with an older time than heard
         return True
+
+    def _forget_stale(self, now: int) -> None:
+        """When the table is full: drop streams silent for longer than the new-stream window (their
+        old packets are refused as a new stream that starts in the past). Only then: a station that
+        was quiet keeps its stream and its lagging timestamp is still accepted."""
+        self.streams = {s: ts for s, ts in self.streams.items() if ts + NEW_STREAM_WINDOW >= now}
 
     # --- store --------------------------------------------------------------------------------
     def save(self) -> None:

@@ -487,3 +487,31 @@ def test_a_sitl_run_with_a_key_file_counts_what_it_rejected_in_its_signal_log(tm
     signals = read_signal_log(tmp_path / "log" / "signals.csv")
     assert signals["mavlink_rejected"][-1] == 5
     assert sitl.params["WP_SPEED"] == 5.0
+
+
+def test_streams_silent_past_the_window_are_forgotten_when_the_table_is_full_and_still_refused(tmp_path):
+    from mavlink.links import open_link
+    from mavlink.signing import MAX_STREAMS
+
+    clock = [EPOCH_UNIX + 1000.0]
+    signing = Signing(tmp_path / STORE_NAME, KEY, unix_time=lambda: clock[0])
+    link = open_link("udpin:127.0.0.1:0", 1, 1, signing)
+    enc = mav.MAVLink(None, 0, 190)
+    enc.signing.secret_key, enc.signing.sign_outgoing = KEY, True
+
+    def frame_from(sysid: int):
+        enc.srcSystem, enc.signing.timestamp = sysid, max(enc.signing.timestamp, ticks(clock[0]))
+        return mav.MAVLink(None).parse_buffer(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(enc))[0]
+
+    try:
+        assert all(signing.accept(link, frame_from(s)) for s in range(1, MAX_STREAMS + 1))
+        recorded = frame_from(1)
+        assert signing.accept(link, recorded)
+        assert not signing.accept(link, frame_from(200))      # full: a new stream waits ...
+        clock[0] += 61.0                                      # ... until the others are a minute silent
+        assert signing.accept(link, frame_from(200))
+        assert len(signing.streams) == 1
+        assert not signing.accept(link, recorded)             # forgotten, and still refused
+        assert (link.stats.replayed, link.stats.bad_signature) == (2, 0)
+    finally:
+        link.close()
