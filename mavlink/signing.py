@@ -141,10 +141,12 @@ class Signing:
         return self.params is None or self.params.get_int("MARV_SIGN_REQ") != 0
 
     def set_key(self, key: bytes, initial_timestamp: int) -> None:
-        """A new key (SETUP_SIGNING): stored first, so a key that cannot be kept is never used."""
+        """A new key (SETUP_SIGNING): stored first, so a key that cannot be kept is never used. The
+        same key again keeps its streams (what was heard under it stays a replay)."""
         timestamp = max(self.timestamp, int(initial_timestamp), self.wall_ticks())
-        self._store(key, timestamp, {})
-        self.key, self.timestamp, self.streams = key, timestamp, {}
+        streams = self.streams if key == self.key else {}
+        self._store(key, timestamp, streams)
+        self.key, self.timestamp, self.streams = key, timestamp, streams
 
     def disable(self) -> None:
         """Signing off (the all-zero key); the timestamp is kept so a later key resumes after it."""

@@ -211,6 +211,11 @@ def test_a_replayed_packet_is_ignored_on_its_own_link_and_on_every_other(tmp_pat
         boat.pump()
         assert boat.params["WP_SPEED"] == 6.0
         assert boat.stats(0).replayed == 2 and boat.stats(1).replayed == 1
+        gcs.setup_signing(KEY)                 # the same key set again (MAVProxy's setup twice) ...
+        boat.pump()
+        gcs.raw(first)
+        boat.pump()
+        assert boat.params["WP_SPEED"] == 6.0 and boat.stats(0).replayed == 3   # ... forgets nothing
     finally:
         gcs.close(), eavesdropper.close(), boat.close()
 
