@@ -520,3 +520,26 @@ def test_streams_silent_past_the_window_are_forgotten_when_the_table_is_full_and
         assert (link.stats.replayed, link.stats.bad_signature) == (2, 0)
     finally:
         link.close()
+
+
+def test_every_packet_on_every_kind_of_link_is_signed_once_a_key_is_set(tmp_path):
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    listener.bind(("127.0.0.1", 0))
+    listener.settimeout(2.0)
+    boat = Boat(tmp_path, ("udpin:127.0.0.1:0", "tcpin:127.0.0.1:0", f"udpout:127.0.0.1:{listener.getsockname()[1]}"),
+                key=KEY)
+    gcs = Station(boat.port(0), key=KEY)
+    tcp = socket.create_connection(("127.0.0.1", boat.port(1)))
+    tcp.settimeout(2.0)
+    try:
+        gcs.heartbeat()
+        boat.pump(1.5)
+        parser = mav.MAVLink(None)
+        on_tcp = [m.get_msgbuf() for m in parser.parse_buffer(tcp.recv(65535)) or []]
+        on_udpout = [listener.recv(65535) for _ in range(3)]
+        for frames in (gcs.frames(), on_tcp, on_udpout):
+            assert frames and all(split_signature(f) is not None for f in frames)
+        link_ids = {split_signature(f)[0] for f in on_tcp} | {split_signature(f)[0] for f in on_udpout}
+        assert link_ids == {1, 2}                      # each link signs with its own link id
+    finally:
+        gcs.close(), tcp.close(), listener.close(), boat.close()
