@@ -270,6 +270,8 @@ class SigningService:
         return self._say(f"Signing key set{stored}")
 
     def tick(self, t: float) -> list[Out]:
+        if not self.signing.active:
+            return []   # nothing is rejected and nothing changes without a key: the usual idle tick
         now = self.clock()
         out: list[Out] = []
         if now >= self._next_save:
