@@ -26,7 +26,7 @@ from mavlink.dialect import mav
 from mavlink.heartbeat import Identity
 from mavlink.mission import MissionService
 from mavlink.telemetry import Telemetry
-from mavlink_harness import HOME, stepped_vehicle
+from tests.support.mavlink_harness import HOME, stepped_vehicle
 from sitl.scoring import CourseScorer
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -7,6 +7,8 @@ import shutil
 import sys
 from pathlib import Path
 
+from marv_autopilot.app.sitl_cmd import SIGNING_KEY_HELP
+
 DEFAULT_REF = "57.725028,11.649762"   # the reference the boat's ACU used (Öckerö)
 
 
@@ -28,17 +30,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="write logs (MAVLink .tlog, CAN candump, signals CSV) into a new folder inside DIR "
                         "named after the start time, never over an earlier run's")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+    p.add_argument("--signing-key", metavar="FILE", help=SIGNING_KEY_HELP)
 
 
 def run(args: argparse.Namespace) -> int:
     from canbridge.bus import CanBusError, open_bus
     from marv_autopilot.app.boat import BoatApp, BoatError
     from marv_autopilot.app.outputs import OutputError, check_folder, run_folder
+    from mavlink.signing import SigningError, read_key_file
 
     try:
         lat, lon = (float(x) for x in args.ref.split(","))
     except ValueError:
         print(f"marv run: --ref {args.ref!r}: expected LAT,LON", file=sys.stderr)
+        return 2
+    try:
+        signing_key = read_key_file(args.signing_key) if args.signing_key else None
+    except SigningError as exc:
+        print(f"marv run: --signing-key: {exc}", file=sys.stderr)
         return 2
     try:
         check_folder(args.state_dir, "--state-dir")
@@ -57,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         app = BoatApp(bus, (lat, lon), ins_port=None if args.ins == "none" else args.ins,
                       ins_baud=args.ins_baud, mavlink=args.mavlink, state_dir=Path(args.state_dir),
-                      model_file=args.model, log_dir=log_dir)
+                      model_file=args.model, log_dir=log_dir, signing_key=signing_key)
     except BaseException as exc:
         bus.shutdown()
         _discard(log_dir)

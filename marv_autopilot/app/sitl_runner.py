@@ -59,6 +59,7 @@ class SitlOptions:
     operator: list[str] = field(default_factory=list)
     ins_faults: list[str] = field(default_factory=list)
     state_dir: str | None = None
+    signing_key: str | None = None   # a key file (--signing-key)
     max_duration: float = 3600.0     # --until-done gives up after this much simulated time
     wall_limit_s: float | None = None  # a campaign's per-run limit: stop a runaway run after this much wall time
 
@@ -106,6 +107,7 @@ class Sitl:
         except KeyError as exc:
             raise SitlError(str(exc.args[0])) from None
         self.model = VesselModel.load(opts.model_file) if opts.model_file else THESIS_MODEL
+        key = self._signing_key()
         mission_path = opts.mission or str(DEFAULT_MISSION)
         try:
             self.plan = load_mission(mission_path)
@@ -150,7 +152,7 @@ class Sitl:
             protocol_clock = None if opts.speedup == 1.0 else time.monotonic
             epoch = time.time()
             self.stack = AutopilotStack(self.params, self.model, (lat, lon), self._acu_bus, opts.mavlink, state,
-                                        protocol_clock=protocol_clock,
+                                        protocol_clock=protocol_clock, signing_key=key,
                                         log_dir=self.log_dir,
                                         unix_time=lambda: epoch + self.t)
         except (OSError, ValueError) as exc:
@@ -195,6 +197,14 @@ class Sitl:
             if finding.refuse and (self.opts.auto or finding.text != NOTHING_TO_SAIL):
                 raise SitlError(f"{path}: {finding.text}")
         return [f.text for f in findings if not f.refuse]
+
+    def _signing_key(self) -> bytes | None:
+        from mavlink.signing import SigningError, read_key_file
+
+        try:
+            return read_key_file(self.opts.signing_key) if self.opts.signing_key else None
+        except SigningError as exc:
+            raise SitlError(f"--signing-key: {exc}") from None
 
     def _initial_heading(self) -> float:
         """Face the first waypoint, as the boat did when the operator handed over."""
