@@ -26,7 +26,7 @@ from mavlink.signing import (
     split_signature, ticks,
 )
 from mavlink.tlog import TlogWriter
-from mavlink_harness import healthy_dbw, stepped_vehicle
+from tests.support.mavlink_harness import healthy_dbw, stepped_vehicle
 
 pytestmark = pytest.mark.timeout(60)
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from mavlink_harness import Gcs, VehicleHarness  # first: it selects MAVLink 2 for pymavlink
+from tests.support.mavlink_harness import Gcs, VehicleHarness  # first: it selects MAVLink 2 for pymavlink
 from pymavlink import mavutil  # noqa: E402
 
 from mavlink.dialect import mav  # noqa: E402
