@@ -21,7 +21,7 @@ from pymavlink import mavutil  # noqa: E402
 
 from mavlink.dialect import mav  # noqa: E402
 from mavlink.signing import split_signature  # noqa: E402
-from test_mavlink_mavproxy import MavProxy  # noqa: E402
+from tests.test_mavlink_mavproxy import MavProxy  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PASSPHRASE = "marv-on-the-water"
