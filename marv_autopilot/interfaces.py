@@ -51,6 +51,11 @@ class MavlinkVehicle(Protocol):
     def failsafes_active(self) -> set[str]: ...
 
     @property
+    def arm_waiting(self) -> bool: ...
+
+    arm_failure: str                           # why the last wait for 12 V Auto ended unarmed
+
+    @property
     def mission_seq(self) -> int: ...
 
     @property

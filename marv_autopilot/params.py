@@ -120,6 +120,7 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("FENCE_MARGIN", FLOAT, 5.0, 0.0, 100.0, "m", "Distance inside the fence that counts as a breach margin"),
     _p("ARMING_CHECK", INT, 1, 0, 1, "", "1: run pre-arm checks"),
     _p("MARV_FS_LOOP_S", FLOAT, 0.1, 0.03, 0.25, "s", "Gap between control steps that cuts throttle (below the PDU's 0.3 s)"),
+    _p("MARV_ARM_WAIT", FLOAT, 30.0, 2.0, 300.0, "s", "How long an arm request waits for the operator's 12 V Auto (COMMAND_ACK IN_PROGRESS meanwhile) before it fails (the ACU's handler waited 30 s)"),
     # --- DbW CAN ----------------------------------------------------------------------------
     _p("MARV_CAN_CMD_HZ", INT, 50, 10, 100, "Hz", "cmdSteeringACU rate while commanding"),
     _p("MARV_CAN_IDLE_HZ", INT, 10, 5, 50, "Hz", "Zero-command rate while waiting for external mode"),

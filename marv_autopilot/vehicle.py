@@ -7,7 +7,9 @@ edges must report comes out of ``drain_events``.
 Arming follows the real PDU interlock. ``request_arm(True)`` runs the pre-arm checks and asks
 for control (``want_control``: the bridge sends cmdSteeringACU so that the PDU, NCU and TCU
 latch the ACU and the PDU enables the 12 V Auto relay); the vehicle is *armed* only once the
-operator has engaged 12 V Auto and NCU and TCU report the ACU as their source. The operator
+operator has engaged 12 V Auto and NCU and TCU report the ACU as their source. Until then the
+request is IN_PROGRESS (``arm_waiting``); a wait that ends unarmed leaves its reason in
+``arm_failure`` (what the command service answers FAILED with). The operator
 removing 12 V Auto is a takeover: at once disarmed, MANUAL, the mission paused where it was,
 and no more commands (else the PDU would latch the ACU again). A MAVLink disarm while 12 V
 Auto is on keeps sending zero commands (stopping would make the PDU latch ERROR after 300 ms)
@@ -41,7 +43,7 @@ from marv_autopilot.types import (WP_NAV_SCENARIO, ZERO_COMMAND, ActuatorCommand
                                   ScenarioState, Severity)
 
 
-ARM_WAIT_S = 30.0            # the ACU's handler gave up waiting for 12 V Auto after 30 s
+ARM_WAITING = "IN_PROGRESS"  # the Result code of an arm request waiting for the operator
 CONTROL_UNITS = arming.CONTROL_UNITS
 
 
@@ -55,7 +57,8 @@ class Result:
 
     @property
     def ok(self) -> bool:
-        return self.code == "ACCEPTED"
+        """Not refused: done (ACCEPTED) or under way (IN_PROGRESS: arming waits for the operator)."""
+        return self.code in ("ACCEPTED", ARM_WAITING)
 
 
 ACCEPTED = Result("ACCEPTED")
@@ -166,6 +169,7 @@ class Vehicle:
         self._events: list[Event] = []
         self._want_control = False
         self._arm_requested_at: float | None = None
+        self.arm_failure = ""          # why the last wait for 12 V Auto ended unarmed
         self._soft_disarmed = False
         self._armed = False
         self._engaged = False          # regulators running
@@ -182,6 +186,16 @@ class Vehicle:
     @property
     def armed(self) -> bool:
         return self._armed
+
+    @property
+    def arm_waiting(self) -> bool:
+        """An arm request is waiting for the operator's 12 V Auto (and the units to latch the ACU)."""
+        return self._arm_requested_at is not None and not self._armed
+
+    def _end_arm_wait(self, reason: str) -> None:
+        if self._arm_requested_at is not None and not self._armed:
+            self.arm_failure = reason
+        self._arm_requested_at = None
 
     @property
     def failsafes_active(self) -> set[str]:
@@ -317,11 +331,12 @@ class Vehicle:
                     self._text(Severity.CRITICAL, text)
                 return Result("FAILED", failures[0])
         self._soft_disarmed = False
-        if not self._want_control:
-            self._want_control = True
+        if self._arm_requested_at is None:
             self._arm_requested_at = t
-            self._text(Severity.INFO, "Arming: engage 12 V Auto")
-        return ACCEPTED
+            self.arm_failure = ""
+            self._text(Severity.INFO, f"Arming: engage 12 V Auto within {self._p['MARV_ARM_WAIT']:g} s")
+        self._want_control = True
+        return Result(ARM_WAITING, "waiting for 12 V Auto")
 
     def _disarm(self, t: float, text: str) -> Result:
         if self.dbw.auto_12v and self._want_control:
@@ -329,7 +344,7 @@ class Vehicle:
         else:
             self._want_control = False
             self._soft_disarmed = False
-        self._arm_requested_at = None
+        self._end_arm_wait(f"Arming cancelled: {text}")
         self._set_armed(False, text)
         self.sequencer.pause()
         return ACCEPTED
@@ -528,18 +543,24 @@ class Vehicle:
         if self._had_auto and not dbw.auto_12v and self._want_control:
             self._want_control = False
             self._soft_disarmed = False
+            cause = "PDU after DbW failure" if "DBW" in self.failsafe.active else "Operator takeover"
+            self._end_arm_wait(f"Arming failed: {cause}")
             self._set_armed(False)
             self.sequencer.pause()
             self._set_mode(ModeNumber.MANUAL, t)
-            cause = "PDU after DbW failure" if "DBW" in self.failsafe.active else "Operator takeover"
             self._events.append(Takeover(cause))
             self._text(Severity.WARNING, f"{cause}: 12 V Auto off, MANUAL")
         self._had_auto = dbw.auto_12v
-        if self._want_control and not dbw.auto_12v and self._arm_requested_at is not None \
-                and t - self._arm_requested_at > ARM_WAIT_S:
-            self._want_control = False
-            self._arm_requested_at = None
-            self._text(Severity.WARNING, "Arming timed out: 12 V Auto not engaged")
+        if self._want_control and self._arm_requested_at is not None and not latched \
+                and t - self._arm_requested_at > self._p["MARV_ARM_WAIT"]:
+            if dbw.auto_12v:   # engaged, but NCU/TCU never took the ACU: keep commanding zero
+                self._soft_disarmed = True
+                reason = "Arming timed out: NCU/TCU did not take the ACU"
+            else:
+                self._want_control = False
+                reason = "Arming timed out: 12 V Auto not engaged"
+            self._end_arm_wait(reason)
+            self._text(Severity.WARNING, reason)
         if self._armed and not latched and self._want_control and not self._soft_disarmed:
             # NCU/TCU dropped the ACU (12 V Auto falling, a unit error): never re-arm on our own
             self._soft_disarmed = True

@@ -8,6 +8,14 @@ the last one: it gets the previous COMMAND_ACK again and the command is not run 
 resend with ``confirmation`` 0, so it cannot be relied on). Only commands with an effect are
 de-duplicated; requests (REQUEST_MESSAGE, GET_HOME_POSITION, ...) are simply answered again.
 Unknown commands are UNSUPPORTED at once, never silence.
+
+Arming waits for a person (the operator engaging 12 V Auto), so ARM is never ACCEPTED before the
+boat is armed: it is answered IN_PROGRESS (progress 255, "unknown": a person has no percentage)
+at once and again every ``ARM_PROGRESS_S``, then ACCEPTED when armed or FAILED, with the reason in
+a STATUSTEXT, when the wait ends. MAVSDK (MavlinkCommandSender) restarts its time-out at each
+IN_PROGRESS (to retries x 0.5 s = 1.5 s) and returns from ``arm()`` only on the final answer;
+QGroundControl keeps the command open, without retries, while IN_PROGRESS keeps coming; MAVProxy
+prints each COMMAND_ACK. Repeating at 0.5 s leaves MAVSDK's window room for two lost packets.
 """
 
 from __future__ import annotations
@@ -31,6 +39,9 @@ ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
 UNSUPPORTED_MAV_FRAME = 9
 STANDARD_TO_CUSTOM = {1: ModeNumber.LOITER, 5: ModeNumber.RTL, 6: ModeNumber.AUTO}
 LATLON_IGNORED = 0b11   # SET_POSITION_TARGET type_mask bits "ignore x" and "ignore y"
+IN_PROGRESS = 5
+PROGRESS_UNKNOWN = 255
+ARM_PROGRESS_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -60,7 +71,8 @@ class Command:
 
 def command_ack(command: int, result: int | str, to: Sender) -> Out:
     code = MAV_RESULT_CODES.get(result, FAILED) if isinstance(result, str) else result
-    return reply(mav.MAVLink_command_ack_message(command, code, 0, 0, 0, 0), to)
+    progress = PROGRESS_UNKNOWN if code == IN_PROGRESS else 0
+    return reply(mav.MAVLink_command_ack_message(command, code, progress, 0, 0, 0), to)
 
 
 def _finite(*values: float) -> bool:
@@ -79,6 +91,7 @@ class CommandService:
         self.mission = mission
         self.reboot = reboot
         self._last: dict[tuple[int, int, int], tuple[tuple, float, list[Out]]] = {}
+        self._arm_waits: dict[tuple[int, int], tuple[Sender, float]] = {}   # requester -> (route, next progress)
         self._handlers: dict[int, Callable[[Command, Sender, float], list[Out]]] = {
             mav.MAV_CMD_COMPONENT_ARM_DISARM: self._arm,
             mav.MAV_CMD_DO_SET_MODE: self._set_mode,
@@ -130,7 +143,27 @@ class CommandService:
     def tick(self, t: float) -> list[Out]:
         if self._last:   # answers kept for retries, forgotten after RETRY_S
             self._last = {k: v for k, v in self._last.items() if t - v[1] < RETRY_S}
-        return []
+        return self._arm_progress(t) if self._arm_waits else []
+
+    def _arm_progress(self, t: float) -> list[Out]:
+        """IN_PROGRESS while the operator is awaited; the final answer once the wait is over."""
+        out: list[Out] = []
+        arm = mav.MAV_CMD_COMPONENT_ARM_DISARM
+        for key, (sender, next_t) in list(self._arm_waits.items()):
+            if self.vehicle.armed or not self.vehicle.arm_waiting:
+                del self._arm_waits[key]
+                final = [command_ack(arm, ACCEPTED if self.vehicle.armed else FAILED, sender)]
+                if not self.vehicle.armed:
+                    reason = self.vehicle.arm_failure or "Arming failed"
+                    final += [reply(s, sender) for s in statustext(reason, mav.MAV_SEVERITY_WARNING)]
+                last = self._last.get((*key, arm))
+                if last is not None:   # a late retry gets the final answer, not the stale IN_PROGRESS
+                    self._last[(*key, arm)] = (last[0], last[1], final)
+                out += final
+            elif t >= next_t:
+                self._arm_waits[key] = (sender, t + ARM_PROGRESS_S)
+                out.append(command_ack(arm, IN_PROGRESS, sender))
+        return out
 
     # --- helpers ----------------------------------------------------------------------------
     def _result(self, cmd: Command, result: Any, sender: Sender, prefix: str = "") -> list[Out]:
@@ -146,6 +179,9 @@ class CommandService:
             return [command_ack(cmd.command, DENIED, sender)]
         force = _finite(force_p) and int(force_p) == ARM_FORCE_MAGIC
         result = self.vehicle.request_arm(arm_p == 1.0, force=force)
+        if result.code == "IN_PROGRESS":
+            self._arm_waits[(sender.sysid, sender.compid)] = (sender, t + ARM_PROGRESS_S)
+            return [command_ack(cmd.command, IN_PROGRESS, sender)]
         if result.reason.startswith("PreArm:"):
             return [command_ack(cmd.command, result.code, sender)]   # the vehicle reports each check
         return self._result(cmd, result, sender, "Arm: ")

@@ -92,14 +92,53 @@ def test_arming_runs_pre_arm_checks_and_the_vehicle_says_why_it_failed():
     assert any(t.startswith("PreArm:") for t in texts)
 
 
-def test_arming_succeeds_once_the_dbw_latches_and_disarm_is_accepted():
+IN_PROGRESS = 5
+
+
+def arm_acks(out) -> list[tuple[int, int]]:
+    return [(o.msg.result, o.msg.progress) for o in out if o.msg.get_type() == "COMMAND_ACK" and o.msg.command == 400]
+
+
+def test_arm_is_in_progress_until_the_dbw_latches_then_accepted_and_disarm_is_accepted():
     vehicle = stepped_vehicle()
     service = make(vehicle)
-    assert run(service, long(400, 1))[0] == ACCEPTED
+    assert run(service, long(400, 1))[0] == IN_PROGRESS and not vehicle.armed
+    assert arm_acks(service.tick(0.01)) == []                    # the next progress is due 0.5 s on
     vehicle.step(0.02, vehicle.nav, healthy_dbw(True))
     assert vehicle.armed
+    assert arm_acks(service.tick(0.03)) == [(ACCEPTED, 0)]       # the final answer, once
+    assert arm_acks(service.tick(1.0)) == []
     assert run(service, long(400, 0), t=0.1)[0] == ACCEPTED and not vehicle.armed
     assert run(service, long(400, 3), t=0.2)[0] == DENIED
+
+
+def test_while_the_operator_is_awaited_in_progress_repeats_and_a_timeout_fails_with_the_reason():
+    vehicle = stepped_vehicle()
+    service = make(vehicle)
+    assert run(service, long(400, 1))[0] == IN_PROGRESS
+    progress, t = [], 0.0
+    while t < 31.0:
+        t = round(t + 0.1, 3)
+        vehicle.step(t, vehicle.nav._replace(t=t), healthy_dbw(False))
+        out = service.tick(t)
+        progress += [(t, r) for r, _p in arm_acks(out)]
+        if any(r == FAILED for _t, r in progress):
+            texts = [o.msg.text for o in out if o.msg.get_type() == "STATUSTEXT"]
+            break
+    in_progress = [pt for pt, r in progress if r == IN_PROGRESS]
+    assert len(in_progress) >= 55 and max(b - a for a, b in zip(in_progress, in_progress[1:])) <= 0.51
+    assert progress[-1][1] == FAILED and 30.0 < progress[-1][0] < 30.5 and not vehicle.armed
+    assert texts == ["Arming timed out: 12 V Auto not engaged"]
+
+
+def test_a_disarm_while_waiting_ends_the_arm_command_failed():
+    vehicle = stepped_vehicle()
+    service = make(vehicle)
+    assert run(service, long(400, 1))[0] == IN_PROGRESS
+    assert run(service, long(400, 0), t=0.2)[0] == ACCEPTED
+    out = service.tick(0.3)
+    assert arm_acks(out) == [(FAILED, 0)]
+    assert [o.msg.text for o in out if o.msg.get_type() == "STATUSTEXT"] == ["Arming cancelled: Disarmed"]
 
 
 def test_a_retried_command_gets_the_same_ack_and_is_not_executed_twice():

@@ -116,3 +116,35 @@ def test_mavproxy_loads_lists_and_sets_waypoints_sets_params_modes_and_arms(tmp_
             mp.expect("RTL>")   # the prompt shows the mode; at home RTL then settles in HOLD
         finally:
             mp.close()
+
+
+def test_mavproxy_arm_throttle_shows_the_wait_for_the_operator_and_then_the_result(tmp_path):
+    with VehicleHarness(tmp_path / "vehicle") as harness:
+        harness.operator_delay_s = 3.0
+        mp = MavProxy(harness.port, tmp_path)
+        try:
+            mp.expect("online system 1")
+            mp.cmd("arm throttle")
+            mp.expect("Arming: engage 12 V Auto within 30 s")
+            mp.expect("COMPONENT_ARM_DISARM: IN_PROGRESS")
+            waiting = mp.collect(1.5)
+            assert not any("ACCEPTED" in line for line in waiting)
+            assert sum("COMPONENT_ARM_DISARM: IN_PROGRESS" in line for line in waiting) >= 2   # repeated
+            mp.expect("COMPONENT_ARM_DISARM: ACCEPTED", timeout=5.0)
+            with harness.lock:
+                assert harness.vehicle.armed
+            mp.cmd("disarm")
+            mp.expect("DISARMED")
+
+            with harness.lock:
+                harness.operator_engages = False
+                harness.params.set("MARV_ARM_WAIT", 2.0)
+            mp.cmd("arm throttle")
+            mp.expect("COMPONENT_ARM_DISARM: IN_PROGRESS")
+            mp.expect("COMPONENT_ARM_DISARM: FAILED", timeout=5.0)
+            mp.collect(0.5)
+            assert any("Arming timed out: 12 V Auto not engaged" in line for line in mp.transcript[-10:])
+            with harness.lock:
+                assert not harness.vehicle.armed
+        finally:
+            mp.close()

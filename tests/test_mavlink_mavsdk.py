@@ -10,6 +10,7 @@ import pytest
 
 from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.plugins.action import Action  # noqa: E402
+from mavsdk.plugins.action.action import ActionError  # noqa: E402
 from mavsdk.plugins.mission_raw import MissionRaw  # noqa: E402
 from mavsdk.plugins.mission_raw.mission_raw import MissionItem  # noqa: E402
 from mavsdk.plugins.param import Param  # noqa: E402
@@ -131,6 +132,43 @@ def test_action_arm_hold_goto_and_return_to_launch(boat):
         assert harness.vehicle.mode in (11, 4)     # RTL; the boat already sits at home, so HOLD follows
     client.action.disarm()
     assert wait_for(lambda: not client.telemetry.armed())
+
+
+def test_action_arm_returns_only_once_the_operator_has_engaged_12_v_auto(boat):
+    harness, client = boat
+    with harness.lock:
+        harness.operator_delay_s = 4.0     # well past MAVSDK's own 1.5 s command time-out
+    try:
+        start = time.monotonic()
+        client.action.arm()
+        waited = time.monotonic() - start
+        with harness.lock:
+            assert harness.vehicle.armed
+        assert waited >= 3.5
+    finally:
+        with harness.lock:
+            harness.operator_delay_s = 0.0
+        client.action.disarm()
+    assert wait_for(lambda: not client.telemetry.armed())
+
+
+def test_action_arm_raises_when_the_operator_never_engages_12_v_auto(boat):
+    harness, client = boat
+    with harness.lock:
+        harness.operator_engages = False
+        harness.params.set("MARV_ARM_WAIT", 3.0)
+    try:
+        start = time.monotonic()
+        with pytest.raises(ActionError) as failure:
+            client.action.arm()
+        assert 2.5 <= time.monotonic() - start < 6.0
+        assert "FAILED" in str(failure.value).upper()
+        with harness.lock:
+            assert not harness.vehicle.armed
+    finally:
+        with harness.lock:
+            harness.operator_engages = True
+            harness.params.set("MARV_ARM_WAIT", 30.0)
 
 
 def test_mission_start_and_progress_to_completion(boat):

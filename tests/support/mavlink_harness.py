@@ -3,7 +3,8 @@ MavlinkEndpoint stepped in a background thread at real time on loopback UDP.
 
 This is a harness for protocol tests only. The boat does not move: navigation is a constant
 trusted fix at ``lat``/``lon``, and the DbW is a healthy bus whose operator engages 12 V Auto
-whenever the ACU asks for control (so arming completes as on the boat). Dynamics, the CAN bus
+``operator_delay_s`` after the ACU asks for control (so arming completes as on the boat), or
+never while ``operator_engages`` is False. Dynamics, the CAN bus
 and the INS byte stream are the SITL's (``marv_autopilot.app.sitl_runner``), not this file's.
 """
 
@@ -54,6 +55,9 @@ class VehicleHarness:
         self.port = self.endpoint.links[0].port
         self.lat, self.lon, self.psi = lat, lon, psi
         self.nav_enabled = nav
+        self.operator_delay_s = 0.0
+        self.operator_engages = True
+        self._asked_at: float | None = None   # when the ACU began asking for control
         self.lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="vehicle-harness", daemon=True)
@@ -77,7 +81,7 @@ class VehicleHarness:
                 t = time.monotonic() - t0
                 with self.lock:
                     out = self.vehicle.last_output
-                    dbw = healthy_dbw(bool(out and out.want_control))
+                    dbw = healthy_dbw(self._operator_engaged(t, bool(out and out.want_control)))
                     self.vehicle.step(t, self.nav_state(t), dbw)
                     self.endpoint.poll(t)
                     self.endpoint.tick(t)
@@ -90,6 +94,14 @@ class VehicleHarness:
                     next_t = time.monotonic() - t0   # fell far behind (debugger, loaded CI): resync
         except BaseException as exc:  # surfaced by stop() so a test fails loudly
             self.errors.append(exc)
+
+    def _operator_engaged(self, t: float, asked: bool) -> bool:
+        if not asked:
+            self._asked_at = None
+            return False
+        if self._asked_at is None:
+            self._asked_at = t
+        return self.operator_engages and t - self._asked_at >= self.operator_delay_s
 
     def start(self) -> "VehicleHarness":
         self._thread.start()
