@@ -14,6 +14,9 @@ failsafe that has one, whenever any failsafe enters):
 - ``EKF``: no trusted, fresh navigation state (INS degraded with the fallback untrusted, or data
   older than FS_TIMEOUT) where the mode needs one: FS_EKF_ACTION (0 report, 1 HOLD, 2 disarm);
 - ``FENCE``: outside the fence while FENCE_ENABLE: FENCE_ACTION (0 report, 1 RTL, 2 HOLD);
+- ``RC``: shore-side sticks (MANUAL_CONTROL / RC_CHANNELS_OVERRIDE) silent beyond RC_OVERRIDE_TIME
+  in a piloted mode (ArduPilot's radio failsafe): HOLD, i.e. zero throttle; it clears when they
+  come back or another mode is chosen;
 - ``GCS``: no HEARTBEAT from SYSID_MYGCS for FS_GCS_TIMEOUT, once one has been seen (as ArduPilot):
   FS_ACTION (0 none, 1 RTL, 2 HOLD), none in AUTO with FS_GCS_ENABLE 2.
 
@@ -30,7 +33,7 @@ from typing import Mapping
 
 from marv_autopilot.types import Severity
 
-PRIORITY = ("LOOP", "DBW", "EKF", "FENCE", "GCS")
+PRIORITY = ("LOOP", "DBW", "EKF", "FENCE", "RC", "GCS")
 LOOP_RECOVER_S = 1.0      # the loop must keep time this long before LOOP clears
 LOOP_MIN_PERIODS = 1.5    # a gap is never shorter than this many control periods
 
@@ -56,6 +59,7 @@ class Inputs:
     in_auto: bool = False
     dbw_problems: tuple[str, ...] = ()
     fence_breach: str | None = None   # why the boat is outside the fence (None: inside or off)
+    pilot_silence: float | None = None   # s since the last shore-side stick input, in a piloted mode
 
 
 @dataclass(frozen=True, slots=True)
@@ -129,6 +133,9 @@ class FailsafeManager:
                 found["FENCE"] = f"fence breach: {inputs.fence_breach}"
             elif not inputs.position_ok and "FENCE" in self.active:
                 found["FENCE"] = self.active["FENCE"]   # cannot tell without a position: keep it
+        silence = inputs.pilot_silence
+        if silence is not None and silence > self.params["RC_OVERRIDE_TIME"]:
+            found["RC"] = self.active.get("RC") or f"shore control lost ({silence:.1f} s)"
         gcs = self._gcs(t)
         if gcs:
             found["GCS"] = gcs
@@ -138,7 +145,7 @@ class FailsafeManager:
     def action_of(self, name: str, inputs: Inputs) -> Action:
         """The configured action of one failsafe (ArduPilot's parameters and values)."""
         p = self.params
-        if name == "DBW":
+        if name in ("DBW", "RC"):
             return Action.HOLD
         if name == "EKF":
             return _EKF_ACTION.get(int(p["FS_EKF_ACTION"]), Action.HOLD)

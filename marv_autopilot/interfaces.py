@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Mapping, Protocol, runtime_checkable
 from marv_autopilot.types import ActuatorCommand, DbwStatus, NavState
 
 if TYPE_CHECKING:
+    from marv_autopilot.manual_input import PilotInput, PilotInputs
     from marv_autopilot.mission import MissionItem
     from marv_autopilot.modes import Mode, ModeNumber
     from marv_autopilot.vehicle import Event, NavStatus, Result, VehicleOutput
@@ -52,6 +53,13 @@ class MavlinkVehicle(Protocol):
 
     @property
     def arm_waiting(self) -> bool: ...
+
+    @property
+    def pilot_sticks(self) -> PilotInput | None: ...
+
+    pilot: PilotInputs
+
+    def pilot_input(self, pilot: PilotInput) -> None: ...
 
     arm_failure: str                           # why the last wait for 12 V Auto ended unarmed
 

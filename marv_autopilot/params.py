@@ -83,6 +83,12 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("MARV_ILOS_KI", FLOAT, 0.02, 0.0, 1.0, "1/s", "Integral LOS gain against current and wind"),
     _p("MARV_TURN_RATE", FLOAT, 20.0, 1.0, 90.0, "deg/s", "LOS turn anticipation: yaw rate assumed in turns onto the next leg (SITL turns at 20-30 deg/s at 3-5 m/s; 10 started turns far too early)"),
     _p("MARV_U_HAIRPIN", FLOAT, 2.0, 0.5, 10.0, "m/s", "LOS/ILOS: speed of turns over 120 deg (the swing past a hairpin is about twice u / yaw rate)"),
+    _p("ACRO_TURN_RATE", FLOAT, 30.0, 1.0, 180.0, "deg/s", "ACRO: turn rate at full steering stick (and the cap on STEERING's); a jet ski turns about 30 deg/s"),
+    _p("TURN_MAX_G", FLOAT, 0.3, 0.05, 2.0, "g", "Lateral acceleration at full steering stick in STEERING, and the limit on CIRCLE's speed (sqrt(a R))"),
+    _p("SIMPLE_TYPE", INT, 0, 0, 1, "", "SIMPLE: the throttle stick points 0 along the heading at entry, 1 north"),
+    _p("CIRC_RADIUS", FLOAT, 20.0, 5.0, 500.0, "m", "CIRCLE: radius about the point where the mode was entered"),
+    _p("CIRC_SPEED", FLOAT, 0.0, 0.0, 15.0, "m/s", "CIRCLE: speed; 0 uses WP_SPEED"),
+    _p("CIRC_DIR", INT, 0, 0, 1, "", "CIRCLE: 0 clockwise, 1 counter-clockwise"),
     # --- control --------------------------------------------------------------------------
     _p("MARV_LOOP_HZ", INT, 50, 10, 100, "Hz", "Control loop rate"),
     _p("MARV_CTRL_GAINS", INT, 0, 0, 1, "", "0: LQR synthesised from the model; 1: the gains the boat flew"),
@@ -120,6 +126,7 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("FENCE_MARGIN", FLOAT, 5.0, 0.0, 100.0, "m", "Distance inside the fence that counts as a breach margin"),
     _p("ARMING_CHECK", INT, 1, 0, 1, "", "1: run pre-arm checks"),
     _p("MARV_FS_LOOP_S", FLOAT, 0.1, 0.03, 0.25, "s", "Gap between control steps that cuts throttle (below the PDU's 0.3 s)"),
+    _p("RC_OVERRIDE_TIME", FLOAT, 1.0, 0.2, 10.0, "s", "Shore-side MANUAL_CONTROL / RC_CHANNELS_OVERRIDE silence after which a piloted mode cuts throttle and HOLDs (ArduPilot 3 s; a jet ski covers 10 m a second)"),
     _p("MARV_ARM_WAIT", FLOAT, 30.0, 2.0, 300.0, "s", "How long an arm request waits for the operator's 12 V Auto (COMMAND_ACK IN_PROGRESS meanwhile) before it fails (the ACU's handler waited 30 s)"),
     # --- DbW CAN ----------------------------------------------------------------------------
     _p("MARV_CAN_CMD_HZ", INT, 50, 10, 100, "Hz", "cmdSteeringACU rate while commanding"),

@@ -33,10 +33,11 @@ from marv_autopilot.geo import LocalFrame, wrap_pi
 from marv_autopilot.guidance import Guidance
 from marv_autopilot.guidance.base import GuidanceOutput, Point
 from marv_autopilot.limits import Limiter, clamp
+from marv_autopilot.manual_input import PilotInput, PilotInputs
 from marv_autopilot.mission import RALLY_POINT, MissionItem, MissionType, position_problem, validate_mission
 from marv_autopilot.mission_checks import Finding, check_distances, check_for_auto
 from marv_autopilot.model import VesselModel
-from marv_autopilot.modes import Idle, ModeNumber, Steer, make_modes
+from marv_autopilot.modes import Direct, Idle, ModeNumber, Steer, make_modes
 from marv_autopilot.params import ParamStore
 from marv_autopilot.sequencer import Completed, MissionState, Reached, Sequencer, SetHome, Text
 from marv_autopilot.types import (WP_NAV_SCENARIO, ZERO_COMMAND, ActuatorCommand, CommandSource, DbwStatus, NavState,
@@ -166,6 +167,7 @@ class Vehicle:
         self.failsafe = FailsafeManager(self._p)
         self.fence = Fence()
         self.guided_target_fresh = False
+        self.pilot = PilotInputs()     # shore-side sticks (MANUAL_CONTROL / RC_CHANNELS_OVERRIDE)
         self._events: list[Event] = []
         self._want_control = False
         self._arm_requested_at: float | None = None
@@ -186,6 +188,15 @@ class Vehicle:
     @property
     def armed(self) -> bool:
         return self._armed
+
+    def pilot_input(self, pilot: PilotInput) -> None:
+        """Shore-side sticks; they act only in a piloted mode, while armed (12 V Auto given)."""
+        self.pilot.update(pilot)
+
+    @property
+    def pilot_sticks(self) -> PilotInput | None:
+        """The sticks, if younger than RC_OVERRIDE_TIME (else None: the mode stops)."""
+        return self.pilot.fresh(self._now(None), self._p["RC_OVERRIDE_TIME"])
 
     @property
     def arm_waiting(self) -> bool:
@@ -303,6 +314,8 @@ class Vehicle:
                 return Result("DENIED", f"AUTO: {empty}")
         if number == self.mode:
             return ACCEPTED
+        if requested and not new.piloted:
+            self.pilot.clear()   # sticks left behind do not keep a shore-control failsafe alive
         refusal = new.enter(self, t)
         if refusal:
             return Result("FAILED", f"{new.name}: {refusal}")
@@ -578,7 +591,7 @@ class Vehicle:
             controlling=controlling, position_ok=position_ok,
             needs_position=self.mode != ModeNumber.INITIALISING and self.modes[self.mode].requires_position,
             in_auto=self.mode == ModeNumber.AUTO, dbw_problems=self._dbw_problems(self.dbw),
-            fence_breach=self.fence_breach()))
+            fence_breach=self.fence_breach(), pilot_silence=self._pilot_silence(t)))
         for severity, text in decision.texts:
             self._text(severity, text)
         if decision.action == Action.NONE:
@@ -588,10 +601,17 @@ class Vehicle:
             if not self._set_mode(ModeNumber.RTL, t).ok:
                 self._failsafe_hold(t)
         elif decision.action in (Action.HOLD, Action.DISARM):
-            self._failsafe_hold(t)
+            self._failsafe_hold(t, piloted="RC" in decision.entered)
         if decision.action == Action.DISARM:
             self._disarm(t, "Navigation lost: disarmed")
         return decision
+
+    def _pilot_silence(self, t: float) -> float | None:
+        """Seconds since the last sticks, while they drive a piloted mode (or their failsafe is on)."""
+        last = self.pilot.last
+        if last is None or not (self.modes[self.mode].piloted or "RC" in self.failsafe.active):
+            return None
+        return t - last.t
 
     def _dbw_problems(self, dbw: DbwStatus) -> tuple[str, ...]:
         """``arming.dbw_problems``, worked out again only when the unit states or the bus change
@@ -601,8 +621,9 @@ class Vehicle:
             self._dbw_found = tuple(arming.dbw_problems(dbw))
         return self._dbw_found
 
-    def _failsafe_hold(self, t: float) -> None:
-        if self.mode not in (ModeNumber.HOLD, ModeNumber.MANUAL, ModeNumber.INITIALISING):
+    def _failsafe_hold(self, t: float, piloted: bool = False) -> None:
+        """HOLD, except in MANUAL where the operator rides, unless shore-side sticks drove MANUAL."""
+        if self.mode not in (ModeNumber.HOLD, ModeNumber.INITIALISING) and (piloted or self.mode != ModeNumber.MANUAL):
             self.sequencer.pause()
             self._set_mode(ModeNumber.HOLD, t)
 
@@ -635,6 +656,10 @@ class Vehicle:
             command = self.limiter.apply(self.autopilot.update(speed_ref, heading_ref, self.nav), dt)
             self.autopilot.applied(command)
             speed_tracked = self.autopilot.surge.reference
+        elif self._armed and isinstance(demand, Direct) and not decision.zero_throttle:
+            speed_tracked = 0.0
+            self._engaged = False
+            command = self.limiter.apply(demand.command, dt)
         else:
             speed_tracked = 0.0
             self._engaged = False

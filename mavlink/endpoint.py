@@ -24,6 +24,7 @@ from mavlink.core import AUTOPILOT_COMPID, Out, Sender, Service, addressed_to, r
 from mavlink.dialect import mav
 from mavlink.ftp import FtpService
 from mavlink.links import Link, SerialLink, open_link
+from mavlink.manual_control import ManualControlService
 from mavlink.mission import MissionService
 from mavlink.params import STREAM_RATE_HZ, ParamService
 from mavlink.signing import Signing, SigningService
@@ -78,6 +79,7 @@ class MavlinkEndpoint:
         self.ftp = FtpService()
         self.commands = CommandService(vehicle, params, self.telemetry, self.identity, self.mission, reboot)
         self.signing_service = SigningService(self.signing, self.links, lambda: bool(vehicle.armed))
+        self.manual_control = ManualControlService(vehicle, params, self.identity.sysid, lambda: self.telemetry.now)
         self._routes: dict[str, Service] = {}
         for names, service in (
             (("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"), self.param_service),
@@ -88,6 +90,7 @@ class MavlinkEndpoint:
             (("COMMAND_LONG", "COMMAND_INT", "SET_MODE", "SET_POSITION_TARGET_GLOBAL_INT"), self.commands),
             (("REQUEST_DATA_STREAM",), self.telemetry),
             (("SETUP_SIGNING",), self.signing_service),
+            (("MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE"), self.manual_control),
         ):
             for name in names:
                 self._routes[name] = service

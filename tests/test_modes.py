@@ -20,13 +20,16 @@ FRAME = LocalFrame(57.7, 11.65)
 
 def test_mode_numbers_and_names_are_ardupilot_rovers():
     modes = make_modes()
-    assert {n: m.name for n, m in modes.items()} == {0: "MANUAL", 4: "HOLD", 5: "LOITER", 10: "AUTO", 11: "RTL",
+    assert {n: m.name for n, m in modes.items()} == {0: "MANUAL", 1: "ACRO", 3: "STEERING", 4: "HOLD", 5: "LOITER",
+                                                     7: "SIMPLE", 9: "CIRCLE", 10: "AUTO", 11: "RTL",
                                                      15: "GUIDED", 16: "INITIALISING"}
 
 
 @pytest.mark.parametrize("number, needs_position, arming, selectable", [
     (MANUAL, False, True, True), (HOLD, False, True, True), (LOITER, True, True, True), (AUTO, True, True, True),
-    (RTL, True, False, True), (GUIDED, True, True, True), (INITIALISING, False, False, False)])
+    (RTL, True, False, True), (GUIDED, True, True, True), (INITIALISING, False, False, False),
+    (ModeNumber.ACRO, True, True, True), (ModeNumber.STEERING, True, True, True), (ModeNumber.SIMPLE, True, True, True),
+    (ModeNumber.CIRCLE, True, True, True)])
 def test_mode_flags_follow_the_mode_table(number, needs_position, arming, selectable):
     mode = make_modes()[number]
     assert mode.requires_position is needs_position

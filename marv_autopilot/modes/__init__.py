@@ -1,19 +1,24 @@
 """Vehicle modes with ArduPilot Rover numbering, one small class each."""
 
+from marv_autopilot.modes.acro import Acro
 from marv_autopilot.modes.auto import Auto
-from marv_autopilot.modes.base import IDLE, Demand, Idle, LoiterBehaviour, Mode, ModeNumber, Steer
+from marv_autopilot.modes.base import IDLE, Demand, Direct, Idle, LoiterBehaviour, Mode, ModeNumber, Steer
+from marv_autopilot.modes.circle import Circle
 from marv_autopilot.modes.guided import Guided
 from marv_autopilot.modes.hold import Hold
 from marv_autopilot.modes.initialising import Initialising
 from marv_autopilot.modes.loiter import Loiter
 from marv_autopilot.modes.manual import Manual
 from marv_autopilot.modes.rtl import Rtl
+from marv_autopilot.modes.simple import Simple
+from marv_autopilot.modes.steering import Steering
 
 
 def make_modes() -> dict[ModeNumber, Mode]:
     """One instance of each mode, by custom_mode number."""
-    return {m.number: m for m in (Manual(), Hold(), Loiter(), Auto(), Rtl(), Guided(), Initialising())}
+    return {m.number: m for m in (Manual(), Acro(), Steering(), Hold(), Loiter(), Simple(), Circle(), Auto(), Rtl(),
+                                  Guided(), Initialising())}
 
 
-__all__ = ["IDLE", "Auto", "Demand", "Guided", "Hold", "Idle", "Initialising", "Loiter", "LoiterBehaviour",
-           "Manual", "Mode", "ModeNumber", "Rtl", "Steer", "make_modes"]
+__all__ = ["IDLE", "Acro", "Auto", "Circle", "Demand", "Direct", "Guided", "Hold", "Idle", "Initialising", "Loiter", "LoiterBehaviour",
+           "Manual", "Mode", "ModeNumber", "Rtl", "Simple", "Steer", "Steering", "make_modes"]

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 from marv_autopilot.geo import distance
 from marv_autopilot.guidance.base import GuidanceOutput, Leg, Point
+from marv_autopilot.types import ActuatorCommand
 
 if TYPE_CHECKING:
     from marv_autopilot.vehicle import Vehicle
@@ -53,7 +54,14 @@ class Idle:
     """Zero throttle, steering centred."""
 
 
-Demand = Steer | Idle
+@dataclass(frozen=True, slots=True)
+class Direct:
+    """The pilot's throttle and steering as they are (MANUAL from shore), through the limiter only."""
+
+    command: ActuatorCommand
+
+
+Demand = Steer | Idle | Direct
 IDLE = Idle()
 
 
@@ -62,6 +70,7 @@ class Mode:
     requires_position = False
     allows_arming = True
     user_selectable = True
+    piloted = False      # driven by shore-side sticks (MANUAL_CONTROL / RC_CHANNELS_OVERRIDE)
 
     @property
     def name(self) -> str:

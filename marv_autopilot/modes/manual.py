@@ -1,7 +1,22 @@
-"""MANUAL: the operator rides; the autopilot commands nothing."""
+"""MANUAL: the operator rides; from shore, while armed, the sticks drive throttle and steering directly."""
 
-from marv_autopilot.modes.base import Mode, ModeNumber
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from marv_autopilot.manual_input import to_command
+from marv_autopilot.modes.base import IDLE, Demand, Direct, Mode, ModeNumber
+
+if TYPE_CHECKING:
+    from marv_autopilot.vehicle import Vehicle
 
 
 class Manual(Mode):
     number = ModeNumber.MANUAL
+    piloted = True
+
+    def update(self, v: "Vehicle", t: float) -> Demand:
+        sticks = v.pilot_sticks
+        if sticks is None or not v.armed:
+            return IDLE
+        return Direct(to_command(sticks, v.params["MARV_THR_MAX"], v.params["MARV_STEER_MAX"]))
