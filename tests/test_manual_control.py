@@ -104,3 +104,52 @@ def test_simple_steers_where_the_stick_points_relative_to_the_entry_heading():
     assert math.remainder(h.sim.eta[2] - math.pi / 2, math.tau) == pytest.approx(0.0, abs=math.radians(10))
     feed(h, 0, 0, 3.0)
     assert h.out.command.throttle_pct == 0.0                         # centred: stop
+
+
+# --- over UDP, in the SITL -----------------------------------------------------------------------
+@pytest.mark.slow
+@pytest.mark.timeout(90)
+def test_manual_control_over_udp_moves_the_simulated_boat_and_its_silence_stops_it():
+    import socket
+    import time
+
+    from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
+    from tests.support.mavlink_harness import Gcs
+
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    sim = Sitl(SitlOptions(mavlink=[f"udpin:127.0.0.1:{port}"], speedup=1.0))
+    sim.start()
+    gcs = None
+    try:
+        gcs = Gcs(port)
+        assert gcs.recv("HEARTBEAT", 10, lambda m: m.get_srcComponent() == 1 and m.custom_mode == 0), "no MANUAL"
+        gcs.command_long(400, 1)
+        ack = gcs.recv("COMMAND_ACK", 15, lambda m: m.command == 400 and m.result != 5)
+        assert ack is not None and ack.result == 0, ack                 # ACCEPTED once the operator engaged
+
+        def sticks(z: int, seconds: float) -> list:
+            seen, end = [], time.monotonic() + seconds
+            while time.monotonic() < end:
+                gcs.mav.manual_control_send(1, 0, 0, z, 0, 0)
+                gcs.heartbeat()
+                msg = gcs.recv(["VFR_HUD", "RC_CHANNELS"], 0.05)
+                if msg is not None:
+                    seen.append(msg)
+            return seen
+
+        seen = sticks(700, 8.0)
+        hud = [m for m in seen if m.get_type() == "VFR_HUD"]
+        assert hud[-1].groundspeed > 2.0 and hud[-1].throttle > 0, hud[-1]
+        assert [m.chan3_raw for m in seen if m.get_type() == "RC_CHANNELS"][-1] == 1780
+        hold = gcs.recv("HEARTBEAT", 4.0, lambda m: m.get_srcComponent() == 1 and m.custom_mode == 4)
+        assert hold is not None, "no HOLD after the sticks fell silent"
+        stopped = gcs.recv("VFR_HUD", 2.0, lambda m: m.throttle == 0)
+        assert stopped is not None and stopped.groundspeed < hud[-1].groundspeed
+        assert sim.stack.endpoint.errors == 0
+    finally:
+        if gcs is not None:
+            gcs.close()
+        sim.close()
