@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Mapping, Protocol, runtime_checkable
 from marv_autopilot.types import ActuatorCommand, DbwStatus, NavState
 
 if TYPE_CHECKING:
+    from marv_autopilot.geo import LocalFrame
     from marv_autopilot.manual_input import PilotInput, PilotInputs
     from marv_autopilot.mission import MissionItem
     from marv_autopilot.modes import Mode, ModeNumber
@@ -44,6 +45,7 @@ class MavlinkVehicle(Protocol):
     nav: NavState | None
     dbw: DbwStatus
     last_output: VehicleOutput | None
+    frame: LocalFrame | None                    # the local NED frame's origin (LOCAL_NED targets)
 
     @property
     def armed(self) -> bool: ...
@@ -91,6 +93,9 @@ class MavlinkVehicle(Protocol):
     def goto(self, lat: float, lon: float, speed: float | None = None, t: float | None = None) -> Result: ...
 
     def set_speed(self, speed: float, t: float | None = None) -> Result: ...
+
+    def guided_velocity(self, heading: float, speed: float, turn_rate: float | None = None,
+                        t: float | None = None) -> Result: ...
 
     def set_home(self, lat: float, lon: float, alt: float = 0.0, use_current: bool = False,
                  t: float | None = None) -> Result: ...

@@ -454,6 +454,25 @@ class Vehicle:
         self.guidance.reset()
         return ACCEPTED
 
+    def guided_velocity(self, heading: float, speed: float, turn_rate: float | None = None,
+                        t: float | None = None) -> Result:
+        """GUIDED: hold ``heading`` (rad) or turn at ``turn_rate`` (rad/s), at ``speed`` (m/s, at most the
+        GUIDED speed as ArduPilot constrains it); must be renewed within 3 s."""
+        t = self._now(t)
+        if self.mode != ModeNumber.GUIDED:
+            return Result("DENIED", "not in GUIDED")
+        values = (heading, speed) + ((turn_rate,) if turn_rate is not None else ())
+        if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in values):
+            return Result("DENIED", "target is not finite")
+        guided = self.modes[ModeNumber.GUIDED]
+        top = guided.speed or self.params["CRUISE_SPEED"]
+        speed = clamp(float(speed), -top, top)
+        if turn_rate is None:
+            guided.set_heading_and_speed(wrap_pi(float(heading)), speed, t)
+        else:
+            guided.set_turn_rate_and_speed(self, float(turn_rate), speed, t)
+        return ACCEPTED
+
     def set_speed(self, speed: float, t: float | None = None) -> Result:
         if not (isinstance(speed, (int, float)) and math.isfinite(speed)) or speed <= 0 \
                 or speed > self.params["MARV_SPEED_MAX"]:

@@ -38,7 +38,6 @@ ARM_FORCE_MAGIC = 21196
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
 UNSUPPORTED_MAV_FRAME = 9
 STANDARD_TO_CUSTOM = {1: ModeNumber.LOITER, 5: ModeNumber.RTL, 6: ModeNumber.AUTO}
-LATLON_IGNORED = 0b11   # SET_POSITION_TARGET type_mask bits "ignore x" and "ignore y"
 IN_PROGRESS = 5
 PROGRESS_UNKNOWN = 255
 ARM_PROGRESS_S = 0.5
@@ -122,8 +121,6 @@ class CommandService:
             return self.execute(Command.from_msg(msg), sender, t)
         if kind == "SET_MODE":
             return self._set_mode_msg(msg, sender, t)
-        if kind == "SET_POSITION_TARGET_GLOBAL_INT":
-            return self._position_target(msg, t)
         return []
 
     def execute(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
@@ -350,15 +347,3 @@ class CommandService:
             return [command_ack(cmd.command, UNSUPPORTED, sender)]
         return [command_ack(cmd.command, ACCEPTED, sender),
                 reply(mav.MAVLink_message_interval_message(int(msg_id), interval), sender)]
-
-    # --- messages -----------------------------------------------------------------------------
-    def _position_target(self, msg: Any, t: float) -> list[Out]:
-        """SET_POSITION_TARGET_GLOBAL_INT: a new GUIDED target; ignored in other modes (no reply defined)."""
-        if int(self.vehicle.mode) != ModeNumber.GUIDED or msg.type_mask & LATLON_IGNORED == LATLON_IGNORED:
-            return []
-        if msg.coordinate_frame not in GLOBAL_FRAMES:
-            return []
-        lat, lon = msg.lat_int / 1e7, msg.lon_int / 1e7
-        if position_problem(lat, lon) is None:
-            self.vehicle.goto(lat, lon)
-        return []

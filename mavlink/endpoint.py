@@ -24,6 +24,7 @@ from mavlink.core import AUTOPILOT_COMPID, Out, Sender, Service, addressed_to, r
 from mavlink.dialect import mav
 from mavlink.ftp import FtpService
 from mavlink.links import Link, SerialLink, open_link
+from mavlink.guided import GuidedTargets
 from mavlink.manual_control import ManualControlService
 from mavlink.mission import MissionService
 from mavlink.params import STREAM_RATE_HZ, ParamService
@@ -87,7 +88,8 @@ class MavlinkEndpoint:
               "MISSION_REQUEST_INT", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT", "MISSION_WRITE_PARTIAL_LIST",
               "MISSION_ACK"), self.mission),
             (("FILE_TRANSFER_PROTOCOL",), self.ftp),
-            (("COMMAND_LONG", "COMMAND_INT", "SET_MODE", "SET_POSITION_TARGET_GLOBAL_INT"), self.commands),
+            (("COMMAND_LONG", "COMMAND_INT", "SET_MODE"), self.commands),
+            (("SET_POSITION_TARGET_GLOBAL_INT", "SET_POSITION_TARGET_LOCAL_NED"), GuidedTargets(vehicle)),
             (("REQUEST_DATA_STREAM",), self.telemetry),
             (("SETUP_SIGNING",), self.signing_service),
             (("MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE"), self.manual_control),

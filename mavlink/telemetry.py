@@ -20,6 +20,7 @@ from marv_autopilot.types import UnitState
 from mavlink import heartbeat as hb
 from mavlink.core import Out, Sender
 from mavlink.dialect import mav
+from mavlink.guided import position_target_global_int
 from mavlink.manual_control import rc_channels
 
 M = mav
@@ -38,11 +39,13 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 1.0,
     M.MAVLINK_MSG_ID_CURRENT_MODE: 0.5,
     M.MAVLINK_MSG_ID_RC_CHANNELS: 1.0,
+    M.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT: 1.0,
 }
 # ArduPilot Rover stream groups (MAV_DATA_STREAM id -> messages) that this vehicle has
 STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     M.MAV_DATA_STREAM_EXTENDED_STATUS: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_MISSION_CURRENT,
-                                        M.MAVLINK_MSG_ID_GPS_RAW_INT, M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT),
+                                        M.MAVLINK_MSG_ID_GPS_RAW_INT, M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT,
+                                        M.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT),
     M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,),
     M.MAV_DATA_STREAM_RC_CHANNELS: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, M.MAVLINK_MSG_ID_RC_CHANNELS),
     M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE,),
@@ -104,6 +107,7 @@ class Telemetry:
             M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: self.ekf_status_report,
             M.MAVLINK_MSG_ID_CURRENT_MODE: lambda t: hb.current_mode(int(self.vehicle.mode)),
             M.MAVLINK_MSG_ID_RC_CHANNELS: lambda t: rc_channels(self.vehicle, t),
+            M.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT: lambda t: position_target_global_int(self.vehicle, t),
             # only when asked for (QGC does): a boat has no VTOL or landed state
             M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: lambda t: M.MAVLink_extended_sys_state_message(
                 M.MAV_VTOL_STATE_UNDEFINED, M.MAV_LANDED_STATE_UNDEFINED),

@@ -39,7 +39,8 @@ HANDLED = ("HEARTBEAT", "MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE", "TIMESYNC", "P
            "PARAM_REQUEST_READ", "PARAM_SET", "MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT",
            "MISSION_REQUEST_LIST", "MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_CLEAR_ALL",
            "MISSION_SET_CURRENT", "MISSION_WRITE_PARTIAL_LIST", "MISSION_ACK", "FILE_TRANSFER_PROTOCOL",
-           "COMMAND_LONG", "COMMAND_INT", "SET_MODE", "SET_POSITION_TARGET_GLOBAL_INT", "REQUEST_DATA_STREAM")
+           "COMMAND_LONG", "COMMAND_INT", "SET_MODE", "SET_POSITION_TARGET_GLOBAL_INT",
+           "SET_POSITION_TARGET_LOCAL_NED", "REQUEST_DATA_STREAM")
 MESSAGE_CLASSES = {name: getattr(mav, f"MAVLink_{name.lower()}_message") for name in HANDLED}
 MAV_CMDS = sorted(mav.enums["MAV_CMD"])
 PARAM_NAMES = [p.name.encode() for p in PARAMETERS]
@@ -52,7 +53,7 @@ FAVOURED = {   # field values that reach deep into the handlers, mixed with the 
     "mission_type": st.sampled_from([0, 1, 2, 255]), "command": st.sampled_from(MAV_CMDS),
     "param_id": st.sampled_from(PARAM_NAMES), "frame": st.sampled_from([0, 3, 5, 6, 10, 11]),
     "seq": st.integers(0, 120), "count": st.integers(0, 120), "base_mode": st.sampled_from([1, 129, 0]),
-    "custom_mode": st.sampled_from([0, 3, 4, 5, 10, 11, 15, 16]),
+    "custom_mode": st.sampled_from([0, 1, 3, 4, 5, 7, 9, 10, 11, 15, 16]),
 }
 
 

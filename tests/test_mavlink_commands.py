@@ -12,6 +12,7 @@ from marv_autopilot.vehicle import StatusText, Vehicle
 from mavlink.commands import CommandService
 from mavlink.core import Sender
 from mavlink.dialect import mav
+from mavlink.guided import GuidedTargets
 from mavlink.heartbeat import CAPABILITIES, Identity
 from mavlink.mission import MissionService
 from mavlink.telemetry import Telemetry
@@ -281,12 +282,14 @@ def test_reboot_only_when_disarmed_and_only_if_the_application_can():
 
 def test_position_targets_steer_guided_and_are_ignored_in_other_modes():
     service = make()
+    targets = GuidedTargets(service.vehicle)
     msg = mav.MAVLink_set_position_target_global_int_message(0, 1, 1, 6, 0b111111111000, round((HOME[0] + 1e-3) * 1e7),
                                                              round(HOME[1] * 1e7), 0, 0, 0, 0, 0, 0, 0, 0, 0)
-    assert service.handle(msg, GCS, 0) == [] and service.vehicle.mode != 15
+    assert targets.handle(msg, GCS, 0) == [] and service.vehicle.mode != 15
     run(service, long(176, 1, 15))
-    service.handle(msg, GCS, 0.1)
-    assert service.vehicle.modes[15].target is not None
+    before = service.vehicle.modes[15].target
+    targets.handle(msg, GCS, 0.1)
+    assert service.vehicle.modes[15].target != before and service.vehicle.modes[15].target[0] > 100
 
 
 def test_standard_modes_map_to_rover_modes_and_unknown_ones_fail():

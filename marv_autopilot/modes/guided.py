@@ -1,14 +1,34 @@
-"""GUIDED: go to the commanded point (DO_REPOSITION, go-to), then loiter there."""
+"""GUIDED: go to the commanded point (DO_REPOSITION, go-to, a position target), then loiter there;
+or hold a commanded heading (or turn rate) and speed while a companion keeps sending them.
+
+The sub-modes are ArduPilot Rover's (mode_guided): a position target, heading-and-speed and
+turn-rate-and-speed. The last two must be renewed: after ``VELOCITY_TIMEOUT_S`` without one the
+boat says so in ArduPilot's words and, being a boat, loiters where it is.
+"""
 
 from __future__ import annotations
 
+import enum
+import math
 from typing import TYPE_CHECKING
 
+from marv_autopilot.geo import wrap_pi
 from marv_autopilot.guidance.base import Leg, Point
+from marv_autopilot.limits import clamp
 from marv_autopilot.modes.base import Demand, LoiterBehaviour, Mode, ModeNumber, Steer
+from marv_autopilot.types import Severity
 
 if TYPE_CHECKING:
     from marv_autopilot.vehicle import Vehicle
+
+VELOCITY_TIMEOUT_S = 3.0                  # ArduPilot Rover's guided heading/turn-rate time-out
+HEADING_LEAD = math.radians(45.0)         # a turn-rate target never runs further ahead of the boat
+
+
+class Target(enum.Enum):
+    POSITION = "position"
+    HEADING = "heading and speed"
+    TURN_RATE = "turn rate and speed"
 
 
 class Guided(Mode):
@@ -21,10 +41,25 @@ class Guided(Mode):
         self._start: Point | None = None
         self.arrived = False
         self.behaviour = LoiterBehaviour()
+        self.kind = Target.POSITION
+        self.heading = 0.0                # rad (HEADING and TURN_RATE)
+        self.turn_rate = 0.0              # rad/s (TURN_RATE)
+        self.target_speed = 0.0           # m/s (HEADING and TURN_RATE); negative (astern) is stopped
+        self.updated_at = 0.0
+        self._t: float | None = None
 
     def set_target(self, v: "Vehicle", target: Point, speed: float | None) -> None:
         self.target, self.speed, self._start, self.arrived = target, speed, v.position, False
+        self.kind = Target.POSITION
         self.behaviour.reset()
+
+    def set_heading_and_speed(self, heading: float, speed: float, t: float) -> None:
+        self.kind, self.heading, self.target_speed, self.updated_at = Target.HEADING, heading, speed, t
+
+    def set_turn_rate_and_speed(self, v: "Vehicle", turn_rate: float, speed: float, t: float) -> None:
+        if self.kind != Target.TURN_RATE:
+            self.heading, self._t = v.nav.psi, t
+        self.kind, self.turn_rate, self.target_speed, self.updated_at = Target.TURN_RATE, turn_rate, speed, t
 
     def enter(self, v: "Vehicle", t: float) -> str | None:
         if self.target is None or not v.guided_target_fresh:
@@ -35,8 +70,15 @@ class Guided(Mode):
 
     def exit(self, v: "Vehicle", t: float) -> None:
         self.target = None
+        self.kind = Target.POSITION
 
     def update(self, v: "Vehicle", t: float) -> Demand:
+        if self.kind != Target.POSITION:
+            if t - self.updated_at <= VELOCITY_TIMEOUT_S:
+                return self._velocity(v, t)
+            v.report("target not received last 3secs, stopping", Severity.WARNING)
+            self.set_target(v, v.position, self.speed)
+            self.arrived = True   # a boat loiters where it is
         assert self.target is not None
         speed = self.speed if self.speed else v.params["CRUISE_SPEED"]
         if not self.arrived:
@@ -47,3 +89,12 @@ class Guided(Mode):
             self.arrived = True
             v.report_reached_target()
         return self.behaviour.update(v, t, self.target, v.params["LOIT_RADIUS"], v.params["LOIT_SPEED"])
+
+    def _velocity(self, v: "Vehicle", t: float) -> Demand:
+        if self.kind == Target.TURN_RATE:
+            dt = 0.0 if self._t is None else max(t - self._t, 0.0)
+            psi = v.nav.psi
+            lead = wrap_pi(self.heading + self.turn_rate * dt - psi)
+            self.heading = wrap_pi(psi + clamp(lead, -HEADING_LEAD, HEADING_LEAD))
+        self._t = t
+        return Steer(max(self.target_speed, 0.0), self.heading)
