@@ -642,7 +642,9 @@ class Vehicle:
 
     def _failsafe_hold(self, t: float, piloted: bool = False) -> None:
         """HOLD, except in MANUAL where the operator rides, unless shore-side sticks drove MANUAL."""
-        if self.mode not in (ModeNumber.HOLD, ModeNumber.INITIALISING) and (piloted or self.mode != ModeNumber.MANUAL):
+        exempt = (ModeNumber.HOLD, ModeNumber.INITIALISING) if piloted else \
+            (ModeNumber.HOLD, ModeNumber.MANUAL, ModeNumber.INITIALISING)
+        if self.mode not in exempt:
             self.sequencer.pause()
             self._set_mode(ModeNumber.HOLD, t)
 

@@ -96,8 +96,8 @@ class MavlinkEndpoint:
         ):
             for name in names:
                 self._routes[name] = service
-        self._services: tuple[Service, ...] = (self.telemetry, self.param_service, self.mission, self.ftp, self.commands,
-                                               self.signing_service)
+        self._services: tuple[Service, ...] = (self.telemetry, self.param_service, self.mission, self.ftp,
+                                               self.commands, self.signing_service)
         self._next_heartbeat = float("-inf")
         self._reported: tuple | None = None    # (mode, armed, failsafe) last sent in a HEARTBEAT
         self._mission_report: tuple | None = None

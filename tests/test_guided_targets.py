@@ -140,3 +140,64 @@ def test_targets_outside_guided_and_in_other_frames_are_ignored():
     targets.handle(local(VELOCITY, frame=mav.MAV_FRAME_GLOBAL_INT, vx=4.0), GCS, h.t)
     h.run(2.0)
     assert h.out.speed_ref == 0.0
+
+
+# --- over UDP, in the SITL -----------------------------------------------------------------------
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_pymavlink_over_udp_steers_the_simulated_boat_by_velocity_then_yaw_then_a_local_offset():
+    import socket
+    import time
+
+    from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
+    from tests.support.mavlink_harness import Gcs
+
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    sim = Sitl(SitlOptions(mavlink=[f"udpin:127.0.0.1:{port}"], speedup=1.0))
+    sim.start()
+    gcs = None
+    try:
+        gcs = Gcs(port)
+        assert gcs.recv("HEARTBEAT", 10, lambda m: m.get_srcComponent() == 1 and m.custom_mode == 0)
+        gcs.command_long(176, 1, 15)
+        assert gcs.ack(176, 3).result == 0
+        gcs.command_long(400, 1)
+        assert gcs.recv("COMMAND_ACK", 15, lambda m: m.command == 400 and m.result != 5).result == 0
+
+        def send(msg_args: tuple, seconds: float) -> list:
+            seen, end, next_send = [], time.monotonic() + seconds, 0.0
+            while time.monotonic() < end:
+                if time.monotonic() >= next_send:
+                    gcs.mav.set_position_target_local_ned_send(*msg_args)
+                    gcs.heartbeat()
+                    next_send = time.monotonic() + 0.5
+                msg = gcs.recv(["VFR_HUD", "POSITION_TARGET_GLOBAL_INT"], 0.1)
+                if msg is not None:
+                    seen.append(msg)
+            return seen
+
+        east = (0, 1, 1, LOCAL_NED, VELOCITY, 0, 0, 0, 0.0, 3.0, 0, 0, 0, 0, 0, 0)        # 3 m/s east
+        seen = send(east, 12.0)
+        hud = [m for m in seen if m.get_type() == "VFR_HUD"][-1]
+        assert abs(math.remainder(math.radians(hud.heading) - math.pi / 2, math.tau)) < math.radians(12), hud
+        assert hud.groundspeed > 2.0
+        target = [m for m in seen if m.get_type() == "POSITION_TARGET_GLOBAL_INT"][-1]
+        assert (target.vx, target.vy) == pytest.approx((0.0, 3.0), abs=1e-3)
+
+        south = (0, 1, 1, LOCAL_NED, VELOCITY_YAW, 0, 0, 0, 3.0, 0.0, 0, 0, 0, 0, math.pi, 0)   # yaw 180 at 3 m/s
+        hud = [m for m in send(south, 14.0) if m.get_type() == "VFR_HUD"][-1]
+        assert abs(math.remainder(math.radians(hud.heading) - math.pi, math.tau)) < math.radians(12), hud
+
+        gcs.mav.set_position_target_local_ned_send(0, 1, 1, LOCAL_OFFSET_NED, POSITION, 0.0, 40.0, 0, 0, 0, 0,
+                                                   0, 0, 0, 0, 0)
+        target = gcs.recv("POSITION_TARGET_GLOBAL_INT", 3.0, lambda m: m.type_mask & POS_IGNORE == 0)
+        assert target is not None
+        assert gcs.recv("STATUSTEXT", 60.0, lambda m: m.text.startswith("Reached destination")) is not None
+        assert sim.stack.endpoint.errors == 0
+    finally:
+        if gcs is not None:
+            gcs.close()
+        sim.close()

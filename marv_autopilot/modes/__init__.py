@@ -20,5 +20,6 @@ def make_modes() -> dict[ModeNumber, Mode]:
                                   Guided(), Initialising())}
 
 
-__all__ = ["IDLE", "Acro", "Auto", "Circle", "Demand", "Direct", "Guided", "Hold", "Idle", "Initialising", "Loiter", "LoiterBehaviour",
+__all__ = ["IDLE", "Acro", "Auto", "Circle", "Demand", "Direct", "Guided", "Hold", "Idle", "Initialising", "Loiter",
+           "LoiterBehaviour",
            "Manual", "Mode", "ModeNumber", "Rtl", "Simple", "Steer", "Steering", "make_modes"]
