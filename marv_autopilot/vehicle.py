@@ -365,6 +365,7 @@ class Vehicle:
     def _set_armed(self, armed: bool, text: str = "") -> None:
         if armed != self._armed:
             self._armed = armed
+            self.pilot.clear()   # sticks count from the arming on: old ones neither drive nor trip the failsafe
             self._events.append(ArmedChanged(armed))
             if text:
                 self._text(Severity.INFO if armed else Severity.NOTICE, text)
@@ -626,9 +627,9 @@ class Vehicle:
         return decision
 
     def _pilot_silence(self, t: float) -> float | None:
-        """Seconds since the last sticks, while they drive a piloted mode (or their failsafe is on)."""
+        """Seconds since the last sticks, while they drive a piloted mode armed (or their failsafe is on)."""
         last = self.pilot.last
-        if last is None or not (self.modes[self.mode].piloted or "RC" in self.failsafe.active):
+        if last is None or not self._armed or not (self.modes[self.mode].piloted or "RC" in self.failsafe.active):
             return None
         return t - last.t
 

@@ -70,6 +70,16 @@ def test_silence_beyond_rc_override_time_cuts_throttle_and_holds():
     assert any(t.startswith("Failsafe: shore control lost") for t in h.texts())
 
 
+def test_sticks_from_before_arming_neither_drive_nor_trip_the_failsafe():
+    h = ready()
+    feed(h, 0, 800, 1.0)
+    h.run(3.0)                                                       # silent, disarmed: no failsafe
+    h.arm()
+    h.run(3.0)
+    assert h.out.mode == MANUAL and h.out.command.throttle_pct == 0.0
+    assert not any("shore control" in t for t in h.texts())
+
+
 def test_the_operators_takeover_wins_over_the_sticks():
     h = ready()
     h.arm()
