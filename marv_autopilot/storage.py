@@ -32,16 +32,17 @@ def _umask() -> int:
     return mask
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """``path`` holds ``text`` or its previous content, never half of it; the file's mode is
-    what ``open`` would give (an existing file's own, else 0666 less the umask), not
-    ``mkstemp``'s private 0600."""
+def atomic_write_text(path: Path, text: str, mode: int | None = None) -> None:
+    """``path`` holds ``text`` or its previous content, never half of it. Its mode is ``mode``
+    where given (a secret: 0600), else what ``open`` would give (an existing file's own, else
+    0666 less the umask), not ``mkstemp``'s private 0600."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        mode = stat.S_IMODE(path.stat().st_mode)
-    except FileNotFoundError:
-        mode = 0o666 & ~_umask()
+    if mode is None:
+        try:
+            mode = stat.S_IMODE(path.stat().st_mode)
+        except FileNotFoundError:
+            mode = 0o666 & ~_umask()
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w") as f:

@@ -220,7 +220,7 @@ class Signing:
             return
         data = {"key": key.hex() if key is not None else None, "timestamp": timestamp,
                 "streams": [[*s, ts] for s, ts in sorted(streams.items())]}
-        atomic_write_text(self.path, json.dumps(data) + "\n")   # mkstemp: the file is 0600
+        atomic_write_text(self.path, json.dumps(data) + "\n", mode=0o600)   # the key: for the owner only
         self._saved = (key, timestamp, tuple(sorted(streams.items())))
 
     def _load(self) -> tuple[bytes | None, int, dict[Stream, int]] | None:

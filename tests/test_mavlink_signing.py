@@ -489,7 +489,7 @@ def test_a_sitl_run_with_a_key_file_counts_what_it_rejected_in_its_signal_log(tm
         sitl.run()
     finally:
         sitl.close(), attacker.close()
-    signals = read_signal_log(tmp_path / "log" / "signals.csv")
+    signals = read_signal_log(sitl.log_dir / "signals.csv")   # the run's own folder inside --log
     assert signals["mavlink_rejected"][-1] == 5
     assert sitl.params["WP_SPEED"] == 5.0
 
