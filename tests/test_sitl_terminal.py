@@ -59,7 +59,7 @@ def test_failsafes_are_told_as_they_enter_and_clear_and_completion_once():
 
 def test_the_default_endpoints_are_explained_for_qgroundcontrol_mavsdk_and_another_machine():
     text = "\n".join(connect_hints(DEFAULT_MAVLINK, auto=True))
-    assert "UDP 14550" in text and "udp://:14540" in text and "--mavlink udpout:HOST:14550" in text
+    assert "UDP 14550" in text and "MAVSDK udpout://127.0.0.1:14540" in text and "--mavlink udpout:HOST:14550" in text
     assert "armed, AUTO" in text
     assert "waiting disarmed in MANUAL" in "\n".join(connect_hints(DEFAULT_MAVLINK, auto=False))
 
@@ -74,7 +74,7 @@ def test_with_no_flag_it_arms_flies_the_mission_in_auto_and_tells_each_waypoint_
                      "--mavlink", f"udpout:127.0.0.1:{gcs}", "--mavlink", f"udpin:127.0.0.1:{mavsdk}")
     assert proc.returncode == 0, proc.stderr
     assert f"QGroundControl there listens on UDP {gcs}" in proc.stderr
-    assert f"MAVSDK udp://:{mavsdk}" in proc.stderr
+    assert f"MAVSDK udpout://127.0.0.1:{mavsdk}" in proc.stderr
     assert "--mavlink udpout:HOST:14550" in proc.stderr
     events = [STAMPED.sub("", line) for line in event_lines(proc.stderr)]
     assert events[:3] == ["mode MANUAL", "mode AUTO", "armed"]

@@ -94,7 +94,7 @@ def connect_hints(mavlink: list[str], auto: bool) -> list[str]:
         if kind == "udpout":
             lines.append(f"sending MAVLink to {host}:{port}: QGroundControl there listens on UDP {port}")
         elif kind == "udpin":
-            lines.append(f"listening for MAVLink on UDP {port}: MAVSDK udp://:{port}, pymavlink udpout:127.0.0.1:{port}")
+            lines.append(f"listening for MAVLink on UDP {port}: MAVSDK udpout://127.0.0.1:{port}, pymavlink udpout:127.0.0.1:{port}")
         else:
             lines.append(f"MAVLink on {url}")
     if mavlink:
