@@ -180,7 +180,7 @@ def test_pymavlink_over_udp_steers_the_simulated_boat_by_velocity_then_yaw_then_
             return seen
 
         east = (0, 1, 1, LOCAL_NED, VELOCITY, 0, 0, 0, 0.0, 3.0, 0, 0, 0, 0, 0, 0)        # 3 m/s east
-        seen = send(east, 12.0)
+        seen = send(east, 10.0)
         hud = [m for m in seen if m.get_type() == "VFR_HUD"][-1]
         assert abs(math.remainder(math.radians(hud.heading) - math.pi / 2, math.tau)) < math.radians(12), hud
         assert hud.groundspeed > 2.0
@@ -188,7 +188,7 @@ def test_pymavlink_over_udp_steers_the_simulated_boat_by_velocity_then_yaw_then_
         assert (target.vx, target.vy) == pytest.approx((0.0, 3.0), abs=1e-3)
 
         south = (0, 1, 1, LOCAL_NED, VELOCITY_YAW, 0, 0, 0, 3.0, 0.0, 0, 0, 0, 0, math.pi, 0)   # yaw 180 at 3 m/s
-        hud = [m for m in send(south, 14.0) if m.get_type() == "VFR_HUD"][-1]
+        hud = [m for m in send(south, 11.0) if m.get_type() == "VFR_HUD"][-1]
         assert abs(math.remainder(math.radians(hud.heading) - math.pi, math.tau)) < math.radians(12), hud
 
         gcs.mav.set_position_target_local_ned_send(0, 1, 1, LOCAL_OFFSET_NED, POSITION, 0.0, 40.0, 0, 0, 0, 0,
