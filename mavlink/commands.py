@@ -14,8 +14,9 @@ boat is armed: it is answered IN_PROGRESS (progress 255, "unknown": a person has
 at once and again every ``ARM_PROGRESS_S``, then ACCEPTED when armed or FAILED, with the reason in
 a STATUSTEXT, when the wait ends. MAVSDK (MavlinkCommandSender) restarts its time-out at each
 IN_PROGRESS (to retries x 0.5 s = 1.5 s) and returns from ``arm()`` only on the final answer;
-QGroundControl keeps the command open, without retries, while IN_PROGRESS keeps coming; MAVProxy
-prints each COMMAND_ACK. Repeating at 0.5 s leaves MAVSDK's window room for two lost packets.
+QGroundControl keeps the command open, stops retrying it and restarts its 3 s ack time-out at each
+IN_PROGRESS (silence past it is "Vehicle did not respond"); MAVProxy prints each COMMAND_ACK.
+Repeating at 0.5 s leaves MAVSDK's 1.5 s window room for two lost packets.
 """
 
 from __future__ import annotations
