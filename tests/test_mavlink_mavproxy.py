@@ -137,8 +137,9 @@ def test_mavproxy_arm_throttle_shows_the_wait_for_the_operator_and_then_the_resu
             mp.expect("DISARMED")
 
             with harness.lock:
-                harness.operator_engages = False
+                harness.operator_engages = False   # lets go: the disarmed ACU stops asking for control
                 harness.params.set("MARV_ARM_WAIT", 2.0)
+            mp.expect("Operator takeover: 12 V Auto off")
             mp.cmd("arm throttle")
             mp.expect("COMPONENT_ARM_DISARM: IN_PROGRESS")
             mp.expect("COMPONENT_ARM_DISARM: FAILED", timeout=5.0)

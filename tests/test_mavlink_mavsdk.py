@@ -134,9 +134,18 @@ def test_action_arm_hold_goto_and_return_to_launch(boat):
     assert wait_for(lambda: not client.telemetry.armed())
 
 
+def operator_lets_go(harness: VehicleHarness) -> None:
+    """12 V Auto off and the ACU no longer asking: a disarm leaves it asking (zero commands) while 12 V Auto is on."""
+    with harness.lock:
+        harness.operator_engages = False
+    assert wait_for(lambda: not harness.vehicle.last_output.want_control)
+
+
 def test_action_arm_returns_only_once_the_operator_has_engaged_12_v_auto(boat):
     harness, client = boat
+    operator_lets_go(harness)
     with harness.lock:
+        harness.operator_engages = True
         harness.operator_delay_s = 4.0     # well past MAVSDK's own 1.5 s command time-out
     try:
         start = time.monotonic()
@@ -154,8 +163,8 @@ def test_action_arm_returns_only_once_the_operator_has_engaged_12_v_auto(boat):
 
 def test_action_arm_raises_when_the_operator_never_engages_12_v_auto(boat):
     harness, client = boat
+    operator_lets_go(harness)
     with harness.lock:
-        harness.operator_engages = False
         harness.params.set("MARV_ARM_WAIT", 3.0)
     try:
         start = time.monotonic()
