@@ -20,6 +20,7 @@ from typing import Any
 from marv_autopilot.interfaces import MavlinkVehicle
 from marv_autopilot.mission import GLOBAL_FRAMES, position_problem
 from marv_autopilot.modes import ModeNumber
+from marv_autopilot.modes.guided import Target
 from mavlink.core import Out, Sender, reply, statustext
 from mavlink.dialect import mav
 
@@ -115,7 +116,7 @@ def position_target_global_int(vehicle: MavlinkVehicle, t: float) -> Any | None:
     guided = vehicle.modes[ModeNumber.GUIDED]
     boot_ms = int(t * 1000) & 0xFFFFFFFF
     ignore_all = POS_IGNORE | VEL_IGNORE | ACC_IGNORE | YAW_IGNORE | YAW_RATE_IGNORE
-    if guided.kind.name == "POSITION":
+    if guided.kind == Target.POSITION:
         if guided.target is None:
             return None
         lat, lon = vehicle.frame.to_geodetic(*guided.target)
@@ -123,7 +124,7 @@ def position_target_global_int(vehicle: MavlinkVehicle, t: float) -> Any | None:
             boot_ms, mav.MAV_FRAME_GLOBAL_INT, ignore_all & ~POS_IGNORE, round(lat * 1e7), round(lon * 1e7),
             0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     speed = max(guided.target_speed, 0.0)
-    mask = ignore_all & ~VEL_IGNORE & ~(YAW_IGNORE if guided.kind.name == "HEADING" else YAW_RATE_IGNORE)
+    mask = ignore_all & ~VEL_IGNORE & ~(YAW_IGNORE if guided.kind == Target.HEADING else YAW_RATE_IGNORE)
     return mav.MAVLink_position_target_global_int_message(
         boot_ms, mav.MAV_FRAME_GLOBAL_INT, mask, 0, 0, 0.0, speed * math.cos(guided.heading),
         speed * math.sin(guided.heading), 0.0, 0.0, 0.0, 0.0, guided.heading, guided.turn_rate)
