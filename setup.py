@@ -1,7 +1,7 @@
 """The build step pyproject.toml cannot declare: the missions and parameter files travel inside the wheel.
 
 In the repository they sit at the top (``missions/``, ``params/``), where a user edits them; an installed
-``marv_autopilot`` finds its copies in ``marv_autopilot/bundled/`` (see ``marv_autopilot/resources.py``).
+``marv_autopilot`` finds its copies in ``marv_autopilot/bundled/`` (see ``marv_autopilot/files/resources.py``).
 """
 
 import shutil

@@ -14,7 +14,7 @@ import numpy as np
 from pymavlink import mavutil
 
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
-from canbridge import codec
+from marv_autopilot.wire import dbc as codec
 from sitl.canbus import SimBus
 
 AUTO, HOLD = 10, 4

@@ -44,11 +44,10 @@ def windows(duration: float) -> list[float]:
 
 
 def run_one(job: tuple[str, float, str | None, dict[str, str]]) -> dict:
-    from marv_autopilot.estimation.replay import Outage, run_segment
-    from marv_autopilot.io.segments import load_segment
-    from marv_autopilot.model import THESIS_MODEL, VesselModel
-    from marv_autopilot.params import ParamStore
-
+    from marv_autopilot.tools.estimator_replay import Outage, run_segment
+    from marv_autopilot.files.segments import load_segment
+    from marv_autopilot.core.model import THESIS_MODEL, VesselModel
+    from marv_autopilot.core.params import ParamStore
     path, start, model_file, extra = job
     params = ParamStore()
     for name, value in extra.items():
@@ -73,8 +72,7 @@ def main() -> int:
     args = ap.parse_args()
     extra = dict(p.split("=", 1) for p in args.param)
 
-    from marv_autopilot.io.segments import load_segment
-
+    from marv_autopilot.files.segments import load_segment
     jobs = []
     for path in sorted(segments_dir().glob("*.csv")):
         if args.only and args.only not in path.name:

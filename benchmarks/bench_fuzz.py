@@ -26,7 +26,7 @@ from hypothesis import strategies as st  # noqa: E402
 
 from tests import test_fuzz_decoders as fz  # noqa: E402
 from canbridge.acu import AcuBridge  # noqa: E402
-from marv_autopilot.params import ParamStore  # noqa: E402
+from marv_autopilot.core.params import ParamStore  # noqa: E402
 from tests.support.mavlink_harness import Gcs, VehicleHarness  # noqa: E402
 
 

@@ -15,14 +15,14 @@ from typing import Any
 
 import can
 
-from canbridge import codec
-from canbridge.bus import standard_frame
+from marv_autopilot.wire import dbc as codec
+from marv_autopilot.wire.dbc import standard_frame
 from canbridge.sender import ZERO_PAYLOAD, CommandSender
-from marv_autopilot.interfaces import BridgeOutput
-from marv_autopilot.limits import clamp
-from marv_autopilot.params import ParamStore
-from marv_autopilot.sequencer import MissionState
-from marv_autopilot.types import (WP_NAV_SCENARIO, ActuatorCommand, CommandSource, DbwStatus, ScenarioState,
+from marv_autopilot.core.interfaces import BridgeOutput
+from marv_autopilot.core.limits import clamp
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.mission.sequencer import MissionState
+from marv_autopilot.core.types import (WP_NAV_SCENARIO, ActuatorCommand, CommandSource, DbwStatus, ScenarioState,
                                   UnitState)
 
 HEARTBEAT_PERIOD = 0.1

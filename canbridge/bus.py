@@ -82,15 +82,6 @@ class LoggedBus(can.BusABC):
             super().shutdown()
 
 
-def standard_frame(timestamp: float, frame_id: int, data: bytes) -> can.Message:
-    """A data frame with an 11-bit id, as every DbW frame is.
-
-    Positional arguments (python-can's documented order) because the SITL builds a few hundred
-    of these per simulated second and keyword passing costs twice as much.
-    """
-    return can.Message(timestamp, frame_id, False, False, False, None, None, data)
-
-
 def open_bus(interface: str, channel: str, bitrate: int | None = None, log_path: str | None = None,
              **options) -> can.BusABC:
     """The bus, or CanBusError with the reason (missing interface, channel down, bad log path).

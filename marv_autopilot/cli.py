@@ -13,15 +13,15 @@ import sys
 
 # name -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
-    "sitl": ("marv_autopilot.app.sitl_cmd", "fly the simulated MARV (vessel, DbW units, INS) with the autopilot"),
-    "run": ("marv_autopilot.app.run_cmd", "run the autopilot on the boat (CAN bus, INS serial, MAVLink)"),
-    "replay": ("sitl.replay", "replay a sea-trial segment open loop through the simulator and score it"),
-    "estimate": ("marv_autopilot.app.estimate_cmd", "run the navigation estimator on a logged segment"),
-    "mission": ("marv_autopilot.app.mission_cmd", "convert and check mission files"),
-    "params": ("marv_autopilot.app.params_cmd", "list, document and write the parameter table"),
-    "sysid": ("marv_autopilot.app.sysid_cmd", "fit the vessel model to logged runs (CSV, ROS 2 bags, signal logs)"),
-    "plot": ("marv_autopilot.app.plot_cmd", "thesis-style figures of a run: path, speed, heading, throttle, steering"),
-    "campaign": ("marv_autopilot.app.campaign_cmd", "many seeded SITL runs on a LocalCluster or a Dask cluster"),
+    "sitl": ("marv_autopilot.commands.sitl", "fly the simulated MARV (vessel, DbW units, INS) with the autopilot"),
+    "run": ("marv_autopilot.commands.run", "run the autopilot on the boat (CAN bus, INS serial, MAVLink)"),
+    "replay": ("sitl.trial_replay", "replay a sea-trial segment open loop through the simulator and score it"),
+    "estimate": ("marv_autopilot.commands.estimate", "run the navigation estimator on a logged segment"),
+    "mission": ("marv_autopilot.commands.mission", "convert and check mission files"),
+    "params": ("marv_autopilot.commands.params", "list, document and write the parameter table"),
+    "sysid": ("marv_autopilot.commands.sysid", "fit the vessel model to logged runs (CSV, ROS 2 bags, signal logs)"),
+    "plot": ("marv_autopilot.commands.plot", "thesis-style figures of a run: path, speed, heading, throttle, steering"),
+    "campaign": ("marv_autopilot.commands.campaign", "many seeded SITL runs on a LocalCluster or a Dask cluster"),
 }
 
 

@@ -16,10 +16,10 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from marv_autopilot.interfaces import MavlinkVehicle
-from marv_autopilot.mission import GLOBAL_FRAMES, position_problem
-from marv_autopilot.modes import ModeNumber
-from marv_autopilot.params import ParamStore
+from marv_autopilot.core.interfaces import MavlinkVehicle
+from marv_autopilot.core.mission.items import GLOBAL_FRAMES, position_problem
+from marv_autopilot.core.modes import ModeNumber
+from marv_autopilot.core.params import ParamStore
 from mavlink import heartbeat as hb
 from mavlink.core import Out, Sender, reply, statustext
 from mavlink.dialect import MAV_RESULT_CODES, mav

@@ -14,9 +14,9 @@ import time
 import weakref
 from typing import TYPE_CHECKING, Any, Callable
 
-from marv_autopilot.interfaces import MavlinkVehicle
-from marv_autopilot.params import ParamStore
-from marv_autopilot.vehicle import Event, ItemReached, MissionChanged, StatusText
+from marv_autopilot.core.interfaces import MavlinkVehicle
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.vehicle import Event, ItemReached, MissionChanged, StatusText
 
 from mavlink import heartbeat as hb
 from mavlink.commands import CommandService
@@ -30,7 +30,7 @@ from mavlink.signing import Signing, SigningService
 from mavlink.telemetry import Telemetry
 
 if TYPE_CHECKING:
-    from marv_autopilot.mission_store import MissionStore
+    from marv_autopilot.files.mission_store import MissionStore
     from mavlink.tlog import TlogWriter
 
 HEARTBEAT_S = 1.0

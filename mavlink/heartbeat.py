@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import marv_autopilot
-from marv_autopilot.modes import ModeNumber
+from marv_autopilot.core.modes import ModeNumber
 from mavlink.dialect import mav
 
 MODE_NAMES: dict[int, str] = {int(m): m.name for m in ModeNumber}

@@ -4,7 +4,7 @@ Times given to this service are protocol time (re-request and abandon timers); t
 on its own clock. Uploads are vehicle-driven: the vehicle asks for each item with MISSION_REQUEST_INT, re-asks
 after ``REREQUEST_S`` of silence and gives up after ``MAX_RETRIES`` re-requests' worth of time or
 ``ABANDON_S`` without progress. Every item is validated on arrival
-(``marv_autopilot.mission.validate_item``) and the whole list at the end (``validate_mission``),
+(``marv_autopilot.core.mission.items.validate_item``) and the whole list at the end (``validate_mission``),
 so the MISSION_ACK carries the precise error. Uploads are atomic: the staged list replaces the
 vehicle's only on the final ACCEPTED, so a failed or abandoned upload leaves the previous mission
 flying. One upload per mission type at a time; a second sender gets DENIED. Seq 0 of the MISSION
@@ -49,8 +49,8 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from marv_autopilot.interfaces import MavlinkVehicle
-from marv_autopilot.mission import (
+from marv_autopilot.core.interfaces import MavlinkVehicle
+from marv_autopilot.core.mission.items import (
     FRAME_GLOBAL, GLOBAL_FRAMES, INT_FRAME, MissionError, MissionItem, MissionType, validate_item,
     validate_mission,
 )
@@ -58,7 +58,7 @@ from mavlink.core import Out, Sender, reply, statustext
 from mavlink.dialect import mav
 
 if TYPE_CHECKING:
-    from marv_autopilot.mission_store import MissionStore
+    from marv_autopilot.files.mission_store import MissionStore
     from mavlink.telemetry import Telemetry
 
 REREQUEST_S = 0.4       # below MAVSDK's 0.5 s silence tick (five ticks or sends end an item), above radio RTT

@@ -1,6 +1,6 @@
 """Parameter protocol: list, read by name or index, set; ArduPilot C-cast encoding.
 
-The list is ``marv_autopilot.params.PARAMETERS`` in declaration order, so indices never change
+The list is ``marv_autopilot.core.params.PARAMETERS`` in declaration order, so indices never change
 while a GCS is connected. Integers go out as their float value (C-cast) with type INT32 and
 floats as REAL32; every reply echoes the parameter's own type, which MAVSDK insists on. A refused
 set answers with the unchanged value and a STATUSTEXT saying why. A read or set of the same
@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from marv_autopilot.params import INT, ParamStore, definition
+from marv_autopilot.core.params import INT, ParamStore, definition
 from mavlink.core import Out, Sender, decode_text, reply, statustext
 from mavlink.dialect import mav
 

@@ -36,12 +36,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from marv_autopilot.storage import atomic_write_text
+from marv_autopilot.files.storage import atomic_write_text
 from mavlink.core import Out, Sender, statustext
 from mavlink.dialect import mav
 
 if TYPE_CHECKING:
-    from marv_autopilot.params import ParamStore
+    from marv_autopilot.core.params import ParamStore
     from mavlink.links import Link
 
 EPOCH_UNIX = 1420070400            # 2015-01-01: the signing timestamp's origin

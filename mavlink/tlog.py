@@ -11,8 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
-from marv_autopilot.logs.background import BackgroundWriter
-
+from marv_autopilot.files.background import BackgroundWriter
 QUEUE_PACKETS = 20000
 
 

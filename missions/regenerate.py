@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from marv_autopilot.cli import main as marv
-from marv_autopilot.missionfiles import DEFAULT_REFERENCE, describe, load_mission
+from marv_autopilot.files.missions import DEFAULT_REFERENCE, describe, load_mission
 
 MISSIONS = Path(__file__).resolve().parent
 DEFAULT_COURSES = MISSIONS.parent / "data" / "marv-ros-courses"

@@ -5,7 +5,7 @@ In Fossen's notation, with eta = [N, E, psi] and nu = [u, v, r]:
     M nu_r_dot + C(nu_r) nu_r + D(nu_r) nu_r = tau(u_tr, Psi, u_r) + tau_env
     eta_dot = R(psi) nu_r + V_c                         (NED, V_c the steady current)
 
-M, C(nu) nu, D(nu) nu and the jet's tau are the model's (``marv_autopilot.model``): the hull
+M, C(nu) nu, D(nu) nu and the jet's tau are the model's (``marv_autopilot.core.model``): the hull
 only adds them up and integrates. The current enters as Fossen's relative-velocity model: for
 an irrotational steady current the water-relative velocity nu_r = nu - nu_c obeys the
 current-free equations and the current only adds to the kinematics. The integrator state is
@@ -22,7 +22,7 @@ import math
 from dataclasses import fields
 from typing import Protocol
 
-from marv_autopilot.model import THESIS_MODEL, Vector3, VesselModel
+from marv_autopilot.core.model import THESIS_MODEL, Vector3, VesselModel
 
 MAX_DT = 0.01
 """Largest step accepted (100 Hz): well inside RK4's stability for the ~0.4 s yaw and ~1.8 s surge

@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from marv_autopilot.model import THESIS_MODEL, VesselModel
+from marv_autopilot.core.model import THESIS_MODEL, VesselModel
 
 G = 9.81
 RHO_AIR = 1.225

@@ -1,16 +1,16 @@
-"""marv_autopilot.arming: each pre-arm check names its reason; the vehicle runs them before arming."""
+"""marv_autopilot.core.arming: each pre-arm check names its reason; the vehicle runs them before arming."""
 
 import pytest
 
-from marv_autopilot import arming
-from marv_autopilot.arming import ArmingState, steady_state_speed
-from marv_autopilot.fence import Circle, Fence
-from marv_autopilot.geo import LocalFrame
-from marv_autopilot.mission import FENCE_CIRCLE_INCLUSION, FRAME_GLOBAL_INT, MissionItem, MissionType
-from marv_autopilot.model import THESIS_MODEL
-from marv_autopilot.params import ParamStore
-from marv_autopilot.types import CommandSource, DbwStatus, NavState, UnitState
-from marv_autopilot.vehicle import StatusText, Vehicle
+from marv_autopilot.core import arming
+from marv_autopilot.core.arming import ArmingState, steady_state_speed
+from marv_autopilot.core.fence import Circle, Fence
+from marv_autopilot.core.geo import LocalFrame
+from marv_autopilot.core.mission.items import FENCE_CIRCLE_INCLUSION, FRAME_GLOBAL_INT, MissionItem, MissionType
+from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import CommandSource, DbwStatus, NavState, UnitState
+from marv_autopilot.core.vehicle import StatusText, Vehicle
 
 HOME = (57.7, 11.65)
 UNITS = ("RCU", "PDU", "TCU", "NCU", "UCU", "OCU")

@@ -10,11 +10,10 @@ from functools import lru_cache
 import numpy as np
 import pytest
 
-from marv_autopilot.io.bags import BagError, load_bag
-from marv_autopilot.io.logs import load_log
-from marv_autopilot.io.segments import load_segment
-from sitl import replay
-
+from marv_autopilot.files.bags import BagError, load_bag
+from marv_autopilot.files.logs import load_log
+from marv_autopilot.files.segments import load_segment
+from sitl import trial_replay as replay
 from tests.support import BAGS as _BAGS, SEA_TRIALS as _SEA
 
 pytestmark = pytest.mark.slow

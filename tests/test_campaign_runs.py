@@ -17,11 +17,11 @@ from pathlib import Path
 
 import pytest
 
-from marv_autopilot.campaign.design import expand
-from marv_autopilot.campaign.execute import execute
-from marv_autopilot.campaign.results import encode, read_results
-from marv_autopilot.campaign.spec import load_spec
-from marv_autopilot.missionfiles import parse_course_csv, save_mission
+from marv_autopilot.tools.campaign.design import expand
+from marv_autopilot.tools.campaign.execute import execute
+from marv_autopilot.tools.campaign.results import encode, read_results
+from marv_autopilot.tools.campaign.spec import load_spec
+from marv_autopilot.files.missions import parse_course_csv, save_mission
 
 pytestmark = pytest.mark.slow
 

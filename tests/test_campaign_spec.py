@@ -8,12 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from marv_autopilot.app import sitl_cmd
-from marv_autopilot.campaign.design import command_line, expand, sitl_options
-from marv_autopilot.campaign.results import ResultsError, ResultsTable, columns_for, read_results, row_for
-from marv_autopilot.campaign.spec import CampaignSpecError, parse_spec
-from marv_autopilot.campaign.summary import summarise
-
+from marv_autopilot.commands import sitl as sitl_cmd
+from marv_autopilot.tools.campaign.design import command_line, expand, sitl_options
+from marv_autopilot.tools.campaign.results import ResultsError, ResultsTable, columns_for, read_results, row_for
+from marv_autopilot.tools.campaign.spec import CampaignSpecError, parse_spec
+from marv_autopilot.tools.campaign.summary import summarise
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = ROOT / "missions" / "trekant.plan"
 
@@ -191,8 +190,7 @@ def test_unreadable_missions_and_models_are_refused_before_any_run(tmp_path: Pat
 
 
 def test_a_model_file_is_a_factor_and_goes_to_marv_sitl_as_model(tmp_path: Path) -> None:
-    from marv_autopilot.model import THESIS_MODEL
-
+    from marv_autopilot.core.model import THESIS_MODEL
     THESIS_MODEL.save(tmp_path / "m.yaml")
     spec = spec_of(BASE + "models: [thesis, m.yaml]\n", tmp_path / "c.yaml")
     runs = expand(spec)

@@ -8,12 +8,12 @@ from dataclasses import dataclass, field
 import can
 import pytest
 
-from canbridge import codec
+from marv_autopilot.wire import dbc as codec
 from canbridge.acu import AcuBridge, hvp_value
 from canbridge.bus import open_bus
-from marv_autopilot.params import ParamStore
-from marv_autopilot.sequencer import MissionState
-from marv_autopilot.types import ActuatorCommand, CommandSource, ScenarioState, UnitState
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.mission.sequencer import MissionState
+from marv_autopilot.core.types import ActuatorCommand, CommandSource, ScenarioState, UnitState
 
 
 @dataclass

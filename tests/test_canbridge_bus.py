@@ -7,7 +7,8 @@ import uuid
 import can
 import pytest
 
-from canbridge.bus import CanBusError, logged, open_bus, standard_frame
+from canbridge.bus import CanBusError, logged, open_bus
+from marv_autopilot.wire.dbc import standard_frame
 
 
 def _channel() -> str:

@@ -7,7 +7,7 @@ import random
 import cantools
 import pytest
 
-from canbridge import codec
+from marv_autopilot.wire import dbc as codec
 from tests.support import BOAT_DBC
 
 REAL_DBC = BOAT_DBC

@@ -7,14 +7,12 @@ import uuid
 
 import pytest
 
-from canbridge import codec
+from marv_autopilot.wire import dbc as codec
 from canbridge.acu import AcuBridge
 from canbridge.bus import open_bus
 from canbridge.sender import CommandSender
-from marv_autopilot.params import ParamStore
-from marv_autopilot.types import ActuatorCommand
-
-
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import ActuatorCommand
 @pytest.fixture
 def buses():
     channel = f"sender-{uuid.uuid4().hex}"

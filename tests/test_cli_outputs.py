@@ -15,9 +15,9 @@ import pytest
 
 from marv_autopilot import cli
 from marv_autopilot.app.outputs import OutputError, check_file, check_folder, run_folder
-from marv_autopilot.logs.runs import latest_run_folder, new_run_folder, signal_log_in
-from marv_autopilot.logs.signals import SignalLog, read_signal_log
-from marv_autopilot.storage import atomic_write_text
+from marv_autopilot.files.runs import latest_run_folder, new_run_folder, signal_log_in
+from marv_autopilot.files.signals import SignalLog, read_signal_log
+from marv_autopilot.files.storage import atomic_write_text
 from mavlink.tlog import TlogWriter
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -186,7 +186,7 @@ def test_a_full_disk_while_logging_is_reported_and_the_run_its_summary_and_repor
 
 @pytest.mark.slow
 def test_a_report_that_cannot_be_written_at_the_end_is_printed_instead(tmp_path, monkeypatch, capsys):
-    import marv_autopilot.storage as storage
+    import marv_autopilot.files.storage as storage
 
     def full_disk(path, text):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))

@@ -2,7 +2,7 @@
 
 import pytest
 
-from marv_autopilot.clock import LockstepClock, RealTimeClock, make_clock
+from marv_autopilot.app.clock import LockstepClock, RealTimeClock, make_clock
 
 
 class FakeWall:

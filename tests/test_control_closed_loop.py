@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from marv_autopilot.control import Autopilot
-from marv_autopilot.limits import Limiter
-from marv_autopilot.model import THESIS_MODEL
-from marv_autopilot.params import ParamStore
-from marv_autopilot.types import ActuatorCommand, NavState
+from marv_autopilot.core.control import Autopilot
+from marv_autopilot.core.limits import Limiter
+from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import ActuatorCommand, NavState
 from sitl.dynamics import VesselSim
 
 DT = 0.02

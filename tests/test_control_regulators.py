@@ -4,12 +4,12 @@ import math
 
 import pytest
 
-from marv_autopilot.control import Autopilot
-from marv_autopilot.control.filters import LowPass, RateLimiter, SecondOrderPrefilter
-from marv_autopilot.control.regulators import HeadingRegulator, SurgeRegulator
-from marv_autopilot.model import THESIS_MODEL
-from marv_autopilot.params import ParamStore
-from marv_autopilot.types import ActuatorCommand, NavState
+from marv_autopilot.core.control import Autopilot
+from marv_autopilot.core.control.filters import LowPass, RateLimiter, SecondOrderPrefilter
+from marv_autopilot.core.control.regulators import HeadingRegulator, SurgeRegulator
+from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import ActuatorCommand, NavState
 
 DT = 0.02
 

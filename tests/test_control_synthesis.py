@@ -4,11 +4,10 @@ import math
 
 import pytest
 
-from marv_autopilot.control import Autopilot, BOAT_HEADING_GAINS, BOAT_SURGE_GAINS
-from marv_autopilot.control.synthesis import heading_gains, heading_plant, surge_gains, surge_plant
-from marv_autopilot.model import THESIS_MODEL
-from marv_autopilot.params import ParamStore
-
+from marv_autopilot.core.control import Autopilot, BOAT_HEADING_GAINS, BOAT_SURGE_GAINS
+from marv_autopilot.core.control.synthesis import heading_gains, heading_plant, surge_gains, surge_plant
+from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.core.params import ParamStore
 QU, RU = (300.0, 1000.0), 1.0
 QH, RH = (200.0, 1.0, 1.0), 100.0
 

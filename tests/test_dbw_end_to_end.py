@@ -1,7 +1,7 @@
 """The ACU bridge against the simulated DbW units on one python-can bus, in lockstep.
 
 The vehicle side is driven by hand: a small state machine below plays the part of
-``marv_autopilot.vehicle`` (consume the OCU's start, want control, run the mission, finish).
+``marv_autopilot.core.vehicle`` (consume the OCU's start, want control, run the mission, finish).
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ import pytest
 
 from canbridge.acu import AcuBridge
 from canbridge.bus import open_bus
-from marv_autopilot.clock import LockstepClock
-from marv_autopilot.params import ParamStore
-from marv_autopilot.sequencer import MissionState
-from marv_autopilot.types import ActuatorCommand, CommandSource, ScenarioState, UnitState
+from marv_autopilot.app.clock import LockstepClock
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.mission.sequencer import MissionState
+from marv_autopilot.core.types import ActuatorCommand, CommandSource, ScenarioState, UnitState
 from sitl.canbus import SimBus
 from sitl.dbw import DbwOptions, DbwSimulation, UnitMode
 

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from marv_autopilot.estimation import sbgecom as sbg
-from marv_autopilot.estimation.navigator import Navigator
-from marv_autopilot.model import THESIS_MODEL
-from marv_autopilot.params import ParamStore
-from marv_autopilot.types import ActuatorCommand, NavSource
+from marv_autopilot.wire import sbgecom as sbg
+from marv_autopilot.core.estimation.navigator import Navigator
+from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import ActuatorCommand, NavSource
 from sitl.dynamics import VesselSim
 from sitl.ins import InsSimulator
 
@@ -187,9 +187,8 @@ def test_marv_estimate_refuses_a_malformed_outage_with_a_clear_error():
 
 
 def test_a_segment_whose_own_ins_degrades_is_handled_like_the_real_thing():
-    from marv_autopilot.estimation.replay import run_segment
-    from marv_autopilot.io.segments import load_segment
-
+    from marv_autopilot.tools.estimator_replay import run_segment
+    from marv_autopilot.files.segments import load_segment
     seg = load_segment(SEGMENTS / "dev_0720_heading_test_auto.csv")
     t = seg.t
     seg.columns["hvp_status"] = seg["hvp_status"].copy()
@@ -202,8 +201,7 @@ def test_a_segment_whose_own_ins_degrades_is_handled_like_the_real_thing():
 
 
 def test_outage_windows_are_validated():
-    from marv_autopilot.estimation.replay import Outage
-
+    from marv_autopilot.tools.estimator_replay import Outage
     assert Outage.parse("40:30") == Outage(40.0, 30.0)
     for bad in ("40", "40:-1", "nan:3", "a:b"):
         with pytest.raises(ValueError, match="outage"):
@@ -262,8 +260,7 @@ def test_a_30_s_gnss_outage_at_8_m_s_drifts_under_10_m_with_either_model_and_wit
 
 
 def _turning_ekf(model):
-    from marv_autopilot.estimation.ekf import FallbackEkf
-
+    from marv_autopilot.core.estimation.ekf import FallbackEkf
     ekf = FallbackEkf(model)
     ekf.initialise(0.0, 0.0, 0.3, 8.0, -1.0, 0.3)
     return ekf
@@ -302,8 +299,7 @@ def test_a_prediction_in_sub_steps_is_the_same_as_one_call_per_step(dt):
 def test_dead_reckoning_brakes_on_the_reverse_lever_as_the_models_bucket_does():
     """The fitted bucket slows a boat running ahead at 8 m/s in seconds; a model without one
     sees the jet idle, and the hull coasts."""
-    from marv_autopilot.model import VesselModel
-
+    from marv_autopilot.core.model import VesselModel
     fitted = VesselModel.load(FITTED)
     speeds = {}
     for name, model in (("bucket", fitted), ("none", fitted.with_(k_rev=0.0))):
@@ -320,8 +316,7 @@ def test_dead_reckoning_brakes_on_the_reverse_lever_as_the_models_bucket_does():
 def test_the_prediction_jacobian_is_the_derivative_of_the_prediction(model_file, imu, reverse):
     import numpy as np
 
-    from marv_autopilot.model import VesselModel
-
+    from marv_autopilot.core.model import VesselModel
     model = VesselModel.load(model_file) if model_file else THESIS_MODEL
     cmd, dt = ActuatorCommand(45.0, 10.0, reverse_pct=reverse), 0.05
     ekf = _turning_ekf(model)

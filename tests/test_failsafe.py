@@ -1,10 +1,9 @@
-"""marv_autopilot.failsafe: detection, priority, actions and reports of the one failsafe manager."""
+"""marv_autopilot.core.failsafe: detection, priority, actions and reports of the one failsafe manager."""
 
 import pytest
 
-from marv_autopilot.failsafe import Action, FailsafeManager, Inputs
-from marv_autopilot.params import ParamStore
-
+from marv_autopilot.core.failsafe import Action, FailsafeManager, Inputs
+from marv_autopilot.core.params import ParamStore
 DT = 0.02
 OK = Inputs(controlling=True, position_ok=True, needs_position=True)
 

@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import pytest
 
-from marv_autopilot.geo import LocalFrame
-from marv_autopilot.mission import home_item, waypoint
-from marv_autopilot.model import THESIS_MODEL
-from marv_autopilot.modes import ModeNumber
-from marv_autopilot.params import ParamStore
-from marv_autopilot.types import ActuatorCommand, CommandSource, DbwStatus, NavState, UnitState
-from marv_autopilot.vehicle import StatusText, Vehicle
+from marv_autopilot.core.geo import LocalFrame
+from marv_autopilot.core.mission.items import home_item, waypoint
+from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.core.modes import ModeNumber
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import ActuatorCommand, CommandSource, DbwStatus, NavState, UnitState
+from marv_autopilot.core.vehicle import StatusText, Vehicle
 from mavlink.heartbeat import system_status
 
 HOME = (57.7, 11.65)
@@ -142,7 +142,7 @@ def test_a_stalled_step_cuts_throttle_at_the_next_step_whatever_the_mode_demands
 
 
 def test_a_fence_mission_with_a_broken_polygon_is_refused():
-    from marv_autopilot.mission import FENCE_POLYGON_INCLUSION, FRAME_GLOBAL_INT, MissionItem, MissionType
+    from marv_autopilot.core.mission.items import FENCE_POLYGON_INCLUSION, FRAME_GLOBAL_INT, MissionItem, MissionType
 
     boat = Boat()
     boat.run(0.1)
@@ -155,7 +155,7 @@ def test_a_fence_mission_with_a_broken_polygon_is_refused():
 
 
 def test_a_fence_loaded_before_the_first_fix_is_placed_once_the_frame_exists():
-    from marv_autopilot.mission import FENCE_CIRCLE_INCLUSION, FRAME_GLOBAL_INT, MissionItem, MissionType
+    from marv_autopilot.core.mission.items import FENCE_CIRCLE_INCLUSION, FRAME_GLOBAL_INT, MissionItem, MissionType
 
     boat = Boat(FENCE_ENABLE=1)
     lat, lon = FRAME.to_geodetic(300.0, 0.0)

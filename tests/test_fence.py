@@ -1,12 +1,12 @@
-"""marv_autopilot.fence: inclusion/exclusion polygons and circles from a FENCE mission, in local NED."""
+"""marv_autopilot.core.fence: inclusion/exclusion polygons and circles from a FENCE mission, in local NED."""
 
 import math
 
 import pytest
 
-from marv_autopilot.fence import Circle, Fence, FenceError, Polygon
-from marv_autopilot.geo import LocalFrame
-from marv_autopilot.mission import (FENCE_CIRCLE_EXCLUSION, FENCE_CIRCLE_INCLUSION, FENCE_POLYGON_EXCLUSION,
+from marv_autopilot.core.fence import Circle, Fence, FenceError, Polygon
+from marv_autopilot.core.geo import LocalFrame
+from marv_autopilot.core.mission.items import (FENCE_CIRCLE_EXCLUSION, FENCE_CIRCLE_INCLUSION, FENCE_POLYGON_EXCLUSION,
                                     FENCE_POLYGON_INCLUSION, FENCE_RETURN_POINT, FRAME_GLOBAL_INT, MissionItem,
                                     MissionType)
 

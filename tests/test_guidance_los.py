@@ -4,11 +4,10 @@ import math
 
 import pytest
 
-from marv_autopilot.guidance import ILOS, LOS, THESIS, Guidance, LosGuidance
-from marv_autopilot.guidance.los import INNER
-from marv_autopilot.guidance.base import Adaptation, Leg, cross_track
-from marv_autopilot.params import ParamStore
-
+from marv_autopilot.core.guidance import ILOS, LOS, THESIS, Guidance, LosGuidance
+from marv_autopilot.core.guidance.los import INNER
+from marv_autopilot.core.guidance.base import Adaptation, Leg, cross_track
+from marv_autopilot.core.params import ParamStore
 A = Adaptation(u_min=3.0, delta_t=1.0, s_r=1.5, v_diff=math.radians(5.0))
 LA, TURN = 20.0, math.radians(15.0)
 
@@ -197,7 +196,7 @@ def test_guidance_law_is_switched_live_by_marv_guidance():
 
 
 def nav_with_course(t, psi, course, r=0.0, sog=5.0):
-    from marv_autopilot.types import NavState
+    from marv_autopilot.core.types import NavState
     return NavState(t, 0.0, 0.0, psi, sog, 0.0, r, 57.7, 11.65, sog * math.cos(course), sog * math.sin(course))
 
 

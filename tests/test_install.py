@@ -40,8 +40,8 @@ def _env(site: Path) -> dict[str, str]:
 
 
 def test_the_installed_packages_carry_the_default_mission_parameters_and_dbc(installed: Path, tmp_path) -> None:
-    probe = ("import canbridge.codec, marv_autopilot.app.sitl_runner as s; "
-             "print(s.__file__); print(s.DEFAULT_MISSION); print(canbridge.codec.DBC_PATH)")
+    probe = ("import marv_autopilot.wire.dbc, marv_autopilot.app.sitl_runner as s; "
+             "print(s.__file__); print(s.DEFAULT_MISSION); print(marv_autopilot.wire.dbc.DBC_PATH)")
     done = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, env=_env(installed),
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr

@@ -1,14 +1,12 @@
-"""marv_autopilot.limits: the one place actuator limits are enforced."""
+"""marv_autopilot.core.limits: the one place actuator limits are enforced."""
 
 import math
 
 import pytest
 
-from marv_autopilot.limits import Limiter, clamp
-from marv_autopilot.params import ParamStore
-from marv_autopilot.types import ActuatorCommand
-
-
+from marv_autopilot.core.limits import Limiter, clamp
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import ActuatorCommand
 @pytest.fixture
 def lim():
     return Limiter(ParamStore())

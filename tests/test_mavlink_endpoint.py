@@ -7,9 +7,9 @@ import time
 
 import pytest
 
-from marv_autopilot.mission import home_item, waypoint
-from marv_autopilot.params import ParamStore
-from marv_autopilot.types import DbwStatus, NavState
+from marv_autopilot.core.mission.items import home_item, waypoint
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import DbwStatus, NavState
 from mavlink.dialect import mav
 from mavlink.endpoint import MavlinkEndpoint
 from mavlink.signing import Signing, read_key_file

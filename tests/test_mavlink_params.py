@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from marv_autopilot.params import PARAMETERS, ParamStore
+from marv_autopilot.core.params import PARAMETERS, ParamStore
 from mavlink.core import Sender
 from mavlink.dialect import mav
 from mavlink.params import ParamService

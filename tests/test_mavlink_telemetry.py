@@ -8,9 +8,9 @@ from dataclasses import replace
 
 import pytest
 
-from marv_autopilot.mission import home_item, waypoint
-from marv_autopilot.modes import ModeNumber
-from marv_autopilot.types import ActuatorCommand, DbwStatus, NavState, UnitState
+from marv_autopilot.core.mission.items import home_item, waypoint
+from marv_autopilot.core.modes import ModeNumber
+from marv_autopilot.core.types import ActuatorCommand, DbwStatus, NavState, UnitState
 from mavlink import heartbeat as hb
 from mavlink.core import statustext
 from mavlink.dialect import mav

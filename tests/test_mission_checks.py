@@ -12,14 +12,14 @@ from pathlib import Path
 
 import pytest
 
-from marv_autopilot import mission as m
+from marv_autopilot.core.mission import items as m
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
-from marv_autopilot.mission import MissionError, MissionItem
-from marv_autopilot.mission_checks import NOTHING_TO_SAIL, check_distances
-from marv_autopilot.missionfiles import (MissionFileError, MissionPlan, check_plan, format_plan, load_mission, parse_plan,
+from marv_autopilot.core.mission.items import MissionError, MissionItem
+from marv_autopilot.core.mission.checks import NOTHING_TO_SAIL, check_distances
+from marv_autopilot.files.missions import (MissionFileError, MissionPlan, check_plan, format_plan, load_mission, parse_plan,
                                          save_mission)
-from marv_autopilot.params import definition
-from marv_autopilot.vehicle import StatusText
+from marv_autopilot.core.params import definition
+from marv_autopilot.core.vehicle import StatusText
 from mavlink.commands import CommandService
 from mavlink.core import Sender
 from mavlink.dialect import mav

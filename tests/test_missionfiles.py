@@ -10,9 +10,9 @@ import pymap3d
 import pytest
 from pymavlink import mavwp
 
-from marv_autopilot import mission as m
+from marv_autopilot.core.mission import items as m
 from marv_autopilot.cli import main as marv
-from marv_autopilot.missionfiles import (
+from marv_autopilot.files.missions import (
     MissionFileError, MissionPlan, describe, detect_format, format_course_csv, format_plan, format_wpl,
     load_mission, parse_course_csv, parse_mission, parse_plan, parse_wpl, save_mission,
 )

@@ -4,13 +4,12 @@ import math
 
 import pytest
 
-from marv_autopilot.geo import LocalFrame
-from marv_autopilot.model import THESIS_MODEL
-from marv_autopilot.modes import Idle, LoiterBehaviour, ModeNumber, Steer, make_modes
-from marv_autopilot.params import ParamStore
-from marv_autopilot.types import DbwStatus, NavState
-from marv_autopilot.vehicle import Vehicle
-
+from marv_autopilot.core.geo import LocalFrame
+from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.core.modes import Idle, LoiterBehaviour, ModeNumber, Steer, make_modes
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import DbwStatus, NavState
+from marv_autopilot.core.vehicle import Vehicle
 MANUAL, HOLD, LOITER, AUTO, RTL, GUIDED, INITIALISING = (
     ModeNumber.MANUAL, ModeNumber.HOLD, ModeNumber.LOITER, ModeNumber.AUTO, ModeNumber.RTL, ModeNumber.GUIDED,
     ModeNumber.INITIALISING)

@@ -7,12 +7,12 @@ from pathlib import Path
 
 import pytest
 
-from marv_autopilot.app.params_cmd import markdown_document
+from marv_autopilot.commands.params import markdown_document
 from marv_autopilot.cli import main as marv
-from marv_autopilot.params import (
+from marv_autopilot.core.params import (
     FLOAT, INT, PARAMETERS, ParamStore, definition, load_param_file, markdown_table, write_defaults_file,
 )
-from marv_autopilot.storage import read_checked, write_checked
+from marv_autopilot.files.storage import read_checked, write_checked
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -7,12 +7,11 @@ import argparse
 import numpy as np
 import pytest
 
-from marv_autopilot.app import plot_cmd
-from marv_autopilot.logs.signals import SignalLog
-from marv_autopilot.mission import change_speed, home_item, waypoint
-from marv_autopilot.missionfiles import MissionPlan, save_mission
-from marv_autopilot.plots import waypoints_from_mission
-
+from marv_autopilot.commands import plot as plot_cmd
+from marv_autopilot.files.signals import SignalLog
+from marv_autopilot.core.mission.items import change_speed, home_item, waypoint
+from marv_autopilot.files.missions import MissionPlan, save_mission
+from marv_autopilot.tools.plots import waypoints_from_mission
 from tests.support import BAGS, SEA_TRIALS as _SEA
 
 SEA_TRIALS = str(_SEA)
@@ -64,8 +63,7 @@ def test_a_signal_log_with_a_mission_gives_all_five_figures(tmp_path, capsys) ->
 
 
 def test_mission_waypoints_are_placed_in_local_ned_about_the_reference(tmp_path) -> None:
-    from marv_autopilot.missionfiles import load_mission
-
+    from marv_autopilot.files.missions import load_mission
     mission = tmp_path / "course.waypoints"
     _mission(mission)
     wps = waypoints_from_mission(load_mission(mission), REF)

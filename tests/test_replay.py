@@ -9,10 +9,10 @@ import subprocess
 import numpy as np
 import pytest
 
-from marv_autopilot.io.segments import Segment, load_segment
-from marv_autopilot.model import THESIS_MODEL
+from marv_autopilot.files.segments import Segment, load_segment
+from marv_autopilot.core.model import THESIS_MODEL
 from sitl.dynamics import VesselSim
-from sitl.replay import replay_segment
+from sitl.trial_replay import replay_segment
 from tests.support import SEA_TRIALS as _SEA, marv_command
 
 SEA_TRIALS = str(_SEA)

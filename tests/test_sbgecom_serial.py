@@ -5,9 +5,8 @@ from __future__ import annotations
 import os
 import time
 
-from marv_autopilot.drivers.sbg_serial import SbgSerialReader
-from marv_autopilot.estimation import sbgecom as sbg
-
+from marv_autopilot.app.sbg_serial import SbgSerialReader
+from marv_autopilot.wire import sbgecom as sbg
 NAV = bytes.fromhex("FF5A0800480040420F00000020400000A0BF0000803DCDCC4C3DCDCC4C3DCDCCCC3D9757AEB7CDDC4C40FB5DD89AAD4C2740"
                     "0000000000002940000019420000003F0000003F0000803FF42D0008AC3233")
 UTC = bytes.fromhex("FF5A0200150040420F00A700E507060F0C1E2D0065CD1D4C55FC0C3AD833")

@@ -1,13 +1,13 @@
-"""Mission execution item by item (marv_autopilot.sequencer), driven without a boat."""
+"""Mission execution item by item (marv_autopilot.core.mission.sequencer), driven without a boat."""
 
 import pytest
 
-from marv_autopilot.geo import LocalFrame
-from marv_autopilot.mission import (CONDITION_DELAY, CONDITION_DISTANCE, DO_JUMP, DO_SET_HOME, FRAME_MISSION,
+from marv_autopilot.core.geo import LocalFrame
+from marv_autopilot.core.mission.items import (CONDITION_DELAY, CONDITION_DISTANCE, DO_JUMP, DO_SET_HOME, FRAME_MISSION,
                                     NAV_DELAY, NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_RETURN_TO_LAUNCH,
                                     MissionItem, change_speed, home_item, waypoint)
-from marv_autopilot.params import ParamStore
-from marv_autopilot.sequencer import (Completed, Drift, FollowLeg, LoiterAt, MissionState, Reached, Sequencer,
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.mission.sequencer import (Completed, Drift, FollowLeg, LoiterAt, MissionState, Reached, Sequencer,
                                       SetHome, Text)
 
 FRAME = LocalFrame(57.7, 11.65)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from marv_autopilot.io.segments import load_segment
+from marv_autopilot.files.segments import load_segment
 from sitl.actuators import (DEG_PER_MICROSTEP, NCU_GAIN, STEERING_LIMIT_DEG, SteeringActuator,
                             ThrottleActuator)
 

@@ -12,7 +12,7 @@ import weakref
 import can
 import pytest
 
-from canbridge.bus import standard_frame
+from marv_autopilot.wire.dbc import standard_frame
 from sitl.canbus import SimBus
 
 

@@ -9,7 +9,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from marv_autopilot.model import THESIS_MODEL
+from marv_autopilot.core.model import THESIS_MODEL
 from sitl.dynamics import VesselSim
 
 # The thesis numbers, written out here so that the checks do not lean on the code under test.

@@ -20,10 +20,9 @@ from pathlib import Path
 
 import pytest
 
-from marv_autopilot.mission import MissionType
-from marv_autopilot.mission_store import MissionStore
-from marv_autopilot.params import ParamStore
-
+from marv_autopilot.core.mission.items import MissionType
+from marv_autopilot.files.mission_store import MissionStore
+from marv_autopilot.core.params import ParamStore
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(90)]
 TRIALS = 50
 LAT0, LON0 = 576667000, 118333000
@@ -32,9 +31,9 @@ LAT0, LON0 = 576667000, 118333000
 # 2 + k % 7 waypoints whose first latitude is LAT0 + k. "p k" / "m k" mean version k is on disk.
 WRITER = """
 import sys
-from marv_autopilot.mission import MissionItem
-from marv_autopilot.mission_store import MissionStore
-from marv_autopilot.params import ParamStore
+from marv_autopilot.core.mission.items import MissionItem
+from marv_autopilot.files.mission_store import MissionStore
+from marv_autopilot.core.params import ParamStore
 state, k = sys.argv[1], int(sys.argv[2])
 params, store = ParamStore(state + "/params.json"), MissionStore(state + "/missions")
 print("ready", flush=True)

@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from marv_autopilot import sysid
-from marv_autopilot.app import sysid_cmd
-from marv_autopilot.io.segments import Segment, load_segment
-from marv_autopilot.model import THESIS_MODEL, VesselModel
-from sitl.replay import prepare_inputs, replay_segment, simulate
+from marv_autopilot.tools import sysid
+from marv_autopilot.commands import sysid as sysid_cmd
+from marv_autopilot.files.segments import Segment, load_segment
+from marv_autopilot.core.model import THESIS_MODEL, VesselModel
+from sitl.trial_replay import prepare_inputs, replay_segment, simulate
 
 from tests.support import BAGS, SEA_TRIALS as _SEA
 
@@ -254,8 +254,7 @@ def test_marv_sysid_refuses_bad_input_clearly(tmp_path, capsys) -> None:
 
 
 def test_marv_sysid_fits_the_projects_own_signal_log(tmp_path, capsys) -> None:
-    from marv_autopilot.logs.signals import SignalLog
-
+    from marv_autopilot.files.signals import SignalLog
     truth = THESIS_MODEL.with_(k_ft=0.3)
     seg = _synthetic("dev_0623_accel_coast_1", truth, None)
     log_path = tmp_path / "signals.csv"

@@ -13,14 +13,14 @@ import math
 
 import pytest
 
-from marv_autopilot.geo import LocalFrame
-from marv_autopilot.interfaces import BridgeOutput, MavlinkVehicle
-from marv_autopilot.mission import DO_SET_HOME, MissionItem, change_speed, home_item, waypoint
-from marv_autopilot.model import THESIS_MODEL
-from marv_autopilot.modes import ModeNumber
-from marv_autopilot.params import ParamStore
-from marv_autopilot.types import CommandSource, DbwStatus, NavState, ScenarioState, UnitState
-from marv_autopilot.vehicle import ArmedChanged, ItemReached, ModeChanged, StatusText, Vehicle
+from marv_autopilot.core.geo import LocalFrame
+from marv_autopilot.core.interfaces import BridgeOutput, MavlinkVehicle
+from marv_autopilot.core.mission.items import DO_SET_HOME, MissionItem, change_speed, home_item, waypoint
+from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.core.modes import ModeNumber
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import CommandSource, DbwStatus, NavState, ScenarioState, UnitState
+from marv_autopilot.core.vehicle import ArmedChanged, ItemReached, ModeChanged, StatusText, Vehicle
 from sitl.dynamics import VesselSim
 
 HOME = (57.7, 11.65)

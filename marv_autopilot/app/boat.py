@@ -14,11 +14,10 @@ import can
 from canbridge.sender import CommandSender
 from marv_autopilot import PRODUCT_NAME, __version__
 from marv_autopilot.app.stack import AutopilotStack
-from marv_autopilot.clock import RealTimeClock
-from marv_autopilot.model import THESIS_MODEL, VesselModel
-from marv_autopilot.params import ParamStore
-from marv_autopilot.types import Severity
-
+from marv_autopilot.app.clock import RealTimeClock
+from marv_autopilot.core.model import THESIS_MODEL, VesselModel
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import Severity
 DEFAULT_MAVLINK = ["udpout:127.0.0.1:14550", "udpin:0.0.0.0:14540"]
 
 
@@ -31,8 +30,7 @@ class BoatApp:
                  mavlink: list[str] | None = None, state_dir: Path | None = None,
                  model_file: str | None = None, ins_stream=None, log_dir: Path | None = None,
                  signing_key: bytes | None = None) -> None:
-        from marv_autopilot.drivers.sbg_serial import SbgSerialReader
-
+        from marv_autopilot.app.sbg_serial import SbgSerialReader
         self.bus = bus
         self.state_dir = state_dir
         params = ParamStore(state_dir / "params.json" if state_dir else None)

@@ -13,9 +13,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from marv_autopilot.logs.runs import new_run_folder
-
-
+from marv_autopilot.files.runs import new_run_folder
 class OutputError(ValueError):
     """An output path cannot be written; the message names it and says why."""
 
@@ -65,7 +63,7 @@ def _writable(folder: Path, name: str) -> None:
 
 
 def run_folder(parent: str | Path) -> Path:
-    """A new folder for one run's logs inside ``parent`` (see ``marv_autopilot.logs.runs``):
+    """A new folder for one run's logs inside ``parent`` (see ``marv_autopilot.files.runs``):
     never an existing one, so a run never overwrites another's logs."""
     base = check_folder(parent, "--log")
     try:

@@ -21,14 +21,13 @@ from typing import Callable
 from marv_autopilot import PRODUCT_NAME, __version__
 from marv_autopilot.app.run_events import RunWatcher
 from marv_autopilot.app.outputs import run_folder
-from marv_autopilot.clock import LockstepClock, RealTimeClock
-from marv_autopilot.geo import LocalFrame
-from marv_autopilot.mission import NAV_WAYPOINT, MissionType
-from marv_autopilot.model import THESIS_MODEL, VesselModel
-from marv_autopilot.params import ParamStore, load_param_file
-from marv_autopilot.sequencer import MissionState, nav_order
-from marv_autopilot.resources import shipped_file
-
+from marv_autopilot.app.clock import LockstepClock, RealTimeClock
+from marv_autopilot.core.geo import LocalFrame
+from marv_autopilot.core.mission.items import NAV_WAYPOINT, MissionType
+from marv_autopilot.core.model import THESIS_MODEL, VesselModel
+from marv_autopilot.core.params import ParamStore, load_param_file
+from marv_autopilot.core.mission.sequencer import MissionState, nav_order
+from marv_autopilot.files.resources import shipped_file
 DEFAULT_MISSION = shipped_file("missions/thesis_course.plan")
 SIM_DT = 0.01          # dynamics and DbW units at 100 Hz
 WALL_LIMIT_FAILURE = "wall time limit"   # how a report says SitlOptions.wall_limit_s stopped the run
@@ -84,7 +83,7 @@ class Sitl:
     def _build(self, opts: SitlOptions) -> None:
         from canbridge.bus import logged
         from marv_autopilot.app.stack import AutopilotStack
-        from marv_autopilot.missionfiles import MissionFileError, load_mission
+        from marv_autopilot.files.missions import MissionFileError, load_mission
         from sitl.actuators import ThrottleActuator
         from sitl.canbus import SimBus
         from sitl.dbw import DbwSimulation
@@ -187,9 +186,8 @@ class Sitl:
     # ------------------------------------------------------------------------------------
     def _check_plan(self, path: str, skip: bool) -> list[str]:
         """Refuse what the vehicle would (nothing to sail in AUTO, legs past MARV_LEG_MAX); the warnings."""
-        from marv_autopilot.missionfiles import check_plan
-        from marv_autopilot.mission_checks import NOTHING_TO_SAIL
-
+        from marv_autopilot.files.missions import check_plan
+        from marv_autopilot.core.mission.checks import NOTHING_TO_SAIL
         if skip:   # the stored mission flies, checked by the vehicle as it loads
             return []
         findings = check_plan(self.plan, self.params["MARV_LEG_WARN"], self.params["MARV_LEG_MAX"])
@@ -208,8 +206,7 @@ class Sitl:
 
     def _initial_heading(self) -> float:
         """Face the first waypoint, as the boat did when the operator handed over."""
-        from marv_autopilot.geo import LocalFrame
-
+        from marv_autopilot.core.geo import LocalFrame
         ref = self.plan.reference or self.plan.home[:2]
         for item in self.plan.items[1:]:
             if item.command == NAV_WAYPOINT:

@@ -15,14 +15,14 @@ import can
 from canbridge.acu import AcuBridge
 from canbridge.bus import LoggedBus
 from canbridge.sender import CommandSender
-from marv_autopilot.estimation.navigator import Navigator
-from marv_autopilot.estimation.sbgecom import SbgParser
-from marv_autopilot.mission import MissionItem, MissionType
-from marv_autopilot.mission_store import MissionStore
-from marv_autopilot.model import VesselModel
-from marv_autopilot.params import ParamStore
-from marv_autopilot.types import Severity
-from marv_autopilot.vehicle import StatusText, Vehicle, VehicleOutput
+from marv_autopilot.core.estimation.navigator import Navigator
+from marv_autopilot.wire.sbgecom import SbgParser
+from marv_autopilot.core.mission.items import MissionItem, MissionType
+from marv_autopilot.files.mission_store import MissionStore
+from marv_autopilot.core.model import VesselModel
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import Severity
+from marv_autopilot.core.vehicle import StatusText, Vehicle, VehicleOutput
 
 
 SIGNAL_COLUMNS = (
@@ -59,7 +59,7 @@ class AutopilotStack:
         self.tlog = None
         self.signals = None
         if log_dir is not None:
-            from marv_autopilot.logs.signals import SignalLog
+            from marv_autopilot.files.signals import SignalLog
             from mavlink.tlog import TlogWriter
 
             self.tlog = TlogWriter(log_dir / "mavlink.tlog", on_error=self._log_error)

@@ -10,8 +10,8 @@ from collections import deque
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from canbridge import codec
-from marv_autopilot.types import CommandSource, UnitState
+from marv_autopilot.wire import dbc as codec
+from marv_autopilot.core.types import CommandSource, UnitState
 
 if TYPE_CHECKING:
     from sitl.dbw.simulation import DbwSimulation

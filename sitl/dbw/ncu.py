@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from canbridge import codec
+from marv_autopilot.wire import dbc as codec
 from sitl.actuators import SteeringActuator
 from sitl.dbw.base import DriveUnit, UnitMode
 

@@ -3,9 +3,9 @@ state, display and the requests its buttons and menus send."""
 
 from __future__ import annotations
 
-from canbridge import codec
-from marv_autopilot.types import ScenarioState
-from marv_autopilot.types import UnitState
+from marv_autopilot.wire import dbc as codec
+from marv_autopilot.core.types import ScenarioState
+from marv_autopilot.core.types import UnitState
 from sitl.dbw.base import NC_TIMEOUT_S, OCU_PASS_S, Monitor, Unit
 
 OCU_INDICATOR_S = 0.2

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from canbridge import codec
+from marv_autopilot.wire import dbc as codec
 from sitl.dbw.base import Unit
 
 

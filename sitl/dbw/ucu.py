@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from canbridge import codec
+from marv_autopilot.wire import dbc as codec
 from sitl.dbw.base import Unit
 
 

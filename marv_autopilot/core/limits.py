@@ -1,0 +1,59 @@
+"""The one place actuator limits are enforced, whatever mode or law produced the command.
+
+Between the vehicle's controllers and the CAN bridge: throttle saturation (MARV_THR_MAX),
+steering angle limit (MARV_STEER_MAX) and slew rate (MARV_STEER_RATE), the maximum speed
+reference (MARV_SPEED_MAX). A non-finite command never reaches the boat: it becomes zero
+throttle with the steering held where it was. The rate at which commands are *sent*
+(MARV_CAN_CMD_HZ / MARV_CAN_IDLE_HZ) is the CAN bridge's watchdog-safe sender's business.
+"""
+
+from __future__ import annotations
+
+import math
+
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import ActuatorCommand
+def _finite(x: float) -> bool:
+    return isinstance(x, (int, float)) and math.isfinite(x)
+
+
+def clamp(value: float, lo: float, hi: float) -> float:
+    """``value`` within [lo, hi]: ``min(max(value, lo), hi)`` exactly (NaN stays NaN)."""
+    value = lo if lo > value else value
+    return hi if hi < value else value
+
+
+class Limiter:
+    """Saturates and slews commands; keeps the last steering sent for the rate limit."""
+
+    def __init__(self, params: ParamStore) -> None:
+        self.params = params
+        self.last_steering_deg = 0.0
+        self.rejected = 0  # non-finite commands replaced by zero throttle
+        self._p = params.view(("MARV_THR_MAX", "MARV_STEER_MAX", "MARV_STEER_RATE", "MARV_SPEED_MAX"))
+
+    def speed_ref(self, speed: float) -> float:
+        """A speed reference within [0, MARV_SPEED_MAX]; NaN becomes 0."""
+        if not _finite(speed):
+            return 0.0
+        return clamp(speed, 0.0, self._p["MARV_SPEED_MAX"])
+
+    def apply(self, command: ActuatorCommand, dt: float) -> ActuatorCommand:
+        """The command as it may go to the DbW units, ``dt`` seconds after the previous one."""
+        throttle, steering, reverse = command.throttle_pct, command.steering_deg, command.reverse_pct
+        if not (_finite(throttle) and _finite(steering) and _finite(reverse)):
+            self.rejected += 1
+            throttle, reverse = 0.0, 0.0
+            steering = steering if _finite(steering) else self.last_steering_deg
+        p = self._p
+        throttle_max, steer_max, steer_rate = p["MARV_THR_MAX"], p["MARV_STEER_MAX"], p["MARV_STEER_RATE"]
+        throttle = clamp(throttle, 0.0, throttle_max)
+        reverse = clamp(reverse, 0.0, 100.0)
+        if throttle > 0.0:
+            reverse = 0.0  # the units take one of APS and RPS, never both
+        steering = clamp(steering, -steer_max, steer_max)
+        if _finite(dt) and dt > 0.0:
+            step = steer_rate * dt
+            steering = clamp(steering, self.last_steering_deg - step, self.last_steering_deg + step)
+        self.last_steering_deg = steering
+        return ActuatorCommand(throttle, steering, reverse)

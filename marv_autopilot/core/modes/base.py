@@ -1,0 +1,106 @@
+"""The mode interface (after ArduPilot Rover's mode.h) and what a mode asks of the vehicle.
+
+A mode is a small class: ``enter`` (may refuse, with the reason), ``update`` once per tick
+returning a ``Demand``, ``exit``; and the questions the vehicle asks before switching
+(``requires_position``, ``allows_arming``). The work is delegated to the guidance, the
+sequencer and the vehicle's loiter behaviour; modes never produce actuator values themselves.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from marv_autopilot.core.geo import distance
+from marv_autopilot.core.guidance.base import GuidanceOutput, Leg, Point
+
+if TYPE_CHECKING:
+    from marv_autopilot.core.vehicle import Vehicle
+class ModeNumber(enum.IntEnum):
+    """ArduPilot Rover's custom-mode numbers (its ``Mode::Number``), the ones MARV runs and the rest
+    a ground station may name; HEARTBEAT, SET_MODE and AVAILABLE_MODES carry these."""
+
+    MANUAL = 0
+    ACRO = 1
+    STEERING = 3
+    HOLD = 4
+    LOITER = 5
+    FOLLOW = 6
+    SIMPLE = 7
+    DOCK = 8
+    CIRCLE = 9
+    AUTO = 10
+    RTL = 11
+    SMART_RTL = 12
+    GUIDED = 15
+    INITIALISING = 16
+
+
+@dataclass(slots=True)   # not frozen: one per control tick, and a frozen one costs five times as much to build
+class Steer:
+    """Follow a speed and heading reference (through the surge and heading regulators)."""
+
+    speed_ref: float
+    heading_ref: float
+    guidance: GuidanceOutput | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Idle:
+    """Zero throttle, steering centred."""
+
+
+Demand = Steer | Idle
+IDLE = Idle()
+
+
+class Mode:
+    number: ModeNumber
+    requires_position = False
+    allows_arming = True
+    user_selectable = True
+
+    @property
+    def name(self) -> str:
+        return self.number.name
+
+    def enter(self, v: "Vehicle", t: float) -> str | None:
+        """None if the mode can start now, else the reason it refuses."""
+        return None
+
+    def update(self, v: "Vehicle", t: float) -> Demand:
+        return IDLE
+
+    def exit(self, v: "Vehicle", t: float) -> None:
+        return None
+
+
+class LoiterBehaviour:
+    """Stay within a radius of a point without hovering: re-approach when outside, drift inside.
+
+    Outside the radius the boat sails back towards the point at the loiter speed; it stops
+    driving once within a third of the radius and drifts until it is pushed out again.
+    """
+
+    INNER = 1.0 / 3.0
+
+    def __init__(self) -> None:
+        self.approaching = False
+        self._start: Point | None = None
+
+    def reset(self) -> None:
+        self.approaching, self._start = False, None
+
+    def update(self, v: "Vehicle", t: float, center: Point, radius: float, speed: float) -> Demand:
+        pos = v.position
+        d = distance(pos, center)
+        if not self.approaching and d > radius:
+            self.approaching, self._start = True, pos
+        if self.approaching:
+            leg = Leg(self._start or pos, center, speed, max(radius * self.INNER, 0.5))
+            out = v.guidance.update(t, pos, v.nav.psi, leg)
+            if not out.finished:
+                return Steer(out.speed_ref, out.heading_ref, out)
+            self.approaching = False
+        return IDLE

@@ -1,0 +1,28 @@
+"""LOITER: stay within LOIT_RADIUS of the point where the mode was entered (or was given)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from marv_autopilot.core.guidance.base import Point
+from marv_autopilot.core.modes.base import Demand, LoiterBehaviour, Mode, ModeNumber
+
+if TYPE_CHECKING:
+    from marv_autopilot.core.vehicle import Vehicle
+class Loiter(Mode):
+    number = ModeNumber.LOITER
+    requires_position = True
+
+    def __init__(self) -> None:
+        self.center: Point | None = None
+        self.next_center: Point | None = None  # set by RTL / mission end to loiter where it arrived
+        self.behaviour = LoiterBehaviour()
+
+    def enter(self, v: "Vehicle", t: float) -> str | None:
+        self.center, self.next_center = self.next_center or v.position, None
+        self.behaviour.reset()
+        return None
+
+    def update(self, v: "Vehicle", t: float) -> Demand:
+        assert self.center is not None
+        return self.behaviour.update(v, t, self.center, v.params["LOIT_RADIUS"], v.params["LOIT_SPEED"])

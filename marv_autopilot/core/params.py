@@ -1,0 +1,339 @@
+"""Parameters declared once: name, type, default, range, units, description.
+
+This table is the single source: MAVLink's parameter service, the files in ``params/`` and
+the docs (``marv params --markdown``) are views of it. ArduPilot names where the meaning is
+the same, ``MARV_`` for the rest. The index order is the declaration order and never changes
+at run time (clients cache indices).
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Iterable, Iterator
+
+from marv_autopilot.files.storage import read_checked_or_backup, write_checked
+
+INT = "int"
+FLOAT = "float"
+
+
+@dataclass(frozen=True)
+class ParamDef:
+    name: str
+    type: str           # INT or FLOAT (MAVLink INT32 / REAL32)
+    default: float
+    min: float
+    max: float
+    units: str
+    description: str
+
+    def __post_init__(self) -> None:
+        if not 0 < len(self.name) <= 16:
+            raise ValueError(f"parameter name {self.name!r} must be 1-16 characters")
+        if not self.min <= self.default <= self.max:
+            raise ValueError(f"{self.name}: default {self.default} outside [{self.min}, {self.max}]")
+
+    def check(self, value: float) -> float:
+        """The value as stored, or ValueError saying why it is refused."""
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{self.name}: {value!r} is not a number") from None
+        if not math.isfinite(value):
+            raise ValueError(f"{self.name}: {value} is not finite")
+        if self.type == INT:
+            if value != int(value):
+                raise ValueError(f"{self.name}: {value} is not an integer")
+            value = float(int(value))
+        if not self.min <= value <= self.max:
+            raise ValueError(f"{self.name}: {value:g} outside {self.min:g}..{self.max:g} {self.units}".rstrip())
+        return value
+
+
+def _p(name, type_, default, lo, hi, units, description) -> ParamDef:
+    return ParamDef(name, type_, float(default), float(lo), float(hi), units, description)
+
+
+# The table. Group by concern; append within a group, never reorder.
+PARAMETERS: tuple[ParamDef, ...] = (
+    # --- identity and links ---------------------------------------------------------------
+    _p("SYSID_THISMAV", INT, 1, 1, 254, "", "MAVLink system id of this vehicle"),
+    _p("SYSID_MYGCS", INT, 255, 1, 255, "", "System id of the ground station whose heartbeats count for FS_GCS"),
+    _p("MARV_SIGN_REQ", INT, 1, 0, 1, "", "Once a signing key is set: 1 drops unsigned packets (but RADIO_STATUS "
+       "and on ?unsigned=1 links); 0 accepts them too (commissioning; wrong signatures and replays still dropped)"),
+    # --- navigation and mission -----------------------------------------------------------
+    _p("WP_SPEED", FLOAT, 5.0, 0.0, 15.0, "m/s", "Default leg speed when a mission item gives none"),
+    _p("WP_RADIUS", FLOAT, 15.0, 0.5, 100.0, "m", "Default waypoint acceptance radius"),
+    _p("CRUISE_SPEED", FLOAT, 5.0, 0.0, 15.0, "m/s", "Speed in GUIDED, RTL and LOITER re-approach"),
+    _p("CRUISE_THROTTLE", FLOAT, 30.0, 0.0, 100.0, "%", "Throttle expected at CRUISE_SPEED (feed-forward hint)"),
+    _p("LOIT_RADIUS", FLOAT, 20.0, 1.0, 500.0, "m", "LOITER: distance from the point before re-approaching"),
+    _p("LOIT_SPEED", FLOAT, 3.0, 0.0, 10.0, "m/s", "LOITER: re-approach speed"),
+    _p("RTL_SPEED", FLOAT, 0.0, 0.0, 15.0, "m/s", "RTL speed; 0 uses CRUISE_SPEED"),
+    _p("MIS_DONE_BEHAVE", INT, 0, 0, 3, "", "At mission end: 0 HOLD, 1 LOITER, 2 ACRO (HOLD here), 3 MANUAL"),
+    _p("MARV_LEG_WARN", FLOAT, 10_000.0, 100.0, 1_000_000.0, "m", "A mission leg, or a mission point's distance from home, longer than this is warned about (mission check, upload STATUSTEXT): a latitude typo or swapped lat/lon looks like this"),
+    _p("MARV_LEG_MAX", FLOAT, 100_000.0, 100.0, 10_000_000.0, "m", "A mission leg, or a mission point's distance from home, longer than this is refused (upload NACK INVALID_PARAM5_X/6_Y): beyond a day's range of the boat"),
+    _p("MARV_GUIDANCE", INT, 2, 0, 2, "", "Guidance law: 0 thesis pure pursuit, 1 LOS, 2 integral LOS (default: as good as LOS in calm water, and current and wind leave LOS a steady offset)"),
+    _p("MARV_U_MIN", FLOAT, 3.0, 0.0, 10.0, "m/s", "Minimum speed in turns (thesis u_min)"),
+    _p("MARV_DELTA_T", FLOAT, 1.0, 0.0, 10.0, "s", "Response delay in the slow-down radius (thesis delta_t)"),
+    _p("MARV_V_DIFF", FLOAT, 5.0, 0.0, 90.0, "deg", "Heading error kept at full leg speed (thesis v_diff)"),
+    _p("MARV_LOS_LA", FLOAT, 10.0, 1.0, 200.0, "m", "LOS lookahead distance (10 m: back on the short legs after a turn; 20 m left 2-3 m XTE)"),
+    _p("MARV_ILOS_KI", FLOAT, 0.02, 0.0, 1.0, "1/s", "Integral LOS gain against current and wind"),
+    _p("MARV_TURN_RATE", FLOAT, 20.0, 1.0, 90.0, "deg/s", "LOS turn anticipation: yaw rate assumed in turns onto the next leg (SITL turns at 20-30 deg/s at 3-5 m/s; 10 started turns far too early)"),
+    _p("MARV_U_HAIRPIN", FLOAT, 2.0, 0.5, 10.0, "m/s", "LOS/ILOS: speed of turns over 120 deg (the swing past a hairpin is about twice u / yaw rate)"),
+    # --- control --------------------------------------------------------------------------
+    _p("MARV_LOOP_HZ", INT, 50, 10, 100, "Hz", "Control loop rate"),
+    _p("MARV_CTRL_GAINS", INT, 0, 0, 1, "", "0: LQR synthesised from the model; 1: the gains the boat flew"),
+    _p("MARV_LQR_QU1", FLOAT, 300.0, 0.0, 1e6, "", "Surge LQR weight on the error integral"),
+    _p("MARV_LQR_QU2", FLOAT, 1000.0, 0.0, 1e6, "", "Surge LQR weight on the speed error"),
+    _p("MARV_LQR_RU", FLOAT, 1.0, 1e-6, 1e6, "", "Surge LQR input weight"),
+    _p("MARV_LQR_QH1", FLOAT, 200.0, 0.0, 1e6, "", "Heading LQR weight on the heading error integral"),
+    _p("MARV_LQR_QH2", FLOAT, 1.0, 0.0, 1e6, "", "Heading LQR weight on the heading error"),
+    _p("MARV_LQR_QH3", FLOAT, 1.0, 0.0, 1e6, "", "Heading LQR weight on the yaw rate"),
+    _p("MARV_LQR_RH", FLOAT, 100.0, 1e-6, 1e6, "", "Heading LQR input weight"),
+    _p("MARV_U_SS", FLOAT, 10.0, 1.0, 20.0, "m/s", "Design surge speed for the heading LQR"),
+    _p("MARV_GAIN_SCHED", INT, 0, 0, 1, "", "1: re-synthesise the heading LQR for the current speed"),
+    _p("MARV_KAW_U", FLOAT, -3.0, -100.0, 100.0, "", "Surge anti-windup back-calculation gain"),
+    _p("MARV_KAW_H", FLOAT, 5.0, -100.0, 100.0, "", "Heading anti-windup back-calculation gain"),
+    _p("MARV_U_REF_W", FLOAT, 3.6, 0.1, 50.0, "rad/s", "Surge reference prefilter natural frequency"),
+    _p("MARV_U_REF_Z", FLOAT, 0.8, 0.1, 5.0, "", "Surge reference prefilter damping"),
+    _p("MARV_U_RATE", FLOAT, 1.5, 0.05, 10.0, "m/s/s", "Surge reference rate limit (thesis s_r)"),
+    _p("MARV_H_REF_W", FLOAT, 3.0, 0.1, 50.0, "rad/s", "Heading reference prefilter natural frequency"),
+    _p("MARV_H_REF_Z", FLOAT, 2.0, 0.1, 5.0, "", "Heading reference prefilter damping"),
+    _p("MARV_H_RATE", FLOAT, 22.0, 1.0, 180.0, "deg/s", "Heading reference rate limit (22: tighter hairpins than 20; above 22 the fixed boat gains overshoot a 90 deg step by over 8 deg)"),
+    _p("MARV_YAW_LPF", FLOAT, 10.0, 0.1, 100.0, "rad/s", "Yaw-rate measurement low-pass cut-off"),
+    # --- limits (enforced once, in marv_autopilot.core.limits) ------------------------------------
+    _p("MARV_THR_MAX", FLOAT, 50.0, 0.0, 100.0, "%", "Throttle saturation (the boat flew 50 %, thesis 70 %)"),
+    _p("MARV_STEER_MAX", FLOAT, 22.0, 1.0, 25.0, "deg", "Steering angle limit (the ACU setter allowed 22 deg)"),
+    _p("MARV_STEER_RATE", FLOAT, 60.0, 1.0, 500.0, "deg/s", "Steering command rate limit"),
+    _p("MARV_SPEED_MAX", FLOAT, 12.0, 0.0, 20.0, "m/s", "Maximum speed reference"),
+    # --- failsafes ------------------------------------------------------------------------
+    _p("FS_ACTION", INT, 2, 0, 2, "", "Failsafe action: 0 nothing, 1 RTL, 2 HOLD"),
+    _p("FS_GCS_ENABLE", INT, 0, 0, 2, "", "GCS-loss failsafe: 0 off, 1 on, 2 on but continue in AUTO"),
+    _p("FS_GCS_TIMEOUT", FLOAT, 5.0, 2.0, 120.0, "s", "GCS heartbeat silence before the failsafe"),
+    _p("FS_EKF_ACTION", INT, 1, 0, 2, "", "Navigation-loss action: 0 report only, 1 HOLD, 2 HOLD and disarm"),
+    _p("FS_TIMEOUT", FLOAT, 0.5, 0.1, 5.0, "s", "Navigation data staleness before the failsafe"),
+    _p("FENCE_ENABLE", INT, 0, 0, 1, "", "Geofence enabled"),
+    _p("FENCE_ACTION", INT, 2, 0, 2, "", "Fence breach action: 0 report, 1 RTL, 2 HOLD"),
+    _p("FENCE_MARGIN", FLOAT, 5.0, 0.0, 100.0, "m", "Distance inside the fence that counts as a breach margin"),
+    _p("ARMING_CHECK", INT, 1, 0, 1, "", "1: run pre-arm checks"),
+    _p("MARV_FS_LOOP_S", FLOAT, 0.1, 0.03, 0.25, "s", "Gap between control steps that cuts throttle (below the PDU's 0.3 s)"),
+    # --- DbW CAN ----------------------------------------------------------------------------
+    _p("MARV_CAN_CMD_HZ", INT, 50, 10, 100, "Hz", "cmdSteeringACU rate while commanding"),
+    _p("MARV_CAN_IDLE_HZ", INT, 10, 5, 50, "Hz", "Zero-command rate while waiting for external mode"),
+    _p("MARV_CAN_NC_MS", INT, 3000, 500, 10000, "ms", "Unit heartbeat silence before NC"),
+    _p("MARV_NCU_CURR", INT, 255, 0, 255, "", "NCU stepper max current (configNCU 641 MAX_CURRENT)"),
+    _p("MARV_NCU_STEPS", INT, 200, 1, 10000, "", "NCU full-step resolution (configNCU FULLSTEP_RESOLUTION)"),
+    _p("MARV_NCU_ACCEL", INT, 25000, 1, 2000000, "", "NCU max acceleration (configNCU MAX_ACCELERATION)"),
+    # --- estimation (INS trust, fallback EKF) ---------------------------------------------------
+    _p("EST_INS_MODE", INT, 4, 1, 4, "", "Lowest INS solution mode trusted (4 NAV_POSITION)"),
+    _p("EST_AID_TMO", FLOAT, 2.0, 0.0, 60.0, "s", "INS without GNSS position/velocity aiding this long is not trusted"),
+    _p("EST_STALE_S", FLOAT, 0.3, 0.05, 5.0, "s", "INS solution older (or frozen) this long is not trusted"),
+    _p("EST_INNOV_MAX", FLOAT, 3.0, 0.5, 50.0, "", "Low-passed normalised INS innovation against the model above which the INS is not trusted"),
+    _p("EST_INNOV_TC", FLOAT, 1.0, 0.05, 30.0, "s", "Time constant of the INS innovation low-pass"),
+    _p("EST_RECOVER_S", FLOAT, 3.0, 0.0, 60.0, "s", "INS must look good this long before it is trusted again"),
+    _p("EST_BLEND_S", FLOAT, 2.0, 0.0, 30.0, "s", "Time over which the published state slides to a new source"),
+    _p("EST_SPEED_MAX", FLOAT, 25.0, 1.0, 100.0, "m/s", "INS speed above this is implausible for MARV"),
+    _p("EST_USE_GNSS", INT, 1, 0, 1, "", "1: update the fallback from raw GPS1_POS/GPS1_VEL when the INS sends them"),
+    _p("EST_EKF_HZ", INT, 10, 5, 100, "Hz", "Fallback EKF step rate"),
+    _p("EST_EKF_POS_MAX", FLOAT, 20.0, 1.0, 1000.0, "m", "Fallback position 1-sigma above which its state is flagged untrusted"),
+    _p("EST_GATE", FLOAT, 5.0, 1.0, 100.0, "", "EKF innovation gate (Mahalanobis distance per degree of freedom)"),
+    _p("EST_Q_POS", FLOAT, 0.05, 0.0, 10.0, "m/rts", "EKF process noise on position"),
+    _p("EST_Q_PSI", FLOAT, 0.002, 0.0, 1.0, "rad/rts", "EKF process noise on heading"),
+    _p("EST_Q_U", FLOAT, 0.1, 0.0, 10.0, "m/s/rts", "EKF process noise on surge (model error)"),
+    _p("EST_Q_V", FLOAT, 0.1, 0.0, 10.0, "m/s/rts", "EKF process noise on sway (model error)"),
+    _p("EST_Q_R", FLOAT, 0.2, 0.0, 10.0, "rad/s/rts", "EKF process noise on yaw rate"),
+    _p("EST_Q_BR", FLOAT, 0.0005, 0.0, 1.0, "rad/s/rts", "EKF random walk of the gyro z bias"),
+    _p("EST_Q_THRUST", FLOAT, 0.003, 0.0, 1.0, "1/rts", "EKF random walk of the relative jet thrust correction"),
+    _p("EST_Q_BV", FLOAT, 0.01, 0.0, 1.0, "m/s/s/rts", "EKF random walk of the sway acceleration bias"),
+    _p("EST_R_POS_MIN", FLOAT, 0.5, 0.01, 100.0, "m", "Floor on position measurement 1-sigma (the INS may report 0)"),
+    _p("EST_R_VEL_MIN", FLOAT, 0.05, 0.001, 10.0, "m/s", "Floor on velocity measurement 1-sigma"),
+    _p("EST_R_HDG_MIN", FLOAT, 0.3, 0.01, 30.0, "deg", "Floor on heading measurement 1-sigma"),
+    _p("EST_R_GYRO", FLOAT, 0.005, 0.0001, 1.0, "rad/s", "Gyro z measurement 1-sigma"),
+    _p("EST_USE_ACCEL", INT, 1, 0, 1, "", "1: predict the fallback's surge from the IMU x specific force"),
+    _p("EST_ACC_W", FLOAT, 0.5, 0.0, 1.0, "", "Share of the IMU (vs the thrust/drag model) in the surge prediction"),
+    _p("EST_Q_BA", FLOAT, 0.002, 0.0, 1.0, "m/s/s/rts", "EKF random walk of the accelerometer x bias"),
+    _p("EST_Q_KB", FLOAT, 0.01, 0.0, 1.0, "s/rad/rts", "EKF random walk of the sway drift coefficient k_b (v = k_b u r)"),
+    _p("EST_SWAY_TC", FLOAT, 1.0, 0.1, 10.0, "s", "Time over which the fallback's sway settles to the drift law"),
+    _p("EST_SWAY_K", FLOAT, -0.4, -2.0, 2.0, "s/rad", "Sway drift coefficient k_b before the fallback has learnt it"),
+    _p("EST_DR_SPEED", FLOAT, 0.3, 0.0, 10.0, "m/s", "Model speed error (1-sigma) the fallback's position covariance grows with while dead reckoning"),
+)
+
+_BY_NAME = {p.name: p for p in PARAMETERS}
+if len(_BY_NAME) != len(PARAMETERS):
+    raise RuntimeError("duplicate parameter names in the table")
+
+
+def definition(name: str) -> ParamDef:
+    try:
+        return _BY_NAME[name]
+    except KeyError:
+        raise KeyError(f"unknown parameter {name!r}") from None
+
+
+class ParamView(dict):
+    """The current values of some parameters, kept so by their store: ``view["WP_RADIUS"]``, read
+    at the cost of a plain dict. ``version`` moves at every change of one of them, so whatever is
+    worked out from them is worked out again when the version differs from the one it was made at.
+    Read-only: values are set in the store, which range-checks, persists and tells every view."""
+
+    def __init__(self, values: dict[str, float]) -> None:
+        super().__init__(values)
+        self.version = 0
+
+    def _refuse(self, *_args: object, **_kwargs: object) -> None:
+        raise TypeError("a parameter view is read-only: set the value in its ParamStore")
+
+    __setitem__ = __delitem__ = __ior__ = update = pop = popitem = clear = setdefault = _refuse
+
+    def get_int(self, name: str) -> int:
+        return int(self[name])
+
+    def _changed(self, name: str, value: float) -> None:
+        if name in self:
+            dict.__setitem__(self, name, value)
+            self.version += 1
+
+
+class ParamStore:
+    """Current values, range-checked sets, atomic persistence, and live views and listeners."""
+
+    def __init__(self, path: Path | None = None) -> None:
+        self._values = {p.name: p.default for p in PARAMETERS}
+        self._listeners: list[Callable[[str, float], None]] = []
+        self._views: list[weakref.ref[ParamView]] = []   # weak: a view lives as long as its reader
+        self.path = Path(path) if path else None
+        self.warnings: list[str] = []
+        if self.path:
+            data, warning = read_checked_or_backup(self.path)
+            if warning:
+                self.warnings.append(warning)
+            if data is not None and not isinstance(data, dict):
+                self.warnings.append(f"{self.path}: not a parameter table; using defaults")
+                data = None
+            for name, value in (data or {}).items():
+                try:
+                    self._values[name] = definition(name).check(value)
+                except (KeyError, ValueError) as exc:
+                    self.warnings.append(f"{self.path}: ignored stored {exc.args[0]}")
+
+    def __getitem__(self, name: str) -> float:
+        return self._values[name]
+
+    def get_int(self, name: str) -> int:
+        return int(self._values[name])
+
+    def __iter__(self) -> Iterator[ParamDef]:
+        return iter(PARAMETERS)
+
+    def __len__(self) -> int:
+        return len(PARAMETERS)
+
+    def index(self, name: str) -> int:
+        return PARAMETERS.index(definition(name))
+
+    def set(self, name: str, value: float, persist: bool = True) -> float:
+        """Set after the range check; ValueError (with the reason) leaves the value unchanged."""
+        value = definition(name).check(value)
+        if self._values[name] != value:
+            self._values[name] = value
+            if persist:
+                self.save()
+            self._views = [ref for ref in self._views if ref() is not None]
+            for ref in self._views:
+                view = ref()
+                if view is not None:
+                    view._changed(name, value)
+            for listener in list(self._listeners):
+                listener(name, value)
+        return value
+
+    def set_many(self, values: dict[str, float]) -> None:
+        checked = {n: definition(n).check(v) for n, v in values.items()}
+        for name, value in checked.items():
+            self.set(name, value, persist=False)
+        self.save()
+
+    def subscribe(self, listener: Callable[[str, float], None]) -> None:
+        """``listener(name, value)`` after every change, for edges that must act on one (e.g. log it)."""
+        self._listeners.append(listener)
+
+    def view(self, names: Iterable[str] | None = None) -> ParamView:
+        """A live view of ``names`` (all parameters if None) for what reads them often: plain reads
+        instead of a look-up through the store, current after every ``set``."""
+        chosen = tuple(self._values) if names is None else tuple(names)
+        view = ParamView({definition(n).name: self._values[n] for n in chosen})
+        self._views.append(weakref.ref(view))
+        return view
+
+    def save(self) -> None:
+        if self.path:
+            changed = {n: v for n, v in self._values.items() if v != definition(n).default}
+            write_checked(self.path, changed)
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(self._values)
+
+
+def load_param_file(path: str | Path) -> dict[str, float]:
+    """Read a parameter file as MAVProxy (``NAME VALUE``), Mission Planner (``NAME,VALUE``) and
+    QGC (``sysid compid NAME VALUE TYPE``) write them.
+
+    Every value is range-checked against the table; a bad file raises one ValueError listing
+    each bad line as ``path:line: reason`` so that all of them can be fixed in one go.
+    """
+    try:
+        text = Path(path).read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not a text file") from None
+    except OSError as exc:
+        raise ValueError(f"{path}: {exc.strerror}") from None
+    values: dict[str, float] = {}
+    errors: list[str] = []
+    for lineno, raw in enumerate(text.splitlines(), 1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = line.replace(",", " ").split()
+        try:
+            if len(parts) == 2:
+                name, value = parts
+            elif len(parts) == 5:
+                sysid, compid, name, value, type_ = parts
+                if not (sysid.isdigit() and compid.isdigit() and type_.isdigit() and 1 <= int(type_) <= 10):
+                    raise ValueError(f"expected 'sysid compid NAME VALUE TYPE' with integer ids and a "
+                                     f"MAV_PARAM_TYPE 1..10, got {raw.strip()!r}")
+            else:
+                raise ValueError(f"expected 'NAME VALUE' or 'sysid compid NAME VALUE TYPE', got {raw.strip()!r}")
+            values[name] = definition(name).check(value)
+        except (KeyError, ValueError) as exc:
+            errors.append(f"{path}:{lineno}: {exc.args[0]}")
+    if errors:
+        raise ValueError("\n".join(errors))
+    return values
+
+
+def write_defaults_file(path: str | Path) -> None:
+    """Write ``params/defaults.parm``: every parameter with its default and description."""
+    from marv_autopilot.files.storage import atomic_write_text
+    lines = ["# MARV Autopilot default parameters (generated from marv_autopilot/core/params.py)"]
+    for p in PARAMETERS:
+        value = int(p.default) if p.type == INT else p.default
+        lines.append(f"# {p.description} [{p.min:g}..{p.max:g}] {p.units}".rstrip())
+        lines.append(f"{p.name} {value}")
+    atomic_write_text(Path(path), "\n".join(lines) + "\n")
+
+
+def _plain(value: float) -> str:
+    """A number as a person writes it: 2000000 rather than 2e+06, 0.02 rather than 0.0200."""
+    return str(int(value)) if value == int(value) and abs(value) < 1e15 else f"{value:.10g}"
+
+
+def markdown_table() -> str:
+    rows = ["| index | name | type | default | range | units | description |", "|---|---|---|---|---|---|---|"]
+    for i, p in enumerate(PARAMETERS):
+        rows.append(f"| {i} | `{p.name}` | {p.type} | {_plain(p.default)} | {_plain(p.min)} .. {_plain(p.max)} "
+                    f"| {p.units} | {p.description.replace('|', '/')} |")
+    return "\n".join(rows)

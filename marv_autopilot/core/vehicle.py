@@ -1,0 +1,648 @@
+"""The vehicle: modes, mission, arming through the DbW interlock, and the control loop.
+
+Pure and clock-driven: ``step(t, nav, dbw)`` once per control tick (MARV_LOOP_HZ) returns the
+command for the CAN bridge; requests from MAVLink or the OCU return a ``Result``; what the
+edges must report comes out of ``drain_events``.
+
+Arming follows the real PDU interlock. ``request_arm(True)`` runs the pre-arm checks and asks
+for control (``want_control``: the bridge sends cmdSteeringACU so that the PDU, NCU and TCU
+latch the ACU and the PDU enables the 12 V Auto relay); the vehicle is *armed* only once the
+operator has engaged 12 V Auto and NCU and TCU report the ACU as their source. The operator
+removing 12 V Auto is a takeover: at once disarmed, MANUAL, the mission paused where it was,
+and no more commands (else the PDU would latch the ACU again). A MAVLink disarm while 12 V
+Auto is on keeps sending zero commands (stopping would make the PDU latch ERROR after 300 ms)
+and reports disarmed. Disarming pauses the mission; arming again resumes the same item.
+
+Safety lives beside it: the pre-arm checks in ``arming``, the geofence in ``fence``, and every
+failsafe in the one ``failsafe.FailsafeManager``, whose decision ``step`` applies each tick;
+every command, a failsafe's zero throttle included, leaves through ``limits.Limiter``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from marv_autopilot.core import arming
+from marv_autopilot.core.control import Autopilot
+from marv_autopilot.core.failsafe import Action, Decision, FailsafeManager, Inputs
+from marv_autopilot.core.fence import Fence, FenceError
+from marv_autopilot.core.geo import LocalFrame, wrap_pi
+from marv_autopilot.core.guidance import Guidance
+from marv_autopilot.core.guidance.base import GuidanceOutput, Point
+from marv_autopilot.core.limits import Limiter, clamp
+from marv_autopilot.core.mission.items import RALLY_POINT, MissionItem, MissionType, position_problem, validate_mission
+from marv_autopilot.core.mission.checks import Finding, check_distances, check_for_auto
+from marv_autopilot.core.model import VesselModel
+from marv_autopilot.core.modes import Idle, ModeNumber, Steer, make_modes
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.mission.sequencer import Completed, MissionState, Reached, Sequencer, SetHome, Text
+from marv_autopilot.core.types import (WP_NAV_SCENARIO, ZERO_COMMAND, ActuatorCommand, CommandSource, DbwStatus, NavState,
+                                  ScenarioState, Severity)
+
+
+ARM_WAIT_S = 30.0            # the ACU's handler gave up waiting for 12 V Auto after 30 s
+CONTROL_UNITS = arming.CONTROL_UNITS
+
+
+# --- results and events ------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class Result:
+    """Outcome of a request; ``code`` is a MAV_RESULT name."""
+
+    code: str
+    reason: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.code == "ACCEPTED"
+
+
+ACCEPTED = Result("ACCEPTED")
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    severity: int
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class ItemReached:
+    seq: int
+
+
+@dataclass(frozen=True, slots=True)
+class ModeChanged:
+    mode: int
+
+
+@dataclass(frozen=True, slots=True)
+class ArmedChanged:
+    armed: bool
+
+
+@dataclass(frozen=True, slots=True)
+class Takeover:
+    """The operator took the boat back (12 V Auto off); ``cause`` says whether a DbW failure forced it."""
+
+    cause: str
+
+
+@dataclass(frozen=True, slots=True)
+class MissionChanged:
+    mission_type: int
+
+
+@dataclass(frozen=True, slots=True)
+class HomeChanged:
+    lat: float
+    lon: float
+    alt: float
+
+
+Event = StatusText | ItemReached | ModeChanged | ArmedChanged | Takeover | MissionChanged | HomeChanged
+
+
+@dataclass(frozen=True, slots=True)
+class NavStatus:
+    """What NAV_CONTROLLER_OUTPUT shows (degrees, metres)."""
+
+    nav_bearing: float = 0.0
+    target_bearing: float = 0.0
+    wp_dist: float = 0.0
+    xtrack: float = 0.0
+
+
+@dataclass(slots=True)
+class VehicleOutput:
+    command: ActuatorCommand
+    want_control: bool
+    armed: bool
+    mode: int
+    mission_state: int
+    mission_seq: int
+    mission_total: int
+    failsafe: bool
+    scenario_state: int
+    speed_ref: float = 0.0       # the guidance's demand, after the speed limit
+    speed_tracked: float = 0.0   # the shaped reference the surge controller tracks
+    heading_ref: float = 0.0     # rad
+    xtrack: float = 0.0
+    wp_dist: float = 0.0
+    target_bearing: float = 0.0  # rad
+
+
+def _valid_position(lat: float, lon: float) -> bool:
+    return position_problem(lat, lon) is None
+
+
+class Vehicle:
+    """Modes, mission sequencing, arming and the control loop of the MARV."""
+
+    def __init__(self, params: ParamStore, model: VesselModel,
+                 home: tuple[float, float, float] | None = None) -> None:
+        self.params = params
+        # a live view for what reads them every tick (the failsafe manager, position_ok, fence_breach)
+        self._p = params.view()
+        self.model = model
+        self.modes = make_modes()
+        self.mode = ModeNumber.INITIALISING
+        self.home: tuple[float, float, float] | None = None
+        self.frame: LocalFrame | None = None
+        self.missions: dict[int, list[MissionItem]] = {int(m): [] for m in MissionType}
+        self.sequencer = Sequencer(params)
+        self.guidance = Guidance(params)
+        self.autopilot = Autopilot(params, model)
+        self.limiter = Limiter(params)
+        self.nav: NavState | None = None
+        self.dbw = DbwStatus()
+        self.position: Point = (0.0, 0.0)
+        self.last_output: VehicleOutput | None = None
+        self._steered: GuidanceOutput | None = None   # the last guidance output, for nav_status
+        self.failsafe = FailsafeManager(self._p)
+        self.fence = Fence()
+        self.guided_target_fresh = False
+        self._events: list[Event] = []
+        self._want_control = False
+        self._arm_requested_at: float | None = None
+        self._soft_disarmed = False
+        self._armed = False
+        self._engaged = False          # regulators running
+        self._had_auto = False
+        self._dbw_units: dict | None = None   # the unit states and bus the last problems were found for
+        self._dbw_bus_ok: bool | None = None
+        self._dbw_found: tuple[str, ...] = ()
+        self._t: float | None = None
+        self._home_ned: tuple = (None, None)   # ((home, frame), home in that frame)
+        if home is not None:
+            self._apply_home(*home)
+
+    # --- state -------------------------------------------------------------------------
+    @property
+    def armed(self) -> bool:
+        return self._armed
+
+    @property
+    def failsafes_active(self) -> set[str]:
+        """Names of the active failsafes (HEARTBEAT system_status CRITICAL while any)."""
+        return set(self.failsafe.active)
+
+    def gcs_heartbeat(self, t: float, sysid: int) -> None:
+        """Feed the GCS-loss watchdog; only the configured GCS (SYSID_MYGCS) counts, not companions."""
+        if isinstance(sysid, int) and sysid == self.params.get_int("SYSID_MYGCS") \
+                and isinstance(t, (int, float)) and math.isfinite(t):
+            self.failsafe.gcs_heartbeat(t)
+
+    @property
+    def nav_status(self) -> NavStatus:
+        """NAV_CONTROLLER_OUTPUT's numbers from the last tick that steered (built when asked: 1 Hz)."""
+        g = self._steered
+        if g is None:
+            return NavStatus()
+        return NavStatus(nav_bearing=math.degrees(g.heading_ref), target_bearing=math.degrees(g.target_bearing),
+                         wp_dist=g.wp_dist, xtrack=g.xtrack)
+
+    @property
+    def mission_seq(self) -> int:
+        return self.sequencer.current
+
+    @property
+    def mission_state(self) -> int:
+        return int(self.sequencer.state)
+
+    @property
+    def home_point(self) -> Point | None:
+        if self.home is None or self.frame is None:
+            return None
+        key = (self.home, self.frame)
+        if self._home_ned[0] != key:   # converted again only when home or the frame moves
+            self._home_ned = (key, self.frame.to_ned(self.home[0], self.home[1]))
+        return self._home_ned[1]
+
+    def rally_points(self) -> list[Point]:
+        if self.frame is None:
+            return []
+        return [self.frame.to_ned(i.lat, i.lon) for i in self.missions[MissionType.RALLY] if i.command == RALLY_POINT]
+
+    def drain_events(self) -> list[Event]:
+        out, self._events = self._events, []
+        return out
+
+    def report(self, text: str, severity: int = Severity.INFO) -> None:
+        """A message from another room (e.g. the estimator switching source) for the GCS and OCU."""
+        self._text(severity, text)
+
+    def _text(self, severity: int, text: str) -> None:
+        self._events.append(StatusText(severity, text))
+
+    @property
+    def position_ok(self) -> bool:
+        """A trusted, fresh, finite navigation state exists."""
+        nav = self.nav
+        if nav is None or not nav.trusted or self.frame is None:
+            return False
+        values = (nav.lat, nav.lon, nav.psi, nav.u, nav.r)
+        if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in values):
+            return False
+        return self._t is None or self._t - nav.t <= self._p["FS_TIMEOUT"]
+
+    # --- checks ------------------------------------------------------------------------
+    def arming_state(self) -> arming.ArmingState:
+        return arming.ArmingState(
+            position_ok=self.position_ok, dbw=self.dbw, auto_selected=self.mode == ModeNumber.AUTO,
+            mission_loaded=self.sequencer.state != MissionState.NO_MISSION, params=self.params,
+            model=self.model, fence=self.fence, position=self.position if self.position_ok else None)
+
+    def prearm_failures(self) -> list[str]:
+        """Each failing pre-arm check as its "PreArm: ..." text (empty: ready, or ARMING_CHECK 0)."""
+        if not self.params.get_int("ARMING_CHECK"):
+            return []
+        return arming.prearm_failures(self.arming_state())
+
+    def fence_breach(self) -> str | None:
+        """Why the boat is outside the fence now (None: inside, fence off, or no position)."""
+        if not int(self._p["FENCE_ENABLE"]) or self.fence.empty or not self.position_ok:
+            return None
+        return self.fence.breach(self.position, self.params["FENCE_MARGIN"])
+
+    # --- requests ------------------------------------------------------------------------
+    def request_mode(self, custom_mode: int, t: float | None = None) -> Result:
+        number = custom_mode if isinstance(custom_mode, int) else None
+        if isinstance(custom_mode, float) and custom_mode.is_integer():
+            number = int(custom_mode)
+        mode = self.modes.get(number) if number is not None else None
+        if mode is None or not mode.user_selectable:
+            return Result("FAILED", f"mode {custom_mode} not available")
+        return self._set_mode(mode.number, self._now(t), requested=True)
+
+    def _now(self, t: float | None) -> float:
+        return t if t is not None else (self._t if self._t is not None else 0.0)
+
+    def _set_mode(self, number: int, t: float, requested: bool = False, reason: str = "") -> Result:
+        new = self.modes[number]
+        if new.requires_position and not self.position_ok:
+            return Result("FAILED", f"{new.name} requires a position estimate")
+        if number == ModeNumber.AUTO:
+            empty = check_for_auto(self.missions[MissionType.MISSION])
+            if empty:
+                return Result("DENIED", f"AUTO: {empty}")
+        if number == self.mode:
+            return ACCEPTED
+        refusal = new.enter(self, t)
+        if refusal:
+            return Result("FAILED", f"{new.name}: {refusal}")
+        self.modes[self.mode].exit(self, t)
+        self.mode = number
+        self._events.append(ModeChanged(number))
+        if reason:
+            self._text(Severity.WARNING if not requested else Severity.INFO, reason)
+        return ACCEPTED
+
+    def request_arm(self, arm: bool, force: bool = False, t: float | None = None) -> Result:
+        t = self._now(t)
+        if not arm:
+            return self._disarm(t, "Disarmed")
+        if self._armed:
+            return ACCEPTED
+        mode = self.modes[self.mode]
+        if not mode.allows_arming:
+            return Result("FAILED", f"Arming not allowed in {mode.name}")
+        if not self.params.get_int("ARMING_CHECK"):
+            self._text(Severity.WARNING, "Arming checks disabled (ARMING_CHECK 0)")
+        elif not force:
+            failures = self.prearm_failures()
+            if failures:
+                for text in failures:
+                    self._text(Severity.CRITICAL, text)
+                return Result("FAILED", failures[0])
+        self._soft_disarmed = False
+        if not self._want_control:
+            self._want_control = True
+            self._arm_requested_at = t
+            self._text(Severity.INFO, "Arming: engage 12 V Auto")
+        return ACCEPTED
+
+    def _disarm(self, t: float, text: str) -> Result:
+        if self.dbw.auto_12v and self._want_control:
+            self._soft_disarmed = True   # keep commanding zero: the PDU must not time out
+        else:
+            self._want_control = False
+            self._soft_disarmed = False
+        self._arm_requested_at = None
+        self._set_armed(False, text)
+        self.sequencer.pause()
+        return ACCEPTED
+
+    def _set_armed(self, armed: bool, text: str = "") -> None:
+        if armed != self._armed:
+            self._armed = armed
+            self._events.append(ArmedChanged(armed))
+            if text:
+                self._text(Severity.INFO if armed else Severity.NOTICE, text)
+
+    def start_mission(self, first: int | None = None, t: float | None = None) -> Result:
+        t = self._now(t)
+        empty = check_for_auto(self.missions[MissionType.MISSION])
+        if empty:
+            return Result("DENIED", empty)
+        if first is not None and not 1 <= first <= self.sequencer.total:
+            return Result("DENIED", f"item {first} is not in the mission")
+        if self.mode == ModeNumber.AUTO and self.sequencer.state == MissionState.ACTIVE and first is None:
+            return ACCEPTED
+        if first is not None:
+            self.sequencer.set_current(first, self.position if self.position_ok else None, t)
+            if self.sequencer.state == MissionState.ACTIVE:
+                return ACCEPTED
+        elif self.sequencer.state == MissionState.COMPLETE:
+            self.sequencer.set_current(1, None, t)
+        return self._set_mode(ModeNumber.AUTO, t, requested=True)
+
+    def set_mission_current(self, seq: int, t: float | None = None) -> Result:
+        t = self._now(t)
+        reason = self.sequencer.set_current(int(seq), self.position if self.position_ok else None, t)
+        if reason:
+            return Result("DENIED", reason)
+        self.guidance.reset()
+        return ACCEPTED
+
+    def set_mission(self, mission_type: int, items: list[MissionItem], t: float | None = None) -> Result:
+        t = self._now(t)
+        if mission_type not in self.missions:
+            return Result("UNSUPPORTED", f"mission type {mission_type} not supported")
+        problem = validate_mission(list(items), mission_type) if items else None
+        if problem:
+            return Result("FAILED", problem[1])
+        findings = self.mission_findings(list(items)) if mission_type == MissionType.MISSION else []
+        refused = [f for f in findings if f.refuse]
+        if refused:
+            return Result("FAILED", refused[0].text)
+        if mission_type == MissionType.FENCE:
+            try:   # checked in any frame now, so that a later change of frame cannot fail
+                fence = Fence.from_items(list(items), self.frame or LocalFrame(items[0].lat, items[0].lon)) \
+                    if items else Fence()
+            except FenceError as exc:
+                return Result("FAILED", str(exc))
+            self.fence = fence if self.frame is not None else Fence()
+        self.missions[mission_type] = list(items)
+        self._events.append(MissionChanged(mission_type))
+        for finding in findings:
+            self._text(Severity.WARNING, f"Mission: {finding.text}")
+        if mission_type == MissionType.MISSION:
+            running = self.sequencer.state == MissionState.ACTIVE
+            seq = self.sequencer.current
+            self.sequencer.load(list(items))
+            self.guidance.reset()
+            if self.sequencer.state == MissionState.NO_MISSION and self.mode == ModeNumber.AUTO:
+                self._set_mode(ModeNumber.HOLD, t, reason="Mission cleared: HOLD")
+            elif running and self.mode == ModeNumber.AUTO and self.position_ok:
+                self.sequencer.start(t, self.position, self.frame, clamp(seq, 1, self.sequencer.total))
+        return ACCEPTED
+
+    def mission_findings(self, items: list[MissionItem]) -> list[Finding]:
+        """Legs and distances from home beyond MARV_LEG_WARN / MARV_LEG_MAX in a valid MISSION list."""
+        if len(items) < 2:
+            return []
+        home = self.home[:2] if self.home is not None else (items[0].lat, items[0].lon)
+        if position_problem(*home):
+            return []   # no home to measure from (a placeholder seq 0 and no fix yet)
+        return check_distances(items, home, self._p["MARV_LEG_WARN"], self._p["MARV_LEG_MAX"])
+
+    def goto(self, lat: float, lon: float, speed: float | None = None, t: float | None = None) -> Result:
+        t = self._now(t)
+        if not _valid_position(lat, lon):
+            return Result("DENIED", f"invalid position {lat}, {lon}")
+        if speed is not None and not (math.isfinite(speed) and speed <= self.params["MARV_SPEED_MAX"]):
+            return Result("DENIED", f"invalid speed {speed}")
+        if not self.position_ok:
+            return Result("FAILED", "GUIDED requires a position estimate")
+        guided = self.modes[ModeNumber.GUIDED]
+        guided.set_target(self, self.frame.to_ned(lat, lon), speed if speed and speed > 0 else None)
+        if self.mode != ModeNumber.GUIDED:
+            self.guided_target_fresh = True
+            result = self._set_mode(ModeNumber.GUIDED, t, requested=True)
+            if not result.ok:
+                return result
+        self.guidance.reset()
+        return ACCEPTED
+
+    def set_speed(self, speed: float, t: float | None = None) -> Result:
+        if not (isinstance(speed, (int, float)) and math.isfinite(speed)) or speed <= 0 \
+                or speed > self.params["MARV_SPEED_MAX"]:
+            return Result("DENIED", f"speed {speed} m/s outside 0..{self.params['MARV_SPEED_MAX']:g}")
+        if self.mode == ModeNumber.AUTO or self.sequencer.state == MissionState.ACTIVE:
+            self.sequencer.speed = float(speed)
+        self.modes[ModeNumber.GUIDED].speed = float(speed)
+        return ACCEPTED
+
+    def set_home(self, lat: float, lon: float, alt: float = 0.0, use_current: bool = False,
+                 t: float | None = None) -> Result:
+        if use_current:
+            if not self.position_ok:
+                return Result("FAILED", "no position to set home at")
+            lat, lon = self.nav.lat, self.nav.lon
+        if not _valid_position(lat, lon) or not math.isfinite(alt):
+            return Result("DENIED", f"invalid home {lat}, {lon}")
+        self._apply_home(lat, lon, alt)
+        return ACCEPTED
+
+    def _apply_home(self, lat: float, lon: float, alt: float) -> None:
+        self.home = (float(lat), float(lon), float(alt))
+        if self.frame is None:
+            self._set_frame(LocalFrame(lat, lon))
+        self._events.append(HomeChanged(*self.home))
+
+    def _set_frame(self, frame: LocalFrame) -> None:
+        """A new local frame: the fence zones are re-expressed in it."""
+        self.frame = frame
+        self.fence = self._build_fence(self.missions[MissionType.FENCE])
+
+    def _build_fence(self, items: list[MissionItem]) -> Fence:
+        """The fence in the local frame (items were checked by ``set_mission``)."""
+        if not items or self.frame is None:
+            return Fence()
+        return Fence.from_items(items, self.frame)
+
+    def set_reference(self, lat: float, lon: float) -> Result:
+        """Move the local frame's origin (the thesis's reference position)."""
+        if not _valid_position(lat, lon):
+            return Result("DENIED", f"invalid reference {lat}, {lon}")
+        self._set_frame(LocalFrame(lat, lon))
+        self.sequencer.leg_start = None
+        self.guidance.reset()
+        return ACCEPTED
+
+    # --- callbacks from modes -------------------------------------------------------------
+    def mission_done_behaviour(self, t: float, where: Point | None, text: str) -> None:
+        """MIS_DONE_BEHAVE: 0 HOLD, 1 LOITER (where the boat arrived), 2 ACRO (HOLD here), 3 MANUAL."""
+        behave = self.params.get_int("MIS_DONE_BEHAVE")
+        if behave == 1:
+            self.modes[ModeNumber.LOITER].next_center = where
+            target = ModeNumber.LOITER
+        elif behave == 3:
+            target = ModeNumber.MANUAL
+        else:
+            target = ModeNumber.HOLD
+        result = self._set_mode(target, t)
+        if not result.ok:
+            self._set_mode(ModeNumber.HOLD, t)
+        self._text(Severity.INFO, f"{text}: {self.modes[self.mode].name}")
+
+    def report_reached_target(self) -> None:
+        self._text(Severity.INFO, "Reached destination")
+
+    # --- the loop ------------------------------------------------------------------------
+    def _update_nav(self, t: float, nav: NavState | None) -> None:
+        self.nav = nav
+        if nav is None or not nav.trusted or not _valid_position(nav.lat, nav.lon):
+            return
+        if self.frame is None:
+            self._set_frame(LocalFrame(nav.lat, nav.lon))
+        if self.home is None:
+            self._apply_home(nav.lat, nav.lon, 0.0)
+            self._text(Severity.INFO, "Home set at the first trusted fix")
+        self.position = self.frame.to_ned(nav.lat, nav.lon)
+        self.sequencer.home = self.home_point
+        self.guidance.observe(nav)
+
+    def _handle_ocu(self, t: float, dbw: DbwStatus) -> None:
+        if dbw.start_requested is not None:
+            scenario, dbw.start_requested = dbw.start_requested, None
+            if scenario != WP_NAV_SCENARIO:
+                self._text(Severity.WARNING, f"OCU scenario {scenario} not supported; 7 WP_NAV is")
+            else:
+                result = self._set_mode(ModeNumber.AUTO, t, requested=True)
+                if result.ok:
+                    result = self.request_arm(True, t=t)
+                if not result.ok:
+                    self._text(Severity.WARNING, f"COULD NOT START: {result.reason}")
+        if dbw.reset_requested:
+            dbw.reset_requested = False
+            self._disarm(t, "OCU reset: disarmed")
+
+    def _interlock(self, t: float, dbw: DbwStatus) -> None:
+        sources = dbw.sources
+        latched = dbw.auto_12v
+        for name in CONTROL_UNITS:
+            latched = latched and sources.get(name) == CommandSource.ACU
+        if self._had_auto and not dbw.auto_12v and self._want_control:
+            self._want_control = False
+            self._soft_disarmed = False
+            self._set_armed(False)
+            self.sequencer.pause()
+            self._set_mode(ModeNumber.MANUAL, t)
+            cause = "PDU after DbW failure" if "DBW" in self.failsafe.active else "Operator takeover"
+            self._events.append(Takeover(cause))
+            self._text(Severity.WARNING, f"{cause}: 12 V Auto off, MANUAL")
+        self._had_auto = dbw.auto_12v
+        if self._want_control and not dbw.auto_12v and self._arm_requested_at is not None \
+                and t - self._arm_requested_at > ARM_WAIT_S:
+            self._want_control = False
+            self._arm_requested_at = None
+            self._text(Severity.WARNING, "Arming timed out: 12 V Auto not engaged")
+        if self._armed and not latched and self._want_control and not self._soft_disarmed:
+            # NCU/TCU dropped the ACU (12 V Auto falling, a unit error): never re-arm on our own
+            self._soft_disarmed = True
+            self.sequencer.pause()
+            self._text(Severity.WARNING, "Disarmed: NCU/TCU released the ACU")
+        armed = self._want_control and latched and not self._soft_disarmed
+        if armed:
+            self._arm_requested_at = None
+        self._set_armed(armed, "Armed: 12 V Auto with the ACU in control" if armed else "Disarmed")
+
+    def _failsafes(self, t: float, position_ok: bool) -> Decision:
+        """Ask the failsafe manager and apply its action (it never acts once the operator has taken over)."""
+        controlling = self._armed or self._want_control
+        decision = self.failsafe.update(t, Inputs(
+            controlling=controlling, position_ok=position_ok,
+            needs_position=self.mode != ModeNumber.INITIALISING and self.modes[self.mode].requires_position,
+            in_auto=self.mode == ModeNumber.AUTO, dbw_problems=self._dbw_problems(self.dbw),
+            fence_breach=self.fence_breach()))
+        for severity, text in decision.texts:
+            self._text(severity, text)
+        if decision.action == Action.NONE:
+            return decision
+        if decision.action == Action.RTL and self.mode != ModeNumber.RTL:
+            self.sequencer.pause()
+            if not self._set_mode(ModeNumber.RTL, t).ok:
+                self._failsafe_hold(t)
+        elif decision.action in (Action.HOLD, Action.DISARM):
+            self._failsafe_hold(t)
+        if decision.action == Action.DISARM:
+            self._disarm(t, "Navigation lost: disarmed")
+        return decision
+
+    def _dbw_problems(self, dbw: DbwStatus) -> tuple[str, ...]:
+        """``arming.dbw_problems``, worked out again only when the unit states or the bus change
+        (they change a few times a run; the failsafes ask every tick)."""
+        if dbw.units != self._dbw_units or dbw.bus_ok != self._dbw_bus_ok:
+            self._dbw_units, self._dbw_bus_ok = dict(dbw.units), dbw.bus_ok
+            self._dbw_found = tuple(arming.dbw_problems(dbw))
+        return self._dbw_found
+
+    def _failsafe_hold(self, t: float) -> None:
+        if self.mode not in (ModeNumber.HOLD, ModeNumber.MANUAL, ModeNumber.INITIALISING):
+            self.sequencer.pause()
+            self._set_mode(ModeNumber.HOLD, t)
+
+    def _scenario_state(self) -> ScenarioState:
+        finished = self._soft_disarmed or self.sequencer.state == MissionState.COMPLETE
+        return ScenarioState.of(self._want_control, self._armed, bool(self.failsafe.active), finished)
+
+    def step(self, t: float, nav: NavState | None, dbw: DbwStatus) -> VehicleOutput:
+        """One control tick: read the state, run the mode, control, limit, report."""
+        dt = 0.0 if self._t is None else t - self._t
+        self._t = t
+        self.dbw = dbw
+        self._update_nav(t, nav)
+        position_ok = self.position_ok   # nav, t and frame stay as they are until the mode has run
+        if self.mode == ModeNumber.INITIALISING and position_ok:
+            self._set_mode(ModeNumber.MANUAL, t)
+        self._handle_ocu(t, dbw)
+        self._interlock(t, dbw)
+        decision = self._failsafes(t, position_ok)
+        mode = self.modes[self.mode]
+        demand = mode.update(self, t) if (position_ok or not mode.requires_position) else Idle()
+        self._collect_sequencer_events(t)
+        speed_ref = heading_ref = 0.0
+        if self._armed and isinstance(demand, Steer) and not decision.zero_throttle:
+            speed_ref = self.limiter.speed_ref(demand.speed_ref)
+            heading_ref = wrap_pi(demand.heading_ref) if math.isfinite(demand.heading_ref) else self.nav.psi
+            if not self._engaged:
+                self.autopilot.engage(self.nav, self.last_output.command if self.last_output else ZERO_COMMAND)
+                self._engaged = True
+            command = self.limiter.apply(self.autopilot.update(speed_ref, heading_ref, self.nav), dt)
+            self.autopilot.applied(command)
+            speed_tracked = self.autopilot.surge.reference
+        else:
+            speed_tracked = 0.0
+            self._engaged = False
+            command = self.limiter.apply(ZERO_COMMAND, dt)
+        g = demand.guidance if isinstance(demand, Steer) else None
+        if g is not None:
+            self._steered = g
+        seq = self.sequencer
+        out = VehicleOutput(
+            command=command, want_control=self._want_control, armed=self._armed, mode=self.mode,
+            mission_state=int(seq.state), mission_seq=seq.current, mission_total=seq.total,
+            failsafe=bool(self.failsafe.active), scenario_state=self._scenario_state(),
+            speed_ref=speed_ref, speed_tracked=speed_tracked, heading_ref=heading_ref,
+            xtrack=g.xtrack if g else 0.0, wp_dist=g.wp_dist if g else 0.0,
+            target_bearing=g.target_bearing if g else 0.0)
+        self.last_output = out
+        return out
+
+    def _collect_sequencer_events(self, t: float) -> None:
+        for event in self.sequencer.drain():
+            if isinstance(event, Reached):
+                self._events.append(ItemReached(event.seq))
+            elif isinstance(event, Text):
+                self._text(event.severity, event.text)
+            elif isinstance(event, SetHome):
+                if event.use_current:
+                    self.set_home(0.0, 0.0, use_current=True)
+                else:
+                    self.set_home(event.lat, event.lon, event.alt)
+            elif isinstance(event, Completed):
+                if self.mode == ModeNumber.AUTO:
+                    self.mission_done_behaviour(t, self.position, "Mission complete")

@@ -1,1 +1,0 @@
-"""Edges that read devices (serial ports) for the core; no logic beyond the I/O."""

@@ -1,1 +1,0 @@
-"""Logs the product writes: the signal log at the control rate (``signals``)."""

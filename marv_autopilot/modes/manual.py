@@ -1,7 +1,0 @@
-"""MANUAL: the operator rides; the autopilot commands nothing."""
-
-from marv_autopilot.modes.base import Mode, ModeNumber
-
-
-class Manual(Mode):
-    number = ModeNumber.MANUAL
