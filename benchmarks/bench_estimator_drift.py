@@ -46,13 +46,14 @@ def windows(duration: float) -> list[float]:
 def run_one(job: tuple[str, float, str | None, dict[str, str]]) -> dict:
     from marv_autopilot.tools.estimator_replay import Outage, run_segment
     from marv_autopilot.files.segments import load_segment
-    from marv_autopilot.core.model import THESIS_MODEL, VesselModel
+    from marv_autopilot.core.model import THESIS_MODEL
+    from marv_autopilot.files.modelfile import load_model
     from marv_autopilot.core.params import ParamStore
     path, start, model_file, extra = job
     params = ParamStore()
     for name, value in extra.items():
         params.set(name, value, persist=False)
-    model = VesselModel.load(model_file) if model_file else THESIS_MODEL
+    model = load_model(model_file) if model_file else THESIS_MODEL
     seg = load_segment(path)
     seg = seg.window(None, start + DURATION_S)
     t0 = time.process_time()

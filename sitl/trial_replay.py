@@ -23,6 +23,7 @@ import numpy as np
 
 from marv_autopilot.files.segments import REVERSE_DEADBAND_PCT, Segment
 from marv_autopilot.core.model import THESIS_MODEL, VesselModel
+from marv_autopilot.files.modelfile import load_model
 from sitl.actuators import SteeringActuator, ThrottleActuator
 from sitl.dynamics import VesselSim
 
@@ -214,7 +215,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from marv_autopilot.files.logs import load_log
     try:
-        model = VesselModel.load(args.model) if args.model else THESIS_MODEL
+        model = load_model(args.model) if args.model else THESIS_MODEL
         segment = load_log(args.segment, args.start, args.end)
         result = replay_segment(segment, model, steering=args.steering, dt=args.dt,
                                 engine_tau_s=args.engine_lag)

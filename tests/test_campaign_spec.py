@@ -191,7 +191,8 @@ def test_unreadable_missions_and_models_are_refused_before_any_run(tmp_path: Pat
 
 def test_a_model_file_is_a_factor_and_goes_to_marv_sitl_as_model(tmp_path: Path) -> None:
     from marv_autopilot.core.model import THESIS_MODEL
-    THESIS_MODEL.save(tmp_path / "m.yaml")
+    from marv_autopilot.files.modelfile import save_model
+    save_model(THESIS_MODEL, tmp_path / "m.yaml")
     spec = spec_of(BASE + "models: [thesis, m.yaml]\n", tmp_path / "c.yaml")
     runs = expand(spec)
     assert len(runs) == 48 and {r.model for r in runs} == {"thesis", "m.yaml"}

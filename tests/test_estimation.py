@@ -14,6 +14,7 @@ import pytest
 from marv_autopilot.wire import sbgecom as sbg
 from marv_autopilot.core.estimation.navigator import Navigator
 from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.files.modelfile import load_model
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import ActuatorCommand, NavSource
 from sitl.dynamics import VesselSim
@@ -299,8 +300,7 @@ def test_a_prediction_in_sub_steps_is_the_same_as_one_call_per_step(dt):
 def test_dead_reckoning_brakes_on_the_reverse_lever_as_the_models_bucket_does():
     """The fitted bucket slows a boat running ahead at 8 m/s in seconds; a model without one
     sees the jet idle, and the hull coasts."""
-    from marv_autopilot.core.model import VesselModel
-    fitted = VesselModel.load(FITTED)
+    fitted = load_model(FITTED)
     speeds = {}
     for name, model in (("bucket", fitted), ("none", fitted.with_(k_rev=0.0))):
         ekf = _turning_ekf(model)
@@ -316,8 +316,7 @@ def test_dead_reckoning_brakes_on_the_reverse_lever_as_the_models_bucket_does():
 def test_the_prediction_jacobian_is_the_derivative_of_the_prediction(model_file, imu, reverse):
     import numpy as np
 
-    from marv_autopilot.core.model import VesselModel
-    model = VesselModel.load(model_file) if model_file else THESIS_MODEL
+    model = load_model(model_file) if model_file else THESIS_MODEL
     cmd, dt = ActuatorCommand(45.0, 10.0, reverse_pct=reverse), 0.05
     ekf = _turning_ekf(model)
     ekf.kf.x[6:, 0] = (0.01, 0.05, 0.1, -0.05, -0.4)   # learnt biases, so their columns count

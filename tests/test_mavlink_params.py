@@ -5,6 +5,8 @@ from __future__ import annotations
 import pytest
 
 from marv_autopilot.core.params import PARAMETERS, ParamStore
+
+from marv_autopilot.files.storage import CheckedFile
 from mavlink.core import Sender
 from mavlink.dialect import mav
 from mavlink.params import ParamService
@@ -70,13 +72,13 @@ def test_unknown_names_and_indices_get_param_error():
 
 
 def test_set_stores_persists_and_echoes_value_and_type(tmp_path):
-    store = ParamStore(tmp_path / "params.json")
+    store = ParamStore(CheckedFile(tmp_path / "params.json"))
     service = ParamService(store)
     echo = msgs(service.handle(mav.MAVLink_param_set_message(1, 1, b"WP_SPEED", 3.5, REAL32), GCS, 0))
     assert (echo[0].param_id, echo[0].param_value, echo[0].param_type) == ("WP_SPEED", 3.5, REAL32)
     echo = msgs(service.handle(mav.MAVLink_param_set_message(1, 1, b"FS_GCS_ENABLE", 1.0, INT32), GCS, 0))
     assert (echo[0].param_value, echo[0].param_type) == (1.0, INT32)
-    reloaded = ParamStore(tmp_path / "params.json")
+    reloaded = ParamStore(CheckedFile(tmp_path / "params.json"))
     assert reloaded["WP_SPEED"] == 3.5 and reloaded["FS_GCS_ENABLE"] == 1
 
 

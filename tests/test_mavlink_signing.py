@@ -18,6 +18,8 @@ from pathlib import Path
 import pytest
 
 from marv_autopilot.core.params import ParamStore
+
+from marv_autopilot.files.storage import CheckedFile
 from mavlink.dialect import mav
 from mavlink.endpoint import MavlinkEndpoint
 from mavlink.links import LinkError
@@ -110,7 +112,7 @@ class Boat:
     def __init__(self, state: Path, urls: tuple[str, ...] = ("udpin:127.0.0.1:0",), key: bytes | None = None,
                  tlog: TlogWriter | None = None) -> None:
         self.state = state
-        self.params = ParamStore(state / "params.json")
+        self.params = ParamStore(CheckedFile(state / "params.json"))
         self.vehicle = stepped_vehicle(self.params)
         self.signing = Signing(state / STORE_NAME, key, self.params)
         self.endpoint = MavlinkEndpoint(list(urls), self.vehicle, self.params, signing=self.signing, tlog=tlog)

@@ -10,9 +10,10 @@ import pytest
 from marv_autopilot.commands.params import markdown_document
 from marv_autopilot.cli import main as marv
 from marv_autopilot.core.params import (
-    FLOAT, INT, PARAMETERS, ParamStore, definition, load_param_file, markdown_table, write_defaults_file,
+    FLOAT, INT, PARAMETERS, ParamStore, definition, markdown_table,
 )
-from marv_autopilot.files.storage import read_checked, write_checked
+from marv_autopilot.files.paramfile import load_param_file, write_defaults_file
+from marv_autopilot.files.storage import CheckedFile, read_checked, write_checked
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -126,10 +127,10 @@ def test_set_many_applies_all_or_nothing():
 
 def test_values_persist_across_a_restart(tmp_path):
     path = tmp_path / "params.json"
-    store = ParamStore(path)
+    store = ParamStore(CheckedFile(path))
     store.set("WP_RADIUS", 8.0)
     store.set("MARV_LOOP_HZ", 25)
-    restarted = ParamStore(path)
+    restarted = ParamStore(CheckedFile(path))
     assert (restarted["WP_RADIUS"], restarted["MARV_LOOP_HZ"]) == (8.0, 25.0)
     assert restarted["WP_SPEED"] == definition("WP_SPEED").default
     assert restarted.warnings == []
@@ -137,12 +138,12 @@ def test_values_persist_across_a_restart(tmp_path):
 
 def test_a_corrupt_file_falls_back_to_the_last_good_copy_with_a_warning(tmp_path):
     path = tmp_path / "params.json"
-    store = ParamStore(path)
+    store = ParamStore(CheckedFile(path))
     store.set("WP_RADIUS", 8.0)
     store.set("WP_RADIUS", 9.0)
     text = path.read_text()
     path.write_text(text.replace("9.0", "7.0"))  # a flipped bit in the value: checksum mismatch
-    restarted = ParamStore(path)
+    restarted = ParamStore(CheckedFile(path))
     assert restarted["WP_RADIUS"] == 8.0
     assert any("checksum mismatch; using the last good copy" in w for w in restarted.warnings)
 
@@ -150,7 +151,7 @@ def test_a_corrupt_file_falls_back_to_the_last_good_copy_with_a_warning(tmp_path
 def test_a_corrupt_file_without_a_good_copy_gives_defaults_with_a_warning(tmp_path):
     path = tmp_path / "params.json"
     path.write_text('{"sha256": "00", "da')
-    store = ParamStore(path)
+    store = ParamStore(CheckedFile(path))
     assert store.as_dict() == {p.name: p.default for p in PARAMETERS}
     assert any("no good copy, using defaults" in w for w in store.warnings)
 
@@ -158,7 +159,7 @@ def test_a_corrupt_file_without_a_good_copy_gives_defaults_with_a_warning(tmp_pa
 def test_stored_values_the_table_refuses_are_ignored_with_a_warning(tmp_path):
     path = tmp_path / "params.json"
     write_checked(path, {"WP_RADIUS": 5000.0, "GONE_PARAM": 1.0, "WP_SPEED": 4.0})
-    store = ParamStore(path)
+    store = ParamStore(CheckedFile(path))
     assert store["WP_RADIUS"] == definition("WP_RADIUS").default and store["WP_SPEED"] == 4.0
     assert any("WP_RADIUS: 5000 outside" in w for w in store.warnings)
     assert any("unknown parameter 'GONE_PARAM'" in w for w in store.warnings)
@@ -167,14 +168,14 @@ def test_stored_values_the_table_refuses_are_ignored_with_a_warning(tmp_path):
 def test_a_stored_file_that_is_not_a_table_gives_defaults_with_a_warning(tmp_path):
     path = tmp_path / "params.json"
     write_checked(path, [1, 2, 3])
-    store = ParamStore(path)
+    store = ParamStore(CheckedFile(path))
     assert store["WP_SPEED"] == definition("WP_SPEED").default
     assert any("not a parameter table" in w for w in store.warnings)
 
 
 def test_only_changed_values_are_stored_so_new_defaults_reach_old_stores(tmp_path):
     path = tmp_path / "params.json"
-    store = ParamStore(path)
+    store = ParamStore(CheckedFile(path))
     store.set("WP_RADIUS", 8.0)
     store.set("WP_SPEED", definition("WP_SPEED").default + 1)
     store.set("WP_SPEED", definition("WP_SPEED").default)

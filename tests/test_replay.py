@@ -11,6 +11,7 @@ import pytest
 
 from marv_autopilot.files.segments import Segment, load_segment
 from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.files.modelfile import save_model
 from sitl.dynamics import VesselSim
 from sitl.trial_replay import replay_segment
 from tests.support import SEA_TRIALS as _SEA, marv_command
@@ -104,7 +105,7 @@ def test_the_reverse_lever_drives_a_bucket_and_only_a_real_pull_engages_it() -> 
 @pytest.mark.slow
 def test_the_model_file_is_the_model_replayed(tmp_path) -> None:
     path = tmp_path / "fitted.yaml"
-    THESIS_MODEL.with_(thrust_model="linear", steering_bias_deg=2.5).save(path)
+    save_model(THESIS_MODEL.with_(thrust_model="linear", steering_bias_deg=2.5), path)
     segment = f"{SEA_TRIALS}/dev_0720_heading_test_auto.csv"
     fitted = json.loads(marv_replay(segment, "--json", "--model", str(path)).stdout)
     thesis = replay_segment(load_segment(segment))

@@ -23,6 +23,8 @@ import pytest
 from marv_autopilot.core.mission.items import MissionType
 from marv_autopilot.files.mission_store import MissionStore
 from marv_autopilot.core.params import ParamStore
+from marv_autopilot.files.storage import CheckedFile
+
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(90)]
 TRIALS = 50
 LAT0, LON0 = 576667000, 118333000
@@ -34,8 +36,9 @@ import sys
 from marv_autopilot.core.mission.items import MissionItem
 from marv_autopilot.files.mission_store import MissionStore
 from marv_autopilot.core.params import ParamStore
+from marv_autopilot.files.storage import CheckedFile
 state, k = sys.argv[1], int(sys.argv[2])
-params, store = ParamStore(state + "/params.json"), MissionStore(state + "/missions")
+params, store = ParamStore(CheckedFile(state + "/params.json")), MissionStore(state + "/missions")
 print("ready", flush=True)
 while True:
     k += 1
@@ -95,7 +98,7 @@ def test_fifty_kills_mid_write_leave_the_old_or_the_new_version_never_a_corrupt_
         p_ok = {p_done, (p_done if p_done > start else start) + 1}
         m_ok = {m_done, (m_done if m_done > start else start) + 1}
 
-        params = ParamStore(state / "params.json")            # the restart
+        params = ParamStore(CheckedFile(state / "params.json"))            # the restart
         missions = MissionStore(state / "missions")
         items = missions.load(MissionType.MISSION)
         assert not any("defaults" in w for w in params.warnings), params.warnings

@@ -12,6 +12,7 @@ from marv_autopilot.tools import sysid
 from marv_autopilot.commands import sysid as sysid_cmd
 from marv_autopilot.files.segments import Segment, load_segment
 from marv_autopilot.core.model import THESIS_MODEL, VesselModel
+from marv_autopilot.files.modelfile import load_model, save_model
 from sitl.trial_replay import prepare_inputs, replay_segment, simulate
 
 from tests.support import BAGS, SEA_TRIALS as _SEA
@@ -135,11 +136,11 @@ def test_the_turning_hull_slips_outward_and_the_integrated_law_is_the_models() -
 
 
 def _day_model(day: str) -> VesselModel:
-    return VesselModel.load(FITTED.replace(".yaml", f".{day}.yaml"))
+    return load_model(FITTED.replace(".yaml", f".{day}.yaml"))
 
 
 def test_the_shipped_fit_and_its_day_models_are_physical_and_share_one_hull() -> None:
-    mean = VesselModel.load(FITTED)
+    mean = load_model(FITTED)
     assert sysid.physical_problems(mean) == []
     for day in DAYS:
         model = _day_model(day)
@@ -175,7 +176,7 @@ def test_the_shipped_fit_halves_both_errors_on_the_held_out_fast_turns() -> None
     fitted = replay_segment(seg, _day_model("2021-06-23"))
     assert fitted["rms_u"] <= 0.5 * thesis["rms_u"]
     assert fitted["rms_r"] <= 0.5 * thesis["rms_r"]
-    mean = replay_segment(seg, VesselModel.load(FITTED))     # without the day's calibration: -67 %, -48 %
+    mean = replay_segment(seg, load_model(FITTED))     # without the day's calibration: -67 %, -48 %
     assert mean["rms_u"] <= 0.5 * thesis["rms_u"] and mean["rms_r"] <= 0.55 * thesis["rms_r"]
 
 
@@ -185,8 +186,8 @@ def test_the_shipped_bucket_halves_both_errors_on_the_held_out_braking_steps() -
     saw and scored with the day-free model: from 2.18 to 0.73 m/s RMS in surge, 9.9 to 4.1 deg/s."""
     seg = load_segment(f"{SEA_TRIALS}/dev_2022_throttle_steps_reverse.csv")
     thesis = replay_segment(seg, THESIS_MODEL)
-    fitted = replay_segment(seg, VesselModel.load(FITTED))
-    without_bucket = replay_segment(seg, VesselModel.load(FITTED).with_(k_rev=0.0))
+    fitted = replay_segment(seg, load_model(FITTED))
+    without_bucket = replay_segment(seg, load_model(FITTED).with_(k_rev=0.0))
     assert fitted["rms_u"] <= 0.5 * thesis["rms_u"] and fitted["rms_r"] <= 0.5 * thesis["rms_r"]
     assert without_bucket["rms_u"] > 0.8 * thesis["rms_u"]          # the braking is what was missing
 
@@ -205,7 +206,7 @@ def test_marv_sysid_fits_writes_a_model_file_and_prints_the_table(tmp_path, caps
                    "--check", f"{SEA_TRIALS}/dev_0623_accel_coast_1.csv"])
     text = capsys.readouterr().out
     assert code == 0
-    model = VesselModel.load(out)
+    model = load_model(out)
     assert model.k_ft != THESIS_MODEL.k_ft and model.d1 == THESIS_MODEL.d1
     rows = {line.split()[0]: line.split() for line in text.splitlines() if line.startswith("dev_")}
     assert rows["dev_0623_accel_coast_3"][1] == "fit" and rows["dev_0623_accel_coast_1"][1] == "check"
@@ -218,14 +219,14 @@ def test_marv_sysid_fits_writes_a_model_file_and_prints_the_table(tmp_path, caps
 @pytest.mark.slow
 def test_marv_sysid_fits_the_bucket_by_default_only_from_runs_that_use_it(tmp_path, capsys) -> None:
     hull = tmp_path / "hull.yaml"
-    VesselModel.load(FITTED).with_(k_rev=0.0).save(hull)
+    save_model(load_model(FITTED).with_(k_rev=0.0), hull)
     for run, fitted in (("dev_2022_reverse", True), ("dev_0623_accel_coast_1", False)):
         out = tmp_path / f"{run}.yaml"
         assert _sysid([f"{SEA_TRIALS}/{run}.csv", "--model", str(hull), "--out", str(out),
                        "--max-evals", "1", "--no-progress"]) == 0
         fitting = capsys.readouterr().err.splitlines()[0]
         assert ("k_rev" in fitting) is fitted and "d1" in fitting
-        assert (VesselModel.load(out).k_rev > 0.0) is fitted       # the fit starts the bucket inside its bounds
+        assert (load_model(out).k_rev > 0.0) is fitted       # the fit starts the bucket inside its bounds
 
 
 @pytest.mark.slow
@@ -234,7 +235,7 @@ def test_marv_sysid_reads_a_bag_window(tmp_path, capsys) -> None:
     assert _sysid([str(BAGS / "marv_2021_07_20_zcourse_auto"), "--start", "20", "--end", "40",
                    "--out", str(out), "--fit", "steering_bias_deg", "--window", "10", "--max-evals", "10",
                    "--no-progress"]) == 0
-    assert math.isfinite(VesselModel.load(out).steering_bias_deg)
+    assert math.isfinite(load_model(out).steering_bias_deg)
     assert "marv_2021_07_20_zcourse_auto" in capsys.readouterr().out
 
 
@@ -266,7 +267,7 @@ def test_marv_sysid_fits_the_projects_own_signal_log(tmp_path, capsys) -> None:
             log.write([float(seg[c][k]) for c in sources])
     out = tmp_path / "fit.yaml"
     assert _sysid([str(log_path), "--out", str(out), "--fit", "k_ft", "--window", "5", "--no-progress"]) == 0
-    assert VesselModel.load(out).k_ft == pytest.approx(0.3, rel=0.01)
+    assert load_model(out).k_ft == pytest.approx(0.3, rel=0.01)
     assert "signals" in capsys.readouterr().out
 
 
@@ -335,9 +336,9 @@ def test_marv_sysid_writes_one_model_per_day_with_per_day_parameters(tmp_path, c
                    "--out", str(out), "--fit", "k_ft,n_u", "--per-day", "k_ft", "--max-evals", "20",
                    "--no-progress"]) == 0
     text = capsys.readouterr().out
-    days = {d: VesselModel.load(tmp_path / f"fit.{d}.yaml") for d in ("2021-06-23", "2021-07-20")}
+    days = {d: load_model(tmp_path / f"fit.{d}.yaml") for d in ("2021-06-23", "2021-07-20")}
     assert days["2021-06-23"].k_ft != days["2021-07-20"].k_ft
-    assert days["2021-06-23"].n_u == days["2021-07-20"].n_u == VesselModel.load(out).n_u
+    assert days["2021-06-23"].n_u == days["2021-07-20"].n_u == load_model(out).n_u
     assert "2021-07-20: k_ft" in text
     row = next(line.split() for line in text.splitlines() if line.startswith("dev_0720_heading_test_auto"))
     seg = load_segment(f"{SEA_TRIALS}/dev_0720_heading_test_auto.csv")

@@ -15,8 +15,10 @@ from canbridge.sender import CommandSender
 from marv_autopilot import PRODUCT_NAME, __version__
 from marv_autopilot.app.stack import AutopilotStack
 from marv_autopilot.app.clock import RealTimeClock
-from marv_autopilot.core.model import THESIS_MODEL, VesselModel
+from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.files.modelfile import load_model
 from marv_autopilot.core.params import ParamStore
+from marv_autopilot.files.storage import CheckedFile
 from marv_autopilot.core.types import Severity
 DEFAULT_MAVLINK = ["udpout:127.0.0.1:14550", "udpin:0.0.0.0:14540"]
 
@@ -33,9 +35,9 @@ class BoatApp:
         from marv_autopilot.app.sbg_serial import SbgSerialReader
         self.bus = bus
         self.state_dir = state_dir
-        params = ParamStore(state_dir / "params.json" if state_dir else None)
+        params = ParamStore(CheckedFile(state_dir / "params.json") if state_dir else None)
         try:
-            model = VesselModel.load(model_file) if model_file else THESIS_MODEL
+            model = load_model(model_file) if model_file else THESIS_MODEL
         except (OSError, ValueError) as exc:
             raise BoatError(f"--model: {exc}") from None
         self.ins = None

@@ -24,8 +24,11 @@ from marv_autopilot.app.outputs import run_folder
 from marv_autopilot.app.clock import LockstepClock, RealTimeClock
 from marv_autopilot.core.geo import LocalFrame
 from marv_autopilot.core.mission.items import NAV_WAYPOINT, MissionType
-from marv_autopilot.core.model import THESIS_MODEL, VesselModel
-from marv_autopilot.core.params import ParamStore, load_param_file
+from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.files.modelfile import load_model
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.files.paramfile import load_param_file
+from marv_autopilot.files.storage import CheckedFile
 from marv_autopilot.core.mission.sequencer import MissionState, nav_order
 from marv_autopilot.files.resources import shipped_file
 DEFAULT_MISSION = shipped_file("missions/thesis_course.plan")
@@ -97,7 +100,7 @@ class Sitl:
         if opts.speedup < 0 or not math.isfinite(opts.speedup):
             raise SitlError(f"--speedup {opts.speedup}: must be 0 (lockstep) or positive")
         state = Path(opts.state_dir) if opts.state_dir else None
-        self.params = ParamStore(state / "params.json" if state else None)
+        self.params = ParamStore(CheckedFile(state / "params.json") if state else None)
         try:
             if opts.params_file:
                 self.params.set_many(load_param_file(opts.params_file))
@@ -105,7 +108,7 @@ class Sitl:
                 self.params.set(name, value)
         except KeyError as exc:
             raise SitlError(str(exc.args[0])) from None
-        self.model = VesselModel.load(opts.model_file) if opts.model_file else THESIS_MODEL
+        self.model = load_model(opts.model_file) if opts.model_file else THESIS_MODEL
         key = self._signing_key()
         mission_path = opts.mission or str(DEFAULT_MISSION)
         try:

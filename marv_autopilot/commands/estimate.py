@@ -24,13 +24,14 @@ def run(args: argparse.Namespace) -> int:
 
     from marv_autopilot.tools.estimator_replay import Outage, run_segment
     from marv_autopilot.files.logs import load_log
-    from marv_autopilot.core.model import THESIS_MODEL, VesselModel
+    from marv_autopilot.core.model import THESIS_MODEL
+    from marv_autopilot.files.modelfile import load_model
     from marv_autopilot.core.params import ParamStore
     try:
         outage = Outage.parse(args.gnss_outage) if args.gnss_outage else None
         if not 0.1 <= args.gnss_hz <= 100:
             raise ValueError(f"--gnss-hz {args.gnss_hz:g}: expected 0.1..100")
-        model = VesselModel.load(args.model) if args.model else THESIS_MODEL
+        model = load_model(args.model) if args.model else THESIS_MODEL
         params = ParamStore()
         for item in args.param:
             name, sep, value = item.partition("=")

@@ -54,7 +54,8 @@ def markdown_document() -> str:
 
 def run(args: argparse.Namespace) -> int:
     from marv_autopilot.app.outputs import OutputError, check_file
-    from marv_autopilot.core.params import INT, PARAMETERS, definition, load_param_file, write_defaults_file
+    from marv_autopilot.core.params import INT, PARAMETERS, definition
+    from marv_autopilot.files.paramfile import load_param_file, write_defaults_file
     from marv_autopilot.files.storage import atomic_write_text
     if args.action in ("write-defaults", "markdown") and args.path:
         try:

@@ -7,7 +7,7 @@ Each LOG is a sea-trial CSV, a ROS 2 bag folder or a MARV signal log (``load_log
 the fit replays each whole log open loop from its first logged state, the very figure ``marv
 replay`` reports, through the simulator (``sitl.trial_replay.simulate``); ``--objective windows`` fits
 restarted windows of ``--window`` s instead, ``both`` the two at once (see
-``marv_autopilot.tools.sysid``). The result is written with ``VesselModel.save``, which ``marv sitl
+``marv_autopilot.tools.sysid``). The result is written with ``files.modelfile.save_model``, which ``marv sitl
 --model FILE`` and the controller synthesis read; with ``--per-day`` each day's model is written
 too (FILE.<date>.yaml) and FILE holds the shared hull with the per-day parameters refitted as one
 value for all days. The table gives, per log, the open-loop scores of ``marv replay``
@@ -81,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
     from marv_autopilot.app.outputs import check_file
     from marv_autopilot.files.logs import load_log
     from marv_autopilot.core.model import THESIS_MODEL, VesselModel
+    from marv_autopilot.files.modelfile import load_model, save_model
     from sitl.trial_replay import prepare_inputs, replay_segment, reverse_input, simulate
 
     def uses_reverse(seg) -> bool:
@@ -94,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
         return fail("--max-evals must be >= 1")
     try:
         check_file(args.out, "--out")   # before the fit, not after it
-        base = VesselModel.load(args.model) if args.model else THESIS_MODEL
+        base = load_model(args.model) if args.model else THESIS_MODEL
         train = [load_log(p, args.start, args.end) for p in args.logs]
         names = sysid.check_names(args.fit or sysid.default_fit(any(uses_reverse(seg) for seg in train)))
         check = [load_log(p, args.start, args.end) for p in args.check]
@@ -172,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
     written: list[Path] = []
     try:   # the files first, so that the fit is kept whatever happens to the table
         for path, m in zip(targets, [model] + [m for day, m in models.items() if day]):
-            m.save(path)
+            save_model(m, path)
             written.append(path)
     except (OSError, KeyboardInterrupt) as exc:
         why = exc.strerror or exc if isinstance(exc, OSError) else "interrupted"

@@ -9,12 +9,9 @@ M nu_dot + C(nu) nu + D(nu) nu = tau, with M = M_RB + M_A and tau = [X, Y, N].
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, fields, replace
-from pathlib import Path
 
-import yaml
 
 from marv_autopilot.core.limits import clamp
 Vector3 = tuple[float, float, float]
@@ -255,23 +252,6 @@ class VesselModel:
         if not (isinstance(model.w_hump, (int, float)) and model.w_hump > 0):
             raise ValueError(f"w_hump must be a width > 0 m/s, got {model.w_hump!r}")
         return model
-
-    @classmethod
-    def load(cls, path: str | Path) -> "VesselModel":
-        """Read a model file (YAML or JSON; a top-level ``model:`` mapping is accepted too)."""
-        text = Path(path).read_text()
-        try:
-            data = json.loads(text) if str(path).endswith(".json") else yaml.safe_load(text)
-        except (json.JSONDecodeError, yaml.YAMLError) as exc:
-            raise ValueError(f"{path}: not a readable model file: {exc}") from exc
-        if not isinstance(data, dict):
-            raise ValueError(f"{path}: expected a mapping of model parameters")
-        data = data.get("model", data)
-        return cls.from_dict(data)
-
-    def save(self, path: str | Path) -> None:
-        from marv_autopilot.files.storage import atomic_write_text
-        atomic_write_text(Path(path), yaml.safe_dump({"model": self.to_dict()}, sort_keys=False))
 
 
 THESIS_MODEL = VesselModel()

@@ -11,10 +11,7 @@ from __future__ import annotations
 import math
 import weakref
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Callable, Iterable, Iterator
-
-from marv_autopilot.files.storage import read_checked_or_backup, write_checked
+from typing import Callable, Iterable, Iterator, Protocol
 
 INT = "int"
 FLOAT = "float"
@@ -197,27 +194,37 @@ class ParamView(dict):
             self.version += 1
 
 
-class ParamStore:
-    """Current values, range-checked sets, atomic persistence, and live views and listeners."""
+class Persistence(Protocol):
+    """Where a store keeps its values between runs (``files.storage.CheckedFile``: atomic, checksummed)."""
 
-    def __init__(self, path: Path | None = None) -> None:
+    def load(self) -> tuple[object | None, str | None]:
+        """The stored data (None if there is none) and a warning if it had to fall back."""
+
+    def save(self, data: object) -> None:
+        """Store ``data`` atomically."""
+
+
+class ParamStore:
+    """Current values, range-checked sets, persistence through ``store``, and live views and listeners."""
+
+    def __init__(self, store: Persistence | None = None) -> None:
         self._values = {p.name: p.default for p in PARAMETERS}
         self._listeners: list[Callable[[str, float], None]] = []
         self._views: list[weakref.ref[ParamView]] = []   # weak: a view lives as long as its reader
-        self.path = Path(path) if path else None
+        self.store = store
         self.warnings: list[str] = []
-        if self.path:
-            data, warning = read_checked_or_backup(self.path)
+        if store is not None:
+            data, warning = store.load()
             if warning:
                 self.warnings.append(warning)
             if data is not None and not isinstance(data, dict):
-                self.warnings.append(f"{self.path}: not a parameter table; using defaults")
+                self.warnings.append(f"{store}: not a parameter table; using defaults")
                 data = None
             for name, value in (data or {}).items():
                 try:
                     self._values[name] = definition(name).check(value)
                 except (KeyError, ValueError) as exc:
-                    self.warnings.append(f"{self.path}: ignored stored {exc.args[0]}")
+                    self.warnings.append(f"{store}: ignored stored {exc.args[0]}")
 
     def __getitem__(self, name: str) -> float:
         return self._values[name]
@@ -269,61 +276,11 @@ class ParamStore:
         return view
 
     def save(self) -> None:
-        if self.path:
-            changed = {n: v for n, v in self._values.items() if v != definition(n).default}
-            write_checked(self.path, changed)
+        if self.store is not None:
+            self.store.save({n: v for n, v in self._values.items() if v != definition(n).default})
 
     def as_dict(self) -> dict[str, float]:
         return dict(self._values)
-
-
-def load_param_file(path: str | Path) -> dict[str, float]:
-    """Read a parameter file as MAVProxy (``NAME VALUE``), Mission Planner (``NAME,VALUE``) and
-    QGC (``sysid compid NAME VALUE TYPE``) write them.
-
-    Every value is range-checked against the table; a bad file raises one ValueError listing
-    each bad line as ``path:line: reason`` so that all of them can be fixed in one go.
-    """
-    try:
-        text = Path(path).read_bytes().decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise ValueError(f"{path}: not a text file") from None
-    except OSError as exc:
-        raise ValueError(f"{path}: {exc.strerror}") from None
-    values: dict[str, float] = {}
-    errors: list[str] = []
-    for lineno, raw in enumerate(text.splitlines(), 1):
-        line = raw.split("#", 1)[0].strip()
-        if not line:
-            continue
-        parts = line.replace(",", " ").split()
-        try:
-            if len(parts) == 2:
-                name, value = parts
-            elif len(parts) == 5:
-                sysid, compid, name, value, type_ = parts
-                if not (sysid.isdigit() and compid.isdigit() and type_.isdigit() and 1 <= int(type_) <= 10):
-                    raise ValueError(f"expected 'sysid compid NAME VALUE TYPE' with integer ids and a "
-                                     f"MAV_PARAM_TYPE 1..10, got {raw.strip()!r}")
-            else:
-                raise ValueError(f"expected 'NAME VALUE' or 'sysid compid NAME VALUE TYPE', got {raw.strip()!r}")
-            values[name] = definition(name).check(value)
-        except (KeyError, ValueError) as exc:
-            errors.append(f"{path}:{lineno}: {exc.args[0]}")
-    if errors:
-        raise ValueError("\n".join(errors))
-    return values
-
-
-def write_defaults_file(path: str | Path) -> None:
-    """Write ``params/defaults.parm``: every parameter with its default and description."""
-    from marv_autopilot.files.storage import atomic_write_text
-    lines = ["# MARV Autopilot default parameters (generated from marv_autopilot/core/params.py)"]
-    for p in PARAMETERS:
-        value = int(p.default) if p.type == INT else p.default
-        lines.append(f"# {p.description} [{p.min:g}..{p.max:g}] {p.units}".rstrip())
-        lines.append(f"{p.name} {value}")
-    atomic_write_text(Path(path), "\n".join(lines) + "\n")
 
 
 def _plain(value: float) -> str:

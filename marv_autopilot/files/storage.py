@@ -128,3 +128,20 @@ def read_checked_or_backup(path: Path) -> tuple[object | None, str | None]:
             except CorruptStore:
                 pass
         return None, f"{exc}; no good copy, using defaults"
+
+
+class CheckedFile:
+    """One checksummed JSON file with its ``.bak``: what a store in the core persists through
+    (``ParamStore(CheckedFile(path))``), so that the core itself opens no file."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+
+    def __str__(self) -> str:
+        return str(self.path)
+
+    def load(self) -> tuple[object | None, str | None]:
+        return read_checked_or_backup(self.path)
+
+    def save(self, data: object) -> None:
+        write_checked(self.path, data)

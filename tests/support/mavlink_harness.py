@@ -23,6 +23,7 @@ mavutil.set_dialect("ardupilotmega")   # MAVLink 2 even if mavutil was imported 
 from marv_autopilot.files.mission_store import MissionStore  # noqa: E402
 from marv_autopilot.core.model import VesselModel  # noqa: E402
 from marv_autopilot.core.params import ParamStore  # noqa: E402
+from marv_autopilot.files.storage import CheckedFile
 from marv_autopilot.core.types import CommandSource, DbwStatus, NavState, UnitState  # noqa: E402
 from marv_autopilot.core.vehicle import Vehicle  # noqa: E402
 from mavlink.endpoint import MavlinkEndpoint  # noqa: E402
@@ -46,7 +47,7 @@ class VehicleHarness:
     def __init__(self, directory: Path, lat: float = HOME[0], lon: float = HOME[1], psi: float = 0.5,
                  extra_urls: list[str] | None = None, nav: bool = True) -> None:
         directory = Path(directory)
-        self.params = ParamStore(directory / "params.json")
+        self.params = ParamStore(CheckedFile(directory / "params.json"))
         self.store = MissionStore(directory / "missions")
         self.vehicle = Vehicle(self.params, VesselModel())
         self.endpoint = MavlinkEndpoint(["udpin:127.0.0.1:0"] + list(extra_urls or []), self.vehicle, self.params,

@@ -225,7 +225,7 @@ def _sea_states(value: object, where: str) -> tuple[SeaState, ...]:
 def _check_files(spec: CampaignSpec, where: str) -> None:
     """Open every mission and model once here, rather than have every run of a bad one fail."""
     from marv_autopilot.files.missions import load_mission
-    from marv_autopilot.core.model import VesselModel
+    from marv_autopilot.files.modelfile import load_model
     for i, m in enumerate(spec.missions):
         if not Path(spec.resolve(m)).is_file():
             raise _err(f"{where}: missions[{i}]", f"{m}: no such file")
@@ -239,7 +239,7 @@ def _check_files(spec: CampaignSpec, where: str) -> None:
         if not Path(spec.resolve(m)).is_file():
             raise _err(f"{where}: models[{i}]", f"{m}: no such file (use {BUILTIN_MODEL!r} for the built-in model)")
         try:
-            VesselModel.load(spec.resolve(m))
+            load_model(spec.resolve(m))
         except (ValueError, TypeError, KeyError) as exc:
             raise _err(f"{where}: models[{i}]", str(exc)) from None
 
