@@ -23,6 +23,7 @@ from marv_autopilot.tools.campaign.design import expand, sitl_options
 from marv_autopilot.tools.campaign.execute import execute, run_campaign
 from marv_autopilot.tools.campaign.results import ResultsTable, columns_for
 from marv_autopilot.tools.campaign.spec import parse_spec
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

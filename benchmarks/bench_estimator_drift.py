@@ -74,6 +74,7 @@ def main() -> int:
     extra = dict(p.split("=", 1) for p in args.param)
 
     from marv_autopilot.files.segments import load_segment
+
     jobs = []
     for path in sorted(segments_dir().glob("*.csv")):
         if args.only and args.only not in path.name:

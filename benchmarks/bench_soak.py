@@ -23,6 +23,7 @@ from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
 from marv_autopilot.core.mission.items import DO_JUMP, NAV_WAYPOINT, MissionItem
 from marv_autopilot.core.modes import ModeNumber
 from marv_autopilot.core.mission.sequencer import MissionState
+
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = os.sysconf("SC_PAGE_SIZE")
 CAN_ANOMALIES = ("unknown_id", "wrong_dlc", "undecodable", "bad_value", "recv_error", "error_frame",

@@ -17,6 +17,7 @@ from typing import Callable
 import can
 
 from marv_autopilot.wire import dbc as codec
+
 ZERO_PAYLOAD = codec.encode_steering(0.0, 0.0, 0.0)
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from marv_autopilot.files.background import BackgroundWriter
+
 QUEUE_PACKETS = 20000
 
 

@@ -13,6 +13,7 @@ from collections import deque
 from itertools import islice
 
 from marv_autopilot.core.limits import clamp
+
 NCU_LOOP_S = 0.017
 """NCU main loop: one velocity command to the stepper driver per pass."""
 NCU_SAMPLES_PER_LOOP = 5

@@ -214,6 +214,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from marv_autopilot.files.logs import load_log
+
     try:
         model = load_model(args.model) if args.model else THESIS_MODEL
         segment = load_log(args.segment, args.start, args.end)

@@ -10,7 +10,8 @@ from marv_autopilot.core.mission.items import FENCE_CIRCLE_INCLUSION, FRAME_GLOB
 from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import CommandSource, DbwStatus, NavState, UnitState
-from marv_autopilot.core.vehicle import StatusText, Vehicle
+from marv_autopilot.core.events import StatusText
+from marv_autopilot.core.vehicle import Vehicle
 
 HOME = (57.7, 11.65)
 UNITS = ("RCU", "PDU", "TCU", "NCU", "UCU", "OCU")

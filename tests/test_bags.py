@@ -14,6 +14,7 @@ from marv_autopilot.files.bags import BagError, load_bag
 from marv_autopilot.files.logs import load_log
 from marv_autopilot.files.segments import load_segment
 from sitl import trial_replay as replay
+
 from tests.support import BAGS as _BAGS, SEA_TRIALS as _SEA
 
 pytestmark = pytest.mark.slow

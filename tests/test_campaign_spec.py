@@ -13,6 +13,7 @@ from marv_autopilot.tools.campaign.design import command_line, expand, sitl_opti
 from marv_autopilot.tools.campaign.results import ResultsError, ResultsTable, columns_for, read_results, row_for
 from marv_autopilot.tools.campaign.spec import CampaignSpecError, parse_spec
 from marv_autopilot.tools.campaign.summary import summarise
+
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = ROOT / "missions" / "trekant.plan"
 

@@ -13,6 +13,8 @@ from canbridge.bus import open_bus
 from canbridge.sender import CommandSender
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import ActuatorCommand
+
+
 @pytest.fixture
 def buses():
     channel = f"sender-{uuid.uuid4().hex}"

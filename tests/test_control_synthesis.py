@@ -8,6 +8,7 @@ from marv_autopilot.core.control import Autopilot, BOAT_HEADING_GAINS, BOAT_SURG
 from marv_autopilot.core.control.synthesis import heading_gains, heading_plant, surge_gains, surge_plant
 from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.core.params import ParamStore
+
 QU, RU = (300.0, 1000.0), 1.0
 QH, RH = (200.0, 1.0, 1.0), 100.0
 

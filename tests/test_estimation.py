@@ -190,6 +190,7 @@ def test_marv_estimate_refuses_a_malformed_outage_with_a_clear_error():
 def test_a_segment_whose_own_ins_degrades_is_handled_like_the_real_thing():
     from marv_autopilot.tools.estimator_replay import run_segment
     from marv_autopilot.files.segments import load_segment
+
     seg = load_segment(SEGMENTS / "dev_0720_heading_test_auto.csv")
     t = seg.t
     seg.columns["hvp_status"] = seg["hvp_status"].copy()
@@ -203,6 +204,7 @@ def test_a_segment_whose_own_ins_degrades_is_handled_like_the_real_thing():
 
 def test_outage_windows_are_validated():
     from marv_autopilot.tools.estimator_replay import Outage
+
     assert Outage.parse("40:30") == Outage(40.0, 30.0)
     for bad in ("40", "40:-1", "nan:3", "a:b"):
         with pytest.raises(ValueError, match="outage"):
@@ -262,6 +264,7 @@ def test_a_30_s_gnss_outage_at_8_m_s_drifts_under_10_m_with_either_model_and_wit
 
 def _turning_ekf(model):
     from marv_autopilot.core.estimation.ekf import FallbackEkf
+
     ekf = FallbackEkf(model)
     ekf.initialise(0.0, 0.0, 0.3, 8.0, -1.0, 0.3)
     return ekf

@@ -4,6 +4,7 @@ import pytest
 
 from marv_autopilot.core.failsafe import Action, FailsafeManager, Inputs
 from marv_autopilot.core.params import ParamStore
+
 DT = 0.02
 OK = Inputs(controlling=True, position_ok=True, needs_position=True)
 

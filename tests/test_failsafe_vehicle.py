@@ -14,7 +14,8 @@ from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.core.modes import ModeNumber
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import ActuatorCommand, CommandSource, DbwStatus, NavState, UnitState
-from marv_autopilot.core.vehicle import StatusText, Vehicle
+from marv_autopilot.core.events import StatusText
+from marv_autopilot.core.vehicle import Vehicle
 from mavlink.heartbeat import system_status
 
 HOME = (57.7, 11.65)

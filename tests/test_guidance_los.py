@@ -8,6 +8,7 @@ from marv_autopilot.core.guidance import ILOS, LOS, THESIS, Guidance, LosGuidanc
 from marv_autopilot.core.guidance.los import INNER
 from marv_autopilot.core.guidance.base import Adaptation, Leg, cross_track
 from marv_autopilot.core.params import ParamStore
+
 A = Adaptation(u_min=3.0, delta_t=1.0, s_r=1.5, v_diff=math.radians(5.0))
 LA, TURN = 20.0, math.radians(15.0)
 

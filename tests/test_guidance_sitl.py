@@ -7,6 +7,7 @@ import pytest
 
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
 from marv_autopilot.core.geo import LocalFrame
+
 pytestmark = pytest.mark.slow
 
 HOME = (57.70, 11.65)

@@ -8,6 +8,7 @@ from marv_autopilot.core.guidance import Guidance, ThesisGuidance
 from marv_autopilot.core.guidance.base import (Adaptation, Leg, bridge_angle, change_radius, heading_error,
                                           heading_error_speed, turn_reduction)
 from marv_autopilot.core.params import ParamStore
+
 A = Adaptation(u_min=3.0, delta_t=1.0, s_r=1.5, v_diff=math.radians(5.0))
 
 

@@ -7,6 +7,8 @@ import pytest
 from marv_autopilot.core.limits import Limiter, clamp
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import ActuatorCommand
+
+
 @pytest.fixture
 def lim():
     return Limiter(ParamStore())

@@ -8,7 +8,8 @@ import pytest
 
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.params import ParamStore
-from marv_autopilot.core.vehicle import StatusText, Vehicle
+from marv_autopilot.core.events import StatusText
+from marv_autopilot.core.vehicle import Vehicle
 from mavlink.commands import CommandService
 from mavlink.core import Sender
 from mavlink.dialect import mav

@@ -475,6 +475,7 @@ def test_a_missing_or_empty_key_file_is_refused_clearly(tmp_path, capsys, comman
 def test_a_sitl_run_with_a_key_file_counts_what_it_rejected_in_its_signal_log(tmp_path):
     from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
     from marv_autopilot.files.signals import read_signal_log
+
     (tmp_path / "key").write_text(KEY.hex())
     probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     probe.bind(("127.0.0.1", 0))

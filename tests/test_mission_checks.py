@@ -19,7 +19,7 @@ from marv_autopilot.core.mission.checks import NOTHING_TO_SAIL, check_distances
 from marv_autopilot.files.missions import (MissionFileError, MissionPlan, check_plan, format_plan, load_mission, parse_plan,
                                          save_mission)
 from marv_autopilot.core.params import definition
-from marv_autopilot.core.vehicle import StatusText
+from marv_autopilot.core.events import StatusText
 from mavlink.commands import CommandService
 from mavlink.core import Sender
 from mavlink.dialect import mav

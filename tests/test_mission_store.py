@@ -11,6 +11,7 @@ import pytest
 from marv_autopilot.core.mission import items as m
 from marv_autopilot.files.mission_store import MissionStore
 from marv_autopilot.files.missions import load_mission
+
 ROOT = Path(__file__).resolve().parents[1]
 THESIS = load_mission(ROOT / "missions" / "thesis_course.plan").items
 OCKERO = load_mission(ROOT / "missions" / "ockero.plan").items
@@ -125,6 +126,7 @@ def test_both_copies_damaged_loads_nothing_and_says_so(tmp_path):
 
 def test_an_intact_file_holding_an_invalid_mission_falls_back_to_the_last_good_copy(tmp_path):
     from marv_autopilot.files.storage import write_checked
+
     store, path = _two_saves(tmp_path)
     doc = json.loads(path.read_text())["data"]
     doc["items"][1]["command"] = 22  # hand-edited: NAV_TAKEOFF, which a boat refuses

@@ -10,6 +10,7 @@ from marv_autopilot.core.modes import Idle, LoiterBehaviour, ModeNumber, Steer, 
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import DbwStatus, NavState
 from marv_autopilot.core.vehicle import Vehicle
+
 MANUAL, HOLD, LOITER, AUTO, RTL, GUIDED, INITIALISING = (
     ModeNumber.MANUAL, ModeNumber.HOLD, ModeNumber.LOITER, ModeNumber.AUTO, ModeNumber.RTL, ModeNumber.GUIDED,
     ModeNumber.INITIALISING)

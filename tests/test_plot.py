@@ -12,6 +12,7 @@ from marv_autopilot.files.signals import SignalLog
 from marv_autopilot.core.mission.items import change_speed, home_item, waypoint
 from marv_autopilot.files.missions import MissionPlan, save_mission
 from marv_autopilot.tools.plots import waypoints_from_mission
+
 from tests.support import BAGS, SEA_TRIALS as _SEA
 
 SEA_TRIALS = str(_SEA)
@@ -64,6 +65,7 @@ def test_a_signal_log_with_a_mission_gives_all_five_figures(tmp_path, capsys) ->
 
 def test_mission_waypoints_are_placed_in_local_ned_about_the_reference(tmp_path) -> None:
     from marv_autopilot.files.missions import load_mission
+
     mission = tmp_path / "course.waypoints"
     _mission(mission)
     wps = waypoints_from_mission(load_mission(mission), REF)

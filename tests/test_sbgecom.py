@@ -10,6 +10,7 @@ import struct
 import pytest
 
 from marv_autopilot.wire import sbgecom as sbg
+
 VECTORS = {
     "info": "FF5A0410000079F733",
     "euler": "FF5A0600200040420F00CDCCCC3DCDCC4CBDDB0FC93F0AD7233C0AD7233C0AD7A33CF42D0008D95B33",

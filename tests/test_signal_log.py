@@ -15,6 +15,7 @@ from marv_autopilot.files.signals import MAGIC, SignalLog, marker_intervals, rea
 from marv_autopilot.core.model import THESIS_MODEL
 from sitl.dynamics import VesselSim
 from sitl.trial_replay import replay_segment
+
 COLUMNS = ["t", "true_north", "true_east", "true_psi", "true_u", "true_v", "true_r",
            "north", "east", "psi", "u", "v", "r", "nav_source", "throttle_cmd_pct", "throttle_actual_pct",
            "steering_cmd_deg", "steering_actual_deg", "mode", "armed", "mission_seq", "failsafe",

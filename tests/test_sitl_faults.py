@@ -23,7 +23,7 @@ from marv_autopilot.core.mission.items import (FENCE_POLYGON_INCLUSION, FRAME_GL
                                     waypoint)
 from marv_autopilot.core.modes import ModeNumber
 from marv_autopilot.core.types import NavSource
-from marv_autopilot.core.vehicle import ItemReached, StatusText
+from marv_autopilot.core.events import ItemReached, StatusText
 from sitl.dbw import UnitMode
 from sitl.ins import Fault
 from sitl.operator import parse_event

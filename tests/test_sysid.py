@@ -256,6 +256,7 @@ def test_marv_sysid_refuses_bad_input_clearly(tmp_path, capsys) -> None:
 
 def test_marv_sysid_fits_the_projects_own_signal_log(tmp_path, capsys) -> None:
     from marv_autopilot.files.signals import SignalLog
+
     truth = THESIS_MODEL.with_(k_ft=0.3)
     seg = _synthetic("dev_0623_accel_coast_1", truth, None)
     log_path = tmp_path / "signals.csv"

@@ -20,7 +20,8 @@ from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.core.modes import ModeNumber
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import CommandSource, DbwStatus, NavState, ScenarioState, UnitState
-from marv_autopilot.core.vehicle import ArmedChanged, ItemReached, ModeChanged, StatusText, Vehicle
+from marv_autopilot.core.events import ArmedChanged, ItemReached, ModeChanged, StatusText
+from marv_autopilot.core.vehicle import Vehicle
 from sitl.dynamics import VesselSim
 
 HOME = (57.7, 11.65)

@@ -20,6 +20,7 @@ from marv_autopilot.files.modelfile import load_model
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.files.storage import CheckedFile
 from marv_autopilot.core.types import Severity
+
 DEFAULT_MAVLINK = ["udpout:127.0.0.1:14550", "udpin:0.0.0.0:14540"]
 
 
@@ -33,6 +34,7 @@ class BoatApp:
                  model_file: str | None = None, ins_stream=None, log_dir: Path | None = None,
                  signing_key: bytes | None = None) -> None:
         from marv_autopilot.app.sbg_serial import SbgSerialReader
+
         self.bus = bus
         self.state_dir = state_dir
         params = ParamStore(CheckedFile(state_dir / "params.json") if state_dir else None)

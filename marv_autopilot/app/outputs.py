@@ -14,6 +14,8 @@ import tempfile
 from pathlib import Path
 
 from marv_autopilot.files.runs import new_run_folder
+
+
 class OutputError(ValueError):
     """An output path cannot be written; the message names it and says why."""
 

@@ -31,6 +31,7 @@ from marv_autopilot.files.paramfile import load_param_file
 from marv_autopilot.files.storage import CheckedFile
 from marv_autopilot.core.mission.sequencer import MissionState, nav_order
 from marv_autopilot.files.resources import shipped_file
+
 DEFAULT_MISSION = shipped_file("missions/thesis_course.plan")
 SIM_DT = 0.01          # dynamics and DbW units at 100 Hz
 WALL_LIMIT_FAILURE = "wall time limit"   # how a report says SitlOptions.wall_limit_s stopped the run
@@ -191,6 +192,7 @@ class Sitl:
         """Refuse what the vehicle would (nothing to sail in AUTO, legs past MARV_LEG_MAX); the warnings."""
         from marv_autopilot.files.missions import check_plan
         from marv_autopilot.core.mission.checks import NOTHING_TO_SAIL
+
         if skip:   # the stored mission flies, checked by the vehicle as it loads
             return []
         findings = check_plan(self.plan, self.params["MARV_LEG_WARN"], self.params["MARV_LEG_MAX"])
@@ -210,6 +212,7 @@ class Sitl:
     def _initial_heading(self) -> float:
         """Face the first waypoint, as the boat did when the operator handed over."""
         from marv_autopilot.core.geo import LocalFrame
+
         ref = self.plan.reference or self.plan.home[:2]
         for item in self.plan.items[1:]:
             if item.command == NAV_WAYPOINT:

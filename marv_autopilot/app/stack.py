@@ -22,7 +22,8 @@ from marv_autopilot.files.mission_store import MissionStore
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import Severity
-from marv_autopilot.core.vehicle import StatusText, Vehicle, VehicleOutput
+from marv_autopilot.core.events import StatusText, VehicleOutput
+from marv_autopilot.core.vehicle import Vehicle
 
 
 SIGNAL_COLUMNS = (

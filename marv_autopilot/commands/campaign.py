@@ -31,6 +31,7 @@ def _rerun(spec: object, runs: list, run_id: str, report_path: str | None) -> in
     from marv_autopilot.tools.campaign.execute import execute
     from marv_autopilot.tools.campaign.results import OK
     from marv_autopilot.files.storage import atomic_write_text
+
     match = [r for r in runs if r.run_id == run_id]
     if not match:
         return _fail(f"{spec.path}: no run {run_id!r} in this campaign (marv campaign {spec.path} --list)")
@@ -83,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
     from marv_autopilot.tools.campaign.spec import CampaignSpecError, load_spec
     from marv_autopilot.tools.campaign.summary import PLOT_FILE, write_summary
     from marv_autopilot.files.storage import atomic_write_text
+
     if args.workers is not None and args.workers < 1:
         return _fail(f"--workers {args.workers}: must be at least 1")
     try:
@@ -131,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
             from tqdm import tqdm
 
             from marv_autopilot.tools.campaign.execute import run_campaign
+
             try:
                 client, cluster = _start_client(args)
             except OSError as exc:

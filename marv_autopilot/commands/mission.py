@@ -64,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
     from marv_autopilot.files.missions import (MissionFileError, check_plan, check_reference, describe, load_mission,
                                              save_mission)
     from marv_autopilot.core.params import definition
+
     try:
         if args.ref is not None:
             check_reference(args.ref, "--ref")

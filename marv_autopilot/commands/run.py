@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from marv_autopilot.commands.sitl import SIGNING_KEY_HELP
+
 DEFAULT_REF = "57.725028,11.649762"   # the reference the boat's ACU used (Öckerö)
 
 

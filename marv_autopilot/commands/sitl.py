@@ -28,6 +28,7 @@ def write_report(report: dict, path: str, who: str) -> bool:
     """Write the report atomically; if that fails (a full disk) say so in one line and print it
     on stdout instead, so the result of the run is not lost."""
     from marv_autopilot.files.storage import atomic_write_text
+
     text = json.dumps(report, indent=2) + "\n"
     try:
         atomic_write_text(Path(path), text)

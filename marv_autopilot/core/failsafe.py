@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from typing import Mapping
 
 from marv_autopilot.core.types import Severity
+
 PRIORITY = ("LOOP", "DBW", "EKF", "FENCE", "GCS")
 LOOP_RECOVER_S = 1.0      # the loop must keep time this long before LOOP clears
 LOOP_MIN_PERIODS = 1.5    # a gap is never shorter than this many control periods

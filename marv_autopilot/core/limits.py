@@ -13,6 +13,8 @@ import math
 
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import ActuatorCommand
+
+
 def _finite(x: float) -> bool:
     return isinstance(x, (int, float)) and math.isfinite(x)
 

@@ -12,8 +12,9 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, fields, replace
 
-
 from marv_autopilot.core.limits import clamp
+
+
 Vector3 = tuple[float, float, float]
 """[X, Y, N] or (u, v, r): the plain floats the hot paths use instead of 3-element arrays."""
 

@@ -21,15 +21,17 @@ every command, a failsafe's zero throttle included, leaves through ``limits.Limi
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 from marv_autopilot.core import arming
 from marv_autopilot.core.control import Autopilot
 from marv_autopilot.core.failsafe import Action, Decision, FailsafeManager, Inputs
+from marv_autopilot.core.events import (ACCEPTED, ArmedChanged, Event, HomeChanged, ItemReached, MissionChanged, ModeChanged,
+                                        NavStatus, Result, StatusText, Takeover, VehicleOutput)
 from marv_autopilot.core.fence import Fence, FenceError
 from marv_autopilot.core.geo import LocalFrame, wrap_pi
 from marv_autopilot.core.guidance import Guidance
 from marv_autopilot.core.guidance.base import GuidanceOutput, Point
+from marv_autopilot.core.interlock import DbwInterlock
 from marv_autopilot.core.limits import Limiter, clamp
 from marv_autopilot.core.mission.items import RALLY_POINT, MissionItem, MissionType, position_problem, validate_mission
 from marv_autopilot.core.mission.checks import Finding, check_distances, check_for_auto
@@ -37,100 +39,7 @@ from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.modes import Idle, ModeNumber, Steer, make_modes
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.mission.sequencer import Completed, MissionState, Reached, Sequencer, SetHome, Text
-from marv_autopilot.core.types import (WP_NAV_SCENARIO, ZERO_COMMAND, ActuatorCommand, CommandSource, DbwStatus, NavState,
-                                  ScenarioState, Severity)
-
-
-ARM_WAIT_S = 30.0            # the ACU's handler gave up waiting for 12 V Auto after 30 s
-CONTROL_UNITS = arming.CONTROL_UNITS
-
-
-# --- results and events ------------------------------------------------------------------
-@dataclass(frozen=True, slots=True)
-class Result:
-    """Outcome of a request; ``code`` is a MAV_RESULT name."""
-
-    code: str
-    reason: str = ""
-
-    @property
-    def ok(self) -> bool:
-        return self.code == "ACCEPTED"
-
-
-ACCEPTED = Result("ACCEPTED")
-
-
-@dataclass(frozen=True, slots=True)
-class StatusText:
-    severity: int
-    text: str
-
-
-@dataclass(frozen=True, slots=True)
-class ItemReached:
-    seq: int
-
-
-@dataclass(frozen=True, slots=True)
-class ModeChanged:
-    mode: int
-
-
-@dataclass(frozen=True, slots=True)
-class ArmedChanged:
-    armed: bool
-
-
-@dataclass(frozen=True, slots=True)
-class Takeover:
-    """The operator took the boat back (12 V Auto off); ``cause`` says whether a DbW failure forced it."""
-
-    cause: str
-
-
-@dataclass(frozen=True, slots=True)
-class MissionChanged:
-    mission_type: int
-
-
-@dataclass(frozen=True, slots=True)
-class HomeChanged:
-    lat: float
-    lon: float
-    alt: float
-
-
-Event = StatusText | ItemReached | ModeChanged | ArmedChanged | Takeover | MissionChanged | HomeChanged
-
-
-@dataclass(frozen=True, slots=True)
-class NavStatus:
-    """What NAV_CONTROLLER_OUTPUT shows (degrees, metres)."""
-
-    nav_bearing: float = 0.0
-    target_bearing: float = 0.0
-    wp_dist: float = 0.0
-    xtrack: float = 0.0
-
-
-@dataclass(slots=True)
-class VehicleOutput:
-    command: ActuatorCommand
-    want_control: bool
-    armed: bool
-    mode: int
-    mission_state: int
-    mission_seq: int
-    mission_total: int
-    failsafe: bool
-    scenario_state: int
-    speed_ref: float = 0.0       # the guidance's demand, after the speed limit
-    speed_tracked: float = 0.0   # the shaped reference the surge controller tracks
-    heading_ref: float = 0.0     # rad
-    xtrack: float = 0.0
-    wp_dist: float = 0.0
-    target_bearing: float = 0.0  # rad
+from marv_autopilot.core.types import WP_NAV_SCENARIO, ZERO_COMMAND, DbwStatus, NavState, Severity
 
 
 def _valid_position(lat: float, lon: float) -> bool:
@@ -164,15 +73,9 @@ class Vehicle:
         self.fence = Fence()
         self.guided_target_fresh = False
         self._events: list[Event] = []
-        self._want_control = False
-        self._arm_requested_at: float | None = None
-        self._soft_disarmed = False
+        self.interlock = DbwInterlock()
         self._armed = False
         self._engaged = False          # regulators running
-        self._had_auto = False
-        self._dbw_units: dict | None = None   # the unit states and bus the last problems were found for
-        self._dbw_bus_ok: bool | None = None
-        self._dbw_found: tuple[str, ...] = ()
         self._t: float | None = None
         self._home_ned: tuple = (None, None)   # ((home, frame), home in that frame)
         if home is not None:
@@ -316,20 +219,12 @@ class Vehicle:
                 for text in failures:
                     self._text(Severity.CRITICAL, text)
                 return Result("FAILED", failures[0])
-        self._soft_disarmed = False
-        if not self._want_control:
-            self._want_control = True
-            self._arm_requested_at = t
+        if self.interlock.request(t):
             self._text(Severity.INFO, "Arming: engage 12 V Auto")
         return ACCEPTED
 
     def _disarm(self, t: float, text: str) -> Result:
-        if self.dbw.auto_12v and self._want_control:
-            self._soft_disarmed = True   # keep commanding zero: the PDU must not time out
-        else:
-            self._want_control = False
-            self._soft_disarmed = False
-        self._arm_requested_at = None
+        self.interlock.release(self.dbw.auto_12v)
         self._set_armed(False, text)
         self.sequencer.pause()
         return ACCEPTED
@@ -521,42 +416,28 @@ class Vehicle:
             self._disarm(t, "OCU reset: disarmed")
 
     def _interlock(self, t: float, dbw: DbwStatus) -> None:
-        sources = dbw.sources
-        latched = dbw.auto_12v
-        for name in CONTROL_UNITS:
-            latched = latched and sources.get(name) == CommandSource.ACU
-        if self._had_auto and not dbw.auto_12v and self._want_control:
-            self._want_control = False
-            self._soft_disarmed = False
+        step = self.interlock.update(t, dbw, self._armed)
+        if step.took_over:
             self._set_armed(False)
             self.sequencer.pause()
             self._set_mode(ModeNumber.MANUAL, t)
             cause = "PDU after DbW failure" if "DBW" in self.failsafe.active else "Operator takeover"
             self._events.append(Takeover(cause))
             self._text(Severity.WARNING, f"{cause}: 12 V Auto off, MANUAL")
-        self._had_auto = dbw.auto_12v
-        if self._want_control and not dbw.auto_12v and self._arm_requested_at is not None \
-                and t - self._arm_requested_at > ARM_WAIT_S:
-            self._want_control = False
-            self._arm_requested_at = None
+        if step.timed_out:
             self._text(Severity.WARNING, "Arming timed out: 12 V Auto not engaged")
-        if self._armed and not latched and self._want_control and not self._soft_disarmed:
-            # NCU/TCU dropped the ACU (12 V Auto falling, a unit error): never re-arm on our own
-            self._soft_disarmed = True
+        if step.released:
             self.sequencer.pause()
             self._text(Severity.WARNING, "Disarmed: NCU/TCU released the ACU")
-        armed = self._want_control and latched and not self._soft_disarmed
-        if armed:
-            self._arm_requested_at = None
-        self._set_armed(armed, "Armed: 12 V Auto with the ACU in control" if armed else "Disarmed")
+        self._set_armed(step.armed, "Armed: 12 V Auto with the ACU in control" if step.armed else "Disarmed")
 
     def _failsafes(self, t: float, position_ok: bool) -> Decision:
         """Ask the failsafe manager and apply its action (it never acts once the operator has taken over)."""
-        controlling = self._armed or self._want_control
+        controlling = self._armed or self.interlock.want_control
         decision = self.failsafe.update(t, Inputs(
             controlling=controlling, position_ok=position_ok,
             needs_position=self.mode != ModeNumber.INITIALISING and self.modes[self.mode].requires_position,
-            in_auto=self.mode == ModeNumber.AUTO, dbw_problems=self._dbw_problems(self.dbw),
+            in_auto=self.mode == ModeNumber.AUTO, dbw_problems=self.interlock.problems(self.dbw),
             fence_breach=self.fence_breach()))
         for severity, text in decision.texts:
             self._text(severity, text)
@@ -572,22 +453,10 @@ class Vehicle:
             self._disarm(t, "Navigation lost: disarmed")
         return decision
 
-    def _dbw_problems(self, dbw: DbwStatus) -> tuple[str, ...]:
-        """``arming.dbw_problems``, worked out again only when the unit states or the bus change
-        (they change a few times a run; the failsafes ask every tick)."""
-        if dbw.units != self._dbw_units or dbw.bus_ok != self._dbw_bus_ok:
-            self._dbw_units, self._dbw_bus_ok = dict(dbw.units), dbw.bus_ok
-            self._dbw_found = tuple(arming.dbw_problems(dbw))
-        return self._dbw_found
-
     def _failsafe_hold(self, t: float) -> None:
         if self.mode not in (ModeNumber.HOLD, ModeNumber.MANUAL, ModeNumber.INITIALISING):
             self.sequencer.pause()
             self._set_mode(ModeNumber.HOLD, t)
-
-    def _scenario_state(self) -> ScenarioState:
-        finished = self._soft_disarmed or self.sequencer.state == MissionState.COMPLETE
-        return ScenarioState.of(self._want_control, self._armed, bool(self.failsafe.active), finished)
 
     def step(self, t: float, nav: NavState | None, dbw: DbwStatus) -> VehicleOutput:
         """One control tick: read the state, run the mode, control, limit, report."""
@@ -623,9 +492,11 @@ class Vehicle:
             self._steered = g
         seq = self.sequencer
         out = VehicleOutput(
-            command=command, want_control=self._want_control, armed=self._armed, mode=self.mode,
+            command=command, want_control=self.interlock.want_control, armed=self._armed, mode=self.mode,
             mission_state=int(seq.state), mission_seq=seq.current, mission_total=seq.total,
-            failsafe=bool(self.failsafe.active), scenario_state=self._scenario_state(),
+            failsafe=bool(self.failsafe.active),
+            scenario_state=self.interlock.scenario_state(self._armed, bool(self.failsafe.active),
+                                                         seq.state == MissionState.COMPLETE),
             speed_ref=speed_ref, speed_tracked=speed_tracked, heading_ref=heading_ref,
             xtrack=g.xtrack if g else 0.0, wp_dist=g.wp_dist if g else 0.0,
             target_bearing=g.target_bearing if g else 0.0)

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from marv_autopilot.files.segments import Segment
+
 SAMPLE_S = 0.05
 INS_GAP_S = 0.25
 DBW_GAP_S = 0.5

@@ -34,6 +34,7 @@ from marv_autopilot.core.mission.items import (
 )
 from marv_autopilot.core.mission.checks import Finding, check_distances, check_for_auto
 from marv_autopilot.files.storage import atomic_write_text
+
 # The thesis course's reference (Gothenburg); also the stand-in where a course's is unknown.
 DEFAULT_REFERENCE = (57.6667, 11.8333)
 

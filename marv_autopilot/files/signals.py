@@ -22,6 +22,7 @@ import numpy as np
 
 from marv_autopilot.files.segments import Segment
 from marv_autopilot.files.background import BackgroundWriter
+
 MAGIC = "# marv-signal-log 1"
 QUEUE_ROWS = 4096
 """Rows the queue holds: 80 s at 50 Hz, far beyond any disk stall worth riding out."""

@@ -28,6 +28,7 @@ from matplotlib.patches import Circle
 from marv_autopilot.files.segments import Segment
 from marv_autopilot.files.signals import marker_intervals
 from marv_autopilot.files.storage import atomic_save
+
 DEFAULT_RADIUS_M = 6.0
 """Acceptance radius drawn when a waypoint carries none (the thesis courses use 6 m)."""
 

@@ -32,6 +32,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from marv_autopilot.core.model import VesselModel
+
 BOUNDS: dict[str, tuple[float, float]] = {
     "d1": (0.0, 1500.0),              # N/(m/s); the thesis has 285.7
     "d2": (-150.0, 150.0),            # N/(m/s)^2

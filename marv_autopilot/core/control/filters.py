@@ -13,6 +13,8 @@ import numpy as np
 from scipy.linalg import expm
 
 from marv_autopilot.core.limits import clamp
+
+
 class RateLimiter:
     """Limits how fast a signal may move (units per second)."""
 

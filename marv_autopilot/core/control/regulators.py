@@ -13,6 +13,8 @@ import math
 
 from marv_autopilot.core.control.filters import LowPass, SecondOrderPrefilter
 from marv_autopilot.core.geo import wrap_pi
+
+
 class SurgeRegulator:
     """Surge speed u (m/s) -> throttle (%): throttle = K_i int(e) + K_p e, e = r_u - u."""
 

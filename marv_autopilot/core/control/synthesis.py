@@ -14,6 +14,7 @@ import control
 import numpy as np
 
 from marv_autopilot.core.model import VesselModel
+
 # What the boat flew (marv-system.md section 7.1): re-tuned by hand, not from the weights.
 BOAT_SURGE_GAINS = (4.798, 16.726)              # [integral, proportional]
 BOAT_HEADING_GAINS = (-1.1113, -1.3918, -0.8918)  # [integral, heading error, yaw rate]

@@ -31,6 +31,7 @@ from marv_autopilot.core.geo import wrap_pi
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.params import definition
 from marv_autopilot.core.types import ActuatorCommand
+
 N, E, PSI, U, V, R, BR, ST, BV, BA, KB = range(11)
 DIM_X = 11
 GRAVITY = 9.80665

@@ -16,6 +16,8 @@ import math
 import pymap3d
 
 from marv_autopilot.core.geo import LocalFrame
+
+
 @functools.lru_cache(maxsize=16)
 def _frame(ref_lat: float, ref_lon: float) -> LocalFrame:
     return LocalFrame(ref_lat, ref_lon)

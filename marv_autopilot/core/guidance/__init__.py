@@ -11,6 +11,7 @@ from marv_autopilot.core.guidance.thesis import ThesisGuidance
 from marv_autopilot.core.limits import clamp
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import NavState
+
 THESIS, LOS, ILOS = 0, 1, 2
 CRAB_TAU = 3.0                  # s, low-pass of the measured crab angle (waves swing it)
 CRAB_MAX = math.radians(30.0)   # beyond this the estimate is not a crab angle

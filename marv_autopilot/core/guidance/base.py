@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 from marv_autopilot.core.geo import wrap_pi
+
 Point = tuple[float, float]  # (north, east) in metres
 
 

@@ -34,6 +34,8 @@ import math
 from marv_autopilot.core.guidance.base import (Adaptation, GuidanceOutput, Leg, Point, bridge_angle,
                                           heading_error, heading_error_speed, turn_reduction)
 from marv_autopilot.core.limits import clamp
+
+
 HAIRPIN = math.radians(120.0)   # turns sharper than this are hairpins (no usable bisector)
 ALIGNED = math.radians(30.0)    # in a hairpin, heading this close to the next leg counts as done
 INNER = 0.85                    # the anticipated arc passes W_n within this share of the radius

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from marv_autopilot.core.mission.items import (NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_WAYPOINT, MissionError, MissionItem,
                                     has_nav_item)
 from marv_autopilot.core.mission.sequencer import nav_order
+
 EARTH_RADIUS_M = 6_371_000.0
 _POINTS = frozenset({NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME})   # NAV items sailed to a position
 NOTHING_TO_SAIL = "the mission has no NAV item: nothing for AUTO to sail"

@@ -21,6 +21,8 @@ from marv_autopilot.core.mission.items import (CONDITION_DELAY, CONDITION_DISTAN
                                     NAV_LOITER_UNLIM, NAV_RETURN_TO_LAUNCH, NAV_WAYPOINT, MissionItem)
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import Severity
+
+
 class MissionState(enum.IntEnum):
     """MAVLink MISSION_STATE."""
 

@@ -8,6 +8,8 @@ from marv_autopilot.core.modes.initialising import Initialising
 from marv_autopilot.core.modes.loiter import Loiter
 from marv_autopilot.core.modes.manual import Manual
 from marv_autopilot.core.modes.rtl import Rtl
+
+
 def make_modes() -> dict[ModeNumber, Mode]:
     """One instance of each mode, by custom_mode number."""
     return {m.number: m for m in (Manual(), Hold(), Loiter(), Auto(), Rtl(), Guided(), Initialising())}

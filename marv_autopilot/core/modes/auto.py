@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
-from marv_autopilot.core.modes.base import IDLE, Demand, LoiterBehaviour, Mode, ModeNumber, Steer
+from marv_autopilot.core.modes.base import IDLE, Demand, LoiterBehaviour, Mode, ModeHost, ModeNumber, Steer
 from marv_autopilot.core.mission.sequencer import FollowLeg, LoiterAt, MissionState
 
-if TYPE_CHECKING:
-    from marv_autopilot.core.vehicle import Vehicle
+
+
 _WAITING = frozenset({MissionState.NOT_STARTED, MissionState.PAUSED})   # built once, tested every tick
 
 
@@ -19,7 +17,7 @@ class Auto(Mode):
     def __init__(self) -> None:
         self.behaviour = LoiterBehaviour()
 
-    def enter(self, v: "Vehicle", t: float) -> str | None:
+    def enter(self, v: ModeHost, t: float) -> str | None:
         if v.sequencer.state == MissionState.NO_MISSION:
             return "no mission loaded"
         if v.sequencer.state == MissionState.COMPLETE:
@@ -28,10 +26,10 @@ class Auto(Mode):
         v.guidance.reset()
         return None
 
-    def exit(self, v: "Vehicle", t: float) -> None:
+    def exit(self, v: ModeHost, t: float) -> None:
         v.sequencer.pause()
 
-    def update(self, v: "Vehicle", t: float) -> Demand:
+    def update(self, v: ModeHost, t: float) -> Demand:
         seq = v.sequencer
         if not v.armed:
             seq.pause()

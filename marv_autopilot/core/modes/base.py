@@ -10,13 +10,43 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 from marv_autopilot.core.geo import distance
 from marv_autopilot.core.guidance.base import GuidanceOutput, Leg, Point
 
 if TYPE_CHECKING:
-    from marv_autopilot.core.vehicle import Vehicle
+    from marv_autopilot.core.geo import LocalFrame
+    from marv_autopilot.core.guidance import Guidance
+    from marv_autopilot.core.mission.sequencer import Sequencer
+    from marv_autopilot.core.params import ParamStore
+    from marv_autopilot.core.types import NavState
+
+
+class ModeHost(Protocol):
+    """What a mode reads of, and asks of, the vehicle (``core.vehicle.Vehicle`` is the one host)."""
+
+    params: ParamStore
+    nav: NavState | None
+    position: Point
+    frame: LocalFrame | None
+    sequencer: Sequencer
+    guidance: Guidance
+    guided_target_fresh: bool
+
+    @property
+    def armed(self) -> bool: ...
+
+    @property
+    def home_point(self) -> Point | None: ...
+
+    def rally_points(self) -> list[Point]: ...
+
+    def mission_done_behaviour(self, t: float, where: Point | None, text: str) -> None: ...
+
+    def report_reached_target(self) -> None: ...
+
+
 class ModeNumber(enum.IntEnum):
     """ArduPilot Rover's custom-mode numbers (its ``Mode::Number``), the ones MARV runs and the rest
     a ground station may name; HEARTBEAT, SET_MODE and AVAILABLE_MODES carry these."""
@@ -65,14 +95,14 @@ class Mode:
     def name(self) -> str:
         return self.number.name
 
-    def enter(self, v: "Vehicle", t: float) -> str | None:
+    def enter(self, v: ModeHost, t: float) -> str | None:
         """None if the mode can start now, else the reason it refuses."""
         return None
 
-    def update(self, v: "Vehicle", t: float) -> Demand:
+    def update(self, v: ModeHost, t: float) -> Demand:
         return IDLE
 
-    def exit(self, v: "Vehicle", t: float) -> None:
+    def exit(self, v: ModeHost, t: float) -> None:
         return None
 
 
@@ -92,7 +122,7 @@ class LoiterBehaviour:
     def reset(self) -> None:
         self.approaching, self._start = False, None
 
-    def update(self, v: "Vehicle", t: float, center: Point, radius: float, speed: float) -> Demand:
+    def update(self, v: ModeHost, t: float, center: Point, radius: float, speed: float) -> Demand:
         pos = v.position
         d = distance(pos, center)
         if not self.approaching and d > radius:

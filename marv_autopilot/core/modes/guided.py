@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from marv_autopilot.core.guidance.base import Leg, Point
-from marv_autopilot.core.modes.base import Demand, LoiterBehaviour, Mode, ModeNumber, Steer
+from marv_autopilot.core.modes.base import Demand, LoiterBehaviour, Mode, ModeHost, ModeNumber, Steer
 
-if TYPE_CHECKING:
-    from marv_autopilot.core.vehicle import Vehicle
+
+
 class Guided(Mode):
     number = ModeNumber.GUIDED
     requires_position = True
@@ -20,21 +18,21 @@ class Guided(Mode):
         self.arrived = False
         self.behaviour = LoiterBehaviour()
 
-    def set_target(self, v: "Vehicle", target: Point, speed: float | None) -> None:
+    def set_target(self, v: ModeHost, target: Point, speed: float | None) -> None:
         self.target, self.speed, self._start, self.arrived = target, speed, v.position, False
         self.behaviour.reset()
 
-    def enter(self, v: "Vehicle", t: float) -> str | None:
+    def enter(self, v: ModeHost, t: float) -> str | None:
         if self.target is None or not v.guided_target_fresh:
             self.set_target(v, v.position, self.speed)
             self.arrived = True
         v.guided_target_fresh = False
         return None
 
-    def exit(self, v: "Vehicle", t: float) -> None:
+    def exit(self, v: ModeHost, t: float) -> None:
         self.target = None
 
-    def update(self, v: "Vehicle", t: float) -> Demand:
+    def update(self, v: ModeHost, t: float) -> Demand:
         assert self.target is not None
         speed = self.speed if self.speed else v.params["CRUISE_SPEED"]
         if not self.arrived:

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from marv_autopilot.core.guidance.base import Point
-from marv_autopilot.core.modes.base import Demand, LoiterBehaviour, Mode, ModeNumber
+from marv_autopilot.core.modes.base import Demand, LoiterBehaviour, Mode, ModeHost, ModeNumber
 
-if TYPE_CHECKING:
-    from marv_autopilot.core.vehicle import Vehicle
+
+
 class Loiter(Mode):
     number = ModeNumber.LOITER
     requires_position = True
@@ -18,11 +16,11 @@ class Loiter(Mode):
         self.next_center: Point | None = None  # set by RTL / mission end to loiter where it arrived
         self.behaviour = LoiterBehaviour()
 
-    def enter(self, v: "Vehicle", t: float) -> str | None:
+    def enter(self, v: ModeHost, t: float) -> str | None:
         self.center, self.next_center = self.next_center or v.position, None
         self.behaviour.reset()
         return None
 
-    def update(self, v: "Vehicle", t: float) -> Demand:
+    def update(self, v: ModeHost, t: float) -> Demand:
         assert self.center is not None
         return self.behaviour.update(v, t, self.center, v.params["LOIT_RADIUS"], v.params["LOIT_SPEED"])

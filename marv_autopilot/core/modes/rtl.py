@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from marv_autopilot.core.geo import distance
 from marv_autopilot.core.guidance.base import Leg, Point
-from marv_autopilot.core.modes.base import IDLE, Demand, Mode, ModeNumber, Steer
+from marv_autopilot.core.modes.base import IDLE, Demand, Mode, ModeHost, ModeNumber, Steer
 from marv_autopilot.core.mission.sequencer import rtl_speed
-if TYPE_CHECKING:
-    from marv_autopilot.core.vehicle import Vehicle
+
+
+
 class Rtl(Mode):
     number = ModeNumber.RTL
     requires_position = True
@@ -19,7 +18,7 @@ class Rtl(Mode):
         self.target: Point | None = None
         self._start: Point | None = None
 
-    def enter(self, v: "Vehicle", t: float) -> str | None:
+    def enter(self, v: ModeHost, t: float) -> str | None:
         candidates = v.rally_points() + ([v.home_point] if v.home_point is not None else [])
         if not candidates:
             return "no home position"
@@ -28,7 +27,7 @@ class Rtl(Mode):
         self._start = pos
         return None
 
-    def update(self, v: "Vehicle", t: float) -> Demand:
+    def update(self, v: ModeHost, t: float) -> Demand:
         assert self.target is not None
         leg = Leg(self._start or v.position, self.target, rtl_speed(v.params), v.params["WP_RADIUS"])
         out = v.guidance.update(t, v.position, v.nav.psi, leg)

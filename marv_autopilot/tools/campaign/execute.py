@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from marv_autopilot.tools.campaign.design import Run, command_line, sitl_options
 from marv_autopilot.tools.campaign.results import FAILED, OK, ResultsTable, row_for
 from marv_autopilot.tools.campaign.spec import CampaignSpec
+
+
 def _error(exc: BaseException) -> str:
     text = str(exc) or repr(exc)
     return f"{type(exc).__name__}: {text}"

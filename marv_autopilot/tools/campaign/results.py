@@ -16,6 +16,7 @@ import os
 from pathlib import Path
 
 from marv_autopilot.tools.campaign.design import Run
+
 RESULTS_FILE = "results.csv"
 RUN_COLUMNS = ["run_id", "index", "status", "error", "mission", "model", "guidance", "sea_state",
                "seed_index", "seed"]

@@ -13,6 +13,7 @@ from pathlib import Path
 import yaml
 
 from marv_autopilot.core.params import definition
+
 GUIDANCE_LAWS = {"pure_pursuit": 0, "los": 1, "ilos": 2}   # MARV_GUIDANCE values by name
 GUIDANCE_NAMES = {v: k for k, v in GUIDANCE_LAWS.items()}
 DISTRIBUTIONS = ("uniform", "normal", "choice")
@@ -226,6 +227,7 @@ def _check_files(spec: CampaignSpec, where: str) -> None:
     """Open every mission and model once here, rather than have every run of a bad one fail."""
     from marv_autopilot.files.missions import load_mission
     from marv_autopilot.files.modelfile import load_model
+
     for i, m in enumerate(spec.missions):
         if not Path(spec.resolve(m)).is_file():
             raise _err(f"{where}: missions[{i}]", f"{m}: no such file")
