@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import NamedTuple
 
 from marv_autopilot.cli import main as marv
-from marv_autopilot.files.missions import DEFAULT_REFERENCE, describe, load_mission
+from marv_autopilot.files.mission_plan import DEFAULT_REFERENCE, describe
+from marv_autopilot.files.missions import load_mission
 
 MISSIONS = Path(__file__).resolve().parent
 DEFAULT_COURSES = MISSIONS.parent / "data" / "marv-ros-courses"

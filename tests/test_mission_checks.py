@@ -16,8 +16,9 @@ from marv_autopilot.core.mission import items as m
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
 from marv_autopilot.core.mission.items import MissionError, MissionItem
 from marv_autopilot.core.mission.checks import NOTHING_TO_SAIL, check_distances
-from marv_autopilot.files.missions import (MissionFileError, MissionPlan, check_plan, format_plan, load_mission, parse_plan,
-                                         save_mission)
+from marv_autopilot.files.mission_plan import MissionFileError, MissionPlan, check_plan
+from marv_autopilot.files.missions import load_mission, save_mission
+from marv_autopilot.files.qgc_plan import format_plan, parse_plan
 from marv_autopilot.core.params import definition
 from marv_autopilot.core.events import StatusText
 from mavlink.commands import CommandService

@@ -12,10 +12,11 @@ from pymavlink import mavwp
 
 from marv_autopilot.core.mission import items as m
 from marv_autopilot.cli import main as marv
-from marv_autopilot.files.missions import (
-    MissionFileError, MissionPlan, describe, detect_format, format_course_csv, format_plan, format_wpl,
-    load_mission, parse_course_csv, parse_mission, parse_plan, parse_wpl, save_mission,
-)
+from marv_autopilot.files.marv_course import format_course_csv, parse_course_csv
+from marv_autopilot.files.mission_plan import MissionFileError, MissionPlan, describe
+from marv_autopilot.files.missions import detect_format, load_mission, parse_mission, save_mission
+from marv_autopilot.files.qgc_plan import format_plan, parse_plan
+from marv_autopilot.files.qgc_wpl import format_wpl, parse_wpl
 from tests.support import COURSES, REPO as ROOT
 THESIS_REF = (57.6667, 11.8333)
 COURSE = "100,0,5,15\r\n100,100,5,10\r\n0,100,3,10\r\n"

@@ -87,7 +87,8 @@ class Sitl:
     def _build(self, opts: SitlOptions) -> None:
         from canbridge.bus import logged
         from marv_autopilot.app.stack import AutopilotStack
-        from marv_autopilot.files.missions import MissionFileError, load_mission
+        from marv_autopilot.files.mission_plan import MissionFileError
+        from marv_autopilot.files.missions import load_mission
         from sitl.actuators import ThrottleActuator
         from sitl.canbus import SimBus
         from sitl.dbw import DbwSimulation
@@ -190,7 +191,7 @@ class Sitl:
     # ------------------------------------------------------------------------------------
     def _check_plan(self, path: str, skip: bool) -> list[str]:
         """Refuse what the vehicle would (nothing to sail in AUTO, legs past MARV_LEG_MAX); the warnings."""
-        from marv_autopilot.files.missions import check_plan
+        from marv_autopilot.files.mission_plan import check_plan
         from marv_autopilot.core.mission.checks import NOTHING_TO_SAIL
 
         if skip:   # the stored mission flies, checked by the vehicle as it loads
