@@ -1,46 +1,5 @@
-"""Mission protocol (vehicle side) for the MISSION, FENCE and RALLY stores.
-
-Times given to this service are protocol time (re-request and abandon timers); the vehicle acts
-on its own clock. Uploads are vehicle-driven: the vehicle asks for each item with MISSION_REQUEST_INT, re-asks
-after ``REREQUEST_S`` of silence and gives up after ``MAX_RETRIES`` re-requests' worth of time or
-``ABANDON_S`` without progress. Every item is validated on arrival
-(``marv_autopilot.core.mission.items.validate_item``) and the whole list at the end (``validate_mission``),
-so the MISSION_ACK carries the precise error. Uploads are atomic: the staged list replaces the
-vehicle's only on the final ACCEPTED, so a failed or abandoned upload leaves the previous mission
-flying. One upload per mission type at a time; a second sender gets DENIED. Seq 0 of the MISSION
-type is home, as ArduPilot does.
-
-Rules chosen where the protocol leaves room (the vehicle's ``set_mission`` has the last word):
-uploading while AUTO runs is allowed and the boat continues at the same seq, clamped to the new
-mission's length; clearing is allowed at any time and an AUTO vehicle then holds (ArduPilot
-refuses the clear instead); a late duplicate item is dropped and only a gap is re-requested, so
-duplicates cannot snowball into a request storm; MISSION_ITEM with current=2 is ArduPilot's
-guided go-to, never part of an upload.
-
-Lossy links add these rules, each measured against MAVSDK's and MAVProxy's clients (an
-upload item gets about five sends or half-second silences from MAVSDK in all; a request for an
-item it already sent moves its cursor back there, and it ignores requests beyond its cursor):
-- The re-request timer adapts: after ``RTT_SAMPLES`` clean round trips it drops from
-  ``REREQUEST_S`` towards four times the smoothed round trip (never below ``REREQUEST_MIN_S``).
-- Requests are paced on a link that delivers late copies: an old item arriving shows how late
-  (the lag beyond the round trip), and the next request then waits that long (``pace_s``, at most
-  ``PACE_MAX_S``), so a late copy of a request reaches the client while it is still on that
-  item and cannot move its cursor back.
-- A client that fell back is walked up: if an old item arrives and the expected one does not
-  follow within ``RESYNC_S``, the vehicle asks for the item after the old one and on from
-  there; unanswered twice, every other re-request looks one item further back for a client
-  that sits behind, silent.
-- The final ACK is repeated (``ACK_REPEATS``, ``ACK_REPEAT_S`` apart) until the sender starts
-  another operation, because MAVSDK waits for it and does not re-send the last item; and if the
-  client may have fallen back near the end (an old item, or a repeated request still on its
-  way), the vehicle first walks its cursor to the last item and ACKs when that comes back,
-  because MAVSDK fails an upload whose ACK finds its cursor short of the end.
-- In a download, a client whose link has shown losses (it asked for an item or the count again,
-  or one of its uploads needed a re-request) gets every item twice; and a pipelining client
-  (MAVProxy asks for five at a time) whose requests for a gap were lost gets the gap sent with
-  the next request it makes. Nothing is sent ahead of what a sequential client (MAVSDK, QGC)
-  asked for: QGC accepts any item it has yet to read, so an item overtaking its predecessor on
-  a reordering link would land out of order in its list.
+"""The mission protocol (vehicle side) for the MISSION, FENCE and RALLY stores; the rules it keeps, lossy links
+included, are in docs/mission-protocol.md.
 """
 
 from __future__ import annotations

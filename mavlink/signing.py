@@ -1,29 +1,5 @@
-"""MAVLink 2 signing, as ArduPilot and QGroundControl do it: one secret key for the vehicle.
-
-A ground station sets the key with SETUP_SIGNING (MAVProxy ``signing setup``, QGroundControl's
-signing page) or the operator gives it at start (``--signing-key FILE``). From then on every
-packet sent on every link is signed, and a packet that arrives unsigned, with a signature that
-does not verify, or with a timestamp not newer than the last one seen from its stream is
-dropped before anything reads it: it is counted on its link and reported, never acted on.
-
-What passes unsigned (the decisions; the README's "Signing the link" says it for operators):
-- RADIO_STATUS and RADIO on every link: a telemetry radio injects them itself and has no key
-  (ArduPilot's rule).
-- Everything on a link opened with the option ``?unsigned=1`` (e.g. a loopback ``udpin`` for
-  an onboard companion), the counterpart of ArduPilot's exempt USB port. No link is exempt
-  unless its URL says so.
-- Everything, with ``MARV_SIGN_REQ=0`` (commissioning: outgoing packets are still signed and a
-  wrong signature or a replay is still dropped).
-
-A stream is (link id, system id, component id) of the sender, vehicle-wide as in the MAVLink C
-library and ArduPilot: a packet heard on the radio cannot be replayed on the LAN link. The
-signature is checked before the timestamp, so a forged packet cannot move a stream's timestamp
-(pymavlink's own check records it first; its parsers here verify nothing).
-
-The key, the vehicle's timestamp and the streams' last timestamps live in ``signing.json`` in
-the state directory (atomic write, mode 0600), never in a log, tlog or parameter. The timestamp
-is saved every 30 s and at a clean stop; at start it resumes from the saved one plus a minute
-(ArduPilot's margin) or the wall clock if later, so outgoing timestamps never go back.
+"""MAVLink 2 signing, as ArduPilot and QGroundControl do it: one secret key for the vehicle; what passes
+unsigned, the streams and where the key is kept are in docs/signing.md.
 """
 
 from __future__ import annotations

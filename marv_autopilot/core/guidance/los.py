@@ -1,30 +1,5 @@
-"""Line-of-sight path following on the legs (Fossen), plain and integral.
-
-The heading reference steers onto the bridge S -> W_n rather than at the waypoint:
-psi_d = pi_p - atan((y_e + kappa y_int) / Delta), with pi_p the leg's direction, y_e the
-cross-track error and Delta the lookahead (MARV_LOS_LA). The integral term (ILOS,
-MARV_ILOS_KI = kappa) removes the steady offset that current and wind leave; its state follows
-y_int' = Delta^2 y_e / (Delta^2 + (y_e + kappa y_int)^2), which slows integration far from the
-path (the usual anti-windup), and restarts at zero on each new leg; so that short legs need not
-wait for it, ILOS also subtracts the measured crab angle (course over ground minus heading,
-low-passed) from the desired course.
-
-Corners. A turn is taken at u_turn (the thesis's v_turn reduction), on an arc of radius
-R = u_turn / MARV_TURN_RATE started ``anticipation`` before W_n: the tangent length
-R tan(alpha/2) plus the heading reference's lag, but never so early that the arc misses the
-acceptance circle, so that every waypoint is actually passed within its radius. Hairpins (over
-120 deg) are taken at MARV_U_HAIRPIN, below u_min because the swing past a hairpin is about
-2 u / r wide, as one full-rate turn at the next leg's direction (LOS onto the next leg from
-inside the corner would cut it and miss W_n); started early, a hairpin ends d sin(alpha) closer
-to the next leg than one turned at W_n, and the turn is finished at that speed even though the
-waypoint is reached mid-turn. The speed reference comes down to u_turn on a deceleration curve
-at s_r (MARV_U_RATE) that ends where the turn starts, and every later change of it is
-rate-limited at s_r, so the reference is one the surge loop can follow.
-
-A waypoint is reached only inside its radius: past the corner's bisector (the closest approach
-of a rounded turn), or for a hairpin past its closest approach, past the perpendicular at W_n or
-turned onto the next leg. A boat that gets past W_n outside the circle (a gust, a current)
-goes back to it rather than skipping it.
+"""Line-of-sight path following on the legs (Fossen), plain and integral, with rounded corners; the design
+(ILOS, corners, hairpins, when a waypoint counts as reached) is in docs/guidance.md.
 """
 
 from __future__ import annotations
