@@ -1,1 +1,1 @@
-"""commands"""
+"""The ``marv`` subcommands, one module each with ``add_arguments(parser)`` and ``run(args) -> int``."""

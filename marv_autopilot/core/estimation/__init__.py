@@ -1,5 +1,7 @@
-"""Navigation state: the SBG INS over sbgECom, trust evaluation, and the fallback EKF.
+"""Navigation state: trust in the SBG INS, the fallback EKF, and geodesy.
 
-``sbgecom`` parses and generates the INS's frames, ``ekf`` is the model-predicted fallback filter,
-``navigator`` chooses the source the vehicle acts on, ``replay`` scores it on sea-trial segments.
+``ekf`` is the model-predicted fallback filter, ``navigator`` chooses the source the vehicle acts on,
+``geodesy`` converts between the local NED frame and latitude/longitude. The sbgECom format is
+``marv_autopilot.wire.sbgecom``; the estimator's replay on sea-trial segments is a tool
+(``marv_autopilot.tools.estimator_replay``).
 """

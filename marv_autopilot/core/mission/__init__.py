@@ -1,1 +1,1 @@
-"""mission"""
+"""Missions in the core: the items (``items``), what AUTO needs of them (``checks``) and their order (``sequencer``)."""
