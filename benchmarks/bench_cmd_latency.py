@@ -14,7 +14,7 @@ import numpy as np
 from pymavlink import mavutil
 
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
-from marv_autopilot.wire import dbc as codec
+from marv_autopilot.wire import dbc
 from sitl.canbus import SimBus
 
 AUTO, HOLD = 10, 4
@@ -44,9 +44,9 @@ def main() -> None:
             gcs.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_DO_SET_MODE, 0, 1, mode, 0, 0, 0, 0, 0)
             while time.perf_counter() - t0 < 3.0:
                 msg = listener.recv(timeout=0.5)
-                if msg is None or msg.arbitration_id != codec.CMD_STEERING_ACU:
+                if msg is None or msg.arbitration_id != dbc.CMD_STEERING_ACU:
                     continue
-                aps = codec.decode_steering(bytes(msg.data))[0]
+                aps = dbc.decode_steering(bytes(msg.data))[0]
                 if (mode == HOLD and aps == 0.0) or (mode == AUTO and aps > 0.0):
                     latencies.append((time.perf_counter() - t0) * 1000.0)
                     break

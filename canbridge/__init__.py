@@ -1,7 +1,7 @@
 """The DbW CAN bridge, a drop-in for the ROS ACU on MARV's drive-by-wire bus.
 
-- ``marv.dbc``: the project's own DBC; same bytes as the boat's, differences listed in it.
-- ``codec``: cantools for everything, precompiled struct codecs for the frequent frames.
+- the frames: the DBC codec ``marv_autopilot.wire.dbc`` and ``marv_autopilot/wire/marv.dbc``, the project's
+  own DBC (same bytes as the boat's, differences listed in it), which the simulator's units share.
 - ``bus.open_bus``: python-can only (``socketcan`` on the boat, ``virtual`` in tests; the SITL
   hands in its own back end, ``sitl.canbus.SimBus``), optional candump/ASC/BLF logging
   (``bus.logged``); ``CanBusError`` when the bus cannot be opened. The bridge knows ``can.BusABC``.

@@ -15,7 +15,7 @@ from typing import Any
 
 import can
 
-from marv_autopilot.wire import dbc as codec
+from marv_autopilot.wire import dbc
 from marv_autopilot.wire.dbc import standard_frame
 from canbridge.sender import ZERO_PAYLOAD, CommandSender
 from marv_autopilot.core.interfaces import BridgeOutput
@@ -38,8 +38,8 @@ BUZZER_MIN_INTERVAL = 1.0
 NCU_CONFIG_PARAMS = ("MARV_NCU_CURR", "MARV_NCU_STEPS", "MARV_NCU_ACCEL")
 VALID_HVP = frozenset({0, 1, 10, 11, 100, 101, 110, 111})
 # 833/865 go out with every INS solution (50 Hz) and carry a handful of values: encoded once
-_EKF_STATUS_PAYLOAD = {mode: codec.encode_s8(mode) for mode in (-1, 0, 1, 2, 3, 4)}
-_INS_STATUS_PAYLOAD = {value: codec.encode_u8(value) for value in VALID_HVP}
+_EKF_STATUS_PAYLOAD = {mode: dbc.encode_s8(mode) for mode in (-1, 0, 1, 2, 3, 4)}
+_INS_STATUS_PAYLOAD = {value: dbc.encode_u8(value) for value in VALID_HVP}
 _SCENARIO_STATES = {int(s): s for s in ScenarioState if ScenarioState.WAITING <= s <= ScenarioState.FINISHED}
 # members the per-tick paths compare with, as module names (an enum class attribute costs ~0.1 us)
 _NC = UnitState.NC
@@ -48,7 +48,7 @@ _SOURCES = tuple(CommandSource)          # by value
 _MAX_STATE, _MAX_SOURCE = max(UnitState), max(CommandSource)
 _RUNNING = frozenset({ScenarioState.WAITING, ScenarioState.EXECUTING})
 _ENDED = frozenset({ScenarioState.FINISHED, ScenarioState.FAULT})
-_STATE_PAYLOAD = {s: codec.encode_u8(int(s)) for s in ScenarioState}
+_STATE_PAYLOAD = {s: dbc.encode_u8(int(s)) for s in ScenarioState}
 SCENARIO_SLOTS = 8
 LOG_MARKER_MAX = 127  # the real counter reached 128 and overflowed the int8 marker
 _EPS = 1e-9
@@ -84,7 +84,7 @@ class AcuBridge:
                  day_start_s: float = 0.0, scenario_id: int = WP_NAV_SCENARIO, scenario_name: str = "WP_NAV") -> None:
         if not 0 <= scenario_id < SCENARIO_SLOTS:
             raise ValueError(f"scenario id {scenario_id} outside 0..{SCENARIO_SLOTS - 1}")
-        codec.scenario_config_frame(scenario_id, 0, scenario_name)  # refuses a name the OCU cannot show
+        dbc.scenario_config_frame(scenario_id, 0, scenario_name)  # refuses a name the OCU cannot show
         self.bus = bus
         self.params = params
         self.sender = sender
@@ -119,17 +119,17 @@ class AcuBridge:
         self._can_seen = self._can.version
         self._nc_check = -math.inf   # no unit can go NC before this: the silence check waits till then
         self._handlers = {
-            codec.STATUS_12V_AUTO: self._on_auto, codec.STATUS_12V_AUTO_TEMP: self._on_auto,
-            codec.START_SCENARIO: self._on_start, codec.RESET_SCENARIO: self._on_reset,
-            codec.LOG_DATA: self._on_log_data, codec.POWER_ACU: self._on_power_acu,
-            codec.POWER_PDU: self._on_power_pdu, codec.RADAR_CONTROL: self._on_radar,
-            codec.LOG1_NCU: self._on_log1ncu, codec.LOG1_PDU: self._on_log, codec.LOG1_TCU: self._on_log,
-            codec.LOG2_TCU: self._on_log,
+            dbc.STATUS_12V_AUTO: self._on_auto, dbc.STATUS_12V_AUTO_TEMP: self._on_auto,
+            dbc.START_SCENARIO: self._on_start, dbc.RESET_SCENARIO: self._on_reset,
+            dbc.LOG_DATA: self._on_log_data, dbc.POWER_ACU: self._on_power_acu,
+            dbc.POWER_PDU: self._on_power_pdu, dbc.RADAR_CONTROL: self._on_radar,
+            dbc.LOG1_NCU: self._on_log1ncu, dbc.LOG1_PDU: self._on_log, dbc.LOG1_TCU: self._on_log,
+            dbc.LOG2_TCU: self._on_log,
         }
-        for frame_id in codec.HEARTBEAT_UNIT:
-            if frame_id != codec.HEARTBEAT["ACU"]:
+        for frame_id in dbc.HEARTBEAT_UNIT:
+            if frame_id != dbc.HEARTBEAT["ACU"]:
                 self._handlers[frame_id] = self._on_heartbeat
-        self._lengths = {m.frame_id: m.length for m in codec.load_database().messages}
+        self._lengths = {m.frame_id: m.length for m in dbc.load_database().messages}
 
     @property
     def counters(self) -> Counter[str]:
@@ -197,7 +197,7 @@ class AcuBridge:
             return
         try:
             handler(t, frame_id, data)
-        except codec.CodecError:
+        except dbc.CodecError:
             self._counts["undecodable"] += 1
         except ValueError:   # a value outside what the DBC and the firmware define
             self._counts["bad_value"] += 1
@@ -213,7 +213,7 @@ class AcuBridge:
                 self.send_ncu_config()
 
     def _on_heartbeat(self, t: float, frame_id: int, data: bytes) -> None:
-        unit = codec.HEARTBEAT_UNIT[frame_id]
+        unit = dbc.HEARTBEAT_UNIT[frame_id]
         if data[0] > _MAX_STATE or (len(data) == 3 and data[2] > _MAX_SOURCE):
             raise ValueError(f"heartbeat {list(data)} outside status 0..2 / source 0..3")
         self._last_seen[unit] = t
@@ -229,7 +229,7 @@ class AcuBridge:
                 self._events.append(DbwEvent(t, "source", unit, int(source)))
 
     def _on_log1ncu(self, t: float, frame_id: int, data: bytes) -> None:
-        self.status.steering_measured_deg, self.steering_ref_deg = codec.decode_log1ncu(data)
+        self.status.steering_measured_deg, self.steering_ref_deg = dbc.decode_log1ncu(data)
 
     def _on_log(self, t: float, frame_id: int, data: bytes) -> None:
         self._raw_logs[frame_id] = data   # decoded when asked for: they come at up to 30 Hz each
@@ -237,8 +237,8 @@ class AcuBridge:
     @property
     def logs(self) -> dict[str, dict[str, Any]]:
         """The latest log1PDU/log1TCU/log2TCU frames, decoded with the DBC, by message name."""
-        db = codec.load_database()
-        return {db.get_message_by_frame_id(i).name: codec.decode(i, d) for i, d in self._raw_logs.items()}
+        db = dbc.load_database()
+        return {db.get_message_by_frame_id(i).name: dbc.decode(i, d) for i, d in self._raw_logs.items()}
 
     def _on_start(self, t: float, frame_id: int, data: bytes) -> None:
         scenario = data[0]
@@ -297,8 +297,8 @@ class AcuBridge:
         aps, rps, angle = command.throttle_pct, command.reverse_pct, command.steering_deg
         if not (math.isfinite(aps) and math.isfinite(rps) and math.isfinite(angle)):
             self._counts["bad_command"] += 1
-            return codec.encode_steering(0.0, 0.0, 0.0)
-        return codec.encode_steering(clamp(aps, 0.0, 100.0), clamp(rps, 0.0, 100.0), clamp(angle, -327.68, 327.67))
+            return dbc.encode_steering(0.0, 0.0, 0.0)
+        return dbc.encode_steering(clamp(aps, 0.0, 100.0), clamp(rps, 0.0, 100.0), clamp(angle, -327.68, 327.67))
 
     def tick(self, t: float, out: BridgeOutput) -> None:
         """Send what is due at ``t`` for the vehicle output ``out``."""
@@ -310,7 +310,7 @@ class AcuBridge:
             self._can_seen = self._can.version
             self._nc_check = -math.inf
         if t >= nxt["hb"] - _EPS:
-            self._send(codec.HEARTBEAT["ACU"], b"\x01\x00")
+            self._send(dbc.HEARTBEAT["ACU"], b"\x01\x00")
             nxt["hb"] = _next_due(nxt["hb"], t, HEARTBEAT_PERIOD)
         self._tick_command(t, out)
 
@@ -320,18 +320,18 @@ class AcuBridge:
             self.scenario = state
             nxt["state"] = t  # the OCU sees every change at once
         if t >= nxt["state"] - _EPS:
-            self._send(codec.STATE_SCENARIO, _STATE_PAYLOAD[state])
+            self._send(dbc.STATE_SCENARIO, _STATE_PAYLOAD[state])
             nxt["state"] = _next_due(nxt["state"], t, STATE_PERIOD)
         if t >= nxt["header"] - _EPS:
-            self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 0, self.scenario_name))
-            self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 4, DATA2_HEADER))
+            self._send(dbc.SCENARIO_CONFIG, dbc.scenario_config_frame(self.scenario_id, 0, self.scenario_name))
+            self._send(dbc.SCENARIO_CONFIG, dbc.scenario_config_frame(self.scenario_id, 4, DATA2_HEADER))
             nxt["header"] = _next_due(nxt["header"], t, HEADER_PERIOD)
         self._tick_progress(t, state, out)
         if t >= nxt["log"] - _EPS:
             self._send_logging()
             nxt["log"] = _next_due(nxt["log"], t, LOGGING_PERIOD)
         if t >= nxt["time"] - _EPS:
-            self._send(codec.SYSTEM_TIME, codec.encode_system_time(int(self.day_start_s + t)))
+            self._send(dbc.SYSTEM_TIME, dbc.encode_system_time(int(self.day_start_s + t)))
             nxt["time"] = _next_due(nxt["time"], t, SYSTEM_TIME_PERIOD)
 
     def _scenario_of(self, out: BridgeOutput) -> ScenarioState:
@@ -352,16 +352,16 @@ class AcuBridge:
         if (running or state in _ENDED) and t >= self._next["progress"] - _EPS:
             progress = f"{out.mission_seq}/{out.mission_total}"   # formatted only when it may be sent
             if running or progress != self._last_progress:
-                if len(progress) <= codec.SCENARIO_TEXT_CHARS:  # the real ACU dropped longer strings too
-                    self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 1, progress))
+                if len(progress) <= dbc.SCENARIO_TEXT_CHARS:  # the real ACU dropped longer strings too
+                    self._send(dbc.SCENARIO_CONFIG, dbc.scenario_config_frame(self.scenario_id, 1, progress))
                     self._last_progress = progress
                 self._next["progress"] = _next_due(self._next["progress"], t, PROGRESS_PERIOD)
         if running and t >= self._next["data"] - _EPS:
             wp_dist = out.wp_dist
             if math.isfinite(wp_dist):
                 text = f"{wp_dist:.0f}"
-                if len(text) <= codec.SCENARIO_TEXT_CHARS:
-                    self._send(codec.SCENARIO_CONFIG, codec.scenario_config_frame(self.scenario_id, 5, text))
+                if len(text) <= dbc.SCENARIO_TEXT_CHARS:
+                    self._send(dbc.SCENARIO_CONFIG, dbc.scenario_config_frame(self.scenario_id, 5, text))
                 self._next["data"] = _next_due(self._next["data"], t, DATA_PERIOD)
 
     def _tick_command(self, t: float, out: BridgeOutput) -> None:
@@ -380,7 +380,7 @@ class AcuBridge:
             self._commanding = False
             return
         if not self._commanding or t >= self._next["cmd"] - _EPS:
-            self._send(codec.CMD_STEERING_ACU, payload)
+            self._send(dbc.CMD_STEERING_ACU, payload)
             self._next["cmd"] = _next_due(self._next["cmd"] if self._commanding else t, t, 1.0 / rate)
             self._commanding = True
 
@@ -403,8 +403,8 @@ class AcuBridge:
         self._next["log"] = self._now  # 769/801 go out on every change
 
     def _send_logging(self) -> None:
-        self._send(codec.LOGGING_MARKER, codec.encode_s8(self.logging_marker))
-        self._send(codec.LOGGING_STATE, codec.encode_u8(int(self.logging)))
+        self._send(dbc.LOGGING_MARKER, dbc.encode_s8(self.logging_marker))
+        self._send(dbc.LOGGING_STATE, dbc.encode_u8(int(self.logging)))
 
     # ------------------------------------------------------------------ requests
     def notify(self, text: str) -> bool:
@@ -412,13 +412,13 @@ class AcuBridge:
         if self._now - self._last_notify < NOTIFY_MIN_INTERVAL:
             self._counts["notify_dropped"] += 1
             return False
-        self._send_notification(codec.format_notification(text))
+        self._send_notification(dbc.format_notification(text))
         return True
 
     def _send_notification(self, text: str) -> None:
         self._last_notify = self._now
-        for frame in codec.notification_frames(text):
-            self._send(codec.NOTIFICATION, frame)
+        for frame in dbc.notification_frames(text):
+            self._send(dbc.NOTIFICATION, frame)
 
     def buzzer(self, code: int) -> bool:
         """Buzzer pattern 1..4 on the UCU (705); at most one per second, else dropped."""
@@ -428,7 +428,7 @@ class AcuBridge:
             self._counts["buzzer_dropped"] += 1
             return False
         self._last_buzzer = self._now
-        self._send(codec.BUZZER_ACU, codec.encode_u8(code))
+        self._send(dbc.BUZZER_ACU, dbc.encode_u8(code))
         return True
 
     def ins_update(self, ekf_solution_mode: int, hvp: int) -> None:
@@ -441,11 +441,11 @@ class AcuBridge:
             raise ValueError(f"EKF solution mode {ekf_solution_mode!r} is not -1..4")
         if ins is None:
             raise ValueError(f"insStatus {hvp!r} is not a sum of 100/10/1 flags")
-        self._send(codec.EKF_STATUS, ekf)
-        self._send(codec.INS_STATUS, ins)
+        self._send(dbc.EKF_STATUS, ekf)
+        self._send(dbc.INS_STATUS, ins)
 
     def send_ncu_config(self) -> None:
         """configNCU 641, three frames: max current, full-step resolution, max acceleration."""
         self._ncu_sent = self._ncu.version
         for config_type, name in enumerate(NCU_CONFIG_PARAMS):
-            self._send(codec.CONFIG_NCU, codec.encode_config_ncu(config_type, self._ncu.get_int(name)))
+            self._send(dbc.CONFIG_NCU, dbc.encode_config_ncu(config_type, self._ncu.get_int(name)))

@@ -16,9 +16,9 @@ from typing import Callable
 
 import can
 
-from marv_autopilot.wire import dbc as codec
+from marv_autopilot.wire import dbc
 
-ZERO_PAYLOAD = codec.encode_steering(0.0, 0.0, 0.0)
+ZERO_PAYLOAD = dbc.encode_steering(0.0, 0.0, 0.0)
 
 
 class CommandSender:
@@ -86,7 +86,7 @@ class CommandSender:
                     payload = ZERO_PAYLOAD
                     self.stale_sends += 1
                 try:
-                    self.bus.send(can.Message(arbitration_id=codec.CMD_STEERING_ACU, data=payload,
+                    self.bus.send(can.Message(arbitration_id=dbc.CMD_STEERING_ACU, data=payload,
                                               is_extended_id=False), timeout=0)
                     self.sent += 1
                 except (can.CanError, OSError):

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import can
 import pytest
 
-from marv_autopilot.wire import dbc as codec
+from marv_autopilot.wire import dbc
 from canbridge.acu import AcuBridge, hvp_value
 from canbridge.bus import open_bus
 from marv_autopilot.core.params import ParamStore
@@ -118,7 +118,7 @@ def test_commands_at_the_command_rate_once_12v_auto_is_on(rig):
     rig.run(0, 1.0, out)
     assert rig.bridge.status.auto_12v
     cmds = rig.of(33)
-    assert all(d == codec.encode_steering(40.0, 0.0, -10.0) for _, d in cmds)
+    assert all(d == dbc.encode_steering(40.0, 0.0, -10.0) for _, d in cmds)
     assert _periods([t for t, _ in cmds]) == {0.02}
 
 
@@ -136,7 +136,7 @@ def test_non_finite_or_out_of_range_commands_are_sent_safe(rig):
     assert rig.of(33)[-1][1] == bytes(6) and rig.bridge.counters["bad_command"] > 0
     out.command = ActuatorCommand(150.0, 400.0, -3.0)
     rig.run(0.11, 0.2, out)
-    assert rig.of(33)[-1][1] == codec.encode_steering(100.0, 0.0, 327.67)
+    assert rig.of(33)[-1][1] == dbc.encode_steering(100.0, 0.0, 327.67)
 
 
 def test_12v_auto_follows_35_and_39_alike(rig):
@@ -174,14 +174,14 @@ def test_nc_timeout_follows_the_parameter(rig):
 
 
 def test_measured_steering_comes_from_log1ncu(rig):
-    rig.send(965, codec.encode_log1ncu(-3.5, 4.25))
+    rig.send(965, dbc.encode_log1ncu(-3.5, 4.25))
     rig.bridge.poll(0.0)
     assert rig.bridge.status.steering_measured_deg == pytest.approx(-3.5)
     assert rig.bridge.steering_ref_deg == pytest.approx(4.25)
 
 
 def test_log_frames_are_decoded_with_the_dbc(rig):
-    rig.send(996, codec.encode(996, {"log2TCU_ApsRawIn": 658, "log2TCU_RpsRawIn": 688, "log2TCU_FcRawIn": 594,
+    rig.send(996, dbc.encode(996, {"log2TCU_ApsRawIn": 658, "log2TCU_RpsRawIn": 688, "log2TCU_FcRawIn": 594,
                                     "log2TCU_ApsIn": 0, "log2TCU_RpsIn": 0, "log2TCU_FcIn": 1,
                                     "log2TCU_Status": 1}))
     rig.bridge.poll(0.0)
@@ -193,7 +193,7 @@ def test_malformed_frames_are_counted_and_ignored(rig):
     rig.send(39, b"\x01\x00")           # wrong DLC
     rig.send(0x123, b"\x00")            # unknown id
     rig.send(1285, b"\x07\x00\x02")     # status out of range
-    rig.send(codec.OCU_LOOP_TICK, b"\x04")
+    rig.send(dbc.OCU_LOOP_TICK, b"\x04")
     rig.peer.send(can.Message(arbitration_id=0x1ABCDE, data=b"", is_extended_id=True))
     rig.peer.send(can.Message(arbitration_id=39, is_remote_frame=True, is_extended_id=False))
     rig.bridge.poll(0.0)
@@ -282,8 +282,8 @@ def test_scenario_header_and_progress_for_the_ocu_menu(rig):
     out = Out(want_control=True, mission_seq=3, mission_total=12)
     rig.run(0, 1.0, out)
     cfg = rig.of(929)
-    assert cfg[0][1] == codec.scenario_config_frame(7, 0, "WP_NAV")
-    progress = [t for t, d in cfg if d == codec.scenario_config_frame(7, 1, "3/12")]
+    assert cfg[0][1] == dbc.scenario_config_frame(7, 0, "WP_NAV")
+    progress = [t for t, d in cfg if d == dbc.scenario_config_frame(7, 1, "3/12")]
     assert _periods(progress) == {0.2}
 
 
@@ -292,7 +292,7 @@ def test_system_time_is_seconds_since_local_midnight_every_200_ms():
     try:
         rig.run(0, 1.0, Out())
         times = rig.of(737)
-        assert times[0][1] == bytes.fromhex("0000B0F0") and times[-1][1] == codec.encode_system_time(45297)
+        assert times[0][1] == bytes.fromhex("0000B0F0") and times[-1][1] == dbc.encode_system_time(45297)
         assert _periods([t for t, _ in times]) == {0.2}
     finally:
         rig.close()
@@ -355,12 +355,12 @@ def test_ncu_config_at_every_12v_auto_rise_and_when_its_parameters_change(rig):
     rig.send(39, b"\x01")
     rig.bridge.poll(0.2)
     rig.collect()
-    expected = [codec.encode_config_ncu(0, 255), codec.encode_config_ncu(1, 200), codec.encode_config_ncu(2, 25000)]
+    expected = [dbc.encode_config_ncu(0, 255), dbc.encode_config_ncu(1, 200), dbc.encode_config_ncu(2, 25000)]
     assert [d for _, d in rig.of(641)] == expected * 2
     rig.params.set("MARV_NCU_ACCEL", 50000, persist=False)
     rig.bridge.tick(0.3, Out())
     rig.collect()
-    assert [d for _, d in rig.of(641)][-1] == codec.encode_config_ncu(2, 50000)
+    assert [d for _, d in rig.of(641)][-1] == dbc.encode_config_ncu(2, 50000)
 
 
 def test_send_failure_marks_the_bus_down_and_never_raises(rig):

@@ -7,7 +7,7 @@ import random
 import cantools
 import pytest
 
-from marv_autopilot.wire import dbc as codec
+from marv_autopilot.wire import dbc
 from tests.support import BOAT_DBC
 
 REAL_DBC = BOAT_DBC
@@ -23,7 +23,7 @@ def real() -> cantools.database.can.Database:
 
 @pytest.fixture(scope="module")
 def ours() -> cantools.database.can.Database:
-    return codec.load_database()
+    return dbc.load_database()
 
 
 def _random_value(signal, rng: random.Random) -> float:
@@ -73,17 +73,17 @@ def test_every_signal_has_the_boats_bit_layout(real, ours):
      "FE A2 00 00 00 00 00 00"),
 ])
 def test_reference_encoding_vectors(frame_id, values, expected):
-    assert codec.encode(frame_id, values) == bytes.fromhex(expected)
+    assert dbc.encode(frame_id, values) == bytes.fromhex(expected)
 
 
 def test_fast_encoders_reproduce_the_reference_vectors():
-    assert codec.encode_steering(100, 0, 22) == bytes.fromhex("271000000898")
-    assert codec.encode_steering(0, 0, -22) == bytes.fromhex("00000000F768")
-    assert codec.encode_steering(50, 0, 0) == bytes.fromhex("138800000000")
-    assert codec.encode_s8(-1) == b"\xff"
-    assert codec.encode_system_time(45296) == bytes.fromhex("0000B0F0")
-    assert codec.scenario_config_frame(7, 3, "WP_NAV") == bytes.fromhex("3757505F4E415600")
-    assert codec.encode_log1ncu(-3.5, 0) == bytes.fromhex("FEA2000000000000")
+    assert dbc.encode_steering(100, 0, 22) == bytes.fromhex("271000000898")
+    assert dbc.encode_steering(0, 0, -22) == bytes.fromhex("00000000F768")
+    assert dbc.encode_steering(50, 0, 0) == bytes.fromhex("138800000000")
+    assert dbc.encode_s8(-1) == b"\xff"
+    assert dbc.encode_system_time(45296) == bytes.fromhex("0000B0F0")
+    assert dbc.scenario_config_frame(7, 3, "WP_NAV") == bytes.fromhex("3757505F4E415600")
+    assert dbc.encode_log1ncu(-3.5, 0) == bytes.fromhex("FEA2000000000000")
 
 
 def test_fast_steering_codec_matches_cantools_including_rounding(ours):
@@ -92,11 +92,11 @@ def test_fast_steering_codec_matches_cantools_including_rounding(ours):
     cases = [(rng.uniform(0, 100), rng.uniform(0, 100), rng.uniform(-327, 327)) for _ in range(2000)]
     cases += [(0.005, 0.015, -3.456), (0.125, 99.995, 0.005), (100, 100, -327.68)]
     for aps, rps, angle in cases:
-        data = codec.encode_steering(aps, rps, angle)
+        data = dbc.encode_steering(aps, rps, angle)
         assert data == message.encode({"cmdSteeringACU_APS": aps, "cmdSteeringACU_RPS": rps,
                                        "cmdSteeringACU_Angle": angle})
         d = message.decode(data)
-        assert codec.decode_steering(data) == pytest.approx(
+        assert dbc.decode_steering(data) == pytest.approx(
             (d["cmdSteeringACU_APS"], d["cmdSteeringACU_RPS"], d["cmdSteeringACU_Angle"]))
 
 
@@ -104,45 +104,45 @@ def test_fast_log1ncu_and_config_codecs_match_cantools(ours):
     rng = random.Random(3)
     for _ in range(500):
         a, r = rng.uniform(-300, 300), rng.uniform(-300, 300)
-        assert codec.encode_log1ncu(a, r) == ours.get_message_by_frame_id(965).encode(
+        assert dbc.encode_log1ncu(a, r) == ours.get_message_by_frame_id(965).encode(
             {"log1NCU_Angle": a, "log1NCU_AngleRef": r, "log1NCU_FiltVel": 0, "log1NCU_DrvVel": 0})
         kind, value = rng.randrange(3), rng.randrange(1 << 32)
-        assert codec.encode_config_ncu(kind, value) == ours.get_message_by_frame_id(641).encode(
+        assert dbc.encode_config_ncu(kind, value) == ours.get_message_by_frame_id(641).encode(
             {"configNCU_Type": kind, "configNCU_Value": value})
 
 
 def test_rounding_is_to_nearest_like_cantools_not_truncation():
-    assert codec.encode_steering(0, 0, -3.456)[4:] == bytes.fromhex("FEA6")
+    assert dbc.encode_steering(0, 0, -3.456)[4:] == bytes.fromhex("FEA6")
 
 
 @pytest.mark.parametrize("args", [(-0.01, 0, 0), (100.01, 0, 0), (0, 0, 327.68), (float("nan"), 0, 0),
                                   (0, float("inf"), 0)])
 def test_out_of_range_or_non_finite_commands_are_refused_with_a_reason(args):
-    with pytest.raises(codec.CodecError, match="outside|finite"):
-        codec.encode_steering(*args)
+    with pytest.raises(dbc.CodecError, match="outside|finite"):
+        dbc.encode_steering(*args)
 
 
 def test_wrong_dlc_and_unknown_id_are_codec_errors_not_crashes():
-    with pytest.raises(codec.CodecError, match="needs 2 bytes, got 1"):
-        codec.decode(1281, b"\x01")
-    with pytest.raises(codec.CodecError, match="not in the MARV DBC"):
-        codec.decode(0x7FF, b"")
-    with pytest.raises(codec.CodecError, match="needs 6 bytes"):
-        codec.decode_steering(b"\x00" * 5)
-    with pytest.raises(codec.CodecError):
-        codec.encode(33, {"cmdSteeringACU_APS": 1})
+    with pytest.raises(dbc.CodecError, match="needs 2 bytes, got 1"):
+        dbc.decode(1281, b"\x01")
+    with pytest.raises(dbc.CodecError, match="not in the MARV DBC"):
+        dbc.decode(0x7FF, b"")
+    with pytest.raises(dbc.CodecError, match="needs 6 bytes"):
+        dbc.decode_steering(b"\x00" * 5)
+    with pytest.raises(dbc.CodecError):
+        dbc.encode(33, {"cmdSteeringACU_APS": 1})
 
 
 def test_difference_d1_node_comments_give_the_numbers_the_ids_use(real, ours):
     assert real.get_node_by_name("UCU").comment == "Node nr 7" and real.get_node_by_name("OCU").comment == "Node nr 8"
-    for name, number in codec.NODE.items():
+    for name, number in dbc.NODE.items():
         assert ours.get_node_by_name(name).comment.startswith(f"Node nr {number}:")
-        assert codec.HEARTBEAT[name] == 32 * 40 + number
+        assert dbc.HEARTBEAT[name] == 32 * 40 + number
 
 
 def test_difference_d2_no_pseudo_message(real, ours):
     assert all(m.frame_id < 2048 for m in ours.messages)
-    assert {m.frame_id for m in ours.messages} - {m.frame_id for m in real.messages} == {codec.OCU_LOOP_TICK}
+    assert {m.frame_id for m in ours.messages} - {m.frame_id for m in real.messages} == {dbc.OCU_LOOP_TICK}
 
 
 def test_difference_d3_config_type_signal_spelling(real, ours):
@@ -159,7 +159,7 @@ def test_difference_d4_cycle_times_are_the_real_periods(real, ours):
 
 
 def test_difference_d5_ocu_loop_frame_is_described(ours):
-    m = ours.get_message_by_frame_id(codec.OCU_LOOP_TICK)
+    m = ours.get_message_by_frame_id(dbc.OCU_LOOP_TICK)
     assert m.length == 1 and m.decode(b"\x04") == {"ocuLoopTick_value": 4}
 
 
@@ -169,19 +169,19 @@ def test_difference_d6_receivers_named_without_changing_bytes(real, ours):
 
 
 def test_notification_is_seventy_characters_in_ten_frames():
-    frames = codec.notification_frames("COULD NOT#START#")
+    frames = dbc.notification_frames("COULD NOT#START#")
     assert [f[0] for f in frames] == list(range(10)) and all(len(f) == 8 for f in frames)
     assert b"".join(f[1:] for f in frames) == b"COULD NOT#START#".ljust(70)
-    assert b"".join(f[1:] for f in codec.notification_frames("x" * 100)) == b"x" * 70
+    assert b"".join(f[1:] for f in dbc.notification_frames("x" * 100)) == b"x" * 70
 
 
 def test_statustext_is_wrapped_into_short_ocu_lines():
-    text = codec.format_notification("Mission: reached waypoint 12 of 28")
+    text = dbc.format_notification("Mission: reached waypoint 12 of 28")
     assert text == "MISSION:#REACHED#WAYPOINT#12 OF 28#"
-    assert len(codec.format_notification("word " * 60)) <= 70
-    assert codec.format_notification("a#b") == "A B#"
+    assert len(dbc.format_notification("word " * 60)) <= 70
+    assert dbc.format_notification("a#b") == "A B#"
 
 
 def test_scenario_text_longer_than_seven_characters_is_refused():
-    with pytest.raises(codec.CodecError, match="longer than 7"):
-        codec.scenario_config_frame(7, 1, "123/4567")
+    with pytest.raises(dbc.CodecError, match="longer than 7"):
+        dbc.scenario_config_frame(7, 1, "123/4567")

@@ -7,7 +7,7 @@ import uuid
 
 import pytest
 
-from marv_autopilot.wire import dbc as codec
+from marv_autopilot.wire import dbc
 from canbridge.acu import AcuBridge
 from canbridge.bus import open_bus
 from canbridge.sender import CommandSender
@@ -39,7 +39,7 @@ def _busy(seconds: float) -> None:
 
 
 def _worst_gap_while_busy(tx, rx) -> tuple[int, float, float]:
-    payload = codec.encode_steering(20.0, 0.0, 5.0)
+    payload = dbc.encode_steering(20.0, 0.0, 5.0)
     _frames(rx)
     with CommandSender(tx, stale_s=0.25) as sender:
         for _ in range(4):
@@ -67,10 +67,10 @@ def test_keeps_sending_at_the_rate_while_the_main_thread_is_busy(buses):
 def test_a_stale_command_is_replaced_by_zeros(buses):
     tx, rx = buses
     with CommandSender(tx, stale_s=0.1) as sender:
-        sender.update(codec.encode_steering(30.0, 0.0, 10.0), 50.0, True)
+        sender.update(dbc.encode_steering(30.0, 0.0, 10.0), 50.0, True)
         time.sleep(0.3)
     frames = _frames(rx)
-    assert frames[0][1] == codec.encode_steering(30.0, 0.0, 10.0)
+    assert frames[0][1] == dbc.encode_steering(30.0, 0.0, 10.0)
     assert frames[-1][1] == bytes(6) and sender.stale_sends > 0
 
 

@@ -8,7 +8,7 @@ import uuid
 import can
 import pytest
 
-from marv_autopilot.wire import dbc as codec
+from marv_autopilot.wire import dbc
 from canbridge.bus import open_bus
 from marv_autopilot.core.types import CommandSource, ScenarioState, UnitState
 from sitl.dbw import DbwOptions, DbwSimulation, UnitMode
@@ -101,7 +101,7 @@ def test_12v_auto_filters_put_pdu_then_ncu_and_tcu_into_running(acu):
 
 def test_command_timeout_while_running_latches_error_in_pdu_ncu_and_tcu(acu):
     a = acu()
-    a.command = codec.encode_steering(10.0, 0.0, 0.0)
+    a.command = dbc.encode_steering(10.0, 0.0, 0.0)
     a.first(_running)
     a.command = None
     a.first(lambda s: s.pdu.mode == UnitMode.ERROR)
@@ -143,14 +143,14 @@ def test_rc_alone_can_take_the_boat_into_external_mode(acu):
 
 def test_tcu_applies_the_1_03_calibration_only_while_running(acu):
     a = acu(options=DbwOptions(operator_reaction_s=1e9))
-    a.command = codec.encode_steering(50.0, 0.0, 0.0)
+    a.command = dbc.encode_steering(50.0, 0.0, 0.0)
     a.run_until(2.0)
     assert a.sim.throttle_pct == 0.0
     a.sim.operator.engage(a.sim.pdu.relay)
     a.first(_running)
     a.run_until(a.t + 0.05)
     assert a.sim.throttle_pct == pytest.approx(51.5)
-    a.command = codec.encode_steering(99.0, 40.0, 0.0)
+    a.command = dbc.encode_steering(99.0, 40.0, 0.0)
     a.run_until(a.t + 0.05)
     assert a.sim.throttle_pct == 100.0 and a.sim.reverse_pct == pytest.approx(41.2)
 
@@ -159,7 +159,7 @@ def test_ncu_steers_the_nozzle_and_logs_the_lagging_measured_angle(acu):
     a = acu()
     a.command = bytes(6)
     a.first(_running)
-    a.command = codec.encode_steering(0.0, 0.0, 15.0)
+    a.command = dbc.encode_steering(0.0, 0.0, 15.0)
     a.run_until(a.t + 0.06)
     moving = a.sim.steering_deg
     assert 0 < moving < 15
@@ -167,7 +167,7 @@ def test_ncu_steers_the_nozzle_and_logs_the_lagging_measured_angle(acu):
     assert a.sim.steering_deg == pytest.approx(15.0, abs=0.6)
     log = a.of(965)
     assert _gap_ms(log) == {34}
-    assert codec.decode_log1ncu(log[-1][1]) == pytest.approx((a.sim.ncu.actuator.measured_deg, 15.0), abs=0.01)
+    assert dbc.decode_log1ncu(log[-1][1]) == pytest.approx((a.sim.ncu.actuator.measured_deg, 15.0), abs=0.01)
 
 
 def _gap_ms(frames) -> set[int]:
@@ -177,32 +177,32 @@ def _gap_ms(frames) -> set[int]:
 
 def test_ncu_holds_the_nozzle_when_12v_auto_is_off(acu):
     a = acu(options=DbwOptions(operator_reaction_s=1e9))
-    a.command = codec.encode_steering(0.0, 0.0, 15.0)
+    a.command = dbc.encode_steering(0.0, 0.0, 15.0)
     a.run_until(3.0)
     assert a.sim.steering_deg == 0.0
 
 
 def test_simulated_ncu_honours_config_ncu_at_its_next_motor_configuration(acu):
     a = acu()
-    a.send(641, codec.encode_config_ncu(2, 2500))
+    a.send(641, dbc.encode_config_ncu(2, 2500))
     a.command = bytes(6)
     a.first(_running)
     assert a.sim.ncu.motor_config["MAX_ACCELERATION"] == 2500
     slow = acu(options=DbwOptions(ncu_honours_config=False))
-    slow.send(641, codec.encode_config_ncu(0, 0))
+    slow.send(641, dbc.encode_config_ncu(0, 0))
     slow.command = bytes(6)
     slow.first(_running)
     assert slow.sim.ncu.motor_config["MAX_CURRENT"] == 255   # like the boat's firmware: ignored
     for x in (a, slow):
-        x.command = codec.encode_steering(0.0, 0.0, 15.0)
+        x.command = dbc.encode_steering(0.0, 0.0, 15.0)
         x.run_until(x.t + 0.1)
     assert a.sim.steering_deg < slow.sim.steering_deg
 
 
 def test_ncu_with_zero_motor_current_cannot_move_the_nozzle(acu):
     a = acu()
-    a.send(641, codec.encode_config_ncu(0, 0))
-    a.command = codec.encode_steering(0.0, 0.0, 10.0)
+    a.send(641, dbc.encode_config_ncu(0, 0))
+    a.command = dbc.encode_steering(0.0, 0.0, 10.0)
     a.first(_running)
     a.run_until(a.t + 1.0)
     assert a.sim.steering_deg == 0.0
@@ -254,7 +254,7 @@ def test_ocu_start_is_refused_in_external_mode(acu):
 def test_ocu_shows_acu_notifications_and_buzzes_on_finished(acu):
     a = acu()
     a.run_until(0.5)
-    for frame in codec.notification_frames("HELLO#"):
+    for frame in dbc.notification_frames("HELLO#"):
         a.send(897, frame)
     a.send(673, b"\x04")
     a.run_until(1.0)

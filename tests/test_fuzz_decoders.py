@@ -22,7 +22,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from marv_autopilot.wire import dbc as codec
+from marv_autopilot.wire import dbc
 from canbridge.acu import AcuBridge
 from marv_autopilot.wire import sbgecom as sbg
 from marv_autopilot.core.params import PARAMETERS, ParamStore
@@ -213,7 +213,7 @@ def test_nan_inf_and_out_of_range_values_in_every_handled_message_get_an_answer_
 
 
 # --- CAN ----------------------------------------------------------------------------------
-DBC_IDS = sorted(m.frame_id for m in codec.load_database().messages)
+DBC_IDS = sorted(m.frame_id for m in dbc.load_database().messages)
 COUNTED = ("rx", "error_frame", "unexpected_format", "ignored", "unknown_id", "wrong_dlc", "undecodable",
            "bad_value")
 

@@ -10,7 +10,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from marv_autopilot.wire import dbc as codec
+from marv_autopilot.wire import dbc
 from marv_autopilot.core.types import CommandSource, UnitState
 
 if TYPE_CHECKING:
@@ -102,14 +102,14 @@ class Unit:
         data = self.heartbeat_payload()
         if self.fault == "dlc":
             data = data[:-1] if len(data) > 1 else data + b"\x00"
-        self.send(t, codec.HEARTBEAT[self.name], data)
+        self.send(t, dbc.HEARTBEAT[self.name], data)
         self.next_hb = t + HEARTBEAT_PERIOD_S
 
     def babble(self, t: float) -> None:
         """A babbling unit floods its heartbeat id with random bytes, one frame per millisecond."""
         rng = self.sim.rng
         for _ in range(max(1, round(self.loop_s / 0.001))):
-            self.send(t, codec.HEARTBEAT[self.name], bytes(rng.randrange(256) for _ in range(rng.randrange(9))))
+            self.send(t, dbc.HEARTBEAT[self.name], bytes(rng.randrange(256) for _ in range(rng.randrange(9))))
 
     def run(self, t: float) -> None:
         if t < self.off_until:   # not powered
@@ -171,7 +171,7 @@ class CommandLatch:
         return True
 
 
-CMD_SOURCE = {codec.CMD_STEERING_ACU: CommandSource.ACU, codec.CMD_STEERING_RCU: CommandSource.RCU}
+CMD_SOURCE = {dbc.CMD_STEERING_ACU: CommandSource.ACU, dbc.CMD_STEERING_RCU: CommandSource.RCU}
 
 class DriveUnit(Unit):
     """NCU and TCU: STANDBY/RUNNING/ERROR on their own 12 V Auto sense and the source latch."""
@@ -229,7 +229,7 @@ class DriveUnit(Unit):
                     mode = UnitMode.ERROR
                     break
                 if mode is UnitMode.RUNNING and len(data) >= 6:
-                    self.command = codec.decode_steering(data[:6])
+                    self.command = dbc.decode_steering(data[:6])
         state = (mode is UnitMode.ERROR, latch.source)
         if t >= self.next_hb - 1e-9 or state != self.hb_sent:
             self.send_heartbeat(t)

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from marv_autopilot.wire import dbc as codec
+from marv_autopilot.wire import dbc
 from sitl.actuators import SteeringActuator
 from sitl.dbw.base import DriveUnit, UnitMode
 
@@ -27,11 +27,11 @@ class Ncu(DriveUnit):
         self.configurations = 0
 
     def accepts(self, frame_id: int) -> bool:
-        return frame_id >> 5 == 1 or (frame_id == codec.CONFIG_NCU and self.sim.options.ncu_honours_config)
+        return frame_id >> 5 == 1 or (frame_id == dbc.CONFIG_NCU and self.sim.options.ncu_honours_config)
 
     def loop(self, t: float) -> None:
         for _, fid, data in self.rx:   # read in place: DriveUnit.loop drains the ring
-            if fid == codec.CONFIG_NCU and len(data) >= 5 and data[0] <= 2:
+            if fid == dbc.CONFIG_NCU and len(data) >= 5 and data[0] <= 2:
                 key = ("MAX_CURRENT", "FULLSTEP_RESOLUTION", "MAX_ACCELERATION")[data[0]]
                 self.requested_config[key] = int.from_bytes(data[1:5], "big")
         super().loop(t)
@@ -55,4 +55,4 @@ class Ncu(DriveUnit):
             self.target_deg = self.command[2]
         self.loop_count += 1
         if self.loop_count % 2 == 0:
-            self.send(t, codec.LOG1_NCU, codec.encode_log1ncu(self.actuator.measured_deg, self.target_deg))
+            self.send(t, dbc.LOG1_NCU, dbc.encode_log1ncu(self.actuator.measured_deg, self.target_deg))

@@ -3,7 +3,7 @@ state, display and the requests its buttons and menus send."""
 
 from __future__ import annotations
 
-from marv_autopilot.wire import dbc as codec
+from marv_autopilot.wire import dbc
 from marv_autopilot.core.types import ScenarioState
 from marv_autopilot.core.types import UnitState
 from sitl.dbw.base import NC_TIMEOUT_S, OCU_PASS_S, Monitor, Unit
@@ -48,7 +48,7 @@ class Ocu(Unit):
         self._heard = False   # a heartbeat was decoded since the display was last compared
 
     def accepts(self, frame_id: int) -> bool:
-        return frame_id >> 5 == 40 or frame_id & 31 == codec.NODE["ACU"]
+        return frame_id >> 5 == 40 or frame_id & 31 == dbc.NODE["ACU"]
 
     def heartbeat_payload(self) -> bytes:
         return bytes((0 if self.errored else 1, 0))
@@ -66,14 +66,14 @@ class Ocu(Unit):
         options = self.sim.options
         if options.ocu_flood_on_bus:
             for _ in range(n):   # the PDU's ring already has them at their exact times
-                self.send(t, codec.OCU_LOOP_TICK, b"\x04", local=False)
+                self.send(t, dbc.OCU_LOOP_TICK, b"\x04", local=False)
         line, indicator = self.sim.line_on, self.indicator
         if line != indicator and t - self.indicator_since >= OCU_INDICATOR_S:
             self.indicator = indicator = line
         if line == indicator:
             self.indicator_since = t
         if options.ocu_sends_39 and t >= self.next_39 - 1e-9:
-            self.send(t, codec.STATUS_12V_AUTO_TEMP, codec.encode_u8(int(indicator)))
+            self.send(t, dbc.STATUS_12V_AUTO_TEMP, dbc.encode_u8(int(indicator)))
             self.next_39 = t + 0.1
         if t >= self.next_hb - 1e-9:
             self.send_heartbeat(t)
@@ -101,32 +101,32 @@ class Ocu(Unit):
                 self.shown_states[unit] = m.state
                 if m.state in (UnitState.ER, UnitState.NC):
                     self.popups.append((t, f"{unit} {m.state.name}"))
-                    self.send(t, codec.BUZZER_OCU, b"\x01")
+                    self.send(t, dbc.BUZZER_OCU, b"\x01")
 
     def _decode(self, t: float, fid: int, data: bytes) -> None:
         if fid >> 5 == 40:
-            unit = codec.HEARTBEAT_UNIT.get(fid)
+            unit = dbc.HEARTBEAT_UNIT.get(fid)
             if unit in self.monitors and data and data[0] <= UnitState.NC:
                 self.monitors[unit].heard(t, data)
                 self._heard = True
             return
         if not data:
             return
-        if fid == codec.EKF_STATUS:   # 833 and 865 first: the ACU sends both with every INS solution
+        if fid == dbc.EKF_STATUS:   # 833 and 865 first: the ACU sends both with every INS solution
             self.ekf_status = int.from_bytes(data[:1], "big", signed=True)
-        elif fid == codec.INS_STATUS:
+        elif fid == dbc.INS_STATUS:
             self.ins_status = data[0]
-        elif fid == codec.STATE_SCENARIO:
+        elif fid == dbc.STATE_SCENARIO:
             self._acu_state(t, data[0])
-        elif fid == codec.NOTIFICATION and len(data) == 8 and data[0] < 10:
+        elif fid == dbc.NOTIFICATION and len(data) == 8 and data[0] < 10:
             self._fragments[data[0]] = data[1:]
             if data[0] == 9:
                 text = b"".join(self._fragments.get(i, b"       ") for i in range(10)).decode("ascii", "replace")
                 self.messages.append(text.rstrip())
                 self.popups.append((t, text.rstrip()))
                 self._fragments.clear()
-                self.send(t, codec.BUZZER_OCU, b"\x01")
-        elif fid == codec.SCENARIO_CONFIG and len(data) == 8:
+                self.send(t, dbc.BUZZER_OCU, b"\x01")
+        elif fid == dbc.SCENARIO_CONFIG and len(data) == 8:
             location, scenario = data[0] >> 4, data[0] & 15
             text = data[1:].rstrip(b"\0").decode("ascii", "replace")
             if location == 0:
@@ -137,11 +137,11 @@ class Ocu(Unit):
                 self.data_headers[scenario, location // 2] = text
             elif location in (3, 5):
                 self.data[scenario, location // 2] = text
-        elif fid == codec.SYSTEM_TIME and len(data) == 4:
+        elif fid == dbc.SYSTEM_TIME and len(data) == 4:
             self.system_time = int.from_bytes(data, "big")
-        elif fid == codec.LOGGING_MARKER:
+        elif fid == dbc.LOGGING_MARKER:
             self.logging_marker = int.from_bytes(data[:1], "big", signed=True)
-        elif fid == codec.LOGGING_STATE:
+        elif fid == dbc.LOGGING_STATE:
             self.logging_state = data[0]
 
     def _acu_state(self, t: float, state: int) -> None:
@@ -153,10 +153,10 @@ class Ocu(Unit):
             return  # ignored until the 5 s fallback
         self.local_state = state
         if state == ScenarioState.FAULT and self.buzzed_for != state:
-            self.send(t, codec.BUZZER_OCU, b"\x02")
+            self.send(t, dbc.BUZZER_OCU, b"\x02")
             self.buzzed_for = state
         elif state == ScenarioState.FINISHED and self.buzzed_for != state:
-            self.send(t, codec.BUZZER_OCU, b"\x03")
+            self.send(t, dbc.BUZZER_OCU, b"\x03")
             self.buzzed_for = state
         elif state == ScenarioState.STOPPED:
             self.buzzed_for = None
@@ -167,14 +167,14 @@ class Ocu(Unit):
         if self.indicator or self.local_state not in (ScenarioState.STOPPED, ScenarioState.REQ_SENT):
             self.popups.append((t, "DEACTIVATE EXT MODE"))
             return False
-        self.send(t, codec.START_SCENARIO, codec.encode_u8(scenario_id))
+        self.send(t, dbc.START_SCENARIO, dbc.encode_u8(scenario_id))
         self.local_state, self.req_sent_t = ScenarioState.REQ_SENT, t
         return True
 
     def menu_request(self, t: float, frame_id: int, value: int) -> bool:
         """Log and power menu entries; the power menu is blocked while 12 V Auto is on."""
-        if frame_id in (codec.POWER_ACU, codec.POWER_PDU) and self.indicator:
+        if frame_id in (dbc.POWER_ACU, dbc.POWER_PDU) and self.indicator:
             self.popups.append((t, "POWER MENU BLOCKED"))
             return False
-        self.send(t, frame_id, codec.encode_u8(value))
+        self.send(t, frame_id, dbc.encode_u8(value))
         return True

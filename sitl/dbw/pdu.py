@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from marv_autopilot.wire import dbc as codec
+from marv_autopilot.wire import dbc
 from marv_autopilot.core.types import CommandSource, UnitState
 from sitl.dbw.base import (CMD_SOURCE, EFUSE_OFF_S, FALLING_V, LINE_V, NC_TIMEOUT_S, OCU_PASS_S, RISING_V,
                            CommandLatch, Frame, Monitor, Unit, UnitMode)
@@ -32,7 +32,7 @@ class Pdu(Unit):
         self.lost_frames: list[Frame] = []   # overwritten in the RX ring before the PDU read them
 
     def accepts(self, frame_id: int) -> bool:
-        return frame_id >> 5 == 40 or 32 <= frame_id <= 63 or frame_id & 31 == codec.NODE["OCU"]
+        return frame_id >> 5 == 40 or 32 <= frame_id <= 63 or frame_id & 31 == dbc.NODE["OCU"]
 
     def heartbeat_payload(self) -> bytes:
         return bytes((0 if self.mode == UnitMode.ERROR else 1, 0, int(self.latch.source)))
@@ -69,13 +69,13 @@ class Pdu(Unit):
         mon = self.monitors
         for _, fid, data in self._drain(t):
             if fid >> 5 == 40:
-                unit = codec.HEARTBEAT_UNIT.get(fid)
+                unit = dbc.HEARTBEAT_UNIT.get(fid)
                 if unit in mon:
                     mon[unit].heard(t, data)
                     self.stale_check = min(self.stale_check, t + NC_TIMEOUT_S - 1e-9)
             elif fid in CMD_SOURCE:
                 commands.append(CMD_SOURCE[fid])
-            elif fid == codec.POWER_PDU and data:
+            elif fid == dbc.POWER_PDU and data:
                 self.power(t, data[0])
                 if not self.powered(t):
                     return
@@ -162,6 +162,6 @@ class Pdu(Unit):
             self.send_heartbeat(t)
             self.hb_sent = state
         if t >= self.next_35 - 1e-9:
-            self.send(t, codec.STATUS_12V_AUTO, codec.encode_u8(int(self.mode == UnitMode.RUNNING)))
-            self.send(t, codec.LOG1_PDU, bytes(8))
+            self.send(t, dbc.STATUS_12V_AUTO, dbc.encode_u8(int(self.mode == UnitMode.RUNNING)))
+            self.send(t, dbc.LOG1_PDU, bytes(8))
             self.next_35 = t + 0.1

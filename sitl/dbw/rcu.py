@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from marv_autopilot.wire import dbc as codec
+from marv_autopilot.wire import dbc
 from sitl.dbw.base import Unit
 
 
@@ -35,7 +35,7 @@ class Rcu(Unit):
             self.had_frames, self.last_frame_t = True, t
             self.frame_count += 1
             if self.frame_count % 2 == 0:
-                self.send(t, codec.CMD_STEERING_RCU, codec.encode_steering(*self.sim.options.rc_sticks))
+                self.send(t, dbc.CMD_STEERING_RCU, dbc.encode_steering(*self.sim.options.rc_sticks))
         status = 0 if self.errored or (self.had_frames and t - self.last_frame_t > 0.25) else 1
         if t >= self.next_hb - 1e-9 or status != self.status:
             self.status = status

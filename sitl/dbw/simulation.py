@@ -10,7 +10,7 @@ from typing import Iterable, Sequence
 
 import can
 
-from marv_autopilot.wire import dbc as codec
+from marv_autopilot.wire import dbc
 from marv_autopilot.wire.dbc import standard_frame
 from marv_autopilot.core.types import WP_NAV_SCENARIO
 from sitl.dbw.base import EFUSE_OFF_S, DbwOptions, Unit
@@ -170,9 +170,9 @@ class DbwSimulation:
         elif action == "pedal":
             self.operator.hold_pedal()
         elif action == "log":
-            self.ocu.menu_request(t, codec.LOG_DATA, int(event.arg == "start"))
+            self.ocu.menu_request(t, dbc.LOG_DATA, int(event.arg == "start"))
         elif action == "reset":
-            self.ocu.send(t, codec.RESET_SCENARIO, b"\x01")
+            self.ocu.send(t, dbc.RESET_SCENARIO, b"\x01")
         elif action == "rc":
             self.rcu.link = event.arg == "on"
         elif action == "power":

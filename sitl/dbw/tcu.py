@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from marv_autopilot.wire import dbc as codec
+from marv_autopilot.wire import dbc
 from sitl.dbw.base import DriveUnit, UnitMode
 
 TCU_CALIBRATION = 1.03
@@ -39,7 +39,7 @@ class Tcu(DriveUnit):
         status = int(self.mode != UnitMode.RUNNING)
         if status not in self._log_cache:
             # Handles at rest: APS 658 mV, RPS 689 mV, switch 595 mV (logged OPEN).
-            self._log_cache[status] = codec.encode(codec.LOG2_TCU, {
+            self._log_cache[status] = dbc.encode(dbc.LOG2_TCU, {
                 "log2TCU_ApsRawIn": 658, "log2TCU_RpsRawIn": 688, "log2TCU_FcRawIn": 594, "log2TCU_ApsIn": 0,
                 "log2TCU_RpsIn": 0, "log2TCU_FcIn": 1, "log2TCU_Status": status})
-        self.send(t, codec.LOG2_TCU, self._log_cache[status])
+        self.send(t, dbc.LOG2_TCU, self._log_cache[status])

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from marv_autopilot.wire import dbc as codec
+from marv_autopilot.wire import dbc
 from sitl.dbw.base import Unit
 
 
@@ -36,7 +36,7 @@ class Ucu(Unit):
             for _, fid, data in list(self.rx):
                 if len(data) < 1 or data[0] not in self.DURATION_S:
                     continue
-                source = "OCU" if fid == codec.BUZZER_OCU else "ACU"
+                source = "OCU" if fid == dbc.BUZZER_OCU else "ACU"
                 if t < self.busy_until and not (source == "OCU" and data[0] == 2):
                     continue
                 self.played.append((t, data[0], source))
