@@ -4,14 +4,10 @@ Pure and clock-driven: ``step(t, nav, dbw)`` once per control tick (MARV_LOOP_HZ
 command for the CAN bridge; requests from MAVLink or the OCU return a ``Result``; what the
 edges must report comes out of ``drain_events``.
 
-Arming follows the real PDU interlock. ``request_arm(True)`` runs the pre-arm checks and asks
-for control (``want_control``: the bridge sends cmdSteeringACU so that the PDU, NCU and TCU
-latch the ACU and the PDU enables the 12 V Auto relay); the vehicle is *armed* only once the
-operator has engaged 12 V Auto and NCU and TCU report the ACU as their source. The operator
-removing 12 V Auto is a takeover: at once disarmed, MANUAL, the mission paused where it was,
-and no more commands (else the PDU would latch the ACU again). A MAVLink disarm while 12 V
-Auto is on keeps sending zero commands (stopping would make the PDU latch ERROR after 300 ms)
-and reports disarmed. Disarming pauses the mission; arming again resumes the same item.
+Arming follows the real PDU interlock (``interlock.DbwInterlock``): ``request_arm(True)`` runs the
+pre-arm checks and asks for control; the vehicle is armed once the operator has engaged 12 V Auto and
+NCU and TCU report the ACU; 12 V Auto off is a takeover (disarmed, MANUAL, the mission paused where
+it was). Disarming pauses the mission; arming again resumes the same item.
 
 Safety lives beside it: the pre-arm checks in ``arming``, the geofence in ``fence``, and every
 failsafe in the one ``failsafe.FailsafeManager``, whose decision ``step`` applies each tick;
