@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 from canbridge.acu import AcuBridge
 from canbridge.sender import CommandSender
 from marv_autopilot.app.clock import LockstepClock, RealTimeClock
-from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.mission.sequencer import MissionState
+from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import ActuatorCommand, ScenarioState
 from sitl.canbus import SimBus
 from sitl.dbw import DbwSimulation, UnitMode

@@ -44,11 +44,11 @@ def windows(duration: float) -> list[float]:
 
 
 def run_one(job: tuple[str, float, str | None, dict[str, str]]) -> dict:
-    from marv_autopilot.tools.estimator_replay import Outage, run_segment
-    from marv_autopilot.files.segments import load_segment
     from marv_autopilot.core.model import THESIS_MODEL
-    from marv_autopilot.files.modelfile import load_model
     from marv_autopilot.core.params import ParamStore
+    from marv_autopilot.files.modelfile import load_model
+    from marv_autopilot.files.segments import load_segment
+    from marv_autopilot.tools.estimator_replay import Outage, run_segment
     path, start, model_file, extra = job
     params = ParamStore()
     for name, value in extra.items():

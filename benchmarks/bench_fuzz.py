@@ -24,9 +24,9 @@ import can  # noqa: E402
 from hypothesis import HealthCheck, given, seed, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from tests import test_fuzz_decoders as fz  # noqa: E402
 from canbridge.acu import AcuBridge  # noqa: E402
 from marv_autopilot.core.params import ParamStore  # noqa: E402
+from tests import test_fuzz_decoders as fz  # noqa: E402
 from tests.support.mavlink_harness import Gcs, VehicleHarness  # noqa: E402
 
 

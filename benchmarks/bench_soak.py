@@ -21,8 +21,8 @@ from pathlib import Path
 
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
 from marv_autopilot.core.mission.items import DO_JUMP, NAV_WAYPOINT, MissionItem
-from marv_autopilot.core.modes import ModeNumber
 from marv_autopilot.core.mission.sequencer import MissionState
+from marv_autopilot.core.modes import ModeNumber
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = os.sysconf("SC_PAGE_SIZE")

@@ -15,15 +15,15 @@ from typing import Any
 
 import can
 
-from marv_autopilot.wire import dbc
-from marv_autopilot.wire.dbc import standard_frame
 from canbridge.sender import ZERO_PAYLOAD, CommandSender
 from marv_autopilot.core.interfaces import BridgeOutput
 from marv_autopilot.core.limits import clamp
-from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.mission.sequencer import MissionState
+from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import (WP_NAV_SCENARIO, ActuatorCommand, CommandSource, DbwStatus, ScenarioState,
                                   UnitState)
+from marv_autopilot.wire import dbc
+from marv_autopilot.wire.dbc import standard_frame
 
 HEARTBEAT_PERIOD = 0.1
 STATE_PERIOD = 0.1

@@ -14,9 +14,9 @@ import time
 import weakref
 from typing import TYPE_CHECKING, Any, Callable
 
+from marv_autopilot.core.events import Event, ItemReached, MissionChanged, StatusText
 from marv_autopilot.core.interfaces import MavlinkVehicle
 from marv_autopilot.core.params import ParamStore
-from marv_autopilot.core.events import Event, ItemReached, MissionChanged, StatusText
 
 from mavlink import heartbeat as hb
 from mavlink.commands import CommandService

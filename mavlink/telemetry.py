@@ -13,9 +13,9 @@ import time
 from typing import Any, Callable
 
 from marv_autopilot.core.interfaces import MavlinkVehicle
+from marv_autopilot.core.mission.sequencer import MissionState
 from marv_autopilot.core.modes import ModeNumber
 from marv_autopilot.core.params import ParamStore
-from marv_autopilot.core.mission.sequencer import MissionState
 from marv_autopilot.core.types import UnitState
 from mavlink import heartbeat as hb
 from mavlink.core import Out, Sender

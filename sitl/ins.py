@@ -24,9 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from marv_autopilot.wire import sbgecom as sbg
 from marv_autopilot.core.estimation.geodesy import NedToGeodetic, check_reference
 from marv_autopilot.core.installation import MARV_GNSS1_POSITION, MARV_IMU_POSITION
+from marv_autopilot.wire import sbgecom as sbg
 
 FAULT_KINDS = ("degrade", "heading_invalid", "gnss_outage", "frozen", "garbage")
 _FAULT_RE = re.compile(r"^([a-z_]+)@(\d+(?:\.\d+)?)s(?:\+(\d+(?:\.\d+)?)s)?$")

@@ -21,9 +21,9 @@ from typing import Literal
 
 import numpy as np
 
-from marv_autopilot.files.segments import REVERSE_DEADBAND_PCT, Segment
 from marv_autopilot.core.model import THESIS_MODEL, VesselModel
 from marv_autopilot.files.modelfile import load_model
+from marv_autopilot.files.segments import REVERSE_DEADBAND_PCT, Segment
 from sitl.actuators import SteeringActuator, ThrottleActuator
 from sitl.dynamics import VesselSim
 

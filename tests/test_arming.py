@@ -4,13 +4,13 @@ import pytest
 
 from marv_autopilot.core import arming
 from marv_autopilot.core.arming import ArmingState, steady_state_speed
+from marv_autopilot.core.events import StatusText
 from marv_autopilot.core.fence import Circle, Fence
 from marv_autopilot.core.geo import LocalFrame
 from marv_autopilot.core.mission.items import FENCE_CIRCLE_INCLUSION, FRAME_GLOBAL_INT, MissionItem, MissionType
 from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import CommandSource, DbwStatus, NavState, UnitState
-from marv_autopilot.core.events import StatusText
 from marv_autopilot.core.vehicle import Vehicle
 
 HOME = (57.7, 11.65)

@@ -17,12 +17,12 @@ from pathlib import Path
 
 import pytest
 
+from marv_autopilot.files.marv_course import parse_course_csv
+from marv_autopilot.files.missions import save_mission
 from marv_autopilot.tools.campaign.design import expand
 from marv_autopilot.tools.campaign.execute import execute
 from marv_autopilot.tools.campaign.results import encode, read_results
 from marv_autopilot.tools.campaign.spec import load_spec
-from marv_autopilot.files.marv_course import parse_course_csv
-from marv_autopilot.files.missions import save_mission
 
 pytestmark = pytest.mark.slow
 

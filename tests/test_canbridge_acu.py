@@ -8,12 +8,12 @@ from dataclasses import dataclass, field
 import can
 import pytest
 
-from marv_autopilot.wire import dbc
 from canbridge.acu import AcuBridge, hvp_value
 from canbridge.bus import open_bus
-from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.mission.sequencer import MissionState
+from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import ActuatorCommand, CommandSource, ScenarioState, UnitState
+from marv_autopilot.wire import dbc
 
 
 @dataclass

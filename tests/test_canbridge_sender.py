@@ -7,12 +7,12 @@ import uuid
 
 import pytest
 
-from marv_autopilot.wire import dbc
 from canbridge.acu import AcuBridge
 from canbridge.bus import open_bus
 from canbridge.sender import CommandSender
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import ActuatorCommand
+from marv_autopilot.wire import dbc
 
 
 @pytest.fixture

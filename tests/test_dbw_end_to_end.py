@@ -15,8 +15,8 @@ import pytest
 from canbridge.acu import AcuBridge
 from canbridge.bus import open_bus
 from marv_autopilot.app.clock import LockstepClock
-from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.mission.sequencer import MissionState
+from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import ActuatorCommand, CommandSource, ScenarioState, UnitState
 from sitl.canbus import SimBus
 from sitl.dbw import DbwOptions, DbwSimulation, UnitMode

@@ -8,9 +8,9 @@ import uuid
 import can
 import pytest
 
-from marv_autopilot.wire import dbc
 from canbridge.bus import open_bus
 from marv_autopilot.core.types import CommandSource, ScenarioState, UnitState
+from marv_autopilot.wire import dbc
 from sitl.dbw import DbwOptions, DbwSimulation, UnitMode
 from sitl.operator import OperatorScriptError, parse_event, parse_script
 

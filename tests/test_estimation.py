@@ -11,12 +11,12 @@ from pathlib import Path
 
 import pytest
 
-from marv_autopilot.wire import sbgecom as sbg
 from marv_autopilot.core.estimation.navigator import Navigator
 from marv_autopilot.core.model import THESIS_MODEL
-from marv_autopilot.files.modelfile import load_model
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import ActuatorCommand, NavSource
+from marv_autopilot.files.modelfile import load_model
+from marv_autopilot.wire import sbgecom as sbg
 from sitl.dynamics import VesselSim
 from sitl.ins import InsSimulator
 
@@ -188,8 +188,8 @@ def test_marv_estimate_refuses_a_malformed_outage_with_a_clear_error():
 
 
 def test_a_segment_whose_own_ins_degrades_is_handled_like_the_real_thing():
-    from marv_autopilot.tools.estimator_replay import run_segment
     from marv_autopilot.files.segments import load_segment
+    from marv_autopilot.tools.estimator_replay import run_segment
 
     seg = load_segment(SEGMENTS / "dev_0720_heading_test_auto.csv")
     t = seg.t

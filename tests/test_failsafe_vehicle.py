@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import pytest
 
+from marv_autopilot.core.events import StatusText
 from marv_autopilot.core.geo import LocalFrame
 from marv_autopilot.core.mission.items import home_item, waypoint
 from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.core.modes import ModeNumber
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import ActuatorCommand, CommandSource, DbwStatus, NavState, UnitState
-from marv_autopilot.core.events import StatusText
 from marv_autopilot.core.vehicle import Vehicle
 from mavlink.heartbeat import system_status
 

@@ -22,10 +22,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from marv_autopilot.wire import dbc
 from canbridge.acu import AcuBridge
-from marv_autopilot.wire import sbgecom as sbg
 from marv_autopilot.core.params import PARAMETERS, ParamStore
+from marv_autopilot.wire import dbc
+from marv_autopilot.wire import sbgecom as sbg
 from mavlink.dialect import mav
 from tests.support.mavlink_harness import HOME, Gcs, VehicleHarness
 

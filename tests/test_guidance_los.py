@@ -5,8 +5,8 @@ import math
 import pytest
 
 from marv_autopilot.core.guidance import ILOS, LOS, THESIS, Guidance, LosGuidance
-from marv_autopilot.core.guidance.los import INNER
 from marv_autopilot.core.guidance.base import Adaptation, Leg, cross_track
+from marv_autopilot.core.guidance.los import INNER
 from marv_autopilot.core.params import ParamStore
 
 A = Adaptation(u_min=3.0, delta_t=1.0, s_r=1.5, v_diff=math.radians(5.0))

@@ -13,9 +13,9 @@ import can
 import pytest
 
 from marv_autopilot.app.boat import BoatApp
-from marv_autopilot.files.missions import load_mission
-from marv_autopilot.files.mission_store import MissionStore
 from marv_autopilot.core.mission.items import MissionType
+from marv_autopilot.files.mission_store import MissionStore
+from marv_autopilot.files.missions import load_mission
 from sitl.dbw import DbwSimulation
 from sitl.ins import InsSimulator
 

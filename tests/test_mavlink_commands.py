@@ -6,9 +6,10 @@ import math
 
 import pytest
 
+from marv_autopilot.core.events import StatusText
+from marv_autopilot.core.mission.items import home_item, waypoint
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.params import ParamStore
-from marv_autopilot.core.events import StatusText
 from marv_autopilot.core.vehicle import Vehicle
 from mavlink.commands import CommandService
 from mavlink.core import Sender
@@ -17,7 +18,6 @@ from mavlink.heartbeat import CAPABILITIES, Identity
 from mavlink.mission import MissionService
 from mavlink.telemetry import Telemetry
 from tests.support.mavlink_harness import HOME, healthy_dbw, stepped_vehicle
-from marv_autopilot.core.mission.items import home_item, waypoint
 
 GCS = Sender(245, 190)
 ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4

@@ -235,8 +235,8 @@ def test_the_lossy_proxy_drops_duplicates_and_reorders_at_its_rates_and_stops_by
 # --- the vehicle-side rules that make this work (socket-free, on the real MissionService) ---
 @pytest.fixture
 def service(tmp_path):
-    from marv_autopilot.files.mission_store import MissionStore
     from marv_autopilot.core.params import ParamStore
+    from marv_autopilot.files.mission_store import MissionStore
     from mavlink.mission import MissionService
     from mavlink.telemetry import Telemetry
     from tests.support.mavlink_harness import stepped_vehicle

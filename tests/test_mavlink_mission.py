@@ -7,8 +7,8 @@ import math
 import pytest
 
 from marv_autopilot.core.mission.items import MissionError
-from marv_autopilot.files.mission_store import MissionStore
 from marv_autopilot.core.params import ParamStore
+from marv_autopilot.files.mission_store import MissionStore
 from mavlink.core import Sender
 from mavlink.dialect import mav
 from mavlink.mission import ABANDON_S, CAPACITY, MAX_RETRIES, REREQUEST_MIN_S, REREQUEST_S, MissionService

@@ -12,23 +12,23 @@ from pathlib import Path
 
 import pytest
 
-from marv_autopilot.core.mission import items as m
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
-from marv_autopilot.core.mission.items import MissionError, MissionItem
+from marv_autopilot.core.events import StatusText
+from marv_autopilot.core.mission import items as m
 from marv_autopilot.core.mission.checks import NOTHING_TO_SAIL, check_distances
+from marv_autopilot.core.mission.items import MissionError, MissionItem
+from marv_autopilot.core.params import definition
 from marv_autopilot.files.mission_plan import MissionFileError, MissionPlan, check_plan
 from marv_autopilot.files.missions import load_mission, save_mission
 from marv_autopilot.files.qgc_plan import format_plan, parse_plan
-from marv_autopilot.core.params import definition
-from marv_autopilot.core.events import StatusText
 from mavlink.commands import CommandService
 from mavlink.core import Sender
 from mavlink.dialect import mav
 from mavlink.heartbeat import Identity
 from mavlink.mission import MissionService
 from mavlink.telemetry import Telemetry
-from tests.support.mavlink_harness import HOME, stepped_vehicle
 from sitl.scoring import CourseScorer
+from tests.support.mavlink_harness import HOME, stepped_vehicle
 
 ROOT = Path(__file__).resolve().parents[1]
 MARV = [sys.executable, "-m", "marv_autopilot.cli"]

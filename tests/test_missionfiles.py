@@ -10,8 +10,8 @@ import pymap3d
 import pytest
 from pymavlink import mavwp
 
-from marv_autopilot.core.mission import items as m
 from marv_autopilot.cli import main as marv
+from marv_autopilot.core.mission import items as m
 from marv_autopilot.files.marv_course import format_course_csv, parse_course_csv
 from marv_autopilot.files.mission_plan import MissionFileError, MissionPlan, describe
 from marv_autopilot.files.missions import detect_format, load_mission, parse_mission, save_mission

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from marv_autopilot.commands.params import markdown_document
 from marv_autopilot.cli import main as marv
+from marv_autopilot.commands.params import markdown_document
 from marv_autopilot.core.params import (
     FLOAT, INT, PARAMETERS, ParamStore, definition, markdown_table,
 )

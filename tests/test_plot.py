@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from marv_autopilot.commands import plot as plot_cmd
-from marv_autopilot.files.signals import SignalLog
 from marv_autopilot.core.mission.items import change_speed, home_item, waypoint
 from marv_autopilot.files.mission_plan import MissionPlan
 from marv_autopilot.files.missions import save_mission
+from marv_autopilot.files.signals import SignalLog
 from marv_autopilot.tools.plots import waypoints_from_mission
 
 from tests.support import BAGS, SEA_TRIALS as _SEA

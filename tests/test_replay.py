@@ -9,9 +9,9 @@ import subprocess
 import numpy as np
 import pytest
 
-from marv_autopilot.files.segments import Segment, load_segment
 from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.files.modelfile import save_model
+from marv_autopilot.files.segments import Segment, load_segment
 from sitl.dynamics import VesselSim
 from sitl.trial_replay import replay_segment
 from tests.support import SEA_TRIALS as _SEA, marv_command

@@ -6,9 +6,9 @@ from marv_autopilot.core.geo import LocalFrame
 from marv_autopilot.core.mission.items import (CONDITION_DELAY, CONDITION_DISTANCE, DO_JUMP, DO_SET_HOME, FRAME_MISSION,
                                     NAV_DELAY, NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_RETURN_TO_LAUNCH,
                                     MissionItem, change_speed, home_item, waypoint)
-from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.mission.sequencer import (Completed, Drift, FollowLeg, LoiterAt, MissionState, Reached, Sequencer,
                                       SetHome, Text)
+from marv_autopilot.core.params import ParamStore
 
 FRAME = LocalFrame(57.7, 11.65)
 

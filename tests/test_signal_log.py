@@ -10,9 +10,9 @@ import time
 import numpy as np
 import pytest
 
+from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.files.logs import load_log
 from marv_autopilot.files.signals import MAGIC, SignalLog, marker_intervals, read_signal_log
-from marv_autopilot.core.model import THESIS_MODEL
 from sitl.dynamics import VesselSim
 from sitl.trial_replay import replay_segment
 

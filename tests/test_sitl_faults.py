@@ -18,12 +18,12 @@ import pytest
 from pymavlink import mavutil
 
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
+from marv_autopilot.core.events import ItemReached, StatusText
 from marv_autopilot.core.geo import wrap_pi
 from marv_autopilot.core.mission.items import (FENCE_POLYGON_INCLUSION, FRAME_GLOBAL_INT, MissionItem, MissionType, home_item,
                                     waypoint)
 from marv_autopilot.core.modes import ModeNumber
 from marv_autopilot.core.types import NavSource
-from marv_autopilot.core.events import ItemReached, StatusText
 from sitl.dbw import UnitMode
 from sitl.ins import Fault
 from sitl.operator import parse_event

@@ -9,8 +9,8 @@ from collections import Counter
 import pymap3d
 import pytest
 
-from marv_autopilot.wire import sbgecom as sbg
 from marv_autopilot.core.installation import MARV_GNSS1_POSITION, MARV_IMU_POSITION
+from marv_autopilot.wire import sbgecom as sbg
 from sitl.ins import InsSimulator, parse_faults
 
 REF = (57.7, 11.8)

@@ -6,8 +6,8 @@ import can
 import pytest
 from pymavlink import mavutil
 
-from marv_autopilot.commands import plot as plot_cmd
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
+from marv_autopilot.commands import plot as plot_cmd
 from marv_autopilot.files.signals import read_signal_log
 
 pytestmark = pytest.mark.slow

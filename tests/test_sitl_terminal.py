@@ -12,8 +12,8 @@ import pytest
 
 from marv_autopilot.app.run_events import RunWatcher
 from marv_autopilot.commands.sitl import DEFAULT_MAVLINK, connect_hints
-from marv_autopilot.core.mission.sequencer import MissionState
 from marv_autopilot.core.events import ArmedChanged, ItemReached, ModeChanged, Takeover
+from marv_autopilot.core.mission.sequencer import MissionState
 
 ROOT = Path(__file__).resolve().parents[1]
 MARV = [sys.executable, "-m", "marv_autopilot.cli"]

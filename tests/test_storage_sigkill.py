@@ -21,8 +21,8 @@ from pathlib import Path
 import pytest
 
 from marv_autopilot.core.mission.items import MissionType
-from marv_autopilot.files.mission_store import MissionStore
 from marv_autopilot.core.params import ParamStore
+from marv_autopilot.files.mission_store import MissionStore
 from marv_autopilot.files.storage import CheckedFile
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(90)]

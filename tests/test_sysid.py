@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from marv_autopilot.tools import sysid
 from marv_autopilot.commands import sysid as sysid_cmd
-from marv_autopilot.files.segments import Segment, load_segment
 from marv_autopilot.core.model import THESIS_MODEL, VesselModel
 from marv_autopilot.files.modelfile import load_model, save_model
+from marv_autopilot.files.segments import Segment, load_segment
+from marv_autopilot.tools import sysid
 from sitl.trial_replay import prepare_inputs, replay_segment, simulate
 
 from tests.support import BAGS, SEA_TRIALS as _SEA

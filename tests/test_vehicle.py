@@ -13,6 +13,7 @@ import math
 
 import pytest
 
+from marv_autopilot.core.events import ArmedChanged, ItemReached, ModeChanged, StatusText
 from marv_autopilot.core.geo import LocalFrame
 from marv_autopilot.core.interfaces import BridgeOutput, MavlinkVehicle
 from marv_autopilot.core.mission.items import DO_SET_HOME, MissionItem, change_speed, home_item, waypoint
@@ -20,7 +21,6 @@ from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.core.modes import ModeNumber
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import CommandSource, DbwStatus, NavState, ScenarioState, UnitState
-from marv_autopilot.core.events import ArmedChanged, ItemReached, ModeChanged, StatusText
 from marv_autopilot.core.vehicle import Vehicle
 from sitl.dynamics import VesselSim
 

@@ -13,13 +13,13 @@ import can
 
 from canbridge.sender import CommandSender
 from marv_autopilot import PRODUCT_NAME, __version__
-from marv_autopilot.app.stack import AutopilotStack
 from marv_autopilot.app.clock import RealTimeClock
+from marv_autopilot.app.stack import AutopilotStack
 from marv_autopilot.core.model import THESIS_MODEL
-from marv_autopilot.files.modelfile import load_model
 from marv_autopilot.core.params import ParamStore
-from marv_autopilot.files.storage import CheckedFile
 from marv_autopilot.core.types import Severity
+from marv_autopilot.files.modelfile import load_model
+from marv_autopilot.files.storage import CheckedFile
 
 DEFAULT_MAVLINK = ["udpout:127.0.0.1:14550", "udpin:0.0.0.0:14540"]
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from typing import Callable, Iterable
 
-from marv_autopilot.core.mission.sequencer import MissionState
 from marv_autopilot.core.events import ArmedChanged, ItemReached, ModeChanged, Takeover
+from marv_autopilot.core.mission.sequencer import MissionState
 
 
 def stamp(t: float, text: str) -> str:

@@ -19,18 +19,18 @@ from pathlib import Path
 from typing import Callable
 
 from marv_autopilot import PRODUCT_NAME, __version__
-from marv_autopilot.app.run_events import RunWatcher
-from marv_autopilot.app.outputs import run_folder
 from marv_autopilot.app.clock import LockstepClock, RealTimeClock
+from marv_autopilot.app.outputs import run_folder
+from marv_autopilot.app.run_events import RunWatcher
 from marv_autopilot.core.geo import LocalFrame
 from marv_autopilot.core.mission.items import NAV_WAYPOINT, MissionType
-from marv_autopilot.core.model import THESIS_MODEL
-from marv_autopilot.files.modelfile import load_model
-from marv_autopilot.core.params import ParamStore
-from marv_autopilot.files.paramfile import load_param_file
-from marv_autopilot.files.storage import CheckedFile
 from marv_autopilot.core.mission.sequencer import MissionState, nav_order
+from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.files.modelfile import load_model
+from marv_autopilot.files.paramfile import load_param_file
 from marv_autopilot.files.resources import shipped_file
+from marv_autopilot.files.storage import CheckedFile
 
 DEFAULT_MISSION = shipped_file("missions/thesis_course.plan")
 SIM_DT = 0.01          # dynamics and DbW units at 100 Hz
@@ -191,8 +191,8 @@ class Sitl:
     # ------------------------------------------------------------------------------------
     def _check_plan(self, path: str, skip: bool) -> list[str]:
         """Refuse what the vehicle would (nothing to sail in AUTO, legs past MARV_LEG_MAX); the warnings."""
-        from marv_autopilot.files.mission_plan import check_plan
         from marv_autopilot.core.mission.checks import NOTHING_TO_SAIL
+        from marv_autopilot.files.mission_plan import check_plan
 
         if skip:   # the stored mission flies, checked by the vehicle as it loads
             return []

@@ -16,14 +16,14 @@ from canbridge.acu import AcuBridge
 from canbridge.bus import LoggedBus
 from canbridge.sender import CommandSender
 from marv_autopilot.core.estimation.navigator import Navigator
-from marv_autopilot.wire.sbgecom import SbgParser
+from marv_autopilot.core.events import StatusText, VehicleOutput
 from marv_autopilot.core.mission.items import MissionItem, MissionType
-from marv_autopilot.files.mission_store import MissionStore
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import Severity
-from marv_autopilot.core.events import StatusText, VehicleOutput
 from marv_autopilot.core.vehicle import Vehicle
+from marv_autopilot.files.mission_store import MissionStore
+from marv_autopilot.wire.sbgecom import SbgParser
 
 
 SIGNAL_COLUMNS = (

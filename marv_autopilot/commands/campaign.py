@@ -27,10 +27,10 @@ def _fail(message: str, code: int = 2) -> int:
 
 
 def _rerun(spec: object, runs: list, run_id: str, report_path: str | None) -> int:
+    from marv_autopilot.files.storage import atomic_write_text
     from marv_autopilot.tools.campaign.design import command_line, sitl_options
     from marv_autopilot.tools.campaign.execute import execute
     from marv_autopilot.tools.campaign.results import OK
-    from marv_autopilot.files.storage import atomic_write_text
 
     match = [r for r in runs if r.run_id == run_id]
     if not match:
@@ -78,12 +78,12 @@ def run(args: argparse.Namespace) -> int:
     import signal
 
     from marv_autopilot.app.outputs import OutputError, check_file, check_folder
+    from marv_autopilot.files.storage import atomic_write_text
     from marv_autopilot.tools.campaign.design import command_line, expand
     from marv_autopilot.tools.campaign.results import (RESULTS_FILE, ResultsError, ResultsTable, columns_for,
                                                  read_results)
     from marv_autopilot.tools.campaign.spec import CampaignSpecError, load_spec
     from marv_autopilot.tools.campaign.summary import PLOT_FILE, write_summary
-    from marv_autopilot.files.storage import atomic_write_text
 
     if args.workers is not None and args.workers < 1:
         return _fail(f"--workers {args.workers}: must be at least 1")

@@ -22,11 +22,11 @@ def run(args: argparse.Namespace) -> int:
     import json
     import sys
 
-    from marv_autopilot.tools.estimator_replay import Outage, run_segment
-    from marv_autopilot.files.logs import load_log
     from marv_autopilot.core.model import THESIS_MODEL
-    from marv_autopilot.files.modelfile import load_model
     from marv_autopilot.core.params import ParamStore
+    from marv_autopilot.files.logs import load_log
+    from marv_autopilot.files.modelfile import load_model
+    from marv_autopilot.tools.estimator_replay import Outage, run_segment
     try:
         outage = Outage.parse(args.gnss_outage) if args.gnss_outage else None
         if not 0.1 <= args.gnss_hz <= 100:

@@ -61,9 +61,9 @@ def run(args: argparse.Namespace) -> int:
 
     from marv_autopilot.app.outputs import OutputError, check_file
     from marv_autopilot.core.mission.items import NAV_WAYPOINT
+    from marv_autopilot.core.params import definition
     from marv_autopilot.files.mission_plan import MissionFileError, check_plan, check_reference, describe
     from marv_autopilot.files.missions import load_mission, save_mission
-    from marv_autopilot.core.params import definition
 
     try:
         if args.ref is not None:

@@ -77,11 +77,11 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm import tqdm
 
-    from marv_autopilot.tools import sysid
     from marv_autopilot.app.outputs import check_file
-    from marv_autopilot.files.logs import load_log
     from marv_autopilot.core.model import THESIS_MODEL, VesselModel
+    from marv_autopilot.files.logs import load_log
     from marv_autopilot.files.modelfile import load_model, save_model
+    from marv_autopilot.tools import sysid
     from sitl.trial_replay import prepare_inputs, replay_segment, reverse_input, simulate
 
     def uses_reverse(seg) -> bool:

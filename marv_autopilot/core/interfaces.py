@@ -12,9 +12,9 @@ from typing import TYPE_CHECKING, Mapping, Protocol, runtime_checkable
 from marv_autopilot.core.types import ActuatorCommand, DbwStatus, NavState
 
 if TYPE_CHECKING:
+    from marv_autopilot.core.events import Event, NavStatus, Result, VehicleOutput
     from marv_autopilot.core.mission.items import MissionItem
     from marv_autopilot.core.modes import Mode, ModeNumber
-    from marv_autopilot.core.events import Event, NavStatus, Result, VehicleOutput
 
 
 @runtime_checkable   # so that a test can hold the vehicle to it

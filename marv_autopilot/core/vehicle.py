@@ -20,21 +20,21 @@ import math
 
 from marv_autopilot.core import arming
 from marv_autopilot.core.control import Autopilot
-from marv_autopilot.core.failsafe import Action, Decision, FailsafeManager, Inputs
 from marv_autopilot.core.events import (ACCEPTED, ArmedChanged, Event, HomeChanged, ItemReached, MissionChanged, ModeChanged,
                                         NavStatus, Result, StatusText, Takeover, VehicleOutput)
+from marv_autopilot.core.failsafe import Action, Decision, FailsafeManager, Inputs
 from marv_autopilot.core.fence import Fence, FenceError
 from marv_autopilot.core.geo import LocalFrame, wrap_pi
 from marv_autopilot.core.guidance import Guidance
 from marv_autopilot.core.guidance.base import GuidanceOutput, Point
 from marv_autopilot.core.interlock import DbwInterlock
 from marv_autopilot.core.limits import Limiter, clamp
-from marv_autopilot.core.mission.items import RALLY_POINT, MissionItem, MissionType, position_problem, validate_mission
 from marv_autopilot.core.mission.checks import Finding, check_distances, check_for_auto
+from marv_autopilot.core.mission.items import RALLY_POINT, MissionItem, MissionType, position_problem, validate_mission
+from marv_autopilot.core.mission.sequencer import Completed, MissionState, Reached, Sequencer, SetHome, Text
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.modes import Idle, ModeNumber, Steer, make_modes
 from marv_autopilot.core.params import ParamStore
-from marv_autopilot.core.mission.sequencer import Completed, MissionState, Reached, Sequencer, SetHome, Text
 from marv_autopilot.core.types import WP_NAV_SCENARIO, ZERO_COMMAND, DbwStatus, NavState, Severity
 
 

@@ -14,11 +14,11 @@ from dataclasses import dataclass, field
 
 import pymap3d
 
+from marv_autopilot.core.mission.checks import Finding, check_distances, check_for_auto
 from marv_autopilot.core.mission.items import (
     DO_CHANGE_SPEED, GLOBAL_FRAMES, INT_FRAME, NAV_WAYPOINT, MissionError, MissionItem, home_item, position_problem,
     validate_item, validate_mission,
 )
-from marv_autopilot.core.mission.checks import Finding, check_distances, check_for_auto
 
 
 # The thesis course's reference (Gothenburg); also the stand-in where a course's is unknown.

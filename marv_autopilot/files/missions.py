@@ -5,11 +5,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from marv_autopilot.files.storage import atomic_write_text
-from marv_autopilot.files.mission_plan import MissionFileError, MissionPlan
 from marv_autopilot.files.marv_course import COURSE_REFERENCES, format_course_csv, parse_course_csv
+from marv_autopilot.files.mission_plan import MissionFileError, MissionPlan
 from marv_autopilot.files.qgc_plan import format_plan, parse_plan
 from marv_autopilot.files.qgc_wpl import WPL_EXTENSIONS, format_wpl, parse_wpl
+from marv_autopilot.files.storage import atomic_write_text
 from marv_autopilot.files.storage import atomic_write_text
 
 

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from marv_autopilot.files.segments import Segment
 from marv_autopilot.files.background import BackgroundWriter
+from marv_autopilot.files.segments import Segment
 
 MAGIC = "# marv-signal-log 1"
 QUEUE_ROWS = 4096

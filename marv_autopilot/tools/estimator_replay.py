@@ -15,11 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 import pymap3d
 
-from marv_autopilot.wire import sbgecom as sbg
 from marv_autopilot.core.estimation.navigator import Navigator
-from marv_autopilot.files.segments import REVERSE_DEADBAND_PCT, Segment
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.types import ActuatorCommand, NavSource
+from marv_autopilot.files.segments import REVERSE_DEADBAND_PCT, Segment
+from marv_autopilot.wire import sbgecom as sbg
 
 
 

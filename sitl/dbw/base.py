@@ -10,8 +10,8 @@ from collections import deque
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from marv_autopilot.wire import dbc
 from marv_autopilot.core.types import CommandSource, UnitState
+from marv_autopilot.wire import dbc
 
 if TYPE_CHECKING:
     from sitl.dbw.simulation import DbwSimulation

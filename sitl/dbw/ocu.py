@@ -3,9 +3,9 @@ state, display and the requests its buttons and menus send."""
 
 from __future__ import annotations
 
-from marv_autopilot.wire import dbc
 from marv_autopilot.core.types import ScenarioState
 from marv_autopilot.core.types import UnitState
+from marv_autopilot.wire import dbc
 from sitl.dbw.base import NC_TIMEOUT_S, OCU_PASS_S, Monitor, Unit
 
 OCU_INDICATOR_S = 0.2

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import math
 
-from marv_autopilot.wire import dbc
 from marv_autopilot.core.types import CommandSource, UnitState
+from marv_autopilot.wire import dbc
 from sitl.dbw.base import (CMD_SOURCE, EFUSE_OFF_S, FALLING_V, LINE_V, NC_TIMEOUT_S, OCU_PASS_S, RISING_V,
                            CommandLatch, Frame, Monitor, Unit, UnitMode)
 

@@ -10,9 +10,9 @@ from typing import Iterable, Sequence
 
 import can
 
+from marv_autopilot.core.types import WP_NAV_SCENARIO
 from marv_autopilot.wire import dbc
 from marv_autopilot.wire.dbc import standard_frame
-from marv_autopilot.core.types import WP_NAV_SCENARIO
 from sitl.dbw.base import EFUSE_OFF_S, DbwOptions, Unit
 from sitl.dbw.ncu import Ncu
 from sitl.dbw.ocu import Ocu

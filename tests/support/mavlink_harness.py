@@ -20,12 +20,12 @@ from pymavlink import mavutil  # noqa: E402
 
 mavutil.set_dialect("ardupilotmega")   # MAVLink 2 even if mavutil was imported before the variable was set
 
-from marv_autopilot.files.mission_store import MissionStore  # noqa: E402
 from marv_autopilot.core.model import VesselModel  # noqa: E402
 from marv_autopilot.core.params import ParamStore  # noqa: E402
-from marv_autopilot.files.storage import CheckedFile
 from marv_autopilot.core.types import CommandSource, DbwStatus, NavState, UnitState  # noqa: E402
 from marv_autopilot.core.vehicle import Vehicle  # noqa: E402
+from marv_autopilot.files.mission_store import MissionStore  # noqa: E402
+from marv_autopilot.files.storage import CheckedFile
 from mavlink.endpoint import MavlinkEndpoint  # noqa: E402
 from mavlink.signing import STORE_NAME, Signing  # noqa: E402
 

@@ -19,7 +19,6 @@ import math
 from dataclasses import dataclass, field
 from typing import Mapping
 
-from marv_autopilot.wire import sbgecom as sbg
 from marv_autopilot.core.estimation.ekf import EkfNoise, FallbackEkf
 from marv_autopilot.core.estimation.geodesy import NedToGeodetic, check_reference, geodetic_to_ned
 from marv_autopilot.core.geo import LocalFrame, wrap_pi
@@ -27,6 +26,7 @@ from marv_autopilot.core.installation import MARV_GNSS1_POSITION, MARV_IMU_POSIT
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.params import ParamStore, ParamView
 from marv_autopilot.core.types import ActuatorCommand, NavSource, NavState
+from marv_autopilot.wire import sbgecom as sbg
 
 SHADOW_HZ = 5
 """Fallback EKF step rate (at most) while the INS is trusted. It then only shadows the INS

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from marv_autopilot.core.modes.base import IDLE, Demand, LoiterBehaviour, Mode, ModeHost, ModeNumber, Steer
 from marv_autopilot.core.mission.sequencer import FollowLeg, LoiterAt, MissionState
+from marv_autopilot.core.modes.base import IDLE, Demand, LoiterBehaviour, Mode, ModeHost, ModeNumber, Steer
 
 
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from marv_autopilot.core.geo import distance
 from marv_autopilot.core.guidance.base import Leg, Point
-from marv_autopilot.core.modes.base import IDLE, Demand, Mode, ModeHost, ModeNumber, Steer
 from marv_autopilot.core.mission.sequencer import rtl_speed
+from marv_autopilot.core.modes.base import IDLE, Demand, Mode, ModeHost, ModeNumber, Steer
 
 
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from marv_autopilot.tools.campaign.results import OK
 from marv_autopilot.files.storage import atomic_save, atomic_write_text
+from marv_autopilot.tools.campaign.results import OK
 
 FACTOR_COLUMNS = ["mission", "model", "guidance", "sea_state"]
 SUMMARY_COLUMNS = ["factor", "level", "runs", "failed", "completion_rate", "xte_rms_p50_m", "xte_rms_p95_m",
