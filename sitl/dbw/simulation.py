@@ -10,9 +10,9 @@ from typing import Iterable, Sequence
 
 import can
 
-from canbridge import codec
-from canbridge.bus import standard_frame
-from marv_autopilot.types import WP_NAV_SCENARIO
+from marv_autopilot.core.types import WP_NAV_SCENARIO
+from marv_autopilot.wire import dbc
+from marv_autopilot.wire.dbc import standard_frame
 from sitl.dbw.base import EFUSE_OFF_S, DbwOptions, Unit
 from sitl.dbw.ncu import Ncu
 from sitl.dbw.ocu import Ocu
@@ -170,9 +170,9 @@ class DbwSimulation:
         elif action == "pedal":
             self.operator.hold_pedal()
         elif action == "log":
-            self.ocu.menu_request(t, codec.LOG_DATA, int(event.arg == "start"))
+            self.ocu.menu_request(t, dbc.LOG_DATA, int(event.arg == "start"))
         elif action == "reset":
-            self.ocu.send(t, codec.RESET_SCENARIO, b"\x01")
+            self.ocu.send(t, dbc.RESET_SCENARIO, b"\x01")
         elif action == "rc":
             self.rcu.link = event.arg == "on"
         elif action == "power":
