@@ -10,7 +10,6 @@ from marv_autopilot.files.mission_plan import MissionFileError, MissionPlan
 from marv_autopilot.files.qgc_plan import format_plan, parse_plan
 from marv_autopilot.files.qgc_wpl import WPL_EXTENSIONS, format_wpl, parse_wpl
 from marv_autopilot.files.storage import atomic_write_text
-from marv_autopilot.files.storage import atomic_write_text
 
 
 def detect_format(text: str, name: str = "") -> str:
