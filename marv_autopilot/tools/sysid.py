@@ -320,7 +320,8 @@ def fit_model(base: VesselModel, windows: Sequence[Window], simulate: Simulator,
                             method="trf", max_nfev=budget, xtol=1e-4, ftol=1e-5)
         x, fun, message = sol.x, sol.fun, sol.message
     except _EvaluationsSpent:
-        x, fun, message = best[1], best[2], f"the limit of {budget} evaluations was reached"
+        share = "" if budget == max_nfev else f" (the per-day stage's share of --max-evals {max_nfev})"
+        x, fun, message = best[1], best[2], f"the limit of {budget} evaluations was reached{share}"
     fitted = models_at(x)
     n_err = len(r0) - len(drag_penalty(base)) * len(fitted)
     if not local:
