@@ -14,17 +14,17 @@ import time
 import weakref
 from typing import TYPE_CHECKING, Any, Callable
 
-from marv_autopilot.interfaces import MavlinkVehicle
-from marv_autopilot.params import ParamStore
-from marv_autopilot.vehicle import Event, ItemReached, MissionChanged, StatusText
+from marv_autopilot.core.events import Event, ItemReached, MissionChanged, StatusText
+from marv_autopilot.core.interfaces import MavlinkVehicle
+from marv_autopilot.core.params import ParamStore
 
 from mavlink import heartbeat as hb
 from mavlink.commands import CommandService
 from mavlink.core import AUTOPILOT_COMPID, Out, Sender, Service, addressed_to, reply, statustext
 from mavlink.dialect import mav
 from mavlink.ftp import FtpService
-from mavlink.links import Link, SerialLink, open_link
 from mavlink.guided import GuidedTargets
+from mavlink.links import Link, SerialLink, open_link
 from mavlink.manual_control import ManualControlService
 from mavlink.mission import MissionService
 from mavlink.params import STREAM_RATE_HZ, ParamService
@@ -32,7 +32,7 @@ from mavlink.signing import Signing, SigningService
 from mavlink.telemetry import Telemetry
 
 if TYPE_CHECKING:
-    from marv_autopilot.mission_store import MissionStore
+    from marv_autopilot.files.mission_store import MissionStore
     from mavlink.tlog import TlogWriter
 
 HEARTBEAT_S = 1.0

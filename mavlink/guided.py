@@ -17,10 +17,10 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from marv_autopilot.interfaces import MavlinkVehicle
-from marv_autopilot.mission import GLOBAL_FRAMES, position_problem
-from marv_autopilot.modes import ModeNumber
-from marv_autopilot.modes.guided import Target
+from marv_autopilot.core.interfaces import MavlinkVehicle
+from marv_autopilot.core.mission.items import GLOBAL_FRAMES, position_problem
+from marv_autopilot.core.modes import ModeNumber
+from marv_autopilot.core.modes.guided import Target
 from mavlink.core import Out, Sender, reply, statustext
 from mavlink.dialect import mav
 

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
-from marv_autopilot.interfaces import MavlinkVehicle
-from marv_autopilot.manual_input import STEER_CHANNEL, THROTTLE_CHANNEL, from_manual_control, from_rc_override
-from marv_autopilot.params import ParamStore
+from marv_autopilot.core.interfaces import MavlinkVehicle
+from marv_autopilot.core.manual_input import STEER_CHANNEL, THROTTLE_CHANNEL, from_manual_control, from_rc_override
+from marv_autopilot.core.params import ParamStore
 from mavlink.core import Out, Sender
 from mavlink.dialect import mav
 

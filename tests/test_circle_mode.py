@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from marv_autopilot.geo import bearing, distance
-from marv_autopilot.modes import ModeNumber
-from marv_autopilot.params import ParamStore
+from marv_autopilot.core.geo import bearing, distance
+from marv_autopilot.core.modes import ModeNumber
+from marv_autopilot.core.params import ParamStore
 from tests.test_vehicle import ready
 
 CIRCLE = ModeNumber.CIRCLE

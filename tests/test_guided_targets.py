@@ -11,8 +11,8 @@ import math
 
 import pytest
 
-from marv_autopilot.geo import distance
-from marv_autopilot.modes import ModeNumber
+from marv_autopilot.core.geo import distance
+from marv_autopilot.core.modes import ModeNumber
 from mavlink.core import Sender
 from mavlink.dialect import mav
 from mavlink.guided import (ACC_IGNORE, BODY_OFFSET_NED, LOCAL_NED, LOCAL_OFFSET_NED, POS_IGNORE, VEL_IGNORE,

@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from marv_autopilot.manual_input import PilotInputs, from_manual_control, from_rc_override
-from marv_autopilot.modes import ModeNumber
+from marv_autopilot.core.manual_input import PilotInputs, from_manual_control, from_rc_override
+from marv_autopilot.core.modes import ModeNumber
 from tests.test_vehicle import ready
 
 MANUAL, ACRO, STEERING, HOLD, SIMPLE = (ModeNumber.MANUAL, ModeNumber.ACRO, ModeNumber.STEERING, ModeNumber.HOLD,

@@ -1,0 +1,1 @@
+"""Offline work on logs and runs: system identification, plots, the estimator replay, campaigns."""
