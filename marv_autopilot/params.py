@@ -18,6 +18,7 @@ from marv_autopilot.storage import read_checked_or_backup, write_checked
 
 INT = "int"
 FLOAT = "float"
+STREAM_LINKS = 4   # links with their own SRn_ stream-rate parameters (ArduPilot: one set per serial port)
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,12 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("SYSID_MYGCS", INT, 255, 1, 255, "", "System id of the ground station whose heartbeats count for FS_GCS"),
     _p("MARV_SIGN_REQ", INT, 1, 0, 1, "", "Once a signing key is set: 1 drops unsigned packets (but RADIO_STATUS "
        "and on ?unsigned=1 links); 0 accepts them too (commissioning; wrong signatures and replays still dropped)"),
+    *(_p(f"SR{n}_{group}", INT, -1, -1, 10, "Hz", f"{what} rate on link {n} (URLs counted from 0): -1 built-in "
+         "rates, 0 off; a REQUEST_DATA_STREAM on the link overrides it until restart")
+      for n in range(STREAM_LINKS) for group, what in (
+          ("EXT_STAT", "SYS_STATUS, GPS_RAW_INT, MISSION_CURRENT, NAV_CONTROLLER_OUTPUT"),
+          ("POSITION", "GLOBAL_POSITION_INT"), ("RC_CHAN", "SERVO_OUTPUT_RAW"), ("EXTRA1", "ATTITUDE"),
+          ("EXTRA2", "VFR_HUD"), ("EXTRA3", "SYSTEM_TIME, BATTERY_STATUS, EKF_STATUS_REPORT"))),
     # --- navigation and mission -----------------------------------------------------------
     _p("WP_SPEED", FLOAT, 5.0, 0.0, 15.0, "m/s", "Default leg speed when a mission item gives none"),
     _p("WP_RADIUS", FLOAT, 15.0, 0.5, 100.0, "m", "Default waypoint acceptance radius"),

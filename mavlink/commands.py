@@ -63,6 +63,11 @@ def command_ack(command: int, result: int | str, to: Sender) -> Out:
     return reply(mav.MAVLink_command_ack_message(command, code, 0, 0, 0, 0), to)
 
 
+def _link(sender: Sender) -> Any:
+    """The link a request came on: message intervals are per link."""
+    return sender.route.link if sender.route is not None else None
+
+
 def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
@@ -303,13 +308,14 @@ class CommandService:
             return [command_ack(cmd.command, DENIED, sender)]
         if int(msg_id) == mav.MAVLINK_MSG_ID_HEARTBEAT:
             return [command_ack(cmd.command, DENIED, sender)]   # heartbeat stays at 1 Hz
-        return [command_ack(cmd.command, self.telemetry.set_interval(int(msg_id), interval), sender)]
+        result = self.telemetry.set_interval(int(msg_id), interval, _link(sender))
+        return [command_ack(cmd.command, result, sender)]
 
     def _get_interval(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
         msg_id = cmd.p[0]
         if not _finite(msg_id):
             return [command_ack(cmd.command, DENIED, sender)]
-        interval = self.telemetry.interval_us(int(msg_id))
+        interval = self.telemetry.interval_us(int(msg_id), _link(sender))
         if interval == 0:
             return [command_ack(cmd.command, UNSUPPORTED, sender)]
         return [command_ack(cmd.command, ACCEPTED, sender),

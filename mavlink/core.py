@@ -23,10 +23,12 @@ class Sender:
 
 @dataclass(frozen=True, slots=True)
 class Out:
-    """A message to send: to one requester (``to``) or to every link (``to is None``)."""
+    """A message to send: to one requester (``to``), to every peer of one ``link`` (a stream), or
+    to every link (neither)."""
 
     msg: Any
     to: Sender | None = None
+    link: Any = None
 
 
 def reply(msg: Any, to: Sender) -> Out:

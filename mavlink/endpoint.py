@@ -4,7 +4,7 @@
 one HEARTBEAT per second on every link and one at once after a mode or arm change, telemetry at
 its rates, mission re-requests and time-outs, parameter streams, and the vehicle's events as
 STATUSTEXT / MISSION_ITEM_REACHED / MISSION_CURRENT. Replies go back on the link and peer the
-request came from; streams go to every peer of every link.
+request came from; streams go to every peer of their link, at that link's rates.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from mavlink.commands import CommandService
 from mavlink.core import AUTOPILOT_COMPID, Out, Sender, Service, addressed_to, reply, statustext
 from mavlink.dialect import mav
 from mavlink.ftp import FtpService
-from mavlink.links import Link, SerialLink, open_link
+from mavlink.links import Link, open_link
 from mavlink.mission import MissionService
 from mavlink.params import STREAM_RATE_HZ, ParamService
 from mavlink.signing import Signing, SigningService
@@ -72,8 +72,12 @@ class MavlinkEndpoint:
             self.close()
             raise
         self.telemetry = Telemetry(vehicle, params, self._link_stats, unix_time)
-        radio = any(isinstance(link, SerialLink) for link in self.links)
-        self.param_service = ParamService(params, rate_hz=RADIO_PARAM_RATE_HZ if radio else STREAM_RATE_HZ)
+        for i, link in enumerate(self.links):
+            self.telemetry.add_link(link, i, link.radio_baud)
+        radios = [link.radio_baud for link in self.links if link.radio_baud]
+        # one pace for all downloads: the slowest radio's (a PARAM_VALUE is ~50 bytes signed)
+        param_rate = min([STREAM_RATE_HZ] + [RADIO_PARAM_RATE_HZ * baud / 57600 for baud in radios])
+        self.param_service = ParamService(params, rate_hz=param_rate)
         self.mission = MissionService(vehicle, store, self.telemetry)
         self.ftp = FtpService()
         self.commands = CommandService(vehicle, params, self.telemetry, self.identity, self.mission, reboot)
@@ -86,7 +90,7 @@ class MavlinkEndpoint:
               "MISSION_ACK"), self.mission),
             (("FILE_TRANSFER_PROTOCOL",), self.ftp),
             (("COMMAND_LONG", "COMMAND_INT", "SET_MODE", "SET_POSITION_TARGET_GLOBAL_INT"), self.commands),
-            (("REQUEST_DATA_STREAM",), self.telemetry),
+            (("REQUEST_DATA_STREAM", "RADIO_STATUS", "RADIO"), self.telemetry),
             (("SETUP_SIGNING",), self.signing_service),
         ):
             for name in names:
@@ -208,7 +212,9 @@ class MavlinkEndpoint:
     # --- send ---------------------------------------------------------------------------------
     def _send_all(self, out: list[Out]) -> None:
         for o in out:
-            if o.to is None:
+            if o.link is not None:
+                o.link.send(o.msg)
+            elif o.to is None:
                 for link in self.links:
                     link.send(o.msg)
             elif o.to.route is not None:

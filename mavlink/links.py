@@ -7,7 +7,9 @@ whatever speed the vehicle's clock runs at. Receiving never blocks and never rai
 arrives: a malformed datagram or frame is counted in ``stats.bad`` and dropped; once a signing
 key is set, what ``mavlink.signing`` refuses is counted in ``stats.unsigned``, ``bad_signature``
 and ``replayed`` and dropped too. A URL may end in options: ``?unsigned=1`` exempts the link from
-signing checks (a trusted link such as a loopback port for an onboard companion).
+signing checks (a trusted link such as a loopback port for an onboard companion);
+``?radio=57600`` declares a telemetry radio of that baud rate (a serial link is one at its baud),
+whose streams ``mavlink.telemetry`` fits to its budget.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ if TYPE_CHECKING:
 UDP_PEER_EXPIRY_S = 30.0     # wall seconds a udpin peer may be silent before it is forgotten (GCS closed)
 TCP_RECONNECT_S = 1.0
 MAX_TX_BUFFER = 1 << 20      # bytes queued per stream peer before frames are dropped
+RADIO_BAUD_MIN, RADIO_BAUD_MAX = 1200, 2_000_000
 
 
 class LinkError(ValueError):
@@ -80,13 +83,14 @@ class Link:
     datagram = True
 
     def __init__(self, url: str, sysid: int, compid: int, signing: "Signing | None" = None,
-                 link_id: int = 0, unsigned_ok: bool = False) -> None:
+                 link_id: int = 0, unsigned_ok: bool = False, radio_baud: int | None = None) -> None:
         self.url = url
         self.stats = LinkStats()
         self.peers: list[Peer] = []
         self.signing = signing
         self.link_id = link_id
         self.unsigned_ok = unsigned_ok   # ``?unsigned=1``: a trusted link, exempt from signing checks
+        self.radio_baud = radio_baud     # ``?radio=BAUD``: a telemetry radio, streams sized to its budget
         self.encoder = mav.MAVLink(None, sysid, compid)
 
     def _peer(self, address: Any, t: float, sock: socket.socket | None = None) -> Peer:
@@ -432,6 +436,7 @@ class SerialLink(Link):
     def __init__(self, url: str, device: str, baud: int, **kw: Any) -> None:
         import serial
 
+        kw["radio_baud"] = kw.get("radio_baud") or baud   # a serial line's budget is its baud rate
         super().__init__(url, **kw)
         self.port = serial.serial_for_url(device, baudrate=baud, timeout=0, write_timeout=0)
         self._peer(device, 0.0)
@@ -468,15 +473,19 @@ def _link_options(url: str) -> tuple[str, dict[str, Any]]:
     options: dict[str, Any] = {}
     for item in filter(None, query.split("&")):
         name, _eq, value = item.partition("=")
-        if name != "unsigned" or value not in ("0", "1"):
-            raise LinkError(f"{url!r}: unknown link option {item!r} (known: unsigned=0|1)")
-        options["unsigned_ok"] = value == "1"
+        if name == "unsigned" and value in ("0", "1"):
+            options["unsigned_ok"] = value == "1"
+        elif name == "radio" and value.isdigit() and RADIO_BAUD_MIN <= int(value) <= RADIO_BAUD_MAX:
+            options["radio_baud"] = int(value)
+        else:
+            raise LinkError(f"{url!r}: unknown link option {item!r} "
+                            f"(known: unsigned=0|1, radio=BAUD with BAUD {RADIO_BAUD_MIN}..{RADIO_BAUD_MAX})")
     return base, options
 
 
 def open_link(url: str, sysid: int, compid: int, signing: "Signing | None" = None,
               link_id: int = 0) -> Link:
-    """Open one link from a pymavlink-style URL, with options after ``?`` (``unsigned=1``)."""
+    """Open one link from a pymavlink-style URL, with options after ``?`` (``unsigned=1``, ``radio=BAUD``)."""
     base, options = _link_options(url)
     kw = dict(sysid=sysid, compid=compid, signing=signing, link_id=link_id, **options)
     scheme, sep, rest = base.partition(":")

@@ -1,9 +1,19 @@
 """Telemetry: what the vehicle streams, at which rates, and how clients change them.
 
 Messages are built from the vehicle's state only (NavState, DbwStatus, last output, mission
-state). Rates start at the reference defaults and follow REQUEST_DATA_STREAM (ArduPilot stream
-groups), MAV_CMD_SET_MESSAGE_INTERVAL and MAV_CMD_REQUEST_MESSAGE (one-shot). Rates are per
-vehicle, not per link: the last request wins, as with a single ArduPilot SRx group per GCS.
+state). Rates are per link, as ArduPilot keeps them per serial port: each link starts from the
+reference rates (``DEFAULT_RATES_HZ``), overlaid by its ``SRn_`` group parameters (n = the link's
+place among the URLs), and follows the REQUEST_DATA_STREAM (ArduPilot stream groups) and
+MAV_CMD_SET_MESSAGE_INTERVAL that arrive on it; what one station asks for never changes what
+another link carries. Requests live in memory only (ArduPilot's default: stream rates are not
+persisted unless asked); the parameters are the persisted, per-link baseline.
+
+A radio link (``?radio=BAUD``, or any serial link at its baud) has a byte budget of BAUD/10
+bytes/s; its baseline is scaled down, from the wire size of each message (full payload, signed),
+until it uses at most ``RADIO_SHARE`` of it, so that parameters, missions and commands still get
+through. RADIO_STATUS from the radio then stretches every interval on that link as ArduPilot's
+stream slowdown does: its free transmit buffer (``txbuf``, percent) below 50 adds 20 ms, below 20
+adds 60 ms (up to 2 s); above 90 takes 20 ms off and above 95 takes 40 ms off until it is gone.
 """
 
 from __future__ import annotations
@@ -50,6 +60,16 @@ STREAM_GROUPS: dict[int, tuple[int, ...]] = {
 }
 MAX_RATE_HZ = 10.0   # what a 57.6 kbit/s radio carries for one message beside the rest
 UNKNOWN_U16 = 65535
+SR_GROUPS: dict[str, int] = {   # SRn_ parameter suffix -> the MAV_DATA_STREAM it rates (ArduPilot's names)
+    "EXT_STAT": M.MAV_DATA_STREAM_EXTENDED_STATUS, "POSITION": M.MAV_DATA_STREAM_POSITION,
+    "RC_CHAN": M.MAV_DATA_STREAM_RC_CHANNELS, "EXTRA1": M.MAV_DATA_STREAM_EXTRA1,
+    "EXTRA2": M.MAV_DATA_STREAM_EXTRA2, "EXTRA3": M.MAV_DATA_STREAM_EXTRA3,
+}
+RADIO_SHARE = 0.6          # of a radio's bytes/s the default streams may use: >= 30 % headroom with margin
+SIGNATURE_BYTES = 13       # a key may be set at any time: budgets count every frame as signed
+SLOWDOWN_MAX_S = 2.0       # ArduPilot's RADIO_STATUS stream slowdown: limit, steps and thresholds
+TXBUF_VERY_LOW, TXBUF_LOW, TXBUF_OK, TXBUF_PLENTY = 20, 50, 90, 95
+
 
 # SYS_STATUS sensor bits
 GPS = M.MAV_SYS_STATUS_SENSOR_GPS
@@ -73,8 +93,115 @@ def mission_total(vehicle: MavlinkVehicle) -> int:
     return len(items) - 1 if len(items) > 1 else UNKNOWN_U16
 
 
+def wire_bytes(msg_id: int) -> int:
+    """A MAVLink 2 frame of ``msg_id`` at its full payload, signed: what a budget must count."""
+    return mav.HEADER_LEN_V2 + 2 + mav.mavlink_map[msg_id].unpacker.size + SIGNATURE_BYTES
+
+
+def stream_bytes_per_s(intervals: dict[int, float | None]) -> float:
+    """Bytes/s of the streams at ``intervals`` plus the 1 Hz HEARTBEAT."""
+    load = float(wire_bytes(M.MAVLINK_MSG_ID_HEARTBEAT))
+    for msg_id, interval in intervals.items():
+        if interval:
+            load += wire_bytes(msg_id) / interval
+    return load
+
+
+class LinkStreams:
+    """One link's schedule: baseline (defaults, SRn_ parameters, radio budget), the requests that
+    arrived on it, and the RADIO_STATUS slowdown."""
+
+    def __init__(self, index: int | None, radio_baud: int | None, params: ParamStore) -> None:
+        self.index = index
+        self.radio_baud = radio_baud
+        names = [f"SR{index}_{g}" for g in SR_GROUPS] if index is not None else []
+        self.rates = params.view([n for n in names if n in params.as_dict()])
+        self.requested: dict[int, float | None] = {}   # msg_id -> interval (None: off) asked on this link
+        self.slowdown_s = 0.0
+        self.next: dict[int, float] = {}
+        self.wake = -math.inf
+        self._baseline_at: int | None = None
+        self._baseline: dict[int, float | None] = {}
+
+    @property
+    def budget_bytes_s(self) -> float | None:
+        """A radio's capacity: 10 bits a byte on the serial line (start, 8 data, stop)."""
+        return self.radio_baud / 10.0 if self.radio_baud else None
+
+    def baseline(self) -> dict[int, float | None]:
+        """Intervals before requests: the reference rates, the SRn_ groups set (>= 0), the budget."""
+        if self._baseline_at == self.rates.version:
+            return self._baseline
+        intervals: dict[int, float | None] = {i: 1.0 / hz for i, hz in DEFAULT_RATES_HZ.items()}
+        intervals[M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE] = None
+        for suffix, stream in SR_GROUPS.items():
+            hz = self.rates.get(f"SR{self.index}_{suffix}", -1.0)
+            if hz >= 0:
+                for msg_id in STREAM_GROUPS[stream]:
+                    intervals[msg_id] = 1.0 / hz if hz > 0 else None
+        budget = self.budget_bytes_s
+        if budget is not None:
+            heartbeat = stream_bytes_per_s({})   # never slowed: the link's sign of life
+            streams = stream_bytes_per_s(intervals) - heartbeat
+            scale = min(1.0, max(0.0, RADIO_SHARE * budget - heartbeat) / streams) if streams > 0 else 1.0
+            scale = max(scale, 1e-3)
+            intervals = {i: (v / scale if v else v) for i, v in intervals.items()}
+        self._baseline, self._baseline_at = intervals, self.rates.version
+        self.wake = -math.inf
+        return intervals
+
+    def interval(self, msg_id: int) -> float | None:
+        """The interval asked for on this link, else its baseline; None when off."""
+        if msg_id in self.requested:
+            return self.requested[msg_id]
+        return self.baseline().get(msg_id)
+
+    def intervals(self) -> dict[int, float | None]:
+        return {**self.baseline(), **self.requested}
+
+    def request(self, msg_id: int, interval: float | None, default: bool = False) -> None:
+        if default:
+            self.requested.pop(msg_id, None)
+        else:
+            self.requested[msg_id] = interval
+        self.next.pop(msg_id, None)   # due at the next tick
+        self.wake = -math.inf
+
+    def radio_status(self, txbuf: int) -> None:
+        """Stretch or relax every interval from the radio's free transmit buffer (percent)."""
+        if txbuf < TXBUF_VERY_LOW and self.slowdown_s < SLOWDOWN_MAX_S:
+            self.slowdown_s += 0.06
+        elif txbuf < TXBUF_LOW and self.slowdown_s < SLOWDOWN_MAX_S:
+            self.slowdown_s += 0.02
+        elif txbuf > TXBUF_PLENTY and self.slowdown_s > 0.2:
+            self.slowdown_s -= 0.04
+        elif txbuf > TXBUF_OK and self.slowdown_s > 0:
+            self.slowdown_s = max(0.0, self.slowdown_s - 0.02)
+
+    def due(self, t: float) -> list[int]:
+        """The messages due at ``t``; advances their schedule."""
+        if self._baseline_at != self.rates.version:
+            self.baseline()   # an SRn_ parameter changed: the new rates apply now
+        if t + 1e-9 < self.wake:
+            return []
+        wake, out = math.inf, []
+        for msg_id, interval in self.intervals().items():
+            if interval is None:
+                continue
+            due = self.next.get(msg_id, t)
+            if t + 1e-9 < due:
+                wake = min(wake, due)
+                continue
+            # keep cadence; never burst after a stall
+            self.next[msg_id] = due = max(due + interval + self.slowdown_s, t)
+            wake = min(wake, due)
+            out.append(msg_id)
+        self.wake = wake
+        return out
+
+
 class Telemetry:
-    """Builds the streamed messages and keeps their rates."""
+    """Builds the streamed messages and keeps each link's rates (``add_link``)."""
 
     def __init__(self, vehicle: MavlinkVehicle, params: ParamStore,
                  link_stats: Callable[[], tuple[int, int]] | None = None,
@@ -83,9 +210,7 @@ class Telemetry:
         self.params = params
         self.link_stats = link_stats or (lambda: (0, 0))
         self.unix_time = unix_time
-        self.intervals: dict[int, float | None] = {i: 1.0 / hz for i, hz in DEFAULT_RATES_HZ.items()}
-        self._next: dict[int, float] = {}
-        self._wake = -math.inf   # no stream is due before this (the tick runs at the control rate)
+        self.links: dict[Any, LinkStreams] = {}   # link (the endpoint's Link; any key in tests) -> its schedule
         self.now = 0.0   # the vehicle time of the last tick: time_boot_ms of one-shot replies
         self.builders: dict[int, Callable[[float], Any | None]] = {
             M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
@@ -105,68 +230,69 @@ class Telemetry:
             M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: lambda t: M.MAVLink_extended_sys_state_message(
                 M.MAV_VTOL_STATE_UNDEFINED, M.MAV_LANDED_STATE_UNDEFINED),
         }
-        self.intervals.setdefault(M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, None)
 
     # --- rates --------------------------------------------------------------------------------
-    def set_interval(self, msg_id: int, interval_us: float) -> str:
-        """MAV_CMD_SET_MESSAGE_INTERVAL semantics; returns the MAV_RESULT name."""
+    def add_link(self, link: Any, index: int | None = None, radio_baud: int | None = None) -> LinkStreams:
+        """Stream to ``link``: its SRn_ parameters are those of ``index``, a radio if ``radio_baud``."""
+        streams = self.links[link] = LinkStreams(index, radio_baud, self.params)
+        return streams
+
+    def streams(self, link: Any) -> LinkStreams:
+        """The schedule of ``link`` (a link not added yet gets the defaults)."""
+        return self.links.get(link) or self.add_link(link)
+
+    def set_interval(self, msg_id: int, interval_us: float, link: Any = None) -> str:
+        """MAV_CMD_SET_MESSAGE_INTERVAL semantics on ``link``; returns the MAV_RESULT name."""
         if msg_id not in self.builders or not math.isfinite(interval_us):
             return "UNSUPPORTED" if msg_id not in self.builders else "DENIED"
+        streams = self.streams(link)
         if interval_us < 0:
-            self.intervals[msg_id] = None
+            streams.request(msg_id, None)
         elif interval_us == 0:
-            hz = DEFAULT_RATES_HZ.get(msg_id)
-            self.intervals[msg_id] = 1.0 / hz if hz else None
+            streams.request(msg_id, None, default=True)
         else:
-            self.intervals[msg_id] = max(interval_us / 1e6, 1.0 / MAX_RATE_HZ)
-        self._next.pop(msg_id, None)   # due at the next tick
-        self._wake = -math.inf
+            streams.request(msg_id, max(interval_us / 1e6, 1.0 / MAX_RATE_HZ))
         return "ACCEPTED"
 
-    def interval_us(self, msg_id: int) -> int:
-        """MESSAGE_INTERVAL semantics: -1 disabled, 0 not available, else µs."""
+    def interval_us(self, msg_id: int, link: Any = None) -> int:
+        """MESSAGE_INTERVAL semantics on ``link``: -1 disabled, 0 not available, else µs."""
         if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
             return 1_000_000
         if msg_id not in self.builders:
             return 0
-        interval = self.intervals.get(msg_id)
+        interval = self.streams(link).interval(msg_id)
         return -1 if interval is None else int(interval * 1e6)
 
-    def request_data_stream(self, msg: Any) -> None:
-        """REQUEST_DATA_STREAM: a rate for a whole ArduPilot stream group (0 = ALL)."""
+    def request_data_stream(self, msg: Any, link: Any = None) -> None:
+        """REQUEST_DATA_STREAM on ``link``: a rate for a whole ArduPilot stream group (0 = ALL)."""
         groups = STREAM_GROUPS.values() if msg.req_stream_id == M.MAV_DATA_STREAM_ALL \
             else [STREAM_GROUPS.get(msg.req_stream_id, ())]
         rate = min(float(msg.req_message_rate), MAX_RATE_HZ)
+        streams = self.streams(link)
         for group in groups:
             for msg_id in group:
-                self.intervals[msg_id] = 1.0 / rate if msg.start_stop and rate > 0 else None
-                self._next.pop(msg_id, None)
-        self._wake = -math.inf
+                streams.request(msg_id, 1.0 / rate if msg.start_stop and rate > 0 else None)
 
     def handle(self, msg: Any, sender: Sender, t: float) -> list[Out]:
-        if msg.get_type() == "REQUEST_DATA_STREAM":
-            self.request_data_stream(msg)
+        link = sender.route.link if sender.route is not None else None
+        kind = msg.get_type()
+        if kind == "REQUEST_DATA_STREAM":
+            self.request_data_stream(msg, link)
+        elif kind in ("RADIO_STATUS", "RADIO"):
+            self.streams(link).radio_status(int(msg.txbuf))
         return []
 
     def tick(self, t: float) -> list[Out]:
+        """Each link's due messages, addressed to that link; a message is built once per tick."""
         self.now = t
         out: list[Out] = []
-        if t + 1e-9 < self._wake:
-            return out
-        wake = math.inf
-        for msg_id, interval in self.intervals.items():
-            if interval is None:
-                continue
-            due = self._next.get(msg_id, t)
-            if t + 1e-9 < due:
-                wake = min(wake, due)
-                continue
-            self._next[msg_id] = due = max(due + interval, t)   # keep cadence; never burst after a stall
-            wake = min(wake, due)
-            msg = self.builders[msg_id](t)
-            if msg is not None:
-                out.append(Out(msg))
-        self._wake = wake
+        built: dict[int, Any] = {}
+        for link, streams in self.links.items():
+            for msg_id in streams.due(t):
+                if msg_id not in built:
+                    built[msg_id] = self.builders[msg_id](t)
+                if built[msg_id] is not None:
+                    out.append(Out(built[msg_id], link=link))
         return out
 
     def build(self, msg_id: int, t: float) -> Any | None:

@@ -69,6 +69,8 @@ def test_long_status_texts_are_chunked_with_one_id():
 
 
 def run_streams(telemetry: Telemetry, seconds: float, dt: float = 0.02) -> Counter:
+    """What one link (key None, the link of a request without a route) receives in ``seconds``."""
+    telemetry.streams(None)
     counts: Counter = Counter()
     t = 0.0
     while t < seconds:
