@@ -76,7 +76,9 @@ class CommandService:
     """Executes commands on the vehicle; answers requests from telemetry and identity."""
 
     def __init__(self, vehicle: MavlinkVehicle, params: ParamStore, telemetry: Telemetry, identity: hb.Identity,
-                 mission: Any | None = None, reboot: Callable[[], None] | None = None) -> None:
+                 mission: Any | None = None, reboot: Callable[[], str | None] | None = None) -> None:
+        """``reboot`` asks the application to restart once this tick is done; it returns why it
+        cannot (e.g. nowhere to keep the state), None when it will."""
         self.vehicle = vehicle
         self.params = params
         self.telemetry = telemetry
@@ -95,6 +97,7 @@ class CommandService:
             mav.MAV_CMD_DO_SET_HOME: self._set_home,
             mav.MAV_CMD_DO_FENCE_ENABLE: self._fence_enable,
             mav.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: self._reboot,
+            mav.MAV_CMD_PREFLIGHT_STORAGE: self._storage,
             mav.MAV_CMD_DO_SET_STANDARD_MODE: self._set_standard_mode,
             # requests: idempotent, never de-duplicated
             mav.MAV_CMD_GET_HOME_POSITION: self._get_home,
@@ -102,10 +105,13 @@ class CommandService:
             mav.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_interval,
             mav.MAV_CMD_GET_MESSAGE_INTERVAL: self._get_interval,
             mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._capabilities,
+            mav.MAV_CMD_RUN_PREARM_CHECKS: self._prearm_checks,
+            mav.MAV_CMD_DO_SEND_BANNER: self._banner,
         }
         self._requests = {mav.MAV_CMD_GET_HOME_POSITION, mav.MAV_CMD_REQUEST_MESSAGE,
                           mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAV_CMD_GET_MESSAGE_INTERVAL,
-                          mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES}
+                          mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, mav.MAV_CMD_RUN_PREARM_CHECKS,
+                          mav.MAV_CMD_DO_SEND_BANNER}
 
     # --- dispatch -----------------------------------------------------------------------
     def handle(self, msg: Any, sender: Sender, t: float) -> list[Out]:
@@ -255,11 +261,29 @@ class CommandService:
             return [command_ack(cmd.command, ACCEPTED, sender)]   # "do nothing" for the autopilot
         if cmd.p[0] != 1 or self.reboot is None:
             return [command_ack(cmd.command, UNSUPPORTED, sender)]
+        refusal = "disarm first" if self.vehicle.armed else self.reboot()
+        if refusal:
+            return [command_ack(cmd.command, DENIED, sender)] + [reply(s, sender) for s in statustext(
+                f"Reboot refused: {refusal}", mav.MAV_SEVERITY_WARNING)]
+        return [command_ack(cmd.command, ACCEPTED, sender)] + [reply(s, sender) for s in statustext(
+            "Rebooting", mav.MAV_SEVERITY_NOTICE)]
+
+    def _storage(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
+        """PREFLIGHT_STORAGE as ArduPilot has it: only param1 2 (reset every parameter to its
+        default); read (0) and write (1) are UNSUPPORTED, parameters persist at every set anyway.
+        Refused while armed: new gains and limits under way are not a reset but a surprise."""
+        if cmd.p[0] != 2:
+            return [command_ack(cmd.command, UNSUPPORTED, sender)]
         if self.vehicle.armed:
             return [command_ack(cmd.command, DENIED, sender)] + [reply(s, sender) for s in statustext(
-                "Reboot refused: disarm first", mav.MAV_SEVERITY_WARNING)]
-        self.reboot()
-        return [command_ack(cmd.command, ACCEPTED, sender)]
+                "Parameter reset refused: disarm first", mav.MAV_SEVERITY_WARNING)]
+        try:
+            self.params.set_many({p.name: p.default for p in self.params})   # one atomic save
+        except OSError as exc:
+            return [command_ack(cmd.command, FAILED, sender)] + [reply(s, sender) for s in statustext(
+                f"Parameter reset not saved: {exc.strerror}", mav.MAV_SEVERITY_ERROR)]
+        return [command_ack(cmd.command, ACCEPTED, sender)] + [Out(s) for s in statustext(
+            "All parameters reset to defaults", mav.MAV_SEVERITY_WARNING)]
 
     # --- requests -----------------------------------------------------------------------------
     def _get_home(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
@@ -301,6 +325,19 @@ class CommandService:
 
     def _capabilities(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
         return [command_ack(cmd.command, ACCEPTED, sender), reply(hb.autopilot_version(self.identity), sender)]
+
+    def _prearm_checks(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
+        """RUN_PREARM_CHECKS: each failing check as a STATUSTEXT (ArduPilot: rejected while armed)."""
+        if self.vehicle.armed:
+            return [command_ack(cmd.command, TEMPORARILY_REJECTED, sender)]
+        failures = list(self.vehicle.prearm_failures())
+        texts = [m for f in failures for m in statustext(f, mav.MAV_SEVERITY_CRITICAL)] if failures \
+            else statustext("PreArm: all checks passed", mav.MAV_SEVERITY_INFO)
+        return [command_ack(cmd.command, ACCEPTED, sender)] + [reply(s, sender) for s in texts]
+
+    def _banner(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
+        """DO_SEND_BANNER: the lines the vehicle said at boot, to the station that asked."""
+        return [command_ack(cmd.command, ACCEPTED, sender)] + [reply(s, sender) for s in statustext(self.identity.banner)]
 
     def _set_interval(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
         msg_id, interval = cmd.p[0], cmd.p[1]

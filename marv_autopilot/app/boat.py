@@ -68,7 +68,7 @@ class BoatApp:
     def run(self, duration: float | None = None) -> None:
         clock, stack = self.clock, self.stack
         t_next = clock.now()
-        while duration is None or clock.now() < duration:
+        while (duration is None or clock.now() < duration) and not stack.reboot_requested:
             t = clock.now()
             if self.ins is not None:
                 stack.feed_logs(self.ins.poll(), t)

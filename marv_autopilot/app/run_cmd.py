@@ -37,6 +37,7 @@ def run(args: argparse.Namespace) -> int:
     from canbridge.bus import CanBusError, open_bus
     from marv_autopilot.app.boat import BoatApp, BoatError
     from marv_autopilot.app.outputs import OutputError, check_folder, run_folder
+    from marv_autopilot.app.stack import rebooted, restart_process
     from mavlink.signing import SigningError, read_key_file
 
     try:
@@ -45,7 +46,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"marv run: --ref {args.ref!r}: expected LAT,LON", file=sys.stderr)
         return 2
     try:
-        signing_key = read_key_file(args.signing_key) if args.signing_key else None
+        # after a MAVLink reboot the stored key wins: a ground station may have changed it
+        signing_key = read_key_file(args.signing_key) if args.signing_key and not rebooted() else None
     except SigningError as exc:
         print(f"marv run: --signing-key: {exc}", file=sys.stderr)
         return 2
@@ -87,6 +89,9 @@ def run(args: argparse.Namespace) -> int:
             print(f"marv run: {error}", file=sys.stderr)
         if log_dir:
             print(f"marv run: logs in {log_dir}", file=sys.stderr)
+    if app.stack.reboot_requested:
+        print("marv run: rebooting (a ground station's PREFLIGHT_REBOOT_SHUTDOWN)", file=sys.stderr)
+        restart_process()
     return 0
 
 

@@ -89,7 +89,7 @@ def connect_hints(mavlink: list[str], auto: bool) -> list[str]:
     """How to reach the boat, and whether it flies or waits."""
     lines = []
     for url in mavlink:
-        kind, _, where = url.partition(":")
+        kind, _, where = url.partition("?")[0].partition(":")
         host, _, port = where.rpartition(":")
         if kind == "udpout":
             lines.append(f"sending MAVLink to {host}:{port}: QGroundControl there listens on UDP {port}")
@@ -177,6 +177,12 @@ def _run(args: argparse.Namespace) -> int:
         print(f"marv sitl: {report['failure']}; kept {' and '.join(kept) or 'nothing (no --report, no --log)'}",
               file=sys.stderr)
     print(sitl.summary_line(report), file=sys.stderr)   # the last line: what the run did
+    if sitl.stack.reboot_requested:
+        from marv_autopilot.app.stack import restart_process
+
+        say("marv sitl: rebooting (a ground station's PREFLIGHT_REBOOT_SHUTDOWN): the same command line, "
+            "the state from --state-dir")
+        restart_process()
     if args.until_done and not report["completed"]:
         print(f"marv sitl: mission not completed: {report.get('failure') or 'stopped before the end'}",
               file=sys.stderr)

@@ -83,7 +83,7 @@ class Sitl:
 
     def _build(self, opts: SitlOptions) -> None:
         from canbridge.bus import logged
-        from marv_autopilot.app.stack import AutopilotStack
+        from marv_autopilot.app.stack import AutopilotStack, rebooted
         from marv_autopilot.missionfiles import MissionFileError, load_mission
         from sitl.actuators import ThrottleActuator
         from sitl.canbus import SimBus
@@ -99,21 +99,25 @@ class Sitl:
             raise SitlError(f"--speedup {opts.speedup}: must be 0 (lockstep) or positive")
         state = Path(opts.state_dir) if opts.state_dir else None
         self.params = ParamStore(state / "params.json" if state else None)
+        # after a MAVLink reboot the state folder holds what the ground station left: the command
+        # line's parameters, key, mission and auto start are not applied over it again
+        after_reboot = state is not None and rebooted()
+        stored = bool(state and (not opts.mission or after_reboot))
         try:
-            if opts.params_file:
+            if opts.params_file and not after_reboot:
                 self.params.set_many(load_param_file(opts.params_file))
-            for name, value in opts.params.items():
+            for name, value in ({} if after_reboot else opts.params).items():
                 self.params.set(name, value)
         except KeyError as exc:
             raise SitlError(str(exc.args[0])) from None
         self.model = VesselModel.load(opts.model_file) if opts.model_file else THESIS_MODEL
-        key = self._signing_key()
+        key = None if after_reboot else self._signing_key()
         mission_path = opts.mission or str(DEFAULT_MISSION)
         try:
             self.plan = load_mission(mission_path)
         except MissionFileError as exc:
             raise SitlError(str(exc)) from None
-        self.warnings = self._check_plan(mission_path, skip=bool(state and not opts.mission))
+        self.warnings = self._check_plan(mission_path, skip=stored)
         ref = self.plan.reference or self.plan.home[:2]
         if opts.home:
             lat, lon, heading = opts.home
@@ -138,7 +142,7 @@ class Sitl:
             self.vessel = VesselSim(self.model, dt=SIM_DT, eta=(0.0, 0.0, math.radians(heading)),
                                     nu=(0.0, 0.0, 0.0), environment=self.environment)
             script = list(opts.operator)
-            if opts.auto:
+            if opts.auto and not after_reboot:
                 script.append("start@2s")
             self.dbw = DbwSimulation(self._units_bus, seed=opts.seed, operator=script)
             self.ins = InsSimulator(opts.seed, lat, lon, faults=list(opts.ins_faults))
@@ -157,7 +161,7 @@ class Sitl:
                                         unix_time=lambda: epoch + self.t)
         except (OSError, ValueError) as exc:
             raise SitlError(f"--mavlink: {getattr(exc, 'strerror', None) or exc}") from None
-        given = {} if (state and not opts.mission) else {
+        given = {} if stored else {
             int(MissionType.MISSION): self.plan.items, int(MissionType.FENCE): self.plan.fence,
             int(MissionType.RALLY): self.plan.rally}
         errors = self.stack.load_missions(given)
@@ -283,7 +287,7 @@ class Sitl:
 
     # ------------------------------------------------------------------------------------
     def done(self) -> bool:
-        if self._stop.is_set():
+        if self._stop.is_set() or self.stack.reboot_requested:
             return True
         t = self.t
         if self.opts.duration is not None and t >= self.opts.duration:

@@ -6,9 +6,11 @@
 
 from __future__ import annotations
 
+import os
+import sys
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Callable, NoReturn
 
 import can
 
@@ -35,6 +37,22 @@ SIGNAL_COLUMNS = (
 """Signal-log columns; ``true_*`` and ``*_actual_*`` are filled by the SITL only; ``mavlink_rejected``
 counts the packets signing has refused so far."""
 OCU_SEVERITY = Severity.WARNING   # what is worth a popup on the operator's panel
+REBOOT_ENV = "MARV_REBOOTED"      # set in a process that a MAVLink reboot started
+
+
+def rebooted() -> bool:
+    """Whether this process is the restart of a MAVLink reboot: its state is in the state folder,
+    and the command line's parameters, key, missions and auto start are not applied again."""
+    return os.environ.get(REBOOT_ENV) == "1"
+
+
+def restart_process() -> NoReturn:
+    """A MAVLink reboot, once everything is closed: the same command line replaces this process
+    (same pid, same link URLs), and finds its parameters, missions and signing state stored."""
+    os.environ[REBOOT_ENV] = "1"
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os.execv(sys.executable, sys.orig_argv)
 
 
 class AutopilotStack:
@@ -55,6 +73,7 @@ class AutopilotStack:
         if self.can_log is not None:
             self.can_log.on_error = self._log_error
         self.endpoint = None
+        self.reboot_requested = False   # PREFLIGHT_REBOOT_SHUTDOWN accepted: the app ends its loop and restarts
         self.unix_time = unix_time or time.time
         self.tlog = None
         self.signals = None
@@ -71,6 +90,7 @@ class AutopilotStack:
             signing = Signing(state_dir / STORE_NAME if state_dir else None, signing_key, params)
             try:
                 self.endpoint = MavlinkEndpoint(mavlink_urls, self.vehicle, params, store=self.store, signing=signing,
+                                                reboot=self.request_reboot,
                                                 protocol_clock=protocol_clock, events=self._drain_events,
                                                 tlog=self.tlog, unix_time=self.unix_time)
             except BaseException:
@@ -79,6 +99,19 @@ class AutopilotStack:
         self.output: VehicleOutput | None = None
         self.navigator_state = None
         self.event_sink: Callable[[list], None] | None = None   # e.g. the SITL's terminal lines
+
+    def request_reboot(self) -> str | None:
+        """A ground station's reboot: the missions are stored now (parameters and the signing state
+        are at every change, and at close); the app restarts after this tick. Why not, or None."""
+        if self.store is None:
+            return "no --state-dir: parameters and missions would be lost"
+        try:
+            for mission_type in MissionType:
+                self.store.save(int(mission_type), list(self.vehicle.missions.get(int(mission_type)) or []))
+        except (OSError, ValueError) as exc:
+            return f"missions not saved ({getattr(exc, 'strerror', None) or exc})"
+        self.reboot_requested = True
+        return None
 
     def load_missions(self, missions: dict[int, list[MissionItem]]) -> list[str]:
         """Give the vehicle its missions (stored ones win unless given explicitly); errors as text."""
