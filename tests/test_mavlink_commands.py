@@ -254,3 +254,46 @@ def test_standard_modes_map_to_rover_modes_and_unknown_ones_fail():
     service = make()
     assert run(service, long(262, 5))[0] == ACCEPTED and service.vehicle.mode == 11      # SAFE_RECOVERY: RTL
     assert run(service, long(262, 3), t=0.1)[0] == FAILED                                # no such standard mode here
+
+
+def test_reboot_that_the_application_cannot_do_is_denied_with_its_reason():
+    result, extra = run(make(reboot=lambda: "no --state-dir: parameters and missions would be lost"), long(246, 1))
+    assert result == DENIED and "no --state-dir" in extra[0].text
+
+
+def test_preflight_storage_2_resets_every_parameter_to_its_default_and_persists_it_atomically(tmp_path):
+    params = ParamStore(tmp_path / "params.json")
+    params.set("WP_SPEED", 7.0)
+    params.set("SR1_EXTRA1", 2)
+    service = make(stepped_vehicle(params))
+    result, extra = run(service, long(245, 2))
+    assert result == ACCEPTED and "reset" in extra[0].text
+    assert params["WP_SPEED"] == 5.0 and params["SR1_EXTRA1"] == -1
+    assert ParamStore(tmp_path / "params.json").as_dict() == ParamStore().as_dict()   # what a restart finds
+    assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
+
+
+def test_preflight_storage_read_and_write_are_unsupported_as_in_ardupilot_and_reset_is_refused_armed():
+    service = make()
+    assert run(service, long(245, 0))[0] == UNSUPPORTED and run(service, long(245, 1), t=0.1)[0] == UNSUPPORTED
+    armed = stepped_vehicle()
+    s2 = make(armed)
+    armed.params.set("WP_SPEED", 7.0, persist=False)
+    run(s2, long(400, 1))
+    armed.step(0.02, armed.nav, healthy_dbw(True))
+    assert armed.armed
+    assert run(s2, long(245, 2), t=0.1)[0] == DENIED and armed.params["WP_SPEED"] == 7.0
+
+
+def test_run_prearm_checks_reports_each_failing_check_or_that_all_passed():
+    vehicle = Vehicle(ParamStore(), VesselModel())   # no navigation yet: checks fail
+    result, extra = run(make(vehicle), long(401))
+    assert result == ACCEPTED and extra and all(m.text.startswith("PreArm:") for m in extra)
+    assert all(m.severity == mav.MAV_SEVERITY_CRITICAL for m in extra)
+    result, extra = run(make(), long(401))
+    assert result == ACCEPTED and [m.text for m in extra] == ["PreArm: all checks passed"]
+
+
+def test_do_send_banner_says_the_boot_banner_again():
+    result, extra = run(make(), long(42428))
+    assert result == ACCEPTED and [m.text for m in extra] == [Identity(git_hash="0123456789abcdef").banner]
