@@ -136,3 +136,41 @@ def test_mavsdk_action_reboot_brings_the_vehicle_back_with_params_mission_and_ke
         if client is not None:
             client.close()
         sitl.close()
+
+
+def test_marv_run_reboots_in_place_with_its_parameters_and_key(tmp_path):
+    key_file = tmp_path / "boat.key"
+    key_file.write_text(KEY.hex() + "\n")
+    os.chmod(key_file, 0o600)
+    port = free_udp_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "marv_autopilot.cli", "run", "--can-interface", "virtual", "--can-channel",
+         f"reboot-{os.getpid()}", "--ins", "none", "--duration", "120", "--state-dir", str(tmp_path / "state"),
+         "--signing-key", str(key_file), "--mavlink", f"udpin:127.0.0.1:{port}"],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)})
+    lines: list[str] = []
+    threading.Thread(target=lambda: lines.extend(line.rstrip() for line in proc.stderr), daemon=True).start()
+    gcs = station(port, KEY)
+    try:
+        assert wait_for(gcs, "HEARTBEAT", 60, lambda m: m.get_srcComponent() == 1) is not None
+        gcs.mav.param_set_send(1, 1, b"WP_RADIUS", 9.5, M.MAV_PARAM_TYPE_REAL32)
+        assert wait_for(gcs, "PARAM_VALUE", 5, lambda m: m.param_id == "WP_RADIUS", ping=False).param_value == 9.5
+        gcs.mav.command_long_send(1, 1, M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 0, 1, 0, 0, 0, 0, 0, 0)
+        ack = wait_for(gcs, "COMMAND_ACK", 5, lambda m: m.command == M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, ping=False)
+        assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+        end = time.monotonic() + 60
+        while sum("marv run: MARV Autopilot" in line for line in list(lines)) < 2 and time.monotonic() < end:
+            assert proc.poll() is None, "\n".join(lines)
+            time.sleep(0.1)
+        assert proc.poll() is None and any("rebooting" in line for line in lines), "\n".join(lines)
+        while gcs.recv_match(blocking=False) is not None:
+            pass
+        assert wait_for(gcs, "HEARTBEAT", 60, lambda m: m.get_srcComponent() == 1) is not None   # signed: key kept
+        gcs.mav.param_request_read_send(1, 1, b"WP_RADIUS", -1)
+        assert wait_for(gcs, "PARAM_VALUE", 5, lambda m: m.param_id == "WP_RADIUS", ping=False).param_value == 9.5
+    finally:
+        gcs.close()
+        if proc.poll() is None:
+            proc.terminate()
+            proc.wait(20)
