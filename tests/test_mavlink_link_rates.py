@@ -176,3 +176,25 @@ def test_two_ground_stations_on_two_udp_links_each_get_the_rates_they_asked_for(
         assert radio.recv("MESSAGE_INTERVAL", 2.0).interval_us == 1_000_000
         lan.close()
         radio.close()
+
+
+@pytest.mark.slow
+def test_an_unsigned_radio_status_from_the_radio_slows_only_its_own_link_of_a_signed_vehicle(tmp_path):
+    from pymavlink import mavutil
+
+    with VehicleHarness(tmp_path, extra_urls=["udpin:127.0.0.1:0?radio=57600"]) as h:
+        with h.lock:
+            h.endpoint.signing.set_key(bytes(range(32)), 1)
+        radio = mavutil.mavlink_connection(f"udpout:127.0.0.1:{h.endpoint.links[1].port}", source_system=51,
+                                           source_component=68, dialect="ardupilotmega")
+        try:
+            for _ in range(5):
+                radio.mav.radio_status_send(200, 180, 10, 0, 0, 0, 0)   # 10 % free: +60 ms each
+            streams = h.endpoint.telemetry.links
+            end = time.monotonic() + 5
+            while streams[h.endpoint.links[1]].slowdown_s < 0.29 and time.monotonic() < end:
+                time.sleep(0.05)
+            assert streams[h.endpoint.links[1]].slowdown_s == pytest.approx(0.3)
+            assert streams[h.endpoint.links[0]].slowdown_s == 0.0
+        finally:
+            radio.close()
