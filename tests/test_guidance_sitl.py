@@ -6,7 +6,7 @@ import json
 import pytest
 
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
-from marv_autopilot.geo import LocalFrame
+from marv_autopilot.core.geo import LocalFrame
 
 pytestmark = pytest.mark.slow
 

@@ -6,9 +6,12 @@ import math
 
 import pytest
 
-from marv_autopilot.model import VesselModel
-from marv_autopilot.params import ParamStore
-from marv_autopilot.vehicle import StatusText, Vehicle
+from marv_autopilot.core.events import StatusText
+from marv_autopilot.core.mission.items import home_item, waypoint
+from marv_autopilot.core.model import VesselModel
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.vehicle import Vehicle
+from marv_autopilot.files.storage import CheckedFile
 from mavlink.commands import CommandService
 from mavlink.core import Sender
 from mavlink.dialect import mav
@@ -16,7 +19,6 @@ from mavlink.heartbeat import CAPABILITIES, Identity
 from mavlink.mission import MissionService
 from mavlink.telemetry import Telemetry
 from tests.support.mavlink_harness import HOME, healthy_dbw, stepped_vehicle
-from marv_autopilot.mission import home_item, waypoint
 
 GCS = Sender(245, 190)
 ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
@@ -262,14 +264,14 @@ def test_reboot_that_the_application_cannot_do_is_denied_with_its_reason():
 
 
 def test_preflight_storage_2_resets_every_parameter_to_its_default_and_persists_it_atomically(tmp_path):
-    params = ParamStore(tmp_path / "params.json")
+    params = ParamStore(CheckedFile(tmp_path / "params.json"))
     params.set("WP_SPEED", 7.0)
     params.set("SR1_EXTRA1", 2)
     service = make(stepped_vehicle(params))
     result, extra = run(service, long(245, 2))
     assert result == ACCEPTED and "reset" in extra[0].text
     assert params["WP_SPEED"] == 5.0 and params["SR1_EXTRA1"] == -1
-    assert ParamStore(tmp_path / "params.json").as_dict() == ParamStore().as_dict()   # what a restart finds
+    assert ParamStore(CheckedFile(tmp_path / "params.json")).as_dict() == ParamStore().as_dict()   # what a restart finds
     assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
 
 

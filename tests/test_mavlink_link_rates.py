@@ -8,7 +8,6 @@ from collections import Counter
 
 import pytest
 
-from marv_autopilot.params import ParamStore
 from mavlink.dialect import mav
 from mavlink.links import LinkError, open_link
 from mavlink.telemetry import RADIO_SHARE, SLOWDOWN_MAX_S, Telemetry, stream_bytes_per_s, wire_bytes

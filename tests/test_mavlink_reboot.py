@@ -17,7 +17,7 @@ import pytest
 from tests.support.mavlink_harness import HOME  # first: it selects MAVLink 2 for pymavlink
 from pymavlink import mavutil  # noqa: E402
 
-from marv_autopilot.params import PARAMETERS  # noqa: E402
+from marv_autopilot.core.params import PARAMETERS  # noqa: E402
 from tests.test_mavlink_mavproxy import MavProxy, write_wpl  # noqa: E402
 from tests.test_mavlink_signing_clients import free_udp_port, station, wait_for  # noqa: E402
 

@@ -17,7 +17,9 @@ from pathlib import Path
 
 import pytest
 
-from marv_autopilot.params import ParamStore
+from marv_autopilot.core.params import ParamStore
+
+from marv_autopilot.files.storage import CheckedFile
 from mavlink.dialect import mav
 from mavlink.endpoint import MavlinkEndpoint
 from mavlink.links import LinkError
@@ -110,7 +112,7 @@ class Boat:
     def __init__(self, state: Path, urls: tuple[str, ...] = ("udpin:127.0.0.1:0",), key: bytes | None = None,
                  tlog: TlogWriter | None = None) -> None:
         self.state = state
-        self.params = ParamStore(state / "params.json")
+        self.params = ParamStore(CheckedFile(state / "params.json"))
         self.vehicle = stepped_vehicle(self.params)
         self.signing = Signing(state / STORE_NAME, key, self.params)
         self.endpoint = MavlinkEndpoint(list(urls), self.vehicle, self.params, signing=self.signing, tlog=tlog)
@@ -472,7 +474,7 @@ def test_a_missing_or_empty_key_file_is_refused_clearly(tmp_path, capsys, comman
 
 def test_a_sitl_run_with_a_key_file_counts_what_it_rejected_in_its_signal_log(tmp_path):
     from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
-    from marv_autopilot.logs.signals import read_signal_log
+    from marv_autopilot.files.signals import read_signal_log
 
     (tmp_path / "key").write_text(KEY.hex())
     probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

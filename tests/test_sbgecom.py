@@ -9,7 +9,7 @@ import struct
 
 import pytest
 
-from marv_autopilot.estimation import sbgecom as sbg
+from marv_autopilot.wire import sbgecom as sbg
 
 VECTORS = {
     "info": "FF5A0410000079F733",
