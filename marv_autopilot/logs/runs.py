@@ -13,6 +13,9 @@ from pathlib import Path
 STAMP_FORMAT = "%Y-%m-%dT%H-%M-%S"
 STAMP_LENGTH = len("2026-12-24T10-31-05")
 SIGNAL_LOG = "signals.csv"
+DATAFLASH_LOG = "signals.bin"
+"""The signal log as an ArduPilot DataFlash log (``marv_autopilot.logs.dataflash``), which the log
+protocol and MAVFTP serve."""
 
 
 def new_run_folder(parent: Path, now: float | None = None) -> Path:
