@@ -12,6 +12,7 @@ from __future__ import annotations
 import select
 import time
 import weakref
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
 
 from marv_autopilot.interfaces import MavlinkVehicle
@@ -22,6 +23,8 @@ from mavlink import heartbeat as hb
 from mavlink.commands import CommandService
 from mavlink.core import AUTOPILOT_COMPID, Out, Sender, Service, addressed_to, reply, statustext
 from mavlink.dialect import mav
+from mavlink import ftp as mavftp
+from mavlink import logs as mavlogs
 from mavlink.ftp import FtpService
 from mavlink.links import Link, SerialLink, open_link
 from mavlink.mission import MissionService
@@ -47,11 +50,13 @@ class MavlinkEndpoint:
                  store: "MissionStore | None" = None, signing: Signing | None = None,
                  reboot: Callable[[], None] | None = None, unix_time: Callable[[], float] = time.time,
                  protocol_clock: Callable[[], float] | None = None,
-                 events: Callable[[], list[Event]] | None = None, tlog: "TlogWriter | None" = None) -> None:
+                 events: Callable[[], list[Event]] | None = None, tlog: "TlogWriter | None" = None,
+                 log_root: Path | None = None, current_run: Path | None = None) -> None:
         """``protocol_clock`` (e.g. ``time.monotonic``) runs transfer timers on the wall clock; by
         default they follow the vehicle time ``t``, which is the same thing at real time and keeps
         lockstep runs deterministic. ``signing`` is the vehicle's signing state (default: in
-        memory, off until a ground station sends SETUP_SIGNING)."""
+        memory, off until a ground station sends SETUP_SIGNING). ``log_root`` is the ``--log DIR``
+        whose run folders the log protocol and MAVFTP serve; ``current_run`` the one being written."""
         self.vehicle = vehicle
         self._drain_events = events or vehicle.drain_events   # the stack fans events out to the CAN side too
         self.tlog = tlog
@@ -75,7 +80,10 @@ class MavlinkEndpoint:
         radio = any(isinstance(link, SerialLink) for link in self.links)
         self.param_service = ParamService(params, rate_hz=RADIO_PARAM_RATE_HZ if radio else STREAM_RATE_HZ)
         self.mission = MissionService(vehicle, store, self.telemetry)
-        self.ftp = FtpService()
+        run_logs = mavlogs.RunLogs(log_root, current_run)
+        self.logs = mavlogs.LogService(run_logs, lambda: bool(vehicle.armed),
+                                       mavlogs.RADIO_RATE_HZ if radio else mavlogs.NETWORK_RATE_HZ)
+        self.ftp = FtpService(params, run_logs, mavftp.RADIO_RATE_HZ if radio else mavftp.NETWORK_RATE_HZ)
         self.commands = CommandService(vehicle, params, self.telemetry, self.identity, self.mission, reboot)
         self.signing_service = SigningService(self.signing, self.links, lambda: bool(vehicle.armed))
         self._routes: dict[str, Service] = {}
@@ -85,6 +93,7 @@ class MavlinkEndpoint:
               "MISSION_REQUEST_INT", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT", "MISSION_WRITE_PARTIAL_LIST",
               "MISSION_ACK"), self.mission),
             (("FILE_TRANSFER_PROTOCOL",), self.ftp),
+            (("LOG_REQUEST_LIST", "LOG_REQUEST_DATA", "LOG_REQUEST_END", "LOG_ERASE"), self.logs),
             (("COMMAND_LONG", "COMMAND_INT", "SET_MODE", "SET_POSITION_TARGET_GLOBAL_INT"), self.commands),
             (("REQUEST_DATA_STREAM",), self.telemetry),
             (("SETUP_SIGNING",), self.signing_service),
@@ -92,7 +101,7 @@ class MavlinkEndpoint:
             for name in names:
                 self._routes[name] = service
         self._services: tuple[Service, ...] = (self.telemetry, self.param_service, self.mission, self.ftp, self.commands,
-                                               self.signing_service)
+                                               self.signing_service, self.logs)
         self._next_heartbeat = float("-inf")
         self._reported: tuple | None = None    # (mode, armed, failsafe) last sent in a HEARTBEAT
         self._mission_report: tuple | None = None
@@ -149,6 +158,9 @@ class MavlinkEndpoint:
         service = getattr(self, "signing_service", None)
         if service is not None:
             service.close()
+        for transfer in (getattr(self, "logs", None), getattr(self, "ftp", None)):
+            if transfer is not None:
+                transfer.close()
         for link in self.links:
             link.close()
         self.links = []

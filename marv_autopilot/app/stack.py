@@ -58,12 +58,16 @@ class AutopilotStack:
         self.unix_time = unix_time or time.time
         self.tlog = None
         self.signals = None
+        self.dataflash = None
         if log_dir is not None:
+            from marv_autopilot.logs.dataflash import DataFlashLog
+            from marv_autopilot.logs.runs import DATAFLASH_LOG, SIGNAL_LOG
             from marv_autopilot.logs.signals import SignalLog
             from mavlink.tlog import TlogWriter
 
             self.tlog = TlogWriter(log_dir / "mavlink.tlog", on_error=self._log_error)
-            self.signals = SignalLog(log_dir / "signals.csv", SIGNAL_COLUMNS, on_error=self._log_error)
+            self.signals = SignalLog(log_dir / SIGNAL_LOG, SIGNAL_COLUMNS, on_error=self._log_error)
+            self.dataflash = DataFlashLog(log_dir / DATAFLASH_LOG, on_error=self._log_error)
         if mavlink_urls:
             from mavlink.endpoint import MavlinkEndpoint
             from mavlink.signing import STORE_NAME, Signing
@@ -72,7 +76,9 @@ class AutopilotStack:
             try:
                 self.endpoint = MavlinkEndpoint(mavlink_urls, self.vehicle, params, store=self.store, signing=signing,
                                                 protocol_clock=protocol_clock, events=self._drain_events,
-                                                tlog=self.tlog, unix_time=self.unix_time)
+                                                tlog=self.tlog, unix_time=self.unix_time,
+                                                log_root=log_dir.parent if log_dir is not None else None,
+                                                current_run=log_dir)
             except BaseException:
                 self.close()
                 raise
@@ -144,7 +150,8 @@ class AutopilotStack:
     @property
     def log_errors(self) -> list[str]:
         """What went wrong with each log (a full disk, a broken file), one line each."""
-        return [log.error for log in (self.tlog, self.signals, self.can_log) if log is not None and log.error]
+        logs = (self.tlog, self.signals, self.dataflash, self.can_log)
+        return [log.error for log in logs if log is not None and log.error]
 
     def log_signals(self, t: float, extra: dict | None = None) -> None:
         """One signal-log row of the control tick just run (``extra``: e.g. the SITL's true state)."""
@@ -166,10 +173,12 @@ class AutopilotStack:
         if extra:
             row.update(extra)
         self.signals.write(row)
+        if self.dataflash is not None:
+            self.dataflash.write(row)
 
     def close(self) -> None:
         if self.endpoint is not None:
             self.endpoint.close()
-        for log in (self.signals, self.tlog):
+        for log in (self.signals, self.dataflash, self.tlog):
             if log is not None:
                 log.close()

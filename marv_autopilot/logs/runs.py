@@ -45,10 +45,25 @@ def _run_key(folder: Path) -> tuple[str, int] | None:
     return None
 
 
+def run_folders(parent: str | Path) -> list[Path]:
+    """The run folders inside ``parent``, oldest first (none if it cannot be read)."""
+    try:
+        entries = list(Path(parent).iterdir())
+    except OSError:
+        return []
+    runs = [(key, p) for p in entries if not p.is_symlink() and p.is_dir() and (key := _run_key(p)) is not None]
+    return [p for _key, p in sorted(runs)]
+
+
+def run_started(folder: Path) -> float:
+    """The run's start (unix seconds) from its folder's name."""
+    return time.mktime(time.strptime(folder.name[:STAMP_LENGTH], STAMP_FORMAT))
+
+
 def latest_run_folder(parent: str | Path) -> Path | None:
     """The newest run folder inside ``parent`` (None if it holds none)."""
-    runs = [(key, p) for p in Path(parent).iterdir() if p.is_dir() and (key := _run_key(p)) is not None]
-    return max(runs)[1] if runs else None
+    runs = run_folders(parent)
+    return runs[-1] if runs else None
 
 
 def signal_log_in(folder: str | Path) -> Path | None:

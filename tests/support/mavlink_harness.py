@@ -44,13 +44,14 @@ class VehicleHarness:
     """``with VehicleHarness(tmp_path) as h:`` then connect a client to ``h.url``."""
 
     def __init__(self, directory: Path, lat: float = HOME[0], lon: float = HOME[1], psi: float = 0.5,
-                 extra_urls: list[str] | None = None, nav: bool = True) -> None:
+                 extra_urls: list[str] | None = None, nav: bool = True, log_root: Path | None = None) -> None:
         directory = Path(directory)
         self.params = ParamStore(directory / "params.json")
         self.store = MissionStore(directory / "missions")
         self.vehicle = Vehicle(self.params, VesselModel())
         self.endpoint = MavlinkEndpoint(["udpin:127.0.0.1:0"] + list(extra_urls or []), self.vehicle, self.params,
-                                        store=self.store, signing=Signing(directory / STORE_NAME, params=self.params))
+                                        store=self.store, signing=Signing(directory / STORE_NAME, params=self.params),
+                                        log_root=log_root)
         self.port = self.endpoint.links[0].port
         self.lat, self.lon, self.psi = lat, lon, psi
         self.nav_enabled = nav
