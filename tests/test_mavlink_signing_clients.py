@@ -113,7 +113,9 @@ def test_mavproxy_signing_setup_then_only_its_signed_commands_act_and_the_key_su
     port = free_udp_port()
     harness = VehicleHarness(state, extra_urls=[f"udpin:127.0.0.1:{port}"]).start()
     relay = Relay(port)
-    mp = MavProxy(relay.port, tmp_path)
+    # parameters by PARAM_VALUE: an FTP download under way when the key is set is retried and
+    # lands after `param fetch`'s own, which MAVProxy then refills under a `param set`
+    mp = MavProxy(relay.port, tmp_path, modules="wp,param,mode,arm,cmdlong")
     plain = Gcs(harness.port, sysid=250)
     forger = mavutil.mavlink_connection(f"udpout:127.0.0.1:{harness.port}", source_system=251,
                                         dialect="ardupilotmega", robust_parsing=True)
