@@ -40,6 +40,9 @@ HEARTBEAT_S = 1.0
 PREARM_REPORT_S = 30.0   # ArduPilot's cadence for repeating failing pre-arm checks while disarmed
 RADIO_PARAM_RATE_HZ = 40.0   # PARAM_VALUE per second that leaves room for telemetry on a 57.6 kbit/s radio
 GCS_CONTROL_MESSAGES = frozenset({"HEARTBEAT", "MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE"})
+NOT_IN_TLOG = frozenset({"LOG_DATA", "FILE_TRANSFER_PROTOCOL"})
+"""Outgoing file contents (a log or file download): copies of files already on disk, at up to
+90 kB/s, which would double the tlog and crowd the flight's own traffic out of its queue."""
 
 
 class MavlinkEndpoint:
@@ -227,7 +230,7 @@ class MavlinkEndpoint:
                 o.to.route.link.send(o.msg, o.to.route)
             else:
                 continue
-            if self.tlog is not None:
+            if self.tlog is not None and o.msg.get_type() not in NOT_IN_TLOG:
                 self.tlog.record(o.msg, self._unix_time())
 
     def _heartbeat(self) -> Any:

@@ -114,3 +114,37 @@ def test_erase_keeps_the_run_being_written_and_waits_for_disarm(root):
     assert "Erased 3 logs" in out[0].msg.text               # two runs and the one without a .bin
     assert [p.name for p in root.iterdir() if p.name[0] == "2"] == [RUNS[2]]
     assert (root / "not-a-run").exists()                    # not a run folder: not ours to remove
+
+
+def test_the_tlog_keeps_the_requests_but_not_the_file_contents_sent(root, tmp_path):
+    from pymavlink import mavutil
+
+    from marv_autopilot.params import ParamStore
+    from mavlink.endpoint import MavlinkEndpoint
+    from mavlink.tlog import TlogWriter
+    from tests.support.mavlink_harness import Gcs, stepped_vehicle
+
+    params = ParamStore()
+    tlog = TlogWriter(tmp_path / "mavlink.tlog")
+    endpoint = MavlinkEndpoint(["udpin:127.0.0.1:0"], stepped_vehicle(params), params, tlog=tlog, log_root=root)
+    gcs = Gcs(endpoint.links[0].port)
+    try:
+        gcs.mav.log_request_data_send(1, 1, 1, 0, 0xFFFFFFFF)
+        got, t = [], 0.0
+        while len(got) < 12 and t < 5.0:
+            endpoint.wait(0.02)
+            endpoint.poll(t)
+            endpoint.tick(t)
+            t += 0.02
+            while (m := gcs.conn.recv_match(type="LOG_DATA", blocking=False)) is not None:
+                got.append(m)
+        assert len(got) == 12                              # 1000 bytes: 11 full chunks and the rest
+    finally:
+        gcs.close()
+        endpoint.close()
+        tlog.close()
+    kinds = set()
+    reader = mavutil.mavlink_connection(str(tmp_path / "mavlink.tlog"))
+    while (m := reader.recv_match()) is not None:
+        kinds.add(m.get_type())
+    assert "LOG_REQUEST_DATA" in kinds and "HEARTBEAT" in kinds and "LOG_DATA" not in kinds
