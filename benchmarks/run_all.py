@@ -23,6 +23,7 @@ BENCHMARKS: list[tuple[str, list[str], list[str]]] = [
     ("bench_cmd_latency.py", ["--trials", "20"], ["--trials", "6"]),
     ("bench_can_gaps.py", ["--seconds", "20"], ["--seconds", "8"]),
     ("bench_mavlink.py", [], ["--sizes", "10", "100"]),
+    ("bench_log_download.py", [], ["--minutes", "1"]),
     ("bench_guidance.py", [], ["--seeds", "1"]),
     ("bench_campaign.py", [], ["--runs", "4", "--repeat", "1"]),
     ("bench_estimator_drift.py", [], ["--only", "turning_fast"]),
