@@ -89,7 +89,7 @@ def test_mavproxy_lists_and_downloads_the_log_and_reads_parameters_and_files_ove
 
 def test_mavsdk_log_files_fetches_the_log_and_ftp_lists_the_run(run, tmp_path):
     from mavsdk import ComponentType, Configuration, Mavsdk
-    from mavsdk.plugins.ftp import Ftp
+    from mavsdk.plugins.ftp import Ftp, FtpResult
     from mavsdk.plugins.log_files import LogFiles, LogFilesResult
 
     size = (run / "signals.bin").stat().st_size
@@ -121,6 +121,24 @@ def test_mavsdk_log_files_fetches_the_log_and_ftp_lists_the_run(run, tmp_path):
             files = {e.name: e.size_bytes for e in listing.entries}
             assert files["signals.bin"] == size and "signals.csv" in files and "signing.json" not in files
             assert run.name in {e.name for e in ftp.list_directory("/logs").entries}
+
+            remote = f"/logs/{run.name}/signals.csv"
+            for use_burst in (True, False):                        # BurstReadFile, then ReadFile
+                into = tmp_path / ("burst" if use_burst else "read")
+                into.mkdir()
+                ftp_done, ftp_results = threading.Event(), []
+
+                def ftp_progress(result, data, _user, results=ftp_results, done=ftp_done):
+                    results.append(result)
+                    if result != FtpResult.NEXT:
+                        done.set()
+
+                ftp.download_async(remote, str(into), use_burst, ftp_progress)
+                assert ftp_done.wait(60) and ftp_results[-1] == FtpResult.SUCCESS, ftp_results[-3:]
+                assert (into / "signals.csv").read_bytes() == (run / "signals.csv").read_bytes()
+            assert ftp.are_files_identical(str(tmp_path / "read" / "signals.csv"), remote)   # CalcFileCRC32
+            (tmp_path / "changed.csv").write_bytes(b"x" + (run / "signals.csv").read_bytes()[1:])
+            assert not ftp.are_files_identical(str(tmp_path / "changed.csv"), remote)
         finally:
             mavsdk.destroy()
     assert_same_numbers_as_the_signal_log(tmp_path / "mavsdk.bin", run / "signals.csv")
