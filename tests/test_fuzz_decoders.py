@@ -39,7 +39,8 @@ HANDLED = ("HEARTBEAT", "MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE", "TIMESYNC", "P
            "PARAM_REQUEST_READ", "PARAM_SET", "MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT",
            "MISSION_REQUEST_LIST", "MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_CLEAR_ALL",
            "MISSION_SET_CURRENT", "MISSION_WRITE_PARTIAL_LIST", "MISSION_ACK", "FILE_TRANSFER_PROTOCOL",
-           "COMMAND_LONG", "COMMAND_INT", "SET_MODE", "SET_POSITION_TARGET_GLOBAL_INT", "REQUEST_DATA_STREAM")
+           "COMMAND_LONG", "COMMAND_INT", "SET_MODE", "SET_POSITION_TARGET_GLOBAL_INT", "REQUEST_DATA_STREAM",
+           "LOG_REQUEST_LIST", "LOG_REQUEST_DATA", "LOG_REQUEST_END", "LOG_ERASE")
 MESSAGE_CLASSES = {name: getattr(mav, f"MAVLink_{name.lower()}_message") for name in HANDLED}
 MAV_CMDS = sorted(mav.enums["MAV_CMD"])
 PARAM_NAMES = [p.name.encode() for p in PARAMETERS]
@@ -113,7 +114,10 @@ def datagrams(draw) -> bytes:
 
 @pytest.fixture(scope="module")
 def vehicle(tmp_path_factory):
-    with VehicleHarness(tmp_path_factory.mktemp("fuzz")) as harness:
+    logs = tmp_path_factory.mktemp("log")
+    (logs / "2026-12-24T10-31-05").mkdir()
+    (logs / "2026-12-24T10-31-05" / "signals.bin").write_bytes(bytes(range(256)) * 8)   # a log to ask for
+    with VehicleHarness(tmp_path_factory.mktemp("fuzz"), log_root=logs) as harness:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         probe = Gcs(harness.port)
         probe.wait_vehicle()
