@@ -122,3 +122,21 @@ def test_a_message_layout_that_does_not_fit_dataflash_is_refused(tmp_path):
         DataFlashLog(tmp_path / "x.bin", (too_many,))
     with pytest.raises(ValueError, match="two DataFlash fields"):
         DataFlashLog(tmp_path / "x.bin", (Message("A", (Field("X", "x"),)), Message("B", (Field("Y", "x"),))))
+
+
+def test_parameters_and_status_texts_are_logged_as_ardupilot_does(tmp_path):
+    with DataFlashLog(tmp_path / "signals.bin", params={"WP_SPEED": (4.0, 3.0), "FS_GCS_ENABLE": (1.0, 0.0)},
+                      title="MARV Autopilot 0.1.0, Rover modes") as log:
+        rows_ = list(rows(3))
+        log.write(rows_[0])
+        log.write(rows_[1])
+        log.parameter("WP_SPEED", 4.5, 3.0)
+        log.message("Mission: 3 Waypoint reached " + "x" * 80)
+        log.write(rows_[2])
+    got, reader = read_bin(tmp_path / "signals.bin")
+    assert reader.flightmode == "AUTO"                # MODE 10 read as Rover's AUTO
+    assert [(m.TimeUS, m.Name, m.Value, m.Default) for m in got["PARM"]] == [
+        (0, "WP_SPEED", 4.0, 3.0), (0, "FS_GCS_ENABLE", 1.0, 0.0), (20000, "WP_SPEED", 4.5, 3.0)]
+    title, msg = got["MSG"]
+    assert (title.TimeUS, title.Message) == (0, "MARV Autopilot 0.1.0, Rover modes")
+    assert msg.TimeUS == 20000 and msg.Message.startswith("Mission: 3 Waypoint reached") and len(msg.Message) == 64

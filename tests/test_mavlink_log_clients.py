@@ -13,6 +13,7 @@ from pymavlink.DFReader import DFReader_binary
 
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
 from marv_autopilot.logs.dataflash import SIGNAL_MESSAGES
+from marv_autopilot.params import PARAMETERS
 from tests.support.mavlink_harness import VehicleHarness
 from tests.test_mavlink_mavproxy import MavProxy
 
@@ -46,6 +47,8 @@ def assert_same_numbers_as_the_signal_log(bin_path, csv_path) -> None:
     while (m := log.recv_msg()) is not None:
         got.setdefault(m.get_type(), []).append(m)
     assert len(signals["t"]) > 400
+    assert len(got["PARM"]) >= len(PARAMETERS) and "Rover" in got["MSG"][0].Message
+    assert log.flightmode == "AUTO"                              # the run ends in AUTO, by Rover's numbers
     for message in SIGNAL_MESSAGES:
         records = got[message.name]
         assert [r.TimeUS for r in records] == [round(t * 1e6) for t in signals["t"]]

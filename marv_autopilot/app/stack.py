@@ -15,12 +15,13 @@ import can
 from canbridge.acu import AcuBridge
 from canbridge.bus import LoggedBus
 from canbridge.sender import CommandSender
+from marv_autopilot import PRODUCT_NAME, __version__
 from marv_autopilot.estimation.navigator import Navigator
 from marv_autopilot.estimation.sbgecom import SbgParser
 from marv_autopilot.mission import MissionItem, MissionType
 from marv_autopilot.mission_store import MissionStore
 from marv_autopilot.model import VesselModel
-from marv_autopilot.params import ParamStore
+from marv_autopilot.params import ParamStore, definition
 from marv_autopilot.types import Severity
 from marv_autopilot.vehicle import StatusText, Vehicle, VehicleOutput
 
@@ -67,7 +68,11 @@ class AutopilotStack:
 
             self.tlog = TlogWriter(log_dir / "mavlink.tlog", on_error=self._log_error)
             self.signals = SignalLog(log_dir / SIGNAL_LOG, SIGNAL_COLUMNS, on_error=self._log_error)
-            self.dataflash = DataFlashLog(log_dir / DATAFLASH_LOG, on_error=self._log_error)
+            self.dataflash = DataFlashLog(log_dir / DATAFLASH_LOG, on_error=self._log_error,
+                                          params={p.name: (params[p.name], p.default) for p in params},
+                                          title=f"{PRODUCT_NAME} {__version__}, Rover modes")
+            dataflash = self.dataflash
+            params.subscribe(lambda name, value: dataflash.parameter(name, value, definition(name).default))
         if mavlink_urls:
             from mavlink.endpoint import MavlinkEndpoint
             from mavlink.signing import STORE_NAME, Signing
@@ -139,8 +144,11 @@ class AutopilotStack:
         if events and self.event_sink is not None:
             self.event_sink(events)
         for event in events:
-            if isinstance(event, StatusText) and event.severity <= OCU_SEVERITY:
-                self.bridge.notify(event.text)
+            if isinstance(event, StatusText):
+                if event.severity <= OCU_SEVERITY:
+                    self.bridge.notify(event.text)
+                if self.dataflash is not None:
+                    self.dataflash.message(event.text)
         return events
 
     def _log_error(self, message: str) -> None:

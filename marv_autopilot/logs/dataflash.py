@@ -10,8 +10,9 @@ two bytes ``A3 95``, a message type and the packed little-endian fields. FMT rec
 say, for each message type, its length, name, format characters and field names; UNIT and MULT
 records name unit and multiplier letters, and one FMTU record per message gives each field's
 letters, so the plots get their units. Timestamps are ``TimeUS`` (microseconds of vehicle time)
-as the first field of every message. A MODE record marks every change of flight mode, as
-ArduPilot's logs do, so the tools can shade the plot by mode.
+as the first field of every message. As in ArduPilot's logs, a MODE record marks every change of
+flight mode (the tools shade the plot by mode), PARM records give every parameter at the start
+and each change after, and MSG records the vehicle's status texts.
 
 Rows are packed in the logging thread (``BackgroundWriter``), never in the control loop.
 """
@@ -113,6 +114,8 @@ UNIT = _Type(129, "UNIT", "QbZ", ("TimeUS", "Id", "Label"), "s--", "F--")
 MULT = _Type(130, "MULT", "Qbd", ("TimeUS", "Id", "Mult"), "s--", "F--")
 FMTU = _Type(131, "FMTU", "QBNN", ("TimeUS", "FmtType", "UnitIds", "MultIds"), "s---", "F---")
 MODE = _Type(132, "MODE", "QMBB", ("TimeUS", "Mode", "ModeNum", "Rsn"), "s---", "F---")
+PARM = _Type(133, "PARM", "QNff", ("TimeUS", "Name", "Value", "Default"), "s---", "F---")
+MSG = _Type(134, "MSG", "QZ", ("TimeUS", "Message"), "s-", "F-")
 FIRST_DATA_TYPE = 140
 
 
@@ -122,7 +125,10 @@ class DataFlashLog(BackgroundWriter):
     binary = True
 
     def __init__(self, path: str | Path, messages: Sequence[Message] = SIGNAL_MESSAGES,
-                 queue_rows: int = QUEUE_ROWS, on_error: Callable[[str], None] | None = None) -> None:
+                 queue_rows: int = QUEUE_ROWS, on_error: Callable[[str], None] | None = None,
+                 params: Mapping[str, tuple[float, float]] | None = None, title: str = "") -> None:
+        """``params``: name -> (value, default) of every parameter at the start; ``title``: the
+        first MSG, naming the vehicle (the readers name MODE numbers after the word "Rover" in it)."""
         self.types: list[tuple[_Type, tuple[Field, ...]]] = []
         columns: set[str] = {TIME.column}
         for i, message in enumerate(messages):
@@ -139,6 +145,9 @@ class DataFlashLog(BackgroundWriter):
         self.columns = frozenset(columns)
         self._required = frozenset(f.column for _t, fields in self.types for f in fields if f.fmt in INTEGER_FORMATS)
         self._mode: int | None = None
+        self._params = dict(params or {})
+        self._title = title
+        self._time_us = 0       # of the last row, for the records that come between rows
         self.bad_rows = 0       # rows with a value a field cannot hold (e.g. a negative count)
         super().__init__(path, queue_rows, on_error, what="DataFlash log")
 
@@ -152,28 +161,47 @@ class DataFlashLog(BackgroundWriter):
             raise ValueError(f"DataFlash integer column(s) {sorted(missing)} need a value")
         self.put(dict(row))
 
+    def parameter(self, name: str, value: float, default: float) -> None:
+        """Queue a PARM record: a parameter changed."""
+        self.put((PARM, name, float(value), float(default)))
+
+    def message(self, text: str) -> None:
+        """Queue a MSG record (at most 64 characters are kept)."""
+        self.put((MSG, text))
+
     def _begin(self, f: IO) -> None:
         header = [FMT.pack(FMT_TYPE, FMT.length, b"FMT", b"BBnNZ", b"Type,Length,Name,Format,Columns")]
-        all_types = [UNIT, MULT, FMTU, MODE] + [t for t, _ in self.types]
+        all_types = [UNIT, MULT, FMTU, MODE, PARM, MSG] + [t for t, _ in self.types]
         header += [FMT.pack(t.type_id, t.length, _text(t.name), _text(t.fmt), _text(",".join(t.labels)))
                    for t in all_types]
         header += [UNIT.pack(0, ord(k), _text(v)) for k, v in UNITS.items()]
         header += [MULT.pack(0, ord(k), v) for k, v in MULTIPLIERS.items()]
         header += [FMTU.pack(0, t.type_id, _text(t.units), _text(t.mults)) for t in all_types]
+        if self._title:
+            header.append(MSG.pack(0, self._title.encode("ascii", "replace")[:64]))
+        header += [PARM.pack(0, _text(name), value, default) for name, (value, default) in self._params.items()]
         f.write(b"".join(header))
 
-    def _write_item(self, f: IO, row: dict) -> None:
+    def _write_item(self, f: IO, row: dict | tuple) -> None:
         try:
-            records = self._records(row)
+            records = self._event(row) if isinstance(row, tuple) else self._records(row)
         except (struct.error, ValueError, TypeError, OverflowError) as exc:
             self.bad_rows += 1
             if self.bad_rows == 1 and self._on_error is not None:
-                self._on_error(f"{self.what} {self.path}: row at t={row.get(TIME.column)} not written: {exc}")
+                self._on_error(f"{self.what} {self.path}: a record not written: {exc}")
             return
         f.write(records)
 
+    def _event(self, item: tuple) -> bytes:
+        kind, *values = item
+        if kind is PARM:
+            name, value, default = values
+            return PARM.pack(self._time_us, _text(name), value, default)
+        return MSG.pack(self._time_us, values[0].encode("ascii", "replace")[:64])
+
     def _records(self, row: dict) -> bytes:
         time_us = round(float(row[TIME.column]) * 1e6)
+        self._time_us = time_us
         out = []
         mode = row.get(MODE_COLUMN)
         if mode is not None and int(mode) != self._mode:
