@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -155,7 +154,7 @@ class FtpService:
     """FILE_TRANSFER_PROTOCOL over the parameters and the run logs; see the module doc."""
 
     def __init__(self, params: ParamStore | None = None, logs: RunLogs | None = None,
-                 rate_hz: float = NETWORK_RATE_HZ, clock: Callable[[], float] | None = None) -> None:
+                 rate_hz: float = NETWORK_RATE_HZ) -> None:
         self.params = params
         self.logs = logs or RunLogs(None)
         self.rate_hz = rate_hz
