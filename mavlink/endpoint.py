@@ -23,10 +23,9 @@ from mavlink import heartbeat as hb
 from mavlink.commands import CommandService
 from mavlink.core import AUTOPILOT_COMPID, Out, Sender, Service, addressed_to, reply, statustext
 from mavlink.dialect import mav
-from mavlink import ftp as mavftp
-from mavlink import logs as mavlogs
 from mavlink.ftp import FtpService
 from mavlink.links import Link, SerialLink, open_link
+from mavlink.logs import LogService, RunLogs
 from mavlink.mission import MissionService
 from mavlink.params import STREAM_RATE_HZ, ParamService
 from mavlink.signing import Signing, SigningService
@@ -83,10 +82,9 @@ class MavlinkEndpoint:
         radio = any(isinstance(link, SerialLink) for link in self.links)
         self.param_service = ParamService(params, rate_hz=RADIO_PARAM_RATE_HZ if radio else STREAM_RATE_HZ)
         self.mission = MissionService(vehicle, store, self.telemetry)
-        run_logs = mavlogs.RunLogs(log_root, current_run)
-        self.logs = mavlogs.LogService(run_logs, lambda: bool(vehicle.armed),
-                                       mavlogs.RADIO_RATE_HZ if radio else mavlogs.NETWORK_RATE_HZ)
-        self.ftp = FtpService(params, run_logs, mavftp.RADIO_RATE_HZ if radio else mavftp.NETWORK_RATE_HZ)
+        run_logs = RunLogs(log_root, current_run)
+        self.logs = LogService(run_logs, lambda: bool(vehicle.armed), _on_radio)
+        self.ftp = FtpService(params, run_logs, _on_radio)
         self.commands = CommandService(vehicle, params, self.telemetry, self.identity, self.mission, reboot)
         self.signing_service = SigningService(self.signing, self.links, lambda: bool(vehicle.armed))
         self._routes: dict[str, Service] = {}
@@ -287,3 +285,10 @@ class MavlinkEndpoint:
 
     def _link_stats(self) -> tuple[int, int]:
         return (sum(link.stats.received for link in self.links), sum(link.stats.bad for link in self.links))
+
+
+def _on_radio(sender: Sender) -> bool:
+    """Whether replies to ``sender`` go out on a telemetry radio (a serial link): file transfers
+    then keep to a radio's pace."""
+    route = sender.route
+    return route is not None and isinstance(getattr(route, "link", None), SerialLink)

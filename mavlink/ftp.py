@@ -14,8 +14,9 @@ are the boat's. A session is the number the client asks for (ArduPilot's rule, w
 parallel sessions rely on); an idle one expires after ``SESSION_IDLE_S``. A request repeated with
 the same sequence number gets the same reply again (the client lost ours).
 
-Why paced: like a log download, a burst is the link's lowest priority. ``tick`` sends at most
-``rate_hz`` burst packets per second and reads files in 239-byte pieces; a CRC over a large file
+Why paced: like a log download, a burst is the link's lowest priority. ``tick`` sends a burst at
+most ``NETWORK_RATE_HZ`` packets per second (``RADIO_RATE_HZ`` on a telemetry radio) and reads
+files in 239-byte pieces; a CRC over a large file
 is summed ``CRC_BYTES_PER_TICK`` at a time, so the control loop never waits for the disk.
 """
 
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import struct
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -30,7 +32,7 @@ from typing import IO, Any
 from marv_autopilot.params import INT, ParamStore, definition
 from mavlink.core import Out, Sender, reply
 from mavlink.dialect import mav
-from mavlink.logs import RunLogs
+from mavlink.logs import Pacer, RunLogs
 from mavlink.signing import STORE_NAME
 
 OP_NONE, OP_TERMINATE, OP_RESET, OP_LIST, OP_OPEN_RO, OP_READ = 0, 1, 2, 3, 4, 5
@@ -48,7 +50,7 @@ MAX_SESSIONS = 8
 SESSION_IDLE_S = 20.0
 BURST_BYTES = 80 * DATA_LEN            # one burst, then the client asks for the next
 NETWORK_RATE_HZ = 400.0                # burst packets per second on a network link (95 kB/s)
-RADIO_RATE_HZ = 12.0                   # on a telemetry radio (25 kbit/s with framing)
+RADIO_RATE_HZ = 5.0                    # on a telemetry radio (11 kbit/s of 57.6 with framing)
 CRC_BYTES_PER_TICK = 1 << 20
 PARAM_FILE = "@PARAM/param.pck"
 LOGS = "logs"
@@ -139,6 +141,7 @@ class _Burst:
     offset: int
     end: int
     chunk: int
+    pacer: Pacer
 
 
 @dataclass
@@ -154,16 +157,15 @@ class FtpService:
     """FILE_TRANSFER_PROTOCOL over the parameters and the run logs; see the module doc."""
 
     def __init__(self, params: ParamStore | None = None, logs: RunLogs | None = None,
-                 rate_hz: float = NETWORK_RATE_HZ) -> None:
+                 on_radio: Callable[[Sender], bool] = lambda sender: False) -> None:
+        """``on_radio(sender)``: whether replies to ``sender`` go out on a telemetry radio."""
         self.params = params
         self.logs = logs or RunLogs(None)
-        self.rate_hz = rate_hz
+        self.on_radio = on_radio
         self._sessions: dict[int, _Session] = {}
         self._last: dict[tuple[int, int], tuple[int, Any]] = {}   # requester -> (seq, reply payload)
         self._bursts: dict[tuple[int, int], _Burst] = {}           # (requester, session) -> burst
         self._crcs: list[_Crc] = []
-        self._last_tick: float | None = None
-        self._budget = 0.0
         self._now = 0.0
         self.sent_bytes = 0
 
@@ -221,8 +223,9 @@ class FtpService:
             if offset >= sess.size:
                 raise FtpRefused(ERR_EOF)
             chunk = min(size, DATA_LEN) if size else DATA_LEN
+            pacer = Pacer(RADIO_RATE_HZ if self.on_radio(sender) else NETWORK_RATE_HZ)
             self._bursts[(key, session)] = _Burst(sender, session, seq + 1, offset,
-                                                  min(sess.size, offset + BURST_BYTES), chunk)
+                                                  min(sess.size, offset + BURST_BYTES), chunk, pacer)
             return None
         if opcode == OP_CRC32:
             opened = self._open(_text(data), key, t)
@@ -337,22 +340,16 @@ class FtpService:
 
     # --- what goes out over time ------------------------------------------------------------------
     def tick(self, t: float) -> list[Out]:
-        """Burst packets within the budget, CRCs a slice at a time."""
+        """Burst packets as each burst's pace allows, CRCs a slice at a time."""
         self._now = t
         out: list[Out] = []
         for job in list(self._crcs):
             out += self._crc_step(job)
-        if not self._bursts:
-            self._last_tick, self._budget = t, 0.0
-            return out
-        dt = 0.0 if self._last_tick is None else max(0.0, t - self._last_tick)
-        self._last_tick = t
-        self._budget = min(self._budget + (dt * self.rate_hz if dt > 0 else 1.0), max(1.0, self.rate_hz * 0.05))
-        while self._budget >= 1.0 and self._bursts:
-            for key, burst in list(self._bursts.items()):
-                payload = self._burst_packet(key, burst)
-                out.append(self._out(payload, burst.sender))
-                self._budget -= 1.0
+        for key, burst in list(self._bursts.items()):
+            for _ in range(burst.pacer.allow(t)):
+                out.append(self._out(self._burst_packet(key, burst), burst.sender))
+                if key not in self._bursts:
+                    break
         return out
 
     def _burst_packet(self, key: tuple[tuple[int, int], int], burst: _Burst) -> list[int]:

@@ -9,9 +9,10 @@ after the end, or a transfer ending on a full packet, ends with an empty LOG_DAT
 clients take for the end. LOG_REQUEST_END stops the transfers of whoever sent it; LOG_ERASE
 removes every finished run folder, never the one being written, and only while disarmed.
 
-Why paced: a download is the lowest priority on the link. ``tick`` sends at most ``rate_hz``
-LOG_DATA per second (a bounded number per control tick, file reads of 90 bytes each), so the
-50 Hz loop and the CAN frames it drives never wait for it, and a radio keeps room for telemetry.
+Why paced: a download is the lowest priority on the link. ``tick`` sends each transfer at most
+``NETWORK_RATE_HZ`` LOG_DATA per second, or ``RADIO_RATE_HZ`` when it goes out on a telemetry
+radio (a bounded number per control tick, file reads of 90 bytes each), so the 50 Hz loop and
+the CAN frames it drives never wait for it, and a radio keeps room for telemetry.
 """
 
 from __future__ import annotations
@@ -29,8 +30,27 @@ from mavlink.dialect import mav
 
 CHUNK = 90                    # LOG_DATA payload
 NETWORK_RATE_HZ = 1000.0      # LOG_DATA per second on a network link (90 kB/s)
-RADIO_RATE_HZ = 20.0          # on a telemetry radio: 15 kbit/s of 57.6, room left for telemetry
+RADIO_RATE_HZ = 10.0          # on a telemetry radio: 10 kbit/s of 57.6 with framing, room left for telemetry
 MAX_RANGES = 64               # queued LOG_REQUEST_DATA per requester
+ENTRIES_PER_TICK = 20
+
+
+class Pacer:
+    """How many messages a transfer may send now: a budget that refills at ``rate_hz`` and holds
+    at most a 20 ms tick's worth, so a late tick never turns into a burst."""
+
+    def __init__(self, rate_hz: float) -> None:
+        self.rate_hz = rate_hz
+        self._last: float | None = None
+        self._budget = 0.0
+
+    def allow(self, t: float) -> int:
+        dt = 1.0 / self.rate_hz if self._last is None else max(0.0, t - self._last)
+        self._last = t
+        self._budget = min(self._budget + dt * self.rate_hz, max(1.0, self.rate_hz * 0.02))
+        n = int(self._budget)
+        self._budget -= n
+        return n
 
 
 @dataclass(frozen=True)
@@ -81,19 +101,20 @@ class _Transfer:
     entry: LogEntry
     file: IO[bytes]
     ranges: deque            # (offset, end) still to send
+    pacer: Pacer
 
 
 class LogService:
     """LOG_REQUEST_LIST / LOG_REQUEST_DATA / LOG_REQUEST_END / LOG_ERASE over ``RunLogs``."""
 
-    def __init__(self, logs: RunLogs, armed: Callable[[], bool], rate_hz: float = NETWORK_RATE_HZ) -> None:
+    def __init__(self, logs: RunLogs, armed: Callable[[], bool],
+                 on_radio: Callable[[Sender], bool] = lambda sender: False) -> None:
+        """``on_radio(sender)``: whether replies to ``sender`` go out on a telemetry radio."""
         self.logs = logs
         self.armed = armed
-        self.rate_hz = rate_hz
+        self.on_radio = on_radio
         self._entries: list[tuple[Sender, Any]] = []                 # LOG_ENTRY waiting to go
         self._transfers: dict[tuple[int, int], _Transfer] = {}       # requester -> transfer
-        self._last_tick: float | None = None
-        self._budget = 0.0
         self.sent_bytes = 0
 
     def handle(self, msg: Any, sender: Sender, t: float) -> list[Out]:
@@ -133,7 +154,8 @@ class LogService:
             transfer = None
         if transfer is None:
             try:
-                transfer = _Transfer(sender, entry, entry.path.open("rb"), deque())
+                pacer = Pacer(RADIO_RATE_HZ if self.on_radio(sender) else NETWORK_RATE_HZ)
+                transfer = _Transfer(sender, entry, entry.path.open("rb"), deque(), pacer)
             except OSError as exc:
                 return [reply(m, sender) for m in statustext(f"Log {msg.id}: {exc.strerror or exc}",
                                                             mav.MAV_SEVERITY_ERROR)]
@@ -150,27 +172,17 @@ class LogService:
             transfer.file.close()
 
     def tick(self, t: float) -> list[Out]:
-        """Send what the budget allows: LOG_ENTRY first, then LOG_DATA round the requesters."""
-        if not self._entries and not self._transfers:
-            self._last_tick, self._budget = t, 0.0
-            return []
-        dt = 0.0 if self._last_tick is None else max(0.0, t - self._last_tick)
-        self._last_tick = t
-        self._budget = min(self._budget + (dt * self.rate_hz if dt > 0 else 1.0), max(1.0, self.rate_hz * 0.05))
-        out: list[Out] = []
-        while self._budget >= 1.0 and self._entries:
-            sender, msg = self._entries.pop(0)
-            out.append(reply(msg, sender))
-            self._budget -= 1.0
-        while self._budget >= 1.0 and self._transfers:
-            for key, transfer in list(self._transfers.items()):
+        """LOG_ENTRY a few at a time, then LOG_DATA as each transfer's pace allows."""
+        out = [reply(msg, sender) for sender, msg in self._entries[:ENTRIES_PER_TICK]]
+        del self._entries[:ENTRIES_PER_TICK]
+        for transfer in list(self._transfers.values()):
+            if not transfer.ranges:
+                continue
+            for _ in range(transfer.pacer.allow(t)):
                 msg = self._next_data(transfer)
                 if msg is None:
-                    continue
+                    break
                 out.append(reply(msg, transfer.sender))
-                self._budget -= 1.0
-            if all(not tr.ranges for tr in self._transfers.values()):
-                break
         return out
 
     def _next_data(self, transfer: _Transfer) -> Any | None:

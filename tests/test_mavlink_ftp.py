@@ -13,7 +13,7 @@ from mavlink.dialect import mav
 from mavlink.ftp import (DATA_LEN, ERR_EOF, ERR_FAIL, ERR_FILE_NOT_FOUND, ERR_FILE_PROTECTED, ERR_INVALID_SESSION,
                          ERR_NO_SESSIONS, ERR_UNKNOWN_COMMAND, MAX_SESSIONS, OP_ACK, OP_BURST_READ, OP_CRC32,
                          OP_LIST, OP_NAK, OP_OPEN_RO, OP_READ, OP_RESET, OP_TERMINATE, WRITE_OPS, FtpService, crc32,
-                         ftp_payload, param_pck)
+                         RADIO_RATE_HZ, ftp_payload, param_pck)
 from mavlink.logs import RunLogs
 
 GCS = Sender(255, 190)
@@ -215,3 +215,11 @@ def test_without_a_log_folder_only_the_parameters_exist(tmp_path):
     assert answer(service, request(2, OP_OPEN_RO, f"/logs/{RUN}/signals.bin".encode()))["opcode"] == OP_NAK
     assert answer(service, request(3, OP_TERMINATE))["opcode"] == OP_ACK
     assert answer(service, request(4, OP_RESET))["opcode"] == OP_ACK
+
+
+def test_on_a_telemetry_radio_a_burst_keeps_to_the_radios_pace(logs, tmp_path):
+    service = FtpService(ParamStore(tmp_path / "params.json"), logs, on_radio=lambda sender: True)
+    answer(service, request(1, OP_OPEN_RO, f"logs/{RUN}/signals.bin".encode(), session=1))
+    service.handle(request(2, OP_BURST_READ, session=1, size=DATA_LEN), GCS, 0.0)
+    sent = [o for i in range(1, 251) for o in service.tick(i * 0.02)]      # 5 s at 50 Hz
+    assert len(sent) == pytest.approx(5 * RADIO_RATE_HZ, abs=1)

@@ -8,7 +8,7 @@ import pytest
 
 from mavlink.core import Sender
 from mavlink.dialect import mav
-from mavlink.logs import CHUNK, LogService, RunLogs
+from mavlink.logs import CHUNK, NETWORK_RATE_HZ, RADIO_RATE_HZ, LogService, RunLogs
 
 GCS = Sender(255, 190)
 RUNS = ("2026-12-24T10-31-05", "2026-12-24T11-00-00", "2026-12-24T11-00-00-2")
@@ -148,3 +148,38 @@ def test_the_tlog_keeps_the_requests_but_not_the_file_contents_sent(root, tmp_pa
     while (m := reader.recv_match()) is not None:
         kinds.add(m.get_type())
     assert "LOG_REQUEST_DATA" in kinds and "HEARTBEAT" in kinds and "LOG_DATA" not in kinds
+
+
+def test_on_a_telemetry_radio_a_download_keeps_to_the_radios_pace(root):
+    service = LogService(RunLogs(root), lambda: False, on_radio=lambda sender: True)
+    service.handle(mav.MAVLink_log_request_data_message(1, 1, 3, 0, 0xFFFFFFFF), GCS, 0.0)
+    sent = [o for i in range(1, 101) for o in service.tick(i * 0.02)]      # 2 s at 50 Hz
+    assert len(sent) == pytest.approx(2 * RADIO_RATE_HZ, abs=1)
+    network = LogService(RunLogs(root), lambda: False)
+    network.handle(mav.MAVLink_log_request_data_message(1, 1, 3, 0, 0xFFFFFFFF), GCS, 0.0)
+    assert len([o for i in range(1, 11) for o in network.tick(i * 0.02)]) == 2800 // CHUNK + 1   # all of it
+
+
+def test_the_endpoint_paces_a_transfer_by_the_link_it_goes_out_on(root):
+    import os
+
+    from marv_autopilot.params import ParamStore
+    from mavlink.endpoint import MavlinkEndpoint
+    from mavlink.links import SerialLink
+    from tests.support.mavlink_harness import stepped_vehicle
+
+    master, slave = os.openpty()
+    params = ParamStore()
+    endpoint = MavlinkEndpoint(["udpin:127.0.0.1:0", f"{os.ttyname(slave)}:57600"], stepped_vehicle(params), params,
+                               log_root=root)
+    try:
+        radio = next(link for link in endpoint.links if isinstance(link, SerialLink)).peers[0]
+        for route, expected in ((radio, RADIO_RATE_HZ), (None, NETWORK_RATE_HZ)):
+            sender = Sender(255, 190, route)
+            endpoint.logs.handle(mav.MAVLink_log_request_data_message(1, 1, 1, 0, 90), sender, 0.0)
+            assert endpoint.logs._transfers[(255, 190)].pacer.rate_hz == expected
+            endpoint.logs.handle(mav.MAVLink_log_request_end_message(1, 1), sender, 0.0)
+    finally:
+        endpoint.close()
+        os.close(master)
+        os.close(slave)
