@@ -12,7 +12,8 @@ Operations: ListDirectory, OpenFileRO, ReadFile, BurstReadFile, CalcFileCRC32, T
 ResetSessions. Writes, removes, renames and directories are NAKed FileProtected: the boat's files
 are the boat's. A session is the number the client asks for (ArduPilot's rule, which MAVProxy's
 parallel sessions rely on); an idle one expires after ``SESSION_IDLE_S``. A request repeated with
-the same sequence number gets the same reply again (the client lost ours).
+the same sequence number, session and contents gets the same reply again (the client lost ours);
+a client's sessions each count their own sequence numbers, so each has its own last reply.
 
 Why paced: like a log download, a burst is the link's lowest priority. ``tick`` sends a burst at
 most ``NETWORK_RATE_HZ`` packets per second (``RADIO_RATE_HZ`` on a telemetry radio) and reads
@@ -163,7 +164,7 @@ class FtpService:
         self.logs = logs or RunLogs(None)
         self.on_radio = on_radio
         self._sessions: dict[int, _Session] = {}
-        self._last: dict[tuple[int, int], tuple[int, Any]] = {}   # requester -> (seq, reply payload)
+        self._last: dict[tuple, tuple[bytes, Any]] = {}   # (requester, session) -> (request header, reply)
         self._bursts: dict[tuple[int, int], _Burst] = {}           # (requester, session) -> burst
         self._crcs: list[_Crc] = []
         self._now = 0.0
@@ -178,8 +179,9 @@ class FtpService:
         seq, session, opcode, size, _req, _burst, _pad, offset = _HEADER.unpack(raw[:_HEADER.size])
         data = raw[_HEADER.size:_HEADER.size + min(size, DATA_LEN)]
         key = (sender.sysid, sender.compid)
-        cached = self._last.get(key)
-        if cached and cached[0] == seq and opcode != OP_BURST_READ:
+        request = raw[:_HEADER.size] + data      # a retry repeats all of it: seq, opcode, offset, path
+        cached = self._last.get((key, session))
+        if cached and cached[0] == request:
             return [self._out(cached[1], sender)]
         self._expire(t)
         try:
@@ -187,8 +189,9 @@ class FtpService:
         except FtpRefused as refused:
             payload = ftp_payload(seq + 1, session, OP_NAK, opcode, bytes([refused.code]), offset)
         if payload is None:          # answered later by ``tick`` (a burst, a CRC)
+            self._last.pop((key, session), None)
             return []
-        self._last[key] = (seq, payload)
+        self._last[(key, session)] = (request, payload)
         return [self._out(payload, sender)]
 
     def _answer(self, seq: int, session: int, opcode: int, size: int, offset: int, data: bytes,
@@ -388,7 +391,6 @@ class FtpService:
             payload = ftp_payload(job.seq + 1, job.session_id, OP_NAK, OP_CRC32, bytes([ERR_FAIL]))
         else:
             payload = ftp_payload(job.seq + 1, job.session_id, OP_ACK, OP_CRC32, struct.pack("<I", job.crc))
-        self._last[(job.sender.sysid, job.sender.compid)] = (job.seq, payload)
         return [self._out(payload, job.sender)]
 
     @staticmethod

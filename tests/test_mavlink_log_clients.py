@@ -84,7 +84,11 @@ def test_mavproxy_lists_and_downloads_the_log_and_reads_parameters_and_files_ove
             mp.expect(f"signals.bin\t{size}")
             mp.cmd(f"ftp get /logs/{run.name}/signals.bin {tmp_path / 'ftp.bin'}")
             mp.expect(f"Wrote {size} bytes", timeout=60)
-            assert (tmp_path / "ftp.bin").read_bytes() == bin_path.read_bytes()
+            fetched = tmp_path / "ftp.bin"
+            end = time.monotonic() + 10                 # MAVProxy lets go of (and flushes) the file just after
+            while fetched.stat().st_size < size and time.monotonic() < end:
+                time.sleep(0.05)
+            assert fetched.read_bytes() == bin_path.read_bytes()
         finally:
             mp.close()
     assert_same_numbers_as_the_signal_log(tmp_path / "log1.bin", run / "signals.csv")
