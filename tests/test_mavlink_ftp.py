@@ -223,3 +223,11 @@ def test_on_a_telemetry_radio_a_burst_keeps_to_the_radios_pace(logs, tmp_path):
     service.handle(request(2, OP_BURST_READ, session=1, size=DATA_LEN), GCS, 0.0)
     sent = [o for i in range(1, 251) for o in service.tick(i * 0.02)]      # 5 s at 50 Hz
     assert len(sent) == pytest.approx(5 * RADIO_RATE_HZ, abs=1)
+
+
+def test_two_sessions_counting_the_same_sequence_numbers_each_get_their_own_reply(service):
+    param = answer(service, request(0, OP_OPEN_RO, b"@PARAM/param.pck", session=1))
+    listing = answer(service, request(0, OP_LIST, b"/logs", session=2))        # seq 0 again, another session
+    assert param["req"] == OP_OPEN_RO and listing["req"] == OP_LIST and listing["data"] == f"D{RUN}\0".encode()
+    again = answer(service, request(0, OP_OPEN_RO, b"@PARAM/param.pck", session=1))   # a true retry
+    assert again == param
