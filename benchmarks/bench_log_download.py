@@ -4,7 +4,8 @@ The vehicle is the real endpoint of ``tests/support/mavlink_harness.py`` stepped
 a DataFlash signal log of ``--minutes`` of rows (the product's writer and layout). A pymavlink
 ground station asks for the whole log as MAVProxy does and re-asks for what went missing. Printed:
 the time and rate of the download, and the endpoint's ``tick`` time (the loop's MAVLink share)
-idle and while the download runs, median / 99th percentile / max.
+idle and while the download runs, median / 99th percentile / max, in wall time and in the
+thread's CPU time (on a loaded machine the wall maximum is the OS's doing, not the tick's).
 
     .venv/bin/python benchmarks/bench_log_download.py [--minutes 5]
 """
@@ -45,18 +46,21 @@ def write_log(folder: Path, minutes: float) -> Path:
     return path
 
 
-def timed_ticks(harness: VehicleHarness) -> list[float]:
-    """Wrap the endpoint's tick to record how long each takes (seconds)."""
+def timed_ticks(harness: VehicleHarness) -> tuple[list[float], list[float]]:
+    """Wrap the endpoint's tick to record how long each takes (seconds): wall time, and the
+    thread's own CPU time (which leaves out the time the OS gave to other processes)."""
     samples: list[float] = []
+    cpu: list[float] = []
     tick = harness.endpoint.tick
 
     def timed(t: float) -> None:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         tick(t)
         samples.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
 
     harness.endpoint.tick = timed   # type: ignore[method-assign]
-    return samples
+    return samples, cpu
 
 
 def download(gcs: Gcs, size: int, timeout: float = 600.0) -> bytes:
@@ -92,22 +96,25 @@ def main() -> int:
         path = write_log(root, args.minutes)
         size = path.stat().st_size
         with VehicleHarness(Path(tmp) / "vehicle", log_root=root) as harness:
-            samples = timed_ticks(harness)
+            samples, cpu = timed_ticks(harness)
             gcs = Gcs(harness.port)
             gcs.wait_vehicle()
             time.sleep(3.0)
-            idle = list(samples)
+            idle, idle_cpu = list(samples), list(cpu)
             samples.clear()
+            cpu.clear()
             t0 = time.monotonic()
             data = download(gcs, size)
             dt = time.monotonic() - t0
-            busy = list(samples)
+            busy, busy_cpu = list(samples), list(cpu)
             gcs.close()
         ok = data == path.read_bytes()
         print(f"log of {args.minutes:g} min at 50 Hz: {size / 1e6:.2f} MB")
         print(f"download: {dt:.1f} s, {size / dt / 1e3:.1f} kB/s, {'identical' if ok else 'DIFFERENT'}")
-        print(f"endpoint tick idle:        {figures(idle)}")
-        print(f"endpoint tick downloading: {figures(busy)}")
+        print(f"endpoint tick idle, wall:         {figures(idle)}")
+        print(f"endpoint tick downloading, wall:  {figures(busy)}")
+        print(f"endpoint tick idle, CPU:          {figures(idle_cpu)}")
+        print(f"endpoint tick downloading, CPU:   {figures(busy_cpu)}")
         return 0 if ok else 1
 
 
