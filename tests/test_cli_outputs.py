@@ -128,7 +128,7 @@ def test_two_runs_into_the_same_log_folder_keep_both_and_readers_take_the_newest
     first, second = (Path(r["log_dir"]) for r in reports)
     assert first != second and first.parent == second.parent == tmp_path
     for run in (first, second):
-        assert {p.name for p in run.iterdir()} == {"can.log", "mavlink.tlog", "signals.csv"}
+        assert {p.name for p in run.iterdir()} == {"can.log", "mavlink.tlog", "signals.csv", "signals.bin"}
         assert len(read_signal_log(run / "signals.csv").t) == pytest.approx(2 * 50, abs=2)
     assert latest_run_folder(tmp_path) == second and signal_log_in(tmp_path) == second / "signals.csv"
 
