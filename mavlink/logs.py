@@ -126,6 +126,7 @@ class LogService:
                 return [reply(mav.MAVLink_log_entry_message(0, 0, 0, 0, 0), sender)]
             last = len(entries)
             wanted = [e for e in entries if msg.start <= e.id <= msg.end]
+            self._entries = [(s, m) for s, m in self._entries if (s.sysid, s.compid) != key]   # asked again
             self._entries += [(sender, mav.MAVLink_log_entry_message(e.id, last, last, e.time_utc, e.size))
                               for e in wanted]
             return []

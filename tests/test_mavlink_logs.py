@@ -183,3 +183,10 @@ def test_the_endpoint_paces_a_transfer_by_the_link_it_goes_out_on(root):
         endpoint.close()
         os.close(master)
         os.close(slave)
+
+
+def test_a_list_asked_again_before_it_is_sent_is_sent_once(root):
+    service, _ = service_for(root)
+    for _ in range(3):
+        service.handle(mav.MAVLink_log_request_list_message(1, 1, 0, 0xFFFF), GCS, 0.0)
+    assert [e.id for e in run_until_idle(service)[0]] == [1, 2, 3]
