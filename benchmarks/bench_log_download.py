@@ -23,8 +23,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # the repository 
 
 from tests.support.mavlink_harness import Gcs, VehicleHarness  # noqa: E402
 
-from marv_autopilot.logs.dataflash import DataFlashLog  # noqa: E402
-from marv_autopilot.logs.runs import DATAFLASH_LOG  # noqa: E402
+from marv_autopilot.files.dataflash import DataFlashLog  # noqa: E402
+from marv_autopilot.files.runs import DATAFLASH_LOG  # noqa: E402
 from mavlink.logs import CHUNK  # noqa: E402
 
 RUN = "2026-12-24T10-31-05"

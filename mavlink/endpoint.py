@@ -15,9 +15,9 @@ import weakref
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
 
-from marv_autopilot.interfaces import MavlinkVehicle
-from marv_autopilot.params import ParamStore
-from marv_autopilot.vehicle import Event, ItemReached, MissionChanged, StatusText
+from marv_autopilot.core.events import Event, ItemReached, MissionChanged, StatusText
+from marv_autopilot.core.interfaces import MavlinkVehicle
+from marv_autopilot.core.params import ParamStore
 
 from mavlink import heartbeat as hb
 from mavlink.commands import CommandService
@@ -32,7 +32,7 @@ from mavlink.signing import Signing, SigningService
 from mavlink.telemetry import Telemetry
 
 if TYPE_CHECKING:
-    from marv_autopilot.mission_store import MissionStore
+    from marv_autopilot.files.mission_store import MissionStore
     from mavlink.tlog import TlogWriter
 
 HEARTBEAT_S = 1.0

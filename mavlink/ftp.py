@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from marv_autopilot.params import INT, ParamStore, definition
+from marv_autopilot.core.params import INT, ParamStore, definition
 from mavlink.core import Out, Sender, reply
 from mavlink.dialect import mav
 from mavlink.logs import Pacer, RunLogs

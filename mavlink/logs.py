@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from marv_autopilot.logs.runs import DATAFLASH_LOG, run_folders, run_started
+from marv_autopilot.files.runs import DATAFLASH_LOG, run_folders, run_started
 from mavlink.core import Out, Sender, reply, statustext
 from mavlink.dialect import mav
 

@@ -9,8 +9,8 @@ import pytest
 from pymavlink.DFReader import DFReader_binary
 
 from marv_autopilot.app.stack import SIGNAL_COLUMNS
-from marv_autopilot.logs.dataflash import SIGNAL_MESSAGES, TIME, DataFlashLog, Field, Message
-from marv_autopilot.logs.signals import SignalLog, read_signal_log
+from marv_autopilot.files.dataflash import SIGNAL_MESSAGES, TIME, DataFlashLog, Field, Message
+from marv_autopilot.files.signals import SignalLog, read_signal_log
 
 pytestmark = pytest.mark.timeout(60)
 

@@ -7,7 +7,7 @@ import struct
 import pytest
 from MAVProxy.modules.lib.param_ftp import ftp_param_decode
 
-from marv_autopilot.params import ParamStore
+from marv_autopilot.core.params import ParamStore
 from mavlink.core import Sender
 from mavlink.dialect import mav
 from mavlink.ftp import (DATA_LEN, ERR_EOF, ERR_FAIL, ERR_FILE_NOT_FOUND, ERR_FILE_PROTECTED, ERR_INVALID_SESSION,
@@ -58,7 +58,7 @@ def logs(tmp_path):
 
 @pytest.fixture
 def service(logs, tmp_path):
-    return FtpService(ParamStore(tmp_path / "params.json"), logs)
+    return FtpService(ParamStore(), logs)
 
 
 def bitwise_crc32(data: bytes) -> int:
@@ -90,7 +90,7 @@ def read_all(service, path: str, session: int = 1) -> bytes:
 
 
 def test_param_pck_decodes_in_mavproxy_to_every_parameter_with_its_value_and_default(tmp_path):
-    store = ParamStore(tmp_path / "params.json")
+    store = ParamStore()
     store.set("WP_SPEED", 4.5)
     store.set("FS_GCS_ENABLE", 2)
     plain = ftp_param_decode(param_pck(store))
@@ -210,7 +210,7 @@ def test_unknown_opcodes_and_other_networks(service):
 
 
 def test_without_a_log_folder_only_the_parameters_exist(tmp_path):
-    service = FtpService(ParamStore(tmp_path / "p.json"), RunLogs(None))
+    service = FtpService(ParamStore(), RunLogs(None))
     assert answer(service, request(1, OP_LIST, b"/"))["data"] == b"D@PARAM\0"
     assert answer(service, request(2, OP_OPEN_RO, f"/logs/{RUN}/signals.bin".encode()))["opcode"] == OP_NAK
     assert answer(service, request(3, OP_TERMINATE))["opcode"] == OP_ACK
@@ -218,7 +218,7 @@ def test_without_a_log_folder_only_the_parameters_exist(tmp_path):
 
 
 def test_on_a_telemetry_radio_a_burst_keeps_to_the_radios_pace(logs, tmp_path):
-    service = FtpService(ParamStore(tmp_path / "params.json"), logs, on_radio=lambda sender: True)
+    service = FtpService(ParamStore(), logs, on_radio=lambda sender: True)
     answer(service, request(1, OP_OPEN_RO, f"logs/{RUN}/signals.bin".encode(), session=1))
     service.handle(request(2, OP_BURST_READ, session=1, size=DATA_LEN), GCS, 0.0)
     sent = [o for i in range(1, 251) for o in service.tick(i * 0.02)]      # 5 s at 50 Hz

@@ -12,8 +12,8 @@ import pytest
 from pymavlink.DFReader import DFReader_binary
 
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
-from marv_autopilot.logs.dataflash import SIGNAL_MESSAGES
-from marv_autopilot.params import PARAMETERS
+from marv_autopilot.files.dataflash import SIGNAL_MESSAGES
+from marv_autopilot.core.params import PARAMETERS
 from tests.support.mavlink_harness import VehicleHarness
 from tests.test_mavlink_mavproxy import MavProxy
 

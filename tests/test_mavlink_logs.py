@@ -119,7 +119,7 @@ def test_erase_keeps_the_run_being_written_and_waits_for_disarm(root):
 def test_the_tlog_keeps_the_requests_but_not_the_file_contents_sent(root, tmp_path):
     from pymavlink import mavutil
 
-    from marv_autopilot.params import ParamStore
+    from marv_autopilot.core.params import ParamStore
     from mavlink.endpoint import MavlinkEndpoint
     from mavlink.tlog import TlogWriter
     from tests.support.mavlink_harness import Gcs, stepped_vehicle
@@ -163,7 +163,7 @@ def test_on_a_telemetry_radio_a_download_keeps_to_the_radios_pace(root):
 def test_the_endpoint_paces_a_transfer_by_the_link_it_goes_out_on(root):
     import os
 
-    from marv_autopilot.params import ParamStore
+    from marv_autopilot.core.params import ParamStore
     from mavlink.endpoint import MavlinkEndpoint
     from mavlink.links import SerialLink
     from tests.support.mavlink_harness import stepped_vehicle

@@ -16,14 +16,15 @@ from canbridge.acu import AcuBridge
 from canbridge.bus import LoggedBus
 from canbridge.sender import CommandSender
 from marv_autopilot import PRODUCT_NAME, __version__
-from marv_autopilot.estimation.navigator import Navigator
-from marv_autopilot.estimation.sbgecom import SbgParser
-from marv_autopilot.mission import MissionItem, MissionType
-from marv_autopilot.mission_store import MissionStore
-from marv_autopilot.model import VesselModel
-from marv_autopilot.params import ParamStore, definition
-from marv_autopilot.types import Severity
-from marv_autopilot.vehicle import StatusText, Vehicle, VehicleOutput
+from marv_autopilot.core.estimation.navigator import Navigator
+from marv_autopilot.core.events import StatusText, VehicleOutput
+from marv_autopilot.core.mission.items import MissionItem, MissionType
+from marv_autopilot.core.model import VesselModel
+from marv_autopilot.core.params import ParamStore, definition
+from marv_autopilot.core.types import Severity
+from marv_autopilot.core.vehicle import Vehicle
+from marv_autopilot.files.mission_store import MissionStore
+from marv_autopilot.wire.sbgecom import SbgParser
 
 
 SIGNAL_COLUMNS = (
@@ -61,9 +62,9 @@ class AutopilotStack:
         self.signals = None
         self.dataflash = None
         if log_dir is not None:
-            from marv_autopilot.logs.dataflash import DataFlashLog
-            from marv_autopilot.logs.runs import DATAFLASH_LOG, SIGNAL_LOG
-            from marv_autopilot.logs.signals import SignalLog
+            from marv_autopilot.files.dataflash import DataFlashLog
+            from marv_autopilot.files.runs import DATAFLASH_LOG, SIGNAL_LOG
+            from marv_autopilot.files.signals import SignalLog
             from mavlink.tlog import TlogWriter
 
             self.tlog = TlogWriter(log_dir / "mavlink.tlog", on_error=self._log_error)
