@@ -168,7 +168,6 @@ class FtpService:
         self._bursts: dict[tuple[int, int], _Burst] = {}           # (requester, session) -> burst
         self._crcs: list[_Crc] = []
         self._now = 0.0
-        self.sent_bytes = 0
 
     # --- requests -----------------------------------------------------------------------------
     def handle(self, msg: Any, sender: Sender, t: float) -> list[Out]:
@@ -373,7 +372,6 @@ class FtpService:
         complete = burst.offset >= burst.end or len(data) < burst.chunk
         if complete:
             del self._bursts[key]
-        self.sent_bytes += len(data)
         return ftp_payload(seq, burst.session_id, OP_ACK, OP_BURST_READ, data, offset, burst_complete=complete)
 
     def _crc_step(self, job: _Crc) -> list[Out]:

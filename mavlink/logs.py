@@ -115,7 +115,6 @@ class LogService:
         self.on_radio = on_radio
         self._entries: list[tuple[Sender, Any]] = []                 # LOG_ENTRY waiting to go
         self._transfers: dict[tuple[int, int], _Transfer] = {}       # requester -> transfer
-        self.sent_bytes = 0
 
     def handle(self, msg: Any, sender: Sender, t: float) -> list[Out]:
         kind = msg.get_type()
@@ -161,8 +160,8 @@ class LogService:
                 return [reply(m, sender) for m in statustext(f"Log {msg.id}: {exc.strerror or exc}",
                                                             mav.MAV_SEVERITY_ERROR)]
             self._transfers[key] = transfer
-        size = entry.size        # a growing log (the current run) is served as it was listed now
-        start, end = int(msg.ofs), min(int(msg.ofs) + int(msg.count), size)
+        transfer.entry = entry   # a growing log (the current run) is served as far as it is now
+        start, end = int(msg.ofs), min(int(msg.ofs) + int(msg.count), entry.size)
         if len(transfer.ranges) < MAX_RANGES:
             transfer.ranges.append((start, max(start, end)))
         return []
@@ -212,7 +211,6 @@ class LogService:
                 transfer.ranges.appendleft((start, start))   # the empty LOG_DATA that says "the end"
         else:
             transfer.ranges[0] = (start, end)
-        self.sent_bytes += len(data)
         return mav.MAVLink_log_data_message(transfer.entry.id, start - len(data), len(data), data.ljust(CHUNK, b"\0"))
 
     def close(self) -> None:

@@ -190,3 +190,16 @@ def test_a_list_asked_again_before_it_is_sent_is_sent_once(root):
     for _ in range(3):
         service.handle(mav.MAVLink_log_request_list_message(1, 1, 0, 0xFFFF), GCS, 0.0)
     assert [e.id for e in run_until_idle(service)[0]] == [1, 2, 3]
+
+
+def test_the_log_being_written_is_served_as_far_as_it_is_at_each_request(root):
+    service, _ = service_for(root, current=root / RUNS[2])
+    log = root / RUNS[2] / "signals.bin"
+    service.handle(mav.MAVLink_log_request_data_message(1, 1, 3, 0, 0xFFFFFFFF), GCS, 0.0)
+    first, _ = run_until_idle(service)
+    with log.open("ab") as f:
+        f.write(b"\7" * 500)                                 # the run logs on
+    service.handle(mav.MAVLink_log_request_data_message(1, 1, 3, 2800, 0xFFFFFFFF), GCS, 1.0)
+    more, _ = run_until_idle(service, t=1.0)
+    data = b"".join(bytes(m.data[:m.count]) for m in first + more)
+    assert data == log.read_bytes() and more[-1].count == 500 % CHUNK
