@@ -4,7 +4,7 @@
 one HEARTBEAT per second on every link and one at once after a mode or arm change, telemetry at
 its rates, mission re-requests and time-outs, parameter streams, and the vehicle's events as
 STATUSTEXT / MISSION_ITEM_REACHED / MISSION_CURRENT. Replies go back on the link and peer the
-request came from; streams go to every peer of every link.
+request came from; streams go to every peer of their link, at that link's rates.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from mavlink.commands import CommandService
 from mavlink.core import AUTOPILOT_COMPID, Out, Sender, Service, addressed_to, reply, statustext
 from mavlink.dialect import mav
 from mavlink.ftp import FtpService
-from mavlink.links import Link, SerialLink, open_link
+from mavlink.links import Link, open_link
 from mavlink.logs import LogService, RunLogs
 from mavlink.mission import MissionService
 from mavlink.params import STREAM_RATE_HZ, ParamService
@@ -79,8 +79,12 @@ class MavlinkEndpoint:
             self.close()
             raise
         self.telemetry = Telemetry(vehicle, params, self._link_stats, unix_time)
-        radio = any(isinstance(link, SerialLink) for link in self.links)
-        self.param_service = ParamService(params, rate_hz=RADIO_PARAM_RATE_HZ if radio else STREAM_RATE_HZ)
+        for i, link in enumerate(self.links):
+            self.telemetry.add_link(link, i, link.radio_baud)
+        radios = [link.radio_baud for link in self.links if link.radio_baud]
+        # one pace for all downloads: the slowest radio's (a PARAM_VALUE is ~50 bytes signed)
+        param_rate = min([STREAM_RATE_HZ] + [RADIO_PARAM_RATE_HZ * baud / 57600 for baud in radios])
+        self.param_service = ParamService(params, rate_hz=param_rate)
         self.mission = MissionService(vehicle, store, self.telemetry)
         run_logs = RunLogs(log_root, current_run)
         self.logs = LogService(run_logs, lambda: bool(vehicle.armed), _on_radio)
@@ -96,7 +100,7 @@ class MavlinkEndpoint:
             (("FILE_TRANSFER_PROTOCOL",), self.ftp),
             (("LOG_REQUEST_LIST", "LOG_REQUEST_DATA", "LOG_REQUEST_END", "LOG_ERASE"), self.logs),
             (("COMMAND_LONG", "COMMAND_INT", "SET_MODE", "SET_POSITION_TARGET_GLOBAL_INT"), self.commands),
-            (("REQUEST_DATA_STREAM",), self.telemetry),
+            (("REQUEST_DATA_STREAM", "RADIO_STATUS", "RADIO"), self.telemetry),
             (("SETUP_SIGNING",), self.signing_service),
         ):
             for name in names:
@@ -221,7 +225,9 @@ class MavlinkEndpoint:
     # --- send ---------------------------------------------------------------------------------
     def _send_all(self, out: list[Out]) -> None:
         for o in out:
-            if o.to is None:
+            if o.link is not None:
+                o.link.send(o.msg)
+            elif o.to is None:
                 for link in self.links:
                     link.send(o.msg)
             elif o.to.route is not None:
@@ -288,7 +294,7 @@ class MavlinkEndpoint:
 
 
 def _on_radio(sender: Sender) -> bool:
-    """Whether replies to ``sender`` go out on a telemetry radio (a serial link): file transfers
-    then keep to a radio's pace."""
-    route = sender.route
-    return route is not None and isinstance(getattr(route, "link", None), SerialLink)
+    """Whether replies to ``sender`` go out on a telemetry radio (a serial link, or a link whose URL
+    says ``?radio=BAUD``): file transfers then keep to a radio's pace."""
+    link = getattr(sender.route, "link", None)
+    return bool(getattr(link, "radio_baud", None))

@@ -203,3 +203,18 @@ def test_the_log_being_written_is_served_as_far_as_it_is_at_each_request(root):
     more, _ = run_until_idle(service, t=1.0)
     data = b"".join(bytes(m.data[:m.count]) for m in first + more)
     assert data == log.read_bytes() and more[-1].count == 500 % CHUNK
+
+
+def test_a_link_declared_a_radio_paces_transfers_as_one(root):
+    from marv_autopilot.core.params import ParamStore
+    from mavlink.endpoint import MavlinkEndpoint
+    from tests.support.mavlink_harness import stepped_vehicle
+
+    params = ParamStore()
+    endpoint = MavlinkEndpoint(["udpin:127.0.0.1:0?radio=57600"], stepped_vehicle(params), params, log_root=root)
+    try:
+        peer = endpoint.links[0]._peer(("127.0.0.1", 9), 0.0)
+        endpoint.logs.handle(mav.MAVLink_log_request_data_message(1, 1, 1, 0, 90), Sender(255, 190, peer), 0.0)
+        assert endpoint.logs._transfers[(255, 190)].pacer.rate_hz == RADIO_RATE_HZ
+    finally:
+        endpoint.close()
