@@ -1,8 +1,8 @@
 """The one place actuator limits are enforced, whatever mode or law produced the command.
 
 Between the vehicle's controllers and the CAN bridge: throttle saturation (MARV_THR_MAX),
-steering angle limit (MARV_STEER_MAX) and slew rate (MARV_STEER_RATE), the maximum speed
-reference (MARV_SPEED_MAX). A non-finite command never reaches the boat: it becomes zero
+steering angle limit (MARV_STEER_MAX) and slew rate (MARV_STEER_RATE), the reverse lever
+(MARV_REV_MAX: how far the bucket may be lowered), the maximum speed reference (MARV_SPEED_MAX). A non-finite command never reaches the boat: it becomes zero
 throttle with the steering held where it was. The rate at which commands are *sent*
 (MARV_CAN_CMD_HZ / MARV_CAN_IDLE_HZ) is the CAN bridge's watchdog-safe sender's business.
 """
@@ -32,7 +32,7 @@ class Limiter:
         self.params = params
         self.last_steering_deg = 0.0
         self.rejected = 0  # non-finite commands replaced by zero throttle
-        self._p = params.view(("MARV_THR_MAX", "MARV_STEER_MAX", "MARV_STEER_RATE", "MARV_SPEED_MAX"))
+        self._p = params.view(("MARV_THR_MAX", "MARV_STEER_MAX", "MARV_STEER_RATE", "MARV_SPEED_MAX", "MARV_REV_MAX"))
 
     def speed_ref(self, speed: float) -> float:
         """A speed reference within [0, MARV_SPEED_MAX]; NaN becomes 0."""
@@ -50,7 +50,7 @@ class Limiter:
         p = self._p
         throttle_max, steer_max, steer_rate = p["MARV_THR_MAX"], p["MARV_STEER_MAX"], p["MARV_STEER_RATE"]
         throttle = clamp(throttle, 0.0, throttle_max)
-        reverse = clamp(reverse, 0.0, 100.0)
+        reverse = clamp(reverse, 0.0, p["MARV_REV_MAX"])
         if throttle > 0.0:
             reverse = 0.0  # the units take one of APS and RPS, never both
         steering = clamp(steering, -steer_max, steer_max)

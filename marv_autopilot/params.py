@@ -70,9 +70,9 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("CRUISE_SPEED", FLOAT, 5.0, 0.0, 15.0, "m/s", "Speed in GUIDED, RTL and LOITER re-approach"),
     _p("CRUISE_THROTTLE", FLOAT, 30.0, 0.0, 100.0, "%", "Throttle expected at CRUISE_SPEED (feed-forward hint)"),
     _p("LOIT_RADIUS", FLOAT, 20.0, 1.0, 500.0, "m", "LOITER: distance from the point before re-approaching"),
-    _p("LOIT_SPEED", FLOAT, 3.0, 0.0, 10.0, "m/s", "LOITER: re-approach speed"),
+    _p("LOIT_SPEED", FLOAT, 3.0, 0.0, 10.0, "m/s", "LOITER: highest speed back towards the point"),
     _p("RTL_SPEED", FLOAT, 0.0, 0.0, 15.0, "m/s", "RTL speed; 0 uses CRUISE_SPEED"),
-    _p("MIS_DONE_BEHAVE", INT, 0, 0, 3, "", "At mission end: 0 HOLD, 1 LOITER, 2 ACRO (HOLD here), 3 MANUAL"),
+    _p("MIS_DONE_BEHAVE", INT, 0, 0, 3, "", "At mission end: 0 HOLD, 1 LOITER where the boat is, 2 ACRO (HOLD here: nobody steers from shore then), 3 MANUAL"),
     _p("MARV_LEG_WARN", FLOAT, 10_000.0, 100.0, 1_000_000.0, "m", "A mission leg, or a mission point's distance from home, longer than this is warned about (mission check, upload STATUSTEXT): a latitude typo or swapped lat/lon looks like this"),
     _p("MARV_LEG_MAX", FLOAT, 100_000.0, 100.0, 10_000_000.0, "m", "A mission leg, or a mission point's distance from home, longer than this is refused (upload NACK INVALID_PARAM5_X/6_Y): beyond a day's range of the boat"),
     _p("MARV_GUIDANCE", INT, 2, 0, 2, "", "Guidance law: 0 thesis pure pursuit, 1 LOS, 2 integral LOS (default: as good as LOS in calm water, and current and wind leave LOS a steady offset)"),
@@ -83,6 +83,14 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("MARV_ILOS_KI", FLOAT, 0.02, 0.0, 1.0, "1/s", "Integral LOS gain against current and wind"),
     _p("MARV_TURN_RATE", FLOAT, 20.0, 1.0, 90.0, "deg/s", "LOS turn anticipation: yaw rate assumed in turns onto the next leg (SITL turns at 20-30 deg/s at 3-5 m/s; 10 started turns far too early)"),
     _p("MARV_U_HAIRPIN", FLOAT, 2.0, 0.5, 10.0, "m/s", "LOS/ILOS: speed of turns over 120 deg (the swing past a hairpin is about twice u / yaw rate)"),
+    _p("LOIT_TYPE", INT, 0, 0, 1, "", "LOITER: 0 bow to the point, the reverse bucket brakes an overshoot (ArduPilot's "
+       "forward or reverse); 1 bow to the point, never the bucket. A jet cannot steer astern: no 2 (stern)"),
+    _p("LOIT_SPEED_GAIN", FLOAT, 0.5, 0.0, 5.0, "1/s", "LOITER: speed back per metre beyond the drift circle "
+       "(LOIT_RADIUS / 3), at least 1 m/s for steerage, at most LOIT_SPEED"),
+    _p("SRTL_ACCURACY", FLOAT, 2.0, 0.0, 10.0, "m", "SMART_RTL: breadcrumb spacing and the tolerance of path "
+       "simplification and loop pruning"),
+    _p("SRTL_POINTS", INT, 300, 0, 500, "", "SMART_RTL: breadcrumbs kept (0 off); when simplified and pruned "
+       "the path still fills them, SMART_RTL is unavailable until the next arming"),
     # --- control --------------------------------------------------------------------------
     _p("MARV_LOOP_HZ", INT, 50, 10, 100, "Hz", "Control loop rate"),
     _p("MARV_CTRL_GAINS", INT, 0, 0, 1, "", "0: LQR synthesised from the model; 1: the gains the boat flew"),
@@ -109,6 +117,8 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("MARV_STEER_MAX", FLOAT, 22.0, 1.0, 25.0, "deg", "Steering angle limit (the ACU setter allowed 22 deg)"),
     _p("MARV_STEER_RATE", FLOAT, 60.0, 1.0, 500.0, "deg/s", "Steering command rate limit"),
     _p("MARV_SPEED_MAX", FLOAT, 12.0, 0.0, 20.0, "m/s", "Maximum speed reference"),
+    _p("MARV_REV_MAX", FLOAT, 60.0, 0.0, 100.0, "%", "Reverse lever (bucket) limit for the autopilot's braking; "
+       "0: the autopilot never lowers the bucket"),
     # --- failsafes ------------------------------------------------------------------------
     _p("FS_ACTION", INT, 2, 0, 2, "", "Failsafe action: 0 nothing, 1 RTL, 2 HOLD"),
     _p("FS_GCS_ENABLE", INT, 0, 0, 2, "", "GCS-loss failsafe: 0 off, 1 on, 2 on but continue in AUTO"),

@@ -30,11 +30,12 @@ from marv_autopilot.fence import Fence, FenceError
 from marv_autopilot.geo import LocalFrame, wrap_pi
 from marv_autopilot.guidance import Guidance
 from marv_autopilot.guidance.base import GuidanceOutput, Point
+from marv_autopilot.guidance.breadcrumbs import Breadcrumbs
 from marv_autopilot.limits import Limiter, clamp
 from marv_autopilot.mission import RALLY_POINT, MissionItem, MissionType, position_problem, validate_mission
 from marv_autopilot.mission_checks import Finding, check_distances, check_for_auto
 from marv_autopilot.model import VesselModel
-from marv_autopilot.modes import Idle, ModeNumber, Steer, make_modes
+from marv_autopilot.modes import Brake, Idle, ModeNumber, Steer, make_modes
 from marv_autopilot.params import ParamStore
 from marv_autopilot.sequencer import Completed, MissionState, Reached, Sequencer, SetHome, Text
 from marv_autopilot.types import (WP_NAV_SCENARIO, ZERO_COMMAND, ActuatorCommand, CommandSource, DbwStatus, NavState,
@@ -163,6 +164,7 @@ class Vehicle:
         self.failsafe = FailsafeManager(self._p)
         self.fence = Fence()
         self.guided_target_fresh = False
+        self.breadcrumbs = Breadcrumbs(params["SRTL_ACCURACY"], params.get_int("SRTL_POINTS"))
         self._events: list[Event] = []
         self._want_control = False
         self._arm_requested_at: float | None = None
@@ -450,12 +452,20 @@ class Vehicle:
         self.home = (float(lat), float(lon), float(alt))
         if self.frame is None:
             self._set_frame(LocalFrame(lat, lon))
+        self._restart_path()
         self._events.append(HomeChanged(*self.home))
 
     def _set_frame(self, frame: LocalFrame) -> None:
         """A new local frame: the fence zones are re-expressed in it."""
         self.frame = frame
         self.fence = self._build_fence(self.missions[MissionType.FENCE])
+        self._restart_path()
+
+    def _restart_path(self) -> None:
+        """SMART_RTL's path starts again at home (a new home, or a new frame for its points)."""
+        home = self.home_point
+        if home is not None:
+            self.breadcrumbs.reset(home, self.params["SRTL_ACCURACY"], self.params.get_int("SRTL_POINTS"))
 
     def _build_fence(self, items: list[MissionItem]) -> Fence:
         """The fence in the local frame (items were checked by ``set_mission``)."""
@@ -504,6 +514,10 @@ class Vehicle:
         self.position = self.frame.to_ned(nav.lat, nav.lon)
         self.sequencer.home = self.home_point
         self.guidance.observe(nav)
+        if self.mode != ModeNumber.SMART_RTL:   # the path sailed, whoever steers (the operator rides it too)
+            lost = self.breadcrumbs.record(self.position)
+            if lost:
+                self._text(Severity.WARNING, lost)
 
     def _handle_ocu(self, t: float, dbw: DbwStatus) -> None:
         if dbw.start_requested is not None:
@@ -614,6 +628,10 @@ class Vehicle:
             command = self.limiter.apply(self.autopilot.update(speed_ref, heading_ref, self.nav), dt)
             self.autopilot.applied(command)
             speed_tracked = self.autopilot.surge.reference
+        elif self._armed and isinstance(demand, Brake) and not decision.zero_throttle:
+            speed_tracked = 0.0
+            self._engaged = False
+            command = self.limiter.apply(ActuatorCommand(0.0, 0.0, demand.reverse_pct), dt)
         else:
             speed_tracked = 0.0
             self._engaged = False

@@ -64,8 +64,8 @@ class Harness:
         self.dbw.sources = {"NCU": acu, "TCU": acu}
         self.dbw.auto_12v = self.operator_auto and acu == CommandSource.ACU
         cmd = self.out.command
-        self.sim.step(cmd.throttle_pct, cmd.steering_deg)
-        self.sim.step(cmd.throttle_pct, cmd.steering_deg)
+        self.sim.step(cmd.throttle_pct, cmd.steering_deg, cmd.reverse_pct)
+        self.sim.step(cmd.throttle_pct, cmd.steering_deg, cmd.reverse_pct)
         self.t = round(self.t + DT, 9)
 
     def run(self, seconds: float, until=None) -> bool:
@@ -436,7 +436,7 @@ def test_guided_goto_is_refused_for_invalid_targets():
 
 
 @pytest.mark.slow
-def test_rtl_returns_home_then_holds():
+def test_rtl_returns_home_then_keeps_station_there_in_rtl():
     h = ready()
     h.vehicle.request_mode(HOLD)
     h.arm()
@@ -444,9 +444,10 @@ def test_rtl_returns_home_then_holds():
     h.run(35.0)
     assert math.hypot(*h.pos) > 150.0
     assert h.vehicle.request_mode(RTL).ok
-    assert h.run(120.0, until=lambda h: h.out.mode == HOLD)
+    assert h.run(120.0, until=lambda h: "Reached destination" in h.texts())
     assert math.hypot(*h.pos) < h.params["WP_RADIUS"] + 5.0
-    assert any(text.startswith("RTL: arrived") for text in h.texts())
+    h.run(60.0)
+    assert h.out.mode == RTL and math.hypot(*h.pos) < h.params["LOIT_RADIUS"] + 5.0
 
 
 @pytest.mark.slow
@@ -460,7 +461,7 @@ def test_rtl_goes_to_the_nearest_rally_point():
     h.vehicle.goto(*FRAME.to_geodetic(200.0, 100.0), speed=6.0)
     h.run(35.0)
     h.vehicle.request_mode(RTL)
-    assert h.run(120.0, until=lambda h: h.out.mode == HOLD)
+    assert h.run(120.0, until=lambda h: "Reached destination" in h.texts())
     assert math.dist(h.pos, rally) < h.params["WP_RADIUS"] + 5.0
 
 
@@ -506,3 +507,53 @@ def test_mode_changes_are_reported_as_events():
     h = ready()
     h.vehicle.request_mode(HOLD)
     assert ModeChanged(HOLD) in h.vehicle.drain_events()
+
+
+@pytest.mark.slow
+def test_rtl_arriving_at_speed_brakes_with_the_reverse_bucket():
+    from pathlib import Path
+
+    from marv_autopilot.model import VesselModel
+    h = ready()
+    bucket = VesselModel.load(Path(__file__).resolve().parents[1] / "params" / "marv_fitted.yaml")
+    h.sim = VesselSim(bucket, 0.01)
+    h.vehicle.request_mode(HOLD)
+    h.arm()
+    h.vehicle.goto(*FRAME.to_geodetic(150.0, 0.0), speed=6.0)
+    h.run(30.0)
+    h.vehicle.request_mode(RTL)
+    assert h.run(120.0, until=lambda h: h.vehicle.modes[RTL].arrived)
+    braked = h.run(10.0, until=lambda h: h.out.command.reverse_pct > 0)
+    assert braked and h.out.command.throttle_pct == 0.0
+    assert h.out.command.reverse_pct == h.params["MARV_REV_MAX"]
+
+
+# --- SMART_RTL -----------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_smart_rtl_retraces_the_path_sailed_not_the_straight_line_home():
+    h = ready()
+    h.vehicle.request_mode(HOLD)
+    h.arm()
+    for corner in ((0.0, 150.0), (150.0, 150.0)):        # an L: the straight way home cuts the corner
+        h.vehicle.goto(*FRAME.to_geodetic(*corner), speed=6.0)
+        assert h.run(60.0, until=lambda h: math.dist(h.pos, corner) < h.params["WP_RADIUS"])
+    assert h.vehicle.request_mode(ModeNumber.SMART_RTL).ok
+    inside_the_l = 0
+    arrived = False
+    for _ in range(int(150.0 / DT)):
+        h.tick()
+        inside_the_l += h.pos[0] > 40.0 and h.pos[1] < 110.0   # where the straight line would go
+        if h.vehicle.modes[ModeNumber.SMART_RTL].arrived:
+            arrived = True
+            break
+    assert arrived and math.hypot(*h.pos) < h.params["WP_RADIUS"] + 5.0
+    assert inside_the_l == 0
+    assert h.out.mode == ModeNumber.SMART_RTL
+
+
+def test_smart_rtl_is_refused_without_a_path():
+    params = ParamStore()
+    params.set("SRTL_POINTS", 0, persist=False)
+    h = ready(params)
+    result = h.vehicle.request_mode(ModeNumber.SMART_RTL)
+    assert result.code == "FAILED" and "no path" in result.reason

@@ -1,19 +1,21 @@
 """Vehicle modes with ArduPilot Rover numbering, one small class each."""
 
 from marv_autopilot.modes.auto import Auto
-from marv_autopilot.modes.base import IDLE, Demand, Idle, LoiterBehaviour, Mode, ModeNumber, Steer
+from marv_autopilot.modes.base import IDLE, Brake, Demand, Idle, Mode, ModeNumber, Steer
 from marv_autopilot.modes.guided import Guided
 from marv_autopilot.modes.hold import Hold
 from marv_autopilot.modes.initialising import Initialising
 from marv_autopilot.modes.loiter import Loiter
 from marv_autopilot.modes.manual import Manual
 from marv_autopilot.modes.rtl import Rtl
+from marv_autopilot.modes.smart_rtl import SmartRtl
+from marv_autopilot.modes.station import StationKeeper
 
 
 def make_modes() -> dict[ModeNumber, Mode]:
     """One instance of each mode, by custom_mode number."""
-    return {m.number: m for m in (Manual(), Hold(), Loiter(), Auto(), Rtl(), Guided(), Initialising())}
+    return {m.number: m for m in (Manual(), Hold(), Loiter(), Auto(), Rtl(), SmartRtl(), Guided(), Initialising())}
 
 
-__all__ = ["IDLE", "Auto", "Demand", "Guided", "Hold", "Idle", "Initialising", "Loiter", "LoiterBehaviour",
-           "Manual", "Mode", "ModeNumber", "Rtl", "Steer", "make_modes"]
+__all__ = ["IDLE", "Auto", "Brake", "Demand", "Guided", "Hold", "Idle", "Initialising", "Loiter", "Manual", "Mode",
+           "ModeNumber", "Rtl", "SmartRtl", "StationKeeper", "Steer", "make_modes"]

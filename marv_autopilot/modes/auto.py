@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from marv_autopilot.modes.base import IDLE, Demand, LoiterBehaviour, Mode, ModeNumber, Steer
+from marv_autopilot.modes.base import IDLE, Demand, Mode, ModeNumber, Steer
+from marv_autopilot.modes.station import StationKeeper
 from marv_autopilot.sequencer import FollowLeg, LoiterAt, MissionState
 
 if TYPE_CHECKING:
@@ -19,7 +20,7 @@ class Auto(Mode):
     requires_position = True
 
     def __init__(self) -> None:
-        self.behaviour = LoiterBehaviour()
+        self.behaviour = StationKeeper()
 
     def enter(self, v: "Vehicle", t: float) -> str | None:
         if v.sequencer.state == MissionState.NO_MISSION:
@@ -50,5 +51,5 @@ class Auto(Mode):
                 return IDLE
             return Steer(out.speed_ref, out.heading_ref, out)
         if isinstance(directive, LoiterAt):
-            return self.behaviour.update(v, t, directive.center, directive.radius, v.params["LOIT_SPEED"])
+            return self.behaviour.update(v, t, directive.center, directive.radius)
         return IDLE   # Drift (NAV_DELAY), or the mission has just ended

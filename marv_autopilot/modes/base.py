@@ -3,7 +3,7 @@
 A mode is a small class: ``enter`` (may refuse, with the reason), ``update`` once per tick
 returning a ``Demand``, ``exit``; and the questions the vehicle asks before switching
 (``requires_position``, ``allows_arming``). The work is delegated to the guidance, the
-sequencer and the vehicle's loiter behaviour; modes never produce actuator values themselves.
+sequencer and the station keeper (``modes.station``); modes never produce actuator values themselves.
 """
 
 from __future__ import annotations
@@ -12,8 +12,7 @@ import enum
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from marv_autopilot.geo import distance
-from marv_autopilot.guidance.base import GuidanceOutput, Leg, Point
+from marv_autopilot.guidance.base import GuidanceOutput
 
 if TYPE_CHECKING:
     from marv_autopilot.vehicle import Vehicle
@@ -53,7 +52,14 @@ class Idle:
     """Zero throttle, steering centred."""
 
 
-Demand = Steer | Idle
+@dataclass(frozen=True, slots=True)
+class Brake:
+    """Zero throttle, steering centred, the reverse bucket down at ``reverse_pct`` (MARV_REV_MAX caps it)."""
+
+    reverse_pct: float
+
+
+Demand = Steer | Idle | Brake
 IDLE = Idle()
 
 
@@ -76,33 +82,3 @@ class Mode:
 
     def exit(self, v: "Vehicle", t: float) -> None:
         return None
-
-
-class LoiterBehaviour:
-    """Stay within a radius of a point without hovering: re-approach when outside, drift inside.
-
-    Outside the radius the boat sails back towards the point at the loiter speed; it stops
-    driving once within a third of the radius and drifts until it is pushed out again.
-    """
-
-    INNER = 1.0 / 3.0
-
-    def __init__(self) -> None:
-        self.approaching = False
-        self._start: Point | None = None
-
-    def reset(self) -> None:
-        self.approaching, self._start = False, None
-
-    def update(self, v: "Vehicle", t: float, center: Point, radius: float, speed: float) -> Demand:
-        pos = v.position
-        d = distance(pos, center)
-        if not self.approaching and d > radius:
-            self.approaching, self._start = True, pos
-        if self.approaching:
-            leg = Leg(self._start or pos, center, speed, max(radius * self.INNER, 0.5))
-            out = v.guidance.update(t, pos, v.nav.psi, leg)
-            if not out.finished:
-                return Steer(out.speed_ref, out.heading_ref, out)
-            self.approaching = False
-        return IDLE

@@ -5,7 +5,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from marv_autopilot.guidance.base import Leg, Point
-from marv_autopilot.modes.base import Demand, LoiterBehaviour, Mode, ModeNumber, Steer
+from marv_autopilot.modes.base import Demand, Mode, ModeNumber, Steer
+from marv_autopilot.modes.station import StationKeeper
 
 if TYPE_CHECKING:
     from marv_autopilot.vehicle import Vehicle
@@ -20,7 +21,7 @@ class Guided(Mode):
         self.speed: float | None = None
         self._start: Point | None = None
         self.arrived = False
-        self.behaviour = LoiterBehaviour()
+        self.behaviour = StationKeeper()
 
     def set_target(self, v: "Vehicle", target: Point, speed: float | None) -> None:
         self.target, self.speed, self._start, self.arrived = target, speed, v.position, False
@@ -46,4 +47,4 @@ class Guided(Mode):
                 return Steer(out.speed_ref, out.heading_ref, out)
             self.arrived = True
             v.report_reached_target()
-        return self.behaviour.update(v, t, self.target, v.params["LOIT_RADIUS"], v.params["LOIT_SPEED"])
+        return self.behaviour.update(v, t, self.target, v.params["LOIT_RADIUS"])

@@ -1,11 +1,13 @@
-"""LOITER: stay within LOIT_RADIUS of the point where the mode was entered (or was given)."""
+"""LOITER: keep station (``modes.station``) at the point where the mode was entered, or was given
+(mission end with MIS_DONE_BEHAVE 1); a boat entering at speed brakes with the bucket first."""
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
 from marv_autopilot.guidance.base import Point
-from marv_autopilot.modes.base import Demand, LoiterBehaviour, Mode, ModeNumber
+from marv_autopilot.modes.base import Demand, Mode, ModeNumber
+from marv_autopilot.modes.station import StationKeeper
 
 if TYPE_CHECKING:
     from marv_autopilot.vehicle import Vehicle
@@ -18,7 +20,7 @@ class Loiter(Mode):
     def __init__(self) -> None:
         self.center: Point | None = None
         self.next_center: Point | None = None  # set by RTL / mission end to loiter where it arrived
-        self.behaviour = LoiterBehaviour()
+        self.behaviour = StationKeeper()
 
     def enter(self, v: "Vehicle", t: float) -> str | None:
         self.center, self.next_center = self.next_center or v.position, None
@@ -27,4 +29,4 @@ class Loiter(Mode):
 
     def update(self, v: "Vehicle", t: float) -> Demand:
         assert self.center is not None
-        return self.behaviour.update(v, t, self.center, v.params["LOIT_RADIUS"], v.params["LOIT_SPEED"])
+        return self.behaviour.update(v, t, self.center, v.params["LOIT_RADIUS"])

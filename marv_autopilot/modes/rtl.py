@@ -1,4 +1,8 @@
-"""RTL: to home or the nearest rally point, then the mission-done behaviour (MIS_DONE_BEHAVE)."""
+"""RTL: to home or the nearest rally point, then keep station there, as ArduPilot boats do.
+
+The mode stays RTL on arrival ("Reached destination") and loiters at the point within
+LOIT_RADIUS (``modes.station``): a boat that holds there drifts off with the current.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +10,8 @@ from typing import TYPE_CHECKING
 
 from marv_autopilot.geo import distance
 from marv_autopilot.guidance.base import Leg, Point
-from marv_autopilot.modes.base import IDLE, Demand, Mode, ModeNumber, Steer
+from marv_autopilot.modes.base import Demand, Mode, ModeNumber, Steer
+from marv_autopilot.modes.station import StationKeeper
 from marv_autopilot.sequencer import rtl_speed
 
 if TYPE_CHECKING:
@@ -21,6 +26,8 @@ class Rtl(Mode):
     def __init__(self) -> None:
         self.target: Point | None = None
         self._start: Point | None = None
+        self.arrived = False
+        self.station = StationKeeper()
 
     def enter(self, v: "Vehicle", t: float) -> str | None:
         candidates = v.rally_points() + ([v.home_point] if v.home_point is not None else [])
@@ -28,14 +35,17 @@ class Rtl(Mode):
             return "no home position"
         pos = v.position
         self.target = min(candidates, key=lambda p: distance(pos, p))
-        self._start = pos
+        self._start, self.arrived = pos, False
+        self.station.reset()
         return None
 
     def update(self, v: "Vehicle", t: float) -> Demand:
         assert self.target is not None
-        leg = Leg(self._start or v.position, self.target, rtl_speed(v.params), v.params["WP_RADIUS"])
-        out = v.guidance.update(t, v.position, v.nav.psi, leg)
-        if out.finished:
-            v.mission_done_behaviour(t, self.target, "RTL: arrived")
-            return IDLE
-        return Steer(out.speed_ref, out.heading_ref, out)
+        if not self.arrived:
+            leg = Leg(self._start or v.position, self.target, rtl_speed(v.params), v.params["WP_RADIUS"])
+            out = v.guidance.update(t, v.position, v.nav.psi, leg)
+            if not out.finished:
+                return Steer(out.speed_ref, out.heading_ref, out)
+            self.arrived = True
+            v.report_reached_target()
+        return self.station.update(v, t, self.target, v.params["LOIT_RADIUS"])
