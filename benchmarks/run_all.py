@@ -26,6 +26,7 @@ BENCHMARKS: list[tuple[str, list[str], list[str]]] = [
     ("bench_guidance.py", [], ["--seeds", "1"]),
     ("bench_campaign.py", [], ["--runs", "4", "--repeat", "1"]),
     ("bench_estimator_drift.py", [], ["--only", "turning_fast"]),
+    ("bench_station_keeping.py", [], ["--hold", "120"]),
 ]
 NUMBER = re.compile(r"\d")
 
