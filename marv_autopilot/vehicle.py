@@ -484,7 +484,9 @@ class Vehicle:
 
     # --- callbacks from modes -------------------------------------------------------------
     def mission_done_behaviour(self, t: float, where: Point | None, text: str) -> None:
-        """MIS_DONE_BEHAVE: 0 HOLD, 1 LOITER (where the boat arrived), 2 ACRO (HOLD here), 3 MANUAL."""
+        """At the mission's end, MIS_DONE_BEHAVE: 0 HOLD, 1 LOITER (station keeping where the boat is),
+        2 ACRO (HOLD here: ACRO steers by the operator's sticks, and there are none at a mission's end),
+        3 MANUAL. ArduPilot stays in AUTO to loiter; the mode changes here so the GCS shows what the boat does."""
         behave = self.params.get_int("MIS_DONE_BEHAVE")
         if behave == 1:
             self.modes[ModeNumber.LOITER].next_center = where

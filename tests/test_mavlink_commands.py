@@ -193,7 +193,7 @@ def test_request_message_sends_what_we_have_and_unsupported_for_the_rest():
     assert run(service, long(512, 397))[0] == UNSUPPORTED          # COMPONENT_METADATA
     result, modes = run(service, long(512, 435, 0))
     assert result == ACCEPTED and [m.custom_mode for m in modes] == [0, 4, 5, 10, 11, 12, 15, 16]
-    assert modes[-1].properties == 2 and {m.number_modes for m in modes} == {7}
+    assert modes[-1].properties == 2 and {m.number_modes for m in modes} == {8}
     result, one = run(service, long(512, 435, 4))
     assert [m.custom_mode for m in one] == [10] and one[0].standard_mode == 6
     assert run(service, long(512, math.inf))[0] == DENIED

@@ -113,6 +113,6 @@ def test_mavproxy_loads_lists_and_sets_waypoints_sets_params_modes_and_arms(tmp_
             with harness.lock:
                 assert harness.vehicle.mode == 10 and harness.vehicle.armed
             mp.cmd("mode RTL")
-            mp.expect("RTL>")   # the prompt shows the mode; at home RTL then settles in HOLD
+            mp.expect("RTL>")   # the prompt shows the mode; at home RTL keeps station there
         finally:
             mp.close()

@@ -128,7 +128,7 @@ def test_action_arm_hold_goto_and_return_to_launch(boat):
         assert harness.vehicle.mode == 15
     client.action.return_to_launch()
     with harness.lock:
-        assert harness.vehicle.mode in (11, 4)     # RTL; the boat already sits at home, so HOLD follows
+        assert harness.vehicle.mode == 11     # RTL, and it stays RTL at home: a boat keeps station there
     client.action.disarm()
     assert wait_for(lambda: not client.telemetry.armed())
 
