@@ -90,7 +90,7 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("SRTL_ACCURACY", FLOAT, 2.0, 0.0, 10.0, "m", "SMART_RTL: breadcrumb spacing and the tolerance of path "
        "simplification and loop pruning"),
     _p("SRTL_POINTS", INT, 300, 0, 500, "", "SMART_RTL: breadcrumbs kept (0 off); when simplified and pruned "
-       "the path still fills them, SMART_RTL is unavailable until the next arming"),
+       "the path still fills them, SMART_RTL is unavailable until home is set again (the path starts at home)"),
     # --- control --------------------------------------------------------------------------
     _p("MARV_LOOP_HZ", INT, 50, 10, 100, "Hz", "Control loop rate"),
     _p("MARV_CTRL_GAINS", INT, 0, 0, 1, "", "0: LQR synthesised from the model; 1: the gains the boat flew"),

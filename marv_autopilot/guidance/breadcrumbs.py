@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from marv_autopilot.guidance.base import Point
 
 
@@ -57,43 +59,76 @@ def simplify(points: list[Point], tolerance: float) -> list[Point]:
 
 
 class Breadcrumbs:
-    """The path from where it was reset (home) to the boat; ``record`` every tick the position is trusted."""
+    """The path from where it was reset (home) to the boat; ``record`` every tick the position is trusted.
+
+    The crumbs live in an array (with each segment's length) so that the loop test of a new crumb
+    is one pass over it: a tick drops at most one crumb, and the control loop has 20 ms for all."""
 
     def __init__(self, accuracy: float, capacity: int) -> None:
         self.accuracy, self.capacity = accuracy, capacity
-        self.points: list[Point] = []
+        self._xy = np.zeros((0, 2))
+        self._length = np.zeros(0)   # _length[i]: from crumb i to crumb i + 1
+        self._n = 0
+        self._last: Point | None = None
         self.usable = False
+
+    @property
+    def points(self) -> list[Point]:
+        return [(n, e) for n, e in self._xy[:self._n].tolist()]
+
+    def _store(self, points: list[Point]) -> None:
+        self._n = len(points)
+        self._xy[:self._n] = points if points else np.zeros((0, 2))
+        if self._n > 1:
+            self._length[:self._n - 1] = np.hypot(*np.diff(self._xy[:self._n], axis=0).T)
+        self._last = points[-1] if points else None
 
     def reset(self, start: Point, accuracy: float, capacity: int) -> None:
         """A new path from ``start`` (home), with the parameters in force now."""
         self.accuracy, self.capacity = accuracy, capacity
-        self.points = [start] if capacity > 0 else []
+        self._xy, self._length = np.zeros((capacity + 1, 2)), np.zeros(capacity + 1)
         self.usable = capacity > 0
+        self._store([start] if self.usable else [])
 
     def record(self, pos: Point) -> str | None:
         """Drop a crumb if the boat has moved on; the reason if the path had to be given up."""
-        if not self.usable or math.dist(pos, self.points[-1]) < max(self.accuracy, 0.1):
+        last = self._last
+        if not self.usable or last is None or math.dist(pos, last) < max(self.accuracy, 0.1):
             return None
-        self._prune_loop(pos)
-        self.points.append(pos)
-        if len(self.points) >= self.capacity:
-            self.points = simplify(self.points, self.accuracy)
-            if len(self.points) >= self.capacity:
-                self.points, self.usable = [], False
+        self._prune_loop(last, pos)
+        n = self._n
+        self._xy[n] = pos
+        self._length[n - 1] = math.dist(self._last, pos)
+        self._n, self._last = n + 1, pos
+        if self._n >= self.capacity:
+            self._store(simplify(self.points, self.accuracy))
+            if self._n >= self.capacity:
+                self._store([])
+                self.usable = False
                 return f"SmartRTL deactivated: path needs more than {self.capacity} points (SRTL_POINTS)"
         return None
 
-    def _prune_loop(self, pos: Point) -> None:
-        """Cut the path back to the oldest segment the new leg comes within accuracy of."""
-        last = self.points[-1]
-        for i in range(len(self.points) - 2):   # the last segment joins the new one: never a loop
-            if segment_distance(self.points[i], self.points[i + 1], last, pos) < self.accuracy:
-                del self.points[i + 1:]
+    def _prune_loop(self, last: Point, pos: Point) -> None:
+        """Cut the path back to the oldest segment the new leg comes within accuracy of.
+
+        Only segments that can be that close are measured exactly: by the triangle inequality a
+        segment within accuracy of the new leg starts within accuracy + both lengths of ``pos``."""
+        old = self._n - 2   # segments 0..old-1; the last one joins the new leg: never a loop
+        if old < 1:
+            return
+        xy = self._xy
+        reach = np.hypot(xy[:old, 0] - pos[0], xy[:old, 1] - pos[1])
+        near = np.flatnonzero(reach < self.accuracy + math.dist(last, pos) + self._length[:old])
+        for i in near.tolist():
+            a, b = (float(xy[i, 0]), float(xy[i, 1])), (float(xy[i + 1, 0]), float(xy[i + 1, 1]))
+            if segment_distance(a, b, last, pos) < self.accuracy:
+                self._n = i + 1
+                self._last = a
                 return
 
     def route(self, pos: Point) -> list[Point]:
         """The way back from ``pos``: the crumbs newest first, ending at the start (home)."""
-        if not self.usable or not self.points:
+        if not self.usable or not self._n:
             return []
         route = list(reversed(self.points))
         if len(route) > 1 and math.dist(pos, route[0]) < self.accuracy:
