@@ -2,8 +2,9 @@
 
 Between the vehicle's controllers and the CAN bridge: throttle saturation (MARV_THR_MAX),
 steering angle limit (MARV_STEER_MAX) and slew rate (MARV_STEER_RATE), the reverse lever
-(MARV_REV_MAX: how far the bucket may be lowered), the maximum speed reference (MARV_SPEED_MAX). A non-finite command never reaches the boat: it becomes zero
-throttle with the steering held where it was. The rate at which commands are *sent*
+(MARV_REV_MAX: how far the bucket may be lowered), the maximum speed reference (MARV_SPEED_MAX).
+A non-finite command never reaches the boat: it becomes zero throttle with the steering held
+where it was. The rate at which commands are *sent*
 (MARV_CAN_CMD_HZ / MARV_CAN_IDLE_HZ) is the CAN bridge's watchdog-safe sender's business.
 """
 
@@ -32,7 +33,8 @@ class Limiter:
         self.params = params
         self.last_steering_deg = 0.0
         self.rejected = 0  # non-finite commands replaced by zero throttle
-        self._p = params.view(("MARV_THR_MAX", "MARV_STEER_MAX", "MARV_STEER_RATE", "MARV_SPEED_MAX", "MARV_REV_MAX"))
+        self._p = params.view(("MARV_THR_MAX", "MARV_STEER_MAX", "MARV_STEER_RATE", "MARV_SPEED_MAX",
+                               "MARV_REV_MAX"))
 
     def speed_ref(self, speed: float) -> float:
         """A speed reference within [0, MARV_SPEED_MAX]; NaN becomes 0."""

@@ -44,6 +44,13 @@ def test_throttle_and_reverse_are_exclusive(lim):
     assert out.throttle_pct == 10.0 and out.reverse_pct == 0.0
 
 
+def test_the_reverse_lever_is_capped_at_rev_max_and_zero_keeps_the_bucket_up(lim):
+    assert lim.apply(ActuatorCommand(0.0, 0.0, 90.0), 0.02).reverse_pct == 60.0
+    assert lim.apply(ActuatorCommand(0.0, 0.0, -5.0), 0.02).reverse_pct == 0.0
+    lim.params.set("MARV_REV_MAX", 0.0, persist=False)
+    assert lim.apply(ActuatorCommand(0.0, 0.0, 90.0), 0.02).reverse_pct == 0.0
+
+
 def test_speed_reference_is_clamped_to_speed_max(lim):
     assert lim.speed_ref(30.0) == 12.0
     assert lim.speed_ref(-1.0) == 0.0
