@@ -74,7 +74,7 @@ class Watch:
 
 
 def keep_station(current: float, seed: int, out_s: float, hold_s: float, model: str) -> dict:
-    from marv_autopilot.modes import ModeNumber
+    from marv_autopilot.core.modes import ModeNumber
 
     sitl = _sitl(model, seed=seed, **sea(current, seed))
     w, vehicle = Watch(sitl), sitl.vehicle
@@ -105,9 +105,10 @@ def keep_station(current: float, seed: int, out_s: float, hold_s: float, model: 
 
 
 def course_plan(directory: Path) -> Path:
-    from marv_autopilot.geo import LocalFrame
-    from marv_autopilot.mission import change_speed, home_item, waypoint
-    from marv_autopilot.missionfiles import MissionPlan, format_plan
+    from marv_autopilot.core.geo import LocalFrame
+    from marv_autopilot.core.mission.items import change_speed, home_item, waypoint
+    from marv_autopilot.files.mission_plan import MissionPlan
+    from marv_autopilot.files.qgc_plan import format_plan
 
     frame = LocalFrame(*HOME)
     items = [home_item(*HOME), change_speed(1, 6.0)]
@@ -119,8 +120,8 @@ def course_plan(directory: Path) -> Path:
 
 
 def go_home(mode_name: str, plan: Path, model: str) -> dict:
-    from marv_autopilot.modes import ModeNumber
-    from marv_autopilot.sequencer import MissionState
+    from marv_autopilot.core.mission.sequencer import MissionState
+    from marv_autopilot.core.modes import ModeNumber
 
     sitl = _sitl(model, mission=str(plan), params={"MIS_DONE_BEHAVE": 0})
     w, vehicle = Watch(sitl), sitl.vehicle

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from marv_autopilot.guidance.breadcrumbs import Breadcrumbs, segment_distance, simplify
+from marv_autopilot.core.guidance.breadcrumbs import Breadcrumbs, segment_distance, simplify
 
 
 def sail(crumbs: Breadcrumbs, points, step: float = 0.5) -> list[str]:

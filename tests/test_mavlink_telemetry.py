@@ -8,9 +8,9 @@ from dataclasses import replace
 
 import pytest
 
-from marv_autopilot.mission import home_item, waypoint
-from marv_autopilot.modes import ModeNumber
-from marv_autopilot.types import ActuatorCommand, DbwStatus, NavState, UnitState
+from marv_autopilot.core.mission.items import home_item, waypoint
+from marv_autopilot.core.modes import ModeNumber
+from marv_autopilot.core.types import ActuatorCommand, DbwStatus, NavState, UnitState
 from mavlink import heartbeat as hb
 from mavlink.core import statustext
 from mavlink.dialect import mav
@@ -69,6 +69,8 @@ def test_long_status_texts_are_chunked_with_one_id():
 
 
 def run_streams(telemetry: Telemetry, seconds: float, dt: float = 0.02) -> Counter:
+    """What one link (key None, the link of a request without a route) receives in ``seconds``."""
+    telemetry.streams(None)
     counts: Counter = Counter()
     t = 0.0
     while t < seconds:

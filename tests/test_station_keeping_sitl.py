@@ -20,7 +20,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from marv_autopilot.app.sitl_runner import SIM_DT, Sitl, SitlOptions  # noqa: E402
-from marv_autopilot.modes import ModeNumber  # noqa: E402
+from marv_autopilot.core.modes import ModeNumber  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FITTED = ROOT / "params" / "marv_fitted.yaml"   # the fitted hull: it has the reverse bucket

@@ -13,14 +13,15 @@ import math
 
 import pytest
 
-from marv_autopilot.geo import LocalFrame
-from marv_autopilot.interfaces import BridgeOutput, MavlinkVehicle
-from marv_autopilot.mission import DO_SET_HOME, MissionItem, change_speed, home_item, waypoint
-from marv_autopilot.model import THESIS_MODEL
-from marv_autopilot.modes import ModeNumber
-from marv_autopilot.params import ParamStore
-from marv_autopilot.types import CommandSource, DbwStatus, NavState, ScenarioState, UnitState
-from marv_autopilot.vehicle import ArmedChanged, ItemReached, ModeChanged, StatusText, Vehicle
+from marv_autopilot.core.events import ArmedChanged, ItemReached, ModeChanged, StatusText
+from marv_autopilot.core.geo import LocalFrame
+from marv_autopilot.core.interfaces import BridgeOutput, MavlinkVehicle
+from marv_autopilot.core.mission.items import DO_SET_HOME, MissionItem, change_speed, home_item, waypoint
+from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.core.modes import ModeNumber
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import CommandSource, DbwStatus, NavState, ScenarioState, UnitState
+from marv_autopilot.core.vehicle import Vehicle
 from sitl.dynamics import VesselSim
 
 HOME = (57.7, 11.65)
@@ -513,9 +514,9 @@ def test_mode_changes_are_reported_as_events():
 def test_rtl_arriving_at_speed_brakes_with_the_reverse_bucket():
     from pathlib import Path
 
-    from marv_autopilot.model import VesselModel
+    from marv_autopilot.files.modelfile import load_model
     h = ready()
-    bucket = VesselModel.load(Path(__file__).resolve().parents[1] / "params" / "marv_fitted.yaml")
+    bucket = load_model(Path(__file__).resolve().parents[1] / "params" / "marv_fitted.yaml")
     h.sim = VesselSim(bucket, 0.01)
     h.vehicle.request_mode(HOLD)
     h.arm()

@@ -13,11 +13,13 @@ import can
 
 from canbridge.sender import CommandSender
 from marv_autopilot import PRODUCT_NAME, __version__
+from marv_autopilot.app.clock import RealTimeClock
 from marv_autopilot.app.stack import AutopilotStack
-from marv_autopilot.clock import RealTimeClock
-from marv_autopilot.model import THESIS_MODEL, VesselModel
-from marv_autopilot.params import ParamStore
-from marv_autopilot.types import Severity
+from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import Severity
+from marv_autopilot.files.modelfile import load_model
+from marv_autopilot.files.storage import CheckedFile
 
 DEFAULT_MAVLINK = ["udpout:127.0.0.1:14550", "udpin:0.0.0.0:14540"]
 
@@ -31,13 +33,13 @@ class BoatApp:
                  mavlink: list[str] | None = None, state_dir: Path | None = None,
                  model_file: str | None = None, ins_stream=None, log_dir: Path | None = None,
                  signing_key: bytes | None = None) -> None:
-        from marv_autopilot.drivers.sbg_serial import SbgSerialReader
+        from marv_autopilot.app.sbg_serial import SbgSerialReader
 
         self.bus = bus
         self.state_dir = state_dir
-        params = ParamStore(state_dir / "params.json" if state_dir else None)
+        params = ParamStore(CheckedFile(state_dir / "params.json") if state_dir else None)
         try:
-            model = VesselModel.load(model_file) if model_file else THESIS_MODEL
+            model = load_model(model_file) if model_file else THESIS_MODEL
         except (OSError, ValueError) as exc:
             raise BoatError(f"--model: {exc}") from None
         self.ins = None
@@ -68,7 +70,7 @@ class BoatApp:
     def run(self, duration: float | None = None) -> None:
         clock, stack = self.clock, self.stack
         t_next = clock.now()
-        while duration is None or clock.now() < duration:
+        while (duration is None or clock.now() < duration) and not stack.reboot_requested:
             t = clock.now()
             if self.ins is not None:
                 stack.feed_logs(self.ins.poll(), t)

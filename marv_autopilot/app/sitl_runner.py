@@ -19,15 +19,18 @@ from pathlib import Path
 from typing import Callable
 
 from marv_autopilot import PRODUCT_NAME, __version__
-from marv_autopilot.app.run_events import RunWatcher
+from marv_autopilot.app.clock import LockstepClock, RealTimeClock
 from marv_autopilot.app.outputs import run_folder
-from marv_autopilot.clock import LockstepClock, RealTimeClock
-from marv_autopilot.geo import LocalFrame
-from marv_autopilot.mission import NAV_WAYPOINT, MissionType
-from marv_autopilot.model import THESIS_MODEL, VesselModel
-from marv_autopilot.params import ParamStore, load_param_file
-from marv_autopilot.sequencer import MissionState, nav_order
-from marv_autopilot.resources import shipped_file
+from marv_autopilot.app.run_events import RunWatcher
+from marv_autopilot.core.geo import LocalFrame
+from marv_autopilot.core.mission.items import NAV_WAYPOINT, MissionType
+from marv_autopilot.core.mission.sequencer import MissionState, nav_order
+from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.files.modelfile import load_model
+from marv_autopilot.files.paramfile import load_param_file
+from marv_autopilot.files.resources import shipped_file
+from marv_autopilot.files.storage import CheckedFile
 
 DEFAULT_MISSION = shipped_file("missions/thesis_course.plan")
 SIM_DT = 0.01          # dynamics and DbW units at 100 Hz
@@ -83,8 +86,9 @@ class Sitl:
 
     def _build(self, opts: SitlOptions) -> None:
         from canbridge.bus import logged
-        from marv_autopilot.app.stack import AutopilotStack
-        from marv_autopilot.missionfiles import MissionFileError, load_mission
+        from marv_autopilot.app.stack import AutopilotStack, rebooted
+        from marv_autopilot.files.mission_plan import MissionFileError
+        from marv_autopilot.files.missions import load_mission
         from sitl.actuators import ThrottleActuator
         from sitl.canbus import SimBus
         from sitl.dbw import DbwSimulation
@@ -98,22 +102,26 @@ class Sitl:
         if opts.speedup < 0 or not math.isfinite(opts.speedup):
             raise SitlError(f"--speedup {opts.speedup}: must be 0 (lockstep) or positive")
         state = Path(opts.state_dir) if opts.state_dir else None
-        self.params = ParamStore(state / "params.json" if state else None)
+        self.params = ParamStore(CheckedFile(state / "params.json") if state else None)
+        # after a MAVLink reboot the state folder holds what the ground station left: the command
+        # line's parameters, key, mission and auto start are not applied over it again
+        after_reboot = state is not None and rebooted()
+        stored = bool(state and (not opts.mission or after_reboot))
         try:
-            if opts.params_file:
+            if opts.params_file and not after_reboot:
                 self.params.set_many(load_param_file(opts.params_file))
-            for name, value in opts.params.items():
+            for name, value in ({} if after_reboot else opts.params).items():
                 self.params.set(name, value)
         except KeyError as exc:
             raise SitlError(str(exc.args[0])) from None
-        self.model = VesselModel.load(opts.model_file) if opts.model_file else THESIS_MODEL
-        key = self._signing_key()
+        self.model = load_model(opts.model_file) if opts.model_file else THESIS_MODEL
+        key = None if after_reboot else self._signing_key()
         mission_path = opts.mission or str(DEFAULT_MISSION)
         try:
             self.plan = load_mission(mission_path)
         except MissionFileError as exc:
             raise SitlError(str(exc)) from None
-        self.warnings = self._check_plan(mission_path, skip=bool(state and not opts.mission))
+        self.warnings = self._check_plan(mission_path, skip=stored)
         ref = self.plan.reference or self.plan.home[:2]
         if opts.home:
             lat, lon, heading = opts.home
@@ -138,7 +146,7 @@ class Sitl:
             self.vessel = VesselSim(self.model, dt=SIM_DT, eta=(0.0, 0.0, math.radians(heading)),
                                     nu=(0.0, 0.0, 0.0), environment=self.environment)
             script = list(opts.operator)
-            if opts.auto:
+            if opts.auto and not after_reboot:
                 script.append("start@2s")
             self.dbw = DbwSimulation(self._units_bus, seed=opts.seed, operator=script)
             self.ins = InsSimulator(opts.seed, lat, lon, faults=list(opts.ins_faults))
@@ -157,7 +165,7 @@ class Sitl:
                                         unix_time=lambda: epoch + self.t)
         except (OSError, ValueError) as exc:
             raise SitlError(f"--mavlink: {getattr(exc, 'strerror', None) or exc}") from None
-        given = {} if (state and not opts.mission) else {
+        given = {} if stored else {
             int(MissionType.MISSION): self.plan.items, int(MissionType.FENCE): self.plan.fence,
             int(MissionType.RALLY): self.plan.rally}
         errors = self.stack.load_missions(given)
@@ -187,8 +195,8 @@ class Sitl:
     # ------------------------------------------------------------------------------------
     def _check_plan(self, path: str, skip: bool) -> list[str]:
         """Refuse what the vehicle would (nothing to sail in AUTO, legs past MARV_LEG_MAX); the warnings."""
-        from marv_autopilot.missionfiles import check_plan
-        from marv_autopilot.mission_checks import NOTHING_TO_SAIL
+        from marv_autopilot.core.mission.checks import NOTHING_TO_SAIL
+        from marv_autopilot.files.mission_plan import check_plan
 
         if skip:   # the stored mission flies, checked by the vehicle as it loads
             return []
@@ -208,7 +216,7 @@ class Sitl:
 
     def _initial_heading(self) -> float:
         """Face the first waypoint, as the boat did when the operator handed over."""
-        from marv_autopilot.geo import LocalFrame
+        from marv_autopilot.core.geo import LocalFrame
 
         ref = self.plan.reference or self.plan.home[:2]
         for item in self.plan.items[1:]:
@@ -283,7 +291,7 @@ class Sitl:
 
     # ------------------------------------------------------------------------------------
     def done(self) -> bool:
-        if self._stop.is_set():
+        if self._stop.is_set() or self.stack.reboot_requested:
             return True
         t = self.t
         if self.opts.duration is not None and t >= self.opts.duration:
