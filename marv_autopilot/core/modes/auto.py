@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from marv_autopilot.core.mission.sequencer import FollowLeg, LoiterAt, MissionState
-from marv_autopilot.core.modes.base import IDLE, Demand, LoiterBehaviour, Mode, ModeHost, ModeNumber, Steer
+from marv_autopilot.core.modes.base import IDLE, Demand, Mode, ModeHost, ModeNumber, Steer
+from marv_autopilot.core.modes.station import StationKeeper
 
 
 
@@ -15,7 +16,7 @@ class Auto(Mode):
     requires_position = True
 
     def __init__(self) -> None:
-        self.behaviour = LoiterBehaviour()
+        self.behaviour = StationKeeper()
 
     def enter(self, v: ModeHost, t: float) -> str | None:
         if v.sequencer.state == MissionState.NO_MISSION:
@@ -46,5 +47,5 @@ class Auto(Mode):
                 return IDLE
             return Steer(out.speed_ref, out.heading_ref, out)
         if isinstance(directive, LoiterAt):
-            return self.behaviour.update(v, t, directive.center, directive.radius, v.params["LOIT_SPEED"])
+            return self.behaviour.update(v, t, directive.center, directive.radius)
         return IDLE   # Drift (NAV_DELAY), or the mission has just ended

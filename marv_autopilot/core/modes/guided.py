@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from marv_autopilot.core.guidance.base import Leg, Point
-from marv_autopilot.core.modes.base import Demand, LoiterBehaviour, Mode, ModeHost, ModeNumber, Steer
+from marv_autopilot.core.modes.base import Demand, Mode, ModeHost, ModeNumber, Steer
+from marv_autopilot.core.modes.station import StationKeeper
 
 
 
@@ -16,7 +17,7 @@ class Guided(Mode):
         self.speed: float | None = None
         self._start: Point | None = None
         self.arrived = False
-        self.behaviour = LoiterBehaviour()
+        self.behaviour = StationKeeper()
 
     def set_target(self, v: ModeHost, target: Point, speed: float | None) -> None:
         self.target, self.speed, self._start, self.arrived = target, speed, v.position, False
@@ -42,4 +43,4 @@ class Guided(Mode):
                 return Steer(out.speed_ref, out.heading_ref, out)
             self.arrived = True
             v.report_reached_target()
-        return self.behaviour.update(v, t, self.target, v.params["LOIT_RADIUS"], v.params["LOIT_SPEED"])
+        return self.behaviour.update(v, t, self.target, v.params["LOIT_RADIUS"])
