@@ -22,14 +22,17 @@ class MissionType(enum.IntEnum):
 # MAV_CMD numbers the vehicle executes (common.xml)
 NAV_WAYPOINT = 16
 NAV_LOITER_UNLIM = 17
+NAV_LOITER_TURNS = 18
 NAV_LOITER_TIME = 19
 NAV_RETURN_TO_LAUNCH = 20
 NAV_DELAY = 93
 CONDITION_DELAY = 112
 CONDITION_DISTANCE = 114
+CONDITION_YAW = 115
 DO_JUMP = 177
 DO_CHANGE_SPEED = 178
 DO_SET_HOME = 179
+DO_SET_REVERSE = 194
 FENCE_RETURN_POINT = 5000
 FENCE_POLYGON_INCLUSION = 5001
 FENCE_POLYGON_EXCLUSION = 5002
@@ -37,15 +40,18 @@ FENCE_CIRCLE_INCLUSION = 5003
 FENCE_CIRCLE_EXCLUSION = 5004
 RALLY_POINT = 5100
 
-NAV_COMMANDS = frozenset({NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_DELAY})
-MISSION_COMMANDS = NAV_COMMANDS | {CONDITION_DELAY, CONDITION_DISTANCE, DO_JUMP, DO_CHANGE_SPEED, DO_SET_HOME}
+NAV_COMMANDS = frozenset({NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH,
+                          NAV_DELAY})
+CONDITION_COMMANDS = frozenset({CONDITION_DELAY, CONDITION_DISTANCE, CONDITION_YAW})
+# what the boat executes in AUTO; a MISSION list stores any MAV_CMD, the rest is skipped in flight
+MISSION_COMMANDS = NAV_COMMANDS | CONDITION_COMMANDS | {DO_JUMP, DO_CHANGE_SPEED, DO_SET_HOME, DO_SET_REVERSE}
 FENCE_COMMANDS = frozenset({FENCE_RETURN_POINT, FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION,
                             FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION})
 RALLY_COMMANDS = frozenset({RALLY_POINT})
-ALLOWED_COMMANDS = {MissionType.MISSION: MISSION_COMMANDS, MissionType.FENCE: FENCE_COMMANDS,
-                    MissionType.RALLY: RALLY_COMMANDS}
-# commands whose x/y are a position
-POSITIONAL = frozenset({NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME, DO_SET_HOME} | FENCE_COMMANDS | RALLY_COMMANDS)
+ALLOWED_COMMANDS = {MissionType.FENCE: FENCE_COMMANDS, MissionType.RALLY: RALLY_COMMANDS}
+# commands whose x/y are a position the boat sails to or sets
+POSITIONAL = frozenset({NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME, DO_SET_HOME}
+                       | FENCE_COMMANDS | RALLY_COMMANDS)
 
 # MAV_FRAME numbers
 FRAME_GLOBAL = 0
@@ -57,7 +63,8 @@ FRAME_GLOBAL_TERRAIN_ALT = 10
 FRAME_GLOBAL_TERRAIN_ALT_INT = 11
 GLOBAL_FRAMES = frozenset({FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT,
                            FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_GLOBAL_TERRAIN_ALT, FRAME_GLOBAL_TERRAIN_ALT_INT})
-SUPPORTED_FRAMES = GLOBAL_FRAMES | {FRAME_MISSION}
+SUPPORTED_FRAMES = GLOBAL_FRAMES | {FRAME_MISSION}   # for the items the boat executes
+MAV_FRAME_COUNT = 23   # MAV_FRAME 0..22 (common.xml): an item the boat only stores may carry any of them
 # each float-degree frame (files, legacy MISSION_ITEM) and the degE7 frame a MissionItem holds instead
 INT_FRAME = {FRAME_GLOBAL: FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT: FRAME_GLOBAL_RELATIVE_ALT_INT,
              FRAME_GLOBAL_TERRAIN_ALT: FRAME_GLOBAL_TERRAIN_ALT_INT}
@@ -152,25 +159,65 @@ def position_problem(lat: float, lon: float, null_island_ok: bool = False) -> tu
     return None
 
 
-def command_name(command: int) -> str:
-    """MAV_CMD_... as common.xml names it (pymavlink's enums), else the bare number."""
+def _mav_cmd(command: int):
     from pymavlink.dialects.v20 import common
 
     entry = common.enums["MAV_CMD"].get(command)
-    return entry.name if entry is not None and entry.name.startswith("MAV_CMD_") else f"command {command}"
+    return entry if entry is not None and entry.name.startswith("MAV_CMD_") else None
+
+
+def command_name(command: int) -> str:
+    """MAV_CMD_... as common.xml names it (pymavlink's enums), else the bare number."""
+    entry = _mav_cmd(command)
+    return entry.name if entry is not None else f"command {command}"
+
+
+def is_command(command: int) -> bool:
+    """Whether common.xml defines the command: a MISSION list stores any such item, as ArduPilot does."""
+    return _mav_cmd(command) is not None
+
+
+def skip_reason(item: MissionItem) -> str | None:
+    """Why AUTO skips this MISSION item in flight (with a STATUSTEXT naming it), or None if the boat executes it."""
+    if item.command not in MISSION_COMMANDS:
+        return "not executed by this boat"
+    if item.command == NAV_DELAY and item.param1 < 0:
+        return "NAV_DELAY by time of day is not supported"
+    if item.command == DO_SET_REVERSE and item.param1 == 1:
+        return "reverse sailing is not supported (the jet steers astern unpredictably)"
+    if item.command == DO_CHANGE_SPEED and item.param1 in (2, 3):
+        return "a climb or descent speed means nothing to a boat"
+    return None
+
+
+def _named(items: list[MissionItem]) -> str:
+    return ", ".join(f"item {item.seq} {command_name(item.command)}" + (f" ({item.command})" if is_command(item.command)
+                                                                         else "") for item in items)
 
 
 def unsupported_items(items: list[MissionItem], mission_type: int = MissionType.MISSION) -> str | None:
-    """Every item the vehicle cannot execute, named at once by its seq and command, or None."""
-    if mission_type not in ALLOWED_COMMANDS:
+    """Every item the vehicle refuses to store, named at once by its seq and command, or None.
+
+    A MISSION list keeps any MAV_CMD (what the boat cannot do is skipped in flight: ``skipped_items``);
+    only a number common.xml does not define is refused there. FENCE and RALLY keep their own commands.
+    """
+    if mission_type == MissionType.MISSION:
+        bad = [item for item in items if item.seq != 0 and not is_command(item.command)]
+    elif mission_type in ALLOWED_COMMANDS:
+        bad = [item for item in items if item.command not in ALLOWED_COMMANDS[MissionType(mission_type)]]
+    else:
         return None   # validate_item says the type itself is not supported
-    allowed = ALLOWED_COMMANDS[MissionType(mission_type)]
-    bad = [item for item in items
-           if item.command not in allowed and not (mission_type == MissionType.MISSION and item.seq == 0)]
     if not bad:
         return None
-    names = ", ".join(f"item {item.seq} {command_name(item.command)} ({item.command})" for item in bad)
-    return f"{'item' if len(bad) == 1 else f'{len(bad)} items'} not supported: {names}"
+    return f"{'item' if len(bad) == 1 else f'{len(bad)} items'} not supported: {_named(bad)}"
+
+
+def skipped_items(items: list[MissionItem]) -> str | None:
+    """Every MISSION item AUTO will skip in flight, named at once by its seq and command (a warning), or None."""
+    skipped = [item for item in items[1:] if is_command(item.command) and skip_reason(item)]
+    if not skipped:
+        return None
+    return f"{'item' if len(skipped) == 1 else f'{len(skipped)} items'} skipped in flight: {_named(skipped)}"
 
 
 def has_nav_item(items: list[MissionItem]) -> bool:
@@ -180,10 +227,13 @@ def has_nav_item(items: list[MissionItem]) -> bool:
 
 def validate_item(item: MissionItem, mission_type: int = MissionType.MISSION,
                   check_command: bool = True) -> tuple[MissionError, str] | None:
-    """The precise MISSION_ACK error and a reason, or None if the vehicle can execute it.
+    """The precise MISSION_ACK error and a reason, or None if the vehicle can store it.
 
     ``check_command=False`` leaves an unsupported command to ``validate_mission``, which names
-    all of them at once (an upload checks each item on arrival, the list at the end).
+    all of them at once (an upload checks each item on arrival, the list at the end). An item the
+    boat only stores (a camera, servo or gimbal command) is checked for what makes any item
+    malformed: an unknown frame, infinite parameters, a global position out of range; its
+    parameters mean nothing to the boat and are kept as sent (NaN included).
     """
     params = (item.param1, item.param2, item.param3, item.param4)
     errors = (MissionError.INVALID_PARAM1, MissionError.INVALID_PARAM2,
@@ -191,18 +241,30 @@ def validate_item(item: MissionItem, mission_type: int = MissionType.MISSION,
     for value, err in zip(params, errors):
         if isinstance(value, float) and math.isinf(value):
             return err, f"item {item.seq}: infinite parameter"
-    if math.isnan(item.z) or math.isinf(item.z):
+    if math.isinf(item.z):
         return MissionError.INVALID_PARAM7, f"item {item.seq}: z is not finite"
-    allowed = ALLOWED_COMMANDS.get(MissionType(mission_type) if mission_type in (0, 1, 2) else None)
-    if allowed is None:
+    if mission_type not in (0, 1, 2):
         return MissionError.UNSUPPORTED, f"mission type {mission_type} not supported"
     is_home = mission_type == MissionType.MISSION and item.seq == 0
-    if not is_home and item.command not in allowed:   # its parameters mean nothing to this vehicle
+    if mission_type == MissionType.MISSION:
+        stored_only = not is_home and item.command not in MISSION_COMMANDS
+        known = is_home or is_command(item.command)
+    else:
+        stored_only, known = False, item.command in ALLOWED_COMMANDS[MissionType(mission_type)]
+    if not known:   # its parameters mean nothing to this vehicle
         if not check_command:
             return None
         return MissionError.UNSUPPORTED, f"item {item.seq}: {command_name(item.command)} ({item.command}) not supported"
-    if item.frame not in SUPPORTED_FRAMES:
+    if not 0 <= item.frame < MAV_FRAME_COUNT or not stored_only and item.frame not in SUPPORTED_FRAMES:
         return MissionError.UNSUPPORTED_FRAME, f"item {item.seq}: frame {item.frame} not supported"
+    if stored_only:
+        if item.frame in GLOBAL_FRAMES and (item.x or item.y):   # a position it carries must be one
+            problem = position_problem(item.x / 1e7, item.y / 1e7)
+            if problem:
+                return problem[0], f"item {item.seq}: {problem[1]}"
+        return None
+    if math.isnan(item.z):
+        return MissionError.INVALID_PARAM7, f"item {item.seq}: z is not finite"
     positional = is_home or item.command in POSITIONAL
     if positional:
         if item.frame not in GLOBAL_FRAMES:
@@ -220,8 +282,14 @@ def validate_item(item: MissionItem, mission_type: int = MissionType.MISSION,
             return MissionError.INVALID_PARAM1, f"item {item.seq}: hold time {item.param1} s out of range"
         if item.param2 < 0 or item.param2 > 1000:
             return MissionError.INVALID_PARAM2, f"item {item.seq}: acceptance radius {item.param2} m out of range"
-    if item.command == DO_CHANGE_SPEED and not (-1 <= item.param2 <= 20):
+    if item.command == DO_CHANGE_SPEED and not (-2 <= item.param2 <= 20):
         return MissionError.INVALID_PARAM2, f"item {item.seq}: speed {item.param2} m/s out of range"
+    if item.command == DO_CHANGE_SPEED and not (-1 <= item.param3 <= 100):
+        return MissionError.INVALID_PARAM3, f"item {item.seq}: throttle {item.param3} % out of range"
+    if item.command == NAV_LOITER_TURNS and not 0 < item.param1 <= 255:
+        return MissionError.INVALID_PARAM1, f"item {item.seq}: {item.param1} turns out of range"
+    if item.command == CONDITION_YAW and not 0 <= item.param1 <= 360:
+        return MissionError.INVALID_PARAM1, f"item {item.seq}: heading {item.param1} deg out of range"
     if item.command == DO_JUMP and not (item.param1 >= 0 and item.param2 >= -1):
         return MissionError.INVALID_PARAM1, f"item {item.seq}: jump target {item.param1} invalid"
     if item.command in (FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION) and not item.param1 > 0:

@@ -15,12 +15,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from marv_autopilot.mission import (NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_WAYPOINT, MissionError, MissionItem,
-                                    has_nav_item)
+from marv_autopilot.mission import (NAV_LOITER_TIME, NAV_LOITER_TURNS, NAV_LOITER_UNLIM, NAV_WAYPOINT, MissionError,
+                                    MissionItem, has_nav_item, is_command, skip_reason, skipped_items)
 from marv_autopilot.sequencer import nav_order
 
 EARTH_RADIUS_M = 6_371_000.0
-_POINTS = frozenset({NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME})   # NAV items sailed to a position
+_POINTS = frozenset({NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME})   # NAV items sailed to a position
 NOTHING_TO_SAIL = "the mission has no NAV item: nothing for AUTO to sail"
 
 
@@ -55,6 +55,15 @@ def _km(metres: float) -> str:
 def check_for_auto(items: list[MissionItem]) -> str | None:
     """Why AUTO cannot sail this mission (items[0] is home), or None."""
     return None if has_nav_item(items) else NOTHING_TO_SAIL
+
+
+def check_skipped(items: list[MissionItem]) -> list[Finding]:
+    """The items AUTO will skip in flight, as one warning naming them all (a QGC plan's camera items)."""
+    text = skipped_items(items)
+    if text is None:
+        return []
+    first = next(item.seq for item in items[1:] if is_command(item.command) and skip_reason(item))
+    return [Finding(first, MissionError.UNSUPPORTED, text)]
 
 
 def check_distances(items: list[MissionItem], home: tuple[float, float], warn_m: float,

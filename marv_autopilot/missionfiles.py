@@ -32,7 +32,7 @@ from marv_autopilot.mission import (
     MissionItem, MissionType, change_speed, command_name, home_item, position_problem, validate_item,
     validate_mission, waypoint,
 )
-from marv_autopilot.mission_checks import Finding, check_distances, check_for_auto
+from marv_autopilot.mission_checks import Finding, check_distances, check_for_auto, check_skipped
 from marv_autopilot.storage import atomic_write_text
 
 # The thesis course's reference (Gothenburg); also the stand-in where a course's is unknown.
@@ -549,7 +549,7 @@ def check_plan(plan: MissionPlan, warn_m: float, max_m: float) -> list[Finding]:
     """What the vehicle would warn about or refuse in the plan's mission: nothing to sail, legs too long."""
     empty = check_for_auto(plan.items)
     found = [Finding(0, MissionError.DENIED, empty, refuse=True)] if empty else []
-    return found + check_distances(plan.items, plan.home[:2], warn_m, max_m)
+    return found + check_skipped(plan.items) + check_distances(plan.items, plan.home[:2], warn_m, max_m)
 
 
 def describe(plan: MissionPlan) -> dict:

@@ -12,13 +12,15 @@ the vehicle must apply (home, text for the ground station, items reached) come o
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
-from marv_autopilot.geo import LocalFrame, distance
+from marv_autopilot.geo import LocalFrame, distance, wrap_pi
 from marv_autopilot.guidance.base import Leg, Point
-from marv_autopilot.mission import (CONDITION_DELAY, CONDITION_DISTANCE, DO_CHANGE_SPEED, DO_JUMP,
-                                    DO_SET_HOME, NAV_COMMANDS, NAV_DELAY, NAV_LOITER_TIME,
-                                    NAV_LOITER_UNLIM, NAV_RETURN_TO_LAUNCH, NAV_WAYPOINT, MissionItem)
+from marv_autopilot.mission import (CONDITION_DELAY, CONDITION_DISTANCE, CONDITION_YAW, DO_CHANGE_SPEED, DO_JUMP,
+                                    DO_SET_HOME, DO_SET_REVERSE, NAV_COMMANDS, NAV_DELAY, NAV_LOITER_TIME,
+                                    NAV_LOITER_TURNS, NAV_LOITER_UNLIM, NAV_RETURN_TO_LAUNCH, NAV_WAYPOINT,
+                                    MissionItem, command_name, skip_reason)
 from marv_autopilot.params import ParamStore
 from marv_autopilot.types import Severity
 
@@ -54,7 +56,18 @@ class Drift:
     seq: int
 
 
-Directive = FollowLeg | LoiterAt | Drift
+@dataclass(frozen=True, slots=True)
+class TurnTo:
+    """CONDITION_YAW: turn to ``heading`` (rad) at ``speed`` where the boat is (a jet ski turns only under way)."""
+
+    seq: int
+    heading: float
+    speed: float
+
+
+Directive = FollowLeg | LoiterAt | Drift | TurnTo
+YAW_TOLERANCE = math.radians(10.0)   # CONDITION_YAW is met within this of the heading
+YAW_TIMEOUT_S = 90.0                 # ... or given up after this (a turn in wind or current that never ends)
 
 
 # --- what the vehicle must apply ------------------------------------------------------------
@@ -108,6 +121,7 @@ class Sequencer:
         self._ned_frame: LocalFrame | None = None
         self._ned: dict[tuple[float, float], Point] = {}  # item positions in _ned_frame, converted once
         self._leg: tuple[tuple, FollowLeg] | None = None   # the current leg and what it was worked out from
+        self._yaw: float | None = None   # CONDITION_YAW's heading, once worked out from the boat's
 
     # --- loading and cursor -------------------------------------------------------------
     @property
@@ -179,14 +193,28 @@ class Sequencer:
 
     # --- moving through the items -------------------------------------------------------
     def _run_do(self, item: MissionItem) -> None:
-        if item.command == DO_CHANGE_SPEED:
-            if item.param2 > 0:
-                self.speed = item.param2   # MARV_SPEED_MAX is applied once, in limits.Limiter
+        """Execute a DO item (or skip it, saying so) and report it reached, as ArduPilot does once it is done."""
+        reason = skip_reason(item)
+        if reason:
+            self.events.append(Text(Severity.WARNING, f"Skipping item {item.seq}: {command_name(item.command)}"))
+        elif item.command == DO_CHANGE_SPEED:
+            self._change_speed(item)
         elif item.command == DO_SET_HOME:
             self.events.append(SetHome(item.param1 == 1, item.lat, item.lon, item.z))
-        else:
-            self.events.append(Text(Severity.WARNING, f"Skipped unsupported mission item {item.seq} "
-                                                          f"(command {item.command})"))
+        # DO_SET_REVERSE 0: forward, as the boat already sails
+        self.events.append(Reached(item.seq))
+
+    def _change_speed(self, item: MissionItem) -> None:
+        """DO_CHANGE_SPEED: param2 > 0 a speed (air or ground speed alike: through the water), -2 back to
+        WP_SPEED, -1 and 0 no change; the throttle (param3) is not used, as in ArduPilot Rover: the boat
+        holds a speed, not a throttle."""
+        if item.param2 > 0:
+            self.speed = item.param2   # MARV_SPEED_MAX is applied once, in limits.Limiter
+        elif item.param2 == -2:
+            self.speed = self.params["WP_SPEED"]
+        if item.param3 > 0 and item.param2 <= 0:
+            self.events.append(Text(Severity.INFO, f"Item {item.seq}: throttle {item.param3:g} % not used; "
+                                                   "the boat holds a speed"))
 
     def _enter(self, seq: int, t: float) -> None:
         """Run DO/CONDITION items from ``seq`` on until a NAV item, which becomes current."""
@@ -201,10 +229,9 @@ class Sequencer:
                 self._complete()
                 return
             item = self.items[i]
-            if item.command in NAV_COMMANDS:
-                if item.command == NAV_DELAY and item.param1 < 0:
-                    self.events.append(Text(Severity.WARNING, f"Skipped mission item {i}: "
-                                                                  "NAV_DELAY by time of day is not supported"))
+            if item.command in NAV_COMMANDS or item.command == CONDITION_YAW:
+                if skip_reason(item):
+                    self._run_do(item)   # skipped with its STATUSTEXT
                     i += 1
                     continue
                 if held is not None and self._gate is not None:
@@ -212,6 +239,8 @@ class Sequencer:
                 self.current = i
                 self._phase = "hold" if item.command == NAV_DELAY else "approach"
                 self._until = t + item.param1 if item.command == NAV_DELAY else None
+                if item.command == CONDITION_YAW:   # sailed like a NAV item: the boat turns, then goes on
+                    self._phase, self._until, self._yaw = "yaw", t + YAW_TIMEOUT_S, None
                 return
             if item.command == DO_JUMP:
                 left = self._jumps.get(i, int(item.param2))
@@ -245,7 +274,7 @@ class Sequencer:
     def _nav_point(self, item: MissionItem, frame: LocalFrame | None, pos: Point) -> Point:
         if item.command == NAV_RETURN_TO_LAUNCH:
             return self._home_point(frame, pos)
-        if item.command == NAV_DELAY or frame is None:
+        if item.command in (NAV_DELAY, CONDITION_YAW) or frame is None:
             return pos
         return self._to_ned(frame, item)
 
@@ -282,8 +311,11 @@ class Sequencer:
                     jumps[i] = left - 1 if left > 0 else left
                     i = int(item.param1)
                     continue
+            elif item.command == CONDITION_YAW:
+                return None   # the boat turns there
             elif item.command in NAV_COMMANDS:
-                if item.command in (NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH):
+                if item.command in (NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME,
+                                    NAV_RETURN_TO_LAUNCH):
                     return self._nav_point(item, frame, pos)
                 return None
             i += 1
@@ -295,7 +327,7 @@ class Sequencer:
         return self.params["WP_RADIUS"]
 
     def _loiter_radius(self, item: MissionItem) -> float:
-        if item.command in (NAV_LOITER_UNLIM, NAV_LOITER_TIME) and abs(item.param3) > 0:
+        if item.command in (NAV_LOITER_UNLIM, NAV_LOITER_TIME, NAV_LOITER_TURNS) and abs(item.param3) > 0:
             return abs(item.param3)
         if item.command == NAV_WAYPOINT:
             return self._radius(item)
@@ -312,24 +344,29 @@ class Sequencer:
             met = distance(pos, target) <= cond.param1
         if met:
             self._gate = None
+            self.events.append(Reached(cond.seq))
             for k, item in enumerate(held):
                 if item.command in (CONDITION_DELAY, CONDITION_DISTANCE):
                     self._gate = (item, t, held[k + 1:])
                     return
                 self._run_do(item)
 
-    def update(self, t: float, pos: Point, frame: LocalFrame) -> Directive | None:
-        """What to do now; None when the mission is not running."""
+    def update(self, t: float, pos: Point, frame: LocalFrame, psi: float | None = None) -> Directive | None:
+        """What to do now; None when the mission is not running. ``psi``: the boat's heading (CONDITION_YAW)."""
         if self.state != MissionState.ACTIVE:
             return None
         self._check_gate(t, pos, frame)
         item = self.items[self.current]
+        if self._phase == "yaw":
+            return self._turn(t, pos, frame, item, psi)
         if self._phase == "hold":
             if self._until is not None and t >= self._until:
                 if item.command == NAV_DELAY:
                     self.events.append(Reached(item.seq))
+                elif item.command == NAV_LOITER_TIME:
+                    self.events.append(Text(Severity.WARNING, "Finished active loiter"))
                 self._advance(t, frame, pos)
-                return self.update(t, pos, frame) if self.state == MissionState.ACTIVE else None
+                return self.update(t, pos, frame, psi) if self.state == MissionState.ACTIVE else None
             if item.command == NAV_DELAY:
                 return Drift(item.seq)
             return LoiterAt(item.seq, self._nav_point(item, frame, pos), self._loiter_radius(item))
@@ -350,20 +387,50 @@ class Sequencer:
             self._leg = (key, FollowLeg(item.seq, leg))
         return self._leg[1]
 
+    def _turn(self, t: float, pos: Point, frame: LocalFrame, item: MissionItem, psi: float | None) -> Directive | None:
+        """CONDITION_YAW: param1 the heading (deg), param4 1 relative to the boat's with param3 the
+        direction (-1 port, else starboard); met within YAW_TOLERANCE, given up after YAW_TIMEOUT_S."""
+        if psi is None or not math.isfinite(psi):
+            return Drift(item.seq)
+        if self._yaw is None:
+            turn = math.radians(item.param1)
+            self._yaw = wrap_pi(psi + (-turn if item.param3 == -1 else turn)) if item.param4 == 1 else turn
+        timed_out = self._until is not None and t >= self._until
+        if abs(wrap_pi(psi - self._yaw)) <= YAW_TOLERANCE or timed_out:
+            if timed_out:
+                self.events.append(Text(Severity.WARNING, f"Item {item.seq}: heading not reached, going on"))
+            self.events.append(Reached(item.seq))
+            self._yaw = None
+            self.leg_start = pos
+            self._enter(self.current + 1, t)
+            return self.update(t, pos, frame, psi) if self.state == MissionState.ACTIVE else None
+        return TurnTo(item.seq, self._yaw, min(self.speed, self.params["MARV_U_MIN"]))
+
     def leg_reached(self, t: float, pos: Point, frame: LocalFrame) -> None:
-        """The guidance says the current NAV item's point is reached."""
+        """The guidance says the current NAV item's point is reached ("Reached waypoint #N" as ArduPilot says)."""
         if self.state != MissionState.ACTIVE or self._phase != "approach":
             return
         item = self.items[self.current]
         self.events.append(Reached(item.seq))
-        if item.command == NAV_WAYPOINT and item.param1 > 0:
-            self._phase, self._until = "hold", t + item.param1
-        elif item.command == NAV_LOITER_TIME:
-            self._phase, self._until = "hold", t + max(item.param1, 0.0)
+        hold = None
+        if item.command == NAV_WAYPOINT and item.param1 > 0 or item.command == NAV_LOITER_TIME:
+            hold = max(item.param1, 0.0)
+        elif item.command == NAV_LOITER_TURNS:
+            hold = self._turns_time(item)
+        if item.command != NAV_RETURN_TO_LAUNCH:
+            loiter = f". Loiter for {int(hold)} seconds" if hold else ""
+            self.events.append(Text(Severity.INFO, f"Reached waypoint #{item.seq}{loiter}"))
+        if hold is not None:
+            self._phase, self._until = "hold", t + hold
         elif item.command == NAV_LOITER_UNLIM:
             self._phase, self._until = "loiter", None
         else:
             self._advance(t, frame, pos)
+
+    def _turns_time(self, item: MissionItem) -> float:
+        """NAV_LOITER_TURNS: a boat keeps station rather than circling, for as long as param1 turns of
+        the loiter circle (param3, else LOIT_RADIUS) take at WP_SPEED."""
+        return item.param1 * 2 * math.pi * self._loiter_radius(item) / max(self.params["WP_SPEED"], 0.5)
 
 
 def nav_order(items: list[MissionItem], limit: int = 10_000) -> list[int]:

@@ -32,7 +32,7 @@ from marv_autopilot.guidance import Guidance
 from marv_autopilot.guidance.base import GuidanceOutput, Point
 from marv_autopilot.limits import Limiter, clamp
 from marv_autopilot.mission import RALLY_POINT, MissionItem, MissionType, position_problem, validate_mission
-from marv_autopilot.mission_checks import Finding, check_distances, check_for_auto
+from marv_autopilot.mission_checks import Finding, check_distances, check_for_auto, check_skipped
 from marv_autopilot.model import VesselModel
 from marv_autopilot.modes import Idle, ModeNumber, Steer, make_modes
 from marv_autopilot.params import ParamStore
@@ -400,13 +400,14 @@ class Vehicle:
         return ACCEPTED
 
     def mission_findings(self, items: list[MissionItem]) -> list[Finding]:
-        """Legs and distances from home beyond MARV_LEG_WARN / MARV_LEG_MAX in a valid MISSION list."""
+        """Items AUTO will skip, legs and distances from home beyond MARV_LEG_WARN / MARV_LEG_MAX in a
+        valid MISSION list."""
         if len(items) < 2:
             return []
         home = self.home[:2] if self.home is not None else (items[0].lat, items[0].lon)
         if position_problem(*home):
-            return []   # no home to measure from (a placeholder seq 0 and no fix yet)
-        return check_distances(items, home, self._p["MARV_LEG_WARN"], self._p["MARV_LEG_MAX"])
+            return check_skipped(items)   # no home to measure from (a placeholder seq 0 and no fix yet)
+        return check_skipped(items) + check_distances(items, home, self._p["MARV_LEG_WARN"], self._p["MARV_LEG_MAX"])
 
     def goto(self, lat: float, lon: float, speed: float | None = None, t: float | None = None) -> Result:
         t = self._now(t)

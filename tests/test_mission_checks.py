@@ -103,16 +103,28 @@ def test_a_long_leg_between_two_points_near_home_is_found_on_the_leg_sailed():
     assert (finding.seq, finding.refuse) == (2, False) and "the leg from item 1 is 12.1 km" in finding.text
 
 
-def test_every_unsupported_item_is_named_at_once_by_its_seq_and_command_name(tmp_path):
+def test_every_item_the_boat_will_skip_is_named_at_once_by_its_seq_and_command_name_as_a_warning(tmp_path):
     plan = MissionPlan(THESIS.home, list(THESIS.items))
     plan.items[2] = replace(plan.items[2], command=183, frame=m.FRAME_MISSION, x=0, y=0)   # DO_SET_SERVO
     plan.items[4] = replace(plan.items[4], command=21)                                    # NAV_LAND
     path = tmp_path / "qgc.plan"
     path.write_text(format_plan(plan))
+    loaded = load_mission(path)   # stored as ArduPilot stores them
+    assert loaded.items[2].command == 183 and loaded.items[4].command == 21
+    skipped = [f for f in check_plan(loaded, WARN, MAX) if f.code == MissionError.UNSUPPORTED]
+    assert [(f.seq, f.refuse, f.text) for f in skipped] == [
+        (2, False, "2 items skipped in flight: item 2 MAV_CMD_DO_SET_SERVO (183), item 4 MAV_CMD_NAV_LAND (21)")]
+
+
+def test_a_command_common_xml_does_not_define_is_refused_with_every_such_item_named(tmp_path):
+    plan = MissionPlan(THESIS.home, list(THESIS.items))
+    plan.items[2] = replace(plan.items[2], command=31337, frame=m.FRAME_MISSION, x=0, y=0)
+    plan.items[4] = replace(plan.items[4], command=31338)
+    path = tmp_path / "odd.plan"
+    path.write_text(format_plan(plan))
     with pytest.raises(MissionFileError) as exc:
         load_mission(path)
-    assert str(exc.value) == (f"{path}: 2 items not supported: item 2 MAV_CMD_DO_SET_SERVO (183), "
-                              "item 4 MAV_CMD_NAV_LAND (21)")
+    assert str(exc.value) == f"{path}: 2 items not supported: item 2 command 31337, item 4 command 31338"
 
 
 def test_plan_errors_use_the_items_own_seq_only():
@@ -200,15 +212,19 @@ def test_an_upload_beyond_the_warning_is_accepted_with_a_statustext_warning():
     assert [w.text for w in warnings if "MARV_LEG_WARN" in w.text], warnings
 
 
-def test_an_upload_names_every_unsupported_item_in_one_nack():
+def test_an_upload_stores_items_the_boat_cannot_execute_and_names_them_all_in_one_statustext_warning():
     vehicle = stepped_vehicle()
     service = MissionService(vehicle, None, Telemetry(vehicle, vehicle.params))
     items = near_home(THESIS)
     items[2] = replace(items[2], command=183, frame=m.FRAME_MISSION, x=0, y=0)
     items[5] = replace(items[5], command=22)
+    vehicle.drain_events()
     ack, sent = upload(service, items)
-    assert ack.type == MissionError.UNSUPPORTED
-    assert "2 items not supported: item 2 MAV_CMD_DO_SET_SERVO (183), item 5 MAV_CMD_NAV_TAKEOFF (22)" in texts(sent)
+    assert ack.type == MissionError.ACCEPTED
+    assert vehicle.missions[0][1:] == items[1:]
+    warnings = [e.text for e in vehicle.drain_events() if isinstance(e, StatusText) and e.severity == 4]
+    assert [w for w in warnings if "skipped" in w] == [
+        "Mission: 2 items skipped in flight: item 2 MAV_CMD_DO_SET_SERVO (183), item 5 MAV_CMD_NAV_TAKEOFF (22)"]
 
 
 def test_auto_over_mavlink_with_an_empty_mission_is_denied_with_the_reason():

@@ -129,11 +129,11 @@ def test_an_intact_file_holding_an_invalid_mission_falls_back_to_the_last_good_c
 
     store, path = _two_saves(tmp_path)
     doc = json.loads(path.read_text())["data"]
-    doc["items"][1]["command"] = 22  # hand-edited: NAV_TAKEOFF, which a boat refuses
+    doc["items"][1]["command"] = 31337  # hand-edited: a command common.xml does not define
     write_checked(path, doc)  # checksum valid; OCKERO moves to .bak
     store = MissionStore(tmp_path)
     assert store.load(m.MissionType.MISSION) == OCKERO
-    assert "item 1 MAV_CMD_NAV_TAKEOFF (22); using the last good copy" in store.warnings[0]
+    assert "item 1 command 31337; using the last good copy" in store.warnings[0]
 
 
 def test_a_file_of_another_mission_type_is_not_loaded_as_this_one(tmp_path):

@@ -1,14 +1,18 @@
 """Mission execution item by item (marv_autopilot.sequencer), driven without a boat."""
 
+import math
+
 import pytest
 
 from marv_autopilot.geo import LocalFrame
-from marv_autopilot.mission import (CONDITION_DELAY, CONDITION_DISTANCE, DO_JUMP, DO_SET_HOME, FRAME_MISSION,
-                                    NAV_DELAY, NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_RETURN_TO_LAUNCH,
-                                    MissionItem, change_speed, home_item, waypoint)
+from marv_autopilot.mission import (CONDITION_DELAY, CONDITION_DISTANCE, CONDITION_YAW, DO_CHANGE_SPEED, DO_JUMP,
+                                    DO_SET_HOME, FRAME_MISSION, NAV_DELAY, NAV_LOITER_TIME, NAV_LOITER_TURNS,
+                                    NAV_LOITER_UNLIM, NAV_RETURN_TO_LAUNCH, MissionItem, change_speed, home_item,
+                                    waypoint)
 from marv_autopilot.params import ParamStore
 from marv_autopilot.sequencer import (Completed, Drift, FollowLeg, LoiterAt, MissionState, Reached, Sequencer,
-                                      SetHome, Text)
+                                      SetHome, Text, TurnTo)
+from marv_autopilot.types import Severity
 
 FRAME = LocalFrame(57.7, 11.65)
 
@@ -18,13 +22,13 @@ def wp(seq, n, e, radius=0.0, hold=0.0):
     return waypoint(seq, lat, lon, radius=radius, hold_s=hold)
 
 
-def item(seq, command, p1=0.0, p2=0.0, p3=0.0, n=None, e=None):
+def item(seq, command, p1=0.0, p2=0.0, p3=0.0, p4=0.0, n=None, e=None):
     x = y = 0
     frame = FRAME_MISSION
     if n is not None:
         lat, lon = FRAME.to_geodetic(n, e)
         x, y, frame = round(lat * 1e7), round(lon * 1e7), 6
-    return MissionItem(seq, command, frame, param1=p1, param2=p2, param3=p3, x=x, y=y)
+    return MissionItem(seq, command, frame, param1=p1, param2=p2, param3=p3, param4=p4, x=x, y=y)
 
 
 def mission(*rest):
@@ -64,7 +68,7 @@ def test_waypoint_without_radius_uses_wp_radius_and_reaching_moves_to_the_next_l
     s = started(mission(lambda q: wp(q, 100, 0), lambda q: wp(q, 100, 100)))
     assert s.update(0.0, (0, 0), FRAME).leg.radius == ParamStore()["WP_RADIUS"]
     s.leg_reached(10.0, (99.0, 0.0), FRAME)
-    assert s.drain() == [Reached(1)]
+    assert s.drain() == [Reached(1), Text(Severity.INFO, "Reached waypoint #1")]   # ArduPilot Rover's words
     d = s.update(10.0, (99.0, 0.0), FRAME)
     assert d.seq == 2 and d.leg.start == pytest.approx((100.0, 0.0), abs=0.01) and d.leg.next is None
 
@@ -164,10 +168,64 @@ def test_do_set_home_is_handed_to_the_vehicle():
     assert not events[1].use_current and (events[1].lat, events[1].lon) == pytest.approx(FRAME.to_geodetic(10, 10), abs=1e-6)
 
 
-def test_unsupported_items_are_skipped_with_a_statustext():
-    s = started(mission(lambda q: MissionItem(q, 183, FRAME_MISSION), lambda q: wp(q, 100, 0)))
-    assert s.update(0.0, (0, 0), FRAME).seq == 2
-    assert any(isinstance(e, Text) and "unsupported" in e.text for e in s.drain())
+def test_items_the_boat_cannot_execute_are_skipped_with_a_statustext_naming_them_and_reported_reached():
+    s = started(mission(lambda q: MissionItem(q, 183, FRAME_MISSION), lambda q: MissionItem(q, 203, FRAME_MISSION),
+                        lambda q: wp(q, 100, 0)))
+    assert s.update(0.0, (0, 0), FRAME).seq == 3
+    assert s.drain() == [Text(Severity.WARNING, "Skipping item 1: MAV_CMD_DO_SET_SERVO"), Reached(1),
+                         Text(Severity.WARNING, "Skipping item 2: MAV_CMD_DO_DIGICAM_CONTROL"), Reached(2)]
+
+
+def test_do_change_speed_in_all_its_forms():
+    def speed_after(p2: float, p3: float = -1.0, p1: float = 1.0) -> float:
+        s = started(mission(lambda q: change_speed(q, 7.0), lambda q: item(q, DO_CHANGE_SPEED, p1=p1, p2=p2, p3=p3),
+                            lambda q: wp(q, 100, 0)))
+        return s.update(0.0, (0, 0), FRAME).leg.speed
+    assert speed_after(4.0) == 4.0                               # a ground speed
+    assert speed_after(4.0, p1=0.0) == 4.0                       # an airspeed: through the water all the same
+    assert speed_after(-1.0) == 7.0 and speed_after(0.0) == 7.0  # no change
+    assert speed_after(-2.0) == ParamStore()["WP_SPEED"]         # back to the default
+    assert speed_after(-1.0, p3=40.0) == 7.0                     # a throttle: the boat holds a speed
+    assert speed_after(4.0, p1=2.0) == 7.0                       # a climb speed: skipped
+
+
+def test_condition_yaw_turns_the_boat_to_the_heading_then_goes_on():
+    s = started(mission(lambda q: wp(q, 100, 0), lambda q: item(q, CONDITION_YAW, p1=90.0),
+                        lambda q: wp(q, 100, 100)))
+    s.leg_reached(10.0, (100.0, 0.0), FRAME)
+    s.drain()
+    d = s.update(10.0, (100.0, 0.0), FRAME, psi=0.0)
+    assert isinstance(d, TurnTo) and d.seq == 2 and d.heading == pytest.approx(math.pi / 2) and d.speed > 0
+    assert s.current == 2
+    d = s.update(20.0, (105.0, 5.0), FRAME, psi=math.radians(85.0))
+    assert isinstance(d, FollowLeg) and d.seq == 3 and d.leg.start == (105.0, 5.0)
+    assert Reached(2) in s.drain()
+
+
+def test_condition_yaw_relative_to_port_is_worked_out_from_the_heading_where_it_starts():
+    s = started(mission(lambda q: item(q, CONDITION_YAW, p1=30.0, p3=-1.0, p4=1.0), lambda q: wp(q, 100, 0)))
+    assert s.update(0.0, (0, 0), FRAME, psi=math.radians(100.0)).heading == pytest.approx(math.radians(70.0))
+    assert s.update(1.0, (0, 0), FRAME, psi=math.radians(90.0)).heading == pytest.approx(math.radians(70.0))
+
+
+def test_loiter_turns_keeps_station_for_the_time_its_turns_take():
+    s = started(mission(lambda q: item(q, NAV_LOITER_TURNS, n=100, e=0, p1=2.0, p3=10.0), lambda q: wp(q, 0, 0)))
+    assert isinstance(s.update(0.0, (0, 0), FRAME), FollowLeg)
+    s.leg_reached(20.0, (100.0, 0.0), FRAME)
+    duration = 2 * 2 * math.pi * 10.0 / ParamStore()["WP_SPEED"]
+    assert Text(Severity.INFO, f"Reached waypoint #1. Loiter for {int(duration)} seconds") in s.drain()
+    d = s.update(20.0 + duration - 1, (101.0, 0.0), FRAME)
+    assert isinstance(d, LoiterAt) and d.radius == 10.0
+    assert s.update(20.0 + duration + 0.1, (101.0, 0.0), FRAME).seq == 2
+
+
+def test_conditions_are_reported_reached_when_met():
+    s = started(mission(lambda q: item(q, CONDITION_DELAY, p1=5.0), lambda q: change_speed(q, 3.0),
+                        lambda q: wp(q, 100, 0)))
+    s.update(0.0, (0, 0), FRAME)
+    s.drain()
+    s.update(6.0, (10, 0), FRAME)
+    assert s.drain() == [Reached(1), Reached(2)]
 
 
 def test_pause_and_resume_continue_the_same_item_on_the_same_leg():

@@ -260,7 +260,7 @@ def test_operator_takeover_mid_mission_is_manual_at_once_and_the_mission_resumes
     assert h.vehicle.request_mode(AUTO).ok
     h.arm()
     assert h.run(200.0, until=lambda h: h.out.mission_state == 5)
-    assert h.reached() == [2, 4, 6, 8]
+    assert h.reached() == [1, 2, 3, 4, 5, 6, 7, 8]   # DO items too, as ArduPilot reports them
 
 
 def test_a_unit_error_while_armed_cuts_throttle_and_holds():
@@ -321,7 +321,7 @@ def test_ocu_start_scenario_arms_and_starts_the_loaded_mission():
     assert h.out.mode == AUTO and h.out.want_control and h.out.scenario_state == ScenarioState.WAITING
     h.operator_auto = True
     assert h.run(150.0, until=lambda h: h.out.mission_state == 5)
-    assert h.reached() == [2, 4, 6, 8] and h.out.mode == HOLD
+    assert h.reached() == [1, 2, 3, 4, 5, 6, 7, 8]   # DO items too, as ArduPilot reports them and h.out.mode == HOLD
     assert h.out.scenario_state == ScenarioState.FINISHED
 
 
@@ -350,7 +350,7 @@ def test_every_guidance_law_sails_the_square_and_holds_at_the_end(law):
     h.vehicle.request_mode(AUTO)
     h.arm()
     assert h.run(200.0, until=lambda h: h.out.mission_state == 5)
-    assert h.reached() == [2, 4, 6, 8]
+    assert h.reached() == [1, 2, 3, 4, 5, 6, 7, 8]   # DO items too, as ArduPilot reports them
     assert h.out.mode == HOLD and "Mission complete: HOLD" in h.texts()
     assert math.hypot(*h.pos) < 25.0
 
@@ -366,7 +366,7 @@ def test_guidance_law_can_be_changed_mid_mission():
     h.run(30.0)
     h.params.set("MARV_GUIDANCE", 2, persist=False)
     assert h.run(200.0, until=lambda h: h.out.mission_state == 5)
-    assert h.reached() == [2, 4, 6, 8]
+    assert h.reached() == [1, 2, 3, 4, 5, 6, 7, 8]   # DO items too, as ArduPilot reports them
 
 
 @pytest.mark.slow
@@ -402,7 +402,7 @@ def test_start_mission_from_an_item_switches_to_auto_there():
     assert h.vehicle.start_mission(first=5).ok
     assert h.vehicle.mode == AUTO
     assert h.run(200.0, until=lambda h: h.out.mission_state == 5)
-    assert h.reached() == [6, 8]
+    assert h.reached() == [5, 6, 7, 8]
 
 
 def test_set_mission_current_refuses_items_outside_the_mission():

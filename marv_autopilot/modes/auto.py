@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from marv_autopilot.modes.base import IDLE, Demand, LoiterBehaviour, Mode, ModeNumber, Steer
-from marv_autopilot.sequencer import FollowLeg, LoiterAt, MissionState
+from marv_autopilot.sequencer import FollowLeg, LoiterAt, MissionState, TurnTo
 
 if TYPE_CHECKING:
     from marv_autopilot.vehicle import Vehicle
@@ -40,7 +40,7 @@ class Auto(Mode):
             return IDLE
         if seq.state in _WAITING:
             seq.start(t, v.position, v.frame)
-        directive = seq.update(t, v.position, v.frame)
+        directive = seq.update(t, v.position, v.frame, v.nav.psi)
         if isinstance(directive, FollowLeg):
             self.behaviour.reset()
             out = v.guidance.update(t, v.position, v.nav.psi, directive.leg)
@@ -51,4 +51,7 @@ class Auto(Mode):
             return Steer(out.speed_ref, out.heading_ref, out)
         if isinstance(directive, LoiterAt):
             return self.behaviour.update(v, t, directive.center, directive.radius, v.params["LOIT_SPEED"])
+        if isinstance(directive, TurnTo):
+            self.behaviour.reset()
+            return Steer(directive.speed, directive.heading)
         return IDLE   # Drift (NAV_DELAY), or the mission has just ended
