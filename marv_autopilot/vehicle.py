@@ -27,12 +27,13 @@ from marv_autopilot import arming
 from marv_autopilot.control import Autopilot
 from marv_autopilot.failsafe import Action, Decision, FailsafeManager, Inputs
 from marv_autopilot.fence import Fence, FenceError
-from marv_autopilot.geo import LocalFrame, wrap_pi
+from marv_autopilot.geo import LocalFrame, distance, wrap_pi
+from marv_autopilot.geo import bearing as geo_bearing
 from marv_autopilot.guidance import Guidance
 from marv_autopilot.guidance.base import GuidanceOutput, Point
 from marv_autopilot.limits import Limiter, clamp
 from marv_autopilot.mission import RALLY_POINT, MissionItem, MissionType, position_problem, validate_mission
-from marv_autopilot.mission_checks import Finding, check_distances, check_for_auto, check_skipped
+from marv_autopilot.mission_checks import Finding, check_distances, check_for_auto, check_skipped, great_circle_m
 from marv_autopilot.model import VesselModel
 from marv_autopilot.modes import Idle, ModeNumber, Steer, make_modes
 from marv_autopilot.params import ParamStore
@@ -42,6 +43,7 @@ from marv_autopilot.types import (WP_NAV_SCENARIO, ZERO_COMMAND, ActuatorCommand
 
 
 ARM_WAIT_S = 30.0            # the ACU's handler gave up waiting for 12 V Auto after 30 s
+HOME_MAX_M = 50_000.0        # a home farther from the boat is a typo, as ArduPilot's 50 km from the EKF origin
 CONTROL_UNITS = arming.CONTROL_UNITS
 
 
@@ -196,12 +198,18 @@ class Vehicle:
 
     @property
     def nav_status(self) -> NavStatus:
-        """NAV_CONTROLLER_OUTPUT's numbers from the last tick that steered (built when asked: 1 Hz)."""
+        """NAV_CONTROLLER_OUTPUT's numbers (built when asked: 1 Hz): the heading and cross-track of the
+        last tick that steered, the distance and bearing to the guidance's target from where the boat
+        is now (a loitering boat drifts with no guidance running, and the last output's would be stale)."""
         g = self._steered
         if g is None:
             return NavStatus()
-        return NavStatus(nav_bearing=math.degrees(g.heading_ref), target_bearing=math.degrees(g.target_bearing),
-                         wp_dist=g.wp_dist, xtrack=g.xtrack)
+        target = self.guidance.target
+        wp_dist, target_bearing = g.wp_dist, g.target_bearing
+        if target is not None and self.position_ok:
+            wp_dist, target_bearing = distance(self.position, target), geo_bearing(self.position, target)
+        return NavStatus(nav_bearing=math.degrees(g.heading_ref), target_bearing=math.degrees(target_bearing),
+                         wp_dist=wp_dist, xtrack=g.xtrack)
 
     @property
     def mission_seq(self) -> int:
@@ -444,6 +452,8 @@ class Vehicle:
             lat, lon = self.nav.lat, self.nav.lon
         if not _valid_position(lat, lon) or not math.isfinite(alt):
             return Result("DENIED", f"invalid home {lat}, {lon}")
+        if self.position_ok and great_circle_m((lat, lon), (self.nav.lat, self.nav.lon)) > HOME_MAX_M:
+            return Result("DENIED", f"home {lat:.7g}, {lon:.7g} is more than {HOME_MAX_M / 1000:g} km from the boat")
         self._apply_home(lat, lon, alt)
         return ACCEPTED
 

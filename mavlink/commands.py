@@ -20,6 +20,7 @@ from marv_autopilot.interfaces import MavlinkVehicle
 from marv_autopilot.mission import GLOBAL_FRAMES, position_problem
 from marv_autopilot.modes import ModeNumber
 from marv_autopilot.params import ParamStore
+from marv_autopilot.vehicle import Result
 from mavlink import heartbeat as hb
 from mavlink.core import Out, Sender, reply, statustext
 from mavlink.dialect import MAV_RESULT_CODES, mav
@@ -228,11 +229,12 @@ class CommandService:
     def _set_home(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
         if cmd.p[0] == 1:
             result = self.vehicle.set_home(0.0, 0.0, use_current=True)
+        elif cmd.frame is not None and cmd.frame not in GLOBAL_FRAMES:   # x=5, y=5 in LOCAL_NED is not 5° N 5° E
+            result = Result("DENIED", f"frame {cmd.frame} is not a global frame")
         else:
             alt = cmd.alt if _finite(cmd.alt) else 0.0
-            if position_problem(cmd.lat, cmd.lon):
-                return [command_ack(cmd.command, DENIED, sender)]
-            result = self.vehicle.set_home(cmd.lat, cmd.lon, alt)
+            problem = position_problem(cmd.lat, cmd.lon)
+            result = Result("DENIED", problem[1]) if problem else self.vehicle.set_home(cmd.lat, cmd.lon, alt)
         out = self._result(cmd, result, sender, "Set home: ")
         home = self.telemetry.home_position(self.telemetry.now)
         if result.code == "ACCEPTED" and home is not None:

@@ -180,6 +180,18 @@ def test_set_home_here_or_at_a_point_emits_home_position():
     assert run(service, long(179, 0, 0, 0, 0, 95.0, 11.9), t=0.2)[0] == DENIED
 
 
+def test_set_home_in_a_local_frame_or_far_from_the_boat_is_denied_and_home_stays():
+    service = make()
+    home = service.vehicle.home
+    result, extra = run(service, cint(179, 5e-7, 5e-7, frame=1))   # LOCAL_NED x=5, y=5: not 5° N 5° E
+    assert result == DENIED and service.vehicle.home == home
+    assert "frame 1 is not a global frame" in "".join(m.text for m in extra if m.get_type() == "STATUSTEXT")
+    result, extra = run(service, cint(179, 58.5, 11.8333, frame=0), t=0.1)   # 93 km north of the boat
+    assert result == DENIED and service.vehicle.home == home
+    assert "more than 50 km from the boat" in "".join(m.text for m in extra if m.get_type() == "STATUSTEXT")
+    assert run(service, cint(179, 57.7, 11.85, frame=6), t=0.2)[0] == ACCEPTED   # 4 km away: plausible
+
+
 def test_get_home_position_answers_home_or_fails_without_one():
     result, extra = run(make(), long(410))
     assert result == ACCEPTED and extra[0].get_type() == "HOME_POSITION"

@@ -506,3 +506,16 @@ def test_mode_changes_are_reported_as_events():
     h = ready()
     h.vehicle.request_mode(HOLD)
     assert ModeChanged(HOLD) in h.vehicle.drain_events()
+
+
+def test_nav_controller_distance_is_measured_from_where_the_boat_is_now_not_the_last_steering_tick():
+    h = ready()
+    h.arm()
+    target = (100.0, 0.0)
+    assert h.vehicle.goto(*FRAME.to_geodetic(*target), t=h.t).ok
+    assert h.run(120.0, until=lambda h: h.vehicle.modes[GUIDED].arrived)
+    h.run(20.0)   # coasting inside LOIT_RADIUS: no guidance runs
+    last_steered = h.vehicle._steered.wp_dist
+    now = math.dist(h.vehicle.position, target)
+    assert abs(now - last_steered) > 2.0   # the boat has moved on since the guidance last ran
+    assert h.vehicle.nav_status.wp_dist == pytest.approx(now, abs=0.01)

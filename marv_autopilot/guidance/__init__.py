@@ -34,6 +34,7 @@ class Guidance:
         self._crab_t: float | None = None
         self._p = params.view(SETTINGS_PARAMS)
         self._settings: tuple[int, tuple] | None = None   # (view version, what _read_settings gave)
+        self.target: Point | None = None   # the last leg's end: NAV_CONTROLLER_OUTPUT measures to it live
 
     def _read_settings(self) -> tuple:
         """(law, adaptation, lookahead, ILOS gain, turn rate rad/s, heading lag), worked out again
@@ -69,6 +70,7 @@ class Guidance:
 
     def update(self, t: float, p: Point, psi: float, leg: Leg) -> GuidanceOutput:
         kind, a, lookahead, ki, turn_rate, lag = self._read_settings()
+        self.target = leg.end
         if kind != self.active:
             self.laws[kind].reset()
             self.active = kind

@@ -96,6 +96,7 @@ class LoiterBehaviour:
 
     def update(self, v: "Vehicle", t: float, center: Point, radius: float, speed: float) -> Demand:
         pos = v.position
+        v.guidance.target = center   # what NAV_CONTROLLER_OUTPUT measures to, drifting or not
         d = distance(pos, center)
         if not self.approaching and d > radius:
             self.approaching, self._start = True, pos
