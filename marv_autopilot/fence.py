@@ -124,3 +124,19 @@ class Fence:
                 raise FenceError(f"fence item {item.seq}: command {item.command} is not a fence item")
             i += 1
         return cls(tuple(zones), return_point)
+
+
+@dataclass(slots=True)
+class FenceMonitor:
+    """Breaches as FENCE_STATUS reports them: whether the boat is outside now, how many times it went
+    out, and when it last did (the vehicle's clock). Fed every tick, so a short breach is counted too."""
+
+    breached: bool = False
+    count: int = 0
+    last_breach_t: float | None = None
+
+    def update(self, t: float, breach: str | None) -> None:
+        if breach is not None and not self.breached:
+            self.count += 1
+            self.last_breach_t = t
+        self.breached = breach is not None

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Mapping, Protocol, runtime_checkable
 from marv_autopilot.types import ActuatorCommand, DbwStatus, NavState
 
 if TYPE_CHECKING:
+    from marv_autopilot.fence import FenceMonitor
     from marv_autopilot.mission import MissionItem
     from marv_autopilot.modes import Mode, ModeNumber
     from marv_autopilot.vehicle import Event, NavStatus, Result, VehicleOutput
@@ -43,6 +44,7 @@ class MavlinkVehicle(Protocol):
     nav: NavState | None
     dbw: DbwStatus
     last_output: VehicleOutput | None
+    fence_status: FenceMonitor
 
     @property
     def armed(self) -> bool: ...

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from marv_autopilot import arming
 from marv_autopilot.control import Autopilot
 from marv_autopilot.failsafe import Action, Decision, FailsafeManager, Inputs
-from marv_autopilot.fence import Fence, FenceError
+from marv_autopilot.fence import Fence, FenceError, FenceMonitor
 from marv_autopilot.geo import LocalFrame, distance, wrap_pi
 from marv_autopilot.geo import bearing as geo_bearing
 from marv_autopilot.guidance import Guidance
@@ -164,6 +164,7 @@ class Vehicle:
         self._steered: GuidanceOutput | None = None   # the last guidance output, for nav_status
         self.failsafe = FailsafeManager(self._p)
         self.fence = Fence()
+        self.fence_status = FenceMonitor()
         self.guided_target_fresh = False
         self._events: list[Event] = []
         self._want_control = False
@@ -564,11 +565,13 @@ class Vehicle:
     def _failsafes(self, t: float, position_ok: bool) -> Decision:
         """Ask the failsafe manager and apply its action (it never acts once the operator has taken over)."""
         controlling = self._armed or self._want_control
+        breach = self.fence_breach()
+        self.fence_status.update(t, breach)
         decision = self.failsafe.update(t, Inputs(
             controlling=controlling, position_ok=position_ok,
             needs_position=self.mode != ModeNumber.INITIALISING and self.modes[self.mode].requires_position,
             in_auto=self.mode == ModeNumber.AUTO, dbw_problems=self._dbw_problems(self.dbw),
-            fence_breach=self.fence_breach()))
+            fence_breach=breach))
         for severity, text in decision.texts:
             self._text(severity, text)
         if decision.action == Action.NONE:

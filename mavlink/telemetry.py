@@ -36,11 +36,13 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
     M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 1.0,
     M.MAVLINK_MSG_ID_CURRENT_MODE: 0.5,
+    M.MAVLINK_MSG_ID_FENCE_STATUS: 1.0,   # only while a fence exists
 }
 # ArduPilot Rover stream groups (MAV_DATA_STREAM id -> messages) that this vehicle has
 STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     M.MAV_DATA_STREAM_EXTENDED_STATUS: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_MISSION_CURRENT,
-                                        M.MAVLINK_MSG_ID_GPS_RAW_INT, M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT),
+                                        M.MAVLINK_MSG_ID_GPS_RAW_INT, M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT,
+                                        M.MAVLINK_MSG_ID_FENCE_STATUS),
     M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,),
     M.MAV_DATA_STREAM_RC_CHANNELS: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
     M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE,),
@@ -57,6 +59,7 @@ AHRS = M.MAV_SYS_STATUS_AHRS
 MOTORS = M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
 RC = M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
 PREARM = M.MAV_SYS_STATUS_PREARM_CHECK
+GEOFENCE = M.MAV_SYS_STATUS_GEOFENCE
 GYRO_ACCEL_MAG = M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
 
 POS_SIGMA_OK_M = 5.0          # position sigma that EKF_STATUS_REPORT calls a test ratio of 1
@@ -100,6 +103,7 @@ class Telemetry:
             M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self.servo_output_raw,
             M.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
             M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: self.ekf_status_report,
+            M.MAVLINK_MSG_ID_FENCE_STATUS: self.fence_status,
             M.MAVLINK_MSG_ID_CURRENT_MODE: lambda t: hb.current_mode(int(self.vehicle.mode)),
             # only when asked for (QGC does): a boat has no VTOL or landed state
             M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: lambda t: M.MAVLink_extended_sys_state_message(
@@ -186,12 +190,24 @@ class Telemetry:
         values = (nav.lat, nav.lon, nav.psi, nav.u, nav.r, nav.vel_n, nav.vel_e, nav.pos_sigma_m, nav.heading_sigma_rad)
         return nav if all(math.isfinite(x) for x in values) else None
 
+    def _fence_present(self) -> bool:
+        return bool(self.vehicle.missions.get(1))
+
     def sensors(self) -> tuple[int, int, int]:
-        """SYS_STATUS present/enabled/health from the INS (or EKF), DbW units and pre-arm checks."""
+        """SYS_STATUS present/enabled/health from the INS (or EKF), DbW units, pre-arm checks and the fence.
+
+        The geofence is present while a fence is loaded, enabled with FENCE_ENABLE, and healthy unless
+        the boat is outside it now, as ArduPilot sets the bits: a ground station reads an unhealthy
+        fence as a breach (MAVProxy says "fence breach"), so health is never left unset without one.
+        """
         nav, dbw = self._nav(), self.vehicle.dbw
         present = GPS | AHRS | GYRO_ACCEL_MAG | MOTORS | RC | PREARM
         enabled = present
-        health = 0
+        health = 0 if self.vehicle.fence_status.breached else GEOFENCE
+        if self._fence_present():
+            present |= GEOFENCE
+            if self.params.get_int("FENCE_ENABLE"):
+                enabled |= GEOFENCE
         if nav is not None and nav.trusted:
             health |= GPS | AHRS | GYRO_ACCEL_MAG
         units = dbw.units if dbw is not None else {}
@@ -266,6 +282,17 @@ class Telemetry:
         """The DbW has no battery monitor: every field says "unknown" rather than a made-up value."""
         return M.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_UNKNOWN,
                                                 32767, [UNKNOWN_U16] * 10, -1, -1, -1, -1)
+
+    def fence_status(self, t: float) -> Any | None:
+        """FENCE_STATUS while a fence is loaded: breached now, breaches so far, and the last one's time.
+        The boat answers a breach with FENCE_ACTION (RTL or HOLD), not by limiting its speed."""
+        if not self._fence_present():
+            return None
+        fs = self.vehicle.fence_status
+        last_ms = self._boot_ms(fs.last_breach_t) if fs.last_breach_t is not None else 0
+        return M.MAVLink_fence_status_message(int(fs.breached), min(fs.count, UNKNOWN_U16),
+                                              M.FENCE_BREACH_BOUNDARY if fs.breached else M.FENCE_BREACH_NONE,
+                                              last_ms, M.FENCE_MITIGATE_NONE)
 
     def mission_current(self, t: float) -> Any:
         v = self.vehicle

@@ -8,13 +8,13 @@ from dataclasses import replace
 
 import pytest
 
-from marv_autopilot.mission import home_item, waypoint
+from marv_autopilot.mission import FENCE_CIRCLE_INCLUSION, MissionItem, home_item, waypoint
 from marv_autopilot.modes import ModeNumber
 from marv_autopilot.types import ActuatorCommand, DbwStatus, NavState, UnitState
 from mavlink import heartbeat as hb
 from mavlink.core import statustext
 from mavlink.dialect import mav
-from mavlink.telemetry import AHRS, GPS, MOTORS, PREARM, RC, Telemetry
+from mavlink.telemetry import AHRS, GEOFENCE, GPS, MOTORS, PREARM, RC, Telemetry
 from tests.support.mavlink_harness import HOME, healthy_dbw, stepped_vehicle
 
 pytestmark = pytest.mark.timeout(10)
@@ -163,3 +163,42 @@ def test_a_non_finite_navigation_state_is_reported_as_no_navigation_not_a_crash(
     kinds = {out.msg.get_type() for out in telemetry.tick(1.0)}
     assert "GLOBAL_POSITION_INT" not in kinds and "ATTITUDE" not in kinds
     assert telemetry.gps_raw_int(1.0).fix_type == F.GPS_FIX_TYPE_NO_FIX
+
+
+def _circle_fence(lat: float, lon: float, radius: float) -> list:
+    return [MissionItem(0, FENCE_CIRCLE_INCLUSION, 5, param1=radius, x=round(lat * 1e7), y=round(lon * 1e7),
+                        mission_type=1)]
+
+
+def test_no_fence_means_no_fence_status_and_a_healthy_geofence_bit_so_no_station_reports_a_breach():
+    vehicle = stepped_vehicle()
+    telemetry = Telemetry(vehicle, vehicle.params)
+    present, enabled, health = telemetry.sensors()
+    assert not present & GEOFENCE and not enabled & GEOFENCE and health & GEOFENCE
+    assert telemetry.fence_status(0.0) is None
+
+
+def test_fence_status_and_geofence_bits_follow_the_fence_and_its_breaches():
+    vehicle = stepped_vehicle()
+    telemetry = Telemetry(vehicle, vehicle.params)
+    assert vehicle.set_mission(1, _circle_fence(*HOME, 200.0)).ok
+    present, enabled, health = telemetry.sensors()
+    assert present & GEOFENCE and not enabled & GEOFENCE and health & GEOFENCE   # loaded, FENCE_ENABLE 0
+    vehicle.params.set("FENCE_ENABLE", 1)
+    vehicle.step(1.0, vehicle.nav._replace(t=1.0), healthy_dbw(False))
+    present, enabled, health = telemetry.sensors()
+    assert enabled & GEOFENCE and health & GEOFENCE
+    status = telemetry.fence_status(1.0)
+    assert (status.breach_status, status.breach_count, status.breach_type, status.breach_time) == (0, 0, 0, 0)
+    outside = vehicle.nav._replace(t=2.0, lat=HOME[0] + 0.003)   # 330 m north
+    vehicle.step(2.0, outside, healthy_dbw(False))
+    vehicle.step(2.5, outside._replace(t=2.5), healthy_dbw(False))
+    _p, _e, health = telemetry.sensors()
+    assert not health & GEOFENCE
+    status = telemetry.fence_status(2.5)
+    assert (status.breach_status, status.breach_count, status.breach_type, status.breach_time) == (
+        1, 1, F.FENCE_BREACH_BOUNDARY, 2000)
+    vehicle.step(3.0, vehicle.nav._replace(t=3.0, lat=HOME[0]), healthy_dbw(False))
+    status = telemetry.fence_status(3.0)
+    assert (status.breach_status, status.breach_count, status.breach_time) == (0, 1, 2000)
+    assert telemetry.sensors()[2] & GEOFENCE
