@@ -22,8 +22,8 @@ from marv_autopilot.interfaces import BridgeOutput
 from marv_autopilot.limits import clamp
 from marv_autopilot.params import ParamStore
 from marv_autopilot.sequencer import MissionState
-from marv_autopilot.types import (WP_NAV_SCENARIO, ActuatorCommand, CommandSource, DbwStatus, ScenarioState,
-                                  UnitState)
+from marv_autopilot.types import (WP_NAV_SCENARIO, ActuatorCommand, CommandSource, DbwStatus, PduPower,
+                                  ScenarioState, UnitState)
 
 HEARTBEAT_PERIOD = 0.1
 STATE_PERIOD = 0.1
@@ -35,6 +35,7 @@ DATA_PERIOD = 0.5
 DATA2_HEADER = "WP DIST"  # WP_NAV's data 2: distance to the waypoint, m
 NOTIFY_MIN_INTERVAL = 1.0
 BUZZER_MIN_INTERVAL = 1.0
+PDU_POWER_STALE_S = 1.0    # ten log1PDU periods without one: the PDU measurement is gone
 NCU_CONFIG_PARAMS = ("MARV_NCU_CURR", "MARV_NCU_STEPS", "MARV_NCU_ACCEL")
 VALID_HVP = frozenset({0, 1, 10, 11, 100, 101, 110, 111})
 # 833/865 go out with every INS solution (50 Hz) and carry a handful of values: encoded once
@@ -123,7 +124,7 @@ class AcuBridge:
             codec.START_SCENARIO: self._on_start, codec.RESET_SCENARIO: self._on_reset,
             codec.LOG_DATA: self._on_log_data, codec.POWER_ACU: self._on_power_acu,
             codec.POWER_PDU: self._on_power_pdu, codec.RADAR_CONTROL: self._on_radar,
-            codec.LOG1_NCU: self._on_log1ncu, codec.LOG1_PDU: self._on_log, codec.LOG1_TCU: self._on_log,
+            codec.LOG1_NCU: self._on_log1ncu, codec.LOG1_PDU: self._on_log1pdu, codec.LOG1_TCU: self._on_log,
             codec.LOG2_TCU: self._on_log,
         }
         for frame_id in codec.HEARTBEAT_UNIT:
@@ -156,6 +157,9 @@ class AcuBridge:
             self._handle(t, msg)
         if t >= self._nc_check:
             self._nc_check = self._expire(t)
+        power = self.status.pdu_power
+        if power is not None and t - power.t > PDU_POWER_STALE_S:
+            self.status.pdu_power = None   # no more log1PDU: the measurement is absent, not the last one
 
     def _recv_failed(self) -> None:
         self._counts["recv_error"] += 1
@@ -230,6 +234,13 @@ class AcuBridge:
 
     def _on_log1ncu(self, t: float, frame_id: int, data: bytes) -> None:
         self.status.steering_measured_deg, self.steering_ref_deg = codec.decode_log1ncu(data)
+
+    def _on_log1pdu(self, t: float, frame_id: int, data: bytes) -> None:
+        self._on_log(t, frame_id, data)
+        v = codec.decode(frame_id, data)
+        self.status.pdu_power = PduPower(t, v["log1PDU_AcuCurrent"], v["log1PDU_DbIntCurrent"],
+                                         v["log1PDU_DbExtCurrent"], v["log1PDU_DbIntAutoCurrent"],
+                                         v["log1PDU_DbExtAutoCurrent"], v["log1PDU_IntTemp"])
 
     def _on_log(self, t: float, frame_id: int, data: bytes) -> None:
         self._raw_logs[frame_id] = data   # decoded when asked for: they come at up to 30 Hz each

@@ -119,6 +119,24 @@ class ScenarioState(enum.IntEnum):
         return cls.EXECUTING if armed else cls.WAITING
 
 
+@dataclass(frozen=True, slots=True)
+class PduPower:
+    """What the PDU measures (log1PDU): the current of each 12 V branch it feeds, and its own temperature.
+    It measures no voltage. ``t`` is when the frame came (the bridge's clock)."""
+
+    t: float
+    acu_ma: float
+    db_int_ma: float
+    db_ext_ma: float
+    db_int_auto_ma: float
+    db_ext_auto_ma: float
+    temperature_c: float
+
+    @property
+    def total_ma(self) -> float:
+        return self.acu_ma + self.db_int_ma + self.db_ext_ma + self.db_int_auto_ma + self.db_ext_auto_ma
+
+
 @dataclass(slots=True)
 class DbwStatus:
     """What the CAN bridge knows about the drive-by-wire system at one instant."""
@@ -130,5 +148,6 @@ class DbwStatus:
     sources: dict[str, CommandSource] = field(default_factory=dict)
     bus_ok: bool = True
     steering_measured_deg: float | None = None
+    pdu_power: PduPower | None = None   # the last log1PDU while they keep coming (the boat's PDU sends none)
     start_requested: int | None = None  # OCU startScenario id, consumed by the vehicle
     reset_requested: bool = False

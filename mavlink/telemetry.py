@@ -52,6 +52,7 @@ STREAM_GROUPS: dict[int, tuple[int, ...]] = {
 }
 MAX_RATE_HZ = 10.0   # what a 57.6 kbit/s radio carries for one message beside the rest
 UNKNOWN_U16 = 65535
+INT16_UNKNOWN = 32767   # BATTERY_STATUS temperature "unknown"
 
 # SYS_STATUS sensor bits
 GPS = M.MAV_SYS_STATUS_SENSOR_GPS
@@ -223,7 +224,7 @@ class Telemetry:
         present, enabled, health = self.sensors()
         received, bad = self.link_stats()
         drop = int(min(10000, 10000 * bad / max(1, received + bad)))
-        return M.MAVLink_sys_status_message(present, enabled, health, 0, UNKNOWN_U16, -1, -1,
+        return M.MAVLink_sys_status_message(present, enabled, health, 0, UNKNOWN_U16, self._power()[0], -1,
                                             drop, min(bad, UNKNOWN_U16), 0, 0, 0, 0)
 
     def global_position_int(self, t: float) -> Any | None:
@@ -278,10 +279,21 @@ class Telemetry:
         return M.MAVLink_home_position_message(int(round(lat * 1e7)), int(round(lon * 1e7)), int(alt * 1000),
                                                0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
 
+    def _power(self) -> tuple[int, int]:
+        """(current cA, temperature cdegC) from the PDU's log1PDU, each -1 / INT16_MAX when it sends none."""
+        dbw = self.vehicle.dbw
+        power = dbw.pdu_power if dbw is not None else None
+        if power is None:
+            return -1, INT16_UNKNOWN
+        return int(min(32767, round(power.total_ma / 10))), int(max(-32768, min(32766, round(power.temperature_c * 100))))
+
     def battery_status(self, t: float) -> Any:
-        """The DbW has no battery monitor: every field says "unknown" rather than a made-up value."""
-        return M.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_UNKNOWN,
-                                                32767, [UNKNOWN_U16] * 10, -1, -1, -1, -1)
+        """The 12 V supply of the ACU and DbW as the PDU measures it: the current of its branches summed
+        and its own temperature. It measures no voltage and nothing counts charge, so those say "unknown"
+        (and everything does while no log1PDU comes: the boat's PDU keeps its CAN silent)."""
+        current, temperature = self._power()
+        return M.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_AVIONICS, M.MAV_BATTERY_TYPE_UNKNOWN,
+                                                temperature, [UNKNOWN_U16] * 10, current, -1, -1, -1)
 
     def fence_status(self, t: float) -> Any | None:
         """FENCE_STATUS while a fence is loaded: breached now, breaches so far, and the last one's time.

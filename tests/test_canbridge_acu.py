@@ -384,3 +384,15 @@ def test_random_frames_never_crash_the_bridge_and_are_all_accounted_for(rig):
     rig.bridge.tick(3.0, Out(want_control=True))
     c = rig.bridge.counters
     assert sum(c[k] for k in ("rx", "wrong_dlc", "unknown_id", "ignored", "bad_value", "undecodable")) == n
+
+
+def test_log1pdu_gives_the_pdu_power_and_its_silence_takes_it_away(rig):
+    frame = codec.encode(codec.LOG1_PDU, {"log1PDU_AcuCurrent": 2000, "log1PDU_DbIntCurrent": 250,
+                                          "log1PDU_DbExtCurrent": 150, "log1PDU_DbIntAutoCurrent": 800,
+                                          "log1PDU_DbExtAutoCurrent": 300, "log1PDU_IntTemp": 34})
+    assert rig.bridge.status.pdu_power is None   # the boat's PDU keeps its CAN silent: absent
+    rig.run(0.0, 0.5, Out(), feed=lambda r, t: r.send(codec.LOG1_PDU, frame, t) if round(t * 100) % 10 == 0 else None)
+    power = rig.bridge.status.pdu_power
+    assert power.total_ma == 3500 and power.temperature_c == 34 and power.acu_ma == 2000
+    rig.run(0.51, 1.6, Out())
+    assert rig.bridge.status.pdu_power is None

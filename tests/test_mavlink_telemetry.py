@@ -10,7 +10,7 @@ import pytest
 
 from marv_autopilot.mission import FENCE_CIRCLE_INCLUSION, MissionItem, home_item, waypoint
 from marv_autopilot.modes import ModeNumber
-from marv_autopilot.types import ActuatorCommand, DbwStatus, NavState, UnitState
+from marv_autopilot.types import ActuatorCommand, DbwStatus, NavState, PduPower, UnitState
 from mavlink import heartbeat as hb
 from mavlink.core import statustext
 from mavlink.dialect import mav
@@ -202,3 +202,18 @@ def test_fence_status_and_geofence_bits_follow_the_fence_and_its_breaches():
     status = telemetry.fence_status(3.0)
     assert (status.breach_status, status.breach_count, status.breach_time) == (0, 1, 2000)
     assert telemetry.sensors()[2] & GEOFENCE
+
+
+def test_battery_status_reports_the_pdu_current_and_temperature_or_unknown_without_them():
+    vehicle = stepped_vehicle()
+    telemetry = Telemetry(vehicle, vehicle.params)
+    msg = telemetry.battery_status(0.0)
+    assert (msg.current_battery, msg.temperature, msg.battery_remaining) == (-1, 32767, -1)
+    assert msg.voltages[0] == 65535 and telemetry.sys_status(0.0).current_battery == -1
+    dbw = healthy_dbw(False)
+    dbw.pdu_power = PduPower(1.0, 2000, 250, 150, 800, 300, 34)
+    vehicle.step(1.0, vehicle.nav._replace(t=1.0), dbw)
+    msg = telemetry.battery_status(1.0)
+    assert (msg.current_battery, msg.temperature, msg.battery_function) == (350, 3400, F.MAV_BATTERY_FUNCTION_AVIONICS)
+    assert msg.voltages[0] == 65535 and msg.current_consumed == -1 and msg.battery_remaining == -1
+    assert telemetry.sys_status(1.0).current_battery == 350

@@ -11,6 +11,10 @@ from sitl.dbw.base import (CMD_SOURCE, EFUSE_OFF_S, FALLING_V, LINE_V, NC_TIMEOU
                            CommandLatch, Frame, Monitor, Unit, UnitMode)
 
 
+BRANCH_MA = {"ACU": 2000, "DB_INT": 250, "DB_EXT": 150, "DB_INT_AUTO": 800, "DB_EXT_AUTO": 300}
+BOARD_TEMP_C = 34
+
+
 class Pdu(Unit):
     """Power distribution: owns the 12 V Auto relay and the STANDBY/ENABLED/RUNNING/ERROR rules."""
 
@@ -156,6 +160,17 @@ class Pdu(Unit):
             self.off_until = t + EFUSE_OFF_S
             self.sim.cycle_data_bus(t)   # every eFuse re-enables 500 ms after the PDU boots
 
+    def _log1(self) -> bytes:
+        """log1PDU: each branch's current (mA) and the board temperature. The loads are constants (no
+        part of the simulation draws power); the 12 V Auto branches carry theirs only while the relay is on."""
+        auto = self.relay
+        return codec.encode(codec.LOG1_PDU, {
+            "log1PDU_AcuCurrent": BRANCH_MA["ACU"], "log1PDU_DbIntCurrent": BRANCH_MA["DB_INT"],
+            "log1PDU_DbExtCurrent": BRANCH_MA["DB_EXT"],
+            "log1PDU_DbIntAutoCurrent": BRANCH_MA["DB_INT_AUTO"] if auto else 0,
+            "log1PDU_DbExtAutoCurrent": BRANCH_MA["DB_EXT_AUTO"] if auto else 0,
+            "log1PDU_IntTemp": BOARD_TEMP_C})
+
     def _transmit(self, t: float) -> None:
         state = (self.mode == UnitMode.ERROR, self.latch.source)
         if t >= self.next_hb - 1e-9 or state != self.hb_sent:
@@ -163,5 +178,5 @@ class Pdu(Unit):
             self.hb_sent = state
         if t >= self.next_35 - 1e-9:
             self.send(t, codec.STATUS_12V_AUTO, codec.encode_u8(int(self.mode == UnitMode.RUNNING)))
-            self.send(t, codec.LOG1_PDU, bytes(8))
+            self.send(t, codec.LOG1_PDU, self._log1())
             self.next_35 = t + 0.1
