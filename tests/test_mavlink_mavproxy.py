@@ -20,10 +20,10 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(90)]
 class MavProxy:
     """A MAVProxy process whose console we type into and read from."""
 
-    def __init__(self, port: int, cwd: Path) -> None:
+    def __init__(self, port: int, cwd: Path, modules: str = "wp,param,mode,arm,cmdlong,ftp") -> None:
         self.proc = subprocess.Popen(
             [sys.executable, str(MAVPROXY), f"--master=udpout:127.0.0.1:{port}", "--no-state", "--nowait",
-             "--default-modules=wp,param,mode,arm,cmdlong,ftp"],
+             f"--default-modules={modules}"],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1, cwd=cwd)
         self.lines: queue.Queue[str] = queue.Queue()
         self.transcript: list[str] = []
