@@ -654,9 +654,11 @@ class Vehicle:
                 self._text(event.severity, event.text)
             elif isinstance(event, SetHome):
                 if event.use_current:
-                    self.set_home(0.0, 0.0, use_current=True)
+                    result = self.set_home(0.0, 0.0, use_current=True)
                 else:
-                    self.set_home(event.lat, event.lon, event.alt)
+                    result = self.set_home(event.lat, event.lon, event.alt)
+                if not result.ok:
+                    self._text(Severity.WARNING, f"Mission DO_SET_HOME refused: {result.reason}")
             elif isinstance(event, Completed):
                 if self.mode == ModeNumber.AUTO:
                     self.mission_done_behaviour(t, self.position, "Mission complete")

@@ -98,6 +98,11 @@ def readme(courses_dir: Path) -> str:
         "`thesis_course.plan` is the default mission of `marv sitl`; `thesis_course.waypoints` is the "
         "same mission as QGC WPL 110 (for MAVProxy `wp load`, Mission Planner).",
         "",
+        "`examples/qgc_camera_survey.plan` is a plan as QGroundControl writes one for a survey, with camera, "
+        "gimbal, servo, relay, ROI and CONDITION_YAW items: the boat stores every item and downloads it "
+        "unchanged (as ArduPilot does), executes the speed, yaw and loiter items, and skips the rest in "
+        "flight with a STATUSTEXT naming each (`marv mission check` lists them as one warning).",
+        "",
         *rows,
         "",
         "## Regenerating",
