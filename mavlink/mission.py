@@ -80,7 +80,8 @@ _RESULT_TO_ACK = {"ACCEPTED": MissionError.ACCEPTED, "DENIED": MissionError.DENI
 
 
 def item_from_msg(msg: Any, mission_type: int) -> MissionItem:
-    """A MISSION_ITEM_INT or legacy MISSION_ITEM (float degrees) as a MissionItem in *_INT frames."""
+    """A MISSION_ITEM_INT as sent (its frame too: QGC's 3 downloads as 3, MAVSDK's 6 as 6), or a legacy
+    MISSION_ITEM (float degrees) in the *_INT frame of its degE7 x/y."""
     frame = int(msg.frame)
     if msg.get_type() == "MISSION_ITEM" and frame in GLOBAL_FRAMES:
         x = round(msg.x * 1e7) if math.isfinite(msg.x) else 2**31   # NaN/inf: out of range, refused
@@ -90,7 +91,9 @@ def item_from_msg(msg: Any, mission_type: int) -> MissionItem:
         y = int(msg.y) if math.isfinite(msg.y) else 2**31
     else:
         x, y = int(msg.x), int(msg.y)
-    return MissionItem(int(msg.seq), int(msg.command), INT_FRAME.get(frame, frame), float(msg.param1),
+    if msg.get_type() == "MISSION_ITEM":
+        frame = INT_FRAME.get(frame, frame)
+    return MissionItem(int(msg.seq), int(msg.command), frame, float(msg.param1),
                        float(msg.param2), float(msg.param3), float(msg.param4), x, y, float(msg.z),
                        int(msg.autocontinue), int(msg.current), mission_type)
 

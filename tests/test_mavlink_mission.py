@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import struct
 
 import pytest
 
@@ -82,7 +83,7 @@ def test_upload_is_vehicle_driven_with_request_int_and_accepted_items_reach_the_
     assert ack.type == MissionError.ACCEPTED and ack.mission_type == 0
     stored = service.vehicle.missions[0]
     assert [i.x for i in stored] == [m.x for m in items]
-    assert {i.frame for i in stored[1:]} == {6}   # QGC's frame 3 kept as its *_INT twin
+    assert {i.frame for i in stored[1:]} == {3}   # QGC's frame as it sent it (ArduPilot downloads 3 too)
     assert service.vehicle.mission_state == 2     # NOT_STARTED
 
 
@@ -95,7 +96,7 @@ def test_download_returns_home_at_seq_0_then_the_items_bit_for_bit(service):
     assert (home.frame, home.x, home.y) == (0, LAT0, LON0)
     for sent, back in zip(items[1:], got[1:]):
         assert (back.seq, back.command, back.x, back.y, back.param1, back.param2, back.frame) == \
-            (sent.seq, sent.command, sent.x, sent.y, sent.param1, sent.param2, 6)
+            (sent.seq, sent.command, sent.x, sent.y, sent.param1, sent.param2, sent.frame)
     assert sum(m.current for m in got) == 1
 
 
@@ -133,7 +134,32 @@ BAD_ITEMS = [
     (dict(p2=5000.0), MissionError.INVALID_PARAM2),
     (dict(p3=float("inf")), MissionError.INVALID_PARAM3),
     (dict(command=177, frame=2, p1=99.0, p2=1.0, x=0, y=0), MissionError.INVALID_PARAM1),
+    # items the boat only stores are still refused when malformed
+    (dict(command=203, frame=99, x=0, y=0), MissionError.UNSUPPORTED_FRAME),            # DIGICAM, no such frame
+    (dict(command=201, p1=3.0, x=950_000_000), MissionError.INVALID_PARAM5_X),        # ROI at 95° N
+    (dict(command=201, p1=3.0, y=-1_900_000_000), MissionError.INVALID_PARAM6_Y),
+    (dict(command=183, frame=2, p2=float("inf"), x=0, y=0), MissionError.INVALID_PARAM2),
+    (dict(command=18, p1=0.0), MissionError.INVALID_PARAM1),                            # LOITER_TURNS, no turns
+    (dict(command=115, frame=2, p1=400.0, x=0, y=0), MissionError.INVALID_PARAM1),      # CONDITION_YAW 400°
+    (dict(command=178, frame=2, p1=1.0, p2=-1.0, p3=150.0, x=0, y=0), MissionError.INVALID_PARAM3),
 ]
+
+
+def test_every_item_qgc_sends_is_stored_and_downloaded_unchanged(service):
+    nan = float("nan")
+    items = [wp(0), wp(1), wp(2, command=2000, frame=2, p2=2.0, p4=nan, x=0, y=0, z=nan),
+             wp(3, command=205, frame=2, p1=-45.0, x=0, y=0, z=2.0), wp(4, command=183, frame=2, p1=9, p2=1900, x=0, y=0),
+             wp(5, command=181, frame=2, p2=1.0, x=0, y=0), wp(6, command=201, p1=3.0),
+             wp(7, command=1000, frame=2, p1=-30.0, p3=nan, p4=nan, x=0, y=0), wp(8, command=115, frame=2, p1=90.0, x=0, y=0),
+             wp(9, command=194, frame=2, x=0, y=0), wp(10, command=18, p1=2.0, p3=15.0), wp(11, command=22)]
+    ack, _ = upload(service, items)
+    assert ack.type == MissionError.ACCEPTED
+    got = [only(service.handle(mav.MAVLink_mission_request_int_message(1, 1, i, 0), GCS, 0.0), "MISSION_ITEM_INT")
+           for i in range(len(items))]
+    key = (lambda m: (m.seq, m.frame, m.command, m.x, m.y, m.autocontinue)
+           + tuple(struct.pack("<f", v) for v in (m.param1, m.param2, m.param3, m.param4, m.z)))
+    assert [key(m) for m in got[1:]] == [key(m) for m in items[1:]]
+
 
 
 @pytest.mark.parametrize("bad,error", BAD_ITEMS)

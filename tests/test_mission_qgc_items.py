@@ -13,7 +13,7 @@ import pytest
 
 from tests.support.mavlink_harness import Gcs  # first: it selects MAVLink 2 for pymavlink
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions  # noqa: E402
-from marv_autopilot.mission import MissionItem, command_name, skip_reason  # noqa: E402
+from marv_autopilot.mission import FLOAT_FRAME, MissionItem, command_name, skip_reason  # noqa: E402
 from marv_autopilot.missionfiles import load_mission  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
@@ -31,7 +31,9 @@ def free_udp_port() -> int:
 
 
 def as_msg(item: MissionItem):
-    return M.MAVLink_mission_item_int_message(1, 1, item.seq, item.frame, item.command, 0, item.autocontinue,
+    """The item as QGroundControl sends it: MISSION_ITEM_INT in the .plan's own frame (3, not 6)."""
+    return M.MAVLink_mission_item_int_message(1, 1, item.seq, FLOAT_FRAME.get(item.frame, item.frame), item.command,
+                                              0, item.autocontinue,
                                               item.param1, item.param2, item.param3, item.param4, item.x, item.y,
                                               item.z, 0)
 
@@ -131,6 +133,7 @@ def test_a_qgc_plan_with_camera_servo_roi_and_yaw_items_uploads_downloads_unchan
 
         got = gcs.download()
         assert [fields(m) for m in got[1:]] == [fields(as_msg(it)) for it in plan.items[1:]]
+        assert {m.frame for m in got[1:]} == {2, 3}
 
         gcs.command_long(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 10)
         assert gcs.ack(M.MAV_CMD_DO_SET_MODE, 3.0).result == M.MAV_RESULT_ACCEPTED
