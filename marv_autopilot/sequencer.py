@@ -173,6 +173,8 @@ class Sequencer:
             self.state = MissionState.ACTIVE  # resume the item where it paused
             if self.leg_start is None:
                 self.leg_start = pos
+            if self._phase == "yaw":
+                self._until = t + YAW_TIMEOUT_S   # the turn's time runs from the resume
             return None
         if first is None:
             first = 1 if self.state == MissionState.COMPLETE else max(self.current, 1)
