@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from marv_autopilot.geo import LocalFrame, distance, wrap_pi
 from marv_autopilot.guidance.base import Leg, Point
 from marv_autopilot.mission import (CONDITION_DELAY, CONDITION_DISTANCE, CONDITION_YAW, DO_CHANGE_SPEED, DO_JUMP,
-                                    DO_SET_HOME, DO_SET_REVERSE, NAV_COMMANDS, NAV_DELAY, NAV_LOITER_TIME,
+                                    DO_SET_HOME, MISSION_COMMANDS, NAV_COMMANDS, NAV_DELAY, NAV_LOITER_TIME,
                                     NAV_LOITER_TURNS, NAV_LOITER_UNLIM, NAV_RETURN_TO_LAUNCH, NAV_WAYPOINT,
                                     MissionItem, command_name, skip_reason)
 from marv_autopilot.params import ParamStore
@@ -197,8 +197,9 @@ class Sequencer:
     def _run_do(self, item: MissionItem) -> None:
         """Execute a DO item (or skip it, saying so) and report it reached, as ArduPilot does once it is done."""
         reason = skip_reason(item)
-        if reason:
-            self.events.append(Text(Severity.WARNING, f"Skipping item {item.seq}: {command_name(item.command)}"))
+        if reason:   # why, where the command itself is one the boat executes (NAV_DELAY by time of day)
+            why = f" ({reason})" if item.command in MISSION_COMMANDS else ""
+            self.events.append(Text(Severity.WARNING, f"Skipping item {item.seq}: {command_name(item.command)}{why}"))
         elif item.command == DO_CHANGE_SPEED:
             self._change_speed(item)
         elif item.command == DO_SET_HOME:

@@ -284,3 +284,14 @@ def test_a_reused_leg_follows_a_parameter_change_and_the_jump_counters():
     assert [c for c, _ in nexts] == [1, 1]
     assert nexts[0][1] == pytest.approx((100.0, 0.0), abs=0.01)
     assert nexts[1][1] == pytest.approx((0.0, 100.0), abs=0.01)
+
+
+def test_reverse_sailing_and_a_delay_by_time_of_day_are_skipped_saying_why_forward_is_executed():
+    s = started(mission(lambda q: item(q, 194, p1=1.0), lambda q: item(q, 194, p1=0.0),
+                        lambda q: item(q, NAV_DELAY, p1=-1.0, p2=12.0), lambda q: wp(q, 100, 0)))
+    assert s.update(0.0, (0, 0), FRAME).seq == 4
+    events = s.drain()
+    texts = [e.text for e in events if isinstance(e, Text)]
+    assert texts[0].startswith("Skipping item 1: MAV_CMD_DO_SET_REVERSE (reverse sailing is not supported")
+    assert texts[1].startswith("Skipping item 3: MAV_CMD_NAV_DELAY (NAV_DELAY by time of day")
+    assert len(texts) == 2 and [e.seq for e in events if isinstance(e, Reached)] == [1, 2, 3]
