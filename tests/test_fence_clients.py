@@ -7,7 +7,8 @@ from __future__ import annotations
 import pytest
 
 from tests.support.mavlink_harness import HOME, Gcs, VehicleHarness  # first: it selects MAVLink 2 for pymavlink
-from marv_autopilot.mission import FENCE_CIRCLE_INCLUSION, FRAME_GLOBAL_INT, MissionItem, MissionType  # noqa: E402
+from marv_autopilot.core.mission.items import (FENCE_CIRCLE_INCLUSION, FRAME_GLOBAL_INT, MissionItem,  # noqa: E402
+                                               MissionType)
 from pymavlink import mavutil  # noqa: E402
 from tests.test_mavlink_mavproxy import MavProxy  # noqa: E402
 

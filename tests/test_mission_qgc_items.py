@@ -13,8 +13,9 @@ import pytest
 
 from tests.support.mavlink_harness import Gcs  # first: it selects MAVLink 2 for pymavlink
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions  # noqa: E402
-from marv_autopilot.mission import FLOAT_FRAME, MissionItem, command_name, skip_reason  # noqa: E402
-from marv_autopilot.missionfiles import load_mission  # noqa: E402
+from marv_autopilot.core.mission.items import (FLOAT_FRAME, MissionItem, command_name,  # noqa: E402
+                                               skip_reason)
+from marv_autopilot.files.missions import load_mission  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 M = mavutil.mavlink

@@ -19,15 +19,18 @@ from pathlib import Path
 from typing import Callable
 
 from marv_autopilot import PRODUCT_NAME, __version__
-from marv_autopilot.app.run_events import RunWatcher
+from marv_autopilot.app.clock import LockstepClock, RealTimeClock
 from marv_autopilot.app.outputs import run_folder
-from marv_autopilot.clock import LockstepClock, RealTimeClock
-from marv_autopilot.geo import LocalFrame
-from marv_autopilot.mission import NAV_WAYPOINT, MissionType
-from marv_autopilot.model import THESIS_MODEL, VesselModel
-from marv_autopilot.params import ParamStore, load_param_file
-from marv_autopilot.sequencer import MissionState, nav_order
-from marv_autopilot.resources import shipped_file
+from marv_autopilot.app.run_events import RunWatcher
+from marv_autopilot.core.geo import LocalFrame
+from marv_autopilot.core.mission.items import NAV_WAYPOINT, MissionType
+from marv_autopilot.core.mission.sequencer import MissionState, nav_order
+from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.files.modelfile import load_model
+from marv_autopilot.files.paramfile import load_param_file
+from marv_autopilot.files.resources import shipped_file
+from marv_autopilot.files.storage import CheckedFile
 
 DEFAULT_MISSION = shipped_file("missions/thesis_course.plan")
 SIM_DT = 0.01          # dynamics and DbW units at 100 Hz
@@ -84,7 +87,8 @@ class Sitl:
     def _build(self, opts: SitlOptions) -> None:
         from canbridge.bus import logged
         from marv_autopilot.app.stack import AutopilotStack
-        from marv_autopilot.missionfiles import MissionFileError, load_mission
+        from marv_autopilot.files.mission_plan import MissionFileError
+        from marv_autopilot.files.missions import load_mission
         from sitl.actuators import ThrottleActuator
         from sitl.canbus import SimBus
         from sitl.dbw import DbwSimulation
@@ -98,7 +102,7 @@ class Sitl:
         if opts.speedup < 0 or not math.isfinite(opts.speedup):
             raise SitlError(f"--speedup {opts.speedup}: must be 0 (lockstep) or positive")
         state = Path(opts.state_dir) if opts.state_dir else None
-        self.params = ParamStore(state / "params.json" if state else None)
+        self.params = ParamStore(CheckedFile(state / "params.json") if state else None)
         try:
             if opts.params_file:
                 self.params.set_many(load_param_file(opts.params_file))
@@ -106,7 +110,7 @@ class Sitl:
                 self.params.set(name, value)
         except KeyError as exc:
             raise SitlError(str(exc.args[0])) from None
-        self.model = VesselModel.load(opts.model_file) if opts.model_file else THESIS_MODEL
+        self.model = load_model(opts.model_file) if opts.model_file else THESIS_MODEL
         key = self._signing_key()
         mission_path = opts.mission or str(DEFAULT_MISSION)
         try:
@@ -187,8 +191,8 @@ class Sitl:
     # ------------------------------------------------------------------------------------
     def _check_plan(self, path: str, skip: bool) -> list[str]:
         """Refuse what the vehicle would (nothing to sail in AUTO, legs past MARV_LEG_MAX); the warnings."""
-        from marv_autopilot.missionfiles import check_plan
-        from marv_autopilot.mission_checks import NOTHING_TO_SAIL
+        from marv_autopilot.core.mission.checks import NOTHING_TO_SAIL
+        from marv_autopilot.files.mission_plan import check_plan
 
         if skip:   # the stored mission flies, checked by the vehicle as it loads
             return []
@@ -208,7 +212,7 @@ class Sitl:
 
     def _initial_heading(self) -> float:
         """Face the first waypoint, as the boat did when the operator handed over."""
-        from marv_autopilot.geo import LocalFrame
+        from marv_autopilot.core.geo import LocalFrame
 
         ref = self.plan.reference or self.plan.home[:2]
         for item in self.plan.items[1:]:
