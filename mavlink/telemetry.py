@@ -46,11 +46,13 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
     M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 1.0,
     M.MAVLINK_MSG_ID_CURRENT_MODE: 0.5,
+    M.MAVLINK_MSG_ID_FENCE_STATUS: 1.0,   # only while a fence exists
 }
 # ArduPilot Rover stream groups (MAV_DATA_STREAM id -> messages) that this vehicle has
 STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     M.MAV_DATA_STREAM_EXTENDED_STATUS: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_MISSION_CURRENT,
-                                        M.MAVLINK_MSG_ID_GPS_RAW_INT, M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT),
+                                        M.MAVLINK_MSG_ID_GPS_RAW_INT, M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT,
+                                        M.MAVLINK_MSG_ID_FENCE_STATUS),
     M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,),
     M.MAV_DATA_STREAM_RC_CHANNELS: (M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
     M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE,),
@@ -70,6 +72,7 @@ SIGNATURE_BYTES = 13       # a key may be set at any time: budgets count every f
 SLOWDOWN_MAX_S = 2.0       # ArduPilot's RADIO_STATUS stream slowdown: limit, steps and thresholds
 TXBUF_VERY_LOW, TXBUF_LOW, TXBUF_OK, TXBUF_PLENTY = 20, 50, 90, 95
 
+INT16_UNKNOWN = 32767   # BATTERY_STATUS temperature "unknown"
 
 # SYS_STATUS sensor bits
 GPS = M.MAV_SYS_STATUS_SENSOR_GPS
@@ -77,6 +80,7 @@ AHRS = M.MAV_SYS_STATUS_AHRS
 MOTORS = M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
 RC = M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
 PREARM = M.MAV_SYS_STATUS_PREARM_CHECK
+GEOFENCE = M.MAV_SYS_STATUS_GEOFENCE
 GYRO_ACCEL_MAG = M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
 
 POS_SIGMA_OK_M = 5.0          # position sigma that EKF_STATUS_REPORT calls a test ratio of 1
@@ -225,6 +229,7 @@ class Telemetry:
             M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self.servo_output_raw,
             M.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
             M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: self.ekf_status_report,
+            M.MAVLINK_MSG_ID_FENCE_STATUS: self.fence_status,
             M.MAVLINK_MSG_ID_CURRENT_MODE: lambda t: hb.current_mode(int(self.vehicle.mode)),
             # only when asked for (QGC does): a boat has no VTOL or landed state
             M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: lambda t: M.MAVLink_extended_sys_state_message(
@@ -312,12 +317,24 @@ class Telemetry:
         values = (nav.lat, nav.lon, nav.psi, nav.u, nav.r, nav.vel_n, nav.vel_e, nav.pos_sigma_m, nav.heading_sigma_rad)
         return nav if all(math.isfinite(x) for x in values) else None
 
+    def _fence_present(self) -> bool:
+        return bool(self.vehicle.missions.get(1))
+
     def sensors(self) -> tuple[int, int, int]:
-        """SYS_STATUS present/enabled/health from the INS (or EKF), DbW units and pre-arm checks."""
+        """SYS_STATUS present/enabled/health from the INS (or EKF), DbW units, pre-arm checks and the fence.
+
+        The geofence is present while a fence is loaded, enabled with FENCE_ENABLE, and healthy unless
+        the boat is outside it now, as ArduPilot sets the bits: a ground station reads an unhealthy
+        fence as a breach (MAVProxy says "fence breach"), so health is never left unset without one.
+        """
         nav, dbw = self._nav(), self.vehicle.dbw
         present = GPS | AHRS | GYRO_ACCEL_MAG | MOTORS | RC | PREARM
         enabled = present
-        health = 0
+        health = 0 if self.vehicle.fence_status.breached else GEOFENCE
+        if self._fence_present():
+            present |= GEOFENCE
+            if self.params.get_int("FENCE_ENABLE"):
+                enabled |= GEOFENCE
         if nav is not None and nav.trusted:
             health |= GPS | AHRS | GYRO_ACCEL_MAG
         units = dbw.units if dbw is not None else {}
@@ -333,7 +350,7 @@ class Telemetry:
         present, enabled, health = self.sensors()
         received, bad = self.link_stats()
         drop = int(min(10000, 10000 * bad / max(1, received + bad)))
-        return M.MAVLink_sys_status_message(present, enabled, health, 0, UNKNOWN_U16, -1, -1,
+        return M.MAVLink_sys_status_message(present, enabled, health, 0, UNKNOWN_U16, self._power()[0], -1,
                                             drop, min(bad, UNKNOWN_U16), 0, 0, 0, 0)
 
     def global_position_int(self, t: float) -> Any | None:
@@ -388,10 +405,32 @@ class Telemetry:
         return M.MAVLink_home_position_message(int(round(lat * 1e7)), int(round(lon * 1e7)), int(alt * 1000),
                                                0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
 
+    def _power(self) -> tuple[int, int]:
+        """(current cA, temperature cdegC) from the PDU's log1PDU, each -1 / INT16_MAX when it sends none."""
+        dbw = self.vehicle.dbw
+        power = dbw.pdu_power if dbw is not None else None
+        if power is None:
+            return -1, INT16_UNKNOWN
+        return int(min(32767, round(power.total_ma / 10))), int(max(-32768, min(32766, round(power.temperature_c * 100))))
+
     def battery_status(self, t: float) -> Any:
-        """The DbW has no battery monitor: every field says "unknown" rather than a made-up value."""
-        return M.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_UNKNOWN,
-                                                32767, [UNKNOWN_U16] * 10, -1, -1, -1, -1)
+        """The 12 V supply of the ACU and DbW as the PDU measures it: the current of its branches summed
+        and its own temperature. It measures no voltage and nothing counts charge, so those say "unknown"
+        (and everything does while no log1PDU comes: the boat's PDU keeps its CAN silent)."""
+        current, temperature = self._power()
+        return M.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_AVIONICS, M.MAV_BATTERY_TYPE_UNKNOWN,
+                                                temperature, [UNKNOWN_U16] * 10, current, -1, -1, -1)
+
+    def fence_status(self, t: float) -> Any | None:
+        """FENCE_STATUS while a fence is loaded: breached now, breaches so far, and the last one's time.
+        The boat answers a breach with FENCE_ACTION (RTL or HOLD), not by limiting its speed."""
+        if not self._fence_present():
+            return None
+        fs = self.vehicle.fence_status
+        last_ms = self._boot_ms(fs.last_breach_t) if fs.last_breach_t is not None else 0
+        return M.MAVLink_fence_status_message(int(fs.breached), min(fs.count, UNKNOWN_U16),
+                                              M.FENCE_BREACH_BOUNDARY if fs.breached else M.FENCE_BREACH_NONE,
+                                              last_ms, M.FENCE_MITIGATE_NONE)
 
     def mission_current(self, t: float) -> Any:
         v = self.vehicle

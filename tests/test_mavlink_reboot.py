@@ -14,7 +14,6 @@ from pathlib import Path
 
 import pytest
 
-from tests.support.mavlink_harness import HOME  # first: it selects MAVLink 2 for pymavlink
 from pymavlink import mavutil  # noqa: E402
 
 from marv_autopilot.core.params import PARAMETERS  # noqa: E402

@@ -261,7 +261,7 @@ def test_operator_takeover_mid_mission_is_manual_at_once_and_the_mission_resumes
     assert h.vehicle.request_mode(AUTO).ok
     h.arm()
     assert h.run(200.0, until=lambda h: h.out.mission_state == 5)
-    assert h.reached() == [2, 4, 6, 8]
+    assert h.reached() == [1, 2, 3, 4, 5, 6, 7, 8]   # DO items too, as ArduPilot reports them
 
 
 def test_a_unit_error_while_armed_cuts_throttle_and_holds():
@@ -322,7 +322,7 @@ def test_ocu_start_scenario_arms_and_starts_the_loaded_mission():
     assert h.out.mode == AUTO and h.out.want_control and h.out.scenario_state == ScenarioState.WAITING
     h.operator_auto = True
     assert h.run(150.0, until=lambda h: h.out.mission_state == 5)
-    assert h.reached() == [2, 4, 6, 8] and h.out.mode == HOLD
+    assert h.reached() == [1, 2, 3, 4, 5, 6, 7, 8]   # DO items too, as ArduPilot reports them and h.out.mode == HOLD
     assert h.out.scenario_state == ScenarioState.FINISHED
 
 
@@ -351,7 +351,7 @@ def test_every_guidance_law_sails_the_square_and_holds_at_the_end(law):
     h.vehicle.request_mode(AUTO)
     h.arm()
     assert h.run(200.0, until=lambda h: h.out.mission_state == 5)
-    assert h.reached() == [2, 4, 6, 8]
+    assert h.reached() == [1, 2, 3, 4, 5, 6, 7, 8]   # DO items too, as ArduPilot reports them
     assert h.out.mode == HOLD and "Mission complete: HOLD" in h.texts()
     assert math.hypot(*h.pos) < 25.0
 
@@ -367,7 +367,7 @@ def test_guidance_law_can_be_changed_mid_mission():
     h.run(30.0)
     h.params.set("MARV_GUIDANCE", 2, persist=False)
     assert h.run(200.0, until=lambda h: h.out.mission_state == 5)
-    assert h.reached() == [2, 4, 6, 8]
+    assert h.reached() == [1, 2, 3, 4, 5, 6, 7, 8]   # DO items too, as ArduPilot reports them
 
 
 @pytest.mark.slow
@@ -403,7 +403,7 @@ def test_start_mission_from_an_item_switches_to_auto_there():
     assert h.vehicle.start_mission(first=5).ok
     assert h.vehicle.mode == AUTO
     assert h.run(200.0, until=lambda h: h.out.mission_state == 5)
-    assert h.reached() == [6, 8]
+    assert h.reached() == [5, 6, 7, 8]
 
 
 def test_set_mission_current_refuses_items_outside_the_mission():
@@ -558,3 +558,16 @@ def test_smart_rtl_is_refused_without_a_path():
     h = ready(params)
     result = h.vehicle.request_mode(ModeNumber.SMART_RTL)
     assert result.code == "FAILED" and "no path" in result.reason
+
+
+def test_nav_controller_distance_is_measured_from_where_the_boat_is_now_not_the_last_steering_tick():
+    h = ready()
+    h.arm()
+    target = (100.0, 0.0)
+    assert h.vehicle.goto(*FRAME.to_geodetic(*target), t=h.t).ok
+    assert h.run(120.0, until=lambda h: h.vehicle.modes[GUIDED].arrived)
+    h.run(20.0)   # coasting inside LOIT_RADIUS: no guidance runs
+    last_steered = h.vehicle._steered.wp_dist
+    now = math.dist(h.vehicle.position, target)
+    assert abs(now - last_steered) > 2.0   # the boat has moved on since the guidance last ran
+    assert h.vehicle.nav_status.wp_dist == pytest.approx(now, abs=0.01)

@@ -13,6 +13,7 @@ from marv_autopilot.core.types import ActuatorCommand, DbwStatus, NavState
 
 if TYPE_CHECKING:
     from marv_autopilot.core.events import Event, NavStatus, Result, VehicleOutput
+    from marv_autopilot.core.fence import FenceMonitor
     from marv_autopilot.core.mission.items import MissionItem
     from marv_autopilot.core.modes import Mode, ModeNumber
 
@@ -43,6 +44,7 @@ class MavlinkVehicle(Protocol):
     nav: NavState | None
     dbw: DbwStatus
     last_output: VehicleOutput | None
+    fence_status: FenceMonitor
 
     @property
     def armed(self) -> bool: ...

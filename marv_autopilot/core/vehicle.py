@@ -23,20 +23,23 @@ from marv_autopilot.core.control import Autopilot
 from marv_autopilot.core.events import (ACCEPTED, ArmedChanged, Event, HomeChanged, ItemReached, MissionChanged, ModeChanged,
                                         NavStatus, Result, StatusText, Takeover, VehicleOutput)
 from marv_autopilot.core.failsafe import Action, Decision, FailsafeManager, Inputs
-from marv_autopilot.core.fence import Fence, FenceError
-from marv_autopilot.core.geo import LocalFrame, wrap_pi
+from marv_autopilot.core.fence import Fence, FenceError, FenceMonitor
+from marv_autopilot.core.geo import LocalFrame, distance, wrap_pi
+from marv_autopilot.core.geo import bearing as geo_bearing
 from marv_autopilot.core.guidance import Guidance
 from marv_autopilot.core.guidance.base import GuidanceOutput, Point
 from marv_autopilot.core.guidance.breadcrumbs import Breadcrumbs
 from marv_autopilot.core.interlock import DbwInterlock
 from marv_autopilot.core.limits import Limiter, clamp
-from marv_autopilot.core.mission.checks import Finding, check_distances, check_for_auto
+from marv_autopilot.core.mission.checks import Finding, check_distances, check_for_auto, check_skipped, great_circle_m
 from marv_autopilot.core.mission.items import RALLY_POINT, MissionItem, MissionType, position_problem, validate_mission
 from marv_autopilot.core.mission.sequencer import Completed, MissionState, Reached, Sequencer, SetHome, Text
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.modes import Brake, Idle, ModeNumber, Steer, make_modes
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import WP_NAV_SCENARIO, ZERO_COMMAND, ActuatorCommand, DbwStatus, NavState, Severity
+
+HOME_MAX_M = 50_000.0        # a home farther from the boat is a typo, as ArduPilot's 50 km from the EKF origin
 
 
 def _valid_position(lat: float, lon: float) -> bool:
@@ -68,6 +71,7 @@ class Vehicle:
         self._steered: GuidanceOutput | None = None   # the last guidance output, for nav_status
         self.failsafe = FailsafeManager(self._p)
         self.fence = Fence()
+        self.fence_status = FenceMonitor()
         self.guided_target_fresh = False
         self.breadcrumbs = Breadcrumbs(params["SRTL_ACCURACY"], params.get_int("SRTL_POINTS"))
         self._events: list[Event] = []
@@ -97,12 +101,18 @@ class Vehicle:
 
     @property
     def nav_status(self) -> NavStatus:
-        """NAV_CONTROLLER_OUTPUT's numbers from the last tick that steered (built when asked: 1 Hz)."""
+        """NAV_CONTROLLER_OUTPUT's numbers (built when asked: 1 Hz): the heading and cross-track of the
+        last tick that steered, the distance and bearing to the guidance's target from where the boat
+        is now (a loitering boat drifts with no guidance running, and the last output's would be stale)."""
         g = self._steered
         if g is None:
             return NavStatus()
-        return NavStatus(nav_bearing=math.degrees(g.heading_ref), target_bearing=math.degrees(g.target_bearing),
-                         wp_dist=g.wp_dist, xtrack=g.xtrack)
+        target = self.guidance.target
+        wp_dist, target_bearing = g.wp_dist, g.target_bearing
+        if target is not None and self.position_ok:
+            wp_dist, target_bearing = distance(self.position, target), geo_bearing(self.position, target)
+        return NavStatus(nav_bearing=math.degrees(g.heading_ref), target_bearing=math.degrees(target_bearing),
+                         wp_dist=wp_dist, xtrack=g.xtrack)
 
     @property
     def mission_seq(self) -> int:
@@ -293,13 +303,14 @@ class Vehicle:
         return ACCEPTED
 
     def mission_findings(self, items: list[MissionItem]) -> list[Finding]:
-        """Legs and distances from home beyond MARV_LEG_WARN / MARV_LEG_MAX in a valid MISSION list."""
+        """Items AUTO will skip, legs and distances from home beyond MARV_LEG_WARN / MARV_LEG_MAX in a
+        valid MISSION list."""
         if len(items) < 2:
             return []
         home = self.home[:2] if self.home is not None else (items[0].lat, items[0].lon)
         if position_problem(*home):
-            return []   # no home to measure from (a placeholder seq 0 and no fix yet)
-        return check_distances(items, home, self._p["MARV_LEG_WARN"], self._p["MARV_LEG_MAX"])
+            return check_skipped(items)   # no home to measure from (a placeholder seq 0 and no fix yet)
+        return check_skipped(items) + check_distances(items, home, self._p["MARV_LEG_WARN"], self._p["MARV_LEG_MAX"])
 
     def goto(self, lat: float, lon: float, speed: float | None = None, t: float | None = None) -> Result:
         t = self._now(t)
@@ -336,6 +347,8 @@ class Vehicle:
             lat, lon = self.nav.lat, self.nav.lon
         if not _valid_position(lat, lon) or not math.isfinite(alt):
             return Result("DENIED", f"invalid home {lat}, {lon}")
+        if self.position_ok and great_circle_m((lat, lon), (self.nav.lat, self.nav.lon)) > HOME_MAX_M:
+            return Result("DENIED", f"home {lat:.7g}, {lon:.7g} is more than {HOME_MAX_M / 1000:g} km from the boat")
         self._apply_home(lat, lon, alt)
         return ACCEPTED
 
@@ -446,11 +459,13 @@ class Vehicle:
     def _failsafes(self, t: float, position_ok: bool) -> Decision:
         """Ask the failsafe manager and apply its action (it never acts once the operator has taken over)."""
         controlling = self._armed or self.interlock.want_control
+        breach = self.fence_breach()
+        self.fence_status.update(t, breach)
         decision = self.failsafe.update(t, Inputs(
             controlling=controlling, position_ok=position_ok,
             needs_position=self.mode != ModeNumber.INITIALISING and self.modes[self.mode].requires_position,
             in_auto=self.mode == ModeNumber.AUTO, dbw_problems=self.interlock.problems(self.dbw),
-            fence_breach=self.fence_breach()))
+            fence_breach=breach))
         for severity, text in decision.texts:
             self._text(severity, text)
         if decision.action == Action.NONE:
@@ -527,9 +542,11 @@ class Vehicle:
                 self._text(event.severity, event.text)
             elif isinstance(event, SetHome):
                 if event.use_current:
-                    self.set_home(0.0, 0.0, use_current=True)
+                    result = self.set_home(0.0, 0.0, use_current=True)
                 else:
-                    self.set_home(event.lat, event.lon, event.alt)
+                    result = self.set_home(event.lat, event.lon, event.alt)
+                if not result.ok:
+                    self._text(Severity.WARNING, f"Mission DO_SET_HOME refused: {result.reason}")
             elif isinstance(event, Completed):
                 if self.mode == ModeNumber.AUTO:
                     self.mission_done_behaviour(t, self.position, "Mission complete")

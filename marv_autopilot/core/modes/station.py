@@ -42,6 +42,7 @@ class StationKeeper:
     def update(self, v: ModeHost, t: float, center: Point, radius: float) -> Demand:
         p = v.params
         pos, u = v.position, v.nav.u
+        v.guidance.target = center   # what NAV_CONTROLLER_OUTPUT measures to, drifting or not
         d = distance(pos, center)
         inner = max(radius * self.INNER, 0.5)
         if self.phase != Phase.RETURN and d > radius:
