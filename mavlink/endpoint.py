@@ -4,7 +4,7 @@
 one HEARTBEAT per second on every link and one at once after a mode or arm change, telemetry at
 its rates, mission re-requests and time-outs, parameter streams, and the vehicle's events as
 STATUSTEXT / MISSION_ITEM_REACHED / MISSION_CURRENT. Replies go back on the link and peer the
-request came from; streams go to every peer of every link.
+request came from; streams go to every peer of their link, at that link's rates.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from __future__ import annotations
 import select
 import time
 import weakref
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
 
 from marv_autopilot.core.events import Event, ItemReached, MissionChanged, StatusText
@@ -24,7 +25,8 @@ from mavlink.core import AUTOPILOT_COMPID, Out, Sender, Service, addressed_to, r
 from mavlink.dialect import mav
 from mavlink.ftp import FtpService
 from mavlink.guided import GuidedTargets
-from mavlink.links import Link, SerialLink, open_link
+from mavlink.links import Link, open_link
+from mavlink.logs import LogService, RunLogs
 from mavlink.manual_control import ManualControlService
 from mavlink.mission import MissionService
 from mavlink.params import STREAM_RATE_HZ, ParamService
@@ -39,6 +41,9 @@ HEARTBEAT_S = 1.0
 PREARM_REPORT_S = 30.0   # ArduPilot's cadence for repeating failing pre-arm checks while disarmed
 RADIO_PARAM_RATE_HZ = 40.0   # PARAM_VALUE per second that leaves room for telemetry on a 57.6 kbit/s radio
 GCS_CONTROL_MESSAGES = frozenset({"HEARTBEAT", "MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE"})
+NOT_IN_TLOG = frozenset({"LOG_DATA", "FILE_TRANSFER_PROTOCOL"})
+"""Outgoing file contents (a log or file download): copies of files already on disk, at up to
+90 kB/s, which would double the tlog and crowd the flight's own traffic out of its queue."""
 
 
 class MavlinkEndpoint:
@@ -49,11 +54,13 @@ class MavlinkEndpoint:
                  store: "MissionStore | None" = None, signing: Signing | None = None,
                  reboot: Callable[[], None] | None = None, unix_time: Callable[[], float] = time.time,
                  protocol_clock: Callable[[], float] | None = None,
-                 events: Callable[[], list[Event]] | None = None, tlog: "TlogWriter | None" = None) -> None:
+                 events: Callable[[], list[Event]] | None = None, tlog: "TlogWriter | None" = None,
+                 log_root: Path | None = None, current_run: Path | None = None) -> None:
         """``protocol_clock`` (e.g. ``time.monotonic``) runs transfer timers on the wall clock; by
         default they follow the vehicle time ``t``, which is the same thing at real time and keeps
         lockstep runs deterministic. ``signing`` is the vehicle's signing state (default: in
-        memory, off until a ground station sends SETUP_SIGNING)."""
+        memory, off until a ground station sends SETUP_SIGNING). ``log_root`` is the ``--log DIR``
+        whose run folders the log protocol and MAVFTP serve; ``current_run`` the one being written."""
         self.vehicle = vehicle
         self._drain_events = events or vehicle.drain_events   # the stack fans events out to the CAN side too
         self.tlog = tlog
@@ -74,10 +81,16 @@ class MavlinkEndpoint:
             self.close()
             raise
         self.telemetry = Telemetry(vehicle, params, self._link_stats, unix_time)
-        radio = any(isinstance(link, SerialLink) for link in self.links)
-        self.param_service = ParamService(params, rate_hz=RADIO_PARAM_RATE_HZ if radio else STREAM_RATE_HZ)
+        for i, link in enumerate(self.links):
+            self.telemetry.add_link(link, i, link.radio_baud)
+        radios = [link.radio_baud for link in self.links if link.radio_baud]
+        # one pace for all downloads: the slowest radio's (a PARAM_VALUE is ~50 bytes signed)
+        param_rate = min([STREAM_RATE_HZ] + [RADIO_PARAM_RATE_HZ * baud / 57600 for baud in radios])
+        self.param_service = ParamService(params, rate_hz=param_rate)
         self.mission = MissionService(vehicle, store, self.telemetry)
-        self.ftp = FtpService()
+        run_logs = RunLogs(log_root, current_run)
+        self.logs = LogService(run_logs, lambda: bool(vehicle.armed), _on_radio)
+        self.ftp = FtpService(params, run_logs, _on_radio)
         self.commands = CommandService(vehicle, params, self.telemetry, self.identity, self.mission, reboot)
         self.signing_service = SigningService(self.signing, self.links, lambda: bool(vehicle.armed))
         self.manual_control = ManualControlService(vehicle, params, self.identity.sysid, lambda: self.telemetry.now)
@@ -88,16 +101,17 @@ class MavlinkEndpoint:
               "MISSION_REQUEST_INT", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT", "MISSION_WRITE_PARTIAL_LIST",
               "MISSION_ACK"), self.mission),
             (("FILE_TRANSFER_PROTOCOL",), self.ftp),
+            (("LOG_REQUEST_LIST", "LOG_REQUEST_DATA", "LOG_REQUEST_END", "LOG_ERASE"), self.logs),
             (("COMMAND_LONG", "COMMAND_INT", "SET_MODE"), self.commands),
             (("SET_POSITION_TARGET_GLOBAL_INT", "SET_POSITION_TARGET_LOCAL_NED"), GuidedTargets(vehicle)),
-            (("REQUEST_DATA_STREAM",), self.telemetry),
+            (("REQUEST_DATA_STREAM", "RADIO_STATUS", "RADIO"), self.telemetry),
             (("SETUP_SIGNING",), self.signing_service),
             (("MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE"), self.manual_control),
         ):
             for name in names:
                 self._routes[name] = service
         self._services: tuple[Service, ...] = (self.telemetry, self.param_service, self.mission, self.ftp,
-                                               self.commands, self.signing_service)
+                                               self.commands, self.signing_service, self.logs)
         self._next_heartbeat = float("-inf")
         self._reported: tuple | None = None    # (mode, armed, failsafe) last sent in a HEARTBEAT
         self._mission_report: tuple | None = None
@@ -154,6 +168,9 @@ class MavlinkEndpoint:
         service = getattr(self, "signing_service", None)
         if service is not None:
             service.close()
+        for transfer in (getattr(self, "logs", None), getattr(self, "ftp", None)):
+            if transfer is not None:
+                transfer.close()
         for link in self.links:
             link.close()
         self.links = []
@@ -213,14 +230,16 @@ class MavlinkEndpoint:
     # --- send ---------------------------------------------------------------------------------
     def _send_all(self, out: list[Out]) -> None:
         for o in out:
-            if o.to is None:
+            if o.link is not None:
+                o.link.send(o.msg)
+            elif o.to is None:
                 for link in self.links:
                     link.send(o.msg)
             elif o.to.route is not None:
                 o.to.route.link.send(o.msg, o.to.route)
             else:
                 continue
-            if self.tlog is not None:
+            if self.tlog is not None and o.msg.get_type() not in NOT_IN_TLOG:
                 self.tlog.record(o.msg, self._unix_time())
 
     def _heartbeat(self) -> Any:
@@ -277,3 +296,10 @@ class MavlinkEndpoint:
 
     def _link_stats(self) -> tuple[int, int]:
         return (sum(link.stats.received for link in self.links), sum(link.stats.bad for link in self.links))
+
+
+def _on_radio(sender: Sender) -> bool:
+    """Whether replies to ``sender`` go out on a telemetry radio (a serial link, or a link whose URL
+    says ``?radio=BAUD``): file transfers then keep to a radio's pace."""
+    link = getattr(sender.route, "link", None)
+    return bool(getattr(link, "radio_baud", None))

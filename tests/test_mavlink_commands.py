@@ -11,6 +11,7 @@ from marv_autopilot.core.mission.items import home_item, waypoint
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.vehicle import Vehicle
+from marv_autopilot.files.storage import CheckedFile
 from mavlink.commands import CommandService
 from mavlink.core import Sender
 from mavlink.dialect import mav
@@ -221,6 +222,18 @@ def test_set_home_here_or_at_a_point_emits_home_position():
     assert run(service, long(179, 0, 0, 0, 0, 95.0, 11.9), t=0.2)[0] == DENIED
 
 
+def test_set_home_in_a_local_frame_or_far_from_the_boat_is_denied_and_home_stays():
+    service = make()
+    home = service.vehicle.home
+    result, extra = run(service, cint(179, 5e-7, 5e-7, frame=1))   # LOCAL_NED x=5, y=5: not 5° N 5° E
+    assert result == DENIED and service.vehicle.home == home
+    assert "frame 1 is not a global frame" in "".join(m.text for m in extra if m.get_type() == "STATUSTEXT")
+    result, extra = run(service, cint(179, 58.5, 11.8333, frame=0), t=0.1)   # 93 km north of the boat
+    assert result == DENIED and service.vehicle.home == home
+    assert "more than 50 km from the boat" in "".join(m.text for m in extra if m.get_type() == "STATUSTEXT")
+    assert run(service, cint(179, 57.7, 11.85, frame=6), t=0.2)[0] == ACCEPTED   # 4 km away: plausible
+
+
 def test_get_home_position_answers_home_or_fails_without_one():
     result, extra = run(make(), long(410))
     assert result == ACCEPTED and extra[0].get_type() == "HOME_POSITION"
@@ -233,8 +246,8 @@ def test_request_message_sends_what_we_have_and_unsupported_for_the_rest():
     assert result == ACCEPTED and extra[0].capabilities == CAPABILITIES
     assert run(service, long(512, 397))[0] == UNSUPPORTED          # COMPONENT_METADATA
     result, modes = run(service, long(512, 435, 0))
-    assert result == ACCEPTED and [m.custom_mode for m in modes] == [0, 1, 3, 4, 5, 7, 9, 10, 11, 15, 16]
-    assert modes[-1].properties == 2 and {m.number_modes for m in modes} == {11}
+    assert result == ACCEPTED and [m.custom_mode for m in modes] == [0, 1, 3, 4, 5, 7, 9, 10, 11, 12, 15, 16]
+    assert modes[-1].properties == 2 and {m.number_modes for m in modes} == {12}
     result, one = run(service, long(512, 435, 8))
     assert [m.custom_mode for m in one] == [10] and one[0].standard_mode == 6
     assert run(service, long(512, math.inf))[0] == DENIED
@@ -297,3 +310,46 @@ def test_standard_modes_map_to_rover_modes_and_unknown_ones_fail():
     service = make()
     assert run(service, long(262, 5))[0] == ACCEPTED and service.vehicle.mode == 11      # SAFE_RECOVERY: RTL
     assert run(service, long(262, 3), t=0.1)[0] == FAILED                                # no such standard mode here
+
+
+def test_reboot_that_the_application_cannot_do_is_denied_with_its_reason():
+    result, extra = run(make(reboot=lambda: "no --state-dir: parameters and missions would be lost"), long(246, 1))
+    assert result == DENIED and "no --state-dir" in extra[0].text
+
+
+def test_preflight_storage_2_resets_every_parameter_to_its_default_and_persists_it_atomically(tmp_path):
+    params = ParamStore(CheckedFile(tmp_path / "params.json"))
+    params.set("WP_SPEED", 7.0)
+    params.set("SR1_EXTRA1", 2)
+    service = make(stepped_vehicle(params))
+    result, extra = run(service, long(245, 2))
+    assert result == ACCEPTED and "reset" in extra[0].text
+    assert params["WP_SPEED"] == 5.0 and params["SR1_EXTRA1"] == -1
+    assert ParamStore(CheckedFile(tmp_path / "params.json")).as_dict() == ParamStore().as_dict()   # what a restart finds
+    assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
+
+
+def test_preflight_storage_read_and_write_are_unsupported_as_in_ardupilot_and_reset_is_refused_armed():
+    service = make()
+    assert run(service, long(245, 0))[0] == UNSUPPORTED and run(service, long(245, 1), t=0.1)[0] == UNSUPPORTED
+    armed = stepped_vehicle()
+    s2 = make(armed)
+    armed.params.set("WP_SPEED", 7.0, persist=False)
+    run(s2, long(400, 1))
+    armed.step(0.02, armed.nav, healthy_dbw(True))
+    assert armed.armed
+    assert run(s2, long(245, 2), t=0.1)[0] == DENIED and armed.params["WP_SPEED"] == 7.0
+
+
+def test_run_prearm_checks_reports_each_failing_check_or_that_all_passed():
+    vehicle = Vehicle(ParamStore(), VesselModel())   # no navigation yet: checks fail
+    result, extra = run(make(vehicle), long(401))
+    assert result == ACCEPTED and extra and all(m.text.startswith("PreArm:") for m in extra)
+    assert all(m.severity == mav.MAV_SEVERITY_CRITICAL for m in extra)
+    result, extra = run(make(), long(401))
+    assert result == ACCEPTED and [m.text for m in extra] == ["PreArm: all checks passed"]
+
+
+def test_do_send_banner_says_the_boot_banner_again():
+    result, extra = run(make(), long(42428))
+    assert result == ACCEPTED and [m.text for m in extra] == [Identity(git_hash="0123456789abcdef").banner]

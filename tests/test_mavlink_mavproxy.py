@@ -20,10 +20,10 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(90)]
 class MavProxy:
     """A MAVProxy process whose console we type into and read from."""
 
-    def __init__(self, port: int, cwd: Path) -> None:
+    def __init__(self, port: int, cwd: Path, modules: str = "wp,param,mode,arm,cmdlong,ftp") -> None:
         self.proc = subprocess.Popen(
             [sys.executable, str(MAVPROXY), f"--master=udpout:127.0.0.1:{port}", "--no-state", "--nowait",
-             "--default-modules=wp,param,mode,arm,cmdlong,ftp"],
+             f"--default-modules={modules}"],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1, cwd=cwd)
         self.lines: queue.Queue[str] = queue.Queue()
         self.transcript: list[str] = []
@@ -113,7 +113,7 @@ def test_mavproxy_loads_lists_and_sets_waypoints_sets_params_modes_and_arms(tmp_
             with harness.lock:
                 assert harness.vehicle.mode == 10 and harness.vehicle.armed
             mp.cmd("mode RTL")
-            mp.expect("RTL>")   # the prompt shows the mode; at home RTL then settles in HOLD
+            mp.expect("RTL>")   # the prompt shows the mode; at home RTL keeps station there
         finally:
             mp.close()
 

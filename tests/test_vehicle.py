@@ -65,8 +65,8 @@ class Harness:
         self.dbw.sources = {"NCU": acu, "TCU": acu}
         self.dbw.auto_12v = self.operator_auto and acu == CommandSource.ACU
         cmd = self.out.command
-        self.sim.step(cmd.throttle_pct, cmd.steering_deg)
-        self.sim.step(cmd.throttle_pct, cmd.steering_deg)
+        self.sim.step(cmd.throttle_pct, cmd.steering_deg, cmd.reverse_pct)
+        self.sim.step(cmd.throttle_pct, cmd.steering_deg, cmd.reverse_pct)
         self.t = round(self.t + DT, 9)
 
     def run(self, seconds: float, until=None) -> bool:
@@ -261,7 +261,7 @@ def test_operator_takeover_mid_mission_is_manual_at_once_and_the_mission_resumes
     assert h.vehicle.request_mode(AUTO).ok
     h.arm()
     assert h.run(200.0, until=lambda h: h.out.mission_state == 5)
-    assert h.reached() == [2, 4, 6, 8]
+    assert h.reached() == [1, 2, 3, 4, 5, 6, 7, 8]   # DO items too, as ArduPilot reports them
 
 
 def test_a_unit_error_while_armed_cuts_throttle_and_holds():
@@ -322,7 +322,7 @@ def test_ocu_start_scenario_arms_and_starts_the_loaded_mission():
     assert h.out.mode == AUTO and h.out.want_control and h.out.scenario_state == ScenarioState.WAITING
     h.operator_auto = True
     assert h.run(150.0, until=lambda h: h.out.mission_state == 5)
-    assert h.reached() == [2, 4, 6, 8] and h.out.mode == HOLD
+    assert h.reached() == [1, 2, 3, 4, 5, 6, 7, 8]   # DO items too, as ArduPilot reports them and h.out.mode == HOLD
     assert h.out.scenario_state == ScenarioState.FINISHED
 
 
@@ -351,7 +351,7 @@ def test_every_guidance_law_sails_the_square_and_holds_at_the_end(law):
     h.vehicle.request_mode(AUTO)
     h.arm()
     assert h.run(200.0, until=lambda h: h.out.mission_state == 5)
-    assert h.reached() == [2, 4, 6, 8]
+    assert h.reached() == [1, 2, 3, 4, 5, 6, 7, 8]   # DO items too, as ArduPilot reports them
     assert h.out.mode == HOLD and "Mission complete: HOLD" in h.texts()
     assert math.hypot(*h.pos) < 25.0
 
@@ -367,7 +367,7 @@ def test_guidance_law_can_be_changed_mid_mission():
     h.run(30.0)
     h.params.set("MARV_GUIDANCE", 2, persist=False)
     assert h.run(200.0, until=lambda h: h.out.mission_state == 5)
-    assert h.reached() == [2, 4, 6, 8]
+    assert h.reached() == [1, 2, 3, 4, 5, 6, 7, 8]   # DO items too, as ArduPilot reports them
 
 
 @pytest.mark.slow
@@ -403,7 +403,7 @@ def test_start_mission_from_an_item_switches_to_auto_there():
     assert h.vehicle.start_mission(first=5).ok
     assert h.vehicle.mode == AUTO
     assert h.run(200.0, until=lambda h: h.out.mission_state == 5)
-    assert h.reached() == [6, 8]
+    assert h.reached() == [5, 6, 7, 8]
 
 
 def test_set_mission_current_refuses_items_outside_the_mission():
@@ -437,7 +437,7 @@ def test_guided_goto_is_refused_for_invalid_targets():
 
 
 @pytest.mark.slow
-def test_rtl_returns_home_then_holds():
+def test_rtl_returns_home_then_keeps_station_there_in_rtl():
     h = ready()
     h.vehicle.request_mode(HOLD)
     h.arm()
@@ -445,9 +445,10 @@ def test_rtl_returns_home_then_holds():
     h.run(35.0)
     assert math.hypot(*h.pos) > 150.0
     assert h.vehicle.request_mode(RTL).ok
-    assert h.run(120.0, until=lambda h: h.out.mode == HOLD)
+    assert h.run(120.0, until=lambda h: "Reached destination" in h.texts())
     assert math.hypot(*h.pos) < h.params["WP_RADIUS"] + 5.0
-    assert any(text.startswith("RTL: arrived") for text in h.texts())
+    h.run(60.0)
+    assert h.out.mode == RTL and math.hypot(*h.pos) < h.params["LOIT_RADIUS"] + 5.0
 
 
 @pytest.mark.slow
@@ -461,7 +462,7 @@ def test_rtl_goes_to_the_nearest_rally_point():
     h.vehicle.goto(*FRAME.to_geodetic(200.0, 100.0), speed=6.0)
     h.run(35.0)
     h.vehicle.request_mode(RTL)
-    assert h.run(120.0, until=lambda h: h.out.mode == HOLD)
+    assert h.run(120.0, until=lambda h: "Reached destination" in h.texts())
     assert math.dist(h.pos, rally) < h.params["WP_RADIUS"] + 5.0
 
 
@@ -507,3 +508,66 @@ def test_mode_changes_are_reported_as_events():
     h = ready()
     h.vehicle.request_mode(HOLD)
     assert ModeChanged(HOLD) in h.vehicle.drain_events()
+
+
+@pytest.mark.slow
+def test_rtl_arriving_at_speed_brakes_with_the_reverse_bucket():
+    from pathlib import Path
+
+    from marv_autopilot.files.modelfile import load_model
+    h = ready()
+    bucket = load_model(Path(__file__).resolve().parents[1] / "params" / "marv_fitted.yaml")
+    h.sim = VesselSim(bucket, 0.01)
+    h.vehicle.request_mode(HOLD)
+    h.arm()
+    h.vehicle.goto(*FRAME.to_geodetic(150.0, 0.0), speed=6.0)
+    h.run(30.0)
+    h.vehicle.request_mode(RTL)
+    assert h.run(120.0, until=lambda h: h.vehicle.modes[RTL].arrived)
+    braked = h.run(10.0, until=lambda h: h.out.command.reverse_pct > 0)
+    assert braked and h.out.command.throttle_pct == 0.0
+    assert h.out.command.reverse_pct == h.params["MARV_REV_MAX"]
+
+
+# --- SMART_RTL -----------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_smart_rtl_retraces_the_path_sailed_not_the_straight_line_home():
+    h = ready()
+    h.vehicle.request_mode(HOLD)
+    h.arm()
+    for corner in ((0.0, 150.0), (150.0, 150.0)):        # an L: the straight way home cuts the corner
+        h.vehicle.goto(*FRAME.to_geodetic(*corner), speed=6.0)
+        assert h.run(60.0, until=lambda h: math.dist(h.pos, corner) < h.params["WP_RADIUS"])
+    assert h.vehicle.request_mode(ModeNumber.SMART_RTL).ok
+    inside_the_l = 0
+    arrived = False
+    for _ in range(int(150.0 / DT)):
+        h.tick()
+        inside_the_l += h.pos[0] > 40.0 and h.pos[1] < 110.0   # where the straight line would go
+        if h.vehicle.modes[ModeNumber.SMART_RTL].arrived:
+            arrived = True
+            break
+    assert arrived and math.hypot(*h.pos) < h.params["WP_RADIUS"] + 5.0
+    assert inside_the_l == 0
+    assert h.out.mode == ModeNumber.SMART_RTL
+
+
+def test_smart_rtl_is_refused_without_a_path():
+    params = ParamStore()
+    params.set("SRTL_POINTS", 0, persist=False)
+    h = ready(params)
+    result = h.vehicle.request_mode(ModeNumber.SMART_RTL)
+    assert result.code == "FAILED" and "no path" in result.reason
+
+
+def test_nav_controller_distance_is_measured_from_where_the_boat_is_now_not_the_last_steering_tick():
+    h = ready()
+    h.arm()
+    target = (100.0, 0.0)
+    assert h.vehicle.goto(*FRAME.to_geodetic(*target), t=h.t).ok
+    assert h.run(120.0, until=lambda h: h.vehicle.modes[GUIDED].arrived)
+    h.run(20.0)   # coasting inside LOIT_RADIUS: no guidance runs
+    last_steered = h.vehicle._steered.wp_dist
+    now = math.dist(h.vehicle.position, target)
+    assert abs(now - last_steered) > 2.0   # the boat has moved on since the guidance last ran
+    assert h.vehicle.nav_status.wp_dist == pytest.approx(now, abs=0.01)

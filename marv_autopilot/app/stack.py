@@ -6,20 +6,23 @@
 
 from __future__ import annotations
 
+import os
+import sys
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Callable, NoReturn
 
 import can
 
 from canbridge.acu import AcuBridge
 from canbridge.bus import LoggedBus
 from canbridge.sender import CommandSender
+from marv_autopilot import PRODUCT_NAME, __version__
 from marv_autopilot.core.estimation.navigator import Navigator
 from marv_autopilot.core.events import StatusText, VehicleOutput
 from marv_autopilot.core.mission.items import MissionItem, MissionType
 from marv_autopilot.core.model import VesselModel
-from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.params import ParamStore, definition
 from marv_autopilot.core.types import Severity
 from marv_autopilot.core.vehicle import Vehicle
 from marv_autopilot.files.mission_store import MissionStore
@@ -36,6 +39,22 @@ SIGNAL_COLUMNS = (
 """Signal-log columns; ``true_*`` and ``*_actual_*`` are filled by the SITL only; ``mavlink_rejected``
 counts the packets signing has refused so far."""
 OCU_SEVERITY = Severity.WARNING   # what is worth a popup on the operator's panel
+REBOOT_ENV = "MARV_REBOOTED"      # set in a process that a MAVLink reboot started
+
+
+def rebooted() -> bool:
+    """Whether this process is the restart of a MAVLink reboot: its state is in the state folder,
+    and the command line's parameters, key, missions and auto start are not applied again."""
+    return os.environ.get(REBOOT_ENV) == "1"
+
+
+def restart_process() -> NoReturn:
+    """A MAVLink reboot, once everything is closed: the same command line replaces this process
+    (same pid, same link URLs), and finds its parameters, missions and signing state stored."""
+    os.environ[REBOOT_ENV] = "1"
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os.execv(sys.executable, sys.orig_argv)
 
 
 class AutopilotStack:
@@ -56,15 +75,24 @@ class AutopilotStack:
         if self.can_log is not None:
             self.can_log.on_error = self._log_error
         self.endpoint = None
+        self.reboot_requested = False   # PREFLIGHT_REBOOT_SHUTDOWN accepted: the app ends its loop and restarts
         self.unix_time = unix_time or time.time
         self.tlog = None
         self.signals = None
+        self.dataflash = None
         if log_dir is not None:
+            from marv_autopilot.files.dataflash import DataFlashLog
+            from marv_autopilot.files.runs import DATAFLASH_LOG, SIGNAL_LOG
             from marv_autopilot.files.signals import SignalLog
             from mavlink.tlog import TlogWriter
 
             self.tlog = TlogWriter(log_dir / "mavlink.tlog", on_error=self._log_error)
-            self.signals = SignalLog(log_dir / "signals.csv", SIGNAL_COLUMNS, on_error=self._log_error)
+            self.signals = SignalLog(log_dir / SIGNAL_LOG, SIGNAL_COLUMNS, on_error=self._log_error)
+            self.dataflash = DataFlashLog(log_dir / DATAFLASH_LOG, on_error=self._log_error,
+                                          params={p.name: (params[p.name], p.default) for p in params},
+                                          title=f"{PRODUCT_NAME} {__version__}, Rover modes")
+            dataflash = self.dataflash
+            params.subscribe(lambda name, value: dataflash.parameter(name, value, definition(name).default))
         if mavlink_urls:
             from mavlink.endpoint import MavlinkEndpoint
             from mavlink.signing import STORE_NAME, Signing
@@ -72,14 +100,30 @@ class AutopilotStack:
             signing = Signing(state_dir / STORE_NAME if state_dir else None, signing_key, params)
             try:
                 self.endpoint = MavlinkEndpoint(mavlink_urls, self.vehicle, params, store=self.store, signing=signing,
+                                                reboot=self.request_reboot,
                                                 protocol_clock=protocol_clock, events=self._drain_events,
-                                                tlog=self.tlog, unix_time=self.unix_time)
+                                                tlog=self.tlog, unix_time=self.unix_time,
+                                                log_root=log_dir.parent if log_dir is not None else None,
+                                                current_run=log_dir)
             except BaseException:
                 self.close()
                 raise
         self.output: VehicleOutput | None = None
         self.navigator_state = None
         self.event_sink: Callable[[list], None] | None = None   # e.g. the SITL's terminal lines
+
+    def request_reboot(self) -> str | None:
+        """A ground station's reboot: the missions are stored now (parameters and the signing state
+        are at every change, and at close); the app restarts after this tick. Why not, or None."""
+        if self.store is None:
+            return "no --state-dir: parameters and missions would be lost"
+        try:
+            for mission_type in MissionType:
+                self.store.save(int(mission_type), list(self.vehicle.missions.get(int(mission_type)) or []))
+        except (OSError, ValueError) as exc:
+            return f"missions not saved ({getattr(exc, 'strerror', None) or exc})"
+        self.reboot_requested = True
+        return None
 
     def load_missions(self, missions: dict[int, list[MissionItem]]) -> list[str]:
         """Give the vehicle its missions (stored ones win unless given explicitly); errors as text."""
@@ -134,8 +178,11 @@ class AutopilotStack:
         if events and self.event_sink is not None:
             self.event_sink(events)
         for event in events:
-            if isinstance(event, StatusText) and event.severity <= OCU_SEVERITY:
-                self.bridge.notify(event.text)
+            if isinstance(event, StatusText):
+                if event.severity <= OCU_SEVERITY:
+                    self.bridge.notify(event.text)
+                if self.dataflash is not None:
+                    self.dataflash.message(event.text)
         return events
 
     def _log_error(self, message: str) -> None:
@@ -145,7 +192,8 @@ class AutopilotStack:
     @property
     def log_errors(self) -> list[str]:
         """What went wrong with each log (a full disk, a broken file), one line each."""
-        return [log.error for log in (self.tlog, self.signals, self.can_log) if log is not None and log.error]
+        logs = (self.tlog, self.signals, self.dataflash, self.can_log)
+        return [log.error for log in logs if log is not None and log.error]
 
     def log_signals(self, t: float, extra: dict | None = None) -> None:
         """One signal-log row of the control tick just run (``extra``: e.g. the SITL's true state)."""
@@ -167,10 +215,12 @@ class AutopilotStack:
         if extra:
             row.update(extra)
         self.signals.write(row)
+        if self.dataflash is not None:
+            self.dataflash.write(row)
 
     def close(self) -> None:
         if self.endpoint is not None:
             self.endpoint.close()
-        for log in (self.signals, self.tlog):
+        for log in (self.signals, self.dataflash, self.tlog):
             if log is not None:
                 log.close()

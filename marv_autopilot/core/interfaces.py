@@ -15,6 +15,7 @@ if TYPE_CHECKING:
     from marv_autopilot.core.events import Event, NavStatus, Result, VehicleOutput
     from marv_autopilot.core.geo import LocalFrame
     from marv_autopilot.core.manual_input import PilotInput, PilotInputs
+    from marv_autopilot.core.fence import FenceMonitor
     from marv_autopilot.core.mission.items import MissionItem
     from marv_autopilot.core.modes import Mode, ModeNumber
 
@@ -46,6 +47,7 @@ class MavlinkVehicle(Protocol):
     dbw: DbwStatus
     last_output: VehicleOutput | None
     frame: LocalFrame | None                    # the local NED frame's origin (LOCAL_NED targets)
+    fence_status: FenceMonitor
 
     @property
     def armed(self) -> bool: ...

@@ -15,6 +15,7 @@ from typing import Callable, Iterable, Iterator, Protocol
 
 INT = "int"
 FLOAT = "float"
+STREAM_LINKS = 4   # links with their own SRn_ stream-rate parameters (ArduPilot: one set per serial port)
 
 
 @dataclass(frozen=True)
@@ -61,15 +62,21 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("SYSID_MYGCS", INT, 255, 1, 255, "", "System id of the ground station whose heartbeats count for FS_GCS"),
     _p("MARV_SIGN_REQ", INT, 1, 0, 1, "", "Once a signing key is set: 1 drops unsigned packets (but RADIO_STATUS "
        "and on ?unsigned=1 links); 0 accepts them too (commissioning; wrong signatures and replays still dropped)"),
+    *(_p(f"SR{n}_{group}", INT, -1, -1, 10, "Hz", f"{what} rate on link {n} (URLs counted from 0): -1 built-in "
+         "rates, 0 off; a REQUEST_DATA_STREAM on the link overrides it until restart")
+      for n in range(STREAM_LINKS) for group, what in (
+          ("EXT_STAT", "SYS_STATUS, GPS_RAW_INT, MISSION_CURRENT, NAV_CONTROLLER_OUTPUT"),
+          ("POSITION", "GLOBAL_POSITION_INT"), ("RC_CHAN", "SERVO_OUTPUT_RAW"), ("EXTRA1", "ATTITUDE"),
+          ("EXTRA2", "VFR_HUD"), ("EXTRA3", "SYSTEM_TIME, BATTERY_STATUS, EKF_STATUS_REPORT"))),
     # --- navigation and mission -----------------------------------------------------------
     _p("WP_SPEED", FLOAT, 5.0, 0.0, 15.0, "m/s", "Default leg speed when a mission item gives none"),
     _p("WP_RADIUS", FLOAT, 15.0, 0.5, 100.0, "m", "Default waypoint acceptance radius"),
     _p("CRUISE_SPEED", FLOAT, 5.0, 0.0, 15.0, "m/s", "Speed in GUIDED, RTL and LOITER re-approach"),
     _p("CRUISE_THROTTLE", FLOAT, 30.0, 0.0, 100.0, "%", "Throttle expected at CRUISE_SPEED (feed-forward hint)"),
     _p("LOIT_RADIUS", FLOAT, 20.0, 1.0, 500.0, "m", "LOITER: distance from the point before re-approaching"),
-    _p("LOIT_SPEED", FLOAT, 3.0, 0.0, 10.0, "m/s", "LOITER: re-approach speed"),
+    _p("LOIT_SPEED", FLOAT, 3.0, 0.0, 10.0, "m/s", "LOITER: highest speed back towards the point"),
     _p("RTL_SPEED", FLOAT, 0.0, 0.0, 15.0, "m/s", "RTL speed; 0 uses CRUISE_SPEED"),
-    _p("MIS_DONE_BEHAVE", INT, 0, 0, 3, "", "At mission end: 0 HOLD, 1 LOITER, 2 ACRO (HOLD here), 3 MANUAL"),
+    _p("MIS_DONE_BEHAVE", INT, 0, 0, 3, "", "At mission end: 0 HOLD, 1 LOITER where the boat is, 2 ACRO (HOLD here: nobody steers from shore then), 3 MANUAL"),
     _p("MARV_LEG_WARN", FLOAT, 10_000.0, 100.0, 1_000_000.0, "m", "A mission leg, or a mission point's distance from home, longer than this is warned about (mission check, upload STATUSTEXT): a latitude typo or swapped lat/lon looks like this"),
     _p("MARV_LEG_MAX", FLOAT, 100_000.0, 100.0, 10_000_000.0, "m", "A mission leg, or a mission point's distance from home, longer than this is refused (upload NACK INVALID_PARAM5_X/6_Y): beyond a day's range of the boat"),
     _p("MARV_GUIDANCE", INT, 2, 0, 2, "", "Guidance law: 0 thesis pure pursuit, 1 LOS, 2 integral LOS (default: as good as LOS in calm water, and current and wind leave LOS a steady offset)"),
@@ -86,6 +93,14 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("CIRC_RADIUS", FLOAT, 20.0, 5.0, 500.0, "m", "CIRCLE: radius about the point where the mode was entered"),
     _p("CIRC_SPEED", FLOAT, 0.0, 0.0, 15.0, "m/s", "CIRCLE: speed; 0 uses WP_SPEED"),
     _p("CIRC_DIR", INT, 0, 0, 1, "", "CIRCLE: 0 clockwise, 1 counter-clockwise"),
+    _p("LOIT_TYPE", INT, 0, 0, 1, "", "LOITER: 0 bow to the point, the reverse bucket brakes an overshoot (ArduPilot's "
+       "forward or reverse); 1 bow to the point, never the bucket. A jet cannot steer astern: no 2 (stern)"),
+    _p("LOIT_SPEED_GAIN", FLOAT, 0.5, 0.0, 5.0, "1/s", "LOITER: speed back per metre beyond the drift circle "
+       "(LOIT_RADIUS / 3), at least 1 m/s for steerage, at most LOIT_SPEED"),
+    _p("SRTL_ACCURACY", FLOAT, 2.0, 0.0, 10.0, "m", "SMART_RTL: breadcrumb spacing and the tolerance of path "
+       "simplification and loop pruning"),
+    _p("SRTL_POINTS", INT, 300, 0, 500, "", "SMART_RTL: breadcrumbs kept (0 off); when simplified and pruned "
+       "the path still fills them, SMART_RTL is unavailable until home is set again (the path starts at home)"),
     # --- control --------------------------------------------------------------------------
     _p("MARV_LOOP_HZ", INT, 50, 10, 100, "Hz", "Control loop rate"),
     _p("MARV_CTRL_GAINS", INT, 0, 0, 1, "", "0: LQR synthesised from the model; 1: the gains the boat flew"),
@@ -112,6 +127,8 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("MARV_STEER_MAX", FLOAT, 22.0, 1.0, 25.0, "deg", "Steering angle limit (the ACU setter allowed 22 deg)"),
     _p("MARV_STEER_RATE", FLOAT, 60.0, 1.0, 500.0, "deg/s", "Steering command rate limit"),
     _p("MARV_SPEED_MAX", FLOAT, 12.0, 0.0, 20.0, "m/s", "Maximum speed reference"),
+    _p("MARV_REV_MAX", FLOAT, 60.0, 0.0, 100.0, "%", "Reverse lever (bucket) limit for the autopilot's braking; "
+       "0: the autopilot never lowers the bucket"),
     # --- failsafes ------------------------------------------------------------------------
     _p("FS_ACTION", INT, 2, 0, 2, "", "Failsafe action: 0 nothing, 1 RTL, 2 HOLD"),
     _p("FS_GCS_ENABLE", INT, 0, 0, 2, "", "GCS-loss failsafe: 0 off, 1 on, 2 on but continue in AUTO"),

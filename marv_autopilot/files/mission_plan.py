@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import pymap3d
 
-from marv_autopilot.core.mission.checks import Finding, check_distances, check_for_auto
+from marv_autopilot.core.mission.checks import Finding, check_distances, check_for_auto, check_skipped
 from marv_autopilot.core.mission.items import (
     DO_CHANGE_SPEED, GLOBAL_FRAMES, INT_FRAME, NAV_WAYPOINT, MissionError, MissionItem, home_item, position_problem,
     validate_item, validate_mission,
@@ -123,7 +123,7 @@ def check_plan(plan: MissionPlan, warn_m: float, max_m: float) -> list[Finding]:
     """What the vehicle would warn about or refuse in the plan's mission: nothing to sail, legs too long."""
     empty = check_for_auto(plan.items)
     found = [Finding(0, MissionError.DENIED, empty, refuse=True)] if empty else []
-    return found + check_distances(plan.items, plan.home[:2], warn_m, max_m)
+    return found + check_skipped(plan.items) + check_distances(plan.items, plan.home[:2], warn_m, max_m)
 
 
 def describe(plan: MissionPlan) -> dict:

@@ -2,7 +2,7 @@
 
 from marv_autopilot.core.modes.acro import Acro
 from marv_autopilot.core.modes.auto import Auto
-from marv_autopilot.core.modes.base import IDLE, Demand, Direct, Idle, LoiterBehaviour, Mode, ModeNumber, Steer
+from marv_autopilot.core.modes.base import IDLE, Brake, Demand, Direct, Idle, Mode, ModeNumber, Steer
 from marv_autopilot.core.modes.circle import Circle
 from marv_autopilot.core.modes.guided import Guided
 from marv_autopilot.core.modes.hold import Hold
@@ -11,14 +11,17 @@ from marv_autopilot.core.modes.loiter import Loiter
 from marv_autopilot.core.modes.manual import Manual
 from marv_autopilot.core.modes.rtl import Rtl
 from marv_autopilot.core.modes.simple import Simple
+from marv_autopilot.core.modes.smart_rtl import SmartRtl
+from marv_autopilot.core.modes.station import StationKeeper
 from marv_autopilot.core.modes.steering import Steering
 
 
 def make_modes() -> dict[ModeNumber, Mode]:
     """One instance of each mode, by custom_mode number."""
     return {m.number: m for m in (Manual(), Acro(), Steering(), Hold(), Loiter(), Simple(), Circle(), Auto(), Rtl(),
-                                  Guided(), Initialising())}
+                                  SmartRtl(), Guided(), Initialising())}
 
 
-__all__ = ["IDLE", "Acro", "Auto", "Circle", "Demand", "Direct", "Guided", "Hold", "Idle", "Initialising", "Loiter",
-           "LoiterBehaviour", "Manual", "Mode", "ModeNumber", "Rtl", "Simple", "Steer", "Steering", "make_modes"]
+__all__ = ["IDLE", "Acro", "Auto", "Brake", "Circle", "Demand", "Direct", "Guided", "Hold", "Idle", "Initialising",
+           "Loiter", "Manual", "Mode", "ModeNumber", "Rtl", "Simple", "SmartRtl", "StationKeeper", "Steer", "Steering",
+           "make_modes"]

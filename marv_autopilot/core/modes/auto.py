@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from marv_autopilot.core.mission.sequencer import FollowLeg, LoiterAt, MissionState
-from marv_autopilot.core.modes.base import IDLE, Demand, LoiterBehaviour, Mode, ModeHost, ModeNumber, Steer
-
-
+from marv_autopilot.core.mission.sequencer import FollowLeg, LoiterAt, MissionState, TurnTo
+from marv_autopilot.core.modes.base import IDLE, Demand, Mode, ModeHost, ModeNumber, Steer
+from marv_autopilot.core.modes.station import StationKeeper
 
 _WAITING = frozenset({MissionState.NOT_STARTED, MissionState.PAUSED})   # built once, tested every tick
 
@@ -15,7 +14,7 @@ class Auto(Mode):
     requires_position = True
 
     def __init__(self) -> None:
-        self.behaviour = LoiterBehaviour()
+        self.behaviour = StationKeeper()
 
     def enter(self, v: ModeHost, t: float) -> str | None:
         if v.sequencer.state == MissionState.NO_MISSION:
@@ -36,7 +35,7 @@ class Auto(Mode):
             return IDLE
         if seq.state in _WAITING:
             seq.start(t, v.position, v.frame)
-        directive = seq.update(t, v.position, v.frame)
+        directive = seq.update(t, v.position, v.frame, v.nav.psi)
         if isinstance(directive, FollowLeg):
             self.behaviour.reset()
             out = v.guidance.update(t, v.position, v.nav.psi, directive.leg)
@@ -46,5 +45,8 @@ class Auto(Mode):
                 return IDLE
             return Steer(out.speed_ref, out.heading_ref, out)
         if isinstance(directive, LoiterAt):
-            return self.behaviour.update(v, t, directive.center, directive.radius, v.params["LOIT_SPEED"])
+            return self.behaviour.update(v, t, directive.center, directive.radius)
+        if isinstance(directive, TurnTo):
+            self.behaviour.reset()
+            return Steer(directive.speed, directive.heading)
         return IDLE   # Drift (NAV_DELAY), or the mission has just ended

@@ -14,7 +14,8 @@ import math
 from marv_autopilot.core.geo import wrap_pi
 from marv_autopilot.core.guidance.base import Leg, Point
 from marv_autopilot.core.limits import clamp
-from marv_autopilot.core.modes.base import Demand, LoiterBehaviour, Mode, ModeHost, ModeNumber, Steer
+from marv_autopilot.core.modes.base import Demand, Mode, ModeHost, ModeNumber, Steer
+from marv_autopilot.core.modes.station import StationKeeper
 from marv_autopilot.core.types import Severity
 
 VELOCITY_TIMEOUT_S = 3.0                  # ArduPilot Rover's guided heading/turn-rate time-out
@@ -36,7 +37,7 @@ class Guided(Mode):
         self.speed: float | None = None
         self._start: Point | None = None
         self.arrived = False
-        self.behaviour = LoiterBehaviour()
+        self.behaviour = StationKeeper()
         self.kind = Target.POSITION
         self.heading = 0.0                # rad (HEADING and TURN_RATE)
         self.turn_rate = 0.0              # rad/s (TURN_RATE)
@@ -84,7 +85,7 @@ class Guided(Mode):
                 return Steer(out.speed_ref, out.heading_ref, out)
             self.arrived = True
             v.report_reached_target()
-        return self.behaviour.update(v, t, self.target, v.params["LOIT_RADIUS"], v.params["LOIT_SPEED"])
+        return self.behaviour.update(v, t, self.target, v.params["LOIT_RADIUS"])
 
     def _velocity(self, v: ModeHost, t: float) -> Demand:
         if self.kind == Target.TURN_RATE:
