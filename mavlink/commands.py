@@ -166,9 +166,9 @@ class CommandService:
                 if not self.vehicle.armed:
                     reason = self.vehicle.arm_failure or "Arming failed"
                     final += [reply(s, sender) for s in statustext(reason, mav.MAV_SEVERITY_WARNING)]
-                last = self._last.get((*key, arm))
-                if last is not None:   # a late retry gets the final answer, not the stale IN_PROGRESS
-                    self._last[(*key, arm)] = (last[0], last[1], final)
+                # the command is over: an ARM after its final answer is a new request, not a retry
+                # (a station arming again at once after a FAILED must not be answered FAILED again)
+                self._last.pop((*key, arm), None)
                 out += final
             elif t >= next_t:
                 self._arm_waits[key] = (sender, t + ARM_PROGRESS_S)

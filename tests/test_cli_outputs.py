@@ -7,7 +7,6 @@ from __future__ import annotations
 import errno
 import json
 import os
-import socket
 from pathlib import Path
 
 import can
@@ -19,15 +18,10 @@ from marv_autopilot.files.runs import latest_run_folder, new_run_folder, signal_
 from marv_autopilot.files.signals import SignalLog, read_signal_log
 from marv_autopilot.files.storage import atomic_write_text
 from mavlink.tlog import TlogWriter
+from tests.support import free_udp_port
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = ROOT / "missions" / "thesis_course.plan"
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture(scope="module")

@@ -18,6 +18,7 @@ from mavlink.dialect import mav
 from mavlink.guided import (ACC_IGNORE, BODY_OFFSET_NED, LOCAL_NED, LOCAL_OFFSET_NED, POS_IGNORE, VEL_IGNORE,
                             YAW_IGNORE, YAW_RATE_IGNORE, GuidedTargets, position_target_global_int)
 from tests.test_vehicle import FRAME, ready
+from tests.support import free_udp_port
 
 GCS = Sender(255, 190)
 GUIDED = ModeNumber.GUIDED
@@ -146,16 +147,12 @@ def test_targets_outside_guided_and_in_other_frames_are_ignored():
 @pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_pymavlink_over_udp_steers_the_simulated_boat_by_velocity_then_yaw_then_a_local_offset():
-    import socket
     import time
 
     from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
     from tests.support.mavlink_harness import Gcs
 
-    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    probe.bind(("127.0.0.1", 0))
-    port = probe.getsockname()[1]
-    probe.close()
+    port = free_udp_port()
     sim = Sitl(SitlOptions(mavlink=[f"udpin:127.0.0.1:{port}"], speedup=1.0))
     sim.start()
     gcs = None

@@ -9,6 +9,7 @@ import pytest
 from marv_autopilot.core.manual_input import PilotInputs, from_manual_control, from_rc_override
 from marv_autopilot.core.modes import ModeNumber
 from tests.test_vehicle import ready
+from tests.support import free_udp_port
 
 MANUAL, ACRO, STEERING, HOLD, SIMPLE = (ModeNumber.MANUAL, ModeNumber.ACRO, ModeNumber.STEERING, ModeNumber.HOLD,
                                         ModeNumber.SIMPLE)
@@ -120,16 +121,12 @@ def test_simple_steers_where_the_stick_points_relative_to_the_entry_heading():
 @pytest.mark.slow
 @pytest.mark.timeout(90)
 def test_manual_control_over_udp_moves_the_simulated_boat_and_its_silence_stops_it():
-    import socket
     import time
 
     from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
     from tests.support.mavlink_harness import Gcs
 
-    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    probe.bind(("127.0.0.1", 0))
-    port = probe.getsockname()[1]
-    probe.close()
+    port = free_udp_port()
     sim = Sitl(SitlOptions(mavlink=[f"udpin:127.0.0.1:{port}"], speedup=1.0))
     sim.start()
     gcs = None

@@ -353,3 +353,19 @@ def test_run_prearm_checks_reports_each_failing_check_or_that_all_passed():
 def test_do_send_banner_says_the_boot_banner_again():
     result, extra = run(make(), long(42428))
     assert result == ACCEPTED and [m.text for m in extra] == [Identity(git_hash="0123456789abcdef").banner]
+
+
+def test_an_arm_sent_again_right_after_a_failed_wait_is_a_new_request_not_a_retry():
+    vehicle = stepped_vehicle()
+    service = make(vehicle)
+    vehicle.params.set("MARV_ARM_WAIT", 2.0)
+    assert run(service, long(400, 1))[0] == IN_PROGRESS
+    t, answers = 0.0, []
+    while not any(r == FAILED for r, _p in answers):
+        t = round(t + 0.1, 3)
+        vehicle.step(t, vehicle.nav._replace(t=t), healthy_dbw(False))
+        answers += arm_acks(service.tick(t))
+    assert t < 3.0   # inside the retry window of the first ARM
+    assert run(service, long(400, 1), t=t + 0.1)[0] == IN_PROGRESS   # waits for the operator again
+    vehicle.step(t + 0.2, vehicle.nav._replace(t=t + 0.2), healthy_dbw(True))
+    assert vehicle.armed and arm_acks(service.tick(t + 0.3)) == [(ACCEPTED, 0)]

@@ -16,6 +16,7 @@ from mavsdk.plugins.mission_raw.mission_raw import MissionItem  # noqa: E402
 from mavsdk.plugins.param import Param  # noqa: E402
 from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
 
+from tests.support import free_udp_port  # noqa: E402
 from tests.support.mavlink_harness import HOME, VehicleHarness  # noqa: E402
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
@@ -203,14 +204,10 @@ def test_mission_start_and_progress_to_completion(boat):
 
 def test_the_simulated_boat_sails_its_mission_as_mavsdk_sees_it():
     """The lead's SITL (real dynamics, DbW units, INS bytes) with this endpoint: MAVSDK watches it go."""
-    import socket
 
     from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
 
-    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    probe.bind(("127.0.0.1", 0))
-    port = probe.getsockname()[1]
-    probe.close()
+    port = free_udp_port()
     sim = Sitl(SitlOptions(mavlink=[f"udpin:127.0.0.1:{port}"], auto=True, speedup=1.0))
     sim.start()
     client = None

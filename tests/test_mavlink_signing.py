@@ -29,6 +29,7 @@ from mavlink.signing import (
 )
 from mavlink.tlog import TlogWriter
 from tests.support.mavlink_harness import healthy_dbw, stepped_vehicle
+from tests.support import free_udp_port
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -477,10 +478,7 @@ def test_a_sitl_run_with_a_key_file_counts_what_it_rejected_in_its_signal_log(tm
     from marv_autopilot.files.signals import read_signal_log
 
     (tmp_path / "key").write_text(KEY.hex())
-    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    probe.bind(("127.0.0.1", 0))
-    port = probe.getsockname()[1]
-    probe.close()
+    port = free_udp_port()
     sitl = Sitl(SitlOptions(speedup=0, duration=2.0, log_dir=str(tmp_path / "log"), signing_key=str(tmp_path / "key"),
                             mavlink=[f"udpin:127.0.0.1:{port}"]))
     attacker = Station(port, sysid=250)

@@ -22,17 +22,12 @@ from pymavlink import mavutil  # noqa: E402
 from mavlink.dialect import mav  # noqa: E402
 from mavlink.signing import split_signature  # noqa: E402
 from tests.test_mavlink_mavproxy import MavProxy  # noqa: E402
+from tests.support import free_udp_port  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PASSPHRASE = "marv-on-the-water"
 KEY = hashlib.sha256(PASSPHRASE.encode()).digest()   # what MAVProxy makes of the passphrase
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(150)]
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def until(condition, timeout: float = 10.0, what: str = "condition") -> None:

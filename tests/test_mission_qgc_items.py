@@ -4,7 +4,6 @@ unchanged, and flown to the end, the boat skipping with a STATUSTEXT what it can
 
 from __future__ import annotations
 
-import socket
 import struct
 import time
 from pathlib import Path
@@ -17,18 +16,11 @@ from marv_autopilot.core.mission.items import (FLOAT_FRAME, MissionItem, command
                                                skip_reason)
 from marv_autopilot.files.missions import load_mission  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
+from tests.support import free_udp_port  # noqa: E402
 
 M = mavutil.mavlink
 PLAN = Path(__file__).resolve().parents[1] / "missions" / "examples" / "qgc_camera_survey.plan"
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
-
-
-def free_udp_port() -> int:
-    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    probe.bind(("127.0.0.1", 0))
-    port = probe.getsockname()[1]
-    probe.close()
-    return port
 
 
 def as_msg(item: MissionItem):

@@ -11,7 +11,6 @@ does not run. The vehicle's events are read as they flow to the edges (a tap on 
 from __future__ import annotations
 
 import math
-import socket
 import time
 
 import pytest
@@ -27,6 +26,7 @@ from marv_autopilot.core.types import NavSource
 from sitl.dbw import UnitMode
 from sitl.ins import Fault
 from sitl.operator import parse_event
+from tests.support import free_udp_port
 
 MANUAL, HOLD, LOITER, AUTO, RTL, GUIDED = (
     ModeNumber.MANUAL, ModeNumber.HOLD, ModeNumber.LOITER, ModeNumber.AUTO, ModeNumber.RTL, ModeNumber.GUIDED)
@@ -221,12 +221,6 @@ def test_ins_degradation_with_an_untrusted_fallback_takes_fs_ekf_action(scenario
 
 
 # --- GCS loss over a real MAVLink link -------------------------------------------------------------
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
 class Station:
     """A pymavlink peer sending HEARTBEATs of the given type and collecting what the vehicle sends."""
 

@@ -3,7 +3,6 @@
 import json
 import re
 import signal
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +13,7 @@ from marv_autopilot.app.run_events import RunWatcher
 from marv_autopilot.commands.sitl import DEFAULT_MAVLINK, connect_hints
 from marv_autopilot.core.events import ArmedChanged, ItemReached, ModeChanged, Takeover
 from marv_autopilot.core.mission.sequencer import MissionState
+from tests.support import free_udp_port
 
 ROOT = Path(__file__).resolve().parents[1]
 MARV = [sys.executable, "-m", "marv_autopilot.cli"]
@@ -22,12 +22,6 @@ STAMPED = re.compile(r"^\[\s*\d+\.\d s\] ")
 
 def marv_sitl(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
     return subprocess.run([*MARV, "sitl", *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT)
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def event_lines(stderr: str) -> list[str]:

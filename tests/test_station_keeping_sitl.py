@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import os
-import socket
 from pathlib import Path
 
 import pytest
@@ -21,6 +20,7 @@ from pymavlink import mavutil  # noqa: E402
 
 from marv_autopilot.app.sitl_runner import SIM_DT, Sitl, SitlOptions  # noqa: E402
 from marv_autopilot.core.modes import ModeNumber  # noqa: E402
+from tests.support import free_udp_port  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FITTED = ROOT / "params" / "marv_fitted.yaml"   # the fitted hull: it has the reverse bucket
@@ -29,19 +29,11 @@ TURN_BACK_S = 15.0   # SMART_RTL starts at speed heading away: a jet turns round
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 
 
-def free_port() -> int:
-    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    probe.bind(("127.0.0.1", 0))
-    port = probe.getsockname()[1]
-    probe.close()
-    return port
-
-
 class World:
     """The SITL stepped by the test, with a pymavlink ground station on its MAVLink port."""
 
     def __init__(self, **options) -> None:
-        port = free_port()
+        port = free_udp_port()
         self.sim = Sitl(SitlOptions(mavlink=[f"udpin:127.0.0.1:{port}"], auto=True, speedup=0.0,
                                     model_file=str(FITTED), **options))
         self.gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190,

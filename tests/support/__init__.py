@@ -6,6 +6,7 @@ UDP) and ``lossy_proxy`` (a lossy UDP link). Everything here is relative to the 
 
 from __future__ import annotations
 
+import socket
 import sys
 from pathlib import Path
 
@@ -21,3 +22,10 @@ def marv_command() -> list[str]:
     """The ``marv`` installed next to the running interpreter, else the same CLI through ``-m``."""
     script = Path(sys.executable).with_name("marv")
     return [str(script)] if script.is_file() else [sys.executable, "-m", "marv_autopilot.cli"]
+
+
+def free_udp_port() -> int:
+    """A UDP port on the loopback that nothing holds now (the kernel's pick), for a vehicle under test."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
