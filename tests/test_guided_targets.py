@@ -18,7 +18,7 @@ from mavlink.dialect import mav
 from mavlink.guided import (ACC_IGNORE, BODY_OFFSET_NED, LOCAL_NED, LOCAL_OFFSET_NED, POS_IGNORE, VEL_IGNORE,
                             YAW_IGNORE, YAW_RATE_IGNORE, GuidedTargets, position_target_global_int)
 from tests.test_vehicle import FRAME, ready
-from tests.support import free_udp_port
+from tests.support.mavlink_harness import sitl_station
 
 GCS = Sender(255, 190)
 GUIDED = ModeNumber.GUIDED
@@ -149,16 +149,7 @@ def test_targets_outside_guided_and_in_other_frames_are_ignored():
 def test_pymavlink_over_udp_steers_the_simulated_boat_by_velocity_then_yaw_then_a_local_offset():
     import time
 
-    from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
-    from tests.support.mavlink_harness import Gcs
-
-    port = free_udp_port()
-    sim = Sitl(SitlOptions(mavlink=[f"udpin:127.0.0.1:{port}"], speedup=1.0))
-    sim.start()
-    gcs = None
-    try:
-        gcs = Gcs(port)
-        assert gcs.recv("HEARTBEAT", 10, lambda m: m.get_srcComponent() == 1 and m.custom_mode == 0)
+    with sitl_station() as (sim, gcs):
         gcs.command_long(176, 1, 15)
         assert gcs.ack(176, 3).result == 0
         gcs.command_long(400, 1)
@@ -194,7 +185,3 @@ def test_pymavlink_over_udp_steers_the_simulated_boat_by_velocity_then_yaw_then_
         assert target is not None
         assert gcs.recv("STATUSTEXT", 60.0, lambda m: m.text.startswith("Reached destination")) is not None
         assert sim.stack.endpoint.errors == 0
-    finally:
-        if gcs is not None:
-            gcs.close()
-        sim.close()

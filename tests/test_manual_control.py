@@ -9,7 +9,7 @@ import pytest
 from marv_autopilot.core.manual_input import PilotInputs, from_manual_control, from_rc_override
 from marv_autopilot.core.modes import ModeNumber
 from tests.test_vehicle import ready
-from tests.support import free_udp_port
+from tests.support.mavlink_harness import sitl_station
 
 MANUAL, ACRO, STEERING, HOLD, SIMPLE = (ModeNumber.MANUAL, ModeNumber.ACRO, ModeNumber.STEERING, ModeNumber.HOLD,
                                         ModeNumber.SIMPLE)
@@ -123,16 +123,7 @@ def test_simple_steers_where_the_stick_points_relative_to_the_entry_heading():
 def test_manual_control_over_udp_moves_the_simulated_boat_and_its_silence_stops_it():
     import time
 
-    from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
-    from tests.support.mavlink_harness import Gcs
-
-    port = free_udp_port()
-    sim = Sitl(SitlOptions(mavlink=[f"udpin:127.0.0.1:{port}"], speedup=1.0))
-    sim.start()
-    gcs = None
-    try:
-        gcs = Gcs(port)
-        assert gcs.recv("HEARTBEAT", 10, lambda m: m.get_srcComponent() == 1 and m.custom_mode == 0), "no MANUAL"
+    with sitl_station() as (sim, gcs):
         gcs.command_long(400, 1)
         ack = gcs.recv("COMMAND_ACK", 15, lambda m: m.command == 400 and m.result != 5)
         assert ack is not None and ack.result == 0, ack                 # ACCEPTED once the operator engaged
@@ -156,7 +147,3 @@ def test_manual_control_over_udp_moves_the_simulated_boat_and_its_silence_stops_
         stopped = gcs.recv("VFR_HUD", 2.0, lambda m: m.throttle == 0)
         assert stopped is not None and stopped.groundspeed < hud[-1].groundspeed
         assert sim.stack.endpoint.errors == 0
-    finally:
-        if gcs is not None:
-            gcs.close()
-        sim.close()

@@ -13,7 +13,9 @@ from __future__ import annotations
 import os
 import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any, Iterator
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -172,3 +174,23 @@ def stepped_vehicle(params: ParamStore | None = None, t: float = 0.0, lat: float
     vehicle.step(t, NavState(t, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, lat, lon), healthy_dbw(False))
     vehicle.drain_events()
     return vehicle
+
+
+@contextmanager
+def sitl_station() -> Iterator[tuple[Any, Gcs]]:
+    """A real-time SITL in this process and a pymavlink station on its udpin link, heard in MANUAL: (sitl, station)."""
+    from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
+    from tests.support import free_udp_port
+
+    port = free_udp_port()
+    sim = Sitl(SitlOptions(mavlink=[f"udpin:127.0.0.1:{port}"], speedup=1.0))
+    sim.start()
+    gcs = None
+    try:
+        gcs = Gcs(port)
+        assert gcs.recv("HEARTBEAT", 10, lambda m: m.get_srcComponent() == 1 and m.custom_mode == 0), "no MANUAL"
+        yield sim, gcs
+    finally:
+        if gcs is not None:
+            gcs.close()
+        sim.close()
