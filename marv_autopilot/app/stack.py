@@ -160,7 +160,7 @@ class AutopilotStack:
             self.vehicle.report(text)
         out = self.vehicle.step(t, nav, bridge.status)
         self.output = out
-        self.navigator.command(t, out.command)
+        self.navigator.command(t, out.command, drives=bridge.status.auto_12v)
         bridge.tick(t, out)
         return out
 

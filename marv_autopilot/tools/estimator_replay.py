@@ -100,7 +100,7 @@ def run_segment(seg: Segment, params, model: VesselModel, outage: Outage | None 
             throttle_pct=float(thr[i]) if math.isfinite(thr[i]) else last_cmd.throttle_pct,
             steering_deg=float(steer[i]) if math.isfinite(steer[i]) else last_cmd.steering_deg,
             reverse_pct=float(rev[i]) if math.isfinite(rev[i]) and rev[i] > REVERSE_DEADBAND_PCT else 0.0)
-        nav.command(ti, last_cmd)
+        nav.command(ti, last_cmd, drives=math.isfinite(thr[i]))
         status = _status_word(mode[i], hvp[i], pos_used[i], vel_used[i])
         if math.isfinite(r[i]):
             nav.handle(sbg.ImuData(us, 0x03FF, (float(ax[i]), float(ay[i]), -9.81), (0.0, 0.0, float(r[i])), 20.0,

@@ -4,8 +4,10 @@ Trust is not the solution mode alone. In the real logs the INS kept NAV_POSITION
 GNSS outage while its velocity drifted away, so the INS is trusted only while: fresh and not
 frozen, solution mode >= EST_INS_MODE, heading/velocity/position all flagged valid, aided by
 GNSS within EST_AID_TMO, physically plausible, and consistent with the model-predicted EKF
-(low-passed normalised innovation below EST_INNOV_MAX). Distrust is immediate; trust comes back
-after EST_RECOVER_S of good data. At every switch the published state slides from the old source
+(low-passed normalised position innovation below EST_INNOV_MAX), and no faster than the model
+can have made the boat go under the commanded throttle (``trust.SpeedBound``). Distrust is
+immediate; trust comes back only after EST_RECOVER_S of consistent data, longer after a relapse
+(``trust.TrustLatch``), and nothing faster than that bound is published. At every switch the published state slides from the old source
 to the new one over EST_BLEND_S, so guidance sees no jump in position or heading. While the INS
 is trusted the fallback steps at SHADOW_HZ at most: it only shadows it then.
 
@@ -21,6 +23,7 @@ from typing import Mapping
 
 from marv_autopilot.core.estimation.ekf import EkfNoise, FallbackEkf
 from marv_autopilot.core.estimation.geodesy import NedToGeodetic, check_reference, geodetic_to_ned
+from marv_autopilot.core.estimation.trust import InnovationLowPass, SpeedBound, TrustLatch
 from marv_autopilot.core.geo import LocalFrame, wrap_pi
 from marv_autopilot.core.installation import MARV_GNSS1_POSITION, MARV_IMU_POSITION
 from marv_autopilot.core.model import VesselModel
@@ -60,6 +63,7 @@ class EstimatorStatus:
     pos_horiz_ratio: float = 0.0
     compass_ratio: float = 0.0
     innovation: float = 0.0          # the low-passed normalised INS innovation
+    speed_bound_mps: float = math.inf  # the fastest the model can have made the boat go (with the margin)
     gnss_fix_type: int = 0           # MAVLink GPS_FIX_TYPE
     gnss_num_sv: int = 0
     utc: sbg.UtcTime | None = None
@@ -138,12 +142,14 @@ class Navigator:
         self._euler_ts_used = -1
         self._nav_ts_changed_t = -math.inf  # last time the EKF_NAV device timestamp advanced
         self._aided_t = -math.inf
-        self._good_since: float | None = None
-        self._innov_lp = 0.0
-        self._innov_t: float | None = None
+        self._latch = TrustLatch()
+        self._innov = InnovationLowPass()
+        self._bound = SpeedBound(model)
         self._blend: tuple[float, float, float, float] | None = None  # (t0, dn, de, dpsi)
         self._last: NavState | None = None
         self._sigma_t: float | None = None
+        self._fix: tuple[float, float, float] | None = None   # this step's raw GNSS fix (north, east, sigma)
+        self._gnss_anchored = False   # the fallback's position was last updated by raw GNSS
 
     # --- inputs -----------------------------------------------------------------------------
     def set_reference(self, lat: float, lon: float) -> None:
@@ -162,10 +168,14 @@ class Navigator:
             self._last = None
             self._blend = None
 
-    def command(self, t: float, cmd: ActuatorCommand) -> None:
-        """The throttle/steering sent to the DbW units: the model's input for prediction."""
+    def command(self, t: float, cmd: ActuatorCommand, drives: bool = True) -> None:
+        """The throttle/steering sent to the DbW units: the model's input for prediction.
+        ``drives``: whether it is what drives the engine (12 V Auto on); while the operator's
+        lever does, the speed bound knows nothing and starts again from the INS afterwards."""
         self._cmd = cmd
         self._t = max(self._t, t)
+        if not drives:
+            self._bound.forget()
 
     def handle(self, log: object, t: float | None = None) -> None:
         """Take one parsed log; ``t`` is its arrival time (default: the latest time seen)."""
@@ -213,11 +223,16 @@ class Navigator:
         self._t = max(self._t, t)
         self.status.changed = None
         self.ekf.noise = self._noise()   # live parameter changes apply at the next step
+        cmd = self._cmd
+        self._bound.step(t, cmd.throttle_pct, cmd.reverse_pct > 0, self._p["EST_BOUND_K"])
+        self.status.speed_bound_mps = self._bound.limit(self._p["EST_BOUND_MRG"])
         ins = self._ins_state(t)
         self._screen(t, ins)
         self._step_ekf(t, ins)
         reason = self._ins_reason(t, ins)
         self._select(t, ins, reason)
+        if self.status.ins_trusted:
+            self._bound.anchor(t, math.hypot(ins.vel_n, ins.vel_e))
         self._report(t)
         out = self._publish(t, ins)
         self._last = out
@@ -276,9 +291,12 @@ class Navigator:
             return f"INS HVP {hvp}"
         if t - self._aided_t > p["EST_AID_TMO"]:
             return "INS without GNSS aiding"
-        if math.hypot(ins.vel_n, ins.vel_e) > p["EST_SPEED_MAX"]:
+        speed = math.hypot(ins.vel_n, ins.vel_e)
+        if speed > p["EST_SPEED_MAX"]:
             return "INS speed implausible"
-        if self._innov_lp > p["EST_INNOV_MAX"]:
+        if speed > self.status.speed_bound_mps:
+            return "INS faster than the model allows"
+        if self._innov.value > p["EST_INNOV_MAX"]:
             return "INS innovation check failed"
         return ""
 
@@ -335,6 +353,7 @@ class Navigator:
 
         raw_gnss = bool(p["EST_USE_GNSS"]) and ("gps_pos" in fresh or "gps_vel" in fresh)
         pos_i = vel_i = None
+        self._fix = None
         if raw_gnss:
             pos_i, vel_i = self._update_from_gnss(t, fresh)
         if ins and ins.finite and "nav" in fresh:
@@ -342,14 +361,30 @@ class Navigator:
             # is only compared with it (that comparison is the innovation check)
             feed = self.status.ins_trusted and not raw_gnss
             lag = t - ins.t
+            if feed and self._gnss_anchored:   # the INS takes over from raw GNSS: start the
+                # fallback's position from it, since the offset so far is the fallback's own lag
+                ekf.kf.x[0, 0], ekf.kf.x[1, 0] = ins.north + ins.vel_n * lag, ins.east + ins.vel_e * lag
+            self._gnss_anchored = raw_gnss or (self._gnss_anchored and not feed)
             pi = ekf.innovation_position(ins.n_point + ins.vel_n * lag, ins.e_point + ins.vel_e * lag,
                                          max(ins.pos_std, p["EST_R_POS_MIN"]), self.ins_point, apply=feed)
             vi = ekf.innovation_velocity(ins.vel_n, ins.vel_e, max(ins.vel_std, p["EST_R_VEL_MIN"]),
                                          self.ins_point, apply=feed)
-            # the comparison is evidence only against an anchored fallback (fed by the INS until
-            # now, or by raw GNSS); against a dead-reckoning one any old evidence fades instead
-            d = max(pi.distance, vi.distance) / math.sqrt(2) if (feed or raw_gnss) else 0.0
-            self._innovate(t, d)
+            # The evidence: a raw GNSS fix, where there is one, against the INS directly; else the
+            # fallback fed by the INS until now; against a dead-reckoning fallback none, and any
+            # old evidence fades. Position only: the velocity innovation against the fallback is
+            # the model's error over one step, not the INS's (every false alarm on the sea-trial
+            # logs and in SITL waves was one, and the fallback's own lag at 15 m/s the rest); a
+            # velocity that runs away is the speed bound's, and moves the position off the GNSS's.
+            if self._fix is not None:
+                n, e, sigma = self._fix
+                c, s = math.cos(ins.psi), math.sin(ins.psi)
+                gx, gy = self.gnss_point
+                dn = ins.north + c * gx - s * gy + ins.vel_n * lag - n
+                de = ins.east + s * gx + c * gy + ins.vel_e * lag - e
+                d = math.hypot(dn, de) / math.sqrt(2.0 * (sigma**2 + max(ins.pos_std, p["EST_R_POS_MIN"]) ** 2))
+            else:
+                d = pi.distance / math.sqrt(2) if feed else 0.0
+            self._innov.add(t, d, 3.0 * p["EST_GATE"], p["EST_INNOV_TC"])
             if feed:
                 pos_i, vel_i = pi, vi
         if pos_i:
@@ -368,8 +403,9 @@ class Navigator:
                 lag = t - self._gps_pos.t
                 if vel is not None and vel.valid:
                     n, e = n + vel.velocity[0] * lag, e + vel.velocity[1] * lag
-                pos_i = ekf.innovation_position(n, e, max(_std(*g.position_acc[:2]), p["EST_R_POS_MIN"]),
-                                                self.gnss_point)
+                sigma = max(_std(*g.position_acc[:2]), p["EST_R_POS_MIN"])
+                pos_i = ekf.innovation_position(n, e, sigma, self.gnss_point)
+                self._fix = (n, e, sigma)   # the antenna at t: what the INS is judged against
                 self.status.gnss_fix_type = _FIX_TYPE[min(g.position_type, len(_FIX_TYPE) - 1)]
         if "gps_vel" in fresh and vel is not None and vel.valid and all(math.isfinite(x) for x in vel.velocity[:2]):
             vel_i = ekf.innovation_velocity(vel.velocity[0], vel.velocity[1],
@@ -398,39 +434,20 @@ class Navigator:
         sigma2 = pos_var + 2.0 * max(ins.pos_std, self._p["EST_R_POS_MIN"]) ** 2
         wild = 3.0 * self._p["EST_GATE"]
         if math.hypot(dn, de) / math.sqrt(sigma2) >= wild:
-            self._innov_lp = wild
-            self._innov_t = t
-
-    def _innovate(self, t: float, d: float) -> None:
-        """Low-pass of the normalised INS innovation: noise averages out, a wild sample trips it."""
-        wild = 3.0 * self._p["EST_GATE"]
-        d = min(d, wild) if math.isfinite(d) else wild
-        if self._innov_t is None or d >= wild:  # a jump this large is acted on at once
-            self._innov_lp = max(d, self._innov_lp)
-        else:
-            a = min(1.0, (t - self._innov_t) / self._p["EST_INNOV_TC"])
-            self._innov_lp += a * (d - self._innov_lp)
-        self._innov_t = t
+            self._innov.trip(t, wild)
 
     # --- selection --------------------------------------------------------------------------
     def _select(self, t: float, ins: _InsSample | None, reason: str) -> None:
-        st = self.status
+        st, p = self.status, self._p
         prev_source = st.source
-        if reason:
-            self._good_since = None
-            if st.ins_trusted:
-                st.ins_trusted = False
-        else:
-            if self._good_since is None:
-                self._good_since = t
-            if not st.ins_trusted and (t - self._good_since >= self._p["EST_RECOVER_S"]
-                                       or st.source == NavSource.NONE):
-                st.ins_trusted = True
-                if self.ekf.initialised:  # restart the fallback from the INS it will shadow
-                    self.ekf.initialise(ins.north, ins.east, ins.psi, ins.u, ins.v, ins.r,
-                                        pos_sigma=max(ins.pos_std, self._p["EST_R_POS_MIN"]),
-                                        psi_sigma=max(ins.yaw_std, math.radians(self._p["EST_R_HDG_MIN"])))
-                    self._innov_lp = 0.0
+        consistent = self._innov.value <= p["EST_INNOV_OK"]
+        if self._latch.step(t, reason, consistent, p["EST_RECOVER_S"], first=st.source == NavSource.NONE):
+            if self.ekf.initialised:  # restart the fallback from the INS it will shadow
+                self.ekf.initialise(ins.north, ins.east, ins.psi, ins.u, ins.v, ins.r,
+                                    pos_sigma=max(ins.pos_std, p["EST_R_POS_MIN"]),
+                                    psi_sigma=max(ins.yaw_std, math.radians(p["EST_R_HDG_MIN"])))
+                self._innov.reset()
+        st.ins_trusted = self._latch.trusted
         st.ins_reason = reason
         if st.ins_trusted:
             source = NavSource.INS
@@ -472,7 +489,7 @@ class Navigator:
     def _report(self, t: float) -> None:
         st, ekf = self.status, self.ekf
         st.ekf_initialised = ekf.initialised
-        st.innovation = self._innov_lp
+        st.innovation = self._innov.value
         st.gnss_aided = t - self._aided_t <= self._p["EST_AID_TMO"] or (
             self._gps_pos is not None and t - self._gps_pos.t <= self._p["EST_AID_TMO"])
         if self._gps_pos is None or t - self._gps_pos.t > self._p["EST_AID_TMO"]:
@@ -508,6 +525,9 @@ class Navigator:
                 self._blend = None
             else:
                 n, e, psi = n + k * dn, e + k * de, wrap_pi(psi + k * dpsi)
+        over = math.hypot(u, v) / st.speed_bound_mps
+        if over > 1.0:   # never faster than the boat can go: the fallback shadowed the INS until now
+            u, v, vel_n, vel_e = u / over, v / over, vel_n / over, vel_e / over
         lat, lon = self._to_geodetic(n, e)   # floats: n and e are, and so is NedToGeodetic's anchor
         return NavState(t=t, north=n, east=e, psi=psi, u=u, v=v, r=r, lat=lat, lon=lon, vel_n=vel_n, vel_e=vel_e,
                         source=st.source, trusted=trusted, pos_sigma_m=pos_sigma, heading_sigma_rad=hdg_sigma)
