@@ -26,12 +26,13 @@ from tests.support import SEA_TRIALS
 SEGMENTS = SEA_TRIALS
 
 
-def fly(seconds: float, faults: str = "", raw_gnss: bool = False, tamper=None, steering: float = 0.0):
+def fly(seconds: float, faults: str = "", raw_gnss: bool = False, tamper=None, steering: float = 0.0,
+        params: ParamStore | None = None):
     """The real chain: simulated hull -> simulated INS bytes -> parser -> navigator, at 50 Hz."""
     sim = VesselSim(THESIS_MODEL, nu=(6.0, 0.0, 0.0))
     ins = InsSimulator(3, *REF, faults=faults, raw_gnss=raw_gnss)
     parser = sbg.SbgParser()
-    nav = Navigator(ParamStore(), THESIS_MODEL, *REF)
+    nav = Navigator(params or ParamStore(), THESIS_MODEL, *REF)
     cmd = ActuatorCommand(30.0, steering)
     rows = []
     for k in range(int(seconds * 50)):

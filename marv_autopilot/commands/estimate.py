@@ -54,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
               f"(claimed 1-sigma {_f(result['sigma_at_10s_m'])} / {_f(result['sigma_at_30s_m'])} m)")
     else:
         print("  GNSS outage: none requested, so no drift figures (--gnss-outage START:DURATION)")
-    print(f"  switches: {result['switches']}; max published speed {_f(result['max_speed_mps'])} m/s")
+    print(f"  source switches: {result['source_switches']} {result['switches']}; max published speed "
+          f"{_f(result['max_speed_mps'])} m/s ({_f(result['speed_over_bound_max_mps'])} m/s over the model's bound)")
     shown = {"position_rms_m": "fallback tracking", "heading_rms_deg": "heading rms",
              "max_speed_mps": "max published speed", "drift_at_10s_m": "drift at 10 s",
              "drift_at_30s_m": "drift at 30 s", "drift_end_m": "drift at the end", "sigma_at_10s_m": "1-sigma at 10 s",

@@ -22,6 +22,10 @@ from marv_autopilot.files.segments import REVERSE_DEADBAND_PCT, Segment
 from marv_autopilot.wire import sbgecom as sbg
 
 
+THROTTLE_HOLD_S = 1.0
+"""The logged throttle is held over gaps up to this; past it the command that drove the engine is
+unknown (the 2021-07/09 bags do not log the operator's lever) and the navigator is told so."""
+
 
 @dataclass(frozen=True)
 class Outage:
@@ -89,9 +93,10 @@ def run_segment(seg: Segment, params, model: VesselModel, outage: Outage | None 
     pos_used, vel_used = _col(seg, "gps1_pos_used"), _col(seg, "gps1_vel_used")
     thr, rev, steer = _col(seg, "throttle_cmd"), _col(seg, "reverse_lever"), _col(seg, "steering_angle")
 
-    out = {k: np.full(len(t), np.nan) for k in ("n", "e", "psi", "sog", "sigma", "ekf_n", "ekf_e", "ekf_psi")}
+    out = {k: np.full(len(t), np.nan) for k in ("n", "e", "psi", "sog", "sigma", "bound", "ekf_n", "ekf_e", "ekf_psi")}
     next_gnss = 0.0
     last_cmd = ActuatorCommand()
+    thr_t = -math.inf
     for i, ti in enumerate(t):
         ti = float(ti)
         masked = outage is not None and outage.start <= ti < outage.end
@@ -100,7 +105,10 @@ def run_segment(seg: Segment, params, model: VesselModel, outage: Outage | None 
             throttle_pct=float(thr[i]) if math.isfinite(thr[i]) else last_cmd.throttle_pct,
             steering_deg=float(steer[i]) if math.isfinite(steer[i]) else last_cmd.steering_deg,
             reverse_pct=float(rev[i]) if math.isfinite(rev[i]) and rev[i] > REVERSE_DEADBAND_PCT else 0.0)
-        nav.command(ti, last_cmd, drives=math.isfinite(thr[i]))
+        if math.isfinite(thr[i]):
+            thr_t = ti
+        # a throttle gap this short is the log's (held), a longer one the operator's lever unlogged
+        nav.command(ti, last_cmd, drives=ti - thr_t <= THROTTLE_HOLD_S)
         status = _status_word(mode[i], hvp[i], pos_used[i], vel_used[i])
         if math.isfinite(r[i]):
             nav.handle(sbg.ImuData(us, 0x03FF, (float(ax[i]), float(ay[i]), -9.81), (0.0, 0.0, float(r[i])), 20.0,
@@ -122,6 +130,7 @@ def run_segment(seg: Segment, params, model: VesselModel, outage: Outage | None 
         if state is not None:
             out["n"][i], out["e"][i], out["psi"][i], out["sog"][i] = state.north, state.east, state.psi, state.sog
             out["sigma"][i] = state.pos_sigma_m
+            out["bound"][i] = nav.status.speed_bound_mps
         if nav.ekf.initialised:
             out["ekf_n"][i], out["ekf_e"][i], out["ekf_psi"][i] = nav.fallback_state(ti)[:3]
 
@@ -152,6 +161,8 @@ def why_not_available(seg: Segment, result: dict, outage: Outage | None) -> dict
     reasons = {k: published for k in ("published_position_rms_m", "published_position_max_m",
                                       "published_heading_rms_deg", "max_speed_mps")}
     reasons.update({k: fallback for k in ("position_rms_m", "position_max_m", "heading_rms_deg", "ekf_biases")})
+    reasons["speed_over_bound_max_mps"] = (published if published.startswith("the log") else
+                                           "the log never gives the throttle that drove the engine (throttle_cmd)")
     if outage is not None:
         end = min(outage.end, float(seg.t[-1]))
         reasons["tracking_before_outage_max_m"] = fallback if outage.start > seg.t[0] else "the outage starts the log"
@@ -196,7 +207,11 @@ def _score(seg: Segment, t, tn, te, yaw, out, nav: Navigator, outage: Outage | N
         "published_position_max_m": amax(pos_err),
         "published_heading_rms_deg": rms(hdg_err),
         "switches": [[round(ts, 3), src] for ts, src, _why in nav.status.switches],
+        # source changes after the first: a healthy run has none, one INS event one to the fallback
+        "source_switches": max(0, len(nav.status.switches) - 1),
         "max_speed_mps": amax(out["sog"]),
+        # the published speed less the model's bound on it (<= 0: never faster than the boat can go)
+        "speed_over_bound_max_mps": amax(out["sog"] - out["bound"]),
         "ekf_biases": {"gyro_rad_s": float(nav.ekf.x[6]), "thrust_scale": float(nav.ekf.x[7]),
                        "sway_m_s2": float(nav.ekf.x[8]), "accel_x_m_s2": float(nav.ekf.x[9]),
                        "sway_drift_s_rad": float(nav.ekf.x[10])}

@@ -40,6 +40,8 @@ from the first step after the INS is distrusted, with the published state slidin
 EULER_STEP_S = 0.05
 """The fallback's prediction runs in Euler steps of at most this (an EKF step spans up to 200 ms)."""
 
+TOO_FAST = "INS faster than the model allows"
+
 # MAVLink GPS_FIX_TYPE by sbgECom position type (NO_SOLUTION .. FIXED)
 _FIX_TYPE = (1, 3, 3, 4, 4, 4, 5, 6, 4, 4, 3)
 
@@ -145,6 +147,7 @@ class Navigator:
         self._latch = TrustLatch()
         self._innov = InnovationLowPass()
         self._bound = SpeedBound(model)
+        self._too_fast = False   # the INS was faster than the bound in the event under way
         self._blend: tuple[float, float, float, float] | None = None  # (t0, dn, de, dpsi)
         self._last: NavState | None = None
         self._sigma_t: float | None = None
@@ -295,7 +298,7 @@ class Navigator:
         if speed > p["EST_SPEED_MAX"]:
             return "INS speed implausible"
         if speed > self.status.speed_bound_mps:
-            return "INS faster than the model allows"
+            return TOO_FAST
         if self._innov.value > p["EST_INNOV_MAX"]:
             return "INS innovation check failed"
         return ""
@@ -365,13 +368,17 @@ class Navigator:
                 # fallback's position from it, since the offset so far is the fallback's own lag
                 ekf.kf.x[0, 0], ekf.kf.x[1, 0] = ins.north + ins.vel_n * lag, ins.east + ins.vel_e * lag
             self._gnss_anchored = raw_gnss or (self._gnss_anchored and not feed)
+            # a trusted INS is the fallback's reference, not an outlier to gate against the model:
+            # gated, the 1.5 m/s leeway of 12 m/s wind was refused until the position ran off
+            gate = self._innov.value > p["EST_INNOV_MAX"]   # unless the screen has just found it wild
             pi = ekf.innovation_position(ins.n_point + ins.vel_n * lag, ins.e_point + ins.vel_e * lag,
-                                         max(ins.pos_std, p["EST_R_POS_MIN"]), self.ins_point, apply=feed)
+                                         max(ins.pos_std, p["EST_R_POS_MIN"]), self.ins_point, apply=feed, gate=gate)
             vi = ekf.innovation_velocity(ins.vel_n, ins.vel_e, max(ins.vel_std, p["EST_R_VEL_MIN"]),
-                                         self.ins_point, apply=feed)
+                                         self.ins_point, apply=feed, gate=gate)
             # The evidence: a raw GNSS fix, where there is one, against the INS directly; else the
-            # fallback fed by the INS until now; against a dead-reckoning fallback none, and any
-            # old evidence fades. Position only: the velocity innovation against the fallback is
+            # fallback, fed by the INS until now or dead reckoning with its honest (growing)
+            # covariance: an INS back from an event must agree with it, not merely go quiet (the
+            # evidence fading to nothing had SITL waves flap every 3 s). Position only: the velocity innovation against the fallback is
             # the model's error over one step, not the INS's (every false alarm on the sea-trial
             # logs and in SITL waves was one, and the fallback's own lag at 15 m/s the rest); a
             # velocity that runs away is the speed bound's, and moves the position off the GNSS's.
@@ -382,9 +389,12 @@ class Navigator:
                 dn = ins.north + c * gx - s * gy + ins.vel_n * lag - n
                 de = ins.east + s * gx + c * gy + ins.vel_e * lag - e
                 d = math.hypot(dn, de) / math.sqrt(2.0 * (sigma**2 + max(ins.pos_std, p["EST_R_POS_MIN"]) ** 2))
+            elif self._gnss_anchored and not feed and t - self._gps_pos.t <= p["EST_AID_TMO"]:
+                d = None   # between two fixes: the last one's verdict stands
             else:
-                d = pi.distance / math.sqrt(2) if feed else 0.0
-            self._innov.add(t, d, 3.0 * p["EST_GATE"], p["EST_INNOV_TC"])
+                d = pi.distance / math.sqrt(2)
+            if d is not None:
+                self._innov.add(t, d, 3.0 * p["EST_GATE"], p["EST_INNOV_TC"])
             if feed:
                 pos_i, vel_i = pi, vi
         if pos_i:
@@ -441,7 +451,14 @@ class Navigator:
         st, p = self.status, self._p
         prev_source = st.source
         consistent = self._innov.value <= p["EST_INNOV_OK"]
+        if reason == TOO_FAST:
+            self._too_fast = True
+        elif self._too_fast and consistent and not reason:
+            # faster than the boat can go, the INS had a velocity error no flag shows: it is
+            # consistent again only once its velocity agrees with the fallback's (model or GNSS)
+            consistent = self.ekf.initialised and self._fallback_speed_error(t, ins) <= p["EST_BOUND_MRG"]
         if self._latch.step(t, reason, consistent, p["EST_RECOVER_S"], first=st.source == NavSource.NONE):
+            self._too_fast = False
             if self.ekf.initialised:  # restart the fallback from the INS it will shadow
                 self.ekf.initialise(ins.north, ins.east, ins.psi, ins.u, ins.v, ins.r,
                                     pos_sigma=max(ins.pos_std, p["EST_R_POS_MIN"]),
@@ -463,6 +480,12 @@ class Navigator:
             st.switches.append((t, source.name, why))
             self._events.append(st.changed)
             self._start_blend(t, source, ins)
+
+    def _fallback_speed_error(self, t: float, ins: _InsSample) -> float:
+        """|INS velocity - fallback velocity| (m/s), over ground."""
+        _, _, psi, u, v, _ = self.fallback_state(t)
+        c, s = math.cos(psi), math.sin(psi)
+        return math.hypot(ins.vel_n - (c * u - s * v), ins.vel_e - (s * u + c * v))
 
     def _start_blend(self, t: float, source: NavSource, ins: _InsSample | None) -> None:
         last = self._last
