@@ -1,4 +1,4 @@
-"""The whole SITL flies through a 30 s INS degradation on the estimator's fallback."""
+"""The whole SITL flies through a 30 s INS degradation on the estimator's fallback, and through wind and waves on the INS."""
 
 from __future__ import annotations
 
@@ -7,6 +7,8 @@ import math
 import pytest
 
 from marv_autopilot.app.sitl_runner import Sitl, SitlOptions
+from marv_autopilot.core.events import StatusText
+from marv_autopilot.core.params import ParamStore
 
 pytestmark = pytest.mark.slow
 
@@ -38,3 +40,22 @@ def test_a_mission_keeps_to_its_leg_through_a_30_s_ins_degradation_and_recovers_
     # the fallback's own position error while it flies the boat, and no jump at either switch
     assert max(e for t, e in errors if 60 <= t < 93) < 10.0
     assert max(steps) < 0.5
+
+
+@pytest.mark.timeout(180)
+def test_in_12_m_s_wind_and_1_m_waves_the_ins_is_never_distrusted_and_no_switch_is_reported():
+    sitl = Sitl(SitlOptions(auto=True, speedup=0, duration=150.0, seed=3, mavlink=[],
+                            wind=(12.0, 45.0), waves=(1.0, 4.0, 45.0)))
+    texts, worst = [], 0.0
+    sitl.stack.event_sink = lambda events: texts.extend(e.text for e in events if isinstance(e, StatusText))
+    try:
+        while not sitl.done():
+            sitl.step()
+            worst = max(worst, sitl.stack.navigator.status.innovation)
+        switches = sitl.stack.navigator.status.switches
+    finally:
+        sitl.close()
+    assert [src for _, src, _ in switches] == ["INS"]
+    assert [text for text in texts if text.startswith("Nav:")] == ["Nav: INS (INS trusted)"]
+    # and not by a hair: the evidence stays under the consistency threshold throughout
+    assert worst < ParamStore()["EST_INNOV_OK"]

@@ -23,7 +23,9 @@ from typing import Mapping
 
 from marv_autopilot.core.estimation.ekf import EkfNoise, FallbackEkf
 from marv_autopilot.core.estimation.geodesy import NedToGeodetic, check_reference, geodetic_to_ned
-from marv_autopilot.core.estimation.trust import InnovationLowPass, SpeedBound, TrustLatch
+from marv_autopilot.core.estimation.ins_sample import InsSample, ins_sample, largest_std
+from marv_autopilot.core.estimation.trust import (InnovationLowPass, SpeedBound, TrustLatch, distance_to_fix,
+                                                  velocity_gap)
 from marv_autopilot.core.geo import LocalFrame, wrap_pi
 from marv_autopilot.core.installation import MARV_GNSS1_POSITION, MARV_IMU_POSITION
 from marv_autopilot.core.model import VesselModel
@@ -71,41 +73,6 @@ class EstimatorStatus:
     utc: sbg.UtcTime | None = None
     changed: str | None = None       # STATUSTEXT for a switch made in the last update, else None
     switches: list[tuple[float, str, str]] = field(default_factory=list)  # (t, source, reason)
-
-
-def _std(*values: float) -> float:
-    """The largest of the reported 1-sigma values; 0 (so the floors apply) if none is usable."""
-    best = 0.0
-    for v in values:
-        if v > best and math.isfinite(v):
-            best = v
-    return best
-
-
-@dataclass(slots=True)
-class _InsSample:
-    """The INS solution at the CoG in local NED (``Navigator._ins_state``), once per control tick."""
-
-    finite: bool
-    t: float = math.nan          # arrival time of the EKF_NAV
-    north: float = math.nan
-    east: float = math.nan
-    n_point: float = math.nan    # the INS's own position (at its IMU)
-    e_point: float = math.nan
-    psi: float = math.nan
-    u: float = math.nan
-    v: float = math.nan
-    r: float = math.nan
-    vel_n: float = math.nan      # NED velocity at the IMU
-    vel_e: float = math.nan
-    vel_std: float = 0.0
-    pos_std: float = 0.0
-    yaw_std: float = 0.0
-    heading_valid: bool = False
-    t_euler: float = math.nan    # arrival time of the EKF_EULER
-
-
-_NOT_FINITE = _InsSample(False)   # a sample with a non-finite or impossible field (never changed)
 
 
 @dataclass(slots=True)
@@ -242,36 +209,19 @@ class Navigator:
         return out
 
     # --- INS as the boat sees it ------------------------------------------------------------
-    def _ins_state(self, t: float) -> _InsSample | None:
+    def _ins_state(self, t: float) -> InsSample | None:
         """The INS solution at the CoG in local NED, or None if there is no usable sample."""
         if self._nav is None or self._euler is None:
             return None
-        nav: sbg.EkfNav = self._nav.log
-        eul: sbg.EkfEuler = self._euler.log
-        vn, ve = nav.velocity[0], nav.velocity[1]
-        lat, lon, yaw = nav.lat, nav.lon, eul.yaw
-        if not (all(math.isfinite(x) for x in (lat, lon, vn, ve, yaw)) and abs(lat) <= 90 and abs(lon) <= 180):
-            return _NOT_FINITE
-        n_p, e_p = self._frame.to_ned(lat, lon)
-        psi = wrap_pi(yaw)
-        c, s = math.cos(psi), math.sin(psi)
-        lx, ly = self.ins_point
-        r = self._gyro_r()
-        u_p, v_p = c * vn + s * ve, -s * vn + c * ve
-        return _InsSample(
-            finite=True, t=self._nav.t, north=n_p - (c * lx - s * ly), east=e_p - (s * lx + c * ly),
-            n_point=n_p, e_point=e_p, psi=psi, u=u_p + r * ly, v=v_p - r * lx, r=r, vel_n=vn, vel_e=ve,
-            vel_std=_std(nav.velocity_std[0], nav.velocity_std[1]),
-            pos_std=_std(nav.position_std[0], nav.position_std[1]), yaw_std=_std(eul.yaw_std),
-            heading_valid=bool(eul.status & sbg.EKF_HEADING_VALID),   # and the yaw is finite (tested above)
-            t_euler=self._euler.t)
+        return ins_sample(self._nav.t, self._nav.log, self._euler.t, self._euler.log, self._frame,
+                          self.ins_point, self._gyro_r)
 
     def _gyro_r(self) -> float:
         if self._imu is not None and math.isfinite(self._imu.log.gyro[2]):
             return float(self._imu.log.gyro[2])
         return float(self.ekf.x[5]) if self.ekf.initialised else 0.0
 
-    def _ins_reason(self, t: float, ins: _InsSample | None) -> str:
+    def _ins_reason(self, t: float, ins: InsSample | None) -> str:
         """Why the INS is not to be trusted right now ("" if it is)."""
         p = self._p
         if self._nav is None:
@@ -313,7 +263,7 @@ class Navigator:
             cached = self._noise_cache = (version, EkfNoise.from_params(self._p))
         return cached[1]
 
-    def _step_ekf(self, t: float, ins: _InsSample | None) -> None:
+    def _step_ekf(self, t: float, ins: InsSample | None) -> None:
         p = self._p
         ekf = self.ekf
         if not ekf.initialised:
@@ -350,7 +300,7 @@ class Navigator:
             compass = ekf.update_heading(ins.psi, max(ins.yaw_std, hdg_min))
         elif "hdt" in fresh and self._hdt.log.valid and math.isfinite(self._hdt.log.heading_deg):
             h = self._hdt.log
-            compass = ekf.update_heading(wrap_pi(math.radians(h.heading_deg)), max(math.radians(_std(h.heading_acc_deg)), hdg_min))
+            compass = ekf.update_heading(wrap_pi(math.radians(h.heading_deg)), max(math.radians(largest_std(h.heading_acc_deg)), hdg_min))
         if compass:
             self.status.compass_ratio = compass.distance / (ekf.noise.gate_sigma)
 
@@ -383,12 +333,7 @@ class Navigator:
             # logs and in SITL waves was one, and the fallback's own lag at 15 m/s the rest); a
             # velocity that runs away is the speed bound's, and moves the position off the GNSS's.
             if self._fix is not None:
-                n, e, sigma = self._fix
-                c, s = math.cos(ins.psi), math.sin(ins.psi)
-                gx, gy = self.gnss_point
-                dn = ins.north + c * gx - s * gy + ins.vel_n * lag - n
-                de = ins.east + s * gx + c * gy + ins.vel_e * lag - e
-                d = math.hypot(dn, de) / math.sqrt(2.0 * (sigma**2 + max(ins.pos_std, p["EST_R_POS_MIN"]) ** 2))
+                d = distance_to_fix(ins, lag, self._fix, self.gnss_point, max(ins.pos_std, p["EST_R_POS_MIN"]))
             elif self._gnss_anchored and not feed and t - self._gps_pos.t <= p["EST_AID_TMO"]:
                 d = None   # between two fixes: the last one's verdict stands
             else:
@@ -413,17 +358,17 @@ class Navigator:
                 lag = t - self._gps_pos.t
                 if vel is not None and vel.valid:
                     n, e = n + vel.velocity[0] * lag, e + vel.velocity[1] * lag
-                sigma = max(_std(*g.position_acc[:2]), p["EST_R_POS_MIN"])
+                sigma = max(largest_std(*g.position_acc[:2]), p["EST_R_POS_MIN"])
                 pos_i = ekf.innovation_position(n, e, sigma, self.gnss_point)
                 self._fix = (n, e, sigma)   # the antenna at t: what the INS is judged against
                 self.status.gnss_fix_type = _FIX_TYPE[min(g.position_type, len(_FIX_TYPE) - 1)]
         if "gps_vel" in fresh and vel is not None and vel.valid and all(math.isfinite(x) for x in vel.velocity[:2]):
             vel_i = ekf.innovation_velocity(vel.velocity[0], vel.velocity[1],
-                                            max(_std(*vel.velocity_acc[:2]), p["EST_R_VEL_MIN"]),
+                                            max(largest_std(*vel.velocity_acc[:2]), p["EST_R_VEL_MIN"]),
                                             self.gnss_point)
         return pos_i, vel_i
 
-    def _screen(self, t: float, ins: _InsSample | None) -> None:
+    def _screen(self, t: float, ins: InsSample | None) -> None:
         """Every INS sample, not only at EKF steps: a jump far outside the fallback's covariance
         is caught before it is published (a cheap scalar test on the extrapolated fallback)."""
         ekf = self.ekf
@@ -447,7 +392,7 @@ class Navigator:
             self._innov.trip(t, wild)
 
     # --- selection --------------------------------------------------------------------------
-    def _select(self, t: float, ins: _InsSample | None, reason: str) -> None:
+    def _select(self, t: float, ins: InsSample | None, reason: str) -> None:
         st, p = self.status, self._p
         prev_source = st.source
         consistent = self._innov.value <= p["EST_INNOV_OK"]
@@ -456,7 +401,8 @@ class Navigator:
         elif self._too_fast and consistent and not reason:
             # faster than the boat can go, the INS had a velocity error no flag shows: it is
             # consistent again only once its velocity agrees with the fallback's (model or GNSS)
-            consistent = self.ekf.initialised and self._fallback_speed_error(t, ins) <= p["EST_BOUND_MRG"]
+            consistent = (self.ekf.initialised
+                          and velocity_gap(ins, *self.fallback_state(t)[2:5]) <= p["EST_BOUND_MRG"])
         if self._latch.step(t, reason, consistent, p["EST_RECOVER_S"], first=st.source == NavSource.NONE):
             self._too_fast = False
             if self.ekf.initialised:  # restart the fallback from the INS it will shadow
@@ -481,13 +427,7 @@ class Navigator:
             self._events.append(st.changed)
             self._start_blend(t, source, ins)
 
-    def _fallback_speed_error(self, t: float, ins: _InsSample) -> float:
-        """|INS velocity - fallback velocity| (m/s), over ground."""
-        _, _, psi, u, v, _ = self.fallback_state(t)
-        c, s = math.cos(psi), math.sin(psi)
-        return math.hypot(ins.vel_n - (c * u - s * v), ins.vel_e - (s * u + c * v))
-
-    def _start_blend(self, t: float, source: NavSource, ins: _InsSample | None) -> None:
+    def _start_blend(self, t: float, source: NavSource, ins: InsSample | None) -> None:
         last = self._last
         if last is None or source == NavSource.NONE or self._p["EST_BLEND_S"] <= 0:
             self._blend = None
@@ -495,7 +435,7 @@ class Navigator:
         n, e, psi = self._raw(source, ins)
         self._blend = (t, last.north - n, last.east - e, wrap_pi(last.psi - psi))
 
-    def _raw(self, source: NavSource, ins: _InsSample | None) -> tuple[float, float, float]:
+    def _raw(self, source: NavSource, ins: InsSample | None) -> tuple[float, float, float]:
         if source == NavSource.INS:
             return ins.north, ins.east, ins.psi
         n, e, psi, _, _, _ = self.fallback_state(self._t)
@@ -523,7 +463,7 @@ class Navigator:
             st.pos_sigma_m, st.vel_sigma_mps, st.heading_sigma_rad = ekf.pos_sigma, ekf.vel_sigma, ekf.psi_sigma
 
     # --- output -----------------------------------------------------------------------------
-    def _publish(self, t: float, ins: _InsSample | None) -> NavState | None:
+    def _publish(self, t: float, ins: InsSample | None) -> NavState | None:
         st = self.status
         p = self._p
         if st.source == NavSource.NONE:

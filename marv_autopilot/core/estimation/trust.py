@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from marv_autopilot.core.estimation.ins_sample import InsSample
 from marv_autopilot.core.model import VesselModel
 
 RELAPSE_S = 60.0
@@ -128,3 +129,22 @@ class InnovationLowPass:
 
     def reset(self) -> None:
         self.value = 0.0
+
+
+def distance_to_fix(ins: InsSample, lag: float, fix: tuple[float, float, float], antenna: tuple[float, float],
+                    ins_sigma: float) -> float:
+    """Normalised distance (per degree of freedom, as the EKF's) of the INS, carried ``lag`` s on
+    and to the ``antenna``, from a raw GNSS ``fix`` (north, east, 1-sigma) of that antenna: the
+    INS against the GNSS directly, with no model in between."""
+    n, e, sigma = fix
+    c, s = math.cos(ins.psi), math.sin(ins.psi)
+    gx, gy = antenna
+    dn = ins.north + c * gx - s * gy + ins.vel_n * lag - n
+    de = ins.east + s * gx + c * gy + ins.vel_e * lag - e
+    return math.hypot(dn, de) / math.sqrt(2.0 * (sigma**2 + ins_sigma**2))
+
+
+def velocity_gap(ins: InsSample, psi: float, u: float, v: float) -> float:
+    """|INS velocity - the fallback's (psi, u, v)| over ground (m/s)."""
+    c, s = math.cos(psi), math.sin(psi)
+    return math.hypot(ins.vel_n - (c * u - s * v), ins.vel_e - (s * u + c * v))
