@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from marv_autopilot.core.geo import LocalFrame
+from marv_autopilot.core.estimation.trust import SpeedBound, TrustLatch
 from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.core.params import ParamStore
-from marv_autopilot.files.segments import load_segment
-from marv_autopilot.tools.estimator_replay import run_segment
+from marv_autopilot.files.segments import REVERSE_DEADBAND_PCT, load_segment
+from marv_autopilot.tools.estimator_replay import THROTTLE_HOLD_S, run_segment
 from marv_autopilot.wire import sbgecom as sbg
 from tests.support import SEA_TRIALS
 from tests.test_estimation import fly
@@ -73,3 +74,46 @@ def test_an_ins_velocity_that_runs_away_in_mode_4_is_caught_by_the_speed_bound_a
     (t0, first), (t1, second) = result["switches"]              # one switch to the fallback, and it stays there
     assert (t0, first, second) == (0.0, "INS", "EKF")
     assert 40.0 < t1 < 40.0 + 10.0 / accel                      # before the INS is 10 m/s too fast
+
+
+def test_a_relapse_soon_after_a_return_doubles_the_consistent_time_asked_for():
+    latch = TrustLatch()
+    assert latch.step(0.0, "", True, 3.0, first=True)            # the first trust waits for nothing
+    latch.step(10.0, "INS solution mode 2", True, 3.0)
+    latch.step(10.5, "", True, 3.0)                               # consistent from here
+    assert not latch.step(13.0, "", True, 3.0) and latch.step(13.5, "", True, 3.0)   # after 3 s
+    latch.step(20.0, "INS solution mode 2", True, 3.0)           # 6.5 s after the return: the same event
+    assert latch.wait_s_factor == 2.0
+    latch.step(21.0, "", True, 3.0)
+    assert not latch.step(26.5, "", True, 3.0) and latch.step(27.0, "", True, 3.0)    # after 6 s
+    latch.step(100.0, "INS solution mode 2", True, 3.0)          # long after: a new event
+    assert latch.wait_s_factor == 1.0
+
+
+def test_inside_the_hysteresis_band_the_ins_neither_fails_nor_counts_as_consistent():
+    latch = TrustLatch()
+    latch.step(0.0, "", True, 3.0, first=True)
+    assert latch.step(1.0, "", False, 3.0) is False and latch.trusted      # trusted stays trusted
+    latch.step(2.0, "INS innovation check failed", False, 3.0)
+    assert not any(latch.step(2.0 + k, "", False, 3.0) for k in range(20)) and not latch.trusted
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in SEA_TRIALS.glob("*.csv")))
+def test_no_logged_run_is_faster_than_the_bound_the_model_gives_its_throttle(name):
+    """The logged INS (ground truth here) against the bound, as the replay feeds it: no false alarm."""
+    seg = load_segment(SEA_TRIALS / f"{name}.csv")
+    params = ParamStore()
+    bound, thr, rev = SpeedBound(THESIS_MODEL), seg["throttle_cmd"], seg["reverse_lever"]
+    worst, held, held_t = -np.inf, 0.0, -np.inf
+    for i, t in enumerate(seg.t):
+        if np.isfinite(thr[i]):
+            held, held_t = thr[i], t
+        if t - held_t > THROTTLE_HOLD_S:
+            bound.forget()
+            continue
+        if np.isfinite(seg["sog"][i]):
+            bound.anchor(t, seg["sog"][i])
+        bound.step(t, held, rev[i] > REVERSE_DEADBAND_PCT, params["EST_BOUND_K"])
+        if np.isfinite(seg["sog"][i]):
+            worst = max(worst, seg["sog"][i] - bound.limit(params["EST_BOUND_MRG"]))
+    assert worst < -0.5
