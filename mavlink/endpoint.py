@@ -23,6 +23,7 @@ from mavlink import heartbeat as hb
 from mavlink.commands import CommandService
 from mavlink.core import AUTOPILOT_COMPID, Out, Sender, Service, addressed_to, reply, statustext
 from mavlink.dialect import mav
+from mavlink.follow import LeadInput
 from mavlink.ftp import FtpService
 from mavlink.guided import GuidedTargets
 from mavlink.links import Link, open_link
@@ -107,6 +108,7 @@ class MavlinkEndpoint:
             (("REQUEST_DATA_STREAM", "RADIO_STATUS", "RADIO"), self.telemetry),
             (("SETUP_SIGNING",), self.signing_service),
             (("MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE"), self.manual_control),
+            (("GLOBAL_POSITION_INT", "FOLLOW_TARGET"), LeadInput(vehicle)),
         ):
             for name in names:
                 self._routes[name] = service

@@ -246,9 +246,9 @@ def test_request_message_sends_what_we_have_and_unsupported_for_the_rest():
     assert result == ACCEPTED and extra[0].capabilities == CAPABILITIES
     assert run(service, long(512, 397))[0] == UNSUPPORTED          # COMPONENT_METADATA
     result, modes = run(service, long(512, 435, 0))
-    assert result == ACCEPTED and [m.custom_mode for m in modes] == [0, 1, 3, 4, 5, 7, 9, 10, 11, 12, 15, 16]
-    assert modes[-1].properties == 2 and {m.number_modes for m in modes} == {12}
-    result, one = run(service, long(512, 435, 8))
+    assert result == ACCEPTED and [m.custom_mode for m in modes] == [0, 1, 3, 4, 5, 6, 7, 9, 10, 11, 12, 15, 16]
+    assert modes[-1].properties == 2 and {m.number_modes for m in modes} == {13}
+    result, one = run(service, long(512, 435, 9))   # mode_index from 1: AUTO is the ninth
     assert [m.custom_mode for m in one] == [10] and one[0].standard_mode == 6
     assert run(service, long(512, math.inf))[0] == DENIED
 

@@ -21,7 +21,7 @@ FRAME = LocalFrame(57.7, 11.65)
 def test_mode_numbers_and_names_are_ardupilot_rovers():
     modes = make_modes()
     assert {n: m.name for n, m in modes.items()} == {0: "MANUAL", 1: "ACRO", 3: "STEERING", 4: "HOLD", 5: "LOITER",
-                                                     7: "SIMPLE", 9: "CIRCLE", 10: "AUTO", 11: "RTL", 12: "SMART_RTL",
+                                                     6: "FOLLOW", 7: "SIMPLE", 9: "CIRCLE", 10: "AUTO", 11: "RTL", 12: "SMART_RTL",
                                                      15: "GUIDED", 16: "INITIALISING"}
 
 
@@ -30,7 +30,7 @@ def test_mode_numbers_and_names_are_ardupilot_rovers():
     (RTL, True, False, True), (ModeNumber.SMART_RTL, True, False, True), (GUIDED, True, True, True),
     (INITIALISING, False, False, False),
     (ModeNumber.ACRO, True, True, True), (ModeNumber.STEERING, True, True, True), (ModeNumber.SIMPLE, True, True, True),
-    (ModeNumber.CIRCLE, True, True, True)])
+    (ModeNumber.CIRCLE, True, True, True), (ModeNumber.FOLLOW, True, True, True)])
 def test_mode_flags_follow_the_mode_table(number, needs_position, arming, selectable):
     mode = make_modes()[number]
     assert mode.requires_position is needs_position

@@ -16,6 +16,7 @@ if TYPE_CHECKING:
     from marv_autopilot.core.geo import LocalFrame
     from marv_autopilot.core.manual_input import PilotInput, PilotInputs
     from marv_autopilot.core.fence import FenceMonitor
+    from marv_autopilot.core.follow import LeadReport
     from marv_autopilot.core.mission.items import MissionItem
     from marv_autopilot.core.modes import Mode, ModeNumber
 
@@ -102,3 +103,5 @@ class MavlinkVehicle(Protocol):
 
     def set_home(self, lat: float, lon: float, alt: float = 0.0, use_current: bool = False,
                  t: float | None = None) -> Result: ...
+
+    def lead_report(self, report: LeadReport, t: float | None = None) -> None: ...

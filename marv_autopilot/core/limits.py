@@ -4,7 +4,8 @@ Between the vehicle's controllers and the CAN bridge: throttle saturation (MARV_
 steering angle limit (MARV_STEER_MAX) and slew rate (MARV_STEER_RATE), the reverse lever
 (MARV_REV_MAX: how far the bucket may be lowered), the maximum speed reference (MARV_SPEED_MAX).
 A non-finite command never reaches the boat: it becomes zero throttle with the steering held
-where it was. The rate at which commands are *sent*
+where it was. FOLLOW's minimum separation is a limit too: ``approach_speed`` is the one rule for how
+fast the boat may close on the lead. The rate at which commands are *sent*
 (MARV_CAN_CMD_HZ / MARV_CAN_IDLE_HZ) is the CAN bridge's watchdog-safe sender's business.
 """
 
@@ -24,6 +25,12 @@ def clamp(value: float, lo: float, hi: float) -> float:
     """``value`` within [lo, hi]: ``min(max(value, lo), hi)`` exactly (NaN stays NaN)."""
     value = lo if lo > value else value
     return hi if hi < value else value
+
+
+def approach_speed(gap: float, decel: float) -> float:
+    """The fastest the boat may close on something ``gap`` metres beyond where it must stop, if it
+    can shed speed at ``decel`` m/s/s: sqrt(2 decel gap), 0 at or inside that line."""
+    return math.sqrt(2.0 * decel * gap) if gap > 0.0 and decel > 0.0 else 0.0
 
 
 class Limiter:

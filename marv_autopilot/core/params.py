@@ -101,6 +101,33 @@ PARAMETERS: tuple[ParamDef, ...] = (
        "simplification and loop pruning"),
     _p("SRTL_POINTS", INT, 300, 0, 500, "", "SMART_RTL: breadcrumbs kept (0 off); when simplified and pruned "
        "the path still fills them, SMART_RTL is unavailable until home is set again (the path starts at home)"),
+    # --- FOLLOW (ArduPilot's AP_Follow names; MARV_FOLL_ what a boat at speed needs besides) --------
+    _p("FOLL_ENABLE", INT, 0, 0, 1, "", "FOLLOW: 1 allows the mode (0: refused)"),
+    _p("FOLL_SYSID", INT, 0, 0, 255, "", "FOLLOW: system id of the lead; 0 the first other system heard publishing "
+       "its position (never this vehicle, never SYSID_MYGCS: set the GCS's id here to let a ground station lead)"),
+    _p("FOLL_DIST_MAX", FLOAT, 100.0, 1.0, 1000.0, "m", "FOLLOW: a lead farther than this is not followed: the boat "
+       "holds where it is (STATUSTEXT) until it is within 95 % of this again; entering FOLLOW is refused"),
+    _p("FOLL_OFS_X", FLOAT, 0.0, -100.0, 100.0, "m", "FOLLOW: offset of the boat's point from the lead, north or "
+       "forward (FOLL_OFS_TYPE); with both offsets 0 the boat keeps the offset it had on entering"),
+    _p("FOLL_OFS_Y", FLOAT, 0.0, -100.0, 100.0, "m", "FOLLOW: offset of the boat's point from the lead, east or "
+       "to starboard (FOLL_OFS_TYPE)"),
+    _p("FOLL_OFS_TYPE", INT, 0, 0, 1, "", "FOLLOW: offsets 0 north/east, 1 forward/starboard of the lead's heading"),
+    _p("FOLL_YAW_BEHAVE", INT, 0, 0, 3, "", "FOLLOW: 0 none and 3 direction of travel (the bow along the course to "
+       "sail, the boat's own crab taken off), 2 same as the lead (near the point the boat crabs as the lead does); "
+       "1 face the lead is 0: a jet boat's bow goes where it sails"),
+    _p("FOLL_POS_P", FLOAT, 0.1, 0.01, 1.0, "1/s", "FOLLOW: velocity towards the point per metre of offset error, "
+       "added to the lead's velocity"),
+    _p("MARV_FOLL_SEP", FLOAT, 10.0, 2.0, 200.0, "m", "FOLLOW: minimum separation from the lead whatever the offset: "
+       "the point is kept 1.5 x this away, the speed towards the lead falls so the boat can stop at it "
+       "(MARV_FOLL_DECEL), inside it the reverse bucket backs the boat off"),
+    _p("MARV_FOLL_DECEL", FLOAT, 1.0, 0.2, 5.0, "m/s/s", "FOLLOW: deceleration counted on when closing on the lead "
+       "(the closing speed allowed at gap g beyond MARV_FOLL_SEP is sqrt(2 a g))"),
+    _p("MARV_FOLL_TMO", FLOAT, 1.5, 0.2, 30.0, "s", "FOLLOW: report age after which the boat slows (the lead "
+       "predicted on), down to zero at MARV_FOLL_HOLD"),
+    _p("MARV_FOLL_HOLD", FLOAT, 3.0, 0.5, 60.0, "s", "FOLLOW: report age after which the lead is lost: HOLD "
+       "(ArduPilot's follow time-out); also the longest the lead is predicted ahead"),
+    _p("MARV_FOLL_LAT", FLOAT, 0.0, 0.0, 5.0, "s", "FOLLOW: one-way latency of the lead's link that its "
+       "timestamps cannot show (they give the jitter above the quickest report), added to every report's age"),
     # --- control --------------------------------------------------------------------------
     _p("MARV_LOOP_HZ", INT, 50, 10, 100, "Hz", "Control loop rate"),
     _p("MARV_CTRL_GAINS", INT, 0, 0, 1, "", "0: LQR synthesised from the model; 1: the gains the boat flew"),

@@ -27,6 +27,7 @@ from marv_autopilot.core.events import (ACCEPTED, ARM_WAITING, ArmedChanged, Eve
                                         VehicleOutput)
 from marv_autopilot.core.failsafe import Action, Decision, FailsafeManager, Inputs
 from marv_autopilot.core.fence import Fence, FenceError, FenceMonitor
+from marv_autopilot.core.follow import FollowState, LeadReport, LeadTracker
 from marv_autopilot.core.geo import LocalFrame, distance, wrap_pi
 from marv_autopilot.core.geo import bearing as geo_bearing
 from marv_autopilot.core.guidance import Guidance
@@ -79,6 +80,7 @@ class Vehicle:
         self.guided_target_fresh = False
         self.pilot = PilotInputs()     # shore-side sticks (MANUAL_CONTROL / RC_CHANNELS_OVERRIDE)
         self.breadcrumbs = Breadcrumbs(params["SRTL_ACCURACY"], params.get_int("SRTL_POINTS"))
+        self.lead = LeadTracker(params)   # FOLLOW's lead boat, from its position reports
         self._events: list[Event] = []
         self.interlock = DbwInterlock()
         self._armed = False
@@ -222,6 +224,9 @@ class Vehicle:
             empty = check_for_auto(self.missions[MissionType.MISSION])
             if empty:
                 return Result("DENIED", f"AUTO: {empty}")
+        denied = new.denied(self, t) if number != self.mode else None
+        if denied:
+            return Result("DENIED", f"{new.name}: {denied}")
         if number == self.mode:
             return ACCEPTED
         if requested and not new.piloted:
@@ -452,6 +457,21 @@ class Vehicle:
 
     def report_reached_target(self) -> None:
         self._text(Severity.INFO, "Reached destination")
+
+    def fall_back(self, number: ModeNumber, t: float, text: str) -> None:
+        """A mode cannot go on (FOLLOW's lead lost): switch to ``number`` and say why."""
+        self._set_mode(number, t)
+        self._text(Severity.WARNING, text)
+
+    # --- FOLLOW's lead ----------------------------------------------------------------------
+    def lead_report(self, report: LeadReport, t: float | None = None) -> None:
+        """Another system's position (GLOBAL_POSITION_INT, FOLLOW_TARGET); the lead's is kept."""
+        self.lead.report(self._now(t), report)
+
+    @property
+    def follow_state(self) -> FollowState | None:
+        """FOLLOW's lead, point, report age and separation this tick; None outside FOLLOW."""
+        return self.modes[ModeNumber.FOLLOW].state if self.mode == ModeNumber.FOLLOW else None
 
     # --- the loop ------------------------------------------------------------------------
     def _update_nav(self, t: float, nav: NavState | None) -> None:

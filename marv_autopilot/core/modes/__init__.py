@@ -4,6 +4,7 @@ from marv_autopilot.core.modes.acro import Acro
 from marv_autopilot.core.modes.auto import Auto
 from marv_autopilot.core.modes.base import IDLE, Brake, Demand, Direct, Idle, Mode, ModeNumber, Steer
 from marv_autopilot.core.modes.circle import Circle
+from marv_autopilot.core.modes.follow import Follow
 from marv_autopilot.core.modes.guided import Guided
 from marv_autopilot.core.modes.hold import Hold
 from marv_autopilot.core.modes.initialising import Initialising
@@ -18,10 +19,10 @@ from marv_autopilot.core.modes.steering import Steering
 
 def make_modes() -> dict[ModeNumber, Mode]:
     """One instance of each mode, by custom_mode number."""
-    return {m.number: m for m in (Manual(), Acro(), Steering(), Hold(), Loiter(), Simple(), Circle(), Auto(), Rtl(),
-                                  SmartRtl(), Guided(), Initialising())}
+    return {m.number: m for m in (Manual(), Acro(), Steering(), Hold(), Loiter(), Follow(), Simple(), Circle(),
+                                  Auto(), Rtl(), SmartRtl(), Guided(), Initialising())}
 
 
-__all__ = ["IDLE", "Acro", "Auto", "Brake", "Circle", "Demand", "Direct", "Guided", "Hold", "Idle", "Initialising",
+__all__ = ["IDLE", "Acro", "Auto", "Brake", "Circle", "Demand", "Direct", "Follow", "Guided", "Hold", "Idle", "Initialising",
            "Loiter", "Manual", "Mode", "ModeNumber", "Rtl", "Simple", "SmartRtl", "StationKeeper", "Steer", "Steering",
            "make_modes"]

@@ -2,7 +2,7 @@
 
 A mode is a small class: ``enter`` (may refuse, with the reason), ``update`` once per tick
 returning a ``Demand``, ``exit``; and the questions the vehicle asks before switching
-(``requires_position``, ``allows_arming``). The work is delegated to the guidance, the
+(``requires_position``, ``allows_arming``, ``denied``: a precondition missing). The work is delegated to the guidance, the
 sequencer and the station keeper (``modes.station``); modes never produce actuator values themselves.
 """
 
@@ -16,6 +16,7 @@ from marv_autopilot.core.guidance.base import GuidanceOutput, Point
 from marv_autopilot.core.types import ActuatorCommand
 
 if TYPE_CHECKING:
+    from marv_autopilot.core.follow import LeadTracker
     from marv_autopilot.core.geo import LocalFrame
     from marv_autopilot.core.guidance import Guidance
     from marv_autopilot.core.guidance.breadcrumbs import Breadcrumbs
@@ -36,6 +37,7 @@ class ModeHost(Protocol):
     guidance: Guidance
     guided_target_fresh: bool
     breadcrumbs: Breadcrumbs
+    lead: LeadTracker
 
     @property
     def armed(self) -> bool: ...
@@ -50,6 +52,8 @@ class ModeHost(Protocol):
     def report_reached_target(self) -> None: ...
 
     def report(self, text: str, severity: int = ...) -> None: ...
+
+    def fall_back(self, number: ModeNumber, t: float, text: str) -> None: ...
 
     @property
     def pilot_sticks(self) -> PilotInput | None: ...
@@ -117,6 +121,10 @@ class Mode:
     @property
     def name(self) -> str:
         return self.number.name
+
+    def denied(self, v: ModeHost, t: float) -> str | None:
+        """What the mode needs and has not got (a request for it is DENIED with this), else None."""
+        return None
 
     def enter(self, v: ModeHost, t: float) -> str | None:
         """None if the mode can start now, else the reason it refuses."""
