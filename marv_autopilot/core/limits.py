@@ -27,10 +27,13 @@ def clamp(value: float, lo: float, hi: float) -> float:
     return hi if hi < value else value
 
 
-def approach_speed(gap: float, decel: float) -> float:
-    """The fastest the boat may close on something ``gap`` metres beyond where it must stop, if it
-    can shed speed at ``decel`` m/s/s: sqrt(2 decel gap), 0 at or inside that line."""
-    return math.sqrt(2.0 * decel * gap) if gap > 0.0 and decel > 0.0 else 0.0
+def approach_speed(gap: float, decel: float, away: float = 0.0) -> float:
+    """The fastest the boat may move towards something ``gap`` metres beyond the line it must not
+    cross, which moves away at ``away`` m/s (negative: comes closer), if both can shed speed at
+    ``decel`` m/s/s: should it brake, the boat still stops before the line. Negative: it comes
+    faster than the boat could stop for; the boat must move off."""
+    room = 2.0 * decel * gap if gap > 0.0 and decel > 0.0 else 0.0
+    return math.sqrt(room + away * away) if away >= 0.0 else math.sqrt(room) + away
 
 
 class Limiter:

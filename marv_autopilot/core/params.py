@@ -118,10 +118,10 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("FOLL_POS_P", FLOAT, 0.1, 0.01, 1.0, "1/s", "FOLLOW: velocity towards the point per metre of offset error, "
        "added to the lead's velocity"),
     _p("MARV_FOLL_SEP", FLOAT, 10.0, 2.0, 200.0, "m", "FOLLOW: minimum separation from the lead whatever the offset: "
-       "the point is kept 1.5 x this away, the speed towards the lead falls so the boat can stop at it "
-       "(MARV_FOLL_DECEL), inside it the reverse bucket backs the boat off"),
-    _p("MARV_FOLL_DECEL", FLOAT, 1.0, 0.2, 5.0, "m/s/s", "FOLLOW: deceleration counted on when closing on the lead "
-       "(the closing speed allowed at gap g beyond MARV_FOLL_SEP is sqrt(2 a g))"),
+       "the point is kept 1.5 x this away, the speed towards the lead is held to what lets the boat stop short of "
+       "it (MARV_FOLL_DECEL), faster or inside it the reverse bucket brakes and backs the boat off"),
+    _p("MARV_FOLL_DECEL", FLOAT, 1.0, 0.2, 5.0, "m/s/s", "FOLLOW: deceleration counted on, the lead's and the boat's: "
+       "at gap g beyond MARV_FOLL_SEP the boat closes at most at sqrt(2 a g + w^2), w the lead's speed away"),
     _p("MARV_FOLL_TMO", FLOAT, 1.5, 0.2, 30.0, "s", "FOLLOW: report age after which the boat slows (the lead "
        "predicted on), down to zero at MARV_FOLL_HOLD"),
     _p("MARV_FOLL_HOLD", FLOAT, 3.0, 0.5, 60.0, "s", "FOLLOW: report age after which the lead is lost: HOLD "

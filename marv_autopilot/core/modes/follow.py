@@ -11,9 +11,10 @@ point's velocity plus FOLL_POS_P per metre it is off the point, capped by the li
   speed and the position error only trims it; the bow is laid off by the boat's own crab
   (course over ground minus heading) so that current and wind do not leave an offset;
 - never nearer than MARV_FOLL_SEP, whatever the offset: the point is kept ``SEP_POINT`` x that from
-  the lead, the speed towards the lead is capped so that the boat can stop at the line
-  (``limits.approach_speed`` at MARV_FOLL_DECEL), closing faster than that or inside the line the
-  reverse bucket brakes and backs the boat off (a lead coming up from astern is sailed away from);
+  the lead; the speed towards the lead is capped so that, should the lead brake at MARV_FOLL_DECEL
+  or the boat have to, the boat still stops short of the line (``limits.approach_speed``, the line
+  brought nearer by what the boat sails in the report's age); faster than that, or inside the line,
+  the reverse bucket brakes and backs the boat off (a lead coming up from astern is sailed away from);
 - the lead stopped (slower than the jet's steerage) with the boat near its point: station keeping
   there (``modes.station``), until the lead is under way again;
 - a report older than MARV_FOLL_TMO: the speed falls, to zero at MARV_FOLL_HOLD; older: HOLD;
@@ -41,8 +42,9 @@ RESUME_SHARE = 0.95                            # back within this share of FOLL_
 CRAB_MIN_SOG = 2.0                             # m/s: slower, the course over ground is too noisy for a crab
 CRAB_MAX = math.radians(25.0)
 CRAB_TAU = 2.0                                 # s: the crab is low-passed (it swings in every turn)
-CLOSING_MARGIN = 0.5                           # m/s above the allowed closing speed before the bucket brakes
-CLEAR_M = 1.0                                  # backing off ends this far beyond MARV_FOLL_SEP
+CLOSING_MARGIN = 0.3                           # m/s above the allowed speed towards the lead: the bucket brakes
+LINE_MARGIN = 1.0                              # m: the line kept is this beyond MARV_FOLL_SEP (an idling jet creeps)
+CLEAR_M = 1.0                                  # m beyond the line: backing off ends
 ESCAPE_SPEED = 3.0                             # m/s beyond the lead's own when it comes up from astern
 
 
@@ -194,23 +196,22 @@ class Follow(Mode):
         """MARV_FOLL_SEP whatever else is asked: cap the speed towards the lead, brake, back off."""
         p = v.params
         nav = v.nav
-        gap = separation - p["MARV_FOLL_SEP"]
         to_lead = bearing(v.position, lead.point)
         c, s = math.cos(to_lead), math.sin(to_lead)
-        lead_away = lead.vel_n * c + lead.vel_e * s
-        closing = nav.vel_n * c + nav.vel_e * s - lead_away
-        allowed = approach_speed(gap, p["MARV_FOLL_DECEL"])
-        self.backing = gap <= (CLEAR_M if self.backing else 0.0) or closing > allowed + CLOSING_MARGIN
+        towards = nav.vel_n * c + nav.vel_e * s               # the boat's speed towards the lead
+        # the line, less what the boat sails before it hears of a change (the report's age)
+        gap = separation - p["MARV_FOLL_SEP"] - LINE_MARGIN
+        allowed = approach_speed(gap - max(towards, 0.0) * lead.age, p["MARV_FOLL_DECEL"],
+                                 lead.vel_n * c + lead.vel_e * s)
+        self.backing = gap <= (CLEAR_M if self.backing else 0.0) or towards > allowed + CLOSING_MARGIN
         if self.backing:
             if abs(wrap_pi(to_lead - nav.psi)) > math.pi / 2:   # the lead is astern: sail away, faster than it comes
-                return Steer(max(-lead_away, 0.0) + ESCAPE_SPEED, wrap_pi(to_lead + math.pi))
+                return Steer(max(-allowed, 0.0) + ESCAPE_SPEED, wrap_pi(to_lead + math.pi))
             return Brake(p["MARV_REV_MAX"]) if p["MARV_REV_MAX"] > 0.0 else IDLE
         if isinstance(demand, Steer):
-            towards = math.cos(demand.heading_ref - to_lead)
-            if towards > 0.0:
-                cap = max(lead_away + allowed, 0.0) / towards
-                if demand.speed_ref > cap:
-                    return Steer(cap, demand.heading_ref, demand.guidance)
+            along = math.cos(demand.heading_ref - to_lead)
+            if along > 0.0 and demand.speed_ref * along > allowed:
+                return Steer(max(allowed, 0.0) / along, demand.heading_ref, demand.guidance)
         return demand
 
     def _record(self, v: ModeHost, t: float, lead: LeadPrediction, point: Point, separation: float) -> FollowState:
