@@ -17,10 +17,14 @@ from marv_autopilot.core.modes import ModeNumber
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.vehicle import Vehicle
 from marv_autopilot.files.modelfile import load_model
+from mavlink.core import Sender
 from mavlink.dialect import mav
-from mavlink.follow import from_follow_target, from_global_position_int
+from mavlink.follow import LeadInput, from_follow_target, from_global_position_int
 from sitl.dynamics import VesselSim
+from sitl.environment import Environment
 from tests.support import REPO
+from tests.support.mavlink_harness import stepped_vehicle
+from tests.test_mavlink_commands import long, make, run
 from tests.test_vehicle import FRAME, HOME, Harness
 
 FOLLOW, HOLD, MANUAL = ModeNumber.FOLLOW, ModeNumber.HOLD, ModeNumber.MANUAL
@@ -156,8 +160,8 @@ class Lead:
         h.vehicle.lead_report(LeadReport(LEAD, "GLOBAL_POSITION_INT", lat, lon, vn, ve, heading, None, h.t), t=h.t)
 
 
-def follower(lead: Lead, fitted: bool = False, **params: float) -> Harness:
-    h = Harness()
+def follower(lead: Lead, fitted: bool = False, environment: Environment | None = None, **params: float) -> Harness:
+    h = Harness(environment=environment)
     if fitted:
         h.vehicle, h.sim = Vehicle(h.params, FITTED), VesselSim(FITTED, 0.01, eta=(0.0, 0.0, 0.0))
     h.params.set("FOLL_ENABLE", 1)
@@ -311,3 +315,43 @@ def test_the_operators_takeover_wins_over_follow():
     assert h.vehicle.mode == MANUAL and not h.vehicle.armed and h.vehicle.follow_state is None
     assert "Operator takeover: 12 V Auto off, MANUAL" in h.texts()
     assert h.out.command.throttle_pct == 0.0
+
+
+def test_current_and_wind_leave_no_offset_the_boat_lays_its_bow_off_by_its_own_crab():
+    lead = Lead((30.0, -15.0), (6.0, 0.0))
+    h = follower(lead, environment=Environment(current=(0.5, 90.0), wind=(8.0, 200.0)), FOLL_OFS_X=-30.0,
+                 FOLL_OFS_Y=15.0)
+    assert h.vehicle.request_mode(FOLLOW, t=h.t).ok
+    states = []
+    sail(h, lead, 90.0, each=lambda h: states.append(h.vehicle.follow_state) if h.t > 60.0 else None)
+    cross = sum(s.cross_error for s in states) / len(states)
+    along = sum(s.along_error for s in states) / len(states)
+    assert abs(cross) < 0.5 and abs(along) < 1.0, (along, cross)   # a heading on the course would leave ~5 m
+    assert math.degrees(abs(h.sim.eta[2])) > 3.0                     # crabbing into the current
+
+
+def test_set_mode_and_do_set_mode_to_follow_without_a_lead_are_denied_with_the_reason():
+    vehicle = stepped_vehicle()
+    vehicle.params.set("FOLL_ENABLE", 1)
+    service = make(vehicle)
+    result, texts = run(service, long(mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, FOLLOW))
+    reason = "Mode FOLLOW refused: FOLLOW: no lead: no other system publishes its position"
+    assert result == mav.MAV_RESULT_DENIED and "".join(m.text for m in texts) == reason
+    result, texts = run(service, mav.MAVLink_set_mode_message(1, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, FOLLOW))
+    assert result == mav.MAV_RESULT_DENIED and "".join(m.text for m in texts) == reason
+    assert vehicle.mode == MANUAL
+
+
+def test_position_reports_of_other_systems_on_mavlink_become_the_lead_and_the_vehicles_own_never_do():
+    vehicle = stepped_vehicle(lat=HOME[0], lon=HOME[1])
+    vehicle.params.set("FOLL_ENABLE", 1)
+    lead_input = LeadInput(vehicle)
+    north = LocalFrame(*HOME).to_geodetic(40.0, 0.0)
+    msg = mav.MAVLink_global_position_int_message(5_000, round(north[0] * 1e7), round(north[1] * 1e7), 0, 0,
+                                                  300, 0, 0, 0)
+    assert lead_input.handle(msg, Sender(1, 1), 0.0) == []          # the vehicle's own, looped back
+    assert vehicle.lead.sysid is None
+    target = mav.MAVLink_follow_target_message(5_000, 1 | 2, msg.lat, msg.lon, 0.0, [3.0, 0.0, 0.0], [0.0] * 3,
+                                               [1.0, 0.0, 0.0, 0.0], [0.0] * 3, [0.0] * 3, 0)
+    lead_input.handle(target, Sender(9, 1), 0.0)
+    assert vehicle.lead.sysid == 9 and vehicle.request_mode(FOLLOW).ok

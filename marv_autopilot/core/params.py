@@ -112,9 +112,9 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("FOLL_OFS_Y", FLOAT, 0.0, -100.0, 100.0, "m", "FOLLOW: offset of the boat's point from the lead, east or "
        "to starboard (FOLL_OFS_TYPE)"),
     _p("FOLL_OFS_TYPE", INT, 0, 0, 1, "", "FOLLOW: offsets 0 north/east, 1 forward/starboard of the lead's heading"),
-    _p("FOLL_YAW_BEHAVE", INT, 0, 0, 3, "", "FOLLOW: 0 none and 3 direction of travel (the bow along the course to "
-       "sail, the boat's own crab taken off), 2 same as the lead (near the point the boat crabs as the lead does); "
-       "1 face the lead is 0: a jet boat's bow goes where it sails"),
+    _p("FOLL_YAW_BEHAVE", INT, 1, 0, 3, "", "FOLLOW: ArduPilot's 0 none, 1 face the lead, 2 same as the lead, "
+       "3 direction of travel, which Rover ignores and so does MARV: a jet boat's bow goes where it sails (the "
+       "course to the point, less the boat's own crab); kept for ground stations that set it"),
     _p("FOLL_POS_P", FLOAT, 0.1, 0.01, 1.0, "1/s", "FOLLOW: velocity towards the point per metre of offset error, "
        "added to the lead's velocity"),
     _p("MARV_FOLL_SEP", FLOAT, 10.0, 2.0, 200.0, "m", "FOLLOW: minimum separation from the lead whatever the offset: "

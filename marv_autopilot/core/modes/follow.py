@@ -9,7 +9,8 @@ point's velocity plus FOLL_POS_P per metre it is off the point, capped by the li
   forward/starboard offset it swings round with the lead's turn;
 - the lead's velocity is the speed reference's feed-forward, so the surge LQR matches the lead's
   speed and the position error only trims it; the bow is laid off by the boat's own crab
-  (course over ground minus heading) so that current and wind do not leave an offset;
+  (course over ground minus heading) so that current and wind do not leave an offset (the bow goes
+  where the boat sails: FOLL_YAW_BEHAVE is ignored, as Rover ignores it);
 - never nearer than MARV_FOLL_SEP, whatever the offset: the point is kept ``SEP_POINT`` x that from
   the lead; the speed towards the lead is capped so that, should the lead brake at MARV_FOLL_DECEL
   or the boat have to, the boat still stops short of the line (``limits.approach_speed``, the line
@@ -165,11 +166,7 @@ class Follow(Mode):
         gain = p["FOLL_POS_P"]
         vel_n, vel_e = point_vel[0] + gain * error_n, point_vel[1] + gain * error_e
         course = math.atan2(vel_e, vel_n)
-        heading = course - self._crab
-        near = math.hypot(error_n, error_e) < radius
-        if p.get_int("FOLL_YAW_BEHAVE") == 2 and near and lead.speed > CRAB_MIN_SOG:
-            heading = course + wrap_pi(lead.heading - lead.course)   # crab as the lead does
-        return Steer(math.hypot(vel_n, vel_e), wrap_pi(heading))
+        return Steer(math.hypot(vel_n, vel_e), wrap_pi(course - self._crab))
 
     def _observe_crab(self, v: ModeHost, dt: float) -> None:
         """The boat's course over ground less its heading, low-passed (0 when slow)."""
