@@ -355,3 +355,20 @@ def test_position_reports_of_other_systems_on_mavlink_become_the_lead_and_the_ve
                                                [1.0, 0.0, 0.0, 0.0], [0.0] * 3, [0.0] * 3, 0)
     lead_input.handle(target, Sender(9, 1), 0.0)
     assert vehicle.lead.sysid == 9 and vehicle.request_mode(FOLLOW).ok
+
+
+def test_a_lead_heard_again_before_marv_foll_hold_is_followed_on_and_foll_enable_0_holds():
+    lead = Lead((30.0, 0.0), (6.0, 0.0))
+    h = follower(lead, FOLL_OFS_X=-30.0)
+    assert h.vehicle.request_mode(FOLLOW, t=h.t).ok
+    sail(h, lead, 30.0)
+    lead.silent = True
+    assert h.run(3.0, until=lambda h: h.vehicle.follow_state.phase == "slowing")
+    h.run(0.5)
+    lead.silent = False
+    sail(h, lead, 10.0)
+    assert "FOLLOW: lead reports again" in h.texts() and h.vehicle.mode == FOLLOW
+    assert h.vehicle.follow_state.phase == "track" and h.out.speed_ref > 5.0
+    h.params.set("FOLL_ENABLE", 0)
+    sail(h, lead, 0.1)
+    assert h.vehicle.mode == HOLD and "FOLLOW: FOLL_ENABLE set to 0: HOLD" in h.texts()

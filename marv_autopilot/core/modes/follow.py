@@ -18,7 +18,8 @@ point's velocity plus FOLL_POS_P per metre it is off the point, capped by the li
   the reverse bucket brakes and backs the boat off (a lead coming up from astern is sailed away from);
 - the lead stopped (slower than the jet's steerage) with the boat near its point: station keeping
   there (``modes.station``), until the lead is under way again;
-- a report older than MARV_FOLL_TMO: the speed falls, to zero at MARV_FOLL_HOLD; older: HOLD;
+- a report older than MARV_FOLL_TMO: the speed falls, to zero at MARV_FOLL_HOLD; older: HOLD (and
+  HOLD if FOLL_ENABLE is set to 0 meanwhile);
 - a lead beyond FOLL_DIST_MAX: station keeping where the boat is until it is within 95 % again.
 Entering is refused (DENIED, with the reason) with FOLL_ENABLE 0, no lead, or the lead too far.
 """
@@ -106,6 +107,9 @@ class Follow(Mode):
     def update(self, v: ModeHost, t: float) -> Demand:
         p = v.params
         lead = v.lead.predict(t, v.frame)
+        if not p.get_int("FOLL_ENABLE"):
+            v.fall_back(ModeNumber.HOLD, t, "FOLLOW: FOLL_ENABLE set to 0: HOLD")
+            return IDLE
         if lead is None or lead.age > p["MARV_FOLL_HOLD"]:
             v.fall_back(ModeNumber.HOLD, t, f"FOLLOW: lead lost, no report for {v.lead.age(t):.1f} s: HOLD")
             return IDLE
@@ -183,6 +187,8 @@ class Follow(Mode):
         late = lead.age > slow_from
         if late and not self.late:
             v.report(f"FOLLOW: no lead report for {lead.age:.1f} s, slowing", Severity.WARNING)
+        elif self.late and not late:
+            v.report("FOLLOW: lead reports again")
         self.late = late
         if late and isinstance(demand, Steer):
             share = clamp((hold_at - lead.age) / max(hold_at - slow_from, 1e-3), 0.0, 1.0)
