@@ -227,7 +227,7 @@ def test_a_forward_starboard_offset_swings_round_with_the_lead_through_a_turn():
     sail(h, lead, 30.0, each=turn)
     rms = math.sqrt(sum(e * e for e in errors) / len(errors))
     # the point 25 m astern swings sideways at 25 m x the turn rate, and stops swinging when the turn ends
-    assert rms < 4.0 and max(errors) < 8.0, f"RMS {rms:.1f} m, worst {max(errors):.1f} m off the point in the turn"
+    assert rms < 2.5 and max(errors) < 3.5, f"RMS {rms:.1f} m, worst {max(errors):.1f} m off the point in the turn"
     sail(h, lead, 30.0)
     state = h.vehicle.follow_state
     assert math.hypot(state.along_error, state.cross_error) < 1.5   # on its point again, now heading east

@@ -9,8 +9,9 @@ point's velocity plus FOLL_POS_P per metre it is off the point, capped by the li
   forward/starboard offset it swings round with the lead's turn;
 - the lead's velocity is the speed reference's feed-forward, so the surge LQR matches the lead's
   speed and the position error only trims it; the bow is laid off by the boat's own crab
-  (course over ground minus heading) so that current and wind do not leave an offset (the bow goes
-  where the boat sails: FOLL_YAW_BEHAVE is ignored, as Rover ignores it);
+  (``Guidance.crab``: course over ground minus heading) so that current and wind do not leave an
+  offset, and leads by the heading prefilter's lag in the lead's turn (the bow goes where the boat
+  sails: FOLL_YAW_BEHAVE is ignored, as Rover ignores it);
 - never nearer than MARV_FOLL_SEP, whatever the offset: the point is kept ``SEP_POINT`` x that from
   the lead; the speed towards the lead is capped so that, should the lead brake at MARV_FOLL_DECEL
   or the boat have to, the boat still stops short of the line (``limits.approach_speed``, the line
@@ -41,9 +42,6 @@ SEP_POINT = 1.5                                # the point is at least this many
 STOPPED_BELOW = StationKeeper.STEERAGE         # m/s: a lead slower than this has stopped
 UNDER_WAY = 1.5 * StationKeeper.STEERAGE       # m/s: a stopped lead faster than this is under way again
 RESUME_SHARE = 0.95                            # back within this share of FOLL_DIST_MAX: follow again
-CRAB_MIN_SOG = 2.0                             # m/s: slower, the course over ground is too noisy for a crab
-CRAB_MAX = math.radians(25.0)
-CRAB_TAU = 2.0                                 # s: the crab is low-passed (it swings in every turn)
 CLOSING_MARGIN = 0.3                           # m/s above the allowed speed towards the lead: the bucket brakes
 LINE_MARGIN = 1.0                              # m: the line kept is this beyond MARV_FOLL_SEP (an idling jet creeps)
 CLEAR_M = 1.0                                  # m beyond the line: backing off ends
@@ -68,8 +66,6 @@ class Follow(Mode):
         self.backing = False                      # inside MARV_FOLL_SEP (or closing too fast): backing off
         self._entry_offset: Point = (0.0, 0.0)
         self._hold_at: Point = (0.0, 0.0)
-        self._crab = 0.0
-        self._t: float | None = None
 
     # --- entering ---------------------------------------------------------------------------------
     def denied(self, v: ModeHost, t: float) -> str | None:
@@ -95,7 +91,7 @@ class Follow(Mode):
             c, s = math.cos(lead.heading), math.sin(lead.heading)
             dn, de = dn * c + de * s, -dn * s + de * c
         self._entry_offset = (dn, de)
-        self.phase, self.late, self.backing, self._crab, self._t = Phase.TRACK, False, False, 0.0, None
+        self.phase, self.late, self.backing = Phase.TRACK, False, False
         self.keeper.reset()
         v.report(f"FOLLOW: following system {lead.sysid}")
         return None
@@ -113,9 +109,6 @@ class Follow(Mode):
         if lead is None or lead.age > p["MARV_FOLL_HOLD"]:
             v.fall_back(ModeNumber.HOLD, t, f"FOLLOW: lead lost, no report for {v.lead.age(t):.1f} s: HOLD")
             return IDLE
-        dt = 0.0 if self._t is None else max(t - self._t, 0.0)
-        self._t = t
-        self._observe_crab(v, dt)
         point, point_vel = self.target(lead, p)
         separation = distance(v.position, lead.point)
         demand = self._slowed(v, lead, self._demand(v, t, lead, point, point_vel, separation))
@@ -170,15 +163,9 @@ class Follow(Mode):
         gain = p["FOLL_POS_P"]
         vel_n, vel_e = point_vel[0] + gain * error_n, point_vel[1] + gain * error_e
         course = math.atan2(vel_e, vel_n)
-        return Steer(math.hypot(vel_n, vel_e), wrap_pi(course - self._crab))
-
-    def _observe_crab(self, v: ModeHost, dt: float) -> None:
-        """The boat's course over ground less its heading, low-passed (0 when slow)."""
-        nav = v.nav
-        seen = 0.0
-        if nav.sog > CRAB_MIN_SOG:
-            seen = clamp(wrap_pi(math.atan2(nav.vel_e, nav.vel_n) - nav.psi), -CRAB_MAX, CRAB_MAX)
-        self._crab += min(dt / CRAB_TAU, 1.0) * (seen - self._crab)
+        # less the crab current and wind cause, ahead by the heading prefilter's lag in the lead's turn
+        ahead = lead.turn_rate * v.guidance.heading_lag()
+        return Steer(math.hypot(vel_n, vel_e), wrap_pi(course - v.guidance.crab + ahead))
 
     def _slowed(self, v: ModeHost, lead: LeadPrediction, demand: Demand) -> Demand:
         """Beyond MARV_FOLL_TMO without a report the speed falls, to zero at MARV_FOLL_HOLD."""
