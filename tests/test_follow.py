@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from marv_autopilot.core.follow import LeadReport, LeadTracker
@@ -86,6 +87,17 @@ def test_without_a_yaw_rate_the_turn_is_seen_in_the_heading_changing_between_rep
         psi = rate * t
         gpi(tracker, t, 0.0, 0.0, vn=speed * math.cos(psi), ve=speed * math.sin(psi), heading=psi)
     assert tracker.predict(4.8, FRAME).turn_rate == pytest.approx(rate, rel=0.02)
+
+
+def test_a_noisy_heading_on_a_straight_run_is_no_turn():
+    random = np.random.default_rng(1)
+    tracker = LeadTracker(ParamStore())
+    rates = []
+    for k in range(300):                                        # 1 deg of heading noise at 5 Hz, 8 m/s north
+        t = 0.2 * k
+        gpi(tracker, t, 8.0 * t, 0.0, vn=8.0, heading=math.radians(random.normal(0.0, 1.0)))
+        rates.append(math.degrees(tracker.predict(t, FRAME).turn_rate))
+    assert math.sqrt(np.mean(np.square(rates[10:]))) < 1.0     # deg/s: differenced report to report, ~5
 
 
 def test_a_stamped_reports_age_is_its_delay_beyond_the_quickest_one_plus_the_links_latency():

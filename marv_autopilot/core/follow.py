@@ -5,7 +5,7 @@ Pure and clock-driven. The MAVLink edge hands over each GLOBAL_POSITION_INT or F
 system heard, as ArduPilot's AP_Follow; never this vehicle, nor with 0 its ground station, whose
 FOLLOW_TARGET is QGroundControl's "stream GCS position" only when asked for by id) and ``predict``
 carries the last one forward to a given time: along a circle at the lead's speed and turn rate
-(reported by FOLLOW_TARGET, else the change of its heading or course between reports).
+(reported by FOLLOW_TARGET, else the change of its heading or course over the last second).
 
 How old a report is: a report stamped by the lead's clock (FOLLOW_TARGET's timestamp,
 GLOBAL_POSITION_INT's time_boot_ms) is placed on the vehicle's clock by the smallest
@@ -32,6 +32,7 @@ TURN_MIN_SPEED = 1.0     # m/s: slower, a course says nothing of a turn and none
 TURN_MAX = 0.6           # rad/s: no rescue boat turns faster (34 deg/s); a noisy estimate is capped
 TURN_GAIN = 0.5          # share of each new turn-rate estimate taken (the rest is the last one's)
 TURN_MIN_DT = 0.05       # s between reports below which a heading change is noise
+TURN_WINDOW_S = 1.0      # s: a turn is the heading change over this long (a heading's noise over 1 s, not 0.2)
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,6 +136,7 @@ class LeadTracker:
         self._fix: _Fix | None = None
         self._arrived = -math.inf
         self._clocks: dict[str, LeadClock] = {}
+        self._headings: deque[tuple[float, float]] = deque()   # (t, heading) of the last TURN_WINDOW_S
         self._ned: tuple = (None, None, (0.0, 0.0))   # (fix, frame, point): converted once per fix and frame
 
     # --- whose reports --------------------------------------------------------------------------
@@ -151,6 +153,7 @@ class LeadTracker:
             chosen = sysid != int(p["SYSID_MYGCS"]) and (self.sysid in (None, sysid) or stale)
         if chosen and sysid != self.sysid:
             self.sysid, self._fix, self._clocks = sysid, None, {}
+            self._headings.clear()
         return chosen
 
     def report(self, t: float, r: LeadReport) -> bool:
@@ -181,15 +184,24 @@ class LeadTracker:
         course = math.atan2(vel_e, vel_n) if moving else None
         heading = r.heading if r.heading is not None else (course if course is not None else
                                                              (last.heading if last is not None else 0.0))
+        turn = self._turn_rate(t, heading, gap, moving, last)
         if r.yaw_rate is not None:
             turn = r.yaw_rate
-        elif last is None or not moving or not TURN_MIN_DT <= gap <= self._p["MARV_FOLL_HOLD"]:
-            turn = 0.0
-        else:
-            seen = wrap_pi(heading - last.heading) / gap
-            turn = last.turn_rate + TURN_GAIN * (seen - last.turn_rate)
         return _Fix(t, r.lat, r.lon, vel_n, vel_e, wrap_pi(heading),
                     clamp(turn, -TURN_MAX, TURN_MAX) if moving else 0.0)
+
+    def _turn_rate(self, t: float, heading: float, gap: float, moving: bool, last: _Fix | None) -> float:
+        """The heading's change over the last TURN_WINDOW_S, low-passed; 0 when slow or after a gap."""
+        history = self._headings
+        if last is None or not moving or gap > self._p["MARV_FOLL_HOLD"]:
+            history.clear()
+        history.append((t, heading))
+        while len(history) > 2 and history[1][0] <= t - TURN_WINDOW_S:
+            history.popleft()
+        t0, h0 = history[0]
+        if last is None or t - t0 < TURN_MIN_DT:
+            return 0.0
+        return last.turn_rate + TURN_GAIN * (wrap_pi(heading - h0) / (t - t0) - last.turn_rate)
 
     # --- where it is now ------------------------------------------------------------------------
     def age(self, t: float) -> float:
