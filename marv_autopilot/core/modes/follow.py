@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import enum
 import math
+from typing import TYPE_CHECKING
 
 from marv_autopilot.core.follow import FollowState, LeadPrediction
 from marv_autopilot.core.geo import bearing, distance, wrap_pi
@@ -37,6 +38,9 @@ from marv_autopilot.core.limits import approach_speed, clamp
 from marv_autopilot.core.modes.base import IDLE, Brake, Demand, Mode, ModeHost, ModeNumber, Steer
 from marv_autopilot.core.modes.station import StationKeeper
 from marv_autopilot.core.types import Severity
+
+if TYPE_CHECKING:
+    from marv_autopilot.core.params import ParamStore
 
 SEP_POINT = 1.5                                # the point is at least this many MARV_FOLL_SEP from the lead
 STOPPED_BELOW = StationKeeper.STEERAGE         # m/s: a lead slower than this has stopped
@@ -116,7 +120,7 @@ class Follow(Mode):
         self.state = self._record(v, t, lead, point, separation)
         return demand
 
-    def target(self, lead: LeadPrediction, p) -> tuple[Point, Point]:
+    def target(self, lead: LeadPrediction, p: ParamStore) -> tuple[Point, Point]:
         """The point to keep and its velocity (NED): the lead plus the offset, never inside SEP_POINT x
         MARV_FOLL_SEP of it."""
         x, y = p["FOLL_OFS_X"], p["FOLL_OFS_Y"]
