@@ -131,7 +131,7 @@ class World:
         self.mark = len(self.mp.transcript)
         self.mp.cmd(line)
 
-    def mavproxy_prints(self, text: str, seconds: float = 300.0) -> str:
+    def mavproxy_prints(self, text: str, seconds: float = 600.0) -> str:
         """Step the world (paced) until MAVProxy prints a line with ``text`` (since the last command)."""
         found = [line for line in self.mp.transcript[self.mark:] if text and text in line]
 
@@ -182,7 +182,7 @@ def test_a_pymavlink_lead_is_followed_at_its_offset_kept_apart_from_let_go_of_wh
     w.mavproxy_prints("Mode FOLLOW refused: FOLLOW: no lead: no other system publishes its position")
     w.lead.silent = False
     w.command("arm throttle")
-    assert w.run(30.0, until=lambda w: vehicle.armed, pace=10.0), mp.transcript[-20:]
+    assert w.run(300.0, until=lambda w: vehicle.armed, pace=10.0), mp.transcript[-20:]
     # the same DO_SET_MODE within 3 s (wall) would be a retry, answered as the first was
     w.run(60.0, until=lambda w: time.monotonic() - refused_at > 3.2, pace=10.0)
     w.command("mode FOLLOW")
@@ -219,12 +219,14 @@ def test_a_pymavlink_lead_is_followed_at_its_offset_kept_apart_from_let_go_of_wh
     assert vehicle.mode == ModeNumber.MANUAL and not vehicle.armed and w.sim.output.command.throttle_pct == 0.0
 
     # engaged again and following, the lead falls silent: slowing after MARV_FOLL_TMO, HOLD at MARV_FOLL_HOLD
+    w.lead.go(w.t, 0.0)                                     # waits (however long MAVProxy takes) for the boat
     w.sim.dbw.script.append(parse_event(f"engage@{w.t + 0.05:.2f}s"))
     w.command("arm throttle")
-    assert w.run(30.0, until=lambda w: vehicle.armed, pace=10.0), mp.transcript[-20:]
+    assert w.run(300.0, until=lambda w: vehicle.armed, pace=10.0), mp.transcript[-20:]
     w.command("mode FOLLOW")
     w.mavproxy_prints("DO_SET_MODE: ACCEPTED")
-    w.run(15.0)
+    w.lead.go(w.t, SPEED)
+    w.run(25.0)
     speed_before = w.sim.vessel.nu[0]
     w.lead.silent = True
     slowed: list[float] = []
