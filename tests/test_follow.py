@@ -281,6 +281,22 @@ def test_a_boat_inside_the_minimum_separation_backs_off_with_the_bucket():
     assert distance(h.pos, lead.at(h.t)) > h.params["MARV_FOLL_SEP"]
 
 
+def test_a_boat_ahead_of_the_lead_with_its_point_astern_lets_the_lead_by_at_the_separation():
+    lead = Lead((-30.0, 0.0), (0.0, 0.0))                      # 30 m astern of the boat, both heading north
+    h = follower(lead, fitted=True, FOLL_OFS_X=-20.0, FOLL_OFS_TYPE=1)
+    assert h.vehicle.request_mode(FOLLOW, t=h.t).ok
+    lead.change(h.t, (5.0, 0.0))                                # under way: its point is 20 m astern of it
+    closest = [math.inf]
+
+    def track(h: Harness) -> None:
+        closest[0] = min(closest[0], distance(h.pos, lead.at(h.t)))
+
+    sail(h, lead, 90.0, each=track)
+    assert closest[0] >= h.params["MARV_FOLL_SEP"], f"came within {closest[0]:.1f} m"
+    state = h.vehicle.follow_state
+    assert state.along_error > -2.0 and math.hypot(state.along_error, state.cross_error) < 3.0   # astern now
+
+
 def test_a_silent_lead_slows_the_boat_after_marv_foll_tmo_and_holds_it_after_marv_foll_hold():
     lead = Lead((30.0, -15.0), (6.0, 0.0))
     h = follower(lead, FOLL_OFS_X=-30.0, FOLL_OFS_Y=15.0)

@@ -17,6 +17,8 @@ point's velocity plus FOLL_POS_P per metre it is off the point, capped by the li
   or the boat have to, the boat still stops short of the line (``limits.approach_speed``, the line
   brought nearer by what the boat sails in the report's age); faster than that, or inside the line,
   the reverse bucket brakes and backs the boat off (a lead coming up from astern is sailed away from);
+- a lead in the way to the point (the boat ahead of it, its point astern) is gone round, at
+  ``DETOUR`` x its clearance, on the boat's side;
 - the lead stopped (slower than the jet's steerage) with the boat near its point: station keeping
   there (``modes.station``), until the lead is under way again;
 - a report older than MARV_FOLL_TMO: the speed falls, to zero at MARV_FOLL_HOLD; older: HOLD (and
@@ -50,6 +52,7 @@ CLOSING_MARGIN = 0.3                           # m/s above the allowed speed tow
 LINE_MARGIN = 1.0                              # m: the line kept is this beyond MARV_FOLL_SEP (an idling jet creeps)
 CLEAR_M = 1.0                                  # m beyond the line: backing off ends
 ESCAPE_SPEED = 3.0                             # m/s beyond the lead's own when it comes up from astern
+DETOUR = 1.2                                   # a boat going round the lead aims this far out of SEP_POINT
 
 
 class Phase(enum.Enum):
@@ -164,12 +167,32 @@ class Follow(Mode):
             return self.keeper.update(v, t, point, radius)
         self.phase = Phase.TRACK
         v.guidance.target = point
+        aim = self._round_the_lead(pos, lead, point, SEP_POINT * p["MARV_FOLL_SEP"])
         gain = p["FOLL_POS_P"]
-        vel_n, vel_e = point_vel[0] + gain * error_n, point_vel[1] + gain * error_e
+        vel_n, vel_e = point_vel[0] + gain * (aim[0] - pos[0]), point_vel[1] + gain * (aim[1] - pos[1])
         course = math.atan2(vel_e, vel_n)
         # less the crab current and wind cause, ahead by the heading prefilter's lag in the lead's turn
         ahead = lead.turn_rate * v.guidance.heading_lag()
         return Steer(math.hypot(vel_n, vel_e), wrap_pi(course - v.guidance.crab + ahead))
+
+    @staticmethod
+    def _round_the_lead(pos: Point, lead: LeadPrediction, point: Point, clear: float) -> Point:
+        """Where to make for: the point, or, if the lead lies within ``clear`` of the way there, the
+        place ``DETOUR`` x ``clear`` abeam of the lead on the boat's side of it (a boat ahead of the lead
+        with its point astern goes round the lead, not through it)."""
+        dn, de = point[0] - pos[0], point[1] - pos[1]
+        ln, le = lead.north - pos[0], lead.east - pos[1]
+        length2 = dn * dn + de * de
+        along = (ln * dn + le * de) / length2 if length2 > 0.0 else 0.0
+        if not 0.0 < along < 1.0:
+            return point
+        side_n, side_e = dn * along - ln, de * along - le     # from the lead to the nearest place on the way
+        off = math.hypot(side_n, side_e)
+        if off >= clear:
+            return point
+        if off < 1e-3:   # the way runs through the lead: pass it to starboard of the way
+            side_n, side_e, off = -de, dn, math.sqrt(length2)
+        return lead.north + side_n / off * DETOUR * clear, lead.east + side_e / off * DETOUR * clear
 
     def _slowed(self, v: ModeHost, lead: LeadPrediction, demand: Demand) -> Demand:
         """Beyond MARV_FOLL_TMO without a report the speed falls, to zero at MARV_FOLL_HOLD."""
@@ -195,12 +218,12 @@ class Follow(Mode):
         towards = nav.vel_n * c + nav.vel_e * s               # the boat's speed towards the lead
         # the line, less what the boat sails before it hears of a change (the report's age)
         gap = separation - p["MARV_FOLL_SEP"] - LINE_MARGIN
-        allowed = approach_speed(gap - max(towards, 0.0) * lead.age, p["MARV_FOLL_DECEL"],
-                                 lead.vel_n * c + lead.vel_e * s)
+        lead_away = lead.vel_n * c + lead.vel_e * s
+        allowed = approach_speed(gap - max(towards, 0.0) * lead.age, p["MARV_FOLL_DECEL"], lead_away)
         self.backing = gap <= (CLEAR_M if self.backing else 0.0) or towards > allowed + CLOSING_MARGIN
         if self.backing:
             if abs(wrap_pi(to_lead - nav.psi)) > math.pi / 2:   # the lead is astern: sail away, faster than it comes
-                return Steer(max(-allowed, 0.0) + ESCAPE_SPEED, wrap_pi(to_lead + math.pi))
+                return Steer(max(-lead_away, 0.0) + ESCAPE_SPEED, wrap_pi(to_lead + math.pi))
             return Brake(p["MARV_REV_MAX"]) if p["MARV_REV_MAX"] > 0.0 else IDLE
         if isinstance(demand, Steer):
             along = math.cos(demand.heading_ref - to_lead)
