@@ -4,7 +4,8 @@ Between the vehicle's controllers and the CAN bridge: throttle saturation (MARV_
 steering angle limit (MARV_STEER_MAX) and slew rate (MARV_STEER_RATE), the reverse lever
 (MARV_REV_MAX: how far the bucket may be lowered), the maximum speed reference (MARV_SPEED_MAX).
 A non-finite command never reaches the boat: it becomes zero throttle with the steering held
-where it was. The rate at which commands are *sent*
+where it was. FOLLOW's minimum separation is a limit too: ``approach_speed`` is the one rule for how
+fast the boat may close on the lead. The rate at which commands are *sent*
 (MARV_CAN_CMD_HZ / MARV_CAN_IDLE_HZ) is the CAN bridge's watchdog-safe sender's business.
 """
 
@@ -24,6 +25,15 @@ def clamp(value: float, lo: float, hi: float) -> float:
     """``value`` within [lo, hi]: ``min(max(value, lo), hi)`` exactly (NaN stays NaN)."""
     value = lo if lo > value else value
     return hi if hi < value else value
+
+
+def approach_speed(gap: float, decel: float, away: float = 0.0) -> float:
+    """The fastest the boat may move towards something ``gap`` metres beyond the line it must not
+    cross, which moves away at ``away`` m/s (negative: comes closer), if both can shed speed at
+    ``decel`` m/s/s: should it brake, the boat still stops before the line. Negative: it comes
+    faster than the boat could stop for; the boat must move off."""
+    room = 2.0 * decel * gap if gap > 0.0 and decel > 0.0 else 0.0
+    return math.sqrt(room + away * away) if away >= 0.0 else math.sqrt(room) + away
 
 
 class Limiter:
