@@ -25,7 +25,8 @@ def rows(n: int, sitl: bool = True):
                "u": 3.0 + i * 1e-3, "v": -0.01, "r": 1 / 3, "lat": 57.6667 + i * 1e-9, "lon": 11.8333,
                "speed_ref": 4.0, "psi_ref": 0.25, "xtrack": 1e-12, "wp_dist": 123.456,
                "throttle_cmd_pct": 33.3, "steering_cmd_deg": -7.25,
-               "steering_measured_deg": None if i % 5 == 0 else -7.0}
+               "steering_measured_deg": None if i % 5 == 0 else -7.0,
+               "thrust_scale": 0.9, "thrust_est": 0.88 - i * 1e-4, "thrust_sigma": 0.02, "adapt_frozen": i % 128}
         if sitl:
             row.update({"true_north": row["north"] + 0.5, "true_east": 0.0, "true_psi": 0.1, "true_u": 3.0,
                         "true_v": 0.0, "true_r": 0.0, "throttle_actual_pct": 33.0, "steering_actual_deg": -6.9})

@@ -57,6 +57,8 @@ class SitlOptions:
     params: dict[str, float] = field(default_factory=dict)
     params_file: str | None = None
     model_file: str | None = None
+    plant_model_file: str | None = None   # the simulated hull when it is not the autopilot's --model
+    plant_thrust: float = 1.0        # the simulated hull's jet thrust x this: a model error to adapt to
     log_dir: str | None = None
     mavlink: list[str] = field(default_factory=list)
     operator: list[str] = field(default_factory=list)
@@ -115,6 +117,11 @@ class Sitl:
         except KeyError as exc:
             raise SitlError(str(exc.args[0])) from None
         self.model = load_model(opts.model_file) if opts.model_file else THESIS_MODEL
+        plant = load_model(opts.plant_model_file) if opts.plant_model_file else self.model
+        try:
+            self.plant = plant if opts.plant_thrust == 1.0 else plant.thrust_scaled(opts.plant_thrust)
+        except ValueError as exc:
+            raise SitlError(f"--plant-thrust: {exc}") from None
         key = None if after_reboot else self._signing_key()
         mission_path = opts.mission or str(DEFAULT_MISSION)
         try:
@@ -142,8 +149,8 @@ class Sitl:
         # --- the simulated world -------------------------------------------------------------
         try:
             self.environment = Environment(opts.seed, current=opts.current, wind=opts.wind, waves=opts.waves,
-                                           model=self.model)
-            self.vessel = VesselSim(self.model, dt=SIM_DT, eta=(0.0, 0.0, math.radians(heading)),
+                                           model=self.plant)
+            self.vessel = VesselSim(self.plant, dt=SIM_DT, eta=(0.0, 0.0, math.radians(heading)),
                                     nu=(0.0, 0.0, 0.0), environment=self.environment)
             script = list(opts.operator)
             if opts.auto and not after_reboot:

@@ -18,12 +18,14 @@ from canbridge.acu import AcuBridge
 from canbridge.bus import LoggedBus
 from canbridge.sender import CommandSender
 from marv_autopilot import PRODUCT_NAME, __version__
+from marv_autopilot.core.control.adaptation import Adaptation, ThrustEvidence
+from marv_autopilot.core.estimation.ekf import DEAD_RECKONING_S
 from marv_autopilot.core.estimation.navigator import Navigator
 from marv_autopilot.core.events import StatusText, VehicleOutput
 from marv_autopilot.core.mission.items import MissionItem, MissionType
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.params import ParamStore, definition
-from marv_autopilot.core.types import Severity
+from marv_autopilot.core.types import NavSource, NavState, Severity
 from marv_autopilot.core.vehicle import Vehicle
 from marv_autopilot.files.mission_store import MissionStore
 from marv_autopilot.wire.sbgecom import SbgParser
@@ -34,10 +36,12 @@ SIGNAL_COLUMNS = (
     "source", "trusted", "north", "east", "psi", "u", "v", "r", "lat", "lon",
     "speed_ref", "psi_ref", "xtrack", "wp_dist", "throttle_cmd_pct", "steering_cmd_deg", "steering_measured_deg",
     "true_north", "true_east", "true_psi", "true_u", "true_v", "true_r", "throttle_actual_pct",
-    "steering_actual_deg", "mavlink_rejected",
+    "steering_actual_deg", "mavlink_rejected", "thrust_scale", "thrust_est", "thrust_sigma", "adapt_frozen",
 )
 """Signal-log columns; ``true_*`` and ``*_actual_*`` are filled by the SITL only; ``mavlink_rejected``
-counts the packets signing has refused so far."""
+counts the packets signing has refused so far. ``thrust_scale`` is the jet thrust (x the model's)
+control is designed for, ``thrust_est`` and ``thrust_sigma`` the fallback EKF's 1 + s_t and its
+1-sigma, ``adapt_frozen`` the ``core.control.adaptation`` bits that hold the scale (0: adapting)."""
 OCU_SEVERITY = Severity.WARNING   # what is worth a popup on the operator's panel
 REBOOT_ENV = "MARV_REBOOTED"      # set in a process that a MAVLink reboot started
 
@@ -69,6 +73,7 @@ class AutopilotStack:
         self.parser = SbgParser()
         self.navigator = Navigator(params, model, ref[0], ref[1])
         self.vehicle = Vehicle(params, model, home=(ref[0], ref[1], 0.0))
+        self.adaptation = Adaptation(params, model)
         self.store = MissionStore(state_dir) if state_dir else None
         self.bridge = AcuBridge(bus, params, sender=sender)
         self.can_log = bus if isinstance(bus, LoggedBus) else None
@@ -158,11 +163,21 @@ class AutopilotStack:
             bridge.ins_update(status.solution_mode, max(0, status.hvp))
         for text in self.navigator.drain_events():
             self.vehicle.report(text)
+        self.vehicle.autopilot.set_thrust_scale(self.adaptation.update(t, self._thrust_evidence(nav)))
         out = self.vehicle.step(t, nav, bridge.status)
         self.output = out
         self.navigator.command(t, out.command)
         bridge.tick(t, out)
         return out
+
+    def _thrust_evidence(self, nav: NavState | None) -> ThrustEvidence:
+        """What the adaptation judges the EKF's thrust estimate by: is it GNSS-aided with the INS
+        trusted, is the bucket down (the last command's reverse lever), the speed and yaw rate."""
+        ekf, status = self.navigator.ekf, self.navigator.status
+        s_t, variance = ekf.thrust_scale
+        aided = ekf.initialised and ekf.unaided_s <= DEAD_RECKONING_S and status.source == NavSource.INS
+        reversing = self.output is not None and self.output.command.reverse_pct > 0.0
+        return ThrustEvidence(s_t, variance, aided, reversing, nav.u if nav else 0.0, nav.r if nav else 0.0)
 
     def communicate(self, t: float) -> None:
         """MAVLink in and out; vehicle events also reach the operator's panel as notifications."""
@@ -208,7 +223,12 @@ class AutopilotStack:
             "throttle_cmd_pct": cmd.throttle_pct, "steering_cmd_deg": cmd.steering_deg,
             "steering_measured_deg": self.bridge.status.steering_measured_deg,
             "mavlink_rejected": self.endpoint.rejected if self.endpoint is not None else 0,
+            "thrust_scale": self.adaptation.scale, "adapt_frozen": self.adaptation.frozen,
         }
+        ekf = self.navigator.ekf
+        if ekf.initialised:
+            s_t, variance = ekf.thrust_scale
+            row.update({"thrust_est": 1.0 + s_t, "thrust_sigma": variance ** 0.5})
         if nav is not None:
             row.update({"source": int(nav.source), "trusted": nav.trusted, "north": nav.north, "east": nav.east,
                         "psi": nav.psi, "u": nav.u, "v": nav.v, "r": nav.r, "lat": nav.lat, "lon": nav.lon})

@@ -66,6 +66,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="set a parameter (repeatable)")
     p.add_argument("--params", metavar="FILE", help="parameter file (NAME VALUE per line)")
     p.add_argument("--model", metavar="FILE", help="vessel model file (YAML/JSON), e.g. from marv sysid")
+    p.add_argument("--plant-model", metavar="FILE",
+                   help="the simulated hull's model file, when it is not the autopilot's --model (default: --model)")
+    p.add_argument("--plant-thrust", type=float, default=1.0, metavar="K",
+                   help="the simulated hull's jet thrust times K (default 1): a thrust model error, e.g. 0.7")
     p.add_argument("--report", metavar="FILE.json", help="write the run report here")
     p.add_argument("--log", metavar="DIR",
                    help="write logs (tlog, CAN, signals) into a new folder inside DIR named after the start time")
@@ -145,6 +149,7 @@ def _run(args: argparse.Namespace) -> int:
             mission=args.mission, auto=args.auto, speedup=args.speedup, until_done=args.until_done,
             duration=args.duration, seed=args.seed, wind=args.wind, current=args.current, waves=args.waves,
             home=args.home, params=overrides, params_file=args.params, model_file=args.model,
+            plant_model_file=args.plant_model, plant_thrust=args.plant_thrust,
             log_dir=args.log, mavlink=mavlink, operator=args.operator, ins_faults=args.ins_fault,
             state_dir=args.state_dir, signing_key=args.signing_key,
         )

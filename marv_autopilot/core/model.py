@@ -243,6 +243,13 @@ class VesselModel:
     def with_(self, **changes) -> "VesselModel":
         return replace(self, **changes)
 
+    def thrust_scaled(self, scale: float) -> "VesselModel":
+        """The same hull with its jet ``scale`` times as strong (k_ft and F_k, forward and astern):
+        the day-to-day thrust change the fallback EKF learns as 1 + s_t."""
+        if not (math.isfinite(scale) and scale > 0.0):
+            raise ValueError(f"thrust scale must be > 0, got {scale!r}")
+        return replace(self, k_ft=self.k_ft * scale, F_k=self.F_k * scale)
+
     @classmethod
     def from_dict(cls, data: dict) -> "VesselModel":
         known = {f.name for f in fields(cls)}

@@ -122,6 +122,18 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("MARV_H_REF_Z", FLOAT, 2.0, 0.1, 5.0, "", "Heading reference prefilter damping"),
     _p("MARV_H_RATE", FLOAT, 22.0, 1.0, 180.0, "deg/s", "Heading reference rate limit (22: tighter hairpins than 20; above 22 the fixed boat gains overshoot a 90 deg step by over 8 deg)"),
     _p("MARV_YAW_LPF", FLOAT, 10.0, 0.1, 100.0, "rad/s", "Yaw-rate measurement low-pass cut-off"),
+    _p("MARV_U_FF", INT, 1, 0, 1, "", "1: surge feed-forward, the model's straight-running throttle for the "
+       "shaped speed reference (with the adapted thrust scale; LQR gains only); 0: the LQR integrator alone"),
+    # --- online adaptation of the model's thrust scale (core.control.adaptation) -------------
+    _p("MARV_ADAPT", INT, 1, 0, 1, "", "1: control uses the fallback EKF's thrust scale while it is "
+       "trustworthy; 0: the model's thrust as declared"),
+    _p("MARV_ADAPT_MIN", FLOAT, 0.6, 0.1, 1.0, "", "Lowest thrust scale (x the model's jet thrust) control adapts to"),
+    _p("MARV_ADAPT_MAX", FLOAT, 1.4, 1.0, 5.0, "", "Highest thrust scale control adapts to"),
+    _p("MARV_ADAPT_STEP", FLOAT, 0.05, 0.005, 1.0, "", "Change of the thrust-scale estimate that re-synthesises "
+       "the surge LQR and feed-forward (smaller changes are not acted on)"),
+    _p("MARV_ADAPT_SIG", FLOAT, 0.05, 0.001, 1.0, "", "Largest 1-sigma of the thrust-scale estimate that is acted on"),
+    _p("MARV_ADAPT_RATE", FLOAT, 5.0, 0.1, 90.0, "deg/s", "Yaw rate above which (a turn: turn drag, banking) "
+       "the thrust-scale estimate is not acted on"),
     # --- limits (enforced once, in marv_autopilot.core.limits) ------------------------------------
     _p("MARV_THR_MAX", FLOAT, 50.0, 0.0, 100.0, "%", "Throttle saturation (the boat flew 50 %, thesis 70 %)"),
     _p("MARV_STEER_MAX", FLOAT, 22.0, 1.0, 25.0, "deg", "Steering angle limit (the ACU setter allowed 22 deg)"),

@@ -78,6 +78,8 @@ SIGNAL_MESSAGES: tuple[Message, ...] = (
                      _f("WpDist", "wp_dist", "m"))),
     Message("CTRL", (_f("ThrCmd", "throttle_cmd_pct", "%"), _f("StrCmd", "steering_cmd_deg", "d"),
                      _f("StrMeas", "steering_measured_deg", "d"))),
+    Message("ADPT", (_f("Scale", "thrust_scale", "-"), _f("Est", "thrust_est", "-"), _f("Sig", "thrust_sigma", "-"),
+                     _f("Frz", "adapt_frozen", "-"))),
     Message("SIMT", (_f("N", "true_north", "m"), _f("E", "true_east", "m"), _f("Psi", "true_psi", "r"),
                      _f("U", "true_u", "n"), _f("V", "true_v", "n"), _f("R", "true_r", "E"),
                      _f("Thr", "throttle_actual_pct", "%"), _f("Str", "steering_actual_deg", "d"))),

@@ -197,7 +197,7 @@ def _score(seg: Segment, t, tn, te, yaw, out, nav: Navigator, outage: Outage | N
         "published_heading_rms_deg": rms(hdg_err),
         "switches": [[round(ts, 3), src] for ts, src, _why in nav.status.switches],
         "max_speed_mps": amax(out["sog"]),
-        "ekf_biases": {"gyro_rad_s": float(nav.ekf.x[6]), "thrust_scale": float(nav.ekf.x[7]),
+        "ekf_biases": {"gyro_rad_s": float(nav.ekf.x[6]), "thrust_scale": nav.ekf.thrust_scale[0],
                        "sway_m_s2": float(nav.ekf.x[8]), "accel_x_m_s2": float(nav.ekf.x[9]),
                        "sway_drift_s_rad": float(nav.ekf.x[10])}
         if nav.ekf.initialised else None,

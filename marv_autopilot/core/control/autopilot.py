@@ -3,7 +3,10 @@
 Turns (speed_ref, heading_ref) and the navigation state into throttle and steering. Gains come
 from the model by LQR (MARV_CTRL_GAINS=0) or are the ones the boat flew (=1). A parameter
 change only marks the synthesis stale; it is redone at the next step and handed over
-bumplessly, so a PARAM_SET over MAVLink never kicks the actuators.
+bumplessly, so a PARAM_SET over MAVLink never kicks the actuators. So does a new thrust scale
+(``set_thrust_scale``, from ``adaptation``): the surge LQR and the feed-forward (MARV_U_FF) are
+synthesised from the model with its jet thrust so scaled. The heading design is not: it uses
+the thrust that holds the design speed, which is the drag there, whatever the jet's strength.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ import numpy as np
 
 from marv_autopilot.core.control.regulators import HeadingRegulator, SurgeRegulator
 from marv_autopilot.core.control.synthesis import (BOAT_HEADING_GAINS, BOAT_SURGE_GAINS, heading_gains,
-                                              surge_gains)
+                                              holding_throttle, surge_gains)
 from marv_autopilot.core.limits import clamp
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.params import ParamStore
@@ -25,9 +28,10 @@ CONTROL_PARAMS = frozenset({
     "MARV_LOOP_HZ", "MARV_CTRL_GAINS", "MARV_LQR_QU1", "MARV_LQR_QU2", "MARV_LQR_RU", "MARV_LQR_QH1",
     "MARV_LQR_QH2", "MARV_LQR_QH3", "MARV_LQR_RH", "MARV_U_SS", "MARV_GAIN_SCHED", "MARV_KAW_U",
     "MARV_KAW_H", "MARV_U_REF_W", "MARV_U_REF_Z", "MARV_U_RATE", "MARV_H_REF_W", "MARV_H_REF_Z",
-    "MARV_H_RATE", "MARV_YAW_LPF",
+    "MARV_H_RATE", "MARV_YAW_LPF", "MARV_U_FF",
 })
 SCHEDULE_SPEEDS = np.arange(2.0, 15.0, 1.0)  # m/s grid of the gain schedule
+FF_SPEEDS = np.linspace(0.0, 20.0, 81)       # m/s grid of the feed-forward table (MARV_SPEED_MAX <= 20)
 
 
 class Autopilot:
@@ -37,6 +41,7 @@ class Autopilot:
         self.params = params
         self.model = model
         self.resyntheses = 0
+        self.thrust_scale = 1.0     # x the model's jet thrust, for the surge design
         self._control = params.view(CONTROL_PARAMS)
         self._build()
 
@@ -47,7 +52,11 @@ class Autopilot:
 
     @property
     def _stale(self) -> bool:
-        return self._control.version != self._built_at
+        return self._control.version != self._built_at or self.thrust_scale != self._built_scale
+
+    def set_thrust_scale(self, scale: float) -> None:
+        """Design the surge control for a jet ``scale`` x the model's, from the next step on."""
+        self.thrust_scale = float(scale)
 
     def _weights(self) -> tuple[tuple[float, float], float, tuple[float, float, float], float]:
         p = self.params
@@ -59,7 +68,7 @@ class Autopilot:
             self.schedule = None
             return BOAT_SURGE_GAINS, BOAT_HEADING_GAINS
         qu, ru, qh, rh = self._weights()
-        surge = surge_gains(self.model, qu, ru, self.dt)
+        surge = surge_gains(self._surge_model, qu, ru, self.dt)
         u_ss = self.params["MARV_U_SS"]
         heading = heading_gains(self.model, qh, rh, self.dt, u_ss=u_ss)
         if self.params.get_int("MARV_GAIN_SCHED") == 1:
@@ -69,13 +78,23 @@ class Autopilot:
             self.schedule = None
         return surge, heading
 
+    def _feedforward(self):
+        """The throttle holding each speed, interpolated in a table made once; with the LQR's gains
+        and MARV_U_FF = 1 only (the boat's gains, MARV_CTRL_GAINS = 1, flew without one)."""
+        if self.params.get_int("MARV_U_FF") != 1 or self.params.get_int("MARV_CTRL_GAINS") != 0:
+            return None
+        table = np.array([holding_throttle(self._surge_model, float(u)) for u in FF_SPEEDS])
+        return lambda u: float(np.interp(u, FF_SPEEDS, table))
+
     def _build(self) -> None:
         self._built_at = self._control.version   # a change of CONTROL_PARAMS since: synthesise again
+        self._built_scale = self.thrust_scale
+        self._surge_model = self.model if self.thrust_scale == 1.0 else self.model.thrust_scaled(self.thrust_scale)
         p = self.params
         surge, heading = self._synthesise()
         self.surge_gains, self.heading_gains = surge, heading
         self.surge = SurgeRegulator(surge, p["MARV_KAW_U"], self.dt, p["MARV_U_REF_W"], p["MARV_U_REF_Z"],
-                                    p["MARV_U_RATE"])
+                                    p["MARV_U_RATE"], feedforward=self._feedforward())
         self.heading = HeadingRegulator(heading, p["MARV_KAW_H"], self.dt, p["MARV_H_REF_W"], p["MARV_H_REF_Z"],
                                         math.radians(p["MARV_H_RATE"]), p["MARV_YAW_LPF"],
                                         rate_feedforward=p.get_int("MARV_CTRL_GAINS") == 0)

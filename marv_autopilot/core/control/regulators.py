@@ -10,20 +10,29 @@ The applied command comes back through ``applied`` because saturation lives in `
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 from marv_autopilot.core.control.filters import LowPass, SecondOrderPrefilter
 from marv_autopilot.core.geo import wrap_pi
 
 
 class SurgeRegulator:
-    """Surge speed u (m/s) -> throttle (%): throttle = K_i int(e) + K_p e, e = r_u - u."""
+    """Surge speed u (m/s) -> throttle (%): throttle = K_i int(e) + K_p e + ff(r_u), e = r_u - u.
+
+    ``feedforward`` (None: none) is the throttle that holds the shaped reference r_u: with it the
+    integrator only makes up what the model gets wrong, instead of carrying the whole throttle
+    through every change of speed.
+    """
 
     def __init__(self, gains: tuple[float, float], k_aw: float, dt: float,
-                 omega: float, zeta: float, rate: float) -> None:
+                 omega: float, zeta: float, rate: float,
+                 feedforward: Callable[[float], float] | None = None) -> None:
         self.k_i, self.k_p = gains
         self.k_aw = k_aw
         self.dt = dt
         self.prefilter = SecondOrderPrefilter(omega, zeta, rate, dt)
+        self.feedforward = feedforward
+        self.ff = 0.0        # the feed-forward term of the last step
         self.integral = 0.0
         self.error = 0.0
         self.raw = 0.0
@@ -33,22 +42,28 @@ class SurgeRegulator:
         """Engage from the measured speed with the integral carrying ``throttle`` (bumpless)."""
         self.prefilter.reset(u)
         self.error = 0.0
-        self.integral = throttle / self.k_i if self.k_i else 0.0
+        self.ff = self._ff(u)
+        self.integral = (throttle - self.ff) / self.k_i if self.k_i else 0.0
         self.raw = throttle
         self.excess = 0.0
 
     def set_gains(self, gains: tuple[float, float]) -> None:
         k_i, k_p = gains
         if k_i:
-            self.integral = (self.raw - k_p * self.error) / k_i
+            self.integral = (self.raw - k_p * self.error - self.ff) / k_i
         self.k_i, self.k_p = k_i, k_p
 
+    def _ff(self, ref: float) -> float:
+        return self.feedforward(ref) if self.feedforward is not None else 0.0
+
     def take_over(self, old: "SurgeRegulator") -> None:
-        """Continue from ``old`` (new gains or filters after a PARAM_SET): its shaped reference and
-        state carried across, the integrator re-solved so that these gains give its output."""
+        """Continue from ``old`` (new gains, filters or feed-forward after a PARAM_SET or a new
+        thrust scale): its shaped reference and state carried across, the integrator re-solved so
+        that these gains and this feed-forward give its output."""
         self.prefilter.reset(old.prefilter.value, old.prefilter.rate)
         self.prefilter.limiter.reset(old.prefilter.limiter.value)
         self.error, self.raw, self.excess, self.integral = old.error, old.raw, old.excess, old.integral
+        self.ff = self._ff(old.prefilter.value)
         self.set_gains((self.k_i, self.k_p))
 
     @property
@@ -59,7 +74,8 @@ class SurgeRegulator:
         ref = self.prefilter.update(speed_ref)
         self.integral += self.dt * (self.error + self.k_aw * self.excess)
         self.error = ref - u
-        self.raw = self.k_i * self.integral + self.k_p * self.error
+        self.ff = self._ff(ref)
+        self.raw = self.k_i * self.integral + self.k_p * self.error + self.ff
         return self.raw
 
     def applied(self, throttle: float) -> None:

@@ -10,6 +10,8 @@ the printed variant only so that a test can show where the boat's commented-out 
 
 from __future__ import annotations
 
+import math
+
 import control
 import numpy as np
 
@@ -75,3 +77,26 @@ def heading_gains(model: VesselModel, q: tuple[float, float, float], r: float, d
     A, B = heading_plant(model, u_ss)
     K = lqr_gains(A, B, np.diag(q), np.array([[r]]), dt)
     return float(K[0]), float(K[1]), float(K[2])
+
+
+def holding_throttle(model: VesselModel, u: float) -> float:
+    """Throttle (%, 0..100) whose jet thrust balances the model's drag at surge speed u running
+    straight: the surge feed-forward. Found by bisection, thrust rising with throttle."""
+    steering = math.radians(model.steering_bias_deg)
+    drag = model.surge_drag(u)
+
+    def surplus(throttle: float) -> float:
+        return model.tau(throttle, steering, u)[0] - drag
+
+    lo, hi = 0.0, 100.0
+    if surplus(hi) <= 0.0:
+        return hi
+    if surplus(lo) >= 0.0:
+        return lo
+    for _ in range(30):   # 100 % / 2^30: far below a DbW step
+        mid = 0.5 * (lo + hi)
+        if surplus(mid) < 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)

@@ -393,6 +393,12 @@ class FallbackEkf:
         return math.sqrt(max(_largest_eigenvalue(self.kf.P, N), 0.0))
 
     @property
+    def thrust_scale(self) -> tuple[float, float]:
+        """(s_t, its variance): the learnt relative correction of the model's jet thrust,
+        thrust = (1 + s_t) x the model's, for control to adapt to (``core.control.adaptation``)."""
+        return float(self.kf.x[ST, 0]), float(self.kf.P[ST, ST])
+
+    @property
     def psi_sigma(self) -> float:
         return math.sqrt(max(float(self.kf.P[PSI, PSI]), 0.0))
 
