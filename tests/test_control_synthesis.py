@@ -5,7 +5,8 @@ import math
 import pytest
 
 from marv_autopilot.core.control import Autopilot, BOAT_HEADING_GAINS, BOAT_SURGE_GAINS
-from marv_autopilot.core.control.synthesis import heading_gains, heading_plant, surge_gains, surge_plant
+from marv_autopilot.core.control.synthesis import (heading_gains, heading_plant, holding_throttle, surge_gains,
+                                                   surge_plant)
 from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.core.params import ParamStore
 
@@ -71,3 +72,20 @@ def test_weights_from_parameters_change_the_synthesis():
     ap = Autopilot(params, THESIS_MODEL)
     assert ap.heading_gains == pytest.approx(heading_gains(THESIS_MODEL, QH, 10.0, 0.02))
     assert heading_gains(THESIS_MODEL, QH, 10.0, None)[0] == pytest.approx(-math.sqrt(20.0))
+
+
+@pytest.mark.parametrize("u", [0.5, 3.0, 7.0, 12.0])
+def test_the_feed_forward_throttle_balances_the_jets_thrust_against_the_drag(u):
+    throttle = holding_throttle(THESIS_MODEL, u)
+    assert THESIS_MODEL.thrust(throttle, u) == pytest.approx(THESIS_MODEL.surge_drag(u), rel=1e-6)
+    # a jet 30 % weaker needs more throttle for the same speed; past full throttle it is capped
+    assert holding_throttle(THESIS_MODEL.thrust_scaled(0.7), u) > throttle
+    assert holding_throttle(THESIS_MODEL, 40.0) == 100.0
+
+
+def test_a_scaled_jet_scales_the_surge_plants_input_and_not_the_heading_plant():
+    weaker = THESIS_MODEL.thrust_scaled(0.7)
+    assert surge_plant(weaker)[1][1, 0] == pytest.approx(0.7 * surge_plant(THESIS_MODEL)[1][1, 0])
+    assert heading_plant(weaker, 6.0)[1] == pytest.approx(heading_plant(THESIS_MODEL, 6.0)[1])
+    with pytest.raises(ValueError, match="thrust scale"):
+        THESIS_MODEL.thrust_scaled(0.0)

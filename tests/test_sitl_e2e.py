@@ -54,6 +54,8 @@ def test_a_mission_that_cannot_be_completed_exits_non_zero_with_a_reason(tmp_pat
     (["--param", "NO_SUCH_PARAM=1"], "NO_SUCH_PARAM"),
     (["--wind", "8"], "--wind"),
     (["--operator", "dance@3s"], "dance"),
+    (["--plant-thrust", "0"], "--plant-thrust"),
+    (["--plant-model", "no/such/hull.yaml"], "no/such/hull.yaml"),
 ])
 def test_bad_options_are_refused_with_a_clear_message(args, message):
     proc = marv("sitl", "--speedup", "0", "--duration", "1", "--mavlink", "none", *args, timeout=60)

@@ -125,8 +125,9 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("MARV_U_FF", INT, 1, 0, 1, "", "1: surge feed-forward, the model's straight-running throttle for the "
        "shaped speed reference (with the adapted thrust scale; LQR gains only); 0: the LQR integrator alone"),
     # --- online adaptation of the model's thrust scale (core.control.adaptation) -------------
-    _p("MARV_ADAPT", INT, 1, 0, 1, "", "1: control uses the fallback EKF's thrust scale while it is "
-       "trustworthy; 0: the model's thrust as declared"),
+    _p("MARV_ADAPT", INT, 0, 0, 1, "", "1: the surge LQR and feed-forward use the fallback EKF's thrust scale "
+       "while it is trustworthy; 0: the model's thrust as declared (off: in SITL it bought no measurable "
+       "tracking, benchmarks/bench_adaptation.py)"),
     _p("MARV_ADAPT_MIN", FLOAT, 0.6, 0.1, 1.0, "", "Lowest thrust scale (x the model's jet thrust) control adapts to"),
     _p("MARV_ADAPT_MAX", FLOAT, 1.4, 1.0, 5.0, "", "Highest thrust scale control adapts to"),
     _p("MARV_ADAPT_STEP", FLOAT, 0.05, 0.005, 1.0, "", "Change of the thrust-scale estimate that re-synthesises "
