@@ -132,6 +132,7 @@ def test_the_surge_design_follows_the_thrust_scale_bumplessly():
     assert ap.resyntheses == 1   # the same scale again: nothing to redo
 
 
+@pytest.mark.slow
 def test_a_sitl_boat_with_a_weaker_jet_is_flown_with_a_scale_moving_toward_it(tmp_path):
     sitl = Sitl(SitlOptions(auto=True, speedup=0, duration=60.0, mavlink=[], plant_thrust=0.7,
                             params={"MARV_ADAPT": 1}, log_dir=str(tmp_path)))
