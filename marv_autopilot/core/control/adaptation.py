@@ -70,11 +70,9 @@ class Adaptation:
         self._clean_since: float | None = None
 
     def freeze_reasons(self, evidence: ThrustEvidence) -> int:
-        """The REASONS bits that hold the scale where it is (SETTLING aside)."""
+        """The REASONS bits that hold the scale where it is (DISABLED and SETTLING aside)."""
         p, e = self._p, evidence
         bits = 0
-        if not p.get_int("MARV_ADAPT"):
-            bits |= DISABLED
         if not e.gnss_aided:
             bits |= INS
         if e.reversing:
@@ -90,11 +88,12 @@ class Adaptation:
     def update(self, t: float, evidence: ThrustEvidence) -> float:
         """The scale to use from now on (x the model's jet thrust)."""
         p = self._p
+        if not p.get_int("MARV_ADAPT"):
+            self.scale, self.frozen, self._clean_since = 1.0, DISABLED, None
+            return self.scale
         bits = self.freeze_reasons(evidence)
         if bits:
             self._clean_since = None
-            if bits & DISABLED:
-                self.scale = 1.0
         elif self._clean_since is None:
             self._clean_since = t
         if not bits and t - self._clean_since < SETTLE_S:
