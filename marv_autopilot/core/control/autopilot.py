@@ -12,6 +12,7 @@ the thrust that holds the design speed, which is the drag there, whatever the je
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numpy as np
 
@@ -78,7 +79,7 @@ class Autopilot:
             self.schedule = None
         return surge, heading
 
-    def _feedforward(self):
+    def _feedforward(self) -> Callable[[float], float] | None:
         """The throttle holding each speed, interpolated in a table made once; with the LQR's gains
         and MARV_U_FF = 1 only (the boat's gains, MARV_CTRL_GAINS = 1, flew without one)."""
         if self.params.get_int("MARV_U_FF") != 1 or self.params.get_int("MARV_CTRL_GAINS") != 0:
