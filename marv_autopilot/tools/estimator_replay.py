@@ -16,6 +16,7 @@ import numpy as np
 import pymap3d
 
 from marv_autopilot.core.estimation.navigator import Navigator
+from marv_autopilot.core.installation import MARV_IMU_POSITION
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.types import ActuatorCommand, NavSource
 from marv_autopilot.files.segments import REVERSE_DEADBAND_PCT, Segment
@@ -78,7 +79,10 @@ def run_segment(seg: Segment, params, model: VesselModel, outage: Outage | None 
     if outage is not None and outage.start >= seg.duration_s:
         raise ValueError(f"{seg.name}: outage starts at {outage.start:g} s, after the segment ends "
                          f"({seg.duration_s:.1f} s)")
-    nav = Navigator(params, model, ref[0], ref[1], ins_point=(0.0, 0.0), gnss_point=(0.0, 0.0))
+    # the logged solution is at the reference point (its velocity and the IMU's specific force agree
+    # only with the IMU's 1.13 m lever arm ahead of it); the fixes stood in from it are there too
+    nav = Navigator(params, model, ref[0], ref[1], ins_point=(0.0, 0.0), gnss_point=(0.0, 0.0),
+                    imu_point=MARV_IMU_POSITION)
     t = seg.t
     tn, te, _ = pymap3d.geodetic2ned(lat, lon, 0.0, ref[0], ref[1], 0.0)
     yaw, r, ax, ay = _col(seg, "yaw"), _col(seg, "r"), _col(seg, "ax"), _col(seg, "ay")

@@ -400,6 +400,14 @@ class FallbackEkf:
     def vel_sigma(self) -> float:
         return math.sqrt(max(_largest_eigenvalue(self.kf.P, U), 0.0))
 
+    def thrust_scale(self) -> tuple[float, float]:
+        """(1 + s_t, its variance): the factor on the model's jet thrust the filter has learnt
+        while GNSS was there, for a controller that adapts its model to it. (1, inf) before the
+        filter has started: nothing is known then."""
+        if not self.initialised:
+            return 1.0, math.inf
+        return 1.0 + float(self.kf.x[ST, 0]), float(self.kf.P[ST, ST])
+
 
 def _flat(a: np.ndarray) -> memoryview:
     """A flat view of the float64 elements of C-contiguous ``a``: storing one there is a plain

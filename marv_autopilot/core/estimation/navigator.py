@@ -113,13 +113,18 @@ class Navigator:
 
     def __init__(self, params: Mapping[str, float], model: VesselModel, ref_lat: float, ref_lon: float,
                  ins_point: tuple[float, float] = MARV_IMU_POSITION,
-                 gnss_point: tuple[float, float] = MARV_GNSS1_POSITION) -> None:
+                 gnss_point: tuple[float, float] = MARV_GNSS1_POSITION,
+                 imu_point: tuple[float, float] | None = None) -> None:
         self.params = params
         # some 30 values are read per control tick: from a store, through its live view
         self._p: Mapping[str, float] = params.view() if isinstance(params, ParamStore) else params
         self.model = model
         self.ins_point = ins_point
         self.gnss_point = gnss_point
+        # where the accelerometers sit: at the point the INS reports from, unless the INS is set to
+        # report elsewhere (the sea-trial logs give the solution at the reference point, 1.13 m aft
+        # of the IMU, and the surge specific force then carries r^2 of that lever)
+        self.imu_point = ins_point if imu_point is None else imu_point
         self.set_reference(ref_lat, ref_lon)
         self._noise_cache: tuple[int | None, EkfNoise] | None = None   # (the view's version, the noise)
         self.ekf = FallbackEkf(model, self._noise())
@@ -315,7 +320,7 @@ class Navigator:
                 and t - self._imu.t <= p["EST_STALE_S"] and math.isfinite(self._imu.log.accel[0])
                 and math.isfinite(self._euler.log.pitch)):
             imu = (float(self._imu.log.accel[0]), float(self._euler.log.pitch))
-        ekf.predict(dt, self._cmd, imu, self.ins_point[0], max_step=EULER_STEP_S)
+        ekf.predict(dt, self._cmd, imu, self.imu_point[0], max_step=EULER_STEP_S)
         self._t_ekf = t
         fresh, self._fresh = self._fresh, set()
 
