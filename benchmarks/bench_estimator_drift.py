@@ -39,7 +39,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 DURATION_S, WARMUP_S, STEP_S, FIRST_SHORT_S = 30.0, 10.0, 15.0, 2.0
 GOAL_M = 10.0
-DEFAULT_GRID = ("EST_ACC_W=0.3,0.5,0.7",)
+DEFAULT_GRID = ("EST_MODEL_U=1,3", "EST_Q_U=0.02,0.05")
 
 
 def segments_dir() -> Path:

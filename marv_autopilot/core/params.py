@@ -164,7 +164,7 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("EST_GATE", FLOAT, 5.0, 1.0, 100.0, "", "EKF innovation gate (Mahalanobis distance per degree of freedom)"),
     _p("EST_Q_POS", FLOAT, 0.05, 0.0, 10.0, "m/rts", "EKF process noise on position"),
     _p("EST_Q_PSI", FLOAT, 0.002, 0.0, 1.0, "rad/rts", "EKF process noise on heading"),
-    _p("EST_Q_U", FLOAT, 0.1, 0.0, 10.0, "m/s/rts", "EKF process noise on surge (model error)"),
+    _p("EST_Q_U", FLOAT, 0.02, 0.0, 10.0, "m/s/rts", "EKF process noise on surge (IMU or model error)"),
     _p("EST_Q_V", FLOAT, 0.1, 0.0, 10.0, "m/s/rts", "EKF process noise on sway (model error)"),
     _p("EST_Q_R", FLOAT, 0.2, 0.0, 10.0, "rad/s/rts", "EKF process noise on yaw rate"),
     _p("EST_Q_BR", FLOAT, 0.0005, 0.0, 1.0, "rad/s/rts", "EKF random walk of the gyro z bias"),
@@ -175,12 +175,13 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("EST_R_HDG_MIN", FLOAT, 0.3, 0.01, 30.0, "deg", "Floor on heading measurement 1-sigma"),
     _p("EST_R_GYRO", FLOAT, 0.005, 0.0001, 1.0, "rad/s", "Gyro z measurement 1-sigma"),
     _p("EST_USE_ACCEL", INT, 1, 0, 1, "", "1: predict the fallback's surge from the IMU x specific force"),
-    _p("EST_ACC_W", FLOAT, 0.5, 0.0, 1.0, "", "Share of the IMU (vs the thrust/drag model) in the surge prediction"),
+    _p("EST_ACC_W", FLOAT, 1.0, 0.0, 1.0, "", "Share of the IMU (vs the thrust/drag model) in the surge prediction"),
     _p("EST_Q_BA", FLOAT, 0.002, 0.0, 1.0, "m/s/s/rts", "EKF random walk of the accelerometer x bias"),
     _p("EST_Q_KB", FLOAT, 0.01, 0.0, 1.0, "s/rad/rts", "EKF random walk of the sway drift coefficient k_b (v = k_b u r)"),
     _p("EST_SWAY_TC", FLOAT, 1.0, 0.1, 10.0, "s", "Time over which the fallback's sway settles to the drift law"),
     _p("EST_SWAY_K", FLOAT, -0.4, -2.0, 2.0, "s/rad", "Sway drift coefficient k_b before the fallback has learnt it"),
     _p("EST_DR_SPEED", FLOAT, 0.3, 0.0, 10.0, "m/s", "Model speed error (1-sigma) the fallback's position covariance grows with while dead reckoning"),
+    _p("EST_MODEL_U", FLOAT, 3.0, 0.01, 10.0, "m/s", "Fallback: 1-sigma of the tie between the IMU-driven surge and the model's own, per step"),
 )
 
 _BY_NAME = {p.name: p for p in PARAMETERS}

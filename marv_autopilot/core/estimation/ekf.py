@@ -1,12 +1,22 @@
 """The fallback navigation filter: an EKF on filterpy, predicted with the shared vessel model.
 
-State x = [north, east, psi, u, v, r, b_r, s_t, b_v, b_a, k_b]: pose in local NED about the
+State x = [north, east, psi, u, v, r, b_r, s_t, b_v, b_a, k_b, u_m]: pose in local NED about the
 reference, body velocity over ground and yaw rate at the centre of mass, the gyro z bias, a
 relative correction of the model's jet thrust, a sway acceleration bias, the accelerometer x
-bias and the sway drift coefficient (v = k_b u r in a steady turn). These are what make dead
-reckoning hold: while GNSS is there they soak up what the model gets wrong (thrust law, the
-drift angle the logs show), so that when GNSS goes the prediction keeps the speed and the slip
-the boat really ran.
+bias, the sway drift coefficient (v = k_b u r in a steady turn) and the model's own surge u_m.
+These are what make dead reckoning hold: while GNSS is there they soak up what the model and
+the IMU get wrong (thrust law, accelerometer zero, the drift angle the logs show), so that when
+GNSS goes the prediction keeps the speed and the slip the boat really ran.
+
+Surge has two chains. With an IMU, u follows the accelerometer (kinematics: it carries every
+throttle step, turn and climb over the planing hump as the boat ran them, where the model of
+throttle alone cannot tell which side of the hump the hull is on); u_m follows the model alone
+(thrust scaled by 1 + s_t, drag), and ``update_model_speed`` ties the two loosely (u - u_m = 0,
+1-sigma EST_MODEL_U). While GNSS pins u, the accelerometer bias b_a is learnt from the IMU chain
+and the thrust scale s_t from the model's: blended into one acceleration they were one sum, and
+the split the filter happened to learn (b_a at -0.2..-0.45 m/s^2 on days whose accelerometer
+reads within 0.15 of the truth) broke at the first throttle change of an outage. Through an
+outage the tie keeps the IMU's speed from wandering off on its bias.
 
 Pure: every call takes the time step or the measurement; nothing here reads a clock.
 
@@ -32,14 +42,14 @@ from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.params import definition
 from marv_autopilot.core.types import ActuatorCommand
 
-N, E, PSI, U, V, R, BR, ST, BV, BA, KB = range(11)
-DIM_X = 11
+N, E, PSI, U, V, R, BR, ST, BV, BA, KB, UM = range(12)
+DIM_X = 12
 GRAVITY = 9.80665
 RESET_AFTER = 10  # consecutive rejections of one measurement kind before the filter resets to it
 DEAD_RECKONING_S = 1.0  # s without an accepted position or velocity fix: the fallback is dead reckoning
 # Where the prediction's Jacobian A can be non-zero (row, column), in the order predict() lists them
 _JACOBIAN = ((N, PSI), (N, U), (N, V), (E, PSI), (E, U), (E, V), (PSI, R), (U, U), (U, R), (U, ST), (U, BA), (U, V),
-             (V, U), (V, V), (V, R), (V, BV), (V, KB), (R, U), (R, R))
+             (V, U), (V, V), (V, R), (V, BV), (V, KB), (R, U), (R, R), (UM, UM), (UM, R), (UM, ST))
 _JACOBIAN_FLAT = tuple(i * DIM_X + j for i, j in _JACOBIAN)
 _JACOBIAN_EYE = tuple(1.0 if i == j else 0.0 for i, j in _JACOBIAN)
 _DIAGONAL = tuple(range(0, DIM_X * DIM_X, DIM_X + 1))   # flat indices of the diagonal
@@ -63,6 +73,7 @@ NOISE_PARAMS = {
     "sway_tc": "EST_SWAY_TC",      # s, time over which sway settles to the drift law
     "kb_prior": "EST_SWAY_K",      # s/rad, drift coefficient before anything is learnt
     "speed_dr": "EST_DR_SPEED",    # m/s, 1-sigma speed error of the model while dead reckoning
+    "model_u": "EST_MODEL_U",      # m/s, 1-sigma of the tie between the IMU's surge and the model's
 }
 
 
@@ -87,6 +98,7 @@ class EkfNoise:
     sway_tc: float
     kb_prior: float
     speed_dr: float
+    model_u: float
 
     @classmethod
     def from_params(cls, params: Mapping[str, float]) -> "EkfNoise":
@@ -143,16 +155,17 @@ class FallbackEkf:
                    pos_sigma: float = 1.0, psi_sigma: float = 0.02, vel_sigma: float = 0.3,
                    keep_biases: bool = True) -> None:
         """Start (or restart) from a trusted state; biases are kept so a restart keeps what was learnt."""
+        learnt = slice(BR, KB + 1)   # the model's surge starts again from the trusted one
         if keep_biases and self.initialised:
-            biases = self.x[BR:].copy()
+            biases = self.x[learnt].copy()
         else:
-            biases = np.zeros(DIM_X - BR)
+            biases = np.zeros(KB + 1 - BR)
             biases[KB - BR] = self.noise.kb_prior
-        self.kf.x = np.array([[north, east, wrap_pi(psi), u, v, r, *biases]]).T
+        self.kf.x = np.array([[north, east, wrap_pi(psi), u, v, r, *biases, u]]).T
         P = np.diag([pos_sigma**2, pos_sigma**2, psi_sigma**2, vel_sigma**2, vel_sigma**2, 0.05**2,
-                     0.01**2, 0.05**2, 0.05**2, 0.1**2, 0.2**2])
+                     0.01**2, 0.05**2, 0.05**2, 0.1**2, 0.2**2, vel_sigma**2])
         if keep_biases and self.initialised:
-            P[BR:, BR:] = self.kf.P[BR:, BR:]
+            P[learnt, learnt] = self.kf.P[learnt, learnt]
         self.kf.P = P
         self.initialised = True
         self.unaided_s = 0.0
@@ -176,7 +189,7 @@ class FallbackEkf:
         ``imu`` = (surge specific force f_x in m/s^2, pitch in rad) from an IMU ``imu_x`` m ahead of
         the CoG. The surge acceleration is then a blend of the model's and the IMU's,
         u_dot = f_x - g sin(theta) + r v + r^2 l_x - b_a, weighted by ``accel_weight``. Without an
-        IMU the model has all of the say. The Jacobian is the model's, differenced per force law
+        IMU the model has all of the say. The model's own surge u_m always follows the model. The Jacobian is the model's, differenced per force law
         (scalar calls, no state vectors), so that it follows whatever terms the model carries.
         """
         if not self.initialised or dt <= 0:
@@ -197,7 +210,7 @@ class FallbackEkf:
         h = 1e-3
         while True:
             step = min(dt, max_step)
-            psi, u, v, r, st, bv, kb = x[PSI], x[U], x[V], x[R], x[ST], x[BV], x[KB]
+            psi, u, v, r, st, bv, kb, um = x[PSI], x[U], x[V], x[R], x[ST], x[BV], x[KB], x[UM]
             c, s = math.cos(psi), math.sin(psi)
             X, Y, Nm = m.tau(throttle, steering, u, reverse)
             X2, Y2, N2 = m.tau(throttle, steering, u + h, reverse)
@@ -208,6 +221,9 @@ class FallbackEkf:
             au = (X * gain - drag - turn) * inv_mu
             av = Y * inv_mv + (kb * u * r - v) * inv_tc + bv
             ar = (Nm - damp) * inv_ir
+            Xm, Xm2 = m.tau(throttle, steering, um, reverse)[0], m.tau(throttle, steering, um + h, reverse)[0]
+            drag_m, turn_m = m.surge_drag(um), m.turn_drag(um, r)
+            am = (Xm * gain - drag_m - turn_m) * inv_mu
             # the Jacobian's non-zero entries, in the order of _JACOBIAN (the rest of A is zero)
             a_uu = ((X2 - X) * gain - (drag_u - drag) - (m.turn_drag(u + h, r) - turn)) / h * inv_mu
             a_ur = -(m.turn_drag(u, r + h) - turn) / h * inv_mu
@@ -225,13 +241,16 @@ class FallbackEkf:
             jacobian = (-u * s - v * c, c, -s, u * c - v * s, s, c, 1.0, a_uu, a_ur, a_ust, a_uba, a_uv,
                         (Y2 - Y) / h * inv_mv + kb * r * inv_tc, -inv_tc, kb * u * inv_tc, 1.0, u * r * inv_tc,
                         ((N2 - Nm) - (m.yaw_damping(r, u + h) - damp)) / h * inv_ir,
-                        -(m.yaw_damping(r + h, u) - damp) / h * inv_ir)
+                        -(m.yaw_damping(r + h, u) - damp) / h * inv_ir,
+                        ((Xm2 - Xm) * gain - (m.surge_drag(um + h) - drag_m) - (m.turn_drag(um + h, r) - turn_m))
+                        / h * inv_mu,
+                        -(m.turn_drag(um, r + h) - turn_m) / h * inv_mu, Xm * inv_mu)
             # F = I + A dt, entry by entry as numpy would form it (identity element + A_ij dt)
             for k, i, a in zip(_JACOBIAN_FLAT, _JACOBIAN_EYE, jacobian):
                 F_flat[k] = i + a * step
             # x + xdot dt (xdot is zero beyond the body rates: the biases only walk)
             x = [x[N] + (u * c - v * s) * step, x[E] + (u * s + v * c) * step, wrap_pi(psi + r * step),
-                 u + au * step, v + av * step, r + ar * step, *x[BR:]]
+                 u + au * step, v + av * step, r + ar * step, *x[BR:UM], um + am * step]
             P = np.dot(np.dot(F, P), F.T)
             P_flat = _flat(P)   # element by element as an array sum would: P_ii + q2_i dt
             for k, q in zip(_DIAGONAL, q2):
@@ -266,9 +285,9 @@ class FallbackEkf:
         if noise != self.noise:
             n = noise = self.noise
             ahead = np.array([n.q_pos, n.q_pos, n.q_psi, n.q_u, n.q_v, n.q_r, n.q_br, n.q_thrust, n.q_bv,
-                              n.q_ba, n.q_kb]) ** 2
+                              n.q_ba, n.q_kb, n.q_u]) ** 2
             astern = ahead.copy()
-            astern[U] = (n.q_u * 5.0) ** 2  # the bucket is the least known part of any model (or absent)
+            astern[U] = astern[UM] = (n.q_u * 5.0) ** 2  # the bucket is the least known part of any model (or absent)
             self._q2 = (noise, ahead.tolist(), astern.tolist())
         return astern if reversing else ahead
 
@@ -351,6 +370,24 @@ class FallbackEkf:
         x = self.x
         return self._update_sum("gyro", r_measured - float(x[R] + x[BR]), (R, BR), self.noise.gyro_sigma**2,
                                 gate=False)  # the one sensor always there
+
+    def update_model_speed(self) -> Innovation:
+        """The tie u - u_m = 0 between the kinematic surge and the model's (see the module
+        docstring), once per step in which the IMU drove u. Never gated: it is no sensor."""
+        kf = self.kf
+        P = kf.P
+        PHT = P[:, U] - P[:, UM]
+        s = float(PHT[U] - PHT[UM]) + self.noise.model_u**2
+        if not (s > 0.0 and math.isfinite(s)):
+            return Innovation("model_speed", math.inf, 1, False)
+        y = float(kf.x[UM, 0] - kf.x[U, 0])
+        K = PHT / s
+        x = kf.x + (K * y)[:, None]
+        x[PSI, 0] = wrap_pi(float(x[PSI, 0]))
+        P = P - K[:, None] * PHT
+        kf.x = x
+        kf.P = 0.5 * (P + P.T)
+        return Innovation("model_speed", abs(y) / math.sqrt(s), 1, True)
 
     def _update_sum(self, kind: str, y: float, cols: tuple[int, ...], r2: float, gate: bool = True,
                     reset: int | None = None) -> Innovation:

@@ -321,6 +321,8 @@ class Navigator:
                 and math.isfinite(self._euler.log.pitch)):
             imu = (float(self._imu.log.accel[0]), float(self._euler.log.pitch))
         ekf.predict(dt, self._cmd, imu, self.imu_point[0], max_step=EULER_STEP_S)
+        if imu is not None:
+            ekf.update_model_speed()
         self._t_ekf = t
         fresh, self._fresh = self._fresh, set()
 
