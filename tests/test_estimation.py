@@ -322,7 +322,8 @@ def test_the_prediction_jacobian_is_the_derivative_of_the_prediction(model_file,
     model = load_model(model_file) if model_file else THESIS_MODEL
     cmd, dt = ActuatorCommand(45.0, 10.0, reverse_pct=reverse), 0.05
     ekf = _turning_ekf(model)
-    ekf.kf.x[6:, 0] = (0.01, 0.05, 0.1, -0.05, -0.4)   # learnt biases, so their columns count
+    # learnt biases and a model surge off the kinematic one, so that their columns count
+    ekf.kf.x[6:, 0] = (0.01, 0.05, 0.1, -0.05, -0.4, float(ekf.x[3]) - 0.7)
     x0 = ekf.x.copy()
     ekf.predict(dt, cmd, imu, 1.13)
     F, x1 = ekf.kf.F.copy(), ekf.x.copy()

@@ -1,0 +1,95 @@
+"""Dead reckoning that holds on runs it was not tuned on: the fallback's two surge chains, the
+thrust scale it learns for the controller, and a 30 s outage on a day the model never saw."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from marv_autopilot.core.estimation.ekf import UM, FallbackEkf
+from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import ActuatorCommand
+from marv_autopilot.files.modelfile import load_model
+from marv_autopilot.files.segments import load_segment
+from marv_autopilot.tools.estimator_replay import Outage, run_segment
+from sitl.dynamics import VesselSim
+from tests.support import SEA_TRIALS
+
+REPO = SEA_TRIALS.parents[1]
+
+
+def test_the_thrust_scale_is_unknown_before_the_filter_starts():
+    assert FallbackEkf(THESIS_MODEL).thrust_scale() == (1.0, math.inf)
+
+
+def test_the_filter_learns_a_jet_weaker_than_its_model_while_gnss_is_there():
+    """A hull whose jet gives 75 % of the model's thrust: fed its ground velocity and heading,
+    the filter's thrust scale goes to about 0.75 and its variance shrinks as it does."""
+    boat = VesselSim(THESIS_MODEL.with_(k_ft=0.75 * THESIS_MODEL.k_ft), nu=(3.0, 0.0, 0.0))
+    ekf = FallbackEkf(THESIS_MODEL)
+    ekf.initialise(0.0, 0.0, 0.0, 3.0, 0.0, 0.0)
+    _, start_var = ekf.thrust_scale()
+    cmd = ActuatorCommand(35.0, 0.0)
+    for k in range(1200):   # 120 s at 10 Hz
+        for _ in range(5):
+            boat.step(cmd.throttle_pct, cmd.steering_deg)
+        ekf.predict(0.1, cmd)
+        (_, _, psi), (u, v, r) = boat.eta, boat.nu
+        c, s = math.cos(psi), math.sin(psi)
+        ekf.update_gyro(r)
+        ekf.update_heading(psi, 0.005)
+        ekf.innovation_velocity(c * u - s * v, s * u + c * v, 0.05)
+    scale, var = ekf.thrust_scale()
+    assert scale == pytest.approx(0.75, abs=0.05)
+    assert var < 0.1 * start_var
+
+
+def test_with_an_imu_the_surge_follows_the_accelerometer_and_the_model_keeps_its_own():
+    """Throttle shut while the accelerometer says the boat gains 1 m/s^2 (over the planing hump,
+    say): the kinematic surge u goes up, the model's own surge u_m coasts down."""
+    ekf = FallbackEkf(THESIS_MODEL)
+    ekf.initialise(0.0, 0.0, 0.0, 5.0, 0.0, 0.0)
+    for _ in range(20):   # 1 s, the tie far looser than the gap it sees
+        ekf.predict(0.05, ActuatorCommand(0.0, 0.0), imu=(1.0, 0.0), imu_x=1.13)
+    assert ekf.x[3] == pytest.approx(6.0, abs=0.05)
+    assert ekf.x[UM] < 5.0 - 0.3
+
+
+def test_the_tie_draws_the_two_surge_chains_together_by_their_variances():
+    ekf = FallbackEkf(THESIS_MODEL)
+    ekf.initialise(0.0, 0.0, 0.0, 5.0, 0.0, 0.0, vel_sigma=0.1)
+    ekf.kf.x[UM, 0] = 4.0
+    ekf.kf.P[UM, UM] = 1.0   # the model's speed is the less certain one
+    gap_var = ekf.P[3, 3] + ekf.P[UM, UM]
+    innovation = ekf.update_model_speed()
+    assert innovation.accepted and innovation.dim == 1
+    u, um = ekf.x[3], ekf.x[UM]
+    assert 4.0 < um < u < 5.0 and 5.0 - u < um - 4.0   # the certain one moves less
+    assert ekf.P[3, 3] + ekf.P[UM, UM] - 2 * ekf.P[3, UM] < gap_var
+
+
+def test_the_logged_surge_specific_force_carries_the_imus_lever_arm():
+    """On the turning circles the logged velocity and the IMU's f_x agree only with the r^2 l_x
+    of an IMU about 1.1 m ahead of the point the solution refers to, which the replay gives the
+    fallback (without it the surge residual moved with every turn)."""
+    seg = load_segment(SEA_TRIALS / "dev_0623_turning_circles.csv")
+    u, v, r = seg["u"], seg["v"], seg["r"]
+    residual = np.gradient(u, seg.t) - (seg["ax"] - 9.80665 * np.sin(seg["pitch"]) + r * v)
+    ok = np.isfinite(residual) & np.isfinite(r)
+    lever, _bias = np.linalg.lstsq(np.c_[r[ok] ** 2, np.ones(ok.sum())], residual[ok], rcond=None)[0]
+    assert 0.9 < lever < 1.4
+
+
+@pytest.mark.parametrize("start", [10.0, 85.0])
+def test_a_30_s_outage_on_a_day_the_model_was_not_fitted_on_drifts_under_10_m(start):
+    """The autonomous run of 2021-09-23 at 5 m/s, dead reckoned with the model fitted on
+    2021-07-20 alone, from 10 s (the filter has had 10 s of GNSS) and from 85 s."""
+    seg = load_segment(SEA_TRIALS / "dev_0923_vastervik_sok_auto.csv").window(None, start + 30.0)
+    model = load_model(REPO / "params" / "marv_fitted.2021-07-20.yaml")
+    result = run_segment(seg, ParamStore(), model, Outage(start, 30.0))
+    assert 4.0 < result["outage_mean_speed_mps"] < 6.5
+    assert result["drift_at_30s_m"] < 10.0
+    assert result["drift_at_30s_m"] < 2.0 * result["sigma_at_30s_m"]
