@@ -11,8 +11,10 @@ the segment cut at the window's end, which changes nothing before it.
 Validation is by run and by day, never in-sample. For leave-one-run-out (LORO) and
 leave-one-day-out (LODO) every fold holds one run (one day) out; on the rest the vessel model is
 fitted (``marv sysid``'s programmatic API, open loop, at most ``--max-evals`` evaluations, fits
-cached in ``--cache``) and the EST_* settings of ``--grid`` are chosen (lowest RMS drift at 30 s
-over the rest's windows with that model); the left-out windows are then scored with both. The
+cached in ``--cache``) and the EST_* setting of ``--grid`` is chosen that gives the lowest RMS
+drift at 30 s over the rest's windows (replayed with the thesis model, which no fold fits, so
+that every window is replayed once per setting and not once per fold); the left-out windows are
+then scored with the fold's fit and its chosen setting. The
 days are the sea-trial days (2021-06-23, 2021-07-20, 2021-09-23 and 2022-08-30). The first table
 is labelled in-sample: the --model and --param given, on every window; ``track`` is the
 fallback's worst tracking error before the outage, ``sig10``/``sig30`` the 1-sigma it claims
@@ -173,6 +175,9 @@ def main() -> int:
     report: dict = {"in_sample": results}
     if not args.no_folds:
         Path(args.cache).mkdir(parents=True, exist_ok=True)
+        score(list(runs), None, ())   # the settings' replays at once (the folds then only look them up)
+        for g in grid:
+            score(list(runs), None, g)
         for label, key in (("leave-one-run-out", lambda n: n), ("leave-one-day-out", lambda n: runs[n]["day"])):
             folds = sorted({key(n) for n in runs})
             if len(folds) < 2:
@@ -188,8 +193,8 @@ def main() -> int:
             for fold, model in zip(folds, models):
                 rest = [n for n in runs if key(n) != fold]
                 out = [n for n in runs if key(n) == fold]
-                # the setting the rest's windows favour with the fold's own model, then the left-out ones
-                chosen = min(grid, key=lambda g: rms_drift(score(rest, model, g)))
+                # the setting the rest's windows favour, then the left-out ones with the fold's model
+                chosen = min(grid, key=lambda g: rms_drift(score(rest, None, g)))
                 rows.append((fold, chosen, score(out, model, chosen), score(out, None, extra)))
             print_folds(label, rows, extra)
             report[label] = [{"fold": f, "setting": dict(g), "tuned": t, "thesis": b} for f, g, t, b in rows]
