@@ -13,8 +13,9 @@ leave-one-day-out (LODO) every fold holds one run (one day) out; on the rest the
 fitted (``marv sysid``'s programmatic API, open loop, at most ``--max-evals`` evaluations, fits
 cached in ``--cache``) and the EST_* setting of ``--grid`` is chosen that gives the lowest RMS
 drift at 30 s over the rest's windows (replayed with the thesis model, which no fold fits, so
-that every window is replayed once per setting and not once per fold); the left-out windows are
-then scored with the fold's fit and its chosen setting. The
+that every window is replayed once per setting and not once per fold); then, with that setting,
+the model (the thesis one or the fold's fit) that drifts less over the rest. The left-out windows
+are scored with the fold's choice of both. The
 days are the sea-trial days (2021-06-23, 2021-07-20, 2021-09-23 and 2022-08-30). The first table
 is labelled in-sample: the --model and --param given, on every window; ``track`` is the
 fallback's worst tracking error before the outage, ``sig10``/``sig30`` the 1-sigma it claims
@@ -193,11 +194,13 @@ def main() -> int:
             for fold, model in zip(folds, models):
                 rest = [n for n in runs if key(n) != fold]
                 out = [n for n in runs if key(n) == fold]
-                # the setting the rest's windows favour, then the left-out ones with the fold's model
+                # the setting the rest's windows favour, then the model (the thesis one or the fit)
                 chosen = min(grid, key=lambda g: rms_drift(score(rest, None, g)))
-                rows.append((fold, chosen, score(out, model, chosen), score(out, None, extra)))
+                prior = min((model, None), key=lambda m: rms_drift(score(rest, m, chosen)))
+                rows.append((fold, chosen, prior is None, score(out, prior, chosen), score(out, None, extra)))
             print_folds(label, rows, extra)
-            report[label] = [{"fold": f, "setting": dict(g), "tuned": t, "thesis": b} for f, g, t, b in rows]
+            report[label] = [{"fold": f, "setting": dict(g), "thesis_chosen": m, "tuned": t, "thesis": b}
+                             for f, g, m, t, b in rows]
     if pool:
         pool.close()
     wall = time.monotonic() - wall0
@@ -241,17 +244,18 @@ def summary(label: str, rows: list[dict]) -> None:
 def print_folds(label: str, rows: list, extra: tuple) -> None:
     """One line per left-out run or day: its windows scored with the fold's fit and chosen setting,
     beside the thesis model with the given settings (nothing tuned, for reference)."""
-    print(f"\n{label.upper()}: model fitted and settings chosen on the rest, scored on the one left out")
+    print(f"\n{label.upper()}: settings and model (thesis or fitted) chosen on the rest, scored on the one left out")
     print(f"{'left out':32s} {'win':>3s} {'speed':>6s} {'@10 med':>7s} {'@10 max':>7s} {'@30 med':>7s} "
           f"{'@30 max':>7s} {'<10m':>5s} {'thesis@30 max':>13s}  chosen")
     everything, reference = [], []
-    for fold, chosen, tuned, thesis in rows:
+    for fold, chosen, thesis_chosen, tuned, thesis in rows:
         everything += tuned
         reference += thesis
         d10 = sorted(r["drift_at_10s_m"] for r in tuned if r["drift_at_10s_m"] is not None)
         d = sorted(d30(r) for r in tuned)
         speed = [r["outage_mean_speed_mps"] for r in tuned if r["outage_mean_speed_mps"] is not None]
-        setting = ", ".join(f"{n}={v}" for n, v in chosen if (n, v) not in extra) or "-"
+        setting = ", ".join([f"{n}={v}" for n, v in chosen if (n, v) not in extra]
+                            + ["thesis model" if thesis_chosen else "fitted model"])
         print(f"{fold:32s} {len(d):3d} {fmt(sum(speed) / len(speed) if speed else None)} "
               f"{fmt(d10[len(d10) // 2] if d10 else None, 7)} {fmt(d10[-1] if d10 else None, 7)} "
               f"{fmt(d[len(d) // 2], 7)} {fmt(d[-1], 7)} {sum(x < GOAL_M for x in d):>2d}/{len(d):<2d} "
