@@ -30,7 +30,7 @@ def fly(plant: float, params: dict, seed: int) -> dict:
         report = sitl.run()
         stack = sitl.stack
         report["scale"] = stack.adaptation.scale
-        report["estimate"] = 1.0 + stack.navigator.ekf.thrust_scale[0]
+        report["estimate"] = stack.navigator.ekf.thrust_scale()[0]
         report["resyntheses"] = stack.vehicle.autopilot.resyntheses
         return report
     finally:

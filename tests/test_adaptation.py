@@ -19,7 +19,7 @@ from marv_autopilot.files.signals import read_signal_log
 DT = 0.02
 
 
-def evidence(estimate: float = -0.3, sigma: float = 0.02, aided: bool = True, reversing: bool = False,
+def evidence(estimate: float = 0.7, sigma: float = 0.02, aided: bool = True, reversing: bool = False,
              u: float = 7.0, r: float = 0.0) -> ThrustEvidence:
     return ThrustEvidence(estimate, sigma**2, aided, reversing, u, r)
 
@@ -54,23 +54,23 @@ def test_a_trusted_estimate_is_taken_after_it_has_been_clean_for_the_settling_ti
 
 def test_small_moves_of_the_estimate_are_not_acted_on_a_step_is():
     a = adapting(MARV_ADAPT_STEP=0.05)
-    run(a, 5.0, estimate=-0.3)
-    assert run(a, 5.0, t0=5.0, estimate=-0.26) == pytest.approx(0.7)    # 0.04 away: held
-    assert run(a, 5.0, t0=10.0, estimate=-0.24) == pytest.approx(0.76)  # 0.06 away: taken
+    run(a, 5.0, estimate=0.7)
+    assert run(a, 5.0, t0=5.0, estimate=0.74) == pytest.approx(0.7)    # 0.04 away: held
+    assert run(a, 5.0, t0=10.0, estimate=0.76) == pytest.approx(0.76)  # 0.06 away: taken
 
 
 def test_the_scale_is_bounded_by_min_and_max():
     a = adapting(MARV_ADAPT_MIN=0.6, MARV_ADAPT_MAX=1.4)
-    assert run(a, 5.0, estimate=-0.8) == pytest.approx(0.6)
-    assert run(a, 5.0, t0=5.0, estimate=1.5) == pytest.approx(1.4)
+    assert run(a, 5.0, estimate=0.2) == pytest.approx(0.6)
+    assert run(a, 5.0, t0=5.0, estimate=2.5) == pytest.approx(1.4)
 
 
 def test_a_tighter_bound_set_in_flight_applies_to_the_scale_in_use_at_once():
     params = store()
     a = Adaptation(params, THESIS_MODEL)
-    assert run(a, 5.0, estimate=-0.35) == pytest.approx(0.65)
+    assert run(a, 5.0, estimate=0.65) == pytest.approx(0.65)
     params.set("MARV_ADAPT_MIN", 0.8)
-    assert a.update(5.1, evidence(estimate=-0.35, reversing=True)) == pytest.approx(0.8)
+    assert a.update(5.1, evidence(estimate=0.65, reversing=True)) == pytest.approx(0.8)
 
 
 @pytest.mark.parametrize("condition, bit", [
@@ -82,18 +82,18 @@ def test_a_tighter_bound_set_in_flight_applies_to_the_scale_in_use_at_once():
 ])
 def test_frozen_while_the_estimate_cannot_be_trusted(condition, bit):
     a = adapting()
-    assert run(a, 5.0, estimate=-0.3) == pytest.approx(0.7)
+    assert run(a, 5.0, estimate=0.7) == pytest.approx(0.7)
     # the estimate runs off while the condition holds: the scale in use stays where it was
-    assert run(a, 20.0, t0=5.0, **{"estimate": 0.3, **condition}) == pytest.approx(0.7)
+    assert run(a, 20.0, t0=5.0, **{"estimate": 1.3, **condition}) == pytest.approx(0.7)
     assert a.frozen & bit
 
 
 def test_after_a_freeze_the_estimate_waits_the_settling_time_again():
     a = adapting()
-    run(a, 5.0, estimate=-0.3)
-    run(a, 5.0, t0=5.0, estimate=0.0, reversing=True)
-    assert run(a, SETTLE_S - 0.2, t0=10.02, estimate=0.0) == pytest.approx(0.7) and a.frozen == SETTLING
-    assert run(a, 0.4, t0=10.02 + SETTLE_S - 0.2, estimate=0.0) == pytest.approx(1.0)
+    run(a, 5.0, estimate=0.7)
+    run(a, 5.0, t0=5.0, estimate=1.0, reversing=True)
+    assert run(a, SETTLE_S - 0.2, t0=10.02, estimate=1.0) == pytest.approx(0.7) and a.frozen == SETTLING
+    assert run(a, 0.4, t0=10.02 + SETTLE_S - 0.2, estimate=1.0) == pytest.approx(1.0)
 
 
 def test_switching_it_off_in_flight_returns_to_the_model_as_declared():

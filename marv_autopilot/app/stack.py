@@ -174,10 +174,10 @@ class AutopilotStack:
         """What the adaptation judges the EKF's thrust estimate by: is it GNSS-aided with the INS
         trusted, is the bucket down (the last command's reverse lever), the speed and yaw rate."""
         ekf, status = self.navigator.ekf, self.navigator.status
-        s_t, variance = ekf.thrust_scale
+        scale, variance = ekf.thrust_scale()
         aided = ekf.initialised and ekf.unaided_s <= DEAD_RECKONING_S and status.source == NavSource.INS
         reversing = self.output is not None and self.output.command.reverse_pct > 0.0
-        return ThrustEvidence(s_t, variance, aided, reversing, nav.u if nav else 0.0, nav.r if nav else 0.0)
+        return ThrustEvidence(scale, variance, aided, reversing, nav.u if nav else 0.0, nav.r if nav else 0.0)
 
     def communicate(self, t: float) -> None:
         """MAVLink in and out; vehicle events also reach the operator's panel as notifications."""
@@ -227,8 +227,8 @@ class AutopilotStack:
         }
         ekf = self.navigator.ekf
         if ekf.initialised:
-            s_t, variance = ekf.thrust_scale
-            row.update({"thrust_est": 1.0 + s_t, "thrust_sigma": variance ** 0.5})
+            scale, variance = ekf.thrust_scale()
+            row.update({"thrust_est": scale, "thrust_sigma": variance ** 0.5})
         if nav is not None:
             row.update({"source": int(nav.source), "trusted": nav.trusted, "north": nav.north, "east": nav.east,
                         "psi": nav.psi, "u": nav.u, "v": nav.v, "r": nav.r, "lat": nav.lat, "lon": nav.lon})

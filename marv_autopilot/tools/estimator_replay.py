@@ -16,6 +16,7 @@ import numpy as np
 import pymap3d
 
 from marv_autopilot.core.estimation.navigator import Navigator
+from marv_autopilot.core.installation import MARV_IMU_POSITION
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.types import ActuatorCommand, NavSource
 from marv_autopilot.files.segments import REVERSE_DEADBAND_PCT, Segment
@@ -82,7 +83,10 @@ def run_segment(seg: Segment, params, model: VesselModel, outage: Outage | None 
     if outage is not None and outage.start >= seg.duration_s:
         raise ValueError(f"{seg.name}: outage starts at {outage.start:g} s, after the segment ends "
                          f"({seg.duration_s:.1f} s)")
-    nav = Navigator(params, model, ref[0], ref[1], ins_point=(0.0, 0.0), gnss_point=(0.0, 0.0))
+    # the logged solution is at the reference point (its velocity and the IMU's specific force agree
+    # only with the IMU's 1.13 m lever arm ahead of it); the fixes stood in from it are there too
+    nav = Navigator(params, model, ref[0], ref[1], ins_point=(0.0, 0.0), gnss_point=(0.0, 0.0),
+                    imu_point=MARV_IMU_POSITION)
     t = seg.t
     tn, te, _ = pymap3d.geodetic2ned(lat, lon, 0.0, ref[0], ref[1], 0.0)
     yaw, r, ax, ay = _col(seg, "yaw"), _col(seg, "r"), _col(seg, "ax"), _col(seg, "ay")
@@ -212,7 +216,7 @@ def _score(seg: Segment, t, tn, te, yaw, out, nav: Navigator, outage: Outage | N
         "max_speed_mps": amax(out["sog"]),
         # the published speed less the model's bound on it (<= 0: never faster than the boat can go)
         "speed_over_bound_max_mps": amax(out["sog"] - out["bound"]),
-        "ekf_biases": {"gyro_rad_s": float(nav.ekf.x[6]), "thrust_scale": nav.ekf.thrust_scale[0],
+        "ekf_biases": {"gyro_rad_s": float(nav.ekf.x[6]), "thrust_scale": nav.ekf.thrust_scale()[0],
                        "sway_m_s2": float(nav.ekf.x[8]), "accel_x_m_s2": float(nav.ekf.x[9]),
                        "sway_drift_s_rad": float(nav.ekf.x[10])}
         if nav.ekf.initialised else None,

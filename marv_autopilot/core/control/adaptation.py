@@ -43,7 +43,7 @@ REASONS = {DISABLED: "disabled", INS: "INS degraded", REVERSE: "reversing", HUMP
 class ThrustEvidence:
     """What the adaptation judges by, one control tick's worth."""
 
-    estimate: float        # the EKF's relative correction s_t (thrust = (1 + s_t) x model)
+    estimate: float        # the EKF's thrust scale (thrust = estimate x model)
     variance: float        # its variance
     gnss_aided: bool       # the EKF has taken a GNSS (or INS) fix lately and the INS is the source
     reversing: bool        # the bucket is down (the reverse lever pulled)
@@ -100,7 +100,7 @@ class Adaptation:
             bits = SETTLING
         self.frozen = bits
         if not bits:
-            target = clamp(1.0 + evidence.estimate, p["MARV_ADAPT_MIN"], p["MARV_ADAPT_MAX"])
+            target = clamp(evidence.estimate, p["MARV_ADAPT_MIN"], p["MARV_ADAPT_MAX"])
             if abs(target - self.scale) >= p["MARV_ADAPT_STEP"]:
                 self.scale = target
         # a bound changed by PARAM_SET applies to the scale in use at once
