@@ -14,6 +14,7 @@ import sys
 # name -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sitl": ("marv_autopilot.commands.sitl", "fly the simulated MARV (vessel, DbW units, INS) with the autopilot"),
+    "lead": ("marv_autopilot.commands.lead", "a simulated lead rescue boat publishing its position on MAVLink (FOLLOW)"),
     "run": ("marv_autopilot.commands.run", "run the autopilot on the boat (CAN bus, INS serial, MAVLink)"),
     "replay": ("sitl.trial_replay", "replay a sea-trial segment open loop through the simulator and score it"),
     "estimate": ("marv_autopilot.commands.estimate", "run the navigation estimator on a logged segment"),

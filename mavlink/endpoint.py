@@ -55,12 +55,14 @@ class MavlinkEndpoint:
                  reboot: Callable[[], None] | None = None, unix_time: Callable[[], float] = time.time,
                  protocol_clock: Callable[[], float] | None = None,
                  events: Callable[[], list[Event]] | None = None, tlog: "TlogWriter | None" = None,
-                 log_root: Path | None = None, current_run: Path | None = None) -> None:
+                 log_root: Path | None = None, current_run: Path | None = None,
+                 extra_links: tuple[Link, ...] = ()) -> None:
         """``protocol_clock`` (e.g. ``time.monotonic``) runs transfer timers on the wall clock; by
         default they follow the vehicle time ``t``, which is the same thing at real time and keeps
         lockstep runs deterministic. ``signing`` is the vehicle's signing state (default: in
         memory, off until a ground station sends SETUP_SIGNING). ``log_root`` is the ``--log DIR``
-        whose run folders the log protocol and MAVFTP serve; ``current_run`` the one being written."""
+        whose run folders the log protocol and MAVFTP serve; ``current_run`` the one being written.
+        ``extra_links`` are links already open (the SITL's simulated lead radio), after the URLs'."""
         self.vehicle = vehicle
         self._drain_events = events or vehicle.drain_events   # the stack fans events out to the CAN side too
         self.tlog = tlog
@@ -77,6 +79,7 @@ class MavlinkEndpoint:
                 except OSError as exc:   # "Address already in use" says nothing of which one
                     raise OSError(exc.errno, f"{url}: {exc.strerror or exc}") from None
                 self.links.append(link)
+            self.links.extend(extra_links)
         except Exception:
             self.close()
             raise

@@ -41,6 +41,43 @@ def distance_to_segment(p: tuple[float, float], a: tuple[float, float], b: tuple
     return distance_to_leg(p[0], p[1], leg(a, b))
 
 
+class ErrorStats:
+    """RMS, maximum and percentiles of a non-negative error, in constant memory: running sums and a
+    histogram of ``bin_m`` bins (anything beyond the last bin counts in it; the maximum stays exact)."""
+
+    def __init__(self, bin_m: float = 0.01, bins: int = 100_000) -> None:
+        self.bin_m = bin_m
+        self._hist = [0] * bins
+        self.n = 0
+        self._sq = 0.0
+        self.max = 0.0
+
+    def add(self, x: float) -> None:
+        bin_ = int(x / self.bin_m)
+        last = len(self._hist) - 1
+        self._hist[bin_ if bin_ < last else last] += 1
+        self.n += 1
+        self._sq += x * x
+        if x > self.max:   # max() as a comparison: 50 times a second
+            self.max = x
+
+    @property
+    def rms(self) -> float:
+        return math.sqrt(self._sq / self.n) if self.n else 0.0
+
+    def percentile(self, q: float) -> float:
+        """The q-quantile of the samples, to the middle of its bin (never above the max)."""
+        if not self.n:
+            return 0.0
+        rank = q * self.n
+        seen = 0
+        for i, count in enumerate(self._hist):
+            seen += count
+            if seen >= rank:
+                return min((i + 0.5) * self.bin_m, self.max)
+        return self.max
+
+
 class CourseScorer:
     """Accumulates XTE to the active leg, speed error and the closest approach to each waypoint.
 
@@ -55,8 +92,6 @@ class CourseScorer:
     """
 
     BLOCK = 4096
-    XTE_BIN_M = 0.01
-    XTE_BINS = 100_000          # up to 1 km; anything further counts in the last bin (max stays exact)
 
     def __init__(self, waypoints: dict[int, tuple[float, float]], start: tuple[float, float]) -> None:
         """``waypoints`` maps mission seq -> (north, east) of each NAV_WAYPOINT, in mission order."""
@@ -70,10 +105,7 @@ class CourseScorer:
         self._wp = np.array([waypoints[s] for s in self.order], dtype=float).reshape(-1, 2)
         self._min2 = np.full(len(self.order), np.inf)
         self._track: list[tuple[float, float]] = []   # positions not yet in _min2
-        self._xte_hist = [0] * self.XTE_BINS
-        self._xte_n = 0
-        self._xte_sq = 0.0
-        self._xte_max = 0.0
+        self._xte = ErrorStats()    # 1 cm bins up to 1 km
         self._speed = [0, 0.0]      # samples, sum of squared errors against the tracked reference
         self._demand = [0, 0.0]     # ... against the guidance's raw demand
 
@@ -88,13 +120,7 @@ class CourseScorer:
             self._sail_towards(active_seq)
         active = self._leg if active_seq is not None else None
         if active is not None:
-            xte = distance_to_leg(north, east, active)
-            bin_ = int(xte / self.XTE_BIN_M)
-            self._xte_hist[bin_ if bin_ < self.XTE_BINS - 1 else self.XTE_BINS - 1] += 1
-            self._xte_n += 1
-            self._xte_sq += xte * xte
-            if xte > self._xte_max:   # max() as a comparison, as above
-                self._xte_max = xte
+            self._xte.add(distance_to_leg(north, east, active))
             if speed_ref is not None and math.isfinite(speed_ref):   # written out: 50 times a second
                 acc = self._speed
                 acc[0] += 1
@@ -122,19 +148,7 @@ class CourseScorer:
     @property
     def xte_rms(self) -> float:
         """The XTE RMS so far (cheap: for progress lines during a run)."""
-        return math.sqrt(self._xte_sq / self._xte_n) if self._xte_n else 0.0
-
-    def _xte_percentile(self, q: float) -> float:
-        """The q-quantile of the XTE samples, to the middle of its 1 cm bin (never above the max)."""
-        if not self._xte_n:
-            return 0.0
-        rank = q * self._xte_n
-        seen = 0
-        for i, count in enumerate(self._xte_hist):
-            seen += count
-            if seen >= rank:
-                return min((i + 0.5) * self.XTE_BIN_M, self._xte_max)
-        return self._xte_max
+        return self._xte.rms
 
     def _closest(self) -> None:
         track, self._track = self._track, []
@@ -145,11 +159,10 @@ class CourseScorer:
 
     def result(self) -> dict:
         self._closest()
-        n = self._xte_n
         return {
-            "xte_rms_m": math.sqrt(self._xte_sq / n) if n else 0.0,
-            "xte_p95_m": self._xte_percentile(0.95),
-            "xte_max_m": self._xte_max,
+            "xte_rms_m": self._xte.rms,
+            "xte_p95_m": self._xte.percentile(0.95),
+            "xte_max_m": self._xte.max,
             "speed_err_rms_mps": math.sqrt(self._speed[1] / self._speed[0]) if self._speed[0] else 0.0,
             "speed_demand_err_rms_mps": math.sqrt(self._demand[1] / self._demand[0]) if self._demand[0] else 0.0,
             "min_wp_distance_m": [round(math.sqrt(d), 3) if math.isfinite(d) else None for d in self._min2],

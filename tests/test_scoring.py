@@ -34,4 +34,4 @@ def test_the_p95_is_within_a_centimetre_and_memory_does_not_grow_with_the_run():
     result = scorer.result()
     assert abs(result["xte_p95_m"] - 9.49) <= 0.01
     assert result["xte_max_m"] == pytest.approx(9.99)
-    assert len(scorer._xte_hist) == CourseScorer.XTE_BINS     # a fixed histogram, not a list of samples
+    assert len(scorer._xte._hist) == 100_000     # a fixed histogram of 1 cm bins, not a list of samples

@@ -16,7 +16,7 @@ import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 from marv_autopilot import PRODUCT_NAME, __version__
 from marv_autopilot.app.clock import LockstepClock, RealTimeClock
@@ -26,15 +26,22 @@ from marv_autopilot.core.geo import LocalFrame
 from marv_autopilot.core.mission.items import NAV_WAYPOINT, MissionType
 from marv_autopilot.core.mission.sequencer import MissionState, nav_order
 from marv_autopilot.core.model import THESIS_MODEL
+from marv_autopilot.core.modes import ModeNumber
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.files.modelfile import load_model
 from marv_autopilot.files.paramfile import load_param_file
 from marv_autopilot.files.resources import shipped_file
+from marv_autopilot.files.mission_plan import MissionPlan
 from marv_autopilot.files.storage import CheckedFile
+
+if TYPE_CHECKING:
+    from marv_autopilot.app.lead_runner import LeadOptions
+    from marv_autopilot.app.sitl_lead import SitlLead
 
 DEFAULT_MISSION = shipped_file("missions/thesis_course.plan")
 SIM_DT = 0.01          # dynamics and DbW units at 100 Hz
 WALL_LIMIT_FAILURE = "wall time limit"   # how a report says SitlOptions.wall_limit_s stopped the run
+FOLLOW_START_S = 2.0   # --lead with --auto: FOLLOW and arm at this time, as a ground station would
 _channels = itertools.count()
 
 
@@ -65,6 +72,22 @@ class SitlOptions:
     signing_key: str | None = None   # a key file (--signing-key)
     max_duration: float = 3600.0     # --until-done gives up after this much simulated time
     wall_limit_s: float | None = None  # a campaign's per-run limit: stop a runaway run after this much wall time
+    lead: str | None = None          # --lead FILE: a simulated lead boat sails this mission (marv_autopilot.app.lead_runner)
+    lead_speed: float | None = None
+    lead_rate: float = 5.0
+    lead_latency: float = 0.2
+    lead_loss: float = 0.0
+    lead_noise: float = 0.0
+    lead_sysid: int = 2
+    lead_follow_target: bool = False
+
+    def lead_options(self) -> "LeadOptions | None":
+        from marv_autopilot.app.lead_runner import LeadOptions
+
+        if not self.lead:
+            return None
+        return LeadOptions(self.lead, self.lead_speed, self.lead_rate, self.lead_latency, self.lead_loss,
+                           self.lead_noise, self.lead_sysid, self.lead_follow_target)
 
 
 class Sitl:
@@ -116,7 +139,10 @@ class Sitl:
             raise SitlError(str(exc.args[0])) from None
         self.model = load_model(opts.model_file) if opts.model_file else THESIS_MODEL
         key = None if after_reboot else self._signing_key()
-        mission_path = opts.mission or str(DEFAULT_MISSION)
+        lead_opts = opts.lead_options()
+        lead_plan = self._lead_plan(lead_opts)
+        # with a lead and no mission of its own the boat carries the lead's (AUTO would sail its course)
+        mission_path = opts.mission or opts.lead or str(DEFAULT_MISSION)
         try:
             self.plan = load_mission(mission_path)
         except MissionFileError as exc:
@@ -125,6 +151,10 @@ class Sitl:
         ref = self.plan.reference or self.plan.home[:2]
         if opts.home:
             lat, lon, heading = opts.home
+        elif lead_plan is not None:
+            from marv_autopilot.app.sitl_lead import astern_of_lead
+
+            lat, lon, heading = astern_of_lead(lead_plan)
         else:
             lat, lon, heading = ref[0], ref[1], self._initial_heading()
         self.start_geo = (lat, lon)
@@ -146,7 +176,7 @@ class Sitl:
             self.vessel = VesselSim(self.model, dt=SIM_DT, eta=(0.0, 0.0, math.radians(heading)),
                                     nu=(0.0, 0.0, 0.0), environment=self.environment)
             script = list(opts.operator)
-            if opts.auto and not after_reboot:
+            if opts.auto and not after_reboot and lead_plan is None:
                 script.append("start@2s")
             self.dbw = DbwSimulation(self._units_bus, seed=opts.seed, operator=script)
             self.ins = InsSimulator(opts.seed, lat, lon, faults=list(opts.ins_faults))
@@ -159,10 +189,12 @@ class Sitl:
             # transfer timers follow the wall clock unless simulated time is wall time
             protocol_clock = None if opts.speedup == 1.0 else time.monotonic
             epoch = time.time()
+            self.lead = self._lead(lead_opts, frame) if lead_opts else None
             self.stack = AutopilotStack(self.params, self.model, (lat, lon), self._acu_bus, opts.mavlink, state,
                                         protocol_clock=protocol_clock, signing_key=key,
                                         log_dir=self.log_dir,
-                                        unix_time=lambda: epoch + self.t)
+                                        unix_time=lambda: epoch + self.t,
+                                        extra_links=(self.lead.link,) if self.lead else ())
         except (OSError, ValueError) as exc:
             raise SitlError(f"--mavlink: {getattr(exc, 'strerror', None) or exc}") from None
         given = {} if stored else {
@@ -183,6 +215,7 @@ class Sitl:
         self.clock = LockstepClock() if opts.speedup == 0 else RealTimeClock(opts.speedup)
         self._control_every = max(1, round(1.0 / (self.params["MARV_LOOP_HZ"] * SIM_DT)))
         self._k = 0
+        self._follow_pending = bool(lead_plan is not None and opts.auto and not after_reboot)
         self._completed_at: float | None = None
         self._failure: str | None = None
         self._stop = threading.Event()
@@ -193,6 +226,30 @@ class Sitl:
         self.watcher: RunWatcher | None = None
 
     # ------------------------------------------------------------------------------------
+    def _lead_plan(self, opts: "LeadOptions | None") -> MissionPlan | None:
+        from marv_autopilot.app.lead_runner import LeadError, load_lead_plan
+
+        if opts is None:
+            return None
+        try:
+            return load_lead_plan(opts)[0]
+        except LeadError as exc:
+            raise SitlError(str(exc)) from None
+
+    def _lead(self, opts: "LeadOptions", frame: LocalFrame) -> "SitlLead":
+        """The lead in the same sea as the boat (its own draw of gusts and waves), heard on a radio link."""
+        from marv_autopilot.app.lead_runner import LeadError
+        from marv_autopilot.app.sitl_lead import SitlLead
+        from sitl.environment import Environment
+        from sitl.lead import RESCUE_BOAT
+
+        o = self.opts
+        sea = Environment(o.seed + 1, current=o.current, wind=o.wind, waves=o.waves, model=RESCUE_BOAT)
+        try:
+            return SitlLead(opts, frame, o.seed, SIM_DT, self.params.get_int("SYSID_THISMAV"), sea)
+        except LeadError as exc:
+            raise SitlError(str(exc)) from None
+
     def _check_plan(self, path: str, skip: bool) -> list[str]:
         """Refuse what the vehicle would (nothing to sail in AUTO, legs past MARV_LEG_MAX); the warnings."""
         from marv_autopilot.core.mission.checks import NOTHING_TO_SAIL
@@ -246,8 +303,10 @@ class Sitl:
     def describe(self) -> str:
         mode = "lockstep" if self.opts.speedup == 0 else f"real time x{self.opts.speedup:g}"
         links = ", ".join(self.opts.mavlink) or "no MAVLink"
+        lead = f", lead boat sailing {self.opts.lead} as system {self.opts.lead_sysid}" if self.opts.lead else ""
+        mission = self.opts.mission or self.opts.lead or DEFAULT_MISSION.name
         return (f"{PRODUCT_NAME} {__version__} SITL, {len(self.waypoint_seqs)} waypoints from "
-                f"{self.opts.mission or DEFAULT_MISSION.name}, {mode}, seed {self.opts.seed}, {links}")
+                f"{mission}, {mode}, seed {self.opts.seed}, {links}{lead}")
 
     @property
     def t(self) -> float:
@@ -263,6 +322,9 @@ class Sitl:
         # the TCU's RPS drives the hull's bucket if its model has one (no engine lag modelled
         # astern: the autopilot's modes never back up)
         self.vessel.step(throttle, self.dbw.steering_deg, self.dbw.reverse_pct)
+        lead = self.lead
+        if lead is not None:
+            lead.step()
         # the autopilot: the true state is read out only on the ticks the INS or the loop run
         ins_due, control = self.ins.due(t), self._k % self._control_every == 0
         if not (ins_due or control):
@@ -279,15 +341,32 @@ class Sitl:
             self.output = out
             active = out.mission_seq if (out.armed and out.mission_state == MissionState.ACTIVE) else None
             self.scorer.sample(north, east, u, active, out.speed_tracked, out.speed_ref)
+            following = None
+            if lead is not None:
+                following = lead.score(t, self._control_every * SIM_DT, (north, east), self.vehicle)
+                lead.deliver(t)
+                if self._follow_pending and t >= FOLLOW_START_S:
+                    self._start_follow(t)
             if stack.signals is not None:
                 stack.log_signals(t, {"true_north": north, "true_east": east, "true_psi": psi, "true_u": u,
                                       "true_v": v, "true_r": r, "throttle_actual_pct": throttle,
-                                      "steering_actual_deg": self.dbw.steering_deg})
+                                      "steering_actual_deg": self.dbw.steering_deg, **(following or {})})
             if self._completed_at is None and out.mission_state == MissionState.COMPLETE:
                 self._completed_at = t
             stack.communicate(t)
             if self.watcher is not None:
                 self._tell(self.watcher.state(t, self.vehicle.failsafe.active, out.mission_state))
+
+    def _start_follow(self, t: float) -> None:
+        """--lead with --auto: FOLLOW, then arm (the operator engages 12 V Auto), as a ground station
+        would ask; a refusal ends the run with its reason, as a refused mission would."""
+        self._follow_pending = False
+        result = self.vehicle.request_mode(int(ModeNumber.FOLLOW), t)
+        if result.ok:
+            result = self.vehicle.request_arm(True, t=t)
+        if not result.ok:
+            self._failure = f"FOLLOW not started: {result.reason}"
+            self._stop.set()
 
     # ------------------------------------------------------------------------------------
     def done(self) -> bool:
@@ -339,6 +418,8 @@ class Sitl:
         self.stack.close()
         for bus in (self._acu_bus, self._units_bus):
             bus.shutdown()
+        if self.lead is not None:
+            self.lead.close()
 
     # ------------------------------------------------------------------------------------
     def report(self, interrupted: bool = False) -> dict:
@@ -354,6 +435,7 @@ class Sitl:
             "completion_time_s": round(self._completed_at, 3) if completed else None,
             "wall_time_s": round(time.monotonic() - self._wall0, 3),
             **self.scorer.result(),
+            **(self.lead.report() if self.lead is not None else {}),
             "failure": None if completed else (self._failure or ("interrupted" if interrupted else None)),
             "seed": self.opts.seed,
             "log_dir": str(self.log_dir) if self.log_dir else None,

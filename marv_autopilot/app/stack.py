@@ -38,6 +38,11 @@ SIGNAL_COLUMNS = (
 )
 """Signal-log columns; ``true_*`` and ``*_actual_*`` are filled by the SITL only; ``mavlink_rejected``
 counts the packets signing has refused so far."""
+LEAD_COLUMNS = ("true_lead_north", "true_lead_east", "true_lead_psi", "true_lead_u", "foll_true_along",
+                "foll_true_across", "foll_true_sep", "lead_heard_age")
+"""The SITL's lead columns (``--lead``): the lead's true state, FOLLOW's offset error against it (along and
+across its track), the true separation and the age of the newest report heard (``app.sitl_lead``)."""
+SIGNAL_COLUMNS += LEAD_COLUMNS
 OCU_SEVERITY = Severity.WARNING   # what is worth a popup on the operator's panel
 REBOOT_ENV = "MARV_REBOOTED"      # set in a process that a MAVLink reboot started
 
@@ -63,8 +68,9 @@ class AutopilotStack:
     def __init__(self, params: ParamStore, model: VesselModel, ref: tuple[float, float], bus: can.BusABC,
                  mavlink_urls: list[str], state_dir: Path | None = None,
                  sender: CommandSender | None = None, protocol_clock=None, log_dir: Path | None = None,
-                 unix_time=None, signing_key: bytes | None = None) -> None:
-        """``signing_key`` (``--signing-key``) replaces the stored MAVLink signing key."""
+                 unix_time=None, signing_key: bytes | None = None, extra_links: tuple = ()) -> None:
+        """``signing_key`` (``--signing-key``) replaces the stored MAVLink signing key; ``extra_links``
+        are open MAVLink links beside the URLs' (the SITL's simulated lead radio)."""
         self.params = params
         self.parser = SbgParser()
         self.navigator = Navigator(params, model, ref[0], ref[1])
@@ -93,7 +99,7 @@ class AutopilotStack:
                                           title=f"{PRODUCT_NAME} {__version__}, Rover modes")
             dataflash = self.dataflash
             params.subscribe(lambda name, value: dataflash.parameter(name, value, definition(name).default))
-        if mavlink_urls:
+        if mavlink_urls or extra_links:
             from mavlink.endpoint import MavlinkEndpoint
             from mavlink.signing import STORE_NAME, Signing
 
@@ -104,7 +110,7 @@ class AutopilotStack:
                                                 protocol_clock=protocol_clock, events=self._drain_events,
                                                 tlog=self.tlog, unix_time=self.unix_time,
                                                 log_root=log_dir.parent if log_dir is not None else None,
-                                                current_run=log_dir)
+                                                current_run=log_dir, extra_links=tuple(extra_links))
             except BaseException:
                 self.close()
                 raise

@@ -8,6 +8,8 @@ import signal
 import sys
 from pathlib import Path
 
+from marv_autopilot.commands.lead import add_lead_options
+
 DEFAULT_MAVLINK = ["udpout:127.0.0.1:14550", "udpin:0.0.0.0:14540"]
 SIGNING_KEY_HELP = ("MAVLink 2 signing key (64 hex digits, 32 bytes, or a passphrase as for MAVProxy's "
                     "'signing setup'); replaces the key stored in --state-dir")
@@ -78,6 +80,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--state-dir", metavar="DIR",
                    help="where parameters and missions persist (default: none, every run starts from defaults)")
     p.add_argument("--signing-key", metavar="FILE", help=SIGNING_KEY_HELP)
+    p.add_argument("--lead", metavar="FILE",
+                   help="simulate a lead rescue boat sailing FILE, heard as its own MAVLink system over a "
+                        "simulated radio; with --auto the boat starts astern of it in FOLLOW (default mission: FILE)")
+    add_lead_options(p)
 
 
 def say(line: str) -> None:
@@ -147,6 +153,9 @@ def _run(args: argparse.Namespace) -> int:
             home=args.home, params=overrides, params_file=args.params, model_file=args.model,
             log_dir=args.log, mavlink=mavlink, operator=args.operator, ins_faults=args.ins_fault,
             state_dir=args.state_dir, signing_key=args.signing_key,
+            lead=args.lead, lead_speed=args.lead_speed, lead_rate=args.lead_rate, lead_latency=args.lead_latency,
+            lead_loss=args.lead_loss, lead_noise=args.lead_noise, lead_sysid=args.lead_sysid,
+            lead_follow_target=args.lead_follow_target,
         )
         sitl = Sitl(opts)
     except (SitlError, ValueError, FileNotFoundError) as exc:

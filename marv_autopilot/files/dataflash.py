@@ -81,9 +81,14 @@ SIGNAL_MESSAGES: tuple[Message, ...] = (
     Message("SIMT", (_f("N", "true_north", "m"), _f("E", "true_east", "m"), _f("Psi", "true_psi", "r"),
                      _f("U", "true_u", "n"), _f("V", "true_v", "n"), _f("R", "true_r", "E"),
                      _f("Thr", "throttle_actual_pct", "%"), _f("Str", "steering_actual_deg", "d"))),
+    Message("SIML", (_f("N", "true_lead_north", "m"), _f("E", "true_lead_east", "m"), _f("Psi", "true_lead_psi", "r"),
+                     _f("U", "true_lead_u", "n"), _f("EAl", "foll_true_along", "m"),
+                     _f("ECr", "foll_true_across", "m"), _f("Sep", "foll_true_sep", "m"),
+                     _f("Age", "lead_heard_age", "s"))),
 )
 """The signal log's columns as DataFlash messages (``t`` is every message's TimeUS). SIMT, the
-simulator's true state, is written only when it has a value (a SITL run)."""
+simulator's true state, is written only when it has a value (a SITL run); SIML, the simulated lead
+boat (``marv sitl --lead``), likewise."""
 
 TIME = Field("TimeUS", "t", "Q", "s", "F")
 MODE_COLUMN = "mode"
