@@ -91,8 +91,13 @@ def say(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
-def connect_hints(mavlink: list[str], auto: bool) -> list[str]:
-    """How to reach the boat, and whether it flies or waits."""
+def connect_hints(mavlink: list[str], auto: bool, lead: bool = False) -> list[str]:
+    """How to reach the boat, and whether it flies (follows the lead) or waits."""
+    if auto and lead:
+        from marv_autopilot.app.sitl_runner import FOLLOW_START_S
+
+        return [f"MAVLink on {url}" for url in mavlink] + [
+            f"following the lead: FOLLOW and armed at {FOLLOW_START_S:g} s; take over (MANUAL/HOLD) at any time"]
     lines = []
     for url in mavlink:
         kind, _, where = url.partition("?")[0].partition(":")
@@ -162,7 +167,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"marv sitl: {exc}", file=sys.stderr)
         return 2
     if not args.quiet:
-        for line in [sitl.describe(), *(f"warning: {w}" for w in sitl.warnings), *connect_hints(mavlink, args.auto)]:
+        for line in [sitl.describe(), *(f"warning: {w}" for w in sitl.warnings), *connect_hints(mavlink, args.auto, bool(args.lead))]:
             say(f"marv sitl: {line}")
         if sitl.log_dir:
             say(f"marv sitl: logging to {sitl.log_dir}")
