@@ -57,7 +57,7 @@ class SitlLead:
         lead = self.publisher.state()
         station = self._station(vehicle, lead) if vehicle.armed and vehicle.mode == ModeNumber.FOLLOW else None
         age = self.publisher.report_age(t)
-        self.scorer.sample(dt, boat, lead, station, age)
+        self.scorer.sample(t, dt, boat, lead, station, age)
         along, across, separation, _ = self.scorer.last
         return dict(zip(LEAD_COLUMNS, (lead.north, lead.east, lead.psi, lead.u, along, across, separation, age)))
 

@@ -131,10 +131,12 @@ class Sitl:
         after_reboot = state is not None and rebooted()
         stored = bool(state and (not opts.mission or after_reboot))
         try:
-            if opts.params_file and not after_reboot:
-                self.params.set_many(load_param_file(opts.params_file))
+            given = load_param_file(opts.params_file) if opts.params_file and not after_reboot else {}
+            self.params.set_many(given)
             for name, value in ({} if after_reboot else opts.params).items():
                 self.params.set(name, value)
+            if opts.lead and not after_reboot and "FOLL_ENABLE" not in {**given, **opts.params}:
+                self.params.set("FOLL_ENABLE", 1)   # a run with a lead is a FOLLOW run unless told otherwise
         except KeyError as exc:
             raise SitlError(str(exc.args[0])) from None
         self.model = load_model(opts.model_file) if opts.model_file else THESIS_MODEL

@@ -11,6 +11,10 @@ Columns read (sea-trial names; signal logs are mapped by ``read_signal_log``): t
 logging_marker, and from a signal log the references ``u_ref`` or ``speed_ref`` (m/s),
 ``psi_ref`` or ``yaw_ref`` (rad), the actual actuators ``throttle_actual_pct``/
 ``steering_actual_deg``, and the active waypoint ``wp_north``/``wp_east``/``wp_radius`` (m).
+A run with a simulated lead (``marv sitl --lead``) also has the lead's true track
+(``true_lead_north``/``true_lead_east``, drawn on the path beside the boat's) and FOLLOW's offset
+error, separation and report age (``foll_true_along``/``_across``/``_sep``, ``lead_heard_age``),
+drawn in ``follow.png``.
 Rendering is headless (the Agg canvas; no pyplot, no display).
 """
 
@@ -147,6 +151,11 @@ def plot_log(segment: Segment, out_dir: str | Path, waypoints: list[Waypoint] | 
         ax.plot(e, n, color="tab:blue", lw=1.2, label="track")
         first = int(np.argmax(np.isfinite(n) & np.isfinite(e)))
         ax.plot(e[first], n[first], "o", color="tab:blue", label="start")
+        lead = lead_track(segment, pos)
+        if lead is not None:
+            ax.plot(lead[1], lead[0], color="tab:orange", lw=1.2, label="lead boat's track")
+            k = int(np.argmax(np.isfinite(lead[0]) & np.isfinite(lead[1])))
+            ax.plot(lead[1][k], lead[0][k], "o", color="tab:orange", label="lead's start")
         ax.set_xlabel("east (m)")
         ax.set_ylabel("north (m)")
         ax.set_aspect("equal", adjustable="datalim")
@@ -168,6 +177,8 @@ def plot_log(segment: Segment, out_dir: str | Path, waypoints: list[Waypoint] | 
         ax.set_ylabel("m/s")
         ax.legend(loc="best", fontsize=8)
         _save(fig, out, "speed.png", written)
+
+    _follow_figure(segment, out, written)
 
     heading = _column(segment, "yaw")
     if heading is not None:
@@ -206,6 +217,52 @@ def plot_log(segment: Segment, out_dir: str | Path, waypoints: list[Waypoint] | 
     if not written:
         raise ValueError(f"{segment.name}: nothing to plot (no position, speed, heading, throttle or steering)")
     return written
+
+
+def lead_track(segment: Segment, pos: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
+    """The lead's (north, east) in the frame the boat's track ``pos`` is drawn in, if the run had a lead.
+
+    The lead is logged in the SITL's frame, like ``north``/``east``; a track drawn about another
+    origin (from lat/lon) is shifted by the same amount.
+    """
+    lead = _column(segment, "true_lead_north")
+    if lead is None or "true_lead_east" not in segment:
+        return None
+    n, e = segment["true_lead_north"], segment["true_lead_east"]
+    if "north" in segment and "east" in segment:
+        dn, de = pos[0] - segment["north"], pos[1] - segment["east"]
+        ok = np.isfinite(dn) & np.isfinite(de)
+        if ok.any():
+            n, e = n + float(np.median(dn[ok])), e + float(np.median(de[ok]))
+    return n, e
+
+
+def _follow_figure(segment: Segment, out: Path, written: list[Path]) -> None:
+    """follow.png: FOLLOW's offset error along and across the lead's track, the separation, the report age."""
+    present = [(label, c) for label, c in (("offset error along the lead's track", "foll_true_along"),
+                                          ("offset error across it", "foll_true_across"),
+                                          ("separation", "foll_true_sep"))
+               if _column(segment, c) is not None]
+    if not present:
+        return
+    age = _column(segment, "lead_heard_age")
+    fig = Figure(figsize=(9.0, 6.0 if age is not None else 4.0), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(2 if age is not None else 1, 1, 1)
+    ax.set_title(f"{segment.name}: following the lead")
+    for label, c in present:
+        ax.plot(segment.t, segment[c], lw=1.0, label=label)
+    ax.set_ylabel("m")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    if age is not None:   # below, not on a twin axis: its sawtooth at the report rate would cover the rest
+        ax2 = fig.add_subplot(2, 1, 2, sharex=ax)
+        ax2.plot(segment.t, age[1], lw=0.6, color="0.4", label="age of the newest report heard")
+        ax2.set_ylabel("s")
+        ax2.grid(True, alpha=0.3)
+        ax2.legend(loc="best", fontsize=8)
+    fig.axes[-1].set_xlabel("t (s)")
+    _save(fig, out, "follow.png", written)
 
 
 def origin_of(segment: Segment) -> tuple[float, float] | None:
