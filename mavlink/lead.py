@@ -68,8 +68,9 @@ class HeardLink(Link):
     What the vehicle would send back on it goes nowhere: the base-station unit only talks.
     """
 
-    def __init__(self, url: str = "sim:lead-radio", **kw: Any) -> None:
-        super().__init__(url, **kw)
+    def __init__(self, sysid: int, compid: int, url: str = "sim:lead-radio") -> None:
+        """``sysid``/``compid``: the vehicle's (what it would answer with); no signing: the unit signs nothing."""
+        super().__init__(url, sysid, compid)
         self._radio = Peer(self, "lead-radio", _new_parser())
         self._waiting: deque[bytes] = deque()
 

@@ -6,10 +6,10 @@ applied to the truth rather than to what the radio said), and the age of the new
 boat has heard. The offset error is split along and across the lead's track (its course over
 ground, its heading when stopped), with FOLLOW's signs: along + when the boat is behind its
 station, across + when the station lies to starboard of the boat. Separation is the true
-distance between the two boats' centres, counted in every mode once the lead is out. Besides the
-figures over all the time in FOLLOW, the error is scored from when the boat first took its
-station (came within ON_STATION_M of it): the catching up after a start from rest is then apart
-from how well it keeps station.
+distance between the two boats' centres, counted in every mode once the lead is out. ``last``
+holds the tick's figures for the signal log. With ``warmup_s`` the offset error is scored only from
+that time of the run on: the catching up after a start from rest is then apart from how well the
+boat keeps its station.
 """
 
 from __future__ import annotations
@@ -18,8 +18,6 @@ import math
 
 from sitl.lead import LeadState
 from sitl.scoring import ErrorStats
-
-ON_STATION_M = 5.0   # the boat has taken its station once it first comes this close to it
 
 
 def offset_error(boat: tuple[float, float], station: tuple[float, float], track: float) -> tuple[float, float]:
@@ -30,12 +28,11 @@ def offset_error(boat: tuple[float, float], station: tuple[float, float], track:
 
 
 class FollowScorer:
-    """Accumulates the offset error in FOLLOW, the closest separation and the report ages."""
+    """Accumulates the offset error in FOLLOW (from ``warmup_s`` on), the closest separation and the report ages."""
 
-    def __init__(self) -> None:
+    def __init__(self, warmup_s: float = 0.0) -> None:
+        self.warmup_s = warmup_s
         self._error = ErrorStats()
-        self._kept = ErrorStats()      # from the moment the station was taken
-        self.station_at: float | None = None
         self._along_sq = self._across_sq = 0.0
         self.separation_min = math.inf
         self._age_max = 0.0
@@ -44,8 +41,8 @@ class FollowScorer:
         self.following_s = 0.0
         self.last: tuple[float, float, float, float | None] | None = None   # along, across, separation, age
 
-    def sample(self, t: float, dt: float, boat: tuple[float, float], lead: LeadState, station: tuple[float, float] | None,
-               age: float | None) -> None:
+    def sample(self, t: float, dt: float, boat: tuple[float, float], lead: LeadState,
+               station: tuple[float, float] | None, age: float | None) -> None:
         """One control tick; ``station`` None when the boat is not in FOLLOW (only separation counts)."""
         separation = math.hypot(boat[0] - lead.north, boat[1] - lead.east)
         if separation < self.separation_min:
@@ -53,12 +50,8 @@ class FollowScorer:
         along = across = math.nan
         if station is not None:
             along, across = offset_error(boat, station, lead.course)
-            error = math.hypot(along, across)
-            self._error.add(error)
-            if self.station_at is None and error < ON_STATION_M:
-                self.station_at = t
-            if self.station_at is not None:
-                self._kept.add(error)
+        if station is not None and t >= self.warmup_s:
+            self._error.add(math.hypot(along, across))
             self._along_sq += along * along
             self._across_sq += across * across
             self.following_s += dt
@@ -75,9 +68,6 @@ class FollowScorer:
             "follow_err_rms_m": self._error.rms,
             "follow_err_p95_m": self._error.percentile(0.95),
             "follow_err_max_m": self._error.max,
-            "follow_station_at_s": self.station_at,
-            "follow_kept_rms_m": self._kept.rms if self._kept.n else None,
-            "follow_kept_p95_m": self._kept.percentile(0.95) if self._kept.n else None,
             "follow_along_rms_m": math.sqrt(self._along_sq / n) if n else 0.0,
             "follow_across_rms_m": math.sqrt(self._across_sq / n) if n else 0.0,
             "follow_sep_min_m": self.separation_min if math.isfinite(self.separation_min) else None,

@@ -28,7 +28,10 @@ def rows(n: int, sitl: bool = True):
                "steering_measured_deg": None if i % 5 == 0 else -7.0}
         if sitl:
             row.update({"true_north": row["north"] + 0.5, "true_east": 0.0, "true_psi": 0.1, "true_u": 3.0,
-                        "true_v": 0.0, "true_r": 0.0, "throttle_actual_pct": 33.0, "steering_actual_deg": -6.9})
+                        "true_v": 0.0, "true_r": 0.0, "throttle_actual_pct": 33.0, "steering_actual_deg": -6.9,
+                        "true_lead_north": 30.0 + i, "true_lead_east": 0.0, "true_lead_psi": 0.0, "true_lead_u": 8.0,
+                        "foll_true_along": None if i < 3 else 1.5, "foll_true_across": None if i < 3 else -0.2,
+                        "foll_true_sep": 30.0, "lead_heard_age": 0.3})
         yield row
 
 

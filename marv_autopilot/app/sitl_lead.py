@@ -37,11 +37,11 @@ class SitlLead:
     """The lead, its radio into the vehicle's endpoint, and the follow score."""
 
     def __init__(self, opts: LeadOptions, frame: LocalFrame, seed: int, dt: float, vehicle_sysid: int,
-                 environment: Disturbance | None = None) -> None:
+                 environment: Disturbance | None = None, warmup_s: float = 0.0) -> None:
         self.publisher = LeadPublisher(opts, frame, seed, dt, environment)
         self.link = HeardLink(sysid=vehicle_sysid, compid=1)
         self._encoder = LeadEncoder(opts.sysid)
-        self.scorer = FollowScorer()
+        self.scorer = FollowScorer(warmup_s)
         self.sysid = opts.sysid
 
     def step(self) -> None:

@@ -80,6 +80,7 @@ class SitlOptions:
     lead_noise: float = 0.0
     lead_sysid: int = 2
     lead_follow_target: bool = False
+    follow_warmup: float = 0.0       # --follow-warmup S: FOLLOW's offset error scored from S s of the run on
 
     def lead_options(self) -> "LeadOptions | None":
         from marv_autopilot.app.lead_runner import LeadOptions
@@ -248,7 +249,8 @@ class Sitl:
         o = self.opts
         sea = Environment(o.seed + 1, current=o.current, wind=o.wind, waves=o.waves, model=RESCUE_BOAT)
         try:
-            return SitlLead(opts, frame, o.seed, SIM_DT, self.params.get_int("SYSID_THISMAV"), sea)
+            return SitlLead(opts, frame, o.seed, SIM_DT, self.params.get_int("SYSID_THISMAV"), sea,
+                            o.follow_warmup)
         except LeadError as exc:
             raise SitlError(str(exc)) from None
 

@@ -84,6 +84,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="simulate a lead rescue boat sailing FILE, heard as its own MAVLink system over a "
                         "simulated radio; with --auto the boat starts astern of it in FOLLOW (default mission: FILE)")
     add_lead_options(p)
+    p.add_argument("--follow-warmup", type=float, default=0.0, metavar="S",
+                   help="score FOLLOW's offset error from S s of the run on (leave out the catching up after "
+                        "a start from rest; separation counts throughout)")
 
 
 def say(line: str) -> None:
@@ -160,7 +163,7 @@ def _run(args: argparse.Namespace) -> int:
             state_dir=args.state_dir, signing_key=args.signing_key,
             lead=args.lead, lead_speed=args.lead_speed, lead_rate=args.lead_rate, lead_latency=args.lead_latency,
             lead_loss=args.lead_loss, lead_noise=args.lead_noise, lead_sysid=args.lead_sysid,
-            lead_follow_target=args.lead_follow_target,
+            lead_follow_target=args.lead_follow_target, follow_warmup=args.follow_warmup,
         )
         sitl = Sitl(opts)
     except (SitlError, ValueError, FileNotFoundError) as exc:

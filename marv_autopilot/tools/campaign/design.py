@@ -13,12 +13,12 @@ import itertools
 import json
 import shlex
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from marv_autopilot.tools.campaign.spec import (BUILTIN_MODEL, DISTURBANCES, GUIDANCE_NAMES, CampaignSpec,
-                                          Distribution, Value)
+from marv_autopilot.tools.campaign.spec import (BUILTIN_MODEL, DISTURBANCES, GUIDANCE_NAMES, LEAD_OPTIONS,
+                                          CampaignSpec, Distribution, Value)
 
 ID_LENGTH = 12
 
@@ -38,6 +38,7 @@ class Run:
     params: dict[str, float]                          # every parameter set on the run
     disturbances: dict[str, tuple[float, ...]]        # the realised current, wind, waves
     options: dict                                     # SitlOptions(**options) is the run
+    lead: dict = field(default_factory=dict)          # the lead's mission and option levels (a FOLLOW campaign)
 
 
 def _draw(dist: Distribution, seed: int, key: str) -> float:
@@ -62,14 +63,32 @@ def run_id_of(options: dict, factors: dict) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:ID_LENGTH]
 
 
+def lead_cells(spec: CampaignSpec) -> list[dict]:
+    """Each combination of the lead's factors: {"mission": ..., LEAD_OPTIONS name: level, ...}; [{}] without a lead."""
+    if spec.lead is None:
+        return [{}]
+    names = sorted(spec.lead.levels)
+    return [{"mission": m, **dict(zip(names, levels))}
+            for m in spec.lead.missions for levels in itertools.product(*(spec.lead.levels[n] for n in names))]
+
+
+def _lead_options(spec: CampaignSpec, lead: dict) -> dict:
+    """The SitlOptions fields of one lead cell."""
+    if not lead:
+        return {}
+    out = {"lead": lead["mission"], "follow_warmup": spec.lead.warmup_s}
+    out.update({LEAD_OPTIONS[n][0]: v for n, v in lead.items() if n in LEAD_OPTIONS})
+    return out
+
+
 def expand(spec: CampaignSpec) -> list[Run]:
-    """Every run of the spec, in a deterministic order (missions, models, guidance, grid, sea state, seed)."""
+    """Every run of the spec, in a deterministic order (missions, lead, models, guidance, grid, sea state, seed)."""
     grid_names = sorted(spec.grid_params)
     runs = []
-    cells = itertools.product(spec.missions, spec.models, spec.guidance,
+    cells = itertools.product(spec.missions or (None,), lead_cells(spec), spec.models, spec.guidance,
                               itertools.product(*(spec.grid_params[n] for n in grid_names)),
                               spec.sea_states, range(spec.seeds))
-    for mission, model, law, levels, sea, k in cells:
+    for mission, lead, model, law, levels, sea, k in cells:
         seed = spec.seed + k
         params = dict(spec.fixed_params)
         params.update(zip(grid_names, levels))
@@ -86,11 +105,12 @@ def expand(spec: CampaignSpec) -> list[Run]:
             "current": disturbances.get("current"), "wind": disturbances.get("wind"),
             "waves": disturbances.get("waves"), "params": params,
             "model_file": None if model == BUILTIN_MODEL else model, "mavlink": [],
+            **_lead_options(spec, lead),
         }
         factors = {"guidance": GUIDANCE_NAMES[law], "sea_state": sea.name, "seed_index": k}
-        runs.append(Run(run_id=run_id_of(options, factors), index=len(runs), mission=mission, model=model,
+        runs.append(Run(run_id=run_id_of(options, factors), index=len(runs), mission=mission or "", model=model,
                         guidance=GUIDANCE_NAMES[law], sea_state=sea.name, seed_index=k, seed=seed,
-                        params=params, disturbances=disturbances, options=options))
+                        params=params, disturbances=disturbances, options=options, lead=lead))
     ids = [r.run_id for r in runs]
     if len(set(ids)) != len(ids):   # only when two factor levels make the very same run
         raise ValueError(f"{spec.path}: two cells of the design are the same run; remove the duplicate level")
@@ -100,7 +120,10 @@ def expand(spec: CampaignSpec) -> list[Run]:
 def sitl_options(spec: CampaignSpec, run: Run) -> dict:
     """The SitlOptions fields for ``run`` as a worker opens them: files resolved, the wall limit set."""
     opts = dict(run.options)
-    opts["mission"] = spec.resolve(run.options["mission"])
+    if opts["mission"]:
+        opts["mission"] = spec.resolve(run.options["mission"])
+    if opts.get("lead"):
+        opts["lead"] = spec.resolve(opts["lead"])
     if opts["model_file"]:
         opts["model_file"] = spec.resolve(opts["model_file"])
     opts["wall_limit_s"] = spec.time_limit_s
@@ -114,8 +137,13 @@ def _num(x: float) -> str:
 def sitl_command(spec: CampaignSpec, run: Run) -> list[str]:
     """The ``marv sitl`` command line that is this run (without the campaign's wall-time limit)."""
     o = sitl_options(spec, run)
-    argv = ["marv", "sitl", "--mission", o["mission"], "--auto", "--speedup", "0", "--until-done",
-            "--mavlink", "none", "--seed", str(o["seed"])]
+    argv = ["marv", "sitl", *(["--mission", o["mission"]] if o["mission"] else []), "--auto", "--speedup", "0",
+            "--until-done", "--mavlink", "none", "--seed", str(o["seed"])]
+    if o.get("lead"):
+        argv += ["--lead", o["lead"], "--follow-warmup", _num(o["follow_warmup"])]
+        for name, (option, _lo, _hi) in LEAD_OPTIONS.items():
+            if option in o:
+                argv += [f"--{option.replace('_', '-')}", _num(o[option])]
     if o["duration"] is not None:
         argv += ["--duration", _num(o["duration"])]
     for kind in DISTURBANCES:

@@ -24,6 +24,9 @@ DISTURBANCE_COLUMNS = ["current", "wind", "waves"]
 REPORT_COLUMNS = ["completed", "waypoints_reached", "waypoints_total", "sim_time_s", "completion_time_s",
                   "wall_time_s", "xte_rms_m", "xte_p95_m", "xte_max_m", "speed_err_rms_mps",
                   "min_wp_distance_m", "failure", "version", "options"]
+FOLLOW_COLUMNS = ["follow_time_s", "follow_err_rms_m", "follow_err_p95_m", "follow_err_max_m", "follow_along_rms_m",
+                  "follow_across_rms_m", "follow_sep_min_m", "follow_age_mean_s", "follow_age_max_s"]
+"""A FOLLOW campaign's figures (``sitl.follow_scoring``), after the report's own."""
 TAIL_COLUMNS = ["report_extra", "command"]
 OK, FAILED = "ok", "failed"
 
@@ -32,9 +35,17 @@ class ResultsError(ValueError):
     """The results table in DIR cannot be continued; the message says why."""
 
 
+def lead_columns(runs: list[Run]) -> list[str]:
+    """``lead.mission`` and ``lead.<option>`` of a FOLLOW campaign's runs (none without a lead)."""
+    names = sorted({n for r in runs for n in r.lead if n != "mission"})
+    return (["lead.mission"] + [f"lead.{n}" for n in names]) if any(r.lead for r in runs) else []
+
+
 def columns_for(runs: list[Run]) -> list[str]:
     names = sorted({n for r in runs for n in r.params})
-    return RUN_COLUMNS + [f"param.{n}" for n in names] + DISTURBANCE_COLUMNS + REPORT_COLUMNS + TAIL_COLUMNS
+    following = any(r.lead for r in runs)
+    return (RUN_COLUMNS + lead_columns(runs) + [f"param.{n}" for n in names] + DISTURBANCE_COLUMNS + REPORT_COLUMNS
+            + (FOLLOW_COLUMNS if following else []) + TAIL_COLUMNS)
 
 
 def encode(value: object) -> str:
@@ -55,12 +66,14 @@ def row_for(run: Run, command: str, status: str, error: str | None, report: dict
     row: dict[str, object] = {"run_id": run.run_id, "index": run.index, "status": status, "error": error,
                               "mission": run.mission, "model": run.model, "guidance": run.guidance,
                               "sea_state": run.sea_state, "seed_index": run.seed_index, "seed": run.seed}
+    row.update({f"lead.{n}": v for n, v in run.lead.items()})
     row.update({f"param.{n}": v for n, v in run.params.items()})
     row.update({k: run.disturbances.get(k) for k in DISTURBANCE_COLUMNS})
-    row.update(dict.fromkeys(REPORT_COLUMNS))
+    known = REPORT_COLUMNS + (FOLLOW_COLUMNS if run.lead else [])
+    row.update(dict.fromkeys(known))
     extra = {}
     for key, value in (report or {}).items():
-        if key in REPORT_COLUMNS:
+        if key in known:
             row[key] = value
         elif key != "seed":
             extra[key] = value

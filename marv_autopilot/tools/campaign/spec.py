@@ -25,7 +25,12 @@ DISTURBANCES = {
 }
 BUILTIN_MODEL = "thesis"
 _TOP_KEYS = {"name", "missions", "models", "guidance", "params", "sea_states", "seeds", "seed",
-             "time_limit_s", "duration_s"}
+             "time_limit_s", "duration_s", "lead"}
+# a lead's options (``marv sitl --lead-*``) as a spec names them -> SitlOptions field, and the range allowed
+LEAD_OPTIONS = {"speed": ("lead_speed", 0.1, 15.0), "rate_hz": ("lead_rate", 0.1, 50.0),
+                "latency_s": ("lead_latency", 0.0, 10.0), "loss": ("lead_loss", 0.0, 0.99),
+                "noise_m": ("lead_noise", 0.0, 100.0)}
+_LEAD_KEYS = {"missions", "warmup_s", *LEAD_OPTIONS}
 
 
 class CampaignSpecError(ValueError):
@@ -52,10 +57,20 @@ class SeaState:
 
 
 @dataclass(frozen=True)
+class LeadFactors:
+    """A simulated lead boat in every run (``marv sitl --lead``): its missions and option levels are factors."""
+
+    missions: tuple[str, ...]                  # as written (relative to the spec's folder)
+    levels: dict[str, tuple[float, ...]]       # LEAD_OPTIONS name -> its levels (one level: fixed)
+    warmup_s: float = 0.0                      # --follow-warmup
+
+
+@dataclass(frozen=True)
 class CampaignSpec:
     path: Path
     name: str
-    missions: tuple[str, ...]              # as written in the spec (relative to the spec's folder)
+    missions: tuple[str, ...]              # as written in the spec (relative to the spec's folder); () with a lead:
+                                           # the boat carries the lead's mission
     models: tuple[str, ...]                # BUILTIN_MODEL or a file, as written
     guidance: tuple[int, ...]
     grid_params: dict[str, tuple[float, ...]]
@@ -67,6 +82,7 @@ class CampaignSpec:
     time_limit_s: float
     duration_s: float | None = None        # `marv sitl --duration`: a simulated-time cap
     base: Path = field(default=Path("."))
+    lead: LeadFactors | None = None        # a FOLLOW campaign: the lead boat's factors
 
     def resolve(self, written: str) -> str:
         """A mission or model path as the runs open it: relative paths are relative to the spec."""
@@ -223,18 +239,52 @@ def _sea_states(value: object, where: str) -> tuple[SeaState, ...]:
     return tuple(states)
 
 
+def _lead(value: object, where: str) -> LeadFactors | None:
+    """The ``lead:`` mapping: missions (a list), each of LEAD_OPTIONS a number or a list of levels, warmup_s."""
+    if value is None:
+        return None
+    if not isinstance(value, dict):
+        raise _err(where, f"expected a mapping of missions, {', '.join(LEAD_OPTIONS)}, warmup_s; got {value!r}")
+    unknown = sorted(str(k) for k in value if k not in _LEAD_KEYS)
+    if unknown:
+        raise _err(f"{where}.{unknown[0]}", f"unknown key (known: {', '.join(sorted(_LEAD_KEYS))})")
+    if "missions" not in value:
+        raise _err(f"{where}.missions", "missing: the lead's mission files")
+    missions = _string_list(value["missions"], f"{where}.missions", [])
+    levels: dict[str, tuple[float, ...]] = {}
+    for name, (_field, lo, hi) in LEAD_OPTIONS.items():
+        if name not in value:
+            continue
+        raw = value[name] if isinstance(value[name], list) else [value[name]]
+        if not raw:
+            raise _err(f"{where}.{name}", "an empty list of levels")
+        nums = tuple(_number(v, f"{where}.{name}[{i}]") for i, v in enumerate(raw))
+        for i, v in enumerate(nums):
+            if not lo <= v <= hi:
+                raise _err(f"{where}.{name}[{i}]", f"{v:g} is outside {lo:g}..{hi:g}")
+        if len(set(nums)) != len(nums):
+            raise _err(f"{where}.{name}", "lists the same level twice")
+        levels[name] = nums
+    warmup = _number(value.get("warmup_s", 0.0), f"{where}.warmup_s")
+    if warmup < 0:
+        raise _err(f"{where}.warmup_s", f"{warmup:g} must not be negative")
+    return LeadFactors(missions, levels, warmup)
+
+
 def _check_files(spec: CampaignSpec, where: str) -> None:
     """Open every mission and model once here, rather than have every run of a bad one fail."""
     from marv_autopilot.files.missions import load_mission
     from marv_autopilot.files.modelfile import load_model
 
-    for i, m in enumerate(spec.missions):
+    named = [(f"missions[{i}]", m) for i, m in enumerate(spec.missions)]
+    named += [(f"lead.missions[{i}]", m) for i, m in enumerate(spec.lead.missions if spec.lead else ())]
+    for at, m in named:
         if not Path(spec.resolve(m)).is_file():
-            raise _err(f"{where}: missions[{i}]", f"{m}: no such file")
+            raise _err(f"{where}: {at}", f"{m}: no such file")
         try:
             load_mission(spec.resolve(m))
         except ValueError as exc:
-            raise _err(f"{where}: missions[{i}]", str(exc)) from None
+            raise _err(f"{where}: {at}", str(exc)) from None
     for i, m in enumerate(spec.models):
         if m == BUILTIN_MODEL:
             continue
@@ -279,16 +329,19 @@ def parse_spec(text: str, path: str | Path = "<spec>") -> CampaignSpec:
         if duration <= 0:
             raise _err(f"{where}: duration_s", f"{duration:g} must be positive")
     grid, rand, fixed = _params(data.get("params"), f"{where}: params")
+    lead = _lead(data.get("lead"), f"{where}: lead")
+    if lead is not None and duration is None:
+        raise _err(f"{where}: duration_s", "a campaign with a lead needs it: FOLLOW runs until stopped")
     spec = CampaignSpec(
         path=path, name=name,
         missions=_string_list(data.get("missions"), f"{where}: missions", []) if "missions" in data
-        else _missing(where, "missions"),
+        else (() if lead is not None else _missing(where, "missions")),   # with a lead: the lead's mission
         models=_string_list(data.get("models"), f"{where}: models", [BUILTIN_MODEL]),
         guidance=_guidance(data.get("guidance"), f"{where}: guidance"),
         grid_params=grid, random_params=rand, fixed_params=fixed,
         sea_states=_sea_states(data.get("sea_states"), f"{where}: sea_states"),
         seeds=seeds, seed=seed, time_limit_s=time_limit, duration_s=duration,
-        base=path.resolve().parent,
+        base=path.resolve().parent, lead=lead,
     )
     _check_files(spec, where)
     return spec

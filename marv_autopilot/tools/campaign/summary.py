@@ -19,6 +19,8 @@ from marv_autopilot.tools.campaign.results import OK
 FACTOR_COLUMNS = ["mission", "model", "guidance", "sea_state"]
 SUMMARY_COLUMNS = ["factor", "level", "runs", "failed", "completion_rate", "xte_rms_p50_m", "xte_rms_p95_m",
                    "speed_err_rms_p50_mps", "completion_time_p50_s", "completion_time_p95_s"]
+FOLLOW_SUMMARY = ["follow_err_rms_p50_m", "follow_err_rms_p95_m", "follow_sep_min_m"]
+"""A FOLLOW campaign's columns besides: the offset error RMS over its runs, and the closest any run came."""
 PLOT_FILE = "xte_by_guidance_sea_state.png"
 
 
@@ -40,7 +42,14 @@ def group_stats(rows: list[dict[str, str]]) -> dict[str, float]:
     completed = [r for r in ok if r["completed"] == "true"]
     xte = [_float(r["xte_rms_m"]) for r in ok]
     times = [_float(r["completion_time_s"]) for r in completed]
+    follow = {}
+    if rows and "follow_err_rms_m" in rows[0]:
+        seps = [v for v in (_float(r["follow_sep_min_m"]) for r in ok) if math.isfinite(v)]
+        follow = {"follow_err_rms_p50_m": _pct([_float(r["follow_err_rms_m"]) for r in ok], 50),
+                  "follow_err_rms_p95_m": _pct([_float(r["follow_err_rms_m"]) for r in ok], 95),
+                  "follow_sep_min_m": min(seps) if seps else math.nan}
     return {
+        **follow,
         "runs": len(rows),
         "failed": len(rows) - len(ok),
         "completion_rate": len(completed) / len(rows) if rows else math.nan,
@@ -54,8 +63,10 @@ def group_stats(rows: list[dict[str, str]]) -> dict[str, float]:
 
 def factors_of(rows: list[dict[str, str]]) -> list[str]:
     """The columns that vary in this campaign: the named factors, then the gridded parameters."""
-    params = sorted(c for c in (rows[0] if rows else {}) if c.startswith("param.") and c != "param.MARV_GUIDANCE")
-    return [c for c in FACTOR_COLUMNS + params if len({r[c] for r in rows}) > 1]
+    first = rows[0] if rows else {}
+    params = sorted(c for c in first if c.startswith("param.") and c != "param.MARV_GUIDANCE")
+    lead = [c for c in first if c.startswith("lead.")]
+    return [c for c in FACTOR_COLUMNS + lead + params if len({r[c] for r in rows}) > 1]
 
 
 def summarise(rows: list[dict[str, str]]) -> list[dict[str, object]]:
@@ -75,16 +86,22 @@ def _cell(value: object) -> str:
     return str(value)
 
 
+def summary_columns(table: list[dict[str, object]]) -> list[str]:
+    """SUMMARY_COLUMNS, and FOLLOW_SUMMARY after them in a FOLLOW campaign."""
+    return SUMMARY_COLUMNS + (FOLLOW_SUMMARY if table and FOLLOW_SUMMARY[0] in table[0] else [])
+
+
 def to_markdown(table: list[dict[str, object]]) -> str:
-    lines = ["| " + " | ".join(SUMMARY_COLUMNS) + " |", "|" + "---|" * len(SUMMARY_COLUMNS)]
+    columns = summary_columns(table)
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for line in table:
-        lines.append("| " + " | ".join(_cell(line[c]) for c in SUMMARY_COLUMNS) + " |")
+        lines.append("| " + " | ".join(_cell(line[c]) for c in columns) + " |")
     return "\n".join(lines) + "\n"
 
 
 def to_csv(table: list[dict[str, object]]) -> str:
     buf = io.StringIO()
-    w = csv.DictWriter(buf, SUMMARY_COLUMNS, lineterminator="\n")
+    w = csv.DictWriter(buf, summary_columns(table), lineterminator="\n")
     w.writeheader()
     for line in table:
         w.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else v) for k, v in line.items()})
