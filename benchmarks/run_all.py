@@ -29,6 +29,7 @@ BENCHMARKS: list[tuple[str, list[str], list[str]]] = [
     ("bench_estimator_drift.py", [], ["--only", "turning_fast"]),
     ("bench_radio_link.py", [], ["--telemetry-s", "30"]),
     ("bench_station_keeping.py", [], ["--hold", "120"]),
+    ("bench_follow.py", [], ["--speeds", "8", "--calm-only"]),
 ]
 NUMBER = re.compile(r"\d")
 
