@@ -12,10 +12,10 @@ Hs 0.5 m waves (directions from ``--seed``). Goals (issue #20): RMS < 2 m straig
 < 5 m through the turns, separation never below MARV_FOLL_SEP.
 
 The hull is the fitted model (``params/marv_fitted.yaml``, which has the bucket) unless ``--model``;
-to follow a 12 m/s lead the boat may use more throttle and speed than the conservative defaults
-(``PARAMS``, printed).
+to follow a 12 m/s lead the boat may use more throttle and speed than the conservative defaults,
+and it is told the radio's latency (``PARAMS``, printed).
 
-    .venv/bin/python benchmarks/bench_follow.py [--speeds 5 8 12] [--warmup 60] [--seed 1]
+    .venv/bin/python benchmarks/bench_follow.py [--speeds 5 8 12] [--warmup 60] [--seed 1] [--param FOLL_POS_P=0.3]
 """
 
 from __future__ import annotations
@@ -30,7 +30,9 @@ FITTED = ROOT / "params" / "marv_fitted.yaml"
 LEAD = ROOT / "missions" / "lead"
 CURRENT, WIND, HS, TP = 0.5, 8.0, 0.5, 4.0     # m/s, m/s, m, s
 RATE_HZ, LATENCY_S = 5.0, 0.2
-PARAMS = {"MARV_THR_MAX": 80.0, "MARV_SPEED_MAX": 15.0}
+PARAMS = {"MARV_THR_MAX": 80.0, "MARV_SPEED_MAX": 15.0, "MARV_FOLL_LAT": LATENCY_S}
+"""More throttle and speed than the conservative defaults (a 12 m/s lead), and the radio's known latency
+(a one-way link's timestamps cannot show it); ``--param`` changes or adds to these."""
 TURNS_PASSED = 3   # the turning runs last until the lead is past this many corners (600 m apart)
 
 
@@ -54,7 +56,7 @@ def run(manoeuvre: str, speed: float, moderate: bool, args: argparse.Namespace) 
 
     sitl = Sitl(SitlOptions(lead=str(LEAD / f"{manoeuvre}.waypoints"), lead_speed=speed, lead_rate=RATE_HZ,
                             lead_latency=LATENCY_S, follow_warmup=args.warmup, auto=True, speedup=0,
-                            mavlink=[], seed=args.seed, model_file=args.model, params=dict(PARAMS),
+                            mavlink=[], seed=args.seed, model_file=args.model, params=args.params,
                             duration=duration(manoeuvre, speed, args.warmup), **sea(moderate, args.seed)))
     try:
         report = sitl.run()
@@ -72,9 +74,14 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--model", default=str(FITTED))
     ap.add_argument("--calm-only", action="store_true")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="besides PARAMS")
     args = ap.parse_args()
+    args.params = dict(PARAMS)
+    for item in args.param:
+        name, _, value = item.partition("=")
+        args.params[name] = float(value)
     print(f"FOLLOW: lead reports {RATE_HZ:g} Hz, {LATENCY_S * 1000:.0f} ms latency; boat "
-          f"{Path(args.model).name}, {', '.join(f'{k} {v:g}' for k, v in PARAMS.items())}; error from {args.warmup:g} s")
+          f"{Path(args.model).name}, {', '.join(f'{k} {v:g}' for k, v in args.params.items())}; error from {args.warmup:g} s")
     print(f"{'sea':9s} {'manoeuvre':9s} {'lead m/s':>8s} {'RMS m':>7s} {'p95 m':>7s} {'along':>7s} {'across':>7s} "
           f"{'min sep m':>9s} {'limit':>5s} {'wall s':>6s}  notes")
     failures = []
