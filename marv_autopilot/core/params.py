@@ -112,16 +112,16 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("FOLL_OFS_Y", FLOAT, 0.0, -100.0, 100.0, "m", "FOLLOW: offset of the boat's point from the lead, east or "
        "to starboard (FOLL_OFS_TYPE)"),
     _p("FOLL_OFS_TYPE", INT, 0, 0, 1, "", "FOLLOW: offsets 0 north/east, 1 forward/starboard of the lead's heading"),
-    _p("FOLL_YAW_BEHAVE", INT, 0, 0, 3, "", "FOLLOW: 0 none and 3 direction of travel (the bow along the course to "
-       "sail, the boat's own crab taken off), 2 same as the lead (near the point the boat crabs as the lead does); "
-       "1 face the lead is 0: a jet boat's bow goes where it sails"),
+    _p("FOLL_YAW_BEHAVE", INT, 1, 0, 3, "", "FOLLOW: ArduPilot's 0 none, 1 face the lead, 2 same as the lead, "
+       "3 direction of travel, which Rover ignores and so does MARV: a jet boat's bow goes where it sails (the "
+       "course to the point, less the boat's own crab); kept for ground stations that set it"),
     _p("FOLL_POS_P", FLOAT, 0.1, 0.01, 1.0, "1/s", "FOLLOW: velocity towards the point per metre of offset error, "
        "added to the lead's velocity"),
     _p("MARV_FOLL_SEP", FLOAT, 10.0, 2.0, 200.0, "m", "FOLLOW: minimum separation from the lead whatever the offset: "
-       "the point is kept 1.5 x this away, the speed towards the lead falls so the boat can stop at it "
-       "(MARV_FOLL_DECEL), inside it the reverse bucket backs the boat off"),
-    _p("MARV_FOLL_DECEL", FLOAT, 1.0, 0.2, 5.0, "m/s/s", "FOLLOW: deceleration counted on when closing on the lead "
-       "(the closing speed allowed at gap g beyond MARV_FOLL_SEP is sqrt(2 a g))"),
+       "the point is kept 1.5 x this away, the speed towards the lead is held to what lets the boat stop short of "
+       "it (MARV_FOLL_DECEL), faster or inside it the reverse bucket brakes and backs the boat off"),
+    _p("MARV_FOLL_DECEL", FLOAT, 1.0, 0.2, 5.0, "m/s/s", "FOLLOW: deceleration counted on, the lead's and the boat's: "
+       "at gap g beyond MARV_FOLL_SEP the boat closes at most at sqrt(2 a g + w^2), w the lead's speed away"),
     _p("MARV_FOLL_TMO", FLOAT, 1.5, 0.2, 30.0, "s", "FOLLOW: report age after which the boat slows (the lead "
        "predicted on), down to zero at MARV_FOLL_HOLD"),
     _p("MARV_FOLL_HOLD", FLOAT, 3.0, 0.5, 60.0, "s", "FOLLOW: report age after which the lead is lost: HOLD "

@@ -9,14 +9,17 @@ point's velocity plus FOLL_POS_P per metre it is off the point, capped by the li
   forward/starboard offset it swings round with the lead's turn;
 - the lead's velocity is the speed reference's feed-forward, so the surge LQR matches the lead's
   speed and the position error only trims it; the bow is laid off by the boat's own crab
-  (course over ground minus heading) so that current and wind do not leave an offset;
+  (course over ground minus heading) so that current and wind do not leave an offset (the bow goes
+  where the boat sails: FOLL_YAW_BEHAVE is ignored, as Rover ignores it);
 - never nearer than MARV_FOLL_SEP, whatever the offset: the point is kept ``SEP_POINT`` x that from
-  the lead, the speed towards the lead is capped so that the boat can stop at the line
-  (``limits.approach_speed`` at MARV_FOLL_DECEL), closing faster than that or inside the line the
-  reverse bucket brakes and backs the boat off (a lead coming up from astern is sailed away from);
+  the lead; the speed towards the lead is capped so that, should the lead brake at MARV_FOLL_DECEL
+  or the boat have to, the boat still stops short of the line (``limits.approach_speed``, the line
+  brought nearer by what the boat sails in the report's age); faster than that, or inside the line,
+  the reverse bucket brakes and backs the boat off (a lead coming up from astern is sailed away from);
 - the lead stopped (slower than the jet's steerage) with the boat near its point: station keeping
   there (``modes.station``), until the lead is under way again;
-- a report older than MARV_FOLL_TMO: the speed falls, to zero at MARV_FOLL_HOLD; older: HOLD;
+- a report older than MARV_FOLL_TMO: the speed falls, to zero at MARV_FOLL_HOLD; older: HOLD (and
+  HOLD if FOLL_ENABLE is set to 0 meanwhile);
 - a lead beyond FOLL_DIST_MAX: station keeping where the boat is until it is within 95 % again.
 Entering is refused (DENIED, with the reason) with FOLL_ENABLE 0, no lead, or the lead too far.
 """
@@ -41,8 +44,9 @@ RESUME_SHARE = 0.95                            # back within this share of FOLL_
 CRAB_MIN_SOG = 2.0                             # m/s: slower, the course over ground is too noisy for a crab
 CRAB_MAX = math.radians(25.0)
 CRAB_TAU = 2.0                                 # s: the crab is low-passed (it swings in every turn)
-CLOSING_MARGIN = 0.5                           # m/s above the allowed closing speed before the bucket brakes
-CLEAR_M = 1.0                                  # backing off ends this far beyond MARV_FOLL_SEP
+CLOSING_MARGIN = 0.3                           # m/s above the allowed speed towards the lead: the bucket brakes
+LINE_MARGIN = 1.0                              # m: the line kept is this beyond MARV_FOLL_SEP (an idling jet creeps)
+CLEAR_M = 1.0                                  # m beyond the line: backing off ends
 ESCAPE_SPEED = 3.0                             # m/s beyond the lead's own when it comes up from astern
 
 
@@ -103,6 +107,9 @@ class Follow(Mode):
     def update(self, v: ModeHost, t: float) -> Demand:
         p = v.params
         lead = v.lead.predict(t, v.frame)
+        if not p.get_int("FOLL_ENABLE"):
+            v.fall_back(ModeNumber.HOLD, t, "FOLLOW: FOLL_ENABLE set to 0: HOLD")
+            return IDLE
         if lead is None or lead.age > p["MARV_FOLL_HOLD"]:
             v.fall_back(ModeNumber.HOLD, t, f"FOLLOW: lead lost, no report for {v.lead.age(t):.1f} s: HOLD")
             return IDLE
@@ -163,11 +170,7 @@ class Follow(Mode):
         gain = p["FOLL_POS_P"]
         vel_n, vel_e = point_vel[0] + gain * error_n, point_vel[1] + gain * error_e
         course = math.atan2(vel_e, vel_n)
-        heading = course - self._crab
-        near = math.hypot(error_n, error_e) < radius
-        if p.get_int("FOLL_YAW_BEHAVE") == 2 and near and lead.speed > CRAB_MIN_SOG:
-            heading = course + wrap_pi(lead.heading - lead.course)   # crab as the lead does
-        return Steer(math.hypot(vel_n, vel_e), wrap_pi(heading))
+        return Steer(math.hypot(vel_n, vel_e), wrap_pi(course - self._crab))
 
     def _observe_crab(self, v: ModeHost, dt: float) -> None:
         """The boat's course over ground less its heading, low-passed (0 when slow)."""
@@ -184,6 +187,8 @@ class Follow(Mode):
         late = lead.age > slow_from
         if late and not self.late:
             v.report(f"FOLLOW: no lead report for {lead.age:.1f} s, slowing", Severity.WARNING)
+        elif self.late and not late:
+            v.report("FOLLOW: lead reports again")
         self.late = late
         if late and isinstance(demand, Steer):
             share = clamp((hold_at - lead.age) / max(hold_at - slow_from, 1e-3), 0.0, 1.0)
@@ -194,23 +199,22 @@ class Follow(Mode):
         """MARV_FOLL_SEP whatever else is asked: cap the speed towards the lead, brake, back off."""
         p = v.params
         nav = v.nav
-        gap = separation - p["MARV_FOLL_SEP"]
         to_lead = bearing(v.position, lead.point)
         c, s = math.cos(to_lead), math.sin(to_lead)
-        lead_away = lead.vel_n * c + lead.vel_e * s
-        closing = nav.vel_n * c + nav.vel_e * s - lead_away
-        allowed = approach_speed(gap, p["MARV_FOLL_DECEL"])
-        self.backing = gap <= (CLEAR_M if self.backing else 0.0) or closing > allowed + CLOSING_MARGIN
+        towards = nav.vel_n * c + nav.vel_e * s               # the boat's speed towards the lead
+        # the line, less what the boat sails before it hears of a change (the report's age)
+        gap = separation - p["MARV_FOLL_SEP"] - LINE_MARGIN
+        allowed = approach_speed(gap - max(towards, 0.0) * lead.age, p["MARV_FOLL_DECEL"],
+                                 lead.vel_n * c + lead.vel_e * s)
+        self.backing = gap <= (CLEAR_M if self.backing else 0.0) or towards > allowed + CLOSING_MARGIN
         if self.backing:
             if abs(wrap_pi(to_lead - nav.psi)) > math.pi / 2:   # the lead is astern: sail away, faster than it comes
-                return Steer(max(-lead_away, 0.0) + ESCAPE_SPEED, wrap_pi(to_lead + math.pi))
+                return Steer(max(-allowed, 0.0) + ESCAPE_SPEED, wrap_pi(to_lead + math.pi))
             return Brake(p["MARV_REV_MAX"]) if p["MARV_REV_MAX"] > 0.0 else IDLE
         if isinstance(demand, Steer):
-            towards = math.cos(demand.heading_ref - to_lead)
-            if towards > 0.0:
-                cap = max(lead_away + allowed, 0.0) / towards
-                if demand.speed_ref > cap:
-                    return Steer(cap, demand.heading_ref, demand.guidance)
+            along = math.cos(demand.heading_ref - to_lead)
+            if along > 0.0 and demand.speed_ref * along > allowed:
+                return Steer(max(allowed, 0.0) / along, demand.heading_ref, demand.guidance)
         return demand
 
     def _record(self, v: ModeHost, t: float, lead: LeadPrediction, point: Point, separation: float) -> FollowState:
