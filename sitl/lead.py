@@ -190,6 +190,6 @@ class LeadBoat:
         want = ff + SPEED_KP * error + self._integral
         if 0.0 < want < 100.0:   # no wind-up against the throttle's stops
             self._integral += SPEED_KI * error * dt
-        want = clamp(ff + SPEED_KP * error + self._integral, 0.0, 100.0)
+        want = clamp(want, 0.0, 100.0)
         step = THROTTLE_RATE_PCT_S * dt
         self.throttle += clamp(want - self.throttle, -step, step)

@@ -73,3 +73,14 @@ def test_a_lead_mission_that_cannot_be_sailed_is_refused_before_the_run(tmp_path
         Sitl(SitlOptions(lead=str(tmp_path / "nowhere.plan"), speedup=0, mavlink=[]))
     with pytest.raises(SitlError, match="latency"):
         Sitl(SitlOptions(lead=STRAIGHT, lead_latency=-1.0, speedup=0, mavlink=[]))
+
+
+def test_follow_is_asked_for_again_until_the_first_report_has_come_over_a_slow_radio():
+    sitl = Sitl(SitlOptions(lead=STRAIGHT, lead_rate=0.2, lead_latency=5.0, speedup=0, duration=8, auto=True,
+                            mavlink=[]))
+    try:
+        report = sitl.run()
+    finally:
+        sitl.close()
+    assert report["failure"] is None
+    assert 0.5 < report["follow_time_s"] < 3.0    # FOLLOW once the first fix arrived at 5.01 s, then armed

@@ -41,7 +41,8 @@ if TYPE_CHECKING:
 DEFAULT_MISSION = shipped_file("missions/thesis_course.plan")
 SIM_DT = 0.01          # dynamics and DbW units at 100 Hz
 WALL_LIMIT_FAILURE = "wall time limit"   # how a report says SitlOptions.wall_limit_s stopped the run
-FOLLOW_START_S = 2.0   # --lead with --auto: FOLLOW and arm at this time, as a ground station would
+FOLLOW_START_S = 2.0   # --lead with --auto: FOLLOW and arm from this time on, as a ground station would ...
+FOLLOW_TRIES_S = 10.0  # ... asking again each tick while FOLLOW is refused (no report heard yet), this long
 _channels = itertools.count()
 
 
@@ -363,12 +364,14 @@ class Sitl:
 
     def _start_follow(self, t: float) -> None:
         """--lead with --auto: FOLLOW, then arm (the operator engages 12 V Auto), as a ground station
-        would ask; a refusal ends the run with its reason, as a refused mission would."""
-        self._follow_pending = False
+        would ask; still refused after FOLLOW_TRIES_S (no report heard), the run ends with the reason."""
         result = self.vehicle.request_mode(int(ModeNumber.FOLLOW), t)
         if result.ok:
             result = self.vehicle.request_arm(True, t=t)
-        if not result.ok:
+        if result.ok:
+            self._follow_pending = False
+        elif t >= FOLLOW_START_S + FOLLOW_TRIES_S:
+            self._follow_pending = False
             self._failure = f"FOLLOW not started: {result.reason}"
             self._stop.set()
 
