@@ -87,3 +87,14 @@ def test_follow_figures_are_columns_and_the_summary_has_them_by_lead_factor():
     assert set(by_speed) == {"3.0", "15.0"}
     assert table[0]["follow_sep_min_m"] == pytest.approx(20.0 - 15 / 10)
     assert "follow_err_rms_p50_m" in to_markdown(table)
+
+
+def test_the_shipped_follow_campaign_sweeps_speed_manoeuvres_rate_latency_and_sea():
+    spec = parse_spec((ROOT / "examples" / "campaign_follow.yaml").read_text(), ROOT / "examples" / "campaign_follow.yaml")
+    lead = spec.lead
+    assert min(lead.levels["speed"]) == 3 and max(lead.levels["speed"]) == 15
+    assert {Path(m).stem for m in lead.missions} == {"straight", "turns90", "stop_and_go"}
+    assert (min(lead.levels["rate_hz"]), max(lead.levels["rate_hz"])) == (1, 10)
+    assert (min(lead.levels["latency_s"]), max(lead.levels["latency_s"])) == (0, 0.5)
+    assert [s.name for s in spec.sea_states] == ["calm", "moderate"]
+    assert len(expand(spec)) == 3 * 3 * 3 * 3 * 2
