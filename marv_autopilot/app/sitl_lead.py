@@ -17,7 +17,7 @@ from marv_autopilot.app.stack import LEAD_COLUMNS
 from marv_autopilot.core.geo import LocalFrame
 from marv_autopilot.core.modes import ModeNumber
 from marv_autopilot.files.mission_plan import MissionPlan
-from mavlink.lead import LeadEncoder, HeardLink
+from mavlink.lead import HeardLink, LeadEncoder
 from sitl.dynamics import Disturbance
 from sitl.follow_scoring import FollowScorer
 from sitl.lead import start_pose

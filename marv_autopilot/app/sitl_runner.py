@@ -28,10 +28,10 @@ from marv_autopilot.core.mission.sequencer import MissionState, nav_order
 from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.core.modes import ModeNumber
 from marv_autopilot.core.params import ParamStore
+from marv_autopilot.files.mission_plan import MissionPlan
 from marv_autopilot.files.modelfile import load_model
 from marv_autopilot.files.paramfile import load_param_file
 from marv_autopilot.files.resources import shipped_file
-from marv_autopilot.files.mission_plan import MissionPlan
 from marv_autopilot.files.storage import CheckedFile
 
 if TYPE_CHECKING:
