@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from marv_autopilot.core.follow import LeadReport, LeadTracker
@@ -86,6 +87,17 @@ def test_without_a_yaw_rate_the_turn_is_seen_in_the_heading_changing_between_rep
         psi = rate * t
         gpi(tracker, t, 0.0, 0.0, vn=speed * math.cos(psi), ve=speed * math.sin(psi), heading=psi)
     assert tracker.predict(4.8, FRAME).turn_rate == pytest.approx(rate, rel=0.02)
+
+
+def test_a_noisy_heading_on_a_straight_run_is_no_turn():
+    random = np.random.default_rng(1)
+    tracker = LeadTracker(ParamStore())
+    rates = []
+    for k in range(300):                                        # 1 deg of heading noise at 5 Hz, 8 m/s north
+        t = 0.2 * k
+        gpi(tracker, t, 8.0 * t, 0.0, vn=8.0, heading=math.radians(random.normal(0.0, 1.0)))
+        rates.append(math.degrees(tracker.predict(t, FRAME).turn_rate))
+    assert math.sqrt(np.mean(np.square(rates[10:]))) < 1.0     # deg/s: differenced report to report, ~5
 
 
 def test_a_stamped_reports_age_is_its_delay_beyond_the_quickest_one_plus_the_links_latency():
@@ -227,7 +239,7 @@ def test_a_forward_starboard_offset_swings_round_with_the_lead_through_a_turn():
     sail(h, lead, 30.0, each=turn)
     rms = math.sqrt(sum(e * e for e in errors) / len(errors))
     # the point 25 m astern swings sideways at 25 m x the turn rate, and stops swinging when the turn ends
-    assert rms < 4.0 and max(errors) < 8.0, f"RMS {rms:.1f} m, worst {max(errors):.1f} m off the point in the turn"
+    assert rms < 2.5 and max(errors) < 3.5, f"RMS {rms:.1f} m, worst {max(errors):.1f} m off the point in the turn"
     sail(h, lead, 30.0)
     state = h.vehicle.follow_state
     assert math.hypot(state.along_error, state.cross_error) < 1.5   # on its point again, now heading east
@@ -267,6 +279,22 @@ def test_a_boat_inside_the_minimum_separation_backs_off_with_the_bucket():
     sail(h, lead, 30.0, each=track)
     assert bucket[0] == h.params["MARV_REV_MAX"] and astern[0] < -0.2   # the bucket down, the boat going astern
     assert distance(h.pos, lead.at(h.t)) > h.params["MARV_FOLL_SEP"]
+
+
+def test_a_boat_ahead_of_the_lead_with_its_point_astern_lets_the_lead_by_at_the_separation():
+    lead = Lead((-30.0, 0.0), (0.0, 0.0))                      # 30 m astern of the boat, both heading north
+    h = follower(lead, fitted=True, FOLL_OFS_X=-20.0, FOLL_OFS_TYPE=1)
+    assert h.vehicle.request_mode(FOLLOW, t=h.t).ok
+    lead.change(h.t, (5.0, 0.0))                                # under way: its point is 20 m astern of it
+    closest = [math.inf]
+
+    def track(h: Harness) -> None:
+        closest[0] = min(closest[0], distance(h.pos, lead.at(h.t)))
+
+    sail(h, lead, 90.0, each=track)
+    assert closest[0] >= h.params["MARV_FOLL_SEP"], f"came within {closest[0]:.1f} m"
+    state = h.vehicle.follow_state
+    assert state.along_error > -2.0 and math.hypot(state.along_error, state.cross_error) < 3.0   # astern now
 
 
 def test_a_silent_lead_slows_the_boat_after_marv_foll_tmo_and_holds_it_after_marv_foll_hold():

@@ -9,13 +9,16 @@ point's velocity plus FOLL_POS_P per metre it is off the point, capped by the li
   forward/starboard offset it swings round with the lead's turn;
 - the lead's velocity is the speed reference's feed-forward, so the surge LQR matches the lead's
   speed and the position error only trims it; the bow is laid off by the boat's own crab
-  (course over ground minus heading) so that current and wind do not leave an offset (the bow goes
-  where the boat sails: FOLL_YAW_BEHAVE is ignored, as Rover ignores it);
+  (``Guidance.crab``: course over ground minus heading) so that current and wind do not leave an
+  offset, and leads by the heading prefilter's lag in the lead's turn (the bow goes where the boat
+  sails: FOLL_YAW_BEHAVE is ignored, as Rover ignores it);
 - never nearer than MARV_FOLL_SEP, whatever the offset: the point is kept ``SEP_POINT`` x that from
   the lead; the speed towards the lead is capped so that, should the lead brake at MARV_FOLL_DECEL
   or the boat have to, the boat still stops short of the line (``limits.approach_speed``, the line
   brought nearer by what the boat sails in the report's age); faster than that, or inside the line,
   the reverse bucket brakes and backs the boat off (a lead coming up from astern is sailed away from);
+- a lead in the way to the point (the boat ahead of it, its point astern) is gone round, at
+  ``DETOUR`` x its clearance, on the boat's side;
 - the lead stopped (slower than the jet's steerage) with the boat near its point: station keeping
   there (``modes.station``), until the lead is under way again;
 - a report older than MARV_FOLL_TMO: the speed falls, to zero at MARV_FOLL_HOLD; older: HOLD (and
@@ -28,6 +31,7 @@ from __future__ import annotations
 
 import enum
 import math
+from typing import TYPE_CHECKING
 
 from marv_autopilot.core.follow import FollowState, LeadPrediction
 from marv_autopilot.core.geo import bearing, distance, wrap_pi
@@ -37,17 +41,18 @@ from marv_autopilot.core.modes.base import IDLE, Brake, Demand, Mode, ModeHost, 
 from marv_autopilot.core.modes.station import StationKeeper
 from marv_autopilot.core.types import Severity
 
+if TYPE_CHECKING:
+    from marv_autopilot.core.params import ParamStore
+
 SEP_POINT = 1.5                                # the point is at least this many MARV_FOLL_SEP from the lead
 STOPPED_BELOW = StationKeeper.STEERAGE         # m/s: a lead slower than this has stopped
 UNDER_WAY = 1.5 * StationKeeper.STEERAGE       # m/s: a stopped lead faster than this is under way again
 RESUME_SHARE = 0.95                            # back within this share of FOLL_DIST_MAX: follow again
-CRAB_MIN_SOG = 2.0                             # m/s: slower, the course over ground is too noisy for a crab
-CRAB_MAX = math.radians(25.0)
-CRAB_TAU = 2.0                                 # s: the crab is low-passed (it swings in every turn)
 CLOSING_MARGIN = 0.3                           # m/s above the allowed speed towards the lead: the bucket brakes
 LINE_MARGIN = 1.0                              # m: the line kept is this beyond MARV_FOLL_SEP (an idling jet creeps)
 CLEAR_M = 1.0                                  # m beyond the line: backing off ends
 ESCAPE_SPEED = 3.0                             # m/s beyond the lead's own when it comes up from astern
+DETOUR = 1.2                                   # a boat going round the lead aims this far out of SEP_POINT
 
 
 class Phase(enum.Enum):
@@ -68,8 +73,6 @@ class Follow(Mode):
         self.backing = False                      # inside MARV_FOLL_SEP (or closing too fast): backing off
         self._entry_offset: Point = (0.0, 0.0)
         self._hold_at: Point = (0.0, 0.0)
-        self._crab = 0.0
-        self._t: float | None = None
 
     # --- entering ---------------------------------------------------------------------------------
     def denied(self, v: ModeHost, t: float) -> str | None:
@@ -95,7 +98,7 @@ class Follow(Mode):
             c, s = math.cos(lead.heading), math.sin(lead.heading)
             dn, de = dn * c + de * s, -dn * s + de * c
         self._entry_offset = (dn, de)
-        self.phase, self.late, self.backing, self._crab, self._t = Phase.TRACK, False, False, 0.0, None
+        self.phase, self.late, self.backing = Phase.TRACK, False, False
         self.keeper.reset()
         v.report(f"FOLLOW: following system {lead.sysid}")
         return None
@@ -113,9 +116,6 @@ class Follow(Mode):
         if lead is None or lead.age > p["MARV_FOLL_HOLD"]:
             v.fall_back(ModeNumber.HOLD, t, f"FOLLOW: lead lost, no report for {v.lead.age(t):.1f} s: HOLD")
             return IDLE
-        dt = 0.0 if self._t is None else max(t - self._t, 0.0)
-        self._t = t
-        self._observe_crab(v, dt)
         point, point_vel = self.target(lead, p)
         separation = distance(v.position, lead.point)
         demand = self._slowed(v, lead, self._demand(v, t, lead, point, point_vel, separation))
@@ -123,7 +123,7 @@ class Follow(Mode):
         self.state = self._record(v, t, lead, point, separation)
         return demand
 
-    def target(self, lead: LeadPrediction, p) -> tuple[Point, Point]:
+    def target(self, lead: LeadPrediction, p: ParamStore) -> tuple[Point, Point]:
         """The point to keep and its velocity (NED): the lead plus the offset, never inside SEP_POINT x
         MARV_FOLL_SEP of it."""
         x, y = p["FOLL_OFS_X"], p["FOLL_OFS_Y"]
@@ -167,18 +167,32 @@ class Follow(Mode):
             return self.keeper.update(v, t, point, radius)
         self.phase = Phase.TRACK
         v.guidance.target = point
+        aim = self._round_the_lead(pos, lead, point, SEP_POINT * p["MARV_FOLL_SEP"])
         gain = p["FOLL_POS_P"]
-        vel_n, vel_e = point_vel[0] + gain * error_n, point_vel[1] + gain * error_e
+        vel_n, vel_e = point_vel[0] + gain * (aim[0] - pos[0]), point_vel[1] + gain * (aim[1] - pos[1])
         course = math.atan2(vel_e, vel_n)
-        return Steer(math.hypot(vel_n, vel_e), wrap_pi(course - self._crab))
+        # less the crab current and wind cause, ahead by the heading prefilter's lag in the lead's turn
+        ahead = lead.turn_rate * v.guidance.heading_lag()
+        return Steer(math.hypot(vel_n, vel_e), wrap_pi(course - v.guidance.crab + ahead))
 
-    def _observe_crab(self, v: ModeHost, dt: float) -> None:
-        """The boat's course over ground less its heading, low-passed (0 when slow)."""
-        nav = v.nav
-        seen = 0.0
-        if nav.sog > CRAB_MIN_SOG:
-            seen = clamp(wrap_pi(math.atan2(nav.vel_e, nav.vel_n) - nav.psi), -CRAB_MAX, CRAB_MAX)
-        self._crab += min(dt / CRAB_TAU, 1.0) * (seen - self._crab)
+    @staticmethod
+    def _round_the_lead(pos: Point, lead: LeadPrediction, point: Point, clear: float) -> Point:
+        """Where to make for: the point, or, if the lead lies within ``clear`` of the way there, the
+        place ``DETOUR`` x ``clear`` abeam of the lead on the boat's side of it (a boat ahead of the lead
+        with its point astern goes round the lead, not through it)."""
+        dn, de = point[0] - pos[0], point[1] - pos[1]
+        ln, le = lead.north - pos[0], lead.east - pos[1]
+        length2 = dn * dn + de * de
+        along = (ln * dn + le * de) / length2 if length2 > 0.0 else 0.0
+        if not 0.0 < along < 1.0:
+            return point
+        side_n, side_e = dn * along - ln, de * along - le     # from the lead to the nearest place on the way
+        off = math.hypot(side_n, side_e)
+        if off >= clear:
+            return point
+        if off < 1e-3:   # the way runs through the lead: pass it to starboard of the way
+            side_n, side_e, off = -de, dn, math.sqrt(length2)
+        return lead.north + side_n / off * DETOUR * clear, lead.east + side_e / off * DETOUR * clear
 
     def _slowed(self, v: ModeHost, lead: LeadPrediction, demand: Demand) -> Demand:
         """Beyond MARV_FOLL_TMO without a report the speed falls, to zero at MARV_FOLL_HOLD."""
@@ -204,12 +218,12 @@ class Follow(Mode):
         towards = nav.vel_n * c + nav.vel_e * s               # the boat's speed towards the lead
         # the line, less what the boat sails before it hears of a change (the report's age)
         gap = separation - p["MARV_FOLL_SEP"] - LINE_MARGIN
-        allowed = approach_speed(gap - max(towards, 0.0) * lead.age, p["MARV_FOLL_DECEL"],
-                                 lead.vel_n * c + lead.vel_e * s)
+        lead_away = lead.vel_n * c + lead.vel_e * s
+        allowed = approach_speed(gap - max(towards, 0.0) * lead.age, p["MARV_FOLL_DECEL"], lead_away)
         self.backing = gap <= (CLEAR_M if self.backing else 0.0) or towards > allowed + CLOSING_MARGIN
         if self.backing:
             if abs(wrap_pi(to_lead - nav.psi)) > math.pi / 2:   # the lead is astern: sail away, faster than it comes
-                return Steer(max(-allowed, 0.0) + ESCAPE_SPEED, wrap_pi(to_lead + math.pi))
+                return Steer(max(-lead_away, 0.0) + ESCAPE_SPEED, wrap_pi(to_lead + math.pi))
             return Brake(p["MARV_REV_MAX"]) if p["MARV_REV_MAX"] > 0.0 else IDLE
         if isinstance(demand, Steer):
             along = math.cos(demand.heading_ref - to_lead)
