@@ -24,7 +24,8 @@ from sitl.dynamics import MAX_DT, Disturbance
 from sitl.lead import LeadBoat, LeadState
 from sitl.lead_radio import LeadRadio, RadioSettings
 
-LEAD_SPEED_DEFAULT = 8.0   # m/s where neither --lead-speed nor the lead's mission sets one
+LEAD_SPEED_DEFAULT = 5.0   # m/s where neither --lead-speed nor the lead's mission sets one: what the boat keeps
+                           # up with at its default MARV_THR_MAX of 50 % (faster leads need more throttle)
 HEARTBEAT_S = 1.0
 
 

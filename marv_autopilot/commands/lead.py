@@ -25,7 +25,7 @@ def add_lead_options(p: argparse.ArgumentParser) -> None:
     """The lead's options, the same in ``marv lead`` and ``marv sitl --lead``."""
     p.add_argument("--lead-speed", type=float, metavar="M/S",
                    help="the lead's speed on legs its mission gives none (default: the mission's cruise speed, "
-                        "else 8 m/s)")
+                        "else 5 m/s, what the boat keeps up with at its default MARV_THR_MAX)")
     p.add_argument("--lead-rate", type=float, default=5.0, metavar="HZ",
                    help="position reports per second (default 5)")
     p.add_argument("--lead-latency", type=float, default=0.2, metavar="S",
