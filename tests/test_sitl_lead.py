@@ -84,3 +84,24 @@ def test_follow_is_asked_for_again_until_the_first_report_has_come_over_a_slow_r
         sitl.close()
     assert report["failure"] is None
     assert 0.5 < report["follow_time_s"] < 3.0    # FOLLOW once the first fix arrived at 5.01 s, then armed
+
+
+@pytest.mark.slow
+def test_when_the_lead_stops_short_the_boat_stops_behind_it_never_inside_the_minimum_separation():
+    sitl = Sitl(SitlOptions(lead=str(REPO / "missions" / "lead" / "stop_and_go.waypoints"), lead_speed=6.0,
+                            speedup=0, duration=110, auto=True, mavlink=[], model_file=str(REPO / "params" /
+                                                                                         "marv_fitted.yaml"),
+                            params={"FOLL_OFS_TYPE": 1, "FOLL_OFS_X": -12.0}))   # 12 m astern: inside 1.5 x SEP
+    closest_stopped = []
+    try:
+        while not sitl.done():
+            sitl.step()
+            lead = sitl.lead.publisher.state()
+            if lead.u < 0.3 and lead.t > 30.0:        # the lead at rest at its first stop (500 m)
+                closest_stopped.append(sitl.lead.scorer.last[2])
+        report = sitl.report()
+    finally:
+        sitl.close()
+    assert closest_stopped, "the lead never stopped"
+    assert report["follow_sep_min_m"] >= sitl.params["MARV_FOLL_SEP"]
+    assert min(closest_stopped) < 2.0 * sitl.params["MARV_FOLL_SEP"]   # it did close up behind the lead
