@@ -50,6 +50,9 @@ def assert_same_numbers_as_the_signal_log(bin_path, csv_path) -> None:
     assert len(got["PARM"]) >= len(PARAMETERS) and "Rover" in got["MSG"][0].Message
     assert log.flightmode == "AUTO"                              # the run ends in AUTO, by Rover's numbers
     for message in SIGNAL_MESSAGES:
+        if all(math.isnan(v) for f in message.fields for v in signals[f.column]):
+            assert message.name not in got   # SIML without a simulated lead: never written
+            continue
         records = got[message.name]
         assert [r.TimeUS for r in records] == [round(t * 1e6) for t in signals["t"]]
         for f in message.fields:
