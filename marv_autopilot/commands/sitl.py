@@ -8,6 +8,8 @@ import signal
 import sys
 from pathlib import Path
 
+from marv_autopilot.commands.lead import add_lead_options
+
 DEFAULT_MAVLINK = ["udpout:127.0.0.1:14550", "udpin:0.0.0.0:14540"]
 SIGNING_KEY_HELP = ("MAVLink 2 signing key (64 hex digits, 32 bytes, or a passphrase as for MAVProxy's "
                     "'signing setup'); replaces the key stored in --state-dir")
@@ -82,6 +84,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--state-dir", metavar="DIR",
                    help="where parameters and missions persist (default: none, every run starts from defaults)")
     p.add_argument("--signing-key", metavar="FILE", help=SIGNING_KEY_HELP)
+    p.add_argument("--lead", metavar="FILE",
+                   help="simulate a lead rescue boat sailing FILE, heard as its own MAVLink system over a "
+                        "simulated radio; with --auto the boat starts astern of it in FOLLOW (default mission: FILE)")
+    add_lead_options(p)
+    p.add_argument("--follow-warmup", type=float, default=0.0, metavar="S",
+                   help="score FOLLOW's offset error from S s of the run on (leave out the catching up after "
+                        "a start from rest; separation counts throughout)")
 
 
 def say(line: str) -> None:
@@ -89,8 +98,13 @@ def say(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
-def connect_hints(mavlink: list[str], auto: bool) -> list[str]:
-    """How to reach the boat, and whether it flies or waits."""
+def connect_hints(mavlink: list[str], auto: bool, lead: bool = False) -> list[str]:
+    """How to reach the boat, and whether it flies (follows the lead) or waits."""
+    if auto and lead:
+        from marv_autopilot.app.sitl_runner import FOLLOW_START_S
+
+        return [f"MAVLink on {url}" for url in mavlink] + [
+            f"following the lead: FOLLOW and armed at {FOLLOW_START_S:g} s; take over (MANUAL/HOLD) at any time"]
     lines = []
     for url in mavlink:
         kind, _, where = url.partition("?")[0].partition(":")
@@ -152,13 +166,16 @@ def _run(args: argparse.Namespace) -> int:
             plant_model_file=args.plant_model, plant_thrust=args.plant_thrust,
             log_dir=args.log, mavlink=mavlink, operator=args.operator, ins_faults=args.ins_fault,
             state_dir=args.state_dir, signing_key=args.signing_key,
+            lead=args.lead, lead_speed=args.lead_speed, lead_rate=args.lead_rate, lead_latency=args.lead_latency,
+            lead_loss=args.lead_loss, lead_noise=args.lead_noise, lead_sysid=args.lead_sysid,
+            lead_follow_target=args.lead_follow_target, follow_warmup=args.follow_warmup,
         )
         sitl = Sitl(opts)
     except (SitlError, ValueError, FileNotFoundError) as exc:
         print(f"marv sitl: {exc}", file=sys.stderr)
         return 2
     if not args.quiet:
-        for line in [sitl.describe(), *(f"warning: {w}" for w in sitl.warnings), *connect_hints(mavlink, args.auto)]:
+        for line in [sitl.describe(), *(f"warning: {w}" for w in sitl.warnings), *connect_hints(mavlink, args.auto, bool(args.lead))]:
             say(f"marv sitl: {line}")
         if sitl.log_dir:
             say(f"marv sitl: logging to {sitl.log_dir}")
