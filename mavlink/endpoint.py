@@ -260,11 +260,11 @@ class MavlinkEndpoint:
             self._next_heartbeat = t + HEARTBEAT_S
             if changed_mode:
                 out.append(Out(hb.current_mode(state[0])))
-        mission = (int(v.mission_seq), int(v.mission_state), len(v.missions.get(0) or ()))
+        mission = (int(v.mission_seq), int(v.mission_state), len(v.plan.missions.get(0) or ()))
         if mission != self._mission_report:
             self._mission_report = mission
             out.append(Out(self.telemetry.mission_current(t)))
-        home = v.home
+        home = v.plan.home
         if home != self._home_report:
             self._home_report = home
             msg = self.telemetry.home_position(t)

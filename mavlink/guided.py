@@ -47,7 +47,7 @@ class GuidedTargets:
 
     def handle(self, msg: Any, sender: Sender, t: float) -> list[Out]:
         v = self.vehicle
-        if int(v.mode) != ModeNumber.GUIDED or v.nav is None or v.frame is None:
+        if int(v.mode) != ModeNumber.GUIDED or v.nav is None or v.plan.frame is None:
             return []
         kind = msg.get_type()
         frame = msg.coordinate_frame
@@ -98,12 +98,12 @@ class GuidedTargets:
         if not _finite(msg.x, msg.y):
             return None
         if frame == LOCAL_NED:
-            return v.frame.to_geodetic(msg.x, msg.y)
+            return v.plan.frame.to_geodetic(msg.x, msg.y)
         north, east = msg.x, msg.y
         if frame in BODY_FRAMES:
             north, east = msg.x * math.cos(psi) - msg.y * math.sin(psi), msg.x * math.sin(psi) + msg.y * math.cos(psi)
-        here = v.frame.to_ned(v.nav.lat, v.nav.lon)
-        return v.frame.to_geodetic(here[0] + north, here[1] + east)
+        here = v.plan.frame.to_ned(v.nav.lat, v.nav.lon)
+        return v.plan.frame.to_geodetic(here[0] + north, here[1] + east)
 
     def tick(self, t: float) -> list[Out]:
         return []
@@ -111,7 +111,7 @@ class GuidedTargets:
 
 def position_target_global_int(vehicle: MavlinkVehicle, t: float) -> Any | None:
     """What GUIDED steers for: the go-to point, or the heading and speed (or turn rate); None outside GUIDED."""
-    if int(vehicle.mode) != ModeNumber.GUIDED or vehicle.frame is None:
+    if int(vehicle.mode) != ModeNumber.GUIDED or vehicle.plan.frame is None:
         return None
     guided = vehicle.modes[ModeNumber.GUIDED]
     boot_ms = int(t * 1000) & 0xFFFFFFFF
@@ -119,7 +119,7 @@ def position_target_global_int(vehicle: MavlinkVehicle, t: float) -> Any | None:
     if guided.kind == Target.POSITION:
         if guided.target is None:
             return None
-        lat, lon = vehicle.frame.to_geodetic(*guided.target)
+        lat, lon = vehicle.plan.frame.to_geodetic(*guided.target)
         return mav.MAVLink_position_target_global_int_message(
             boot_ms, mav.MAV_FRAME_GLOBAL_INT, ignore_all & ~POS_IGNORE, round(lat * 1e7), round(lon * 1e7),
             0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)

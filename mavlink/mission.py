@@ -160,7 +160,7 @@ class AckRepeat:
 
 
 class MissionService:
-    """The mission microservice over ``vehicle.missions`` / ``vehicle.set_mission``."""
+    """The mission microservice over ``vehicle.plan.missions`` / ``vehicle.set_mission``."""
 
     def __init__(self, vehicle: MavlinkVehicle, store: MissionStore | None = None,
                  telemetry: Telemetry | None = None) -> None:
@@ -177,10 +177,10 @@ class MissionService:
 
     # --- helpers --------------------------------------------------------------------------
     def items(self, mission_type: int) -> list[MissionItem]:
-        return list(self.vehicle.missions.get(mission_type) or [])
+        return list(self.vehicle.plan.missions.get(mission_type) or [])
 
     def _home_item(self) -> MissionItem:
-        home = self.vehicle.home
+        home = self.vehicle.plan.home
         stored = self.items(MissionType.MISSION)
         if home is None:
             return stored[0] if stored else MissionItem(0, 16, FRAME_GLOBAL)
@@ -362,7 +362,7 @@ class MissionService:
             return [ack(sender, mission_type, err[0])] + [reply(s, sender) for s in statustext(
                 f"Mission rejected: {err[1]}", mav.MAV_SEVERITY_WARNING)]
         if mission_type == MissionType.MISSION:   # legs too long: refused with the coordinate that is off
-            refused = [f for f in self.vehicle.mission_findings(items) if f.refuse]
+            refused = [f for f in self.vehicle.plan.mission_findings(items) if f.refuse]
             if refused:
                 return [ack(sender, mission_type, refused[0].code)] + [reply(s, sender) for s in statustext(
                     f"Mission rejected: {refused[0].text}", mav.MAV_SEVERITY_WARNING)]

@@ -98,7 +98,7 @@ def _cdeg(rad: float) -> int:
 
 def mission_total(vehicle: MavlinkVehicle) -> int:
     """Items excluding home; 65535 when there is no mission."""
-    items = vehicle.missions.get(0, [])
+    items = vehicle.plan.missions.get(0, [])
     return len(items) - 1 if len(items) > 1 else UNKNOWN_U16
 
 
@@ -325,7 +325,7 @@ class Telemetry:
         return nav if all(math.isfinite(x) for x in values) else None
 
     def _fence_present(self) -> bool:
-        return bool(self.vehicle.missions.get(1))
+        return bool(self.vehicle.plan.missions.get(1))
 
     def sensors(self) -> tuple[int, int, int]:
         """SYS_STATUS present/enabled/health from the INS (or EKF), DbW units, pre-arm checks and the fence.
@@ -364,7 +364,7 @@ class Telemetry:
         nav = self._nav()
         if nav is None:
             return None
-        home = self.vehicle.home   # (lat, lon, alt AMSL) or None before the first fix
+        home = self.vehicle.plan.home   # (lat, lon, alt AMSL) or None before the first fix
         rel_alt = -int(home[2] * 1000) if home else 0
         return M.MAVLink_global_position_int_message(
             self._boot_ms(t), int(round(nav.lat * 1e7)), int(round(nav.lon * 1e7)), 0, rel_alt,
@@ -405,7 +405,7 @@ class Telemetry:
                                              int(min(UNKNOWN_U16 - 1, nav.sog * 100)), cog, 255)
 
     def home_position(self, t: float) -> Any | None:
-        home = self.vehicle.home   # (lat, lon, alt AMSL) or None before the first fix
+        home = self.vehicle.plan.home   # (lat, lon, alt AMSL) or None before the first fix
         if home is None:
             return None
         lat, lon, alt = home

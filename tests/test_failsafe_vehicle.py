@@ -152,7 +152,7 @@ def test_a_fence_mission_with_a_broken_polygon_is_refused():
                          y=round(lon * 1e7), mission_type=MissionType.FENCE) for i in range(3)]
     result = boat.vehicle.set_mission(MissionType.FENCE, items)
     assert result.code == "FAILED" and "polygon" in result.reason
-    assert boat.vehicle.missions[MissionType.FENCE] == []
+    assert boat.vehicle.plan.missions[MissionType.FENCE] == []
 
 
 def test_a_fence_loaded_before_the_first_fix_is_placed_once_the_frame_exists():
@@ -163,8 +163,8 @@ def test_a_fence_loaded_before_the_first_fix_is_placed_once_the_frame_exists():
     circle = MissionItem(0, FENCE_CIRCLE_INCLUSION, FRAME_GLOBAL_INT, 100.0, x=round(lat * 1e7), y=round(lon * 1e7),
                          mission_type=MissionType.FENCE)
     assert boat.vehicle.set_mission(MissionType.FENCE, [circle]).ok
-    assert boat.vehicle.fence.empty                     # no local frame yet
+    assert boat.vehicle.plan.fence.empty                     # no local frame yet
     boat.tick()
-    assert not boat.vehicle.fence.empty
+    assert not boat.vehicle.plan.fence.empty
     assert boat.vehicle.fence_breach() == "outside inclusion circle 1"
     assert "PreArm: fence: outside inclusion circle 1" in boat.vehicle.prearm_failures()

@@ -215,21 +215,21 @@ def test_reposition_goes_guided_only_when_asked_or_already_guided():
 def test_set_home_here_or_at_a_point_emits_home_position():
     service = make()
     result, extra = run(service, long(179, 0, 0, 0, 0, 57.7, 11.9, 3.0))
-    assert result == ACCEPTED and service.vehicle.home == (57.7, 11.9, 3.0)
+    assert result == ACCEPTED and service.vehicle.plan.home == (57.7, 11.9, 3.0)
     home = [m for m in extra if m.get_type() == "HOME_POSITION"][0]
     assert (home.latitude, home.longitude, home.altitude) == (577000000, 119000000, 3000)
-    assert run(service, long(179, 1), t=0.1)[0] == ACCEPTED and service.vehicle.home[:2] == HOME
+    assert run(service, long(179, 1), t=0.1)[0] == ACCEPTED and service.vehicle.plan.home[:2] == HOME
     assert run(service, long(179, 0, 0, 0, 0, 95.0, 11.9), t=0.2)[0] == DENIED
 
 
 def test_set_home_in_a_local_frame_or_far_from_the_boat_is_denied_and_home_stays():
     service = make()
-    home = service.vehicle.home
+    home = service.vehicle.plan.home
     result, extra = run(service, cint(179, 5e-7, 5e-7, frame=1))   # LOCAL_NED x=5, y=5: not 5° N 5° E
-    assert result == DENIED and service.vehicle.home == home
+    assert result == DENIED and service.vehicle.plan.home == home
     assert "frame 1 is not a global frame" in "".join(m.text for m in extra if m.get_type() == "STATUSTEXT")
     result, extra = run(service, cint(179, 58.5, 11.8333, frame=0), t=0.1)   # 93 km north of the boat
-    assert result == DENIED and service.vehicle.home == home
+    assert result == DENIED and service.vehicle.plan.home == home
     assert "more than 50 km from the boat" in "".join(m.text for m in extra if m.get_type() == "STATUSTEXT")
     assert run(service, cint(179, 57.7, 11.85, frame=6), t=0.2)[0] == ACCEPTED   # 4 km away: plausible
 

@@ -88,7 +88,7 @@ def mavsdk_session(directory: Path, seed: int, n: int = N_ITEMS) -> Session:
 
             def held_lats() -> list[int]:
                 with harness.lock:
-                    return [i.x for i in harness.vehicle.missions[0][1:]]
+                    return [i.x for i in harness.vehicle.plan.missions[0][1:]]
 
             attempt(session, "upload", lambda: mission.upload_mission(items),
                     lambda _r: held_lats() == expected_lats(n))
@@ -133,7 +133,7 @@ def mavproxy_session(directory: Path, seed: int, n: int = N_ITEMS) -> Session:
 
             def held() -> list[int]:
                 with harness.lock:
-                    return [i.x for i in harness.vehicle.missions[0][1:]]
+                    return [i.x for i in harness.vehicle.plan.missions[0][1:]]
 
             def uploading() -> bool:
                 with harness.lock:
@@ -296,7 +296,7 @@ def test_an_upload_that_ends_after_the_client_re_sent_an_old_item_walks_its_curs
     service.handle(wp(1), GCS, 0.001)    # a late request made the client re-send 1: its cursor may be at 2
     end = service.handle(wp(3), GCS, 0.002)
     assert requested(end) == [2] and not [o for o in end if o.msg.get_type() == "MISSION_ACK"]
-    assert service.vehicle.missions[0][3].x == wp(3).x          # accepted and in force all the same
+    assert service.vehicle.plan.missions[0][3].x == wp(3).x          # accepted and in force all the same
     assert requested(service.handle(wp(2), GCS, 0.01)) == [3]   # one step at a time: the link reorders
     acks = [o.msg.type for o in service.handle(wp(3), GCS, 0.02) if o.msg.get_type() == "MISSION_ACK"]
     assert acks == [0]

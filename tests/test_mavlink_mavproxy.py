@@ -84,7 +84,7 @@ def test_mavproxy_loads_lists_and_sets_waypoints_sets_params_modes_and_arms(tmp_
             mp.cmd(f"wp load {write_wpl(tmp_path / 'mission.txt', 8)}")
             mp.expect("MISSION_ACK: TYPE_MISSION: ACCEPTED")
             with harness.lock:
-                lats = [i.x for i in harness.vehicle.missions[0][1:]]
+                lats = [i.x for i in harness.vehicle.plan.missions[0][1:]]
             assert lats == [round((HOME[0] + i * 1e-4) * 1e7) for i in range(1, 8)]
 
             mp.cmd("wp list")

@@ -78,7 +78,7 @@ def test_mission_raw_uploads_and_downloads_a_100_item_mission_unchanged(boat):
     assert [fields(i) for i in got[1:]] == [fields(i) for i in items[1:]]
     assert (got[0].x, got[0].y) == (LAT0, LON0)          # seq 0 is the vehicle's home
     with harness.lock:
-        assert len(harness.vehicle.missions[0]) == 100
+        assert len(harness.vehicle.plan.missions[0]) == 100
 
 
 def test_a_qgroundcontrol_plan_imports_and_uploads_with_its_home(boat):
@@ -291,7 +291,7 @@ def test_a_100_item_mission_survives_a_lossy_link_both_ways(tmp_path):
             assert [fields(i) for i in got[1:]] == [fields(i) for i in items[1:]]
             assert relay.dropped >= 4
             with harness.lock:
-                assert [i.x for i in harness.vehicle.missions[0][1:]] == [i.x for i in items[1:]]
+                assert [i.x for i in harness.vehicle.plan.missions[0][1:]] == [i.x for i in items[1:]]
         finally:
             if client is not None:
                 client.close()

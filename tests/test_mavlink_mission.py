@@ -81,7 +81,7 @@ def test_upload_is_vehicle_driven_with_request_int_and_accepted_items_reach_the_
     items = [wp(i) for i in range(20)]
     ack, _ = upload(service, items)
     assert ack.type == MissionError.ACCEPTED and ack.mission_type == 0
-    stored = service.vehicle.missions[0]
+    stored = service.vehicle.plan.missions[0]
     assert [i.x for i in stored] == [m.x for m in items]
     assert {i.frame for i in stored[1:]} == {3}   # QGC's frame as it sent it (ArduPilot downloads 3 too)
     assert service.vehicle.mission_state == 2     # NOT_STARTED
@@ -117,7 +117,7 @@ def test_legacy_mission_request_and_mission_item_are_tolerated(service):
              for i in range(3)]
     ack, _ = upload(service, items)
     assert ack.type == MissionError.ACCEPTED
-    assert service.vehicle.missions[0][2].x == round((HOME[0] + 2e-4) * 1e7)
+    assert service.vehicle.plan.missions[0][2].x == round((HOME[0] + 2e-4) * 1e7)
     out = service.handle(mav.MAVLink_mission_request_message(1, 1, 2, 0), GCS, 0)
     assert only(out, "MISSION_ITEM_INT").x == round((HOME[0] + 2e-4) * 1e7)
 
@@ -165,12 +165,12 @@ def test_every_item_qgc_sends_is_stored_and_downloaded_unchanged(service):
 @pytest.mark.parametrize("bad,error", BAD_ITEMS)
 def test_a_bad_item_fails_the_upload_with_its_precise_error_and_keeps_the_previous_mission(service, bad, error):
     upload(service, [wp(i) for i in range(5)])
-    before = list(service.vehicle.missions[0])
+    before = list(service.vehicle.plan.missions[0])
     items = [wp(i) for i in range(4)] + [wp(4, **bad)]
     ack, out = upload(service, items)
     assert ack.type == error
     assert msgs(out, "STATUSTEXT")
-    assert service.vehicle.missions[0] == before
+    assert service.vehicle.plan.missions[0] == before
     assert service.store.load(0) == before
 
 
@@ -203,7 +203,7 @@ def test_a_second_sender_is_denied_while_an_upload_runs_and_the_first_completes(
 def test_missing_items_are_re_requested_then_the_upload_is_abandoned_keeping_the_old_mission(service):
     """Every other re-request looks one item further back: a client that fell back sits silent there."""
     upload(service, [wp(i) for i in range(3)])
-    before = list(service.vehicle.missions[0])
+    before = list(service.vehicle.plan.missions[0])
     service.handle(mav.MAVLink_mission_count_message(1, 1, 5, 0), GCS, 0.0)
     for seq in range(3):
         service.handle(wp(seq), GCS, 0.0)
@@ -218,7 +218,7 @@ def test_missing_items_are_re_requested_then_the_upload_is_abandoned_keeping_the
     assert requests[0][0] == pytest.approx(REREQUEST_MIN_S, abs=0.06)   # two instant round trips: a fast link
     assert len(requests) * REREQUEST_MIN_S == pytest.approx(MAX_RETRIES * REREQUEST_S, abs=REREQUEST_MIN_S)
     assert cancelled.type == MissionError.OPERATION_CANCELLED
-    assert service.vehicle.missions[0] == before and service.uploads == {}
+    assert service.vehicle.plan.missions[0] == before and service.uploads == {}
 
 
 def test_late_duplicates_are_dropped_gaps_re_requested_and_a_repeated_last_item_re_acked(service):
@@ -230,16 +230,16 @@ def test_late_duplicates_are_dropped_gaps_re_requested_and_a_repeated_last_item_
     service.handle(wp(2), GCS, 0)
     assert only(service.handle(wp(3), GCS, 0), "MISSION_ACK").type == MissionError.ACCEPTED
     assert only(service.handle(wp(3), GCS, 1.0), "MISSION_ACK").type == MissionError.ACCEPTED
-    assert len(service.vehicle.missions[0]) == 4
+    assert len(service.vehicle.plan.missions[0]) == 4
 
 
 def test_the_gcs_cancelling_keeps_the_previous_mission(service):
     upload(service, [wp(i) for i in range(3)])
-    before = list(service.vehicle.missions[0])
+    before = list(service.vehicle.plan.missions[0])
     service.handle(mav.MAVLink_mission_count_message(1, 1, 5, 0), GCS, 0)
     service.handle(wp(0), GCS, 0)
     service.handle(mav.MAVLink_mission_ack_message(1, 1, MissionError.OPERATION_CANCELLED, 0), GCS, 0)
-    assert service.uploads == {} and service.vehicle.missions[0] == before
+    assert service.uploads == {} and service.vehicle.plan.missions[0] == before
 
 
 def test_fence_and_rally_are_separate_stores_with_mission_type_echoed(service):
@@ -265,10 +265,10 @@ def test_count_zero_and_clear_all_clear_the_stores(service):
     upload(service, [wp(i) for i in range(3)])
     upload(service, [rally_item(0)], mission_type=2)
     ack = only(service.handle(mav.MAVLink_mission_count_message(1, 1, 0, 2), GCS, 0), "MISSION_ACK")
-    assert ack.type == MissionError.ACCEPTED and service.vehicle.missions[2] == []
+    assert ack.type == MissionError.ACCEPTED and service.vehicle.plan.missions[2] == []
     ack = only(service.handle(mav.MAVLink_mission_clear_all_message(1, 1, 255), GCS, 0), "MISSION_ACK")
     assert (ack.type, ack.mission_type) == (MissionError.ACCEPTED, 255)
-    assert all(items == [] for items in service.vehicle.missions.values())
+    assert all(items == [] for items in service.vehicle.plan.missions.values())
     assert service.store.load(0) == []
 
 
@@ -279,7 +279,7 @@ def test_partial_write_replaces_only_the_given_range(service):
     service.handle(wp(2, y=LON0 + 777), GCS, 0)
     ack = only(service.handle(wp(3, y=LON0 + 888), GCS, 0), "MISSION_ACK")
     assert ack.type == MissionError.ACCEPTED
-    assert [i.y - LON0 for i in service.vehicle.missions[0]] == [0, 0, 777, 888, 0, 0]
+    assert [i.y - LON0 for i in service.vehicle.plan.missions[0]] == [0, 0, 777, 888, 0, 0]
     out = service.handle(mav.MAVLink_mission_write_partial_list_message(1, 1, 4, 9, 0), GCS, 0)
     assert only(out, "MISSION_ACK").type == MissionError.INVALID_SEQUENCE
 
@@ -298,7 +298,7 @@ def test_mission_item_with_current_2_is_a_guided_goto_not_an_upload(service):
     item = mav.MAVLink_mission_item_message(1, 1, 0, 3, 16, 2, 1, 0, 0, 0, 0, HOME[0] + 1e-3, HOME[1], 0, 0)
     ack = only(service.handle(item, GCS, 0), "MISSION_ACK")
     assert ack.type == MissionError.ACCEPTED
-    assert service.vehicle.mode == 15 and service.vehicle.missions[0] == []
+    assert service.vehicle.mode == 15 and service.vehicle.plan.missions[0] == []
 
 
 def test_an_accepted_mission_is_persisted_for_the_next_start(tmp_path):
@@ -307,7 +307,7 @@ def test_an_accepted_mission_is_persisted_for_the_next_start(tmp_path):
     upload(service, [wp(i) for i in range(4)])
     upload(service, [rally_item(0)], mission_type=2)
     after_restart = MissionStore(tmp_path)     # what the application loads at start
-    assert after_restart.load(0) == vehicle.missions[0] and after_restart.load(2) == vehicle.missions[2]
+    assert after_restart.load(0) == vehicle.plan.missions[0] and after_restart.load(2) == vehicle.plan.missions[2]
 
 
 def test_nan_coordinates_in_a_legacy_item_are_refused_not_crashed_on(service):

@@ -198,7 +198,7 @@ def test_an_upload_beyond_the_hard_limit_is_refused_with_the_coordinate_and_the_
     bad = broken(MissionPlan(tuple(HOME) + (0.0,), good))
     ack, sent = upload(service, bad.items)
     assert ack.type == code and reason in texts(sent)
-    assert vehicle.missions[0][1:] == good[1:]          # the previous mission still flies
+    assert vehicle.plan.missions[0][1:] == good[1:]          # the previous mission still flies
 
 
 def test_an_upload_beyond_the_warning_is_accepted_with_a_statustext_warning():
@@ -222,7 +222,7 @@ def test_an_upload_stores_items_the_boat_cannot_execute_and_names_them_all_in_on
     vehicle.drain_events()
     ack, sent = upload(service, items)
     assert ack.type == MissionError.ACCEPTED
-    assert vehicle.missions[0][1:] == items[1:]
+    assert vehicle.plan.missions[0][1:] == items[1:]
     warnings = [e.text for e in vehicle.drain_events() if isinstance(e, StatusText) and e.severity == 4]
     assert [w for w in warnings if "skipped" in w] == [
         "Mission: 2 items skipped in flight: item 2 MAV_CMD_DO_SET_SERVO (183), item 5 MAV_CMD_NAV_TAKEOFF (22)"]

@@ -124,7 +124,7 @@ def ahead(s: Scenario, along: float, right: float = 0.0) -> tuple[float, float]:
     psi = s.sitl.vessel.eta[2]
     n = along * math.cos(psi) - right * math.sin(psi)
     e = along * math.sin(psi) + right * math.cos(psi)
-    return s.vehicle.frame.to_geodetic(n, e)
+    return s.vehicle.plan.frame.to_geodetic(n, e)
 
 
 def turn_course(s: Scenario) -> list[MissionItem]:

@@ -112,7 +112,7 @@ def test_boots_initialising_until_a_trusted_state_then_manual():
     h.nav_available = True
     h.run(0.1)
     assert h.out.mode == MANUAL
-    assert h.vehicle.home == pytest.approx((*HOME, 0.0))
+    assert h.vehicle.plan.home == pytest.approx((*HOME, 0.0))
 
 
 def test_modes_that_need_a_position_refuse_without_one():
@@ -391,7 +391,7 @@ def test_do_set_home_in_a_mission_moves_home():
     h.vehicle.request_mode(AUTO)
     h.arm()
     h.run(1.0)
-    assert h.vehicle.home[:2] == pytest.approx((lat, lon), abs=1e-7)
+    assert h.vehicle.plan.home[:2] == pytest.approx((lat, lon), abs=1e-7)
 
 
 @pytest.mark.slow

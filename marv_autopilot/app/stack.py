@@ -124,7 +124,7 @@ class AutopilotStack:
             return "no --state-dir: parameters and missions would be lost"
         try:
             for mission_type in MissionType:
-                self.store.save(int(mission_type), list(self.vehicle.missions.get(int(mission_type)) or []))
+                self.store.save(int(mission_type), list(self.vehicle.plan.missions.get(int(mission_type)) or []))
         except (OSError, ValueError) as exc:
             return f"missions not saved ({getattr(exc, 'strerror', None) or exc})"
         self.reboot_requested = True

@@ -13,12 +13,12 @@ from marv_autopilot.core.types import ActuatorCommand, DbwStatus, NavState
 
 if TYPE_CHECKING:
     from marv_autopilot.core.events import Event, NavStatus, Result, VehicleOutput
-    from marv_autopilot.core.geo import LocalFrame
     from marv_autopilot.core.manual_input import PilotInput, PilotInputs
     from marv_autopilot.core.fence import FenceMonitor
     from marv_autopilot.core.follow import LeadReport
     from marv_autopilot.core.mission.items import MissionItem
     from marv_autopilot.core.modes import Mode, ModeNumber
+    from marv_autopilot.core.plan import Plan
 
 
 @runtime_checkable   # so that a test can hold the vehicle to it
@@ -42,12 +42,10 @@ class MavlinkVehicle(Protocol):
 
     mode: ModeNumber
     modes: Mapping[int, Mode]
-    missions: Mapping[int, list[MissionItem]]
-    home: tuple[float, float, float] | None    # lat, lon, alt AMSL; None before the first fix
+    plan: Plan          # the stored lists per mission type, home (None before the first fix), the local frame
     nav: NavState | None
     dbw: DbwStatus
     last_output: VehicleOutput | None
-    frame: LocalFrame | None                    # the local NED frame's origin (LOCAL_NED targets)
     fence_status: FenceMonitor
 
     @property

@@ -26,9 +26,9 @@ from marv_autopilot.core.events import (ACCEPTED, ARM_WAITING, ArmedChanged, Eve
                                         MissionChanged, ModeChanged, NavStatus, Result, StatusText, Takeover,
                                         VehicleOutput)
 from marv_autopilot.core.failsafe import Action, Decision, FailsafeManager, Inputs
-from marv_autopilot.core.fence import Fence, FenceError, FenceMonitor
+from marv_autopilot.core.fence import FenceMonitor
 from marv_autopilot.core.follow import FollowState, LeadReport, LeadTracker
-from marv_autopilot.core.geo import LocalFrame, distance, wrap_pi
+from marv_autopilot.core.geo import distance, wrap_pi
 from marv_autopilot.core.geo import bearing as geo_bearing
 from marv_autopilot.core.guidance import Guidance
 from marv_autopilot.core.guidance.base import GuidanceOutput, Point
@@ -36,19 +36,14 @@ from marv_autopilot.core.guidance.breadcrumbs import Breadcrumbs
 from marv_autopilot.core.interlock import DbwInterlock
 from marv_autopilot.core.limits import Limiter, clamp
 from marv_autopilot.core.manual_input import PilotInput, PilotInputs
-from marv_autopilot.core.mission.checks import Finding, check_distances, check_for_auto, check_skipped, great_circle_m
-from marv_autopilot.core.mission.items import RALLY_POINT, MissionItem, MissionType, position_problem, validate_mission
+from marv_autopilot.core.mission.checks import check_for_auto
+from marv_autopilot.core.mission.items import MissionItem, MissionType, position_problem
 from marv_autopilot.core.mission.sequencer import Completed, MissionState, Reached, Sequencer, SetHome, Text
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.modes import Brake, Direct, Idle, ModeNumber, Steer, make_modes
 from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.plan import Plan
 from marv_autopilot.core.types import WP_NAV_SCENARIO, ZERO_COMMAND, ActuatorCommand, DbwStatus, NavState, Severity
-
-HOME_MAX_M = 50_000.0        # a home farther from the boat is a typo, as ArduPilot's 50 km from the EKF origin
-
-
-def _valid_position(lat: float, lon: float) -> bool:
-    return position_problem(lat, lon) is None
 
 
 class Vehicle:
@@ -62,9 +57,7 @@ class Vehicle:
         self.model = model
         self.modes = make_modes()
         self.mode = ModeNumber.INITIALISING
-        self.home: tuple[float, float, float] | None = None
-        self.frame: LocalFrame | None = None
-        self.missions: dict[int, list[MissionItem]] = {int(m): [] for m in MissionType}
+        self.plan = Plan(self._p)      # the uploaded lists, home, the local frame and the fence in it
         self.sequencer = Sequencer(params)
         self.guidance = Guidance(params)
         self.autopilot = Autopilot(params, model)
@@ -75,7 +68,6 @@ class Vehicle:
         self.last_output: VehicleOutput | None = None
         self._steered: GuidanceOutput | None = None   # the last guidance output, for nav_status
         self.failsafe = FailsafeManager(self._p)
-        self.fence = Fence()
         self.fence_status = FenceMonitor()
         self.guided_target_fresh = False
         self.pilot = PilotInputs()     # shore-side sticks (MANUAL_CONTROL / RC_CHANNELS_OVERRIDE)
@@ -86,9 +78,9 @@ class Vehicle:
         self._armed = False
         self._engaged = False          # regulators running
         self._t: float | None = None
-        self._home_ned: tuple = (None, None)   # ((home, frame), home in that frame)
         if home is not None:
-            self._apply_home(*home)
+            self.plan.apply_home(*home)
+            self._home_moved()
 
     # --- state -------------------------------------------------------------------------
     @property
@@ -148,20 +140,6 @@ class Vehicle:
     def mission_state(self) -> int:
         return int(self.sequencer.state)
 
-    @property
-    def home_point(self) -> Point | None:
-        if self.home is None or self.frame is None:
-            return None
-        key = (self.home, self.frame)
-        if self._home_ned[0] != key:   # converted again only when home or the frame moves
-            self._home_ned = (key, self.frame.to_ned(self.home[0], self.home[1]))
-        return self._home_ned[1]
-
-    def rally_points(self) -> list[Point]:
-        if self.frame is None:
-            return []
-        return [self.frame.to_ned(i.lat, i.lon) for i in self.missions[MissionType.RALLY] if i.command == RALLY_POINT]
-
     def drain_events(self) -> list[Event]:
         out, self._events = self._events, []
         return out
@@ -177,7 +155,7 @@ class Vehicle:
     def position_ok(self) -> bool:
         """A trusted, fresh, finite navigation state exists."""
         nav = self.nav
-        if nav is None or not nav.trusted or self.frame is None:
+        if nav is None or not nav.trusted or self.plan.frame is None:
             return False
         values = (nav.lat, nav.lon, nav.psi, nav.u, nav.r)
         if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in values):
@@ -189,7 +167,7 @@ class Vehicle:
         return arming.ArmingState(
             position_ok=self.position_ok, dbw=self.dbw, auto_selected=self.mode == ModeNumber.AUTO,
             mission_loaded=self.sequencer.state != MissionState.NO_MISSION, params=self.params,
-            model=self.model, fence=self.fence, position=self.position if self.position_ok else None)
+            model=self.model, fence=self.plan.fence, position=self.position if self.position_ok else None)
 
     def prearm_failures(self) -> list[str]:
         """Each failing pre-arm check as its "PreArm: ..." text (empty: ready, or ARMING_CHECK 0)."""
@@ -199,9 +177,9 @@ class Vehicle:
 
     def fence_breach(self) -> str | None:
         """Why the boat is outside the fence now (None: inside, fence off, or no position)."""
-        if not int(self._p["FENCE_ENABLE"]) or self.fence.empty or not self.position_ok:
+        if not int(self._p["FENCE_ENABLE"]) or self.plan.fence.empty or not self.position_ok:
             return None
-        return self.fence.breach(self.position, self.params["FENCE_MARGIN"])
+        return self.plan.fence.breach(self.position, self.params["FENCE_MARGIN"])
 
     # --- requests ------------------------------------------------------------------------
     def request_mode(self, custom_mode: int, t: float | None = None) -> Result:
@@ -221,7 +199,7 @@ class Vehicle:
         if new.requires_position and not self.position_ok:
             return Result("FAILED", f"{new.name} requires a position estimate")
         if number == ModeNumber.AUTO:
-            empty = check_for_auto(self.missions[MissionType.MISSION])
+            empty = check_for_auto(self.plan.missions[MissionType.MISSION])
             if empty:
                 return Result("DENIED", f"AUTO: {empty}")
         denied = new.denied(self, t) if number != self.mode else None
@@ -278,7 +256,7 @@ class Vehicle:
 
     def start_mission(self, first: int | None = None, t: float | None = None) -> Result:
         t = self._now(t)
-        empty = check_for_auto(self.missions[MissionType.MISSION])
+        empty = check_for_auto(self.plan.missions[MissionType.MISSION])
         if empty:
             return Result("DENIED", empty)
         if first is not None and not 1 <= first <= self.sequencer.total:
@@ -302,24 +280,11 @@ class Vehicle:
         return ACCEPTED
 
     def set_mission(self, mission_type: int, items: list[MissionItem], t: float | None = None) -> Result:
+        """Keep an uploaded list if the plan takes it, and put a new MISSION in force."""
         t = self._now(t)
-        if mission_type not in self.missions:
-            return Result("UNSUPPORTED", f"mission type {mission_type} not supported")
-        problem = validate_mission(list(items), mission_type) if items else None
-        if problem:
-            return Result("FAILED", problem[1])
-        findings = self.mission_findings(list(items)) if mission_type == MissionType.MISSION else []
-        refused = [f for f in findings if f.refuse]
-        if refused:
-            return Result("FAILED", refused[0].text)
-        if mission_type == MissionType.FENCE:
-            try:   # checked in any frame now, so that a later change of frame cannot fail
-                fence = Fence.from_items(list(items), self.frame or LocalFrame(items[0].lat, items[0].lon)) \
-                    if items else Fence()
-            except FenceError as exc:
-                return Result("FAILED", str(exc))
-            self.fence = fence if self.frame is not None else Fence()
-        self.missions[mission_type] = list(items)
+        result, findings = self.plan.store(mission_type, items)
+        if not result.ok:
+            return result
         self._events.append(MissionChanged(mission_type))
         for finding in findings:
             self._text(Severity.WARNING, f"Mission: {finding.text}")
@@ -331,29 +296,19 @@ class Vehicle:
             if self.sequencer.state == MissionState.NO_MISSION and self.mode == ModeNumber.AUTO:
                 self._set_mode(ModeNumber.HOLD, t, reason="Mission cleared: HOLD")
             elif running and self.mode == ModeNumber.AUTO and self.position_ok:
-                self.sequencer.start(t, self.position, self.frame, clamp(seq, 1, self.sequencer.total))
+                self.sequencer.start(t, self.position, self.plan.frame, clamp(seq, 1, self.sequencer.total))
         return ACCEPTED
-
-    def mission_findings(self, items: list[MissionItem]) -> list[Finding]:
-        """Items AUTO will skip, legs and distances from home beyond MARV_LEG_WARN / MARV_LEG_MAX in a
-        valid MISSION list."""
-        if len(items) < 2:
-            return []
-        home = self.home[:2] if self.home is not None else (items[0].lat, items[0].lon)
-        if position_problem(*home):
-            return check_skipped(items)   # no home to measure from (a placeholder seq 0 and no fix yet)
-        return check_skipped(items) + check_distances(items, home, self._p["MARV_LEG_WARN"], self._p["MARV_LEG_MAX"])
 
     def goto(self, lat: float, lon: float, speed: float | None = None, t: float | None = None) -> Result:
         t = self._now(t)
-        if not _valid_position(lat, lon):
+        if position_problem(lat, lon):
             return Result("DENIED", f"invalid position {lat}, {lon}")
         if speed is not None and not (math.isfinite(speed) and speed <= self.params["MARV_SPEED_MAX"]):
             return Result("DENIED", f"invalid speed {speed}")
         if not self.position_ok:
             return Result("FAILED", "GUIDED requires a position estimate")
         guided = self.modes[ModeNumber.GUIDED]
-        guided.set_target(self, self.frame.to_ned(lat, lon), speed if speed and speed > 0 else None)
+        guided.set_target(self, self.plan.frame.to_ned(lat, lon), speed if speed and speed > 0 else None)
         if self.mode != ModeNumber.GUIDED:
             self.guided_target_fresh = True
             result = self._set_mode(ModeNumber.GUIDED, t, requested=True)
@@ -396,46 +351,31 @@ class Vehicle:
             if not self.position_ok:
                 return Result("FAILED", "no position to set home at")
             lat, lon = self.nav.lat, self.nav.lon
-        if not _valid_position(lat, lon) or not math.isfinite(alt):
-            return Result("DENIED", f"invalid home {lat}, {lon}")
-        if self.position_ok and great_circle_m((lat, lon), (self.nav.lat, self.nav.lon)) > HOME_MAX_M:
-            return Result("DENIED", f"home {lat:.7g}, {lon:.7g} is more than {HOME_MAX_M / 1000:g} km from the boat")
-        self._apply_home(lat, lon, alt)
-        return ACCEPTED
+        result = self.plan.set_home(lat, lon, alt, (self.nav.lat, self.nav.lon) if self.position_ok else None)
+        if result.ok:
+            self._home_moved()
+        return result
 
-    def _apply_home(self, lat: float, lon: float, alt: float) -> None:
-        self.home = (float(lat), float(lon), float(alt))
-        if self.frame is None:
-            self._set_frame(LocalFrame(lat, lon))
+    def _home_moved(self) -> None:
+        """A new home: SMART_RTL's path starts again there, and the edges are told."""
         self._restart_path()
-        self._events.append(HomeChanged(*self.home))
-
-    def _set_frame(self, frame: LocalFrame) -> None:
-        """A new local frame: the fence zones are re-expressed in it."""
-        self.frame = frame
-        self.fence = self._build_fence(self.missions[MissionType.FENCE])
-        self._restart_path()
+        self._events.append(HomeChanged(*self.plan.home))
 
     def _restart_path(self) -> None:
         """SMART_RTL's path starts again at home (a new home, or a new frame for its points)."""
-        home = self.home_point
+        home = self.plan.home_point
         if home is not None:
             self.breadcrumbs.reset(home, self.params["SRTL_ACCURACY"], self.params.get_int("SRTL_POINTS"))
 
-    def _build_fence(self, items: list[MissionItem]) -> Fence:
-        """The fence in the local frame (items were checked by ``set_mission``)."""
-        if not items or self.frame is None:
-            return Fence()
-        return Fence.from_items(items, self.frame)
-
     def set_reference(self, lat: float, lon: float) -> Result:
-        """Move the local frame's origin (the thesis's reference position)."""
-        if not _valid_position(lat, lon):
-            return Result("DENIED", f"invalid reference {lat}, {lon}")
-        self._set_frame(LocalFrame(lat, lon))
-        self.sequencer.leg_start = None
-        self.guidance.reset()
-        return ACCEPTED
+        """Move the local frame's origin (the thesis's reference position); the path sailed and the
+        leg in hand were in the old frame."""
+        result = self.plan.set_reference(lat, lon)
+        if result.ok:
+            self._restart_path()
+            self.sequencer.leg_start = None
+            self.guidance.reset()
+        return result
 
     # --- callbacks from modes -------------------------------------------------------------
     def mission_done_behaviour(self, t: float, where: Point | None, text: str) -> None:
@@ -476,15 +416,15 @@ class Vehicle:
     # --- the loop ------------------------------------------------------------------------
     def _update_nav(self, t: float, nav: NavState | None) -> None:
         self.nav = nav
-        if nav is None or not nav.trusted or not _valid_position(nav.lat, nav.lon):
+        if nav is None or not nav.trusted or position_problem(nav.lat, nav.lon):
             return
-        if self.frame is None:
-            self._set_frame(LocalFrame(nav.lat, nav.lon))
-        if self.home is None:
-            self._apply_home(nav.lat, nav.lon, 0.0)
+        plan = self.plan
+        if plan.home is None:   # the first home also sets the frame, if no reference has
+            plan.apply_home(nav.lat, nav.lon, 0.0)
+            self._home_moved()
             self._text(Severity.INFO, "Home set at the first trusted fix")
-        self.position = self.frame.to_ned(nav.lat, nav.lon)
-        self.sequencer.home = self.home_point
+        self.position = plan.frame.to_ned(nav.lat, nav.lon)
+        self.sequencer.home = plan.home_point
         self.guidance.observe(nav)
         if self.mode != ModeNumber.SMART_RTL:   # the path sailed, whoever steers (the operator rides it too)
             lost = self.breadcrumbs.record(self.position)

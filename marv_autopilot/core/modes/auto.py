@@ -34,13 +34,13 @@ class Auto(Mode):
             seq.pause()
             return IDLE
         if seq.state in _WAITING:
-            seq.start(t, v.position, v.frame)
-        directive = seq.update(t, v.position, v.frame, v.nav.psi)
+            seq.start(t, v.position, v.plan.frame)
+        directive = seq.update(t, v.position, v.plan.frame, v.nav.psi)
         if isinstance(directive, FollowLeg):
             self.behaviour.reset()
             out = v.guidance.update(t, v.position, v.nav.psi, directive.leg)
             if out.reached:
-                seq.leg_reached(t, v.position, v.frame)
+                seq.leg_reached(t, v.position, v.plan.frame)
             if out.finished:
                 return IDLE
             return Steer(out.speed_ref, out.heading_ref, out)

@@ -17,12 +17,12 @@ from marv_autopilot.core.types import ActuatorCommand
 
 if TYPE_CHECKING:
     from marv_autopilot.core.follow import LeadTracker
-    from marv_autopilot.core.geo import LocalFrame
     from marv_autopilot.core.guidance import Guidance
     from marv_autopilot.core.guidance.breadcrumbs import Breadcrumbs
     from marv_autopilot.core.manual_input import PilotInput
     from marv_autopilot.core.mission.sequencer import Sequencer
     from marv_autopilot.core.params import ParamStore
+    from marv_autopilot.core.plan import Plan
     from marv_autopilot.core.types import NavState
 
 
@@ -32,7 +32,7 @@ class ModeHost(Protocol):
     params: ParamStore
     nav: NavState | None
     position: Point
-    frame: LocalFrame | None
+    plan: Plan                 # home, rally points and the local frame
     sequencer: Sequencer
     guidance: Guidance
     guided_target_fresh: bool
@@ -41,11 +41,6 @@ class ModeHost(Protocol):
 
     @property
     def armed(self) -> bool: ...
-
-    @property
-    def home_point(self) -> Point | None: ...
-
-    def rally_points(self) -> list[Point]: ...
 
     def mission_done_behaviour(self, t: float, where: Point | None, text: str) -> None: ...
 

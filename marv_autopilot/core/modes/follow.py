@@ -79,7 +79,7 @@ class Follow(Mode):
         p = v.params
         if not p.get_int("FOLL_ENABLE"):
             return "FOLL_ENABLE is 0"
-        lead = v.lead.predict(t, v.frame)
+        lead = v.lead.predict(t, v.plan.frame)
         if lead is None or lead.age > p["MARV_FOLL_HOLD"]:
             return f"no lead: {v.lead.missing(t)}"
         away = distance(v.position, lead.point)
@@ -91,7 +91,7 @@ class Follow(Mode):
         refusal = self.denied(v, t)
         if refusal:
             return refusal
-        lead = v.lead.predict(t, v.frame)
+        lead = v.lead.predict(t, v.plan.frame)
         assert lead is not None
         dn, de = v.position[0] - lead.north, v.position[1] - lead.east
         if v.params.get_int("FOLL_OFS_TYPE") == 1:   # into the lead's forward/starboard axes
@@ -109,7 +109,7 @@ class Follow(Mode):
     # --- each tick --------------------------------------------------------------------------------
     def update(self, v: ModeHost, t: float) -> Demand:
         p = v.params
-        lead = v.lead.predict(t, v.frame)
+        lead = v.lead.predict(t, v.plan.frame)
         if not p.get_int("FOLL_ENABLE"):
             v.fall_back(ModeNumber.HOLD, t, "FOLLOW: FOLL_ENABLE set to 0: HOLD")
             return IDLE

@@ -25,7 +25,8 @@ class Rtl(Mode):
         self.station = StationKeeper()
 
     def enter(self, v: ModeHost, t: float) -> str | None:
-        candidates = v.rally_points() + ([v.home_point] if v.home_point is not None else [])
+        home = v.plan.home_point
+        candidates = v.plan.rally_points() + ([home] if home is not None else [])
         if not candidates:
             return "no home position"
         pos = v.position
