@@ -300,15 +300,11 @@ class Vehicle:
         return ACCEPTED
 
     def goto(self, lat: float, lon: float, speed: float | None = None, t: float | None = None) -> Result:
+        """GUIDED to (lat, lon): the target is set first, so that GUIDED starts with it."""
         t = self._now(t)
-        if position_problem(lat, lon):
-            return Result("DENIED", f"invalid position {lat}, {lon}")
-        if speed is not None and not (math.isfinite(speed) and speed <= self.params["MARV_SPEED_MAX"]):
-            return Result("DENIED", f"invalid speed {speed}")
-        if not self.position_ok:
-            return Result("FAILED", "GUIDED requires a position estimate")
-        guided = self.modes[ModeNumber.GUIDED]
-        guided.set_target(self, self.plan.frame.to_ned(lat, lon), speed if speed and speed > 0 else None)
+        refused = self.modes[ModeNumber.GUIDED].goto(self, lat, lon, speed)
+        if refused:
+            return refused
         if self.mode != ModeNumber.GUIDED:
             self.guided_target_fresh = True
             result = self._set_mode(ModeNumber.GUIDED, t, requested=True)
@@ -321,20 +317,10 @@ class Vehicle:
                         t: float | None = None) -> Result:
         """GUIDED: hold ``heading`` (rad) or turn at ``turn_rate`` (rad/s), at ``speed`` (m/s, at most the
         GUIDED speed as ArduPilot constrains it); must be renewed within 3 s."""
-        t = self._now(t)
         if self.mode != ModeNumber.GUIDED:
             return Result("DENIED", "not in GUIDED")
-        values = (heading, speed) + ((turn_rate,) if turn_rate is not None else ())
-        if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in values):
-            return Result("DENIED", "target is not finite")
-        guided = self.modes[ModeNumber.GUIDED]
-        top = guided.speed or self.params["CRUISE_SPEED"]
-        speed = clamp(float(speed), -top, top)
-        if turn_rate is None:
-            guided.set_heading_and_speed(wrap_pi(float(heading)), speed, t)
-        else:
-            guided.set_turn_rate_and_speed(self, float(turn_rate), speed, t)
-        return ACCEPTED
+        refused = self.modes[ModeNumber.GUIDED].set_velocity(self, heading, speed, turn_rate, self._now(t))
+        return Result("DENIED", refused) if refused else ACCEPTED
 
     def set_speed(self, speed: float, t: float | None = None) -> Result:
         if not (isinstance(speed, (int, float)) and math.isfinite(speed)) or speed <= 0 \

@@ -2,7 +2,8 @@
 or hold a commanded heading (or turn rate) and speed while a companion keeps sending them.
 
 The sub-modes are ArduPilot Rover's (mode_guided): a position target, heading-and-speed and
-turn-rate-and-speed. The last two must be renewed: after ``VELOCITY_TIMEOUT_S`` without one the
+turn-rate-and-speed; as there, the mode takes its own targets and checks them (``goto``,
+``set_velocity``); the vehicle only switches to GUIDED for them. The last two must be renewed: after ``VELOCITY_TIMEOUT_S`` without one the
 boat says so in ArduPilot's words and, being a boat, loiters where it is.
 """
 
@@ -11,9 +12,11 @@ from __future__ import annotations
 import enum
 import math
 
+from marv_autopilot.core.events import Result
 from marv_autopilot.core.geo import wrap_pi
 from marv_autopilot.core.guidance.base import Leg, Point
 from marv_autopilot.core.limits import clamp
+from marv_autopilot.core.mission.items import position_problem
 from marv_autopilot.core.modes.base import Demand, Mode, ModeHost, ModeNumber, Steer
 from marv_autopilot.core.modes.station import StationKeeper
 from marv_autopilot.core.types import Severity
@@ -50,13 +53,33 @@ class Guided(Mode):
         self.kind = Target.POSITION
         self.behaviour.reset()
 
-    def set_heading_and_speed(self, heading: float, speed: float, t: float) -> None:
-        self.kind, self.heading, self.target_speed, self.updated_at = Target.HEADING, heading, speed, t
+    def goto(self, v: ModeHost, lat: float, lon: float, speed: float | None) -> Result | None:
+        """Aim at (lat, lon) at ``speed`` (m/s; None or <= 0: the cruise speed); why not, if refused."""
+        if position_problem(lat, lon):
+            return Result("DENIED", f"invalid position {lat}, {lon}")
+        if speed is not None and not (math.isfinite(speed) and speed <= v.params["MARV_SPEED_MAX"]):
+            return Result("DENIED", f"invalid speed {speed}")
+        if not v.position_ok:
+            return Result("FAILED", "GUIDED requires a position estimate")
+        self.set_target(v, v.plan.frame.to_ned(lat, lon), speed if speed and speed > 0 else None)
+        return None
 
-    def set_turn_rate_and_speed(self, v: ModeHost, turn_rate: float, speed: float, t: float) -> None:
+    def set_velocity(self, v: ModeHost, heading: float, speed: float, turn_rate: float | None,
+                     t: float) -> str | None:
+        """Hold ``heading`` (rad) or turn at ``turn_rate`` (rad/s), at ``speed`` (m/s, at most the GUIDED
+        speed as ArduPilot constrains it); why not, if refused."""
+        values = (heading, speed) + ((turn_rate,) if turn_rate is not None else ())
+        if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in values):
+            return "target is not finite"
+        top = self.speed or v.params["CRUISE_SPEED"]
+        self.target_speed, self.updated_at = clamp(float(speed), -top, top), t
+        if turn_rate is None:
+            self.kind, self.heading = Target.HEADING, wrap_pi(float(heading))
+            return None
         if self.kind != Target.TURN_RATE:
             self.heading, self._t = v.nav.psi, t
-        self.kind, self.turn_rate, self.target_speed, self.updated_at = Target.TURN_RATE, turn_rate, speed, t
+        self.kind, self.turn_rate = Target.TURN_RATE, float(turn_rate)
+        return None
 
     def enter(self, v: ModeHost, t: float) -> str | None:
         if self.target is None or not v.guided_target_fresh:
