@@ -31,7 +31,7 @@ def fly(plant: float, params: dict, seed: int) -> dict:
         stack = sitl.stack
         report["scale"] = stack.adaptation.scale
         report["estimate"] = 1.0 + stack.navigator.ekf.thrust_scale[0]
-        report["resyntheses"] = stack.vehicle.autopilot.resyntheses
+        report["resyntheses"] = stack.vehicle.helm.autopilot.resyntheses
         return report
     finally:
         sitl.close()

@@ -141,8 +141,8 @@ def test_a_sitl_boat_with_a_weaker_jet_is_flown_with_a_scale_moving_toward_it(tm
         stack = sitl.stack
         scale = stack.adaptation.scale
         assert scale <= 0.85                        # at least half-way from the model's 1.0 to the true 0.7
-        assert stack.vehicle.autopilot.thrust_scale == scale
-        assert stack.vehicle.autopilot.resyntheses >= 1
+        assert stack.vehicle.helm.autopilot.thrust_scale == scale
+        assert stack.vehicle.helm.autopilot.resyntheses >= 1
     finally:
         sitl.close()
     log = read_signal_log(sitl.log_dir / "signals.csv")

@@ -121,7 +121,7 @@ def test_an_rtl_failsafe_action_without_a_position_holds():
 
 def test_failsafe_zero_throttle_passes_through_the_limiter():
     boat = Boat().armed_in(AUTO)
-    boat.vehicle.limiter.last_steering_deg = 20.0       # the nozzle hard over when the unit fails
+    boat.vehicle.helm.limiter.last_steering_deg = 20.0       # the nozzle hard over when the unit fails
     boat.dbw.units["NCU"] = UnitState.ER
     boat.tick()
     step = boat.params["MARV_STEER_RATE"] * DT

@@ -1,8 +1,12 @@
-"""The vehicle: modes, mission, arming through the DbW interlock, and the control loop.
+"""The vehicle: the mode machine, arming through the DbW interlock, and the control loop around them.
 
 Pure and clock-driven: ``step(t, nav, dbw)`` once per control tick (MARV_LOOP_HZ) returns the
 command for the CAN bridge; requests from MAVLink or the OCU return a ``Result``; what the
-edges must report comes out of ``drain_events``.
+edges must report comes out of ``drain_events``. One subject: what each request and each tick
+mean for the mode, the arming and the mission in force, so it stays one class. What it owns
+keeps its own rules: the uploaded lists, home and local frame in ``plan.Plan``; demand to
+command in ``helm.Helm``; the pre-arm checks in ``arming``, the geofence in ``fence``, every
+failsafe in the one ``failsafe.FailsafeManager``, whose decision ``step`` applies each tick.
 
 Arming follows the real PDU interlock (``interlock.DbwInterlock``): ``request_arm(True)`` runs the
 pre-arm checks and asks for control; the vehicle is armed once the operator has engaged 12 V Auto and
@@ -10,10 +14,6 @@ NCU and TCU report the ACU (until then the request is IN_PROGRESS: ``arm_waiting
 that ends unarmed says why in ``arm_failure``); 12 V Auto off is a takeover (disarmed, MANUAL, the
 mission paused where it was). Disarming pauses the mission; arming again resumes the same item.
 Shore-side sticks (``pilot_input``) drive the piloted modes only while armed.
-
-Safety lives beside it: the pre-arm checks in ``arming``, the geofence in ``fence``, and every
-failsafe in the one ``failsafe.FailsafeManager``, whose decision ``step`` applies each tick;
-every command, a failsafe's zero throttle included, leaves through ``limits.Limiter``.
 """
 
 from __future__ import annotations
@@ -21,29 +21,29 @@ from __future__ import annotations
 import math
 
 from marv_autopilot.core import arming
-from marv_autopilot.core.control import Autopilot
 from marv_autopilot.core.events import (ACCEPTED, ARM_WAITING, ArmedChanged, Event, HomeChanged, ItemReached,
                                         MissionChanged, ModeChanged, NavStatus, Result, StatusText, Takeover,
                                         VehicleOutput)
 from marv_autopilot.core.failsafe import Action, Decision, FailsafeManager, Inputs
 from marv_autopilot.core.fence import FenceMonitor
 from marv_autopilot.core.follow import FollowState, LeadReport, LeadTracker
-from marv_autopilot.core.geo import distance, wrap_pi
+from marv_autopilot.core.geo import distance
 from marv_autopilot.core.geo import bearing as geo_bearing
 from marv_autopilot.core.guidance import Guidance
 from marv_autopilot.core.guidance.base import GuidanceOutput, Point
 from marv_autopilot.core.guidance.breadcrumbs import Breadcrumbs
+from marv_autopilot.core.helm import Helm
 from marv_autopilot.core.interlock import DbwInterlock
-from marv_autopilot.core.limits import Limiter, clamp
+from marv_autopilot.core.limits import clamp
 from marv_autopilot.core.manual_input import PilotInput, PilotInputs
 from marv_autopilot.core.mission.checks import check_for_auto
 from marv_autopilot.core.mission.items import MissionItem, MissionType, position_problem
 from marv_autopilot.core.mission.sequencer import Completed, MissionState, Reached, Sequencer, SetHome, Text
 from marv_autopilot.core.model import VesselModel
-from marv_autopilot.core.modes import Brake, Direct, Idle, ModeNumber, Steer, make_modes
+from marv_autopilot.core.modes import Idle, ModeNumber, Steer, make_modes
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.plan import Plan
-from marv_autopilot.core.types import WP_NAV_SCENARIO, ZERO_COMMAND, ActuatorCommand, DbwStatus, NavState, Severity
+from marv_autopilot.core.types import WP_NAV_SCENARIO, DbwStatus, NavState, Severity
 
 
 class Vehicle:
@@ -60,8 +60,7 @@ class Vehicle:
         self.plan = Plan(self._p)      # the uploaded lists, home, the local frame and the fence in it
         self.sequencer = Sequencer(params)
         self.guidance = Guidance(params)
-        self.autopilot = Autopilot(params, model)
-        self.limiter = Limiter(params)
+        self.helm = Helm(params, model)   # the regulators and the Limiter: demand to command
         self.nav: NavState | None = None
         self.dbw = DbwStatus()
         self.position: Point = (0.0, 0.0)
@@ -76,7 +75,6 @@ class Vehicle:
         self._events: list[Event] = []
         self.interlock = DbwInterlock()
         self._armed = False
-        self._engaged = False          # regulators running
         self._t: float | None = None
         if home is not None:
             self.plan.apply_home(*home)
@@ -502,39 +500,18 @@ class Vehicle:
         mode = self.modes[self.mode]
         demand = mode.update(self, t) if (position_ok or not mode.requires_position) else Idle()
         self._collect_sequencer_events(t)
-        speed_ref = heading_ref = 0.0
-        if self._armed and isinstance(demand, Steer) and not decision.zero_throttle:
-            speed_ref = self.limiter.speed_ref(demand.speed_ref)
-            heading_ref = wrap_pi(demand.heading_ref) if math.isfinite(demand.heading_ref) else self.nav.psi
-            if not self._engaged:
-                self.autopilot.engage(self.nav, self.last_output.command if self.last_output else ZERO_COMMAND)
-                self._engaged = True
-            command = self.limiter.apply(self.autopilot.update(speed_ref, heading_ref, self.nav), dt)
-            self.autopilot.applied(command)
-            speed_tracked = self.autopilot.surge.reference
-        elif self._armed and isinstance(demand, Direct) and not decision.zero_throttle:
-            speed_tracked = 0.0
-            self._engaged = False
-            command = self.limiter.apply(demand.command, dt)
-        elif self._armed and isinstance(demand, Brake) and not decision.zero_throttle:
-            speed_tracked = 0.0
-            self._engaged = False
-            command = self.limiter.apply(ActuatorCommand(0.0, 0.0, demand.reverse_pct), dt)
-        else:
-            speed_tracked = 0.0
-            self._engaged = False
-            command = self.limiter.apply(ZERO_COMMAND, dt)
+        helmed = self.helm.command(demand, self.nav, self._armed and not decision.zero_throttle, dt)
         g = demand.guidance if isinstance(demand, Steer) else None
         if g is not None:
             self._steered = g
         seq = self.sequencer
         out = VehicleOutput(
-            command=command, want_control=self.interlock.want_control, armed=self._armed, mode=self.mode,
+            command=helmed.command, want_control=self.interlock.want_control, armed=self._armed, mode=self.mode,
             mission_state=int(seq.state), mission_seq=seq.current, mission_total=seq.total,
             failsafe=bool(self.failsafe.active),
             scenario_state=self.interlock.scenario_state(self._armed, bool(self.failsafe.active),
                                                          seq.state == MissionState.COMPLETE),
-            speed_ref=speed_ref, speed_tracked=speed_tracked, heading_ref=heading_ref,
+            speed_ref=helmed.speed_ref, speed_tracked=helmed.speed_tracked, heading_ref=helmed.heading_ref,
             xtrack=g.xtrack if g else 0.0, wp_dist=g.wp_dist if g else 0.0,
             target_bearing=g.target_bearing if g else 0.0)
         self.last_output = out
