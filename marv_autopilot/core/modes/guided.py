@@ -2,9 +2,9 @@
 or hold a commanded heading (or turn rate) and speed while a companion keeps sending them.
 
 The sub-modes are ArduPilot Rover's (mode_guided): a position target, heading-and-speed and
-turn-rate-and-speed; as there, the mode takes its own targets and checks them (``goto``,
-``set_velocity``); the vehicle only switches to GUIDED for them. The last two must be renewed: after ``VELOCITY_TIMEOUT_S`` without one the
-boat says so in ArduPilot's words and, being a boat, loiters where it is.
+turn-rate-and-speed. The last two must be renewed: after ``VELOCITY_TIMEOUT_S`` without one the
+boat says so in ArduPilot's words and, being a boat, loiters where it is. As there, the mode takes
+its own targets and checks them (``goto``, ``set_velocity``); the vehicle only switches to GUIDED.
 """
 
 from __future__ import annotations
