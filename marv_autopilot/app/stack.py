@@ -130,7 +130,7 @@ class AutopilotStack:
             return "no --state-dir: parameters and missions would be lost"
         try:
             for mission_type in MissionType:
-                self.store.save(int(mission_type), list(self.vehicle.missions.get(int(mission_type)) or []))
+                self.store.save(int(mission_type), list(self.vehicle.plan.missions.get(int(mission_type)) or []))
         except (OSError, ValueError) as exc:
             return f"missions not saved ({getattr(exc, 'strerror', None) or exc})"
         self.reboot_requested = True
@@ -169,7 +169,7 @@ class AutopilotStack:
             bridge.ins_update(status.solution_mode, max(0, status.hvp))
         for text in self.navigator.drain_events():
             self.vehicle.report(text)
-        self.vehicle.autopilot.set_thrust_scale(self.adaptation.update(t, self._thrust_evidence(nav)))
+        self.vehicle.helm.autopilot.set_thrust_scale(self.adaptation.update(t, self._thrust_evidence(nav)))
         out = self.vehicle.step(t, nav, bridge.status)
         self.output = out
         self.navigator.command(t, out.command, drives=bridge.status.auto_12v)

@@ -1,8 +1,12 @@
-"""The vehicle: modes, mission, arming through the DbW interlock, and the control loop.
+"""The vehicle: the mode machine, arming through the DbW interlock, and the control loop around them.
 
 Pure and clock-driven: ``step(t, nav, dbw)`` once per control tick (MARV_LOOP_HZ) returns the
 command for the CAN bridge; requests from MAVLink or the OCU return a ``Result``; what the
-edges must report comes out of ``drain_events``.
+edges must report comes out of ``drain_events``. One subject: what each request and each tick
+mean for the mode, the arming and the mission in force, so it stays one class. What it owns
+keeps its own rules: the uploaded lists, home and local frame in ``plan.Plan``; demand to
+command in ``helm.Helm``; the pre-arm checks in ``arming``, the geofence in ``fence``, every
+failsafe in the one ``failsafe.FailsafeManager``, whose decision ``step`` applies each tick.
 
 Arming follows the real PDU interlock (``interlock.DbwInterlock``): ``request_arm(True)`` runs the
 pre-arm checks and asks for control; the vehicle is armed once the operator has engaged 12 V Auto and
@@ -10,10 +14,6 @@ NCU and TCU report the ACU (until then the request is IN_PROGRESS: ``arm_waiting
 that ends unarmed says why in ``arm_failure``); 12 V Auto off is a takeover (disarmed, MANUAL, the
 mission paused where it was). Disarming pauses the mission; arming again resumes the same item.
 Shore-side sticks (``pilot_input``) drive the piloted modes only while armed.
-
-Safety lives beside it: the pre-arm checks in ``arming``, the geofence in ``fence``, and every
-failsafe in the one ``failsafe.FailsafeManager``, whose decision ``step`` applies each tick;
-every command, a failsafe's zero throttle included, leaves through ``limits.Limiter``.
 """
 
 from __future__ import annotations
@@ -21,34 +21,29 @@ from __future__ import annotations
 import math
 
 from marv_autopilot.core import arming
-from marv_autopilot.core.control import Autopilot
 from marv_autopilot.core.events import (ACCEPTED, ARM_WAITING, ArmedChanged, Event, HomeChanged, ItemReached,
                                         MissionChanged, ModeChanged, NavStatus, Result, StatusText, Takeover,
                                         VehicleOutput)
 from marv_autopilot.core.failsafe import Action, Decision, FailsafeManager, Inputs
-from marv_autopilot.core.fence import Fence, FenceError, FenceMonitor
+from marv_autopilot.core.fence import FenceMonitor
 from marv_autopilot.core.follow import FollowState, LeadReport, LeadTracker
-from marv_autopilot.core.geo import LocalFrame, distance, wrap_pi
+from marv_autopilot.core.geo import distance
 from marv_autopilot.core.geo import bearing as geo_bearing
 from marv_autopilot.core.guidance import Guidance
 from marv_autopilot.core.guidance.base import GuidanceOutput, Point
 from marv_autopilot.core.guidance.breadcrumbs import Breadcrumbs
+from marv_autopilot.core.helm import Helm
 from marv_autopilot.core.interlock import DbwInterlock
-from marv_autopilot.core.limits import Limiter, clamp
+from marv_autopilot.core.limits import clamp
 from marv_autopilot.core.manual_input import PilotInput, PilotInputs
-from marv_autopilot.core.mission.checks import Finding, check_distances, check_for_auto, check_skipped, great_circle_m
-from marv_autopilot.core.mission.items import RALLY_POINT, MissionItem, MissionType, position_problem, validate_mission
+from marv_autopilot.core.mission.checks import check_for_auto
+from marv_autopilot.core.mission.items import MissionItem, MissionType, position_problem
 from marv_autopilot.core.mission.sequencer import Completed, MissionState, Reached, Sequencer, SetHome, Text
 from marv_autopilot.core.model import VesselModel
-from marv_autopilot.core.modes import Brake, Direct, Idle, ModeNumber, Steer, make_modes
+from marv_autopilot.core.modes import Idle, ModeNumber, Steer, make_modes
 from marv_autopilot.core.params import ParamStore
-from marv_autopilot.core.types import WP_NAV_SCENARIO, ZERO_COMMAND, ActuatorCommand, DbwStatus, NavState, Severity
-
-HOME_MAX_M = 50_000.0        # a home farther from the boat is a typo, as ArduPilot's 50 km from the EKF origin
-
-
-def _valid_position(lat: float, lon: float) -> bool:
-    return position_problem(lat, lon) is None
+from marv_autopilot.core.plan import Plan
+from marv_autopilot.core.types import WP_NAV_SCENARIO, DbwStatus, NavState, Severity
 
 
 class Vehicle:
@@ -62,20 +57,16 @@ class Vehicle:
         self.model = model
         self.modes = make_modes()
         self.mode = ModeNumber.INITIALISING
-        self.home: tuple[float, float, float] | None = None
-        self.frame: LocalFrame | None = None
-        self.missions: dict[int, list[MissionItem]] = {int(m): [] for m in MissionType}
+        self.plan = Plan(self._p)      # the uploaded lists, home, the local frame and the fence in it
         self.sequencer = Sequencer(params)
         self.guidance = Guidance(params)
-        self.autopilot = Autopilot(params, model)
-        self.limiter = Limiter(params)
+        self.helm = Helm(params, model)   # the regulators and the Limiter: demand to command
         self.nav: NavState | None = None
         self.dbw = DbwStatus()
         self.position: Point = (0.0, 0.0)
         self.last_output: VehicleOutput | None = None
         self._steered: GuidanceOutput | None = None   # the last guidance output, for nav_status
         self.failsafe = FailsafeManager(self._p)
-        self.fence = Fence()
         self.fence_status = FenceMonitor()
         self.guided_target_fresh = False
         self.pilot = PilotInputs()     # shore-side sticks (MANUAL_CONTROL / RC_CHANNELS_OVERRIDE)
@@ -84,11 +75,10 @@ class Vehicle:
         self._events: list[Event] = []
         self.interlock = DbwInterlock()
         self._armed = False
-        self._engaged = False          # regulators running
         self._t: float | None = None
-        self._home_ned: tuple = (None, None)   # ((home, frame), home in that frame)
         if home is not None:
-            self._apply_home(*home)
+            self.plan.apply_home(*home)
+            self._home_moved()
 
     # --- state -------------------------------------------------------------------------
     @property
@@ -148,20 +138,6 @@ class Vehicle:
     def mission_state(self) -> int:
         return int(self.sequencer.state)
 
-    @property
-    def home_point(self) -> Point | None:
-        if self.home is None or self.frame is None:
-            return None
-        key = (self.home, self.frame)
-        if self._home_ned[0] != key:   # converted again only when home or the frame moves
-            self._home_ned = (key, self.frame.to_ned(self.home[0], self.home[1]))
-        return self._home_ned[1]
-
-    def rally_points(self) -> list[Point]:
-        if self.frame is None:
-            return []
-        return [self.frame.to_ned(i.lat, i.lon) for i in self.missions[MissionType.RALLY] if i.command == RALLY_POINT]
-
     def drain_events(self) -> list[Event]:
         out, self._events = self._events, []
         return out
@@ -177,7 +153,7 @@ class Vehicle:
     def position_ok(self) -> bool:
         """A trusted, fresh, finite navigation state exists."""
         nav = self.nav
-        if nav is None or not nav.trusted or self.frame is None:
+        if nav is None or not nav.trusted or self.plan.frame is None:
             return False
         values = (nav.lat, nav.lon, nav.psi, nav.u, nav.r)
         if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in values):
@@ -189,7 +165,7 @@ class Vehicle:
         return arming.ArmingState(
             position_ok=self.position_ok, dbw=self.dbw, auto_selected=self.mode == ModeNumber.AUTO,
             mission_loaded=self.sequencer.state != MissionState.NO_MISSION, params=self.params,
-            model=self.model, fence=self.fence, position=self.position if self.position_ok else None)
+            model=self.model, fence=self.plan.fence, position=self.position if self.position_ok else None)
 
     def prearm_failures(self) -> list[str]:
         """Each failing pre-arm check as its "PreArm: ..." text (empty: ready, or ARMING_CHECK 0)."""
@@ -199,9 +175,9 @@ class Vehicle:
 
     def fence_breach(self) -> str | None:
         """Why the boat is outside the fence now (None: inside, fence off, or no position)."""
-        if not int(self._p["FENCE_ENABLE"]) or self.fence.empty or not self.position_ok:
+        if not int(self._p["FENCE_ENABLE"]) or self.plan.fence.empty or not self.position_ok:
             return None
-        return self.fence.breach(self.position, self.params["FENCE_MARGIN"])
+        return self.plan.fence.breach(self.position, self.params["FENCE_MARGIN"])
 
     # --- requests ------------------------------------------------------------------------
     def request_mode(self, custom_mode: int, t: float | None = None) -> Result:
@@ -221,7 +197,7 @@ class Vehicle:
         if new.requires_position and not self.position_ok:
             return Result("FAILED", f"{new.name} requires a position estimate")
         if number == ModeNumber.AUTO:
-            empty = check_for_auto(self.missions[MissionType.MISSION])
+            empty = check_for_auto(self.plan.missions[MissionType.MISSION])
             if empty:
                 return Result("DENIED", f"AUTO: {empty}")
         denied = new.denied(self, t) if number != self.mode else None
@@ -278,7 +254,7 @@ class Vehicle:
 
     def start_mission(self, first: int | None = None, t: float | None = None) -> Result:
         t = self._now(t)
-        empty = check_for_auto(self.missions[MissionType.MISSION])
+        empty = check_for_auto(self.plan.missions[MissionType.MISSION])
         if empty:
             return Result("DENIED", empty)
         if first is not None and not 1 <= first <= self.sequencer.total:
@@ -302,24 +278,11 @@ class Vehicle:
         return ACCEPTED
 
     def set_mission(self, mission_type: int, items: list[MissionItem], t: float | None = None) -> Result:
+        """Keep an uploaded list if the plan takes it, and put a new MISSION in force."""
         t = self._now(t)
-        if mission_type not in self.missions:
-            return Result("UNSUPPORTED", f"mission type {mission_type} not supported")
-        problem = validate_mission(list(items), mission_type) if items else None
-        if problem:
-            return Result("FAILED", problem[1])
-        findings = self.mission_findings(list(items)) if mission_type == MissionType.MISSION else []
-        refused = [f for f in findings if f.refuse]
-        if refused:
-            return Result("FAILED", refused[0].text)
-        if mission_type == MissionType.FENCE:
-            try:   # checked in any frame now, so that a later change of frame cannot fail
-                fence = Fence.from_items(list(items), self.frame or LocalFrame(items[0].lat, items[0].lon)) \
-                    if items else Fence()
-            except FenceError as exc:
-                return Result("FAILED", str(exc))
-            self.fence = fence if self.frame is not None else Fence()
-        self.missions[mission_type] = list(items)
+        result, findings = self.plan.store(mission_type, items)
+        if not result.ok:
+            return result
         self._events.append(MissionChanged(mission_type))
         for finding in findings:
             self._text(Severity.WARNING, f"Mission: {finding.text}")
@@ -331,29 +294,15 @@ class Vehicle:
             if self.sequencer.state == MissionState.NO_MISSION and self.mode == ModeNumber.AUTO:
                 self._set_mode(ModeNumber.HOLD, t, reason="Mission cleared: HOLD")
             elif running and self.mode == ModeNumber.AUTO and self.position_ok:
-                self.sequencer.start(t, self.position, self.frame, clamp(seq, 1, self.sequencer.total))
+                self.sequencer.start(t, self.position, self.plan.frame, clamp(seq, 1, self.sequencer.total))
         return ACCEPTED
 
-    def mission_findings(self, items: list[MissionItem]) -> list[Finding]:
-        """Items AUTO will skip, legs and distances from home beyond MARV_LEG_WARN / MARV_LEG_MAX in a
-        valid MISSION list."""
-        if len(items) < 2:
-            return []
-        home = self.home[:2] if self.home is not None else (items[0].lat, items[0].lon)
-        if position_problem(*home):
-            return check_skipped(items)   # no home to measure from (a placeholder seq 0 and no fix yet)
-        return check_skipped(items) + check_distances(items, home, self._p["MARV_LEG_WARN"], self._p["MARV_LEG_MAX"])
-
     def goto(self, lat: float, lon: float, speed: float | None = None, t: float | None = None) -> Result:
+        """GUIDED to (lat, lon): the target is set first, so that GUIDED starts with it."""
         t = self._now(t)
-        if not _valid_position(lat, lon):
-            return Result("DENIED", f"invalid position {lat}, {lon}")
-        if speed is not None and not (math.isfinite(speed) and speed <= self.params["MARV_SPEED_MAX"]):
-            return Result("DENIED", f"invalid speed {speed}")
-        if not self.position_ok:
-            return Result("FAILED", "GUIDED requires a position estimate")
-        guided = self.modes[ModeNumber.GUIDED]
-        guided.set_target(self, self.frame.to_ned(lat, lon), speed if speed and speed > 0 else None)
+        refused = self.modes[ModeNumber.GUIDED].goto(self, lat, lon, speed)
+        if refused:
+            return refused
         if self.mode != ModeNumber.GUIDED:
             self.guided_target_fresh = True
             result = self._set_mode(ModeNumber.GUIDED, t, requested=True)
@@ -366,20 +315,10 @@ class Vehicle:
                         t: float | None = None) -> Result:
         """GUIDED: hold ``heading`` (rad) or turn at ``turn_rate`` (rad/s), at ``speed`` (m/s, at most the
         GUIDED speed as ArduPilot constrains it); must be renewed within 3 s."""
-        t = self._now(t)
         if self.mode != ModeNumber.GUIDED:
             return Result("DENIED", "not in GUIDED")
-        values = (heading, speed) + ((turn_rate,) if turn_rate is not None else ())
-        if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in values):
-            return Result("DENIED", "target is not finite")
-        guided = self.modes[ModeNumber.GUIDED]
-        top = guided.speed or self.params["CRUISE_SPEED"]
-        speed = clamp(float(speed), -top, top)
-        if turn_rate is None:
-            guided.set_heading_and_speed(wrap_pi(float(heading)), speed, t)
-        else:
-            guided.set_turn_rate_and_speed(self, float(turn_rate), speed, t)
-        return ACCEPTED
+        refused = self.modes[ModeNumber.GUIDED].set_velocity(self, heading, speed, turn_rate, self._now(t))
+        return Result("DENIED", refused) if refused else ACCEPTED
 
     def set_speed(self, speed: float, t: float | None = None) -> Result:
         if not (isinstance(speed, (int, float)) and math.isfinite(speed)) or speed <= 0 \
@@ -396,46 +335,31 @@ class Vehicle:
             if not self.position_ok:
                 return Result("FAILED", "no position to set home at")
             lat, lon = self.nav.lat, self.nav.lon
-        if not _valid_position(lat, lon) or not math.isfinite(alt):
-            return Result("DENIED", f"invalid home {lat}, {lon}")
-        if self.position_ok and great_circle_m((lat, lon), (self.nav.lat, self.nav.lon)) > HOME_MAX_M:
-            return Result("DENIED", f"home {lat:.7g}, {lon:.7g} is more than {HOME_MAX_M / 1000:g} km from the boat")
-        self._apply_home(lat, lon, alt)
-        return ACCEPTED
+        result = self.plan.set_home(lat, lon, alt, (self.nav.lat, self.nav.lon) if self.position_ok else None)
+        if result.ok:
+            self._home_moved()
+        return result
 
-    def _apply_home(self, lat: float, lon: float, alt: float) -> None:
-        self.home = (float(lat), float(lon), float(alt))
-        if self.frame is None:
-            self._set_frame(LocalFrame(lat, lon))
+    def _home_moved(self) -> None:
+        """A new home: SMART_RTL's path starts again there, and the edges are told."""
         self._restart_path()
-        self._events.append(HomeChanged(*self.home))
-
-    def _set_frame(self, frame: LocalFrame) -> None:
-        """A new local frame: the fence zones are re-expressed in it."""
-        self.frame = frame
-        self.fence = self._build_fence(self.missions[MissionType.FENCE])
-        self._restart_path()
+        self._events.append(HomeChanged(*self.plan.home))
 
     def _restart_path(self) -> None:
         """SMART_RTL's path starts again at home (a new home, or a new frame for its points)."""
-        home = self.home_point
+        home = self.plan.home_point
         if home is not None:
             self.breadcrumbs.reset(home, self.params["SRTL_ACCURACY"], self.params.get_int("SRTL_POINTS"))
 
-    def _build_fence(self, items: list[MissionItem]) -> Fence:
-        """The fence in the local frame (items were checked by ``set_mission``)."""
-        if not items or self.frame is None:
-            return Fence()
-        return Fence.from_items(items, self.frame)
-
     def set_reference(self, lat: float, lon: float) -> Result:
-        """Move the local frame's origin (the thesis's reference position)."""
-        if not _valid_position(lat, lon):
-            return Result("DENIED", f"invalid reference {lat}, {lon}")
-        self._set_frame(LocalFrame(lat, lon))
-        self.sequencer.leg_start = None
-        self.guidance.reset()
-        return ACCEPTED
+        """Move the local frame's origin (the thesis's reference position); the path sailed and the
+        leg in hand were in the old frame."""
+        result = self.plan.set_reference(lat, lon)
+        if result.ok:
+            self._restart_path()
+            self.sequencer.leg_start = None
+            self.guidance.reset()
+        return result
 
     # --- callbacks from modes -------------------------------------------------------------
     def mission_done_behaviour(self, t: float, where: Point | None, text: str) -> None:
@@ -476,15 +400,15 @@ class Vehicle:
     # --- the loop ------------------------------------------------------------------------
     def _update_nav(self, t: float, nav: NavState | None) -> None:
         self.nav = nav
-        if nav is None or not nav.trusted or not _valid_position(nav.lat, nav.lon):
+        if nav is None or not nav.trusted or position_problem(nav.lat, nav.lon):
             return
-        if self.frame is None:
-            self._set_frame(LocalFrame(nav.lat, nav.lon))
-        if self.home is None:
-            self._apply_home(nav.lat, nav.lon, 0.0)
+        plan = self.plan
+        if plan.home is None:   # the first home also sets the frame, if no reference has
+            plan.apply_home(nav.lat, nav.lon, 0.0)
+            self._home_moved()
             self._text(Severity.INFO, "Home set at the first trusted fix")
-        self.position = self.frame.to_ned(nav.lat, nav.lon)
-        self.sequencer.home = self.home_point
+        self.position = plan.frame.to_ned(nav.lat, nav.lon)
+        self.sequencer.home = plan.home_point
         self.guidance.observe(nav)
         if self.mode != ModeNumber.SMART_RTL:   # the path sailed, whoever steers (the operator rides it too)
             lost = self.breadcrumbs.record(self.position)
@@ -576,39 +500,18 @@ class Vehicle:
         mode = self.modes[self.mode]
         demand = mode.update(self, t) if (position_ok or not mode.requires_position) else Idle()
         self._collect_sequencer_events(t)
-        speed_ref = heading_ref = 0.0
-        if self._armed and isinstance(demand, Steer) and not decision.zero_throttle:
-            speed_ref = self.limiter.speed_ref(demand.speed_ref)
-            heading_ref = wrap_pi(demand.heading_ref) if math.isfinite(demand.heading_ref) else self.nav.psi
-            if not self._engaged:
-                self.autopilot.engage(self.nav, self.last_output.command if self.last_output else ZERO_COMMAND)
-                self._engaged = True
-            command = self.limiter.apply(self.autopilot.update(speed_ref, heading_ref, self.nav), dt)
-            self.autopilot.applied(command)
-            speed_tracked = self.autopilot.surge.reference
-        elif self._armed and isinstance(demand, Direct) and not decision.zero_throttle:
-            speed_tracked = 0.0
-            self._engaged = False
-            command = self.limiter.apply(demand.command, dt)
-        elif self._armed and isinstance(demand, Brake) and not decision.zero_throttle:
-            speed_tracked = 0.0
-            self._engaged = False
-            command = self.limiter.apply(ActuatorCommand(0.0, 0.0, demand.reverse_pct), dt)
-        else:
-            speed_tracked = 0.0
-            self._engaged = False
-            command = self.limiter.apply(ZERO_COMMAND, dt)
+        helmed = self.helm.command(demand, self.nav, self._armed and not decision.zero_throttle, dt)
         g = demand.guidance if isinstance(demand, Steer) else None
         if g is not None:
             self._steered = g
         seq = self.sequencer
         out = VehicleOutput(
-            command=command, want_control=self.interlock.want_control, armed=self._armed, mode=self.mode,
+            command=helmed.command, want_control=self.interlock.want_control, armed=self._armed, mode=self.mode,
             mission_state=int(seq.state), mission_seq=seq.current, mission_total=seq.total,
             failsafe=bool(self.failsafe.active),
             scenario_state=self.interlock.scenario_state(self._armed, bool(self.failsafe.active),
                                                          seq.state == MissionState.COMPLETE),
-            speed_ref=speed_ref, speed_tracked=speed_tracked, heading_ref=heading_ref,
+            speed_ref=helmed.speed_ref, speed_tracked=helmed.speed_tracked, heading_ref=helmed.heading_ref,
             xtrack=g.xtrack if g else 0.0, wp_dist=g.wp_dist if g else 0.0,
             target_bearing=g.target_bearing if g else 0.0)
         self.last_output = out
