@@ -3,9 +3,14 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from marv_autopilot.wire import dbc
 from sitl.actuators import SteeringActuator
 from sitl.dbw.base import DriveUnit, UnitMode
+
+if TYPE_CHECKING:
+    from sitl.dbw.simulation import DbwSimulation
 
 
 class Ncu(DriveUnit):
