@@ -132,18 +132,38 @@ class Unit:
 
 
 class Monitor:
-    """A receiver's view of one unit's heartbeat: state, source, NC after 3 s of silence."""
+    """A receiver's view of one unit's heartbeat: state, source, NC after 3 s of silence.
 
-    __slots__ = ("state", "source", "seen")
+    ``ok`` (the state is OK) is what the PDU's rules test every pass; it is set with the state.
+    A heartbeat is decoded only when its bytes differ from the last one heard.
+    """
+
+    __slots__ = ("_state", "ok", "source", "seen", "_data", "_heard")
 
     def __init__(self) -> None:
         self.state, self.source, self.seen = UnitState.NC, CommandSource.NONE, None
+        self._data: bytes | None = None   # the last valid heartbeat, and its state
+        self._heard = UnitState.NC
 
-    def heard(self, t: float, data: bytes) -> None:
-        if data and data[0] <= UnitState.NC:
-            self.state, self.seen = UnitState(data[0]), t
+    @property
+    def state(self) -> UnitState:
+        return self._state
+
+    @state.setter
+    def state(self, state: UnitState) -> None:
+        self._state = state
+        self.ok = state is UnitState.OK
+
+    def heard(self, t: float, data: bytes) -> bool:
+        """Take a heartbeat; False (and nothing changes) when it carries no unit state."""
+        if data != self._data:
+            if not (data and data[0] <= UnitState.NC):
+                return False
+            self._data, self._heard = data, UnitState(data[0])
             src = _hb_source(data)
             self.source = CommandSource(src) if src <= CommandSource.TESTING else CommandSource.NONE
+        self.state, self.seen = self._heard, t
+        return True
 
     def check(self, t: float, timeout: float = NC_TIMEOUT_S) -> None:
         if self.seen is None or t - self.seen > timeout:
@@ -151,21 +171,28 @@ class Monitor:
 
 
 class CommandLatch:
-    """The source latch shared by PDU, NCU and TCU: first source wins, a second one is fatal."""
+    """The source latch shared by PDU, NCU and TCU: first source wins, a second one is fatal.
+
+    ``held`` (a source is latched) is kept with ``source`` by ``receive`` and ``release``.
+    """
 
     def __init__(self) -> None:
-        self.source = CommandSource.NONE
+        self.release()
         self.last_t = 0.0
 
+    def release(self) -> None:
+        """No source latched: the next one to command wins."""
+        self.source, self.held = CommandSource.NONE, False
+
     def timed_out(self, t: float) -> bool:
-        return self.source != CommandSource.NONE and t - self.last_t > COMMAND_TIMEOUT_S
+        return self.held and t - self.last_t > COMMAND_TIMEOUT_S
 
     def receive(self, t: float, source: CommandSource) -> bool:
         """Latch or refresh; False when another source is latched (the caller goes to ERROR)."""
-        if self.source == source:
+        if self.source is source:
             self.last_t = t
-        elif self.source == CommandSource.NONE:
-            self.source, self.last_t = source, t
+        elif not self.held:
+            self.source, self.held, self.last_t = source, True, t
         else:
             return False
         return True
@@ -173,7 +200,38 @@ class CommandLatch:
 
 CMD_SOURCE = {dbc.CMD_STEERING_ACU: CommandSource.ACU, dbc.CMD_STEERING_RCU: CommandSource.RCU}
 
-class DriveUnit(Unit):
+
+class ModalUnit(Unit):
+    """A unit with a STANDBY/(ENABLED)/RUNNING/ERROR state machine (PDU, NCU, TCU).
+
+    Its passes and outputs ask "running?" and "in error?" many times a second and the mode
+    changes a few times a run, so the answers are set where the mode is: ``running``, ``errored``
+    and (the PDU's alone) ``enabled``.
+    """
+
+    @property
+    def mode(self) -> UnitMode:
+        return self._mode
+
+    @mode.setter
+    def mode(self, mode: UnitMode) -> None:
+        self._mode = mode
+        self.running = mode is UnitMode.RUNNING
+        self.errored = mode is UnitMode.ERROR
+        self.enabled = mode is UnitMode.ENABLED
+
+    def heartbeat_payload(self) -> bytes:
+        return bytes((0 if self.errored else 1, 0, int(self.latch.source)))
+
+    def send_heartbeat_on_change(self, t: float) -> None:
+        """A heartbeat when one is due, and at once when the error flag or the latched source changed."""
+        state = (self.errored, self.latch.source)
+        if t >= self.next_hb - 1e-9 or state != self.hb_sent:
+            self.send_heartbeat(t)
+            self.hb_sent = state
+
+
+class DriveUnit(ModalUnit):
     """NCU and TCU: STANDBY/RUNNING/ERROR on their own 12 V Auto sense and the source latch."""
 
     k_filter = 2.0
@@ -189,9 +247,6 @@ class DriveUnit(Unit):
     def accepts(self, frame_id: int) -> bool:
         return frame_id >> 5 == 1
 
-    def heartbeat_payload(self) -> bytes:
-        return bytes((0 if self.mode == UnitMode.ERROR else 1, 0, int(self.latch.source)))
-
     def start(self, t: float) -> bool:
         return True
 
@@ -202,46 +257,38 @@ class DriveUnit(Unit):
         sense_v = self.sense_v
         latch = self.latch
         timeout = latch.timed_out(t)
-        mode = self.mode
-        if mode is UnitMode.STANDBY:
+        if self.running:
+            if sense_v < FALLING_V:
+                self.mode = UnitMode.STANDBY
+                latch.release()
+            elif timeout:
+                self.enter_error(t)
+        elif not self.errored:   # STANDBY
             if sense_v > RISING_V:
-                if latch.source is CommandSource.NONE or not self.start(t):
+                if not latch.held or not self.start(t):
                     self.enter_error(t)
                 else:
                     self.mode = UnitMode.RUNNING
                     self.command = (0.0, 0.0, 0.0)   # nothing from before this run carries over
             elif timeout:
-                latch.source = CommandSource.NONE
-        elif mode is UnitMode.RUNNING:
-            if sense_v < FALLING_V:
-                self.mode = UnitMode.STANDBY
-                latch.source = CommandSource.NONE
-            elif timeout:
-                self.enter_error(t)
-        mode = self.mode
-        if frames and mode is not UnitMode.ERROR:
+                latch.release()
+        if frames and not self.errored:
             for _, fid, data in frames:
                 source = CMD_SOURCE.get(fid)
                 if source is None:
                     continue
                 if not latch.receive(t, source):
                     self.enter_error(t)
-                    mode = UnitMode.ERROR
                     break
-                if mode is UnitMode.RUNNING and len(data) >= 6:
+                if self.running and len(data) >= 6:
                     self.command = dbc.decode_steering(data[:6])
-        state = (mode is UnitMode.ERROR, latch.source)
-        if t >= self.next_hb - 1e-9 or state != self.hb_sent:
-            self.send_heartbeat(t)
-            self.hb_sent = state
+        self.send_heartbeat_on_change(t)
         self.transmit_logs(t)
 
     def enter_error(self, t: float) -> None:
         self.mode = UnitMode.ERROR
-        self.latch.source = CommandSource.NONE
+        self.latch.release()
         self.command = (0.0, 0.0, self.command[2])
 
     def transmit_logs(self, t: float) -> None:
         raise NotImplementedError
-
-

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from marv_autopilot.wire import dbc
 from sitl.actuators import SteeringActuator
-from sitl.dbw.base import DriveUnit, UnitMode
+from sitl.dbw.base import DriveUnit
 
 
 class Ncu(DriveUnit):
@@ -48,10 +48,10 @@ class Ncu(DriveUnit):
     @property
     def motor_moves(self) -> bool:
         """The stepper is powered by 12 V Auto and driven only while RUNNING with some current."""
-        return self.mode == UnitMode.RUNNING and self.sim.line_on and self.motor_config["MAX_CURRENT"] > 0
+        return self.running and self.sim.line_on and self.motor_config["MAX_CURRENT"] > 0
 
     def transmit_logs(self, t: float) -> None:
-        if self.mode == UnitMode.RUNNING:
+        if self.running:
             self.target_deg = self.command[2]
         self.loop_count += 1
         if self.loop_count % 2 == 0:

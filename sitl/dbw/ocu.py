@@ -18,6 +18,18 @@ class Ocu(Unit):
     loop_s = 0.010   # ~9 of its 1.1 ms passes per simulated loop, one frame decoded per pass
     rx_size = 32
 
+    @property
+    def local_state(self) -> ScenarioState:
+        """The scenario state the panel shows; ``stopped`` and ``requested`` (REQ_SENT), which
+        every pass tests, are set with it."""
+        return self._local_state
+
+    @local_state.setter
+    def local_state(self, state: ScenarioState) -> None:
+        self._local_state = state
+        self.stopped = state is ScenarioState.STOPPED
+        self.requested = state is ScenarioState.REQ_SENT
+
     def reset(self, t: float) -> None:
         super().reset(t)
         self.indicator = False
@@ -77,10 +89,9 @@ class Ocu(Unit):
             self.next_39 = t + 0.1
         if t >= self.next_hb - 1e-9:
             self.send_heartbeat(t)
-        local_state = self.local_state
-        if local_state is ScenarioState.REQ_SENT and t - self.req_sent_t > 5.0:
-            self.local_state = local_state = ScenarioState.STOPPED
-        if local_state is ScenarioState.STOPPED:
+        if self.requested and t - self.req_sent_t > 5.0:
+            self.local_state = ScenarioState.STOPPED
+        if self.stopped:
             if self.stopped_since is None:
                 self.stopped_since = t
             elif t - self.stopped_since >= 5.0:   # the display forgets a finished run
@@ -95,19 +106,18 @@ class Ocu(Unit):
             return   # no monitor can have changed since the last comparison
         self._heard = False
         for unit, m in self.monitors.items():
-            if check_nc and m.seen is not None and m.state == UnitState.OK and second - int(m.seen) > NC_TIMEOUT_S:
+            if check_nc and m.ok and m.seen is not None and second - int(m.seen) > NC_TIMEOUT_S:
                 m.state = UnitState.NC   # the OCU applies only OK -> NC
             if m.state != self.shown_states[unit]:
                 self.shown_states[unit] = m.state
-                if m.state in (UnitState.ER, UnitState.NC):
+                if not m.ok:   # ER or NC
                     self.popups.append((t, f"{unit} {m.state.name}"))
                     self.send(t, dbc.BUZZER_OCU, b"\x01")
 
     def _decode(self, t: float, fid: int, data: bytes) -> None:
         if fid >> 5 == 40:
             unit = dbc.HEARTBEAT_UNIT.get(fid)
-            if unit in self.monitors and data and data[0] <= UnitState.NC:
-                self.monitors[unit].heard(t, data)
+            if unit in self.monitors and self.monitors[unit].heard(t, data):
                 self._heard = True
             return
         if not data:
@@ -149,7 +159,7 @@ class Ocu(Unit):
             return   # not a state the panel knows
         state = ScenarioState(state)
         self.acu_state = state
-        if self.local_state == ScenarioState.REQ_SENT and state == ScenarioState.STOPPED:
+        if self.requested and state == ScenarioState.STOPPED:
             return  # ignored until the 5 s fallback
         self.local_state = state
         if state == ScenarioState.FAULT and self.buzzed_for != state:

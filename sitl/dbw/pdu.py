@@ -8,14 +8,16 @@ import math
 from marv_autopilot.core.types import CommandSource, UnitState
 from marv_autopilot.wire import dbc
 from sitl.dbw.base import (CMD_SOURCE, EFUSE_OFF_S, FALLING_V, LINE_V, NC_TIMEOUT_S, OCU_PASS_S, RISING_V,
-                           CommandLatch, Frame, Monitor, Unit, UnitMode)
+                           CommandLatch, Frame, ModalUnit, Monitor, UnitMode)
 
 
 BRANCH_MA = {"ACU": 2000, "DB_INT": 250, "DB_EXT": 150, "DB_INT_AUTO": 800, "DB_EXT_AUTO": 300}
 BOARD_TEMP_C = 34
+COMMANDER = {CommandSource.ACU: "ACU", CommandSource.RCU: "RCU"}
+"""The unit whose heartbeat must be OK for a source to run the boat."""
 
 
-class Pdu(Unit):
+class Pdu(ModalUnit):
     """Power distribution: owns the 12 V Auto relay and the STANDBY/ENABLED/RUNNING/ERROR rules."""
 
     name = "PDU"
@@ -37,9 +39,6 @@ class Pdu(Unit):
 
     def accepts(self, frame_id: int) -> bool:
         return frame_id >> 5 == 40 or 32 <= frame_id <= 63 or frame_id & 31 == dbc.NODE["OCU"]
-
-    def heartbeat_payload(self) -> bytes:
-        return bytes((0 if self.mode == UnitMode.ERROR else 1, 0, int(self.latch.source)))
 
     def _drain(self, t: float) -> list[Frame]:
         flood_from, self.flood_from = self.flood_from, t
@@ -90,37 +89,33 @@ class Pdu(Unit):
         latch = self.latch
         src = latch.source
         timeout = latch.timed_out(t)
-        mode = self.mode
-        if mode is UnitMode.STANDBY:
-            for source, unit in ((CommandSource.ACU, "ACU"), (CommandSource.RCU, "RCU")):
-                if (src == source and mon["NCU"].state == mon["TCU"].state == mon[unit].state == UnitState.OK
-                        and mon["NCU"].source == mon["TCU"].source == source):
-                    self.mode, self.relay = UnitMode.ENABLED, True   # rules 1, 2
-                    break
-            else:
-                if timeout:
-                    latch.source = CommandSource.NONE   # rule 6
-                elif sense_v > RISING_V:
-                    self._error()   # rule 9
-        elif mode is UnitMode.ENABLED:
+        if self.running:
+            if sense_v < FALLING_V:
+                self.mode, self.relay = UnitMode.STANDBY, False   # rule 4
+                latch.release()
+            elif timeout:
+                self._error()   # rule 5
+            elif not (mon["NCU"].ok and mon["TCU"].ok and mon[COMMANDER[src]].ok):
+                self._error()   # rule 8
+        elif self.enabled:
             if sense_v > RISING_V:
-                if src is CommandSource.NONE:
+                if not latch.held:
                     self._error()
                 else:
                     self.mode = UnitMode.RUNNING   # rule 3
             elif timeout:
                 self.mode, self.relay = UnitMode.STANDBY, False   # rule 7
-                latch.source = CommandSource.NONE
-        elif mode is UnitMode.RUNNING:
-            commander = "ACU" if src is CommandSource.ACU else "RCU"
-            if sense_v < FALLING_V:
-                self.mode, self.relay = UnitMode.STANDBY, False   # rule 4
-                latch.source = CommandSource.NONE
+                latch.release()
+        elif not self.errored:   # STANDBY
+            commander = COMMANDER.get(src)
+            if (commander is not None and mon["NCU"].ok and mon["TCU"].ok and mon[commander].ok
+                    and mon["NCU"].source == mon["TCU"].source == src):
+                self.mode, self.relay = UnitMode.ENABLED, True   # rules 1, 2
             elif timeout:
-                self._error()   # rule 5
-            elif not mon["NCU"].state == mon["TCU"].state == mon[commander].state == UnitState.OK:
-                self._error()   # rule 8
-        if commands and self.mode is not UnitMode.ERROR:
+                latch.release()   # rule 6
+            elif sense_v > RISING_V:
+                self._error()   # rule 9
+        if commands and not self.errored:
             for source in commands:
                 if not latch.receive(t, source):
                     self._error()
@@ -141,7 +136,7 @@ class Pdu(Unit):
 
     def _error(self) -> None:
         self.mode, self.relay = UnitMode.ERROR, False
-        self.latch.source = CommandSource.NONE
+        self.latch.release()
 
     def enter_error(self, t: float) -> None:
         self._error()
@@ -151,7 +146,7 @@ class Pdu(Unit):
         if option == 2:
             self.relay = False
             self.sim.kill(t)
-        elif self.mode == UnitMode.RUNNING:
+        elif self.running:
             return
         elif option == 0:
             self.sim.cycle_data_bus(t)
@@ -172,11 +167,8 @@ class Pdu(Unit):
             "log1PDU_IntTemp": BOARD_TEMP_C})
 
     def _transmit(self, t: float) -> None:
-        state = (self.mode == UnitMode.ERROR, self.latch.source)
-        if t >= self.next_hb - 1e-9 or state != self.hb_sent:
-            self.send_heartbeat(t)
-            self.hb_sent = state
+        self.send_heartbeat_on_change(t)
         if t >= self.next_35 - 1e-9:
-            self.send(t, dbc.STATUS_12V_AUTO, dbc.encode_u8(int(self.mode == UnitMode.RUNNING)))
+            self.send(t, dbc.STATUS_12V_AUTO, dbc.encode_u8(int(self.running)))
             self.send(t, dbc.LOG1_PDU, self._log1())
             self.next_35 = t + 0.1

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from marv_autopilot.wire import dbc
-from sitl.dbw.base import DriveUnit, UnitMode
+from sitl.dbw.base import DriveUnit
 
 TCU_CALIBRATION = 1.03
 
@@ -22,13 +22,13 @@ class Tcu(DriveUnit):
     @property
     def aps_pct(self) -> float:
         """APS the WaveRunner sees, in % of the 658..4165 mV span."""
-        if self.mode != UnitMode.RUNNING:
+        if not self.running:
             return 0.0
         return min(self.command[0] * TCU_CALIBRATION, 100.0)
 
     @property
     def rps_pct(self) -> float:
-        if self.mode != UnitMode.RUNNING:
+        if not self.running:
             return 0.0
         return min(self.command[1] * TCU_CALIBRATION, 100.0)
 
@@ -36,7 +36,7 @@ class Tcu(DriveUnit):
         if t < self.next_log - 1e-9:
             return
         self.next_log = t + 0.05
-        status = int(self.mode != UnitMode.RUNNING)
+        status = int(not self.running)
         if status not in self._log_cache:
             # Handles at rest: APS 658 mV, RPS 689 mV, switch 595 mV (logged OPEN).
             self._log_cache[status] = dbc.encode(dbc.LOG2_TCU, {
