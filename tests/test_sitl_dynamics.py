@@ -173,6 +173,19 @@ EVERY_TERM = THESIS_MODEL.with_(x_rr=1100.0, n_u=120.0, throttle_idle_pct=8.0, y
 idle thrust, sway-yaw coupling, planing hump, nozzle biases and couplings, reverse bucket)."""
 
 
+def test_the_models_resistance_is_the_thesis_laws_and_the_single_terms_are_read_out_of_it() -> None:
+    """D(nu) nu at 5 m/s, 0.5 m/s sway, 0.3 rad/s: the cubic (0.972 u^2 - 26.2 u + 285.7) u, the
+    sway (300 |v| + 20) v and the yaw (1500 |r| + 130) r of tables 3.6-3.7; the EKF's and sysid's
+    single-term laws are the same numbers, turning drag included (x_rr r^2 once past 1 m/s)."""
+    assert THESIS_MODEL.damping(5.0, 0.5, 0.3) == pytest.approx((895.0, 85.0, 174.0), rel=1e-12)
+    assert THESIS_MODEL.turn_drag(5.0, 0.3) == 0.0
+    m, (u, v, r) = EVERY_TERM, (2.5, -0.4, 0.35)
+    X, Y, N = m.damping(u, v, r)
+    assert m.surge_drag(u) + m.turn_drag(u, r) == pytest.approx(X, rel=1e-12)
+    assert m.turn_drag(u, r) == pytest.approx(1100.0 * r * r, rel=1e-9)
+    assert (m.sway_damping(v), m.yaw_damping(r, u)) == (Y, N)
+
+
 @pytest.mark.parametrize("thrust_model", ["jet", "linear"])
 def test_the_hull_integrates_the_models_force_laws_and_nothing_else(thrust_model: str) -> None:
     """Across speeds from backing up to 15 m/s, sideslip and yaw of both signs, the whole throttle

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, fields, replace
+from functools import cached_property
 
 from marv_autopilot.core.limits import clamp
 
@@ -109,54 +110,59 @@ class VesselModel:
         return (self.m_u, self.m_v, self.I_r)
 
     # --- force laws ---------------------------------------------------------------------
-    def surge_drag(self, u: float) -> float:
-        """Drag force F_d(u) (N), odd in u so that the model stays sane when reversing.
+    def damping(self, u: float, v: float, r: float) -> Vector3:
+        """D(nu) nu = [X, Y, N] (N, N, N m): the hull's resistance to moving at nu = (u, v, r).
 
-        The cubic plus the planing hump: a planing hull's resistance peaks before it gets on the
-        plane (MARV holds 3.3 m/s on 30 % and 7 m/s on 29-34 % once over it, the same day), which
-        no cubic that also reaches 15 m/s at full throttle can show. The hump is faded in over
-        the first 1 m/s, as ``turn_drag``, so that the drag stays odd and smooth through rest.
+        Every resistance law of the hull is written here once; ``surge_drag``, ``turn_drag``,
+        ``sway_damping`` and ``yaw_damping`` read single terms out of it.
+
+        Surge: the drag F_d(u) = (d3 |u|^2 + d2 |u| + d1) u (eq. 3.12), odd in u so that the model
+        stays sane when reversing, plus the planing hump x_hump exp(-((|u| - u_hump) / w_hump)^2):
+        a planing hull's resistance peaks before it gets on the plane (MARV holds 3.3 m/s on 30 %
+        and 7 m/s on 29-34 % once over it, the same day), which no cubic that also reaches 15 m/s
+        at full throttle can show. Turning adds x_rr r^2: a planing jet ski banks and skids through
+        a turn and loses far more speed than the thesis's decoupled model allows (at 50 % lever it
+        turns at 4.3 m/s where it runs straight at 34 %). The hump and the turn term are faded in
+        over the first 1 m/s (the factor min(1, |u|) with the sign of u), so that the drag stays odd
+        and smooth through rest and a turn never drives a stopped boat.
+
+        Sway: (y1 |v| + y0) v, with Y_v = -(y1 |v| + y0). Table 3.7's "polynomial of |v| with the
+        sign of v" is read as the damping coefficient evaluated at |v| (D(nu) nu, eq. 3.6). The
+        other reading, a force (y1|v| + y0) sign(v), misses the published independent replay
+        figures (RMS r 2.2 / 4.2 / 11.6 deg/s against 7.7 / 10.5 / 5.7 on accel_coast_1 / _3 /
+        heading_test); this one reproduces them, and it also gives the thesis's linear
+        N_r* ~ -850 (a fit through the origin on 0-0.6 rad/s gives -805, the other reading -1825).
+
+        Yaw: (n1 |r| + n0 + n_u |u|) r, read as sway. The n_u term is the usual speed-scaled hull
+        damping (N_r proportional to U); the logged turns need it: the same yaw moment turns the
+        boat slower the faster it goes.
         """
         au = abs(u)
-        drag = (self.d3 * au * au + self.d2 * au + self.d1) * u
-        if self.x_hump:
-            x = (au - self.u_hump) / self.w_hump
-            drag += self.x_hump * math.exp(-x * x) * clamp(u, -1.0, 1.0)
-        return drag
+        X = (self.d3 * au * au + self.d2 * au + self.d1) * u
+        if self.x_hump or self.x_rr:   # the terms beyond the thesis's cubic, faded in
+            fade = clamp(u, -1.0, 1.0)
+            if self.x_hump:
+                x = (au - self.u_hump) / self.w_hump
+                X += self.x_hump * math.exp(-x * x) * fade
+            X += self.x_rr * r * r * fade
+        return (X, (self.y1 * abs(v) + self.y0) * v, (self.n1 * abs(r) + self.n0 + self.n_u * au) * r)
 
-    def sway_damping(self, v: float) -> float:
-        """Sway resistance force (N) opposing v: -Y_v(|v|) v with Y_v = -(y1 |v| + y0).
-
-        Table 3.7's "polynomial of |v| with the sign of v" is read as the damping coefficient
-        evaluated at |v| (D(nu) nu, eq. 3.6), i.e. the force (y1|v| + y0) v. The other reading,
-        a force (y1|v| + y0) sign(v), misses the published independent replay figures (RMS r
-        2.2 / 4.2 / 11.6 deg/s against 7.7 / 10.5 / 5.7 on accel_coast_1 / _3 / heading_test);
-        this one reproduces them, and it also gives the thesis's linear N_r* ~ -850 (a fit
-        through the origin on 0-0.6 rad/s gives -805, the other reading -1825).
-        """
-        return (self.y1 * abs(v) + self.y0) * v
-
-    def yaw_damping(self, r: float, u: float = 0.0) -> float:
-        """Yaw resistance moment (N m) opposing r: (n1 |r| + n0 + n_u |u|) r, read as ``sway_damping``.
-
-        The n_u term is the usual speed-scaled hull damping (N_r proportional to U); the logged
-        turns need it: the same yaw moment turns the boat slower the faster it goes.
-        """
-        return (self.n1 * abs(r) + self.n0 + self.n_u * abs(u)) * r
+    def surge_drag(self, u: float) -> float:
+        """Drag force F_d(u) (N) running straight: ``damping``'s X with no sway and no turn."""
+        return self.damping(u, 0.0, 0.0)[0]
 
     def turn_drag(self, u: float, r: float) -> float:
-        """Surge resistance (N) of turning at r: x_rr r^2, against the motion.
+        """Surge resistance (N) that turning at r adds (x_rr r^2 faded in with |u|, see ``damping``);
+        exactly 0 for the thesis's decoupled model (x_rr = 0)."""
+        return self.damping(u, 0.0, r)[0] - self.damping(u, 0.0, 0.0)[0]
 
-        A planing jet ski banks and skids through a turn and loses far more speed than the
-        thesis's decoupled model allows (at 50 % lever it turns at 4.3 m/s where it runs straight
-        at 34 %). The factor min(1, |u|) fades the term out near rest so it never drives a
-        stopped boat.
-        """
-        return self.x_rr * r * r * clamp(u, -1.0, 1.0)
+    def sway_damping(self, v: float) -> float:
+        """Sway resistance force (N) opposing v: ``damping``'s Y."""
+        return self.damping(0.0, v, 0.0)[1]
 
-    def damping(self, u: float, v: float, r: float) -> Vector3:
-        """D(nu) nu = [X, Y, N] (N, N, N m): the hull's resistance to moving at nu = (u, v, r)."""
-        return (self.surge_drag(u) + self.turn_drag(u, r), self.sway_damping(v), self.yaw_damping(r, u))
+    def yaw_damping(self, r: float, u: float = 0.0) -> float:
+        """Yaw resistance moment (N m) opposing r at surge speed u: ``damping``'s N."""
+        return self.damping(u, 0.0, r)[2]
 
     def coriolis(self, u: float, v: float, r: float) -> Vector3:
         """C(nu) nu = [X, Y, N] (N, N, N m): the centripetal sway force y_ur u r and the Munk moment n_uv u v.
@@ -187,9 +193,25 @@ class VesselModel:
         """
         if self.thrust_model == "linear":
             return self.F_k * u_tr, 0.0
-        v2 = math.sqrt(2.0 * self.u_rel / self.rho * u_tr)
-        F_u = -self.rho * math.pi * (self.d_nozzle / 2.0) ** 2 * self.k_ft * v2
+        v2 = math.sqrt(self._jet_speed_sq_per_pct * u_tr)
+        F_u = self._intake_per_jet_speed * v2
         return -F_u * v2, F_u
+
+    # the jet's constants, worked out once per model (it is frozen) rather than in every step
+    @cached_property
+    def _jet_speed_sq_per_pct(self) -> float:
+        """v2^2 per % of jet throttle: 2 u_rel / rho."""
+        return 2.0 * self.u_rel / self.rho
+
+    @cached_property
+    def _intake_per_jet_speed(self) -> float:
+        """F_u per m/s of v2: -k_ft rho A, A the nozzle's area."""
+        return -self.rho * math.pi * (self.d_nozzle / 2.0) ** 2 * self.k_ft
+
+    @cached_property
+    def _steering_bias_rad(self) -> tuple[float, float]:
+        """The straight-running nozzle angles (rad), ahead and with the bucket down."""
+        return math.radians(self.steering_bias_deg), math.radians(self.steering_bias_rev_deg)
 
     def thrust(self, throttle_pct: float, u: float) -> float:
         """Jet thrust F_t (N) for throttle u_tr in % at surge speed u (jet inflow v1 = u)."""
@@ -221,12 +243,12 @@ class VesselModel:
         if self.reversing(reverse_pct):
             u_tr = self.effective_throttle(self.k_rev_thr * clamp(reverse_pct, 0.0, 100.0))
             F_0, F_u = self.thrust_coefficients(u_tr)
-            psi_r = steering_rad - math.radians(self.steering_bias_rev_deg)
+            psi_r = steering_rad - self._steering_bias_rad[1]
             c, s = math.cos(psi_r), math.sin(psi_r)
             y, n = -s * self.k_sway, -s * (self.k_yaw_rev * self.l_nozzle)
             return (-self.k_rev * c * F_0, y * F_0, n * F_0), (F_u, 0.0, 0.0)
         F_0, F_u = self.thrust_coefficients(self.effective_throttle(throttle_pct))
-        psi_n = steering_rad - math.radians(self.steering_bias_deg)
+        psi_n = steering_rad - self._steering_bias_rad[0]
         c, s = math.cos(psi_n), math.sin(psi_n)
         y, n = -s * self.k_sway, -s * (self.k_yaw * self.l_nozzle)
         return (c * F_0, y * F_0, n * F_0), (c * F_u, y * F_u, n * F_u)
