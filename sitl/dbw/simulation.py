@@ -39,6 +39,7 @@ class DbwSimulation:
         self.script.sort(key=lambda e: e.t)
         self.line_on = False
         self._line_relay: bool | None = None   # the relay the operator was last asked about
+        self._line_due = -math.inf   # 12 V Auto cannot change before this, but by a PDU pass or an action
         self.t = 0.0
         self.pdu, self.ncu, self.tcu = Pdu(self), Ncu(self), Tcu(self)
         self.rcu, self.ocu, self.ucu = Rcu(self), Ocu(self), Ucu(self)
@@ -110,6 +111,7 @@ class DbwSimulation:
         if not t >= self.t:
             raise ValueError(f"time went backwards or is not a number: {t} after {self.t}")
         self._receive()
+        self._line_due = -math.inf   # whatever was done to the units since the last step
         queue, script = self._queue, self.script
         while True:
             tl, index = queue[0]
@@ -121,7 +123,8 @@ class DbwSimulation:
             unit = self.units[index]
             if unit is self.ncu:
                 self._advance_nozzle(tl)   # the target changes only in the NCU's own loop
-            self._update_line(tl)   # 12 V Auto before every pass, and after the PDU's
+            if tl >= self._line_due:   # 12 V Auto as this pass sees it
+                self._update_line(tl)
             if unit.rx or tl >= unit.idle_until:   # a sleeping unit's pass would do nothing
                 unit.run(tl)
             if unit is self.pdu:
@@ -133,11 +136,16 @@ class DbwSimulation:
 
     def _update_line(self, t: float) -> None:
         """12 V Auto at ``t``: the operator is asked only when the PDU's relay changed or their
-        answer may have (see ``Operator.steady_until``)."""
+        answer may have (see ``Operator.steady_until``).
+
+        The relay moves only in the PDU's pass (after which this always runs) or by an action
+        (``_apply``), so until the operator's answer is due the scheduler need not look again.
+        """
         relay = self.pdu.relay and t >= self.pdu.off_until
         if relay is not self._line_relay or t >= self.operator.steady_until:
             self.line_on = self.operator.line_on(t, relay)
             self._line_relay = relay
+        self._line_due = self.operator.steady_until
 
     def _advance_nozzle(self, t: float) -> None:
         dt = t - self._actuator_t
@@ -151,6 +159,7 @@ class DbwSimulation:
         t, action = event.t, event.action
         for unit in self.units:   # a fault or an operator action: every unit looks again
             unit.idle_until = -math.inf
+        self._line_due = -math.inf   # and so does the line
         self.log.append((t, f"{action} {event.unit or ''}{event.arg or ''}".strip()))
         relay = self.pdu.relay
         if action == "fault":
