@@ -84,14 +84,14 @@ class SimBus(can.BusABC):
         if not own.open:
             raise can.CanOperationError("Cannot operate on a closed bus")
         timestamp = msg.timestamp if self.preserve_timestamps else time.time()
-        data = bytes(msg.data)
         for inbox in _channels.get(self.channel_id, ()):
             if inbox is own and not self.receive_own_messages:
                 continue
-            # positional, in Message's documented order: keywords cost twice as much per frame
+            # positional, in Message's documented order: keywords cost twice as much per frame;
+            # the receiver's own bytearray, which Message keeps as it is
             inbox.put(can.Message(timestamp, msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame,
-                                  msg.is_error_frame, self.channel_id, msg.dlc, data, msg.is_fd, inbox is not own,
-                                  msg.bitrate_switch, msg.error_state_indicator))
+                                  msg.is_error_frame, self.channel_id, msg.dlc, bytearray(msg.data), msg.is_fd,
+                                  inbox is not own, msg.bitrate_switch, msg.error_state_indicator))
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         """The oldest frame waiting, if any; ``BusABC.recv`` applies the filters. One reader per
