@@ -8,7 +8,7 @@ import enum
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from marv_autopilot.core.types import CommandSource, UnitState
 from marv_autopilot.wire import dbc
@@ -26,6 +26,30 @@ OCU_PASS_S = 0.0011      # OCU main loop: 1 ms sleep plus its work
 EFUSE_OFF_S = 0.5
 
 Frame = tuple[float, int, bytes]   # (time it reached the receiver, id, data)
+
+
+class FlaggedState:
+    """A state attribute that, on every assignment, sets one boolean per state asked about.
+
+    A unit's passes ask "running?", "in error?" many times a second and the state changes a few
+    times a run, so the answers are worked out where the state changes, not looked up each pass:
+    ``mode = FlaggedState(running=UnitMode.RUNNING)`` keeps ``unit.running`` true exactly while
+    ``unit.mode`` is RUNNING.
+    """
+
+    def __init__(self, **flags: enum.Enum) -> None:
+        self.flags = tuple(flags.items())
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.slot = "_" + name
+
+    def __get__(self, obj: Any, owner: type | None = None) -> Any:
+        return self if obj is None else getattr(obj, self.slot)
+
+    def __set__(self, obj: Any, state: enum.Enum) -> None:
+        setattr(obj, self.slot, state)
+        for flag, member in self.flags:
+            setattr(obj, flag, state is member)
 
 
 class UnitMode(enum.IntEnum):
@@ -134,25 +158,17 @@ class Unit:
 class Monitor:
     """A receiver's view of one unit's heartbeat: state, source, NC after 3 s of silence.
 
-    ``ok`` (the state is OK) is what the PDU's rules test every pass; it is set with the state.
-    A heartbeat is decoded only when its bytes differ from the last one heard.
+    ``ok`` (the state is OK) is what the PDU's rules test every pass. A heartbeat is decoded
+    only when its bytes differ from the last one heard.
     """
 
     __slots__ = ("_state", "ok", "source", "seen", "_data", "_heard")
+    state = FlaggedState(ok=UnitState.OK)
 
     def __init__(self) -> None:
         self.state, self.source, self.seen = UnitState.NC, CommandSource.NONE, None
         self._data: bytes | None = None   # the last valid heartbeat, and its state
         self._heard = UnitState.NC
-
-    @property
-    def state(self) -> UnitState:
-        return self._state
-
-    @state.setter
-    def state(self, state: UnitState) -> None:
-        self._state = state
-        self.ok = state is UnitState.OK
 
     def heard(self, t: float, data: bytes) -> bool:
         """Take a heartbeat; False (and nothing changes) when it carries no unit state."""
@@ -202,23 +218,10 @@ CMD_SOURCE = {dbc.CMD_STEERING_ACU: CommandSource.ACU, dbc.CMD_STEERING_RCU: Com
 
 
 class ModalUnit(Unit):
-    """A unit with a STANDBY/(ENABLED)/RUNNING/ERROR state machine (PDU, NCU, TCU).
+    """A unit with a STANDBY/(ENABLED)/RUNNING/ERROR state machine (PDU, NCU, TCU); ENABLED is the
+    PDU's alone."""
 
-    Its passes and outputs ask "running?" and "in error?" many times a second and the mode
-    changes a few times a run, so the answers are set where the mode is: ``running``, ``errored``
-    and (the PDU's alone) ``enabled``.
-    """
-
-    @property
-    def mode(self) -> UnitMode:
-        return self._mode
-
-    @mode.setter
-    def mode(self, mode: UnitMode) -> None:
-        self._mode = mode
-        self.running = mode is UnitMode.RUNNING
-        self.errored = mode is UnitMode.ERROR
-        self.enabled = mode is UnitMode.ENABLED
+    mode = FlaggedState(running=UnitMode.RUNNING, errored=UnitMode.ERROR, enabled=UnitMode.ENABLED)
 
     def heartbeat_payload(self) -> bytes:
         return bytes((0 if self.errored else 1, 0, int(self.latch.source)))

@@ -6,7 +6,7 @@ from __future__ import annotations
 from marv_autopilot.core.types import ScenarioState
 from marv_autopilot.core.types import UnitState
 from marv_autopilot.wire import dbc
-from sitl.dbw.base import NC_TIMEOUT_S, OCU_PASS_S, Monitor, Unit
+from sitl.dbw.base import NC_TIMEOUT_S, OCU_PASS_S, FlaggedState, Monitor, Unit
 
 OCU_INDICATOR_S = 0.2
 
@@ -18,17 +18,8 @@ class Ocu(Unit):
     loop_s = 0.010   # ~9 of its 1.1 ms passes per simulated loop, one frame decoded per pass
     rx_size = 32
 
-    @property
-    def local_state(self) -> ScenarioState:
-        """The scenario state the panel shows; ``stopped`` and ``requested`` (REQ_SENT), which
-        every pass tests, are set with it."""
-        return self._local_state
-
-    @local_state.setter
-    def local_state(self, state: ScenarioState) -> None:
-        self._local_state = state
-        self.stopped = state is ScenarioState.STOPPED
-        self.requested = state is ScenarioState.REQ_SENT
+    local_state = FlaggedState(stopped=ScenarioState.STOPPED, requested=ScenarioState.REQ_SENT)
+    """The scenario state the panel shows (``requested``: REQ_SENT)."""
 
     def reset(self, t: float) -> None:
         super().reset(t)
