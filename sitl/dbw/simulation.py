@@ -22,6 +22,8 @@ from sitl.dbw.tcu import Tcu
 from sitl.dbw.ucu import Ucu
 from sitl.operator import POWER, Operator, OperatorEvent, parse_script
 
+STANDARD_IDS = 2048   # 11-bit identifiers: every DbW frame has one
+
 
 class DbwSimulation:
     """All six units, the operator and the 12 V Auto line, stepped from one clock."""
@@ -53,8 +55,8 @@ class DbwSimulation:
             unit.loop_s = type(unit).loop_s * (1.0 + self.rng.uniform(-1.0, 1.0) * self.options.clock_tolerance)
             unit.next_loop = self.rng.uniform(0.0, unit.loop_s)
         self.by_name = {u.name: u for u in self.units}
-        # receive filters are fixed per unit and options: who takes an id is worked out once
-        self._routes: dict[int, tuple[Unit, ...]] = {}
+        # receive filters are fixed per unit and options: the units that take each 11-bit id, worked out once
+        self._routes = [tuple(u for u in self.units if u.accepts(i)) for i in range(STANDARD_IDS)]
         self._queue = [(u.next_loop, i) for i, u in enumerate(self.units)]
         heapq.heapify(self._queue)
         self.log: list[tuple[float, str]] = []
@@ -80,7 +82,7 @@ class DbwSimulation:
         """Put a unit's frame on the python-can bus and (``local``) into every other unit's filter."""
         if local:
             frame = (t, frame_id, data)
-            for unit in self._route(frame_id):
+            for unit in self._routes[frame_id]:
                 if unit is not sender:
                     unit.rx.append(frame)
         try:
@@ -95,15 +97,8 @@ class DbwSimulation:
             if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
                 continue
             frame = (self.t, msg.arbitration_id, bytes(msg.data))
-            for unit in self._route(msg.arbitration_id):
+            for unit in self._routes[msg.arbitration_id]:
                 unit.rx.append(frame)
-
-    def _route(self, frame_id: int) -> tuple[Unit, ...]:
-        """The units whose receive filter passes ``frame_id``."""
-        route = self._routes.get(frame_id)
-        if route is None:
-            route = self._routes[frame_id] = tuple(u for u in self.units if u.accepts(frame_id))
-        return route
 
     # ------------------------------------------------------------------ stepping
     def step(self, t: float) -> None:
