@@ -344,6 +344,8 @@ class FtpService:
     def tick(self, t: float) -> list[Out]:
         """Burst packets as each burst's pace allows, CRCs a slice at a time."""
         self._now = t
+        if not (self._crcs or self._bursts):
+            return []   # no CRC or burst under way: the usual idle tick
         out: list[Out] = []
         for job in list(self._crcs):
             out += self._crc_step(job)

@@ -173,6 +173,8 @@ class LogService:
 
     def tick(self, t: float) -> list[Out]:
         """LOG_ENTRY a few at a time, then LOG_DATA as each transfer's pace allows."""
+        if not (self._entries or self._transfers):
+            return []   # nothing listed or downloading: the usual idle tick
         out = [reply(msg, sender) for sender, msg in self._entries[:ENTRIES_PER_TICK]]
         del self._entries[:ENTRIES_PER_TICK]
         for transfer in list(self._transfers.values()):
