@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 from marv_autopilot.wire import dbc
 from sitl.actuators import SteeringActuator
-from sitl.dbw.base import DriveUnit, UnitMode
+from sitl.dbw.base import DriveUnit
 
 if TYPE_CHECKING:
     from sitl.dbw.simulation import DbwSimulation
@@ -53,10 +53,10 @@ class Ncu(DriveUnit):
     @property
     def motor_moves(self) -> bool:
         """The stepper is powered by 12 V Auto and driven only while RUNNING with some current."""
-        return self.mode == UnitMode.RUNNING and self.sim.line_on and self.motor_config["MAX_CURRENT"] > 0
+        return self.running and self.sim.line_on and self.motor_config["MAX_CURRENT"] > 0
 
     def transmit_logs(self, t: float) -> None:
-        if self.mode == UnitMode.RUNNING:
+        if self.running:
             self.target_deg = self.command[2]
         self.loop_count += 1
         if self.loop_count % 2 == 0:

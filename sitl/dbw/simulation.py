@@ -22,6 +22,8 @@ from sitl.dbw.tcu import Tcu
 from sitl.dbw.ucu import Ucu
 from sitl.operator import POWER, Operator, OperatorEvent, parse_script
 
+STANDARD_IDS = 2048   # 11-bit identifiers: every DbW frame has one
+
 
 class DbwSimulation:
     """All six units, the operator and the 12 V Auto line, stepped from one clock."""
@@ -39,6 +41,7 @@ class DbwSimulation:
         self.script.sort(key=lambda e: e.t)
         self.line_on = False
         self._line_relay: bool | None = None   # the relay the operator was last asked about
+        self._line_due = -math.inf   # 12 V Auto cannot change before this, but by a PDU pass or an action
         self.t = 0.0
         self.pdu, self.ncu, self.tcu = Pdu(self), Ncu(self), Tcu(self)
         self.rcu, self.ocu, self.ucu = Rcu(self), Ocu(self), Ucu(self)
@@ -52,8 +55,8 @@ class DbwSimulation:
             unit.loop_s = type(unit).loop_s * (1.0 + self.rng.uniform(-1.0, 1.0) * self.options.clock_tolerance)
             unit.next_loop = self.rng.uniform(0.0, unit.loop_s)
         self.by_name = {u.name: u for u in self.units}
-        # receive filters are fixed per unit and options: who takes an id is worked out once
-        self._routes: dict[int, tuple[Unit, ...]] = {}
+        # receive filters are fixed per unit and options: the units that take each 11-bit id, worked out once
+        self._routes = [tuple(u for u in self.units if u.accepts(i)) for i in range(STANDARD_IDS)]
         self._queue = [(u.next_loop, i) for i, u in enumerate(self.units)]
         heapq.heapify(self._queue)
         self.log: list[tuple[float, str]] = []
@@ -79,7 +82,7 @@ class DbwSimulation:
         """Put a unit's frame on the python-can bus and (``local``) into every other unit's filter."""
         if local:
             frame = (t, frame_id, data)
-            for unit in self._route(frame_id):
+            for unit in self._routes[frame_id]:
                 if unit is not sender:
                     unit.rx.append(frame)
         try:
@@ -94,15 +97,8 @@ class DbwSimulation:
             if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
                 continue
             frame = (self.t, msg.arbitration_id, bytes(msg.data))
-            for unit in self._route(msg.arbitration_id):
+            for unit in self._routes[msg.arbitration_id]:
                 unit.rx.append(frame)
-
-    def _route(self, frame_id: int) -> tuple[Unit, ...]:
-        """The units whose receive filter passes ``frame_id``."""
-        route = self._routes.get(frame_id)
-        if route is None:
-            route = self._routes[frame_id] = tuple(u for u in self.units if u.accepts(frame_id))
-        return route
 
     # ------------------------------------------------------------------ stepping
     def step(self, t: float) -> None:
@@ -110,6 +106,7 @@ class DbwSimulation:
         if not t >= self.t:
             raise ValueError(f"time went backwards or is not a number: {t} after {self.t}")
         self._receive()
+        self._line_due = -math.inf   # whatever was done to the units since the last step
         queue, script = self._queue, self.script
         while True:
             tl, index = queue[0]
@@ -121,7 +118,8 @@ class DbwSimulation:
             unit = self.units[index]
             if unit is self.ncu:
                 self._advance_nozzle(tl)   # the target changes only in the NCU's own loop
-            self._update_line(tl)   # 12 V Auto before every pass, and after the PDU's
+            if tl >= self._line_due:   # 12 V Auto as this pass sees it
+                self._update_line(tl)
             if unit.rx or tl >= unit.idle_until:   # a sleeping unit's pass would do nothing
                 unit.run(tl)
             if unit is self.pdu:
@@ -133,11 +131,16 @@ class DbwSimulation:
 
     def _update_line(self, t: float) -> None:
         """12 V Auto at ``t``: the operator is asked only when the PDU's relay changed or their
-        answer may have (see ``Operator.steady_until``)."""
+        answer may have (see ``Operator.steady_until``).
+
+        The relay moves only in the PDU's pass (after which this always runs) or by an action
+        (``_apply``), so until the operator's answer is due the scheduler need not look again.
+        """
         relay = self.pdu.relay and t >= self.pdu.off_until
         if relay is not self._line_relay or t >= self.operator.steady_until:
             self.line_on = self.operator.line_on(t, relay)
             self._line_relay = relay
+        self._line_due = self.operator.steady_until
 
     def _advance_nozzle(self, t: float) -> None:
         dt = t - self._actuator_t
@@ -151,6 +154,7 @@ class DbwSimulation:
         t, action = event.t, event.action
         for unit in self.units:   # a fault or an operator action: every unit looks again
             unit.idle_until = -math.inf
+        self._line_due = -math.inf   # and so does the line
         self.log.append((t, f"{action} {event.unit or ''}{event.arg or ''}".strip()))
         relay = self.pdu.relay
         if action == "fault":
