@@ -42,11 +42,6 @@ VALID_HVP = frozenset({0, 1, 10, 11, 100, 101, 110, 111})
 _EKF_STATUS_PAYLOAD = {mode: dbc.encode_s8(mode) for mode in (-1, 0, 1, 2, 3, 4)}
 _INS_STATUS_PAYLOAD = {value: dbc.encode_u8(value) for value in VALID_HVP}
 _SCENARIO_STATES = {int(s): s for s in ScenarioState if ScenarioState.WAITING <= s <= ScenarioState.FINISHED}
-# members the per-tick paths compare with, as module names (an enum class attribute costs ~0.1 us)
-_NC = UnitState.NC
-_UNIT_STATES = tuple(UnitState)          # by value
-_SOURCES = tuple(CommandSource)          # by value
-_MAX_STATE, _MAX_SOURCE = max(UnitState), max(CommandSource)
 _RUNNING = frozenset({ScenarioState.WAITING, ScenarioState.EXECUTING})
 _ENDED = frozenset({ScenarioState.FINISHED, ScenarioState.FAULT})
 _STATE_PAYLOAD = {s: dbc.encode_u8(int(s)) for s in ScenarioState}
@@ -93,8 +88,7 @@ class AcuBridge:
         self.scenario_id = scenario_id
         self.scenario_name = scenario_name
         self.status = DbwStatus()
-        # frames sent and handled are counted in ints: a Counter's += costs seven times as much,
-        # on every frame; ``counters`` adds them to the rest
+        # frames sent and handled, kept apart from the named counts; ``counters`` adds them
         self._tx = self._rx = 0
         self._counts: Counter[str] = Counter()
         self._raw_logs: dict[int, bytes] = {}
@@ -171,12 +165,12 @@ class AcuBridge:
         due = math.inf
         for unit in self.UNITS:
             seen = self._last_seen.get(unit)
-            if self.status.units[unit] == _NC:
+            if self.status.units[unit] == UnitState.NC:
                 continue
             if seen is None or t - seen > nc_s:
-                self.status.units[unit] = _NC
+                self.status.units[unit] = UnitState.NC
                 self.status.sources.pop(unit, None)
-                self._events.append(DbwEvent(t, "unit", unit, int(_NC)))
+                self._events.append(DbwEvent(t, "unit", unit, int(UnitState.NC)))
             else:
                 due = min(due, seen + nc_s - _EPS)
         return due
@@ -218,16 +212,17 @@ class AcuBridge:
 
     def _on_heartbeat(self, t: float, frame_id: int, data: bytes) -> None:
         unit = dbc.HEARTBEAT_UNIT[frame_id]
-        if data[0] > _MAX_STATE or (len(data) == 3 and data[2] > _MAX_SOURCE):
-            raise ValueError(f"heartbeat {list(data)} outside status 0..2 / source 0..3")
+        try:
+            state = UnitState(data[0])
+            source = CommandSource(data[2]) if len(data) == 3 else None
+        except ValueError:
+            raise ValueError(f"heartbeat {list(data)} outside status 0..2 / source 0..3") from None
         self._last_seen[unit] = t
         self._nc_check = min(self._nc_check, t + self._can["MARV_CAN_NC_MS"] / 1000.0 - _EPS)
-        state = _UNIT_STATES[data[0]]
         if state != self.status.units[unit]:
             self.status.units[unit] = state
             self._events.append(DbwEvent(t, "unit", unit, int(state)))
-        if len(data) == 3:
-            source = _SOURCES[data[2]]
+        if source is not None:
             if self.status.sources.get(unit) != source:
                 self.status.sources[unit] = source
                 self._events.append(DbwEvent(t, "source", unit, int(source)))

@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from marv_autopilot.core.limits import clamp
+
 
 Leg = tuple[float, float, float, float, float]
 """A segment as ``distance_to_leg`` takes it: start (ax, ay), extent (dx, dy) and its squared length."""
@@ -29,10 +31,7 @@ def distance_to_leg(x: float, y: float, segment: Leg) -> float:
     px, py = x - ax, y - ay
     if length2 == 0.0:
         return math.hypot(px, py)
-    # max(0, min(1, s)) as comparisons: the builtins cost more than the rest (50 times a second)
-    s = (px * dx + py * dy) / length2
-    s = s if s < 1.0 else 1.0
-    s = s if s > 0.0 else 0.0
+    s = clamp((px * dx + py * dy) / length2, 0.0, 1.0)
     return math.hypot(px - s * dx, py - s * dy)
 
 
@@ -55,7 +54,7 @@ class ErrorStats:
     def add(self, x: float) -> None:
         bin_ = int(x / self.bin_m)
         last = len(self._hist) - 1
-        self._hist[bin_ if bin_ < last else last] += 1
+        self._hist[min(bin_, last)] += 1
         self.n += 1
         self._sq += x * x
         if x > self.max:   # max() as a comparison: 50 times a second
