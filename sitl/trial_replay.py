@@ -22,7 +22,7 @@ from typing import Literal
 import numpy as np
 
 from marv_autopilot.core.model import THESIS_MODEL, VesselModel
-from marv_autopilot.files.modelfile import load_model
+from marv_autopilot.files.modelfile import describe_identity, load_model, model_identity
 from marv_autopilot.files.segments import REVERSE_DEADBAND_PCT, Segment
 from sitl.actuators import SteeringActuator, ThrottleActuator
 from sitl.dynamics import VesselSim
@@ -220,13 +220,15 @@ def run(args: argparse.Namespace) -> int:
         segment = load_log(args.segment, args.start, args.end)
         result = replay_segment(segment, model, steering=args.steering, dt=args.dt,
                                 engine_tau_s=args.engine_lag)
+        identity = model_identity(args.model)
     except (OSError, ValueError, TypeError) as exc:
         print(f"marv replay: error: {exc}", file=sys.stderr)
         return 2
     if args.json:   # strict JSON: a score that cannot be computed (e.g. no full window) is null
-        print(json.dumps({k: None if isinstance(v, float) and not math.isfinite(v) else v
-                          for k, v in result.items()}, indent=2))
+        print(json.dumps({"model": identity} | {k: None if isinstance(v, float) and not math.isfinite(v) else v
+                                                for k, v in result.items()}, indent=2))
     else:
+        print(describe_identity(identity))
         width = max(map(len, result))
         for key, value in result.items():
             shown = f"{value:.3f}" if isinstance(value, float) else str(value)

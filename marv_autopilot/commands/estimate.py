@@ -12,7 +12,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gnss-outage", metavar="START:DURATION",
                         help="mask GNSS (INS position/velocity) from START for DURATION seconds")
     parser.add_argument("--gnss-hz", type=float, default=5.0, help="rate of the stand-in GNSS fixes (default 5)")
-    parser.add_argument("--model", help="vessel model file (YAML/JSON); default: the thesis model")
+    parser.add_argument("--model", metavar="FILE",
+                        help="vessel model file (YAML/JSON), e.g. a day's calibration from marv sysid --calibrate; "
+                             "default: the thesis model")
     parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                         help="override an estimation parameter (repeatable)")
     parser.add_argument("--json", action="store_true", help="print the full result as JSON")
@@ -25,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
     from marv_autopilot.core.model import THESIS_MODEL
     from marv_autopilot.core.params import ParamStore
     from marv_autopilot.files.logs import load_log
-    from marv_autopilot.files.modelfile import load_model
+    from marv_autopilot.files.modelfile import describe_identity, load_model, model_identity
     from marv_autopilot.tools.estimator_replay import Outage, run_segment
     try:
         outage = Outage.parse(args.gnss_outage) if args.gnss_outage else None
@@ -39,13 +41,14 @@ def run(args: argparse.Namespace) -> int:
                 raise ValueError(f"--param {item!r}: expected NAME=VALUE")
             params.set(name.strip(), value, persist=False)
         segment = load_log(args.segment, args.start, args.end)
-        result = run_segment(segment, params, model, outage, args.gnss_hz)
+        result = {"model": model_identity(args.model)} | run_segment(segment, params, model, outage, args.gnss_hz)
     except (ValueError, KeyError, FileNotFoundError, OSError) as exc:
         print(f"marv estimate: {exc}", file=sys.stderr)
         return 2
     if args.json:
         print(json.dumps(result, indent=1))
         return 0
+    print(describe_identity(result["model"]))
     print(f"{result['segment']}: fallback tracking rms {_f(result['position_rms_m'])} m "
           f"(max {_f(result['position_max_m'])} m), heading rms {_f(result['heading_rms_deg'])} deg")
     if outage:

@@ -1,7 +1,8 @@
 """``marv sysid``: fit the shared vessel model to logged runs and write it as a model file.
 
     marv sysid LOG... --out params/FILE.yaml [--fit d1,d2,...] [--objective open-loop|windows|both]
-                      [--per-day P1,...] [--thesis-compare] [--check LOG...]
+                      [--per-day P1,...] [--thesis-compare] [--check LOG...] [--weighting runs|samples]
+    marv sysid --calibrate --model HULL.yaml LOG... --span 120 --out DAY.yaml
 
 Each LOG is a sea-trial CSV, a ROS 2 bag folder or a MARV signal log (``load_log``). By default
 the fit replays each whole log open loop from its first logged state, the very figure ``marv
@@ -10,7 +11,18 @@ restarted windows of ``--window`` s instead, ``both`` the two at once (see
 ``marv_autopilot.tools.sysid``). The result is written with ``files.modelfile.save_model``, which ``marv sitl
 --model FILE`` and the controller synthesis read; with ``--per-day`` each day's model is written
 too (FILE.<date>.yaml) and FILE holds the shared hull with the per-day parameters refitted as one
-value for all days. The table gives, per log, the open-loop scores of ``marv replay``
+value for all days. A warning names each run (and its day) that the fit leaves worse than the
+starting model in surge or yaw rate, and the file records them (``about: fit: worse_than_base``):
+where the structure cannot fit a day, the fit says so. ``--weighting runs`` makes every run count
+the same instead of every sample, with a penalty on a run made worse (``tools.sysid``).
+
+``--calibrate`` is a day's calibration: only the day-to-day parameters (``tools.sysid.CALIBRATION``:
+the jet's thrust scale, or ``--fit``) are fitted, on the hull of ``--model``, from the
+first ``--span`` seconds of the LOGs in the order given (the first minutes of a new day); the rest
+of those logs is scored as held out, against the base model. The written file records its base
+and span (``about: calibration:``), which ``marv replay`` and ``marv estimate`` report.
+
+The table gives, per log, the open-loop scores of ``marv replay``
 (rms_u m/s, rms_r deg/s over the whole run), each log scored with its day's model when there
 is one. Exit status: 0 written, 1 a fit that failed or is unphysical (nothing written), 2 bad
 input.
@@ -64,6 +76,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="fitted parameters that get one value per day of logging (e.g. k_ft,steering_bias_deg): "
                              "each day's model is also written, as FILE with the date before the suffix, and FILE "
                              "gets the one value of each that fits all days best")
+    parser.add_argument("--weighting", choices=("samples", "runs"),
+                        help="samples (default): every logged sample counts the same; runs: every run the same, as "
+                             "its error relative to the starting model's, with a penalty on a run made worse (no "
+                             "run traded for the others, but slower to converge: half of --max-evals goes to a "
+                             "sample-weighted start)")
+    parser.add_argument("--calibrate", action="store_true",
+                        help="a day's calibration: fit only the jet's thrust scale k_ft (or --fit) on the hull "
+                             "of --model, from the first --span s of the LOGs")
+    parser.add_argument("--span", type=float, metavar="S",
+                        help="with --calibrate: calibrate on the first S seconds of driving across the LOGs in the "
+                             "order given; the rest is scored as held out (default: all of them)")
     parser.add_argument("--window", type=_seconds, default=15.0, metavar="S",
                         help="length of the restarted replay windows with --objective windows (s, default 15)")
     parser.add_argument("--max-evals", type=int, default=400, metavar="N",
@@ -93,26 +116,44 @@ def run(args: argparse.Namespace) -> int:
 
     if args.max_evals < 1:
         return fail("--max-evals must be >= 1")
+    args.weighting = args.weighting or "samples"
+    if args.calibrate and not args.model:
+        return fail("--calibrate needs --model HULL (the shipped hull to calibrate, e.g. params/marv_fitted.yaml)")
+    if args.calibrate and args.per_day:
+        return fail("--calibrate fits one day; --per-day is for fits over several days")
+    if args.span is not None and not (args.calibrate and args.span > 0):
+        return fail("--span S needs --calibrate and S > 0 s")
     try:
         check_file(args.out, "--out")   # before the fit, not after it
         base = load_model(args.model) if args.model else THESIS_MODEL
         train = [load_log(p, args.start, args.end) for p in args.logs]
-        names = sysid.check_names(args.fit or sysid.default_fit(any(uses_reverse(seg) for seg in train)))
         check = [load_log(p, args.start, args.end) for p in args.check]
+        if args.span is not None:
+            train, rest = split_span(train, args.span)
+            check = rest + check
+        default = sysid.CALIBRATION if args.calibrate else sysid.default_fit(any(uses_reverse(seg) for seg in train))
+        names = sysid.check_names(args.fit or default)
         prepared = {}
         days: dict[str, str] = {}
         windows = []
+        forward_s = 0.0
         for seg in train:
             key = f"{seg.name}#{len(prepared)}"
             inp = prepare_inputs(seg, args.steering)
             prepared[key] = inp
             day = sysid.day_of(seg["unix_time"]) if "unix_time" in seg else ""
             days[key] = day
-            if args.objective != "windows":
-                windows.append(sysid.whole_run(key, inp.state, inp.first, day))
+            state = inp.state.copy()
+            if args.calibrate:   # the bucket's thrust says nothing of the day's forward thrust scale
+                reversing = np.array(inp.reverse) > 0.0
+                state[reversing] = np.nan
+                driving = ~reversing & (np.array(inp.throttle) > FORWARD_PCT) & np.isfinite(state).all(axis=1)
+                forward_s += inp.ts * np.count_nonzero(driving)
+            complete = np.isfinite(state).all(axis=1)
+            if args.objective != "windows" and complete[:-1].any():
+                windows.append(sysid.whole_run(key, state, int(np.argmax(complete)), day))
             if args.objective == "open-loop":
                 continue
-            state = inp.state.copy()
             raw = seg["throttle_cmd"] if "throttle_cmd" in seg else np.full(len(state), np.nan)
             state[~np.isfinite(raw)] = np.nan          # no throttle logged: the input is unknown there
             found = sysid.make_windows(key, state, inp.ts, args.window, group=day)
@@ -120,6 +161,10 @@ def run(args: argparse.Namespace) -> int:
                 print(f"marv sysid: warning: {seg.name}: no complete {args.window:g} s window, not used",
                       file=sys.stderr)
             windows += found
+        if args.calibrate and forward_s < MIN_FORWARD_S:
+            raise ValueError(f"only {forward_s:.0f} s of forward driving (throttle above {FORWARD_PCT:g} %, bucket up) "
+                             f"to calibrate on, {MIN_FORWARD_S:g} s needed: the forward thrust scale cannot be "
+                             "calibrated from reversing or idling; give a stretch of forward driving")
     except (OSError, ValueError, TypeError) as exc:
         return fail(str(exc))
     if not windows:
@@ -138,7 +183,8 @@ def run(args: argparse.Namespace) -> int:
               bar_format="{desc}: eval {n}/{total} {bar} [{elapsed}<{remaining}]") as bar:
         try:
             result = sysid.fit_model(base, windows, sim, names, max_nfev=args.max_evals,
-                                     progress=lambda n: bar.update(1), per_group=args.per_day)
+                                     progress=lambda n: bar.update(1), per_group=args.per_day,
+                                     balance=base if args.weighting == "runs" else None)
         except (ValueError, FloatingPointError) as exc:
             print(f"marv sysid: fit failed: {exc}", file=sys.stderr)
             return 1
@@ -149,8 +195,10 @@ def run(args: argparse.Namespace) -> int:
             return 130
     models = {"": result.model, **result.groups}
     problems = [f"{day or 'mean'}: {p}" for day, m in models.items() for p in sysid.physical_problems(m)]
-    print(f"cost (mean squared error in units of 0.5 m/s, 3 deg/s): {result.cost_start:.3f} -> "
-          f"{result.cost:.3f} after {result.nfev} evaluations ({result.status})")
+    units = ("squared error relative to the starting model, per run" if args.weighting == "runs"
+             else "mean squared error in units of 0.5 m/s, 3 deg/s")
+    print(f"cost ({units}): {result.cost_start:.3f} -> {result.cost:.3f} after {result.nfev} evaluations "
+          f"({result.status})")
     width = max(map(len, names))
     for n in names:
         print(f"  {n:<{width}}  {getattr(base, n):>10.4g} -> {getattr(result.model, n):>10.4g}")
@@ -161,6 +209,14 @@ def run(args: argparse.Namespace) -> int:
         return 1
     models = {day: sysid.with_design_constants(m, THESIS_MODEL) for day, m in models.items()}
     model = models[""]
+    worse = sysid.worse_runs(base, lambda w: models.get(w.group, model) if result.groups else model, windows, sim)
+    for source, day, axis, before, after in worse:
+        what = "surge rms %.2f m/s" % after if axis == "u" else "yaw-rate rms %.1f deg/s" % after
+        was = "%.2f" % before if axis == "u" else "%.1f" % before
+        print(f"marv sysid: warning: {day or 'undated'} {source.rpartition('#')[0]}: {what}, worse than the "
+              f"starting model's {was}: the model's structure cannot fit this run together with the others"
+              + ("" if args.calibrate or args.per_day else " (a day's calibration, --calibrate or --per-day, may)"),
+              file=sys.stderr)
     print("controller design constants: " + ", ".join(
         f"{n} {getattr(THESIS_MODEL, n):.5g} -> {getattr(model, n):.5g}" for n in ("X_u_lin", "N_r_lin", "F_k", "F_ss")))
 
@@ -172,8 +228,9 @@ def run(args: argparse.Namespace) -> int:
     targets = [out] + [out.with_name(f"{out.stem}.{day}{out.suffix}") for day in models if day]
     written: list[Path] = []
     try:   # the files first, so that the fit is kept whatever happens to the table
+        about = _about(args, names, worse)
         for path, m in zip(targets, [model] + [m for day, m in models.items() if day]):
-            save_model(m, path)
+            save_model(m, path, about)
             written.append(path)
     except (OSError, KeyboardInterrupt) as exc:
         why = exc.strerror or exc if isinstance(exc, OSError) else "interrupted"
@@ -182,24 +239,70 @@ def run(args: argparse.Namespace) -> int:
         return 130 if isinstance(exc, KeyboardInterrupt) else 1
     print(f"wrote {', '.join(map(str, written))}")
     try:
-        _table(train, check, model_for, THESIS_MODEL if args.thesis_compare else None, args.steering, replay_segment)
+        reference = ("base", base) if args.calibrate else ("thesis", THESIS_MODEL) if args.thesis_compare else None
+        _table(train, check, model_for, reference, args.steering, replay_segment)
     except KeyboardInterrupt:
         print("marv sysid: interrupted while scoring; the model files are written", file=sys.stderr)
         return 130
     return 0
 
 
-def _table(train: list, check: list, fitted_for, thesis, steering: str, replay) -> None:
-    """Per-log open-loop scores as ``marv replay`` reports them, fitted (and thesis) parameters."""
+def split_span(segments: list, span_s: float) -> tuple[list, list]:
+    """The first ``span_s`` seconds of driving across ``segments`` in order, and the rest.
+
+    A log the span ends in is cut there; a remainder under ``MIN_REST_S`` is dropped (too short
+    to score) and so is a calibration piece that short (too short to fit).
+    """
+    used, rest, left = [], [], span_s
+    for seg in segments:
+        length = float(seg.t[-1] - seg.t[0])
+        if left >= length:
+            used.append(seg)
+        elif left >= MIN_REST_S:
+            used.append(seg.window(None, float(seg.t[0]) + left))
+            if length - left >= MIN_REST_S:
+                rest.append(seg.window(float(seg.t[0]) + left, None))
+        else:
+            rest.append(seg)
+        left = max(0.0, left - length)
+    if not used:
+        raise ValueError(f"--span {span_s:g} s: shorter than {MIN_REST_S:g} s of the first log; "
+                         "nothing to calibrate on")
+    return used, rest
+
+
+FORWARD_PCT = 5.0
+"""Throttle (%) above which a sample counts as forward driving for a calibration."""
+MIN_FORWARD_S = 10.0
+"""Least forward driving (s) a calibration needs."""
+MIN_REST_S = 10.0
+"""Shortest piece of a log ``--span`` keeps for calibrating or for scoring (s)."""
+
+
+def _about(args: argparse.Namespace, names, worse: list) -> dict:
+    """Where the written model came from: the ``about:`` mapping of its file."""
+    logs = [Path(p).name for p in args.logs]
+    if args.calibrate:
+        return {"calibration": {"base": args.model, "fitted": list(names), "logs": logs, "span_s": args.span}}
+    return {"fit": {"base": args.model or "thesis", "fitted": list(names), "logs": logs, "weighting": args.weighting,
+                    "worse_than_base": [f"{day} {src.rpartition('#')[0]} {axis}" for src, day, axis, _, _ in worse]}}
+
+
+def _table(train: list, check: list, fitted_for, reference, steering: str, replay) -> None:
+    """Per-log open-loop scores as ``marv replay`` reports them, fitted (and reference) parameters.
+
+    ``reference`` is None or (label, model): the thesis with --thesis-compare, the base model of a
+    calibration."""
     head = f"{'log':<36} {'use':<5} {'rms_u fit':>9} {'rms_r fit':>9}"
-    if thesis is not None:
-        head += f" {'rms_u thesis':>12} {'rms_r thesis':>12} {'du %':>6} {'dr %':>6}"
+    if reference is not None:
+        label, thesis = reference
+        head += f" {'rms_u ' + label:>12} {'rms_r ' + label:>12} {'du %':>6} {'dr %':>6}"
     print(head)
     for use, segs in (("fit", train), ("check", check)):
         for seg in segs:
             f = _scores(replay, seg, fitted_for(seg), steering)
             line = f"{seg.name:<36} {use:<5} {f['rms_u']:>9.3f} {f['rms_r']:>9.2f}"
-            if thesis is not None:
+            if reference is not None:
                 t = _scores(replay, seg, thesis, steering)
 
                 def change(a: float, b: float) -> float:

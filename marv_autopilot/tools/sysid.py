@@ -19,6 +19,14 @@ whole law beyond the planing hump (``VesselModel.x_hump``), the one place a plan
 resistance may fall with speed (on 2021-07-20 MARV held 3.4 m/s on 30 % and 7 m/s on 33 %).
 Some parameters can be fitted per day (``per_group``): the logged boat is not the same boat every
 day (load, trim, sensor zero).
+
+Pooled over samples, the long runs decide the fit and a short run (or a whole day) can be traded
+away: the day-free fit of the six 2021 runs is worse than the thesis in surge on three of them,
+and was on two of three runs outside the dev set. ``worse_runs`` names the runs where the fit
+is worse than the starting model, which the command reports rather than hides; ``balance``
+instead makes every run count the same, as its error relative to the starting model's, with a
+penalty on any run made worse. A day's calibration (``CALIBRATION``) moves only what changes from
+day to day, on a shipped hull.
 """
 
 from __future__ import annotations
@@ -82,6 +90,27 @@ at low speed a good deal slower than the thesis's I_z + 0.3 N_rdot lets it."""
 REVERSE_FIT: tuple[str, ...] = ("k_rev", "k_rev_thr", "k_yaw_rev", "steering_bias_rev_deg")
 """The reverse bucket's parameters: fitted by default only from runs with the reverse lever
 pulled, the one thing that moves them (``default_fit``)."""
+
+
+CALIBRATION: tuple[str, ...] = ("k_ft",)
+"""What a day's calibration (``marv sysid --calibrate``) fits on a shipped hull: the jet's thrust
+scale, the one quantity that both changes from day to day (load, trim, the intake: 0.40-0.54 from
+the first minute of each dev day) and carries to the rest of the day. Calibrated on the first
+60 s of a day left out of the hull's fit (benchmarks/bench_sysid.py), the straight-running
+steering angle too makes the rest of 2021-06-23 worse than the thesis in yaw rate (11.6 and 11.1
+against 11.3 and 9.8 deg/s; 7.6 and 8.0 with k_ft alone); the idle share stays at its bound 0 on
+every day; k_yaw, calibrated on the day's first run (13 s), takes the turning circles' yaw rate
+from 3.5 to 19.6 deg/s. ``--fit`` calibrates others where a day needs it."""
+
+BALANCE_PENALTY = 10.0
+"""Weight of the never-worse penalty: a run 10 % worse than the starting model in one axis costs
+as much as that run's whole error (``fit_model``'s ``balance``)."""
+BALANCE_SOFTNESS = 0.05
+"""Width of the penalty's knee (share of the starting error): a smooth softplus, because every run
+starts exactly at the knee, where a hinge's one-sided finite differences stall the fit at once."""
+SWAY_SHARE = 0.5
+"""Weight of the sway ratio beside surge and yaw rate in a balanced fit: the logged sway is over
+ground (current, INS heading error), a second opinion, and no run is judged by it."""
 
 
 def default_fit(reversing: bool) -> tuple[str, ...]:
@@ -252,10 +281,78 @@ def check_names(names: Sequence[str]) -> tuple[str, ...]:
     return names
 
 
+def _axes(model: VesselModel, window: Window, simulate: Simulator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The weighted errors in u, v and r of ``model`` on ``window`` (0 where the log has a gap)."""
+    return tuple(np.split(_weighted_errors(model, window, simulate), 3))
+
+
+class _Balance:
+    """Each run's error in each axis as a ratio to the starting model's, and the never-worse penalty
+    (``BALANCE_PENALTY`` times a softplus of the ratio less 1, ``BALANCE_SOFTNESS`` wide).
+
+    All windows of one run (``Window.source``) are pooled, so that a run cut into restarted
+    windows counts as much as one replayed whole. A run the starting model fits exactly (a
+    synthetic one) is measured against a floor of 1 % of the weighted units instead.
+    """
+
+    def __init__(self, base: VesselModel, windows: Sequence[Window], simulate: Simulator) -> None:
+        self.sources = sorted({w.source for w in windows})
+        sq = {src: np.zeros(3) for src in self.sources}
+        for w in windows:
+            sq[w.source] += [float(np.sum(e * e)) for e in _axes(base, w, simulate)]
+        self.weight = {src: 1.0 / np.sqrt(np.maximum(v, 1e-4)) for src, v in sq.items()}
+        self.share = np.array([1.0, SWAY_SHARE, 1.0]) / math.sqrt(len(self.sources))
+
+    def residuals(self, models_of: Callable[[Window], VesselModel], windows: Sequence[Window],
+                  simulate: Simulator) -> np.ndarray:
+        parts, sq = [], {src: np.zeros(3) for src in self.sources}
+        for w in windows:
+            scaled = [e * k for e, k in zip(_axes(models_of(w), w, simulate), self.weight[w.source] * self.share)]
+            sq[w.source] += [float(np.sum(e * e)) for e in scaled]
+            parts += scaled
+        ratio = {src: np.sqrt(v) / self.share for src, v in sq.items()}   # 1 = as good as the start
+        worse = [BALANCE_PENALTY * BALANCE_SOFTNESS * np.logaddexp(0.0, (ratio[src][k] - 1.0) / BALANCE_SOFTNESS)
+                 * self.share[k] for src in self.sources for k in (0, 2)]
+        return np.concatenate(parts + [np.array(worse)])
+
+
+def worse_runs(base: VesselModel, fitted: Callable[[Window], VesselModel], windows: Sequence[Window],
+               simulate: Simulator, tolerance: float = 0.01) -> list[tuple[str, str, str, float, float]]:
+    """Runs on which the fit is worse than ``base``: (source, group, axis, base rms, fitted rms).
+
+    The rms is over the run's windows in m/s (surge "u") or deg/s (yaw rate "r"); ``tolerance`` is
+    the relative change below which the two are the same.
+    """
+    unit = {0: ("u", SIGMA_U), 2: ("r", math.degrees(SIGMA_R))}
+    totals: dict[tuple[str, str], np.ndarray] = {}
+    for w in windows:
+        acc = totals.setdefault((w.source, w.group), np.zeros(6))
+        for k, (a, b) in enumerate(zip(_axes(base, w, simulate), _axes(fitted(w), w, simulate))):
+            acc[k] += float(np.sum(a * a))
+            acc[3 + k] += float(np.sum(b * b))
+    out = []
+    for (source, group), acc in totals.items():
+        n = sum(int(np.isfinite(w.reference[1:, 3]).sum()) for w in windows if w.source == source)
+        for k, (axis, sigma) in unit.items():
+            before, after = (math.sqrt(acc[i] / max(n, 1)) * sigma for i in (k, 3 + k))
+            if after > before * (1.0 + tolerance):
+                out.append((source, group, axis, before, after))
+    return out
+
+
 def fit_model(base: VesselModel, windows: Sequence[Window], simulate: Simulator,
               names: Sequence[str] = DEFAULT_FIT, max_nfev: int = 400,
-              progress: Callable[[int], None] | None = None, per_group: Sequence[str] = ()) -> FitResult:
+              progress: Callable[[int], None] | None = None, per_group: Sequence[str] = (),
+              balance: VesselModel | None = None) -> FitResult:
     """Least-squares fit of ``names`` starting from ``base``; the rest of ``base`` is kept.
+
+    ``balance`` (a model, usually ``base``) weights every run the same, as its error relative to
+    that model's, and penalises any run made worse than it in surge or yaw rate (``_Balance``);
+    otherwise every logged sample counts the same. The costs are then mean squared ratios (about
+    2.25 where every run is as good as ``balance``, more when one is worse). The balanced cost is
+    steep (a short run with a small error weighs as much as a long one), so without per-group
+    names half of ``max_nfev`` first fits by sample, which finds the basin, and the balanced fit
+    starts from there.
 
     ``per_group`` names (a subset of ``names``) get one value per window group (the day of the
     run): the calibration of that day's installation and load, while the hull is shared. The
@@ -273,6 +370,20 @@ def fit_model(base: VesselModel, windows: Sequence[Window], simulate: Simulator,
     best parameters evaluated so far are the result.
     """
     names = check_names(names)
+    if balance is None or per_group or max_nfev < 2:
+        return _fit(base, windows, simulate, names, max_nfev, progress, per_group, balance)
+    first = _fit(base, windows, simulate, names, max_nfev // 2, progress)
+    done = first.nfev
+    then = _fit(first.model, windows, simulate, names, max_nfev - done,
+                None if progress is None else lambda n: progress(done + n), balance=balance)
+    return FitResult(then.model, names, then.cost_start, then.cost, done + then.nfev,
+                     f"{then.status} (after {done} evaluations weighted by sample)")
+
+
+def _fit(base: VesselModel, windows: Sequence[Window], simulate: Simulator, names: tuple[str, ...],
+         max_nfev: int, progress: Callable[[int], None] | None, per_group: Sequence[str] = (),
+         balance: VesselModel | None = None) -> FitResult:
+    """``fit_model`` in one stage."""
     local = tuple(n for n in names if n in set(per_group))
     if len(local) != len(tuple(dict.fromkeys(per_group))):
         raise ValueError("per-group parameters must be among the fitted ones")
@@ -296,6 +407,8 @@ def fit_model(base: VesselModel, windows: Sequence[Window], simulate: Simulator,
         return {grp: base.with_(**common, **{n: float(v) for (n, g), v in zip(slots, x) if g == grp})
                 for grp in groups}
 
+    balanced = _Balance(balance, windows, simulate) if balance is not None else None
+
     def model_of(models: dict[str, VesselModel], w: Window) -> VesselModel:
         return models[w.group] if local else models[""]
 
@@ -304,7 +417,10 @@ def fit_model(base: VesselModel, windows: Sequence[Window], simulate: Simulator,
         if count >= budget:
             raise _EvaluationsSpent
         models = models_at(x)
-        e = np.concatenate([_weighted_errors(model_of(models, w), w, simulate) for w in windows]) * norm
+        if balanced is not None:
+            e = balanced.residuals(lambda w: model_of(models, w), windows, simulate)
+        else:
+            e = np.concatenate([_weighted_errors(model_of(models, w), w, simulate) for w in windows]) * norm
         count += 1
         if progress is not None:
             progress(count)
@@ -316,8 +432,10 @@ def fit_model(base: VesselModel, windows: Sequence[Window], simulate: Simulator,
 
     r0 = residuals(x0)
     try:
+        # xtol compares the raw step with the raw parameters (n1 ~ 1500 next to k_ft ~ 0.4): a balanced fit
+        # takes its first steps in the small ones, which 1e-4 would take for convergence
         sol = least_squares(residuals, x0, bounds=(lo, hi), x_scale=scale, diff_step=1e-3,
-                            method="trf", max_nfev=budget, xtol=1e-4, ftol=1e-5)
+                            method="trf", max_nfev=budget, xtol=1e-4 if balanced is None else 1e-9, ftol=1e-5)
         x, fun, message = sol.x, sol.fun, sol.message
     except _EvaluationsSpent:
         share = "" if budget == max_nfev else f" (the per-day stage's share of --max-evals {max_nfev})"
@@ -336,7 +454,7 @@ def fit_model(base: VesselModel, windows: Sequence[Window], simulate: Simulator,
         return FitResult(start, names, float(np.sum(r0[:n_err] ** 2)), float(np.sum(fun[:n_err] ** 2)),
                          count, message, local, fitted)
     common = fit_model(start, windows, simulate, local, max_nfev=max_nfev - count,
-                       progress=None if progress is None else lambda n: progress(count + n))
+                       progress=None if progress is None else lambda n: progress(count + n), balance=balance)
     return FitResult(common.model, names, float(np.sum(r0[:n_err] ** 2)), float(np.sum(fun[:n_err] ** 2)),
                      count + common.nfev, message, local, fitted)
 
