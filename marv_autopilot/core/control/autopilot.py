@@ -12,14 +12,14 @@ the thrust that holds the design speed, which is the drag there, whatever the je
 from __future__ import annotations
 
 import math
-from typing import Callable
+from bisect import bisect_right
+from typing import Callable, Sequence
 
 import numpy as np
 
 from marv_autopilot.core.control.regulators import HeadingRegulator, SurgeRegulator
 from marv_autopilot.core.control.synthesis import (BOAT_HEADING_GAINS, BOAT_SURGE_GAINS, heading_gains,
                                               holding_throttle, surge_gains)
-from marv_autopilot.core.limits import clamp
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import ActuatorCommand, NavState
@@ -33,6 +33,23 @@ CONTROL_PARAMS = frozenset({
 })
 SCHEDULE_SPEEDS = np.arange(2.0, 15.0, 1.0)  # m/s grid of the gain schedule
 FF_SPEEDS = np.linspace(0.0, 20.0, 81)       # m/s grid of the feed-forward table (MARV_SPEED_MAX <= 20)
+
+
+class Table:
+    """y(x) linear between the rows of a table made once, the end values beyond its ends (numpy's
+    ``interp`` rule), read in plain floats: a table is read at every control step, one value at a time."""
+
+    def __init__(self, xs: Sequence[float], ys: Sequence[float]) -> None:
+        self.xs, self.ys = [float(x) for x in xs], [float(y) for y in ys]
+
+    def __call__(self, x: float) -> float:
+        xs, ys = self.xs, self.ys
+        if x <= xs[0]:
+            return ys[0]
+        if x >= xs[-1]:
+            return ys[-1]
+        j = min(bisect_right(xs, x), len(xs) - 1) - 1   # xs[j] <= x < xs[j + 1]
+        return (ys[j + 1] - ys[j]) / (xs[j + 1] - xs[j]) * (x - xs[j]) + ys[j]
 
 
 class Autopilot:
@@ -73,8 +90,8 @@ class Autopilot:
         u_ss = self.params["MARV_U_SS"]
         heading = heading_gains(self.model, qh, rh, self.dt, u_ss=u_ss)
         if self.params.get_int("MARV_GAIN_SCHED") == 1:
-            self.schedule = np.array([heading_gains(self.model, qh, rh, self.dt, u_ss=float(u))
-                                      for u in SCHEDULE_SPEEDS])
+            gains = [heading_gains(self.model, qh, rh, self.dt, u_ss=float(u)) for u in SCHEDULE_SPEEDS]
+            self.schedule = [Table(SCHEDULE_SPEEDS, column) for column in zip(*gains)]
         else:
             self.schedule = None
         return surge, heading
@@ -84,8 +101,7 @@ class Autopilot:
         and MARV_U_FF = 1 only (the boat's gains, MARV_CTRL_GAINS = 1, flew without one)."""
         if self.params.get_int("MARV_U_FF") != 1 or self.params.get_int("MARV_CTRL_GAINS") != 0:
             return None
-        table = np.array([holding_throttle(self._surge_model, float(u)) for u in FF_SPEEDS])
-        return lambda u: float(np.interp(u, FF_SPEEDS, table))
+        return Table(FF_SPEEDS, [holding_throttle(self._surge_model, float(u)) for u in FF_SPEEDS])
 
     def _build(self) -> None:
         self._built_at = self._control.version   # a change of CONTROL_PARAMS since: synthesise again
@@ -110,8 +126,7 @@ class Autopilot:
 
     def _scheduled_heading_gains(self, u: float) -> tuple[float, float, float]:
         assert self.schedule is not None
-        uc = float(clamp(u, SCHEDULE_SPEEDS[0], SCHEDULE_SPEEDS[-1]))
-        return tuple(float(np.interp(uc, SCHEDULE_SPEEDS, self.schedule[:, i])) for i in range(3))
+        return tuple(gain(u) for gain in self.schedule)
 
     # --- running -----------------------------------------------------------------------
     def engage(self, nav: NavState, command: ActuatorCommand) -> None:
