@@ -20,6 +20,13 @@ Vector3 = tuple[float, float, float]
 """[X, Y, N] or (u, v, r): the plain floats the hot paths use instead of 3-element arrays."""
 
 
+def jet_tau(jet: tuple[Vector3, Vector3], u: float) -> Vector3:
+    """The force tau = tau_0 + tau_u u of a ``VesselModel.jet`` result at surge speed u: the jet
+    worked out once for inputs held over several speeds (the fallback EKF's step and Jacobian)."""
+    (X_0, Y_0, N_0), (X_u, Y_u, N_u) = jet
+    return (X_0 + X_u * u, Y_0 + Y_u * u, N_0 + N_u * u)
+
+
 @dataclass(frozen=True)
 class VesselModel:
     """3-DoF manoeuvring model parameters (SI units; steering angle in rad, throttle in %)."""
@@ -255,8 +262,7 @@ class VesselModel:
 
     def tau(self, throttle_pct: float, steering_rad: float, u: float, reverse_pct: float = 0.0) -> Vector3:
         """Generalised force [X, Y, N] (N, N, N m) of the jet at surge speed u (see ``jet``)."""
-        (X_0, Y_0, N_0), (X_u, Y_u, N_u) = self.jet(throttle_pct, steering_rad, reverse_pct)
-        return (X_0 + X_u * u, Y_0 + Y_u * u, N_0 + N_u * u)
+        return jet_tau(self.jet(throttle_pct, steering_rad, reverse_pct), u)
 
     # --- files --------------------------------------------------------------------------
     def to_dict(self) -> dict:

@@ -38,7 +38,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from marv_autopilot.core.geo import wrap_pi
-from marv_autopilot.core.model import VesselModel
+from marv_autopilot.core.model import VesselModel, jet_tau
 from marv_autopilot.core.params import definition
 from marv_autopilot.core.types import ActuatorCommand
 
@@ -203,6 +203,7 @@ class FallbackEkf:
         throttle = 0.0 if reverse > 0 else cmd.throttle_pct     # a model with no bucket: the jet idles
         steering = math.radians(cmd.steering_deg)
         inv_mu, inv_mv, inv_ir = self._inverse_inertia(m)
+        jet = m.jet(throttle, steering, reverse)   # the command is held over all the steps
         inv_tc = 1.0 / noise.sway_tc
         q2 = self._process_noise(reverse > 0)
         F = self._F
@@ -212,8 +213,8 @@ class FallbackEkf:
             step = min(dt, max_step)
             psi, u, v, r, st, bv, kb, um = x[PSI], x[U], x[V], x[R], x[ST], x[BV], x[KB], x[UM]
             c, s = math.cos(psi), math.sin(psi)
-            X, Y, Nm = m.tau(throttle, steering, u, reverse)
-            X2, Y2, N2 = m.tau(throttle, steering, u + h, reverse)
+            X, Y, Nm = jet_tau(jet, u)
+            X2, Y2, N2 = jet_tau(jet, u + h)
             gain = 1.0 + st
             drag, drag_u = m.surge_drag(u), m.surge_drag(u + h)
             turn = m.turn_drag(u, r)
@@ -221,7 +222,7 @@ class FallbackEkf:
             au = (X * gain - drag - turn) * inv_mu
             av = Y * inv_mv + (kb * u * r - v) * inv_tc + bv
             ar = (Nm - damp) * inv_ir
-            Xm, Xm2 = m.tau(throttle, steering, um, reverse)[0], m.tau(throttle, steering, um + h, reverse)[0]
+            Xm, Xm2 = jet_tau(jet, um)[0], jet_tau(jet, um + h)[0]
             drag_m, turn_m = m.surge_drag(um), m.turn_drag(um, r)
             am = (Xm * gain - drag_m - turn_m) * inv_mu
             # the Jacobian's non-zero entries, in the order of _JACOBIAN (the rest of A is zero)
