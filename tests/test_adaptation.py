@@ -27,7 +27,7 @@ def evidence(estimate: float = 0.7, sigma: float = 0.02, aided: bool = True, rev
 def run(adaptation: Adaptation, seconds: float, t0: float = 0.0, **kw) -> float:
     """Feed the same evidence for ``seconds`` from ``t0``; the scale in use at the end."""
     for k in range(round(seconds / DT) + 1):
-        scale = adaptation.update(t0 + k * DT, evidence(**kw))
+        scale = adaptation.update(t0 + k * DT, lambda: evidence(**kw))
     return scale
 
 
@@ -70,7 +70,7 @@ def test_a_tighter_bound_set_in_flight_applies_to_the_scale_in_use_at_once():
     a = Adaptation(params, THESIS_MODEL)
     assert run(a, 5.0, estimate=0.65) == pytest.approx(0.65)
     params.set("MARV_ADAPT_MIN", 0.8)
-    assert a.update(5.1, evidence(estimate=0.65, reversing=True)) == pytest.approx(0.8)
+    assert a.update(5.1, lambda: evidence(estimate=0.65, reversing=True)) == pytest.approx(0.8)
 
 
 @pytest.mark.parametrize("condition, bit", [
@@ -101,7 +101,7 @@ def test_switching_it_off_in_flight_returns_to_the_model_as_declared():
     a = Adaptation(params, THESIS_MODEL)
     run(a, 5.0)
     params.set("MARV_ADAPT", 0)
-    assert a.update(5.1, evidence()) == 1.0
+    assert a.update(5.1, evidence) == 1.0
 
 
 def test_frozen_in_the_planing_hump_of_a_model_that_has_one():

@@ -169,7 +169,7 @@ class AutopilotStack:
             bridge.ins_update(status.solution_mode, max(0, status.hvp))
         for text in self.navigator.drain_events():
             self.vehicle.report(text)
-        self.vehicle.helm.autopilot.set_thrust_scale(self.adaptation.update(t, self._thrust_evidence(nav)))
+        self.vehicle.helm.autopilot.set_thrust_scale(self.adaptation.update(t, lambda: self._thrust_evidence(nav)))
         out = self.vehicle.step(t, nav, bridge.status)
         self.output = out
         self.navigator.command(t, out.command, drives=bridge.status.auto_12v)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 from marv_autopilot.core.limits import clamp
 from marv_autopilot.core.model import VesselModel
@@ -85,12 +86,14 @@ class Adaptation:
             bits |= TURN
         return bits
 
-    def update(self, t: float, evidence: ThrustEvidence) -> float:
-        """The scale to use from now on (x the model's jet thrust)."""
+    def update(self, t: float, evidence: Callable[[], ThrustEvidence]) -> float:
+        """The scale to use from now on (x the model's jet thrust); ``evidence`` is asked for only
+        while MARV_ADAPT is on (off, the EKF's numbers would be gathered every tick for nothing)."""
         p = self._p
         if not p.get_int("MARV_ADAPT"):
             self.scale, self.frozen, self._clean_since = 1.0, DISABLED, None
             return self.scale
+        evidence = evidence()
         bits = self.freeze_reasons(evidence)
         if bits:
             self._clean_since = None
