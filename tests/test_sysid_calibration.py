@@ -56,8 +56,10 @@ def test_a_calibration_from_the_first_minute_of_a_day_predicts_the_rest_of_it(tm
 
     sitl = Sitl(SitlOptions(speedup=0, duration=1.0, model_file=str(day)))
     try:
-        sitl.run()
+        report = sitl.run()
         assert sitl.model == calibrated and sitl.vessel.model == calibrated
+        assert report["model"] == identity and report["plant_model"] == identity
+        assert "calibrated on top of" in sitl.describe()
     finally:
         sitl.close()
 

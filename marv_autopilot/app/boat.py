@@ -18,7 +18,7 @@ from marv_autopilot.app.stack import AutopilotStack
 from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import Severity
-from marv_autopilot.files.modelfile import load_model
+from marv_autopilot.files.modelfile import describe_identity, load_model, model_identity
 from marv_autopilot.files.storage import CheckedFile
 
 DEFAULT_MAVLINK = ["udpout:127.0.0.1:14550", "udpin:0.0.0.0:14540"]
@@ -40,6 +40,7 @@ class BoatApp:
         params = ParamStore(CheckedFile(state_dir / "params.json") if state_dir else None)
         try:
             model = load_model(model_file) if model_file else THESIS_MODEL
+            self.model_identity = model_identity(model_file)
         except (OSError, ValueError) as exc:
             raise BoatError(f"--model: {exc}") from None
         self.ins = None
@@ -65,7 +66,7 @@ class BoatApp:
 
     def describe(self) -> str:
         ins = "no INS" if self.ins is None else "INS on serial"
-        return f"{PRODUCT_NAME} {__version__} on {self.bus.channel_info}, {ins}"
+        return f"{PRODUCT_NAME} {__version__} on {self.bus.channel_info}, {ins}; {describe_identity(self.model_identity)}"
 
     def run(self, duration: float | None = None) -> None:
         clock, stack = self.clock, self.stack

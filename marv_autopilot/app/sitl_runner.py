@@ -29,7 +29,7 @@ from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.core.modes import ModeNumber
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.files.mission_plan import MissionPlan
-from marv_autopilot.files.modelfile import load_model
+from marv_autopilot.files.modelfile import describe_identity, load_model, model_identity
 from marv_autopilot.files.paramfile import load_param_file
 from marv_autopilot.files.resources import shipped_file
 from marv_autopilot.files.storage import CheckedFile
@@ -318,7 +318,8 @@ class Sitl:
         lead = f", lead boat sailing {self.opts.lead} as system {self.opts.lead_sysid}" if self.opts.lead else ""
         mission = self.opts.mission or self.opts.lead or DEFAULT_MISSION.name
         return (f"{PRODUCT_NAME} {__version__} SITL, {len(self.waypoint_seqs)} waypoints from "
-                f"{mission}, {mode}, seed {self.opts.seed}, {links}{lead}")
+                f"{mission}, {mode}, seed {self.opts.seed}, {links}{lead}; "
+                f"{describe_identity(model_identity(self.opts.model_file))}")
 
     @property
     def t(self) -> float:
@@ -454,6 +455,8 @@ class Sitl:
             "seed": self.opts.seed,
             "log_dir": str(self.log_dir) if self.log_dir else None,
             "log_errors": self.stack.log_errors,
+            "model": model_identity(self.opts.model_file),
+            "plant_model": model_identity(self.opts.plant_model_file or self.opts.model_file),
             "options": {k: v for k, v in asdict(self.opts).items()},
             "version": __version__,
         }
