@@ -21,7 +21,6 @@ Repeating at 0.5 s leaves MAVSDK's 1.5 s window room for two lost packets.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -30,6 +29,7 @@ from marv_autopilot.core.interfaces import MavlinkVehicle
 from marv_autopilot.core.mission.items import GLOBAL_FRAMES, position_problem
 from marv_autopilot.core.modes import ModeNumber
 from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import finite
 from mavlink import heartbeat as hb
 from mavlink.core import Out, Sender, reply, statustext
 from mavlink.dialect import MAV_RESULT_CODES, mav
@@ -79,10 +79,6 @@ def command_ack(command: int, result: int | str, to: Sender) -> Out:
 def _link(sender: Sender) -> Any:
     """The link a request came on: message intervals are per link."""
     return sender.route.link if sender.route is not None else None
-
-
-def _finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)
 
 
 class CommandService:
@@ -187,7 +183,7 @@ class CommandService:
         arm_p, force_p = cmd.p[0], cmd.p[1]
         if arm_p not in (0.0, 1.0):
             return [command_ack(cmd.command, DENIED, sender)]
-        force = _finite(force_p) and int(force_p) == ARM_FORCE_MAGIC
+        force = finite(force_p) and int(force_p) == ARM_FORCE_MAGIC
         result = self.vehicle.request_arm(arm_p == 1.0, force=force)
         if result.code == "IN_PROGRESS":
             self._arm_waits[(sender.sysid, sender.compid)] = (sender, t + ARM_PROGRESS_S)
@@ -197,7 +193,7 @@ class CommandService:
         return self._result(cmd, result, sender, "Arm: ")
 
     def _mode(self, custom_mode: float, command: Command | None, sender: Sender, t: float) -> list[Out]:
-        if not _finite(custom_mode) or custom_mode != int(custom_mode) or not 0 <= custom_mode < 2**32:
+        if not finite(custom_mode) or custom_mode != int(custom_mode) or not 0 <= custom_mode < 2**32:
             return [command_ack(command.command if command else mav.MAVLINK_MSG_ID_SET_MODE, DENIED, sender)]
         result = self.vehicle.request_mode(int(custom_mode))
         cmd_id = command.command if command else mav.MAVLINK_MSG_ID_SET_MODE
@@ -210,7 +206,7 @@ class CommandService:
 
     def _set_mode(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
         base = cmd.p[0]
-        if not _finite(base) or not int(base) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        if not finite(base) or not int(base) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return [command_ack(cmd.command, UNSUPPORTED, sender)]
         return self._mode(cmd.p[1], cmd, sender, t)
 
@@ -223,14 +219,14 @@ class CommandService:
         return self._mode(float(msg.custom_mode), None, sender, t)
 
     def _set_standard_mode(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
-        custom = STANDARD_TO_CUSTOM.get(int(cmd.p[0]) if _finite(cmd.p[0]) else -1)
+        custom = STANDARD_TO_CUSTOM.get(int(cmd.p[0]) if finite(cmd.p[0]) else -1)
         if custom is None:
             return [command_ack(cmd.command, FAILED, sender)]
         return self._mode(float(custom), cmd, sender, t)
 
     def _mission_start(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
         first, last = cmd.p[0], cmd.p[1]
-        if not _finite(first, last) or first != 0 or last != 0:
+        if not finite(first, last) or first != 0 or last != 0:
             return [command_ack(cmd.command, DENIED, sender)]   # partial missions: ArduPilot's rule
         return self._result(cmd, self.vehicle.start_mission(), sender, "Mission start: ")
 
@@ -239,7 +235,7 @@ class CommandService:
 
     def _set_current(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
         seq = cmd.p[0]
-        if not _finite(seq) or seq != int(seq):
+        if not finite(seq) or seq != int(seq):
             return [command_ack(cmd.command, DENIED, sender)]
         seq = int(self.vehicle.mission_seq) if seq == -1 else int(seq)
         result = self.vehicle.set_mission_current(seq)
@@ -253,7 +249,7 @@ class CommandService:
 
     def _change_speed(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
         speed = cmd.p[1]
-        if not _finite(speed):
+        if not finite(speed):
             return [command_ack(cmd.command, DENIED, sender)]
         if speed in (-2.0, -1.0, 0.0):
             return [command_ack(cmd.command, ACCEPTED, sender)]   # "no change" / "default": nothing to do
@@ -265,10 +261,10 @@ class CommandService:
         if position_problem(cmd.lat, cmd.lon, null_island_ok=True):
             return [command_ack(cmd.command, DENIED, sender)]
         speed, flags = cmd.p[0], cmd.p[1]
-        change_mode = _finite(flags) and int(flags) & mav.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+        change_mode = finite(flags) and int(flags) & mav.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
         if int(self.vehicle.mode) != ModeNumber.GUIDED and not change_mode:
             return [command_ack(cmd.command, DENIED, sender)]   # ArduPilot: only in GUIDED unless asked
-        speed_arg = float(speed) if _finite(speed) and speed > 0 else None
+        speed_arg = float(speed) if finite(speed) and speed > 0 else None
         return self._result(cmd, self.vehicle.goto(cmd.lat, cmd.lon, speed=speed_arg), sender, "Go-to: ")
 
     def _set_home(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
@@ -277,7 +273,7 @@ class CommandService:
         elif cmd.frame is not None and cmd.frame not in GLOBAL_FRAMES:   # x=5, y=5 in LOCAL_NED is not 5° N 5° E
             result = Result("DENIED", f"frame {cmd.frame} is not a global frame")
         else:
-            alt = cmd.alt if _finite(cmd.alt) else 0.0
+            alt = cmd.alt if finite(cmd.alt) else 0.0
             problem = position_problem(cmd.lat, cmd.lon)
             result = Result("DENIED", problem[1]) if problem else self.vehicle.set_home(cmd.lat, cmd.lon, alt)
         out = self._result(cmd, result, sender, "Set home: ")
@@ -339,7 +335,7 @@ class CommandService:
             modes = hb.available_modes(hb.selectable_modes(self.implemented_modes()))
             if index == 0:
                 return modes
-            return [modes[int(index) - 1]] if _finite(index) and 1 <= index <= len(modes) else []
+            return [modes[int(index) - 1]] if finite(index) and 1 <= index <= len(modes) else []
         if msg_id in self.telemetry.builders:
             msg = self.telemetry.build(msg_id, self.telemetry.now)
             return [msg] if msg is not None else []
@@ -350,7 +346,7 @@ class CommandService:
 
     def _request_message(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
         msg_id = cmd.p[0]
-        if not _finite(msg_id) or msg_id != int(msg_id):
+        if not finite(msg_id) or msg_id != int(msg_id):
             return [command_ack(cmd.command, DENIED, sender)]
         msgs = self.message(int(msg_id), cmd.p[1])
         if msgs is None:
@@ -377,7 +373,7 @@ class CommandService:
 
     def _set_interval(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
         msg_id, interval = cmd.p[0], cmd.p[1]
-        if not _finite(msg_id, interval):
+        if not finite(msg_id, interval):
             return [command_ack(cmd.command, DENIED, sender)]
         if int(msg_id) == mav.MAVLINK_MSG_ID_HEARTBEAT:
             return [command_ack(cmd.command, DENIED, sender)]   # heartbeat stays at 1 Hz
@@ -386,7 +382,7 @@ class CommandService:
 
     def _get_interval(self, cmd: Command, sender: Sender, t: float) -> list[Out]:
         msg_id = cmd.p[0]
-        if not _finite(msg_id):
+        if not finite(msg_id):
             return [command_ack(cmd.command, DENIED, sender)]
         interval = self.telemetry.interval_us(int(msg_id), _link(sender))
         if interval == 0:

@@ -21,6 +21,7 @@ from marv_autopilot.core.interfaces import MavlinkVehicle
 from marv_autopilot.core.mission.items import GLOBAL_FRAMES, position_problem
 from marv_autopilot.core.modes import ModeNumber
 from marv_autopilot.core.modes.guided import Target
+from marv_autopilot.core.types import finite
 from mavlink.core import Out, Sender, reply, statustext
 from mavlink.dialect import mav
 
@@ -33,10 +34,6 @@ LOCAL_NED, LOCAL_OFFSET_NED = mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_LOCAL_OFFSE
 BODY_NED, BODY_OFFSET_NED = mav.MAV_FRAME_BODY_NED, mav.MAV_FRAME_BODY_OFFSET_NED
 LOCAL_FRAMES = frozenset({LOCAL_NED, LOCAL_OFFSET_NED, BODY_NED, BODY_OFFSET_NED})
 BODY_FRAMES = frozenset({BODY_NED, BODY_OFFSET_NED})
-
-
-def _finite(*values: float) -> bool:
-    return all(isinstance(v, (int, float)) and math.isfinite(v) for v in values)
 
 
 class GuidedTargets:
@@ -69,12 +66,12 @@ class GuidedTargets:
             return []
         heading, speed = 0.0, 0.0
         if not vel_ignore:
-            if not _finite(msg.vx, msg.vy):
+            if not finite(msg.vx, msg.vy):
                 return []
             speed = math.hypot(msg.vx, msg.vy)
             heading = math.atan2(msg.vy, msg.vx) + (psi if body else 0.0)
         if not yaw_ignore:
-            if not _finite(msg.yaw):
+            if not finite(msg.yaw):
                 return []
             heading = msg.yaw + (psi if body else 0.0)
         if not vel_ignore and (not yaw_ignore or not rate_ignore) and msg.vx < 0:
@@ -95,7 +92,7 @@ class GuidedTargets:
         if kind == "SET_POSITION_TARGET_GLOBAL_INT":
             lat, lon = msg.lat_int / 1e7, msg.lon_int / 1e7
             return (lat, lon) if position_problem(lat, lon) is None else None
-        if not _finite(msg.x, msg.y):
+        if not finite(msg.x, msg.y):
             return None
         if frame == LOCAL_NED:
             return v.plan.frame.to_geodetic(msg.x, msg.y)

@@ -6,7 +6,7 @@ import pytest
 
 from marv_autopilot.core.limits import Limiter, clamp
 from marv_autopilot.core.params import ParamStore
-from marv_autopilot.core.types import ActuatorCommand
+from marv_autopilot.core.types import ActuatorCommand, finite
 
 
 @pytest.fixture
@@ -76,3 +76,9 @@ def test_a_param_set_of_thr_max_or_steer_max_applies_to_the_next_command(lim):
 def test_clamp_is_min_of_max_exactly(value, lo, hi):
     expected, got = min(max(value, lo), hi), clamp(value, lo, hi)
     assert got is expected or (math.isnan(got) and math.isnan(expected))
+
+
+def test_only_real_finite_numbers_pass_as_outside_input():
+    assert finite(1, -2.5, 0.0) and finite()
+    for bad in (math.nan, math.inf, -math.inf, None, "1", [1.0], complex(1, 0)):
+        assert not finite(1.0, bad)

@@ -25,6 +25,7 @@ from marv_autopilot.core.geo import LocalFrame, wrap_pi
 from marv_autopilot.core.limits import clamp
 from marv_autopilot.core.mission.items import position_problem
 from marv_autopilot.core.params import ParamStore
+from marv_autopilot.core.types import finite
 
 OFFSET_WINDOW_S = 20.0   # the lead's clock is placed by the quickest report of this long
 REBOOT_BACK_S = 1.0      # a stamp this much behind the last one: the lead restarted its clock
@@ -159,7 +160,7 @@ class LeadTracker:
     def report(self, t: float, r: LeadReport) -> bool:
         """Take ``r`` (arrived at ``t``) if it is the lead's and a position; True if taken."""
         values = [r.lat, r.lon] + [x for x in (r.vel_n, r.vel_e, r.heading, r.yaw_rate) if x is not None]
-        if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in values):
+        if not finite(*values):
             return False
         if position_problem(r.lat, r.lon) is not None or not self._lead_of(r.sysid, t):
             return False

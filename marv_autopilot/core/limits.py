@@ -14,11 +14,7 @@ from __future__ import annotations
 import math
 
 from marv_autopilot.core.params import ParamStore
-from marv_autopilot.core.types import ActuatorCommand
-
-
-def _finite(x: float) -> bool:
-    return isinstance(x, (int, float)) and math.isfinite(x)
+from marv_autopilot.core.types import ActuatorCommand, finite
 
 
 def clamp(value: float, lo: float, hi: float) -> float:
@@ -48,17 +44,17 @@ class Limiter:
 
     def speed_ref(self, speed: float) -> float:
         """A speed reference within [0, MARV_SPEED_MAX]; NaN becomes 0."""
-        if not _finite(speed):
+        if not finite(speed):
             return 0.0
         return clamp(speed, 0.0, self._p["MARV_SPEED_MAX"])
 
     def apply(self, command: ActuatorCommand, dt: float) -> ActuatorCommand:
         """The command as it may go to the DbW units, ``dt`` seconds after the previous one."""
         throttle, steering, reverse = command.throttle_pct, command.steering_deg, command.reverse_pct
-        if not (_finite(throttle) and _finite(steering) and _finite(reverse)):
+        if not (finite(throttle) and finite(steering) and finite(reverse)):
             self.rejected += 1
             throttle, reverse = 0.0, 0.0
-            steering = steering if _finite(steering) else self.last_steering_deg
+            steering = steering if finite(steering) else self.last_steering_deg
         p = self._p
         throttle_max, steer_max, steer_rate = p["MARV_THR_MAX"], p["MARV_STEER_MAX"], p["MARV_STEER_RATE"]
         throttle = clamp(throttle, 0.0, throttle_max)
@@ -66,7 +62,7 @@ class Limiter:
         if throttle > 0.0:
             reverse = 0.0  # the units take one of APS and RPS, never both
         steering = clamp(steering, -steer_max, steer_max)
-        if _finite(dt) and dt > 0.0:
+        if finite(dt) and dt > 0.0:
             step = steer_rate * dt
             steering = clamp(steering, self.last_steering_deg - step, self.last_steering_deg + step)
         self.last_steering_deg = steering

@@ -8,8 +8,15 @@ port (handlebar left), which turns the boat to port (negative r).
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
+
+
+def finite(*values: object) -> bool:
+    """Every value a real, finite number: what any input from outside (MAVLink, the bus, a
+    file, the sticks) must be before it reaches a law or a state."""
+    return all(isinstance(x, (int, float)) and math.isfinite(x) for x in values)
 
 
 class NavSource(enum.IntEnum):

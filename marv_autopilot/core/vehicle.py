@@ -43,7 +43,7 @@ from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.modes import Idle, ModeNumber, Steer, make_modes
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.plan import Plan
-from marv_autopilot.core.types import WP_NAV_SCENARIO, DbwStatus, NavState, Severity
+from marv_autopilot.core.types import WP_NAV_SCENARIO, DbwStatus, NavState, Severity, finite
 
 
 class Vehicle:
@@ -112,7 +112,7 @@ class Vehicle:
     def gcs_heartbeat(self, t: float, sysid: int) -> None:
         """Feed the GCS-loss watchdog; only the configured GCS (SYSID_MYGCS) counts, not companions."""
         if isinstance(sysid, int) and sysid == self.params.get_int("SYSID_MYGCS") \
-                and isinstance(t, (int, float)) and math.isfinite(t):
+                and finite(t):
             self.failsafe.gcs_heartbeat(t)
 
     @property
@@ -155,8 +155,7 @@ class Vehicle:
         nav = self.nav
         if nav is None or not nav.trusted or self.plan.frame is None:
             return False
-        values = (nav.lat, nav.lon, nav.psi, nav.u, nav.r)
-        if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in values):
+        if not finite(nav.lat, nav.lon, nav.psi, nav.u, nav.r):
             return False
         return self._t is None or self._t - nav.t <= self._p["FS_TIMEOUT"]
 
@@ -321,7 +320,7 @@ class Vehicle:
         return Result("DENIED", refused) if refused else ACCEPTED
 
     def set_speed(self, speed: float, t: float | None = None) -> Result:
-        if not (isinstance(speed, (int, float)) and math.isfinite(speed)) or speed <= 0 \
+        if not finite(speed) or speed <= 0 \
                 or speed > self.params["MARV_SPEED_MAX"]:
             return Result("DENIED", f"speed {speed} m/s outside 0..{self.params['MARV_SPEED_MAX']:g}")
         if self.mode == ModeNumber.AUTO or self.sequencer.state == MissionState.ACTIVE:

@@ -19,7 +19,7 @@ from marv_autopilot.core.limits import clamp
 from marv_autopilot.core.mission.items import position_problem
 from marv_autopilot.core.modes.base import Demand, Mode, ModeHost, ModeNumber, Steer
 from marv_autopilot.core.modes.station import StationKeeper
-from marv_autopilot.core.types import Severity
+from marv_autopilot.core.types import Severity, finite
 
 VELOCITY_TIMEOUT_S = 3.0                  # ArduPilot Rover's guided heading/turn-rate time-out
 HEADING_LEAD = math.radians(45.0)         # a turn-rate target never runs further ahead of the boat
@@ -68,8 +68,7 @@ class Guided(Mode):
                      t: float) -> str | None:
         """Hold ``heading`` (rad) or turn at ``turn_rate`` (rad/s), at ``speed`` (m/s, at most the GUIDED
         speed as ArduPilot constrains it); why not, if refused."""
-        values = (heading, speed) + ((turn_rate,) if turn_rate is not None else ())
-        if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in values):
+        if not finite(heading, speed, *((turn_rate,) if turn_rate is not None else ())):
             return "target is not finite"
         top = self.speed or v.params["CRUISE_SPEED"]
         self.target_speed, self.updated_at = clamp(float(speed), -top, top), t
