@@ -14,10 +14,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from marv_autopilot.core.control.synthesis import holding_throttle
 from marv_autopilot.core.geo import LocalFrame, wrap_pi
 from marv_autopilot.core.guidance import LOS, Guidance
 from marv_autopilot.core.limits import clamp
-from marv_autopilot.core.mission.sequencer import FollowLeg, MissionState, Sequencer, TurnTo
+from marv_autopilot.core.mission.sequencer import (
+    FollowLeg,
+    MissionState,
+    Sequencer,
+    TurnTo,
+)
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.files.mission_plan import MissionPlan
@@ -71,20 +77,6 @@ class LeadState:
         if math.hypot(self.vel_n, self.vel_e) < STOP_SPEED:
             return self.psi
         return math.atan2(self.vel_e, self.vel_n)
-
-
-def steady_throttle(model: VesselModel, u: float) -> float:
-    """The throttle (%) that holds ``u`` straight ahead: thrust = drag, by bisection (thrust rises with throttle)."""
-    if u <= 0.0:
-        return 0.0
-    drag = model.surge_drag(u)
-    lo, hi = 0.0, 100.0
-    if model.thrust(hi, u) < drag:
-        return hi
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if model.thrust(mid, u) < drag else (lo, mid)
-    return hi
 
 
 def start_pose(plan: MissionPlan, frame: LocalFrame) -> tuple[float, float, float]:
@@ -185,7 +177,7 @@ class LeadBoat:
         key = round(speed_ref, 1)
         ff = self._ff.get(key)
         if ff is None:
-            ff = self._ff[key] = steady_throttle(self.model, key)
+            ff = self._ff[key] = holding_throttle(self.model, key)
         error = speed_ref - u
         want = ff + SPEED_KP * error + self._integral
         if 0.0 < want < 100.0:   # no wind-up against the throttle's stops

@@ -9,10 +9,11 @@ import math
 import pytest
 
 from marv_autopilot.app.lead_runner import LeadError, LeadOptions, LeadPublisher
+from marv_autopilot.core.control.synthesis import holding_throttle
 from marv_autopilot.core.geo import LocalFrame
 from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.files.missions import load_mission
-from sitl.lead import RESCUE_BOAT, LeadBoat, steady_throttle
+from sitl.lead import RESCUE_BOAT, LeadBoat
 from sitl.lead_radio import LeadRadio, RadioSettings
 from tests.support import REPO
 
@@ -33,8 +34,8 @@ def sail(name: str, speed: float, until: float) -> tuple[LeadBoat, list]:
 
 def test_the_rescue_boat_is_heavier_and_faster_than_the_waverunner_on_the_same_hull_laws():
     assert RESCUE_BOAT.m > 10 * THESIS_MODEL.m and RESCUE_BOAT.L > 3 * THESIS_MODEL.L
-    assert steady_throttle(RESCUE_BOAT, 15.0) < 100.0          # 15 m/s with throttle to spare
-    assert steady_throttle(RESCUE_BOAT, 18.0) == 100.0         # ... not 18
+    assert holding_throttle(RESCUE_BOAT, 15.0) < 100.0          # 15 m/s with throttle to spare
+    assert holding_throttle(RESCUE_BOAT, 18.0) == 100.0         # ... not 18
 
 
 def test_the_lead_holds_its_speed_on_a_straight_line():

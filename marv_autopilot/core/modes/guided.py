@@ -57,7 +57,7 @@ class Guided(Mode):
         """Aim at (lat, lon) at ``speed`` (m/s; None or <= 0: the cruise speed); why not, if refused."""
         if position_problem(lat, lon):
             return Result("DENIED", f"invalid position {lat}, {lon}")
-        if speed is not None and not (math.isfinite(speed) and speed <= v.params["MARV_SPEED_MAX"]):
+        if speed is not None and not (finite(speed) and speed <= v.params["MARV_SPEED_MAX"]):
             return Result("DENIED", f"invalid speed {speed}")
         if not v.position_ok:
             return Result("FAILED", "GUIDED requires a position estimate")
