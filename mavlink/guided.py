@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from marv_autopilot.core.geo import from_axes
 from marv_autopilot.core.interfaces import MavlinkVehicle
 from marv_autopilot.core.mission.items import GLOBAL_FRAMES, position_problem
 from marv_autopilot.core.modes import ModeNumber
@@ -98,7 +99,7 @@ class GuidedTargets:
             return v.plan.frame.to_geodetic(msg.x, msg.y)
         north, east = msg.x, msg.y
         if frame in BODY_FRAMES:
-            north, east = msg.x * math.cos(psi) - msg.y * math.sin(psi), msg.x * math.sin(psi) + msg.y * math.cos(psi)
+            north, east = from_axes(msg.x, msg.y, psi)
         here = v.plan.frame.to_ned(v.nav.lat, v.nav.lon)
         return v.plan.frame.to_geodetic(here[0] + north, here[1] + east)
 

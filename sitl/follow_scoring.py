@@ -16,15 +16,14 @@ from __future__ import annotations
 
 import math
 
+from marv_autopilot.core.geo import to_axes
 from sitl.lead import LeadState
 from sitl.scoring import ErrorStats
 
 
 def offset_error(boat: tuple[float, float], station: tuple[float, float], track: float) -> tuple[float, float]:
     """(along, across) of station - boat in the axes of ``track`` (rad): along it, and to its starboard."""
-    dn, de = station[0] - boat[0], station[1] - boat[1]
-    c, s = math.cos(track), math.sin(track)
-    return dn * c + de * s, -dn * s + de * c
+    return to_axes(station[0] - boat[0], station[1] - boat[1], track)
 
 
 class FollowScorer:

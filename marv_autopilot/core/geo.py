@@ -69,6 +69,18 @@ def wrap_pi(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def to_axes(north: float, east: float, angle: float) -> tuple[float, float]:
+    """A NED vector in the axes of heading ``angle`` (rad): (ahead, to starboard)."""
+    c, s = math.cos(angle), math.sin(angle)
+    return north * c + east * s, -north * s + east * c
+
+
+def from_axes(ahead: float, starboard: float, angle: float) -> tuple[float, float]:
+    """The NED vector (north, east) of (ahead, to starboard) in the axes of heading ``angle`` (rad)."""
+    c, s = math.cos(angle), math.sin(angle)
+    return ahead * c - starboard * s, ahead * s + starboard * c
+
+
 def bearing(frm: tuple[float, float], to: tuple[float, float]) -> float:
     """NED bearing (rad, clockwise from north) from one local point to another."""
     return math.atan2(to[1] - frm[1], to[0] - frm[0])

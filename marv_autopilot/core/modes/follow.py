@@ -34,10 +34,18 @@ import math
 from typing import TYPE_CHECKING
 
 from marv_autopilot.core.follow import FollowState, LeadPrediction
-from marv_autopilot.core.geo import bearing, distance, wrap_pi
+from marv_autopilot.core.geo import bearing, distance, from_axes, to_axes, wrap_pi
 from marv_autopilot.core.guidance.base import Point
 from marv_autopilot.core.limits import approach_speed, clamp
-from marv_autopilot.core.modes.base import IDLE, Brake, Demand, Mode, ModeHost, ModeNumber, Steer
+from marv_autopilot.core.modes.base import (
+    IDLE,
+    Brake,
+    Demand,
+    Mode,
+    ModeHost,
+    ModeNumber,
+    Steer,
+)
 from marv_autopilot.core.modes.station import StationKeeper
 from marv_autopilot.core.types import Severity
 
@@ -95,8 +103,7 @@ class Follow(Mode):
         assert lead is not None
         dn, de = v.position[0] - lead.north, v.position[1] - lead.east
         if v.params.get_int("FOLL_OFS_TYPE") == 1:   # into the lead's forward/starboard axes
-            c, s = math.cos(lead.heading), math.sin(lead.heading)
-            dn, de = dn * c + de * s, -dn * s + de * c
+            dn, de = to_axes(dn, de, lead.heading)
         self._entry_offset = (dn, de)
         self.phase, self.late, self.backing = Phase.TRACK, False, False
         self.keeper.reset()
@@ -131,8 +138,7 @@ class Follow(Mode):
             x, y = self._entry_offset
         relative = p.get_int("FOLL_OFS_TYPE") == 1
         if relative:
-            c, s = math.cos(lead.heading), math.sin(lead.heading)
-            x, y = x * c - y * s, x * s + y * c
+            x, y = from_axes(x, y, lead.heading)
         least = SEP_POINT * p["MARV_FOLL_SEP"]
         length = math.hypot(x, y)
         if length < least:
@@ -232,9 +238,7 @@ class Follow(Mode):
         return demand
 
     def _record(self, v: ModeHost, t: float, lead: LeadPrediction, point: Point, separation: float) -> FollowState:
-        error_n, error_e = point[0] - v.position[0], point[1] - v.position[1]
-        c, s = math.cos(lead.course), math.sin(lead.course)
+        along, across = to_axes(point[0] - v.position[0], point[1] - v.position[1], lead.course)
         phase = "back off" if self.backing else ("slowing" if self.late else self.phase.value)
         return FollowState(t, phase, lead.sysid, lead.north, lead.east, lead.vel_n, lead.vel_e, lead.heading,
-                           lead.age, point[0], point[1], separation, error_n * c + error_e * s,
-                           -error_n * s + error_e * c)
+                           lead.age, point[0], point[1], separation, along, across)
