@@ -9,7 +9,7 @@ vehicle may not act on, is zero throttle; every command leaves through ``limits.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from marv_autopilot.core.control import Autopilot
 from marv_autopilot.core.geo import wrap_pi
@@ -20,9 +20,9 @@ from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import ZERO_COMMAND, ActuatorCommand, NavState
 
 
-@dataclass(frozen=True)
-class Helmed:
-    """This tick's command and, while steering, the references the regulators tracked."""
+class Helmed(NamedTuple):
+    """This tick's command and, while steering, the references the regulators tracked (one per
+    tick, read once: a NamedTuple as ``NavState`` is)."""
 
     command: ActuatorCommand
     speed_ref: float = 0.0        # m/s, after the Limiter's speed limit

@@ -32,6 +32,10 @@ class InterlockStep:
     armed: bool         # the vehicle is armed after this tick
 
 
+# the usual tick, nothing to report: shared (they are immutable)
+STEADY = {armed: InterlockStep(False, "", False, armed) for armed in (False, True)}
+
+
 class DbwInterlock:
     """Whether the ACU asks for control, and whether the units have given it."""
 
@@ -103,6 +107,8 @@ class DbwInterlock:
         now_armed = self.want_control and latched and not self.soft_disarmed
         if now_armed:
             self._arm_requested_at = None
+        if not (took_over or timed_out or released):
+            return STEADY[now_armed]
         return InterlockStep(took_over, timed_out, released, now_armed)
 
     def problems(self, dbw: DbwStatus) -> tuple[str, ...]:

@@ -51,7 +51,7 @@ class Limiter:
     def apply(self, command: ActuatorCommand, dt: float) -> ActuatorCommand:
         """The command as it may go to the DbW units, ``dt`` seconds after the previous one."""
         throttle, steering, reverse = command.throttle_pct, command.steering_deg, command.reverse_pct
-        if not (finite(throttle) and finite(steering) and finite(reverse)):
+        if not finite(throttle, steering, reverse):
             self.rejected += 1
             throttle, reverse = 0.0, 0.0
             steering = steering if finite(steering) else self.last_steering_deg

@@ -345,8 +345,10 @@ class Vehicle:
         self._events.append(HomeChanged(*self.plan.home))
 
     def _restart_path(self) -> None:
-        """SMART_RTL's path starts again at home (a new home, or a new frame for its points)."""
+        """A new home, or a new frame for the points: SMART_RTL's path starts again at home, and the
+        sequencer's RTL items go to home where it now is in the frame."""
         home = self.plan.home_point
+        self.sequencer.home = home
         if home is not None:
             self.breadcrumbs.reset(home, self.params["SRTL_ACCURACY"], self.params.get_int("SRTL_POINTS"))
 
@@ -407,7 +409,6 @@ class Vehicle:
             self._home_moved()
             self._text(Severity.INFO, "Home set at the first trusted fix")
         self.position = plan.frame.to_ned(nav.lat, nav.lon)
-        self.sequencer.home = plan.home_point
         self.guidance.observe(nav)
         if self.mode != ModeNumber.SMART_RTL:   # the path sailed, whoever steers (the operator rides it too)
             lost = self.breadcrumbs.record(self.position)

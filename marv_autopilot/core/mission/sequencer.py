@@ -98,6 +98,9 @@ class Completed:
 
 SequencerEvent = Reached | Text | SetHome | Completed
 
+LEG_PARAMS = ("WP_RADIUS", "RTL_SPEED", "CRUISE_SPEED")   # what a leg is worked out from, beside the items
+
+
 def rtl_speed(params: ParamStore) -> float:
     """The speed home, for RTL and NAV_RETURN_TO_LAUNCH alike: RTL_SPEED, or CRUISE_SPEED when it is 0."""
     return params["RTL_SPEED"] or params["CRUISE_SPEED"]
@@ -108,6 +111,7 @@ class Sequencer:
 
     def __init__(self, params: ParamStore) -> None:
         self.params = params
+        self._leg_params = params.view(LEG_PARAMS)   # its version is in a leg's key
         self.items: list[MissionItem] = []
         self.state = MissionState.NO_MISSION
         self.current = 0             # the NAV item being executed (MISSION_CURRENT)
@@ -380,9 +384,8 @@ class Sequencer:
             self.leg_start = pos
         # Everything the leg follows from; without a frame, or for a NAV_DELAY's point, it also
         # follows the boat and is worked out again at every update.
-        p = self.params
         key = (self.items, self.current, tuple(self._jumps.items()), frame, self.home, self.leg_start,
-               self.speed, p["WP_RADIUS"], p["RTL_SPEED"], p["CRUISE_SPEED"])
+               self.speed, self._leg_params.version)
         follows_boat = frame is None or item.command == NAV_DELAY
         if self._leg is None or self._leg[0] != key or follows_boat:
             end = self._nav_point(item, frame, pos)
