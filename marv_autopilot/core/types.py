@@ -16,7 +16,10 @@ from typing import NamedTuple
 def finite(*values: object) -> bool:
     """Every value a real, finite number: what any input from outside (MAVLink, the bus, a
     file, the sticks) must be before it reaches a law or a state."""
-    return all(isinstance(x, (int, float)) and math.isfinite(x) for x in values)
+    for x in values:
+        if not (isinstance(x, (int, float)) and math.isfinite(x)):
+            return False
+    return True
 
 
 class NavSource(enum.IntEnum):

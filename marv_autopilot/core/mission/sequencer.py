@@ -113,6 +113,7 @@ class Sequencer:
         self.params = params
         self._leg_params = params.view(LEG_PARAMS)   # its version is in a leg's key
         self.items: list[MissionItem] = []
+        self.total = 0               # items excluding home (set with them, read every tick)
         self.state = MissionState.NO_MISSION
         self.current = 0             # the NAV item being executed (MISSION_CURRENT)
         self.speed = params["WP_SPEED"]
@@ -129,13 +130,9 @@ class Sequencer:
         self._yaw: float | None = None   # CONDITION_YAW's heading, once worked out from the boat's
 
     # --- loading and cursor -------------------------------------------------------------
-    @property
-    def total(self) -> int:
-        """Items excluding home."""
-        return max(len(self.items) - 1, 0)
-
     def load(self, items: list[MissionItem]) -> None:
         self.items = list(items)
+        self.total = max(len(self.items) - 1, 0)   # items excluding home
         self._jumps = {}
         self._gate = None
         self.leg_start = None
