@@ -50,7 +50,7 @@ def marv_sysid(argv: list[str]) -> tuple[int, list[str]]:
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         code = cli.main(["sysid", *argv, "--no-progress"])
-    cost = [line for line in out.getvalue().splitlines() if line.startswith("cost")]
+    cost = [line for line in out.getvalue().splitlines() if line.startswith(("cost", "accepted"))]
     return code, cost + [line for line in err.getvalue().splitlines() if "warning:" in line]
 
 
@@ -241,7 +241,7 @@ def main() -> int:
     for key, (_, lines, seconds) in done.items():
         print(f"  [{key}] {seconds:.0f} s, {lines[0] if lines else 'no cost line (reused)'}")
         for w in lines[1:]:
-            print(f"      {w.split('warning: ', 1)[1]}")
+            print(f"      {w.split('warning: ', 1)[1] if 'warning: ' in w else w}")
     print(f"\n{len(jobs)} fits of at most {args.max_evals} evaluations in {fit_s:.0f} s with {args.jobs} jobs")
     return 0
 

@@ -87,6 +87,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--span", type=float, metavar="S",
                         help="with --calibrate: calibrate on the first S seconds of driving across the LOGs in the "
                              "order given; the rest is scored as held out (default: all of them)")
+    parser.add_argument("--acceptance", choices=("by-day", "none"), default="by-day",
+                        help="by-day (default): a group of laws (surge; yaw and sway; bucket) moves from the starting "
+                             "model only if, fitted without each training day in turn, it makes no run of that day "
+                             "worse in its axis (a third of --max-evals per day); none: fit every parameter at once")
     parser.add_argument("--window", type=_seconds, default=15.0, metavar="S",
                         help="length of the restarted replay windows with --objective windows (s, default 15)")
     parser.add_argument("--max-evals", type=int, default=400, metavar="N",
@@ -105,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
     from marv_autopilot.files.logs import load_log
     from marv_autopilot.files.modelfile import load_model, save_model
     from marv_autopilot.tools import sysid
+    from marv_autopilot.tools.sysid_accept import AcceptedFit, fit_by_day
     from sitl.trial_replay import prepare_inputs, replay_segment, reverse_input, simulate
 
     def uses_reverse(seg) -> bool:
@@ -137,10 +142,13 @@ def run(args: argparse.Namespace) -> int:
         days: dict[str, str] = {}
         windows = []
         forward_s = 0.0
+        reversing: set[str] = set()
         for seg in train:
             key = f"{seg.name}#{len(prepared)}"
             inp = prepare_inputs(seg, args.steering)
             prepared[key] = inp
+            if uses_reverse(seg):
+                reversing.add(key)
             day = sysid.day_of(seg["unix_time"]) if "unix_time" in seg else ""
             days[key] = day
             state = inp.state.copy()
@@ -179,26 +187,57 @@ def run(args: argparse.Namespace) -> int:
     total_s = sum((w.stop - w.start - 1) * prepared[w.source].ts for w in windows)
     what = {"open-loop": "open-loop runs", "windows": "windows", "both": "open-loop runs and windows"}[args.objective]
     print(f"fitting {', '.join(names)} on {len(windows)} {what} ({total_s:.0f} s of data)", file=sys.stderr)
-    with tqdm(total=args.max_evals, desc="sysid", disable=args.no_progress, file=sys.stderr,
+    n_days = len({w.group for w in windows})
+    by_day = args.acceptance == "by-day" and not args.calibrate and n_days > 1
+    if by_day:
+        print(f"each group of laws first fitted without each of the {n_days} days and scored on it "
+              f"(at most {args.max_evals // 3} evaluations each)", file=sys.stderr)
+
+    def fit(start, data, simulate, fitted, max_nfev, progress):
+        return sysid.fit_model(start, data, simulate, fitted, max_nfev=max_nfev, progress=progress,
+                               per_group=[n for n in args.per_day if n in fitted],
+                               balance=start if args.weighting == "runs" else None)
+
+    total = args.max_evals + (n_days * (args.max_evals // 3) if by_day else 0)
+    with tqdm(total=total, desc="sysid", disable=args.no_progress, file=sys.stderr,
               bar_format="{desc}: eval {n}/{total} {bar} [{elapsed}<{remaining}]") as bar:
         try:
-            result = sysid.fit_model(base, windows, sim, names, max_nfev=args.max_evals,
-                                     progress=lambda n: bar.update(1), per_group=args.per_day,
-                                     balance=base if args.weighting == "runs" else None)
+            if by_day:
+                accepted = fit_by_day(base, windows, sim, names, args.max_evals, reversing,
+                                      lambda n: bar.update(1), fit)
+            else:
+                accepted = AcceptedFit(fit(base, windows, sim, names, args.max_evals, lambda n: bar.update(1)),
+                                       (), (), (), 0)
+            result = accepted.result
         except (ValueError, FloatingPointError) as exc:
             print(f"marv sysid: fit failed: {exc}", file=sys.stderr)
             return 1
         except KeyboardInterrupt:
             bar.close()
-            print(f"marv sysid: interrupted after {bar.n} of at most {args.max_evals} evaluations; "
+            print(f"marv sysid: interrupted after {bar.n} of at most {bar.total} evaluations; "
                   f"nothing written ({args.out} untouched)", file=sys.stderr)
             return 130
     models = {"": result.model, **result.groups}
     problems = [f"{day or 'mean'}: {p}" for day, m in models.items() for p in sysid.physical_problems(m)]
     units = ("squared error relative to the starting model, per run" if args.weighting == "runs"
              else "mean squared error in units of 0.5 m/s, 3 deg/s")
-    print(f"cost ({units}): {result.cost_start:.3f} -> {result.cost:.3f} after {result.nfev} evaluations "
-          f"({result.status})")
+    if result.names:
+        print(f"cost ({units}): {result.cost_start:.3f} -> {result.cost:.3f} after {result.nfev} evaluations "
+              f"({result.status})")
+    else:
+        print(f"cost: unchanged ({result.status})")
+    for r in accepted.refusals:
+        unit = "m/s" if r.axis == "u" else "deg/s"
+        print(f"marv sysid: warning: {r.group} laws refused by {r.day}: fitted without that day they make "
+              f"{r.source.rpartition('#')[0]} worse in {'surge' if r.axis == 'u' else 'yaw rate'} "
+              f"({r.before:.2f} -> {r.after:.2f} {unit} rms): the model's structure cannot fit that day "
+              "with the others; kept at the starting model", file=sys.stderr)
+    if by_day:
+        refused = sorted({r.group for r in accepted.refusals})
+        print(f"accepted by every held-out day: {', '.join(accepted.accepted) or 'nothing'}"
+              + (f"; kept at the starting model: {', '.join(refused)}" if refused else "")
+              + (f"; untested (no other day to judge it): {', '.join(accepted.untested)}" if accepted.untested else "")
+              + f" ({accepted.nfev} evaluations in all)")
     width = max(map(len, names))
     for n in names:
         print(f"  {n:<{width}}  {getattr(base, n):>10.4g} -> {getattr(result.model, n):>10.4g}")
@@ -228,7 +267,7 @@ def run(args: argparse.Namespace) -> int:
     targets = [out] + [out.with_name(f"{out.stem}.{day}{out.suffix}") for day in models if day]
     written: list[Path] = []
     try:   # the files first, so that the fit is kept whatever happens to the table
-        about = _about(args, names, worse)
+        about = _about(args, result.names, worse, accepted)
         for path, m in zip(targets, [model] + [m for day, m in models.items() if day]):
             save_model(m, path, about)
             written.append(path)
@@ -279,13 +318,17 @@ MIN_REST_S = 10.0
 """Shortest piece of a log ``--span`` keeps for calibrating or for scoring (s)."""
 
 
-def _about(args: argparse.Namespace, names, worse: list) -> dict:
+def _about(args: argparse.Namespace, names, worse: list, accepted) -> dict:
     """Where the written model came from: the ``about:`` mapping of its file."""
     logs = [Path(p).name for p in args.logs]
     if args.calibrate:
         return {"calibration": {"base": args.model, "fitted": list(names), "logs": logs, "span_s": args.span}}
     return {"fit": {"base": args.model or "thesis", "fitted": list(names), "logs": logs, "weighting": args.weighting,
-                    "worse_than_base": [f"{day} {src.rpartition('#')[0]} {axis}" for src, day, axis, _, _ in worse]}}
+                    "worse_than_base": [f"{day} {src.rpartition('#')[0]} {axis}" for src, day, axis, _, _ in worse],
+                    "acceptance": args.acceptance,
+                    "refused": [f"{r.group}: {r.day} {r.source.rpartition('#')[0]} {r.axis} {r.before:.3g} -> "
+                                f"{r.after:.3g}" for r in accepted.refusals],
+                    "untested": list(accepted.untested)}}
 
 
 def _table(train: list, check: list, fitted_for, reference, steering: str, replay) -> None:

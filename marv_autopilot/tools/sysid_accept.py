@@ -1,0 +1,124 @@
+"""A fit that never makes a day worse: each group of laws is accepted by leaving training days out.
+
+Pooled over samples, the long runs decide a fit, and a day the others do not describe is traded
+away: fitted on the other days, the drag and thrust make the 2021-06-23 coast-downs and the
+2021-07-20 Z course (planing at 30-35 % throttle) worse than the thesis model in surge. The
+in-sample warning (``sysid.worse_runs``) cannot see this, because the fit has seen those runs.
+
+``fit_by_day`` therefore cross-validates inside the training data: for each training day, the
+same fit on the other training days is scored on that day, run by run, against the starting
+model. A group of laws (``GROUPS``) whose axis that fit makes worse on a run of the held-out day
+is refused: it stays at the starting model's values, and the refusal names the group, the day,
+the run and the two errors. The check is repeated with the groups left until none is refused
+(a refused surge changes what the yaw laws must fit), and only then are the accepted groups
+fitted on all the training days. A group no held-out day can test (the bucket, when only one
+day reverses) is fitted and reported untested.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Collection, Sequence
+from dataclasses import dataclass
+
+from marv_autopilot.core.model import VesselModel
+from marv_autopilot.tools.sysid import REVERSE_FIT, FitResult, Simulator, Window, fit_model, worse_runs
+
+
+@dataclass(frozen=True)
+class Group:
+    """Laws accepted or refused together, and the axes (``"u"`` surge, ``"r"`` yaw rate) that judge them."""
+
+    name: str
+    names: frozenset[str]
+    axes: tuple[str, ...]
+
+
+GROUPS: tuple[Group, ...] = (
+    Group("surge", frozenset({"d1", "d2", "d3", "k_ft", "throttle_idle_pct", "x_rr", "x_hump", "u_hump", "w_hump",
+                              "k_mu"}), ("u",)),
+    Group("yaw and sway", frozenset({"n0", "n1", "n_u", "k_yaw", "k_mr", "steering_bias_deg", "y0", "y1", "k_sway",
+                                     "y_ur", "n_uv", "k_mv"}), ("r",)),
+    Group("reverse bucket", frozenset(REVERSE_FIT), ("u", "r")),
+)
+"""The model's laws by what they drive: the surge equation (drag, hump, jet, turn drag) is judged
+on surge, the steering, yaw and sway laws (the sway feeds the yaw through the Munk moment) on yaw
+rate, and the bucket on both, on the runs that pull the reverse lever."""
+
+
+@dataclass(frozen=True)
+class Refusal:
+    """A group a held-out day refused: fitted without ``day``, it made ``source`` worse in ``axis``."""
+
+    group: str
+    day: str
+    source: str
+    axis: str                 # "u" (m/s) or "r" (deg/s)
+    before: float             # the starting model's rms on the run
+    after: float              # the fit's without the day
+
+
+@dataclass(frozen=True)
+class AcceptedFit:
+    result: FitResult         # the accepted groups fitted on every training day (the base when none is)
+    accepted: tuple[str, ...]     # group names fitted
+    refusals: tuple[Refusal, ...]
+    untested: tuple[str, ...]     # group names fitted that no held-out day could judge
+    nfev: int                 # every evaluation, the held-out days' fits included
+
+
+def group_of(name: str) -> Group:
+    """The group a fittable parameter belongs to."""
+    return next(g for g in GROUPS if name in g.names)
+
+
+def fit_by_day(base: VesselModel, windows: Sequence[Window], simulate: Simulator, names: Sequence[str],
+               max_nfev: int = 400, reversing: Collection[str] = (),
+               progress: Callable[[int], None] | None = None,
+               fit: Callable[..., FitResult] = fit_model) -> AcceptedFit:
+    """Fit ``names`` from ``base`` on ``windows``, moving only the groups every held-out day accepts.
+
+    The days are the windows' groups (``Window.group``); ``reversing`` names the sources (runs)
+    that use the reverse lever, the only ones that test the bucket. Each held-out day's fit gets
+    a third of ``max_nfev`` (it has less data and only decides), the final fit all of it. ``fit``
+    is ``sysid.fit_model`` or the same with other options (weighting, per-day parameters).
+    """
+    days = sorted({w.group for w in windows})
+    active = list(dict.fromkeys(names))
+    refusals: list[Refusal] = []
+    tested: set[str] = set()
+    spent = 0
+
+    def counted(n: int) -> None:
+        if progress is not None:
+            progress(spent + n)
+
+    while len(days) > 1 and active:
+        refused: set[str] = set()
+        for day in days:
+            held = [w for w in windows if w.group == day]
+            train = [w for w in windows if w.group != day]
+            uses_bucket = any(w.source in reversing for w in train)
+            inner = [n for n in active if uses_bucket or n not in REVERSE_FIT]
+            if not inner:
+                continue
+            result = fit(base, train, simulate, inner, max_nfev=max(1, max_nfev // 3), progress=counted)
+            spent += result.nfev
+            judged = [g for g in GROUPS if g.names & set(inner)
+                      and (g.name != "reverse bucket" or any(w.source in reversing for w in held))]
+            tested.update(g.name for g in judged)
+            worse = worse_runs(base, lambda w: result.model, held, simulate)
+            for group in judged:
+                for source, _, axis, before, after in worse:
+                    if axis in group.axes:
+                        refused.add(group.name)
+                        refusals.append(Refusal(group.name, day, source, axis, before, after))
+        if not refused:
+            break
+        active = [n for n in active if group_of(n).name not in refused]
+    accepted = tuple(dict.fromkeys(group_of(n).name for n in active))
+    if active:
+        final = fit(base, windows, simulate, active, max_nfev=max_nfev, progress=counted)
+        spent += final.nfev
+    else:
+        final = FitResult(base, (), 0.0, 0.0, 0, "every group refused by a held-out day: the starting model kept")
+    return AcceptedFit(final, accepted, tuple(refusals), tuple(g for g in accepted if g not in tested), spent)
