@@ -9,9 +9,11 @@ in-sample warning (``sysid.worse_runs``) cannot see this, because the fit has se
 same fit on the other training days is scored on that day, run by run, against the starting
 model. A group of laws (``GROUPS``) whose axis that fit makes worse on a run of the held-out day
 is refused: it stays at the starting model's values, and the refusal names the group, the day,
-the run and the two errors. The check is repeated with the groups left until none is refused
-(a refused surge changes what the yaw laws must fit), and only then are the accepted groups
-fitted on all the training days. A group no held-out day can test (the bucket, when only one
+the run and the two errors. One group is refused at a time, the first in ``GROUPS`` order: the
+surge drives the others (a wrong speed is a wrong yaw moment), so a yaw rate made worse beside
+a wrong surge is judged again once the surge is back at the start. The check is repeated with
+the groups left until none is refused, and only then are the accepted groups fitted on all the
+training days. A group no held-out day can test (the bucket, when only one
 day reverses) is fitted and reported untested.
 """
 
@@ -93,7 +95,7 @@ def fit_by_day(base: VesselModel, windows: Sequence[Window], simulate: Simulator
             progress(spent + n)
 
     while len(days) > 1 and active:
-        refused: set[str] = set()
+        found: list[Refusal] = []
         for day in days:
             held = [w for w in windows if w.group == day]
             train = [w for w in windows if w.group != day]
@@ -107,14 +109,13 @@ def fit_by_day(base: VesselModel, windows: Sequence[Window], simulate: Simulator
                       and (g.name != "reverse bucket" or any(w.source in reversing for w in held))]
             tested.update(g.name for g in judged)
             worse = worse_runs(base, lambda w: result.model, held, simulate)
-            for group in judged:
-                for source, _, axis, before, after in worse:
-                    if axis in group.axes:
-                        refused.add(group.name)
-                        refusals.append(Refusal(group.name, day, source, axis, before, after))
-        if not refused:
+            found += [Refusal(g.name, day, source, axis, before, after)
+                      for g in judged for source, _, axis, before, after in worse if axis in g.axes]
+        if not found:
             break
-        active = [n for n in active if group_of(n).name not in refused]
+        first = next(g.name for g in GROUPS if any(r.group == g.name for r in found))
+        refusals += [r for r in found if r.group == first]
+        active = [n for n in active if group_of(n).name != first]
     accepted = tuple(dict.fromkeys(group_of(n).name for n in active))
     if active:
         final = fit(base, windows, simulate, active, max_nfev=max_nfev, progress=counted)

@@ -1,0 +1,77 @@
+"""The default fit moves a group of laws only if every training day, held out, accepts it."""
+
+from __future__ import annotations
+
+import pytest
+
+from marv_autopilot.core.model import THESIS_MODEL, VesselModel
+from marv_autopilot.files.segments import load_segment
+from marv_autopilot.tools import sysid
+from marv_autopilot.tools.sysid_accept import GROUPS, fit_by_day, group_of
+from sitl.trial_replay import prepare_inputs, simulate
+
+from tests.support import SEA_TRIALS
+
+STEERED = "dev_0623_turning_circles"
+"""A run with both throttle and nozzle moving, cut into one stretch per synthetic day."""
+
+
+def _days(truths: dict[str, VesselModel], length_s: float = 15.0) -> tuple[list[sysid.Window], sysid.Simulator]:
+    """One stretch of the real run's inputs per day, with what that day's boat (``truths``) logged."""
+    inputs = prepare_inputs(load_segment(SEA_TRIALS / f"{STEERED}.csv"))
+    n = round(length_s / inputs.ts)
+    windows = []
+    for k, (day, truth) in enumerate(truths.items()):
+        start = inputs.first + k * n
+        logged = simulate(inputs, truth, start, start + n)
+        windows.append(sysid.Window(f"{STEERED}@{day}", start, start + n, logged, group=day))
+    return windows, lambda model, w: simulate(inputs, model, w.start, w.stop)
+
+
+def test_every_fittable_parameter_belongs_to_one_group_judged_on_its_axis() -> None:
+    assert {n for g in GROUPS for n in g.names} == set(sysid.BOUNDS)
+    assert sum(len(g.names) for g in GROUPS) == len(sysid.BOUNDS)
+    assert group_of("k_ft").axes == ("u",) and group_of("steering_bias_deg").axes == ("r",)
+
+
+def test_a_group_that_makes_a_held_out_day_worse_stays_at_the_start_and_is_named() -> None:
+    """Two days share a thrust scale of 0.33 and a third (a heavier load, say) had 0.60; all three
+    share a straight-running angle of 2.5 deg. Fitted without the odd day, the thrust scale makes
+    it worse than the thesis's 0.39 in surge: the surge laws are refused and named with that day,
+    while the steering, which every day agrees on, is fitted."""
+    common = THESIS_MODEL.with_(steering_bias_deg=2.5)
+    windows, sim = _days({"day-a": common.with_(k_ft=0.33), "day-b": common.with_(k_ft=0.33),
+                          "day-c": common.with_(k_ft=0.60)})
+    calls = []
+    fit = fit_by_day(THESIS_MODEL, windows, sim, ["k_ft", "steering_bias_deg"], max_nfev=30, progress=calls.append)
+    assert fit.accepted == ("yaw and sway",) and fit.untested == ()
+    assert fit.result.model.k_ft == THESIS_MODEL.k_ft
+    assert fit.result.model.steering_bias_deg == pytest.approx(2.5, abs=0.1)
+    refused = {(r.group, r.day, r.axis) for r in fit.refusals}
+    assert ("surge", "day-c", "u") in refused
+    assert all(r.after > r.before for r in fit.refusals)
+    assert {r.group for r in fit.refusals} == {"surge"}
+    assert calls == list(range(1, fit.nfev + 1))        # the held-out days' fits are counted too
+
+
+def test_laws_every_held_out_day_agrees_on_are_all_fitted() -> None:
+    truth = THESIS_MODEL.with_(k_ft=0.33, steering_bias_deg=2.5)
+    windows, sim = _days({"day-a": truth, "day-b": truth})
+    fit = fit_by_day(THESIS_MODEL, windows, sim, ["k_ft", "steering_bias_deg"], max_nfev=24)
+    assert fit.refusals == () and set(fit.accepted) == {"surge", "yaw and sway"}
+    assert fit.result.model.k_ft == pytest.approx(0.33, rel=0.02)
+    assert fit.result.model.steering_bias_deg == pytest.approx(2.5, abs=0.1)
+
+
+def test_a_bucket_only_one_day_uses_is_fitted_but_reported_untested() -> None:
+    truth = THESIS_MODEL.with_(k_ft=0.33)
+    windows, sim = _days({"day-a": truth, "day-b": truth}, length_s=8.0)
+    reversing = {windows[0].source}
+    fit = fit_by_day(THESIS_MODEL, windows, sim, ["k_ft", *sysid.REVERSE_FIT], max_nfev=12, reversing=reversing)
+    assert "reverse bucket" in fit.accepted and fit.untested == ("reverse bucket",)
+
+
+def test_a_single_day_cannot_judge_anything() -> None:
+    windows, sim = _days({"day-a": THESIS_MODEL.with_(k_ft=0.33)}, length_s=8.0)
+    fit = fit_by_day(THESIS_MODEL, windows, sim, ["k_ft"], max_nfev=6)
+    assert fit.refusals == () and fit.untested == ("surge",) and fit.nfev == fit.result.nfev
