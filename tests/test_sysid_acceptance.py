@@ -35,23 +35,37 @@ def test_every_fittable_parameter_belongs_to_one_group_judged_on_its_axis() -> N
 
 
 def test_a_group_that_makes_a_held_out_day_worse_stays_at_the_start_and_is_named() -> None:
-    """Two days share a thrust scale of 0.33 and a third (a heavier load, say) had 0.60; all three
-    share a straight-running angle of 2.5 deg. Fitted without the odd day, the thrust scale makes
-    it worse than the thesis's 0.39 in surge: the surge laws are refused and named with that day,
-    while the steering, which every day agrees on, is fitted."""
+    """Three days share a thrust scale of 0.33; two ran straight at +2.5 deg of nozzle, the third
+    (a knocked sensor, say) at -3 deg. Fitted without any one day, the straight-running angle
+    makes that day worse in yaw rate than the thesis's 0: the yaw laws stay at the thesis, each
+    day's refusal is named, and the thrust scale, which every day agrees on, is fitted."""
+    common = THESIS_MODEL.with_(k_ft=0.33)
+    windows, sim = _days({"day-a": common.with_(steering_bias_deg=2.5), "day-b": common.with_(steering_bias_deg=2.5),
+                          "day-c": common.with_(steering_bias_deg=-3.0)})
+    calls = []
+    fit = fit_by_day(THESIS_MODEL, windows, sim, ["k_ft", "steering_bias_deg"], max_nfev=30, progress=calls.append)
+    assert fit.accepted == ("surge",) and fit.untested == ()
+    assert fit.result.model.steering_bias_deg == THESIS_MODEL.steering_bias_deg
+    assert fit.result.model.k_ft == pytest.approx(0.33, rel=0.02)
+    assert [(r.group, r.day, r.axis) for r in fit.refusals] == [("yaw and sway", d, "r")
+                                                               for d in ("day-a", "day-b", "day-c")]
+    assert all(r.after > 1.01 * r.before for r in fit.refusals)
+    assert calls == list(range(1, fit.nfev + 1))        # the held-out days' fits are counted too
+
+
+def test_a_wrong_surge_is_refused_before_the_yaw_it_drags_along() -> None:
+    """One day's boat was much faster on the same throttle (k_ft 0.60 against 0.33): fitted without
+    it, or with it, the thrust scale is wrong on some day, and so is the speed the yaw moment rides
+    on. The surge laws are refused first; the yaw laws are judged again with the surge at the start."""
     common = THESIS_MODEL.with_(steering_bias_deg=2.5)
     windows, sim = _days({"day-a": common.with_(k_ft=0.33), "day-b": common.with_(k_ft=0.33),
                           "day-c": common.with_(k_ft=0.60)})
-    calls = []
-    fit = fit_by_day(THESIS_MODEL, windows, sim, ["k_ft", "steering_bias_deg"], max_nfev=30, progress=calls.append)
-    assert fit.accepted == ("yaw and sway",) and fit.untested == ()
+    fit = fit_by_day(THESIS_MODEL, windows, sim, ["k_ft", "steering_bias_deg"], max_nfev=30)
+    groups = [r.group for r in fit.refusals]
+    assert groups[0] == "surge" and "surge" not in fit.accepted
+    assert ("surge", "day-c") in {(r.group, r.day) for r in fit.refusals}
+    assert groups == sorted(groups, key=lambda g: g != "surge")     # every surge refusal comes first
     assert fit.result.model.k_ft == THESIS_MODEL.k_ft
-    assert fit.result.model.steering_bias_deg == pytest.approx(2.5, abs=0.1)
-    refused = {(r.group, r.day, r.axis) for r in fit.refusals}
-    assert ("surge", "day-c", "u") in refused
-    assert all(r.after > r.before for r in fit.refusals)
-    assert {r.group for r in fit.refusals} == {"surge"}
-    assert calls == list(range(1, fit.nfev + 1))        # the held-out days' fits are counted too
 
 
 def test_laws_every_held_out_day_agrees_on_are_all_fitted() -> None:

@@ -227,11 +227,11 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"cost: unchanged ({result.status})")
     for r in accepted.refusals:
-        unit = "m/s" if r.axis == "u" else "deg/s"
-        print(f"marv sysid: warning: {r.group} laws refused by {r.day}: fitted without that day they make "
-              f"{r.source.rpartition('#')[0]} worse in {'surge' if r.axis == 'u' else 'yaw rate'} "
-              f"({r.before:.2f} -> {r.after:.2f} {unit} rms): the model's structure cannot fit that day "
-              "with the others; kept at the starting model", file=sys.stderr)
+        how = "fitted without that day they make" if r.held_out else "fitted on every day they trade away"
+        print(f"marv sysid: warning: {r.group} laws refused by {r.day}: {how} {r.source.rpartition('#')[0]} "
+              f"worse in {'surge' if r.axis == 'u' else 'yaw rate'} ({r.before:.2f} -> {r.after:.2f} "
+              f"{'m/s' if r.axis == 'u' else 'deg/s'} rms): the model's structure cannot fit that day with "
+              "the others; kept at the starting model", file=sys.stderr)
     if by_day:
         refused = sorted({r.group for r in accepted.refusals})
         print(f"accepted by every held-out day: {', '.join(accepted.accepted) or 'nothing'}"
@@ -327,7 +327,8 @@ def _about(args: argparse.Namespace, names, worse: list, accepted) -> dict:
                     "worse_than_base": [f"{day} {src.rpartition('#')[0]} {axis}" for src, day, axis, _, _ in worse],
                     "acceptance": args.acceptance,
                     "refused": [f"{r.group}: {r.day} {r.source.rpartition('#')[0]} {r.axis} {r.before:.3g} -> "
-                                f"{r.after:.3g}" for r in accepted.refusals],
+                                f"{r.after:.3g} {'held out' if r.held_out else 'in-sample'}"
+                                for r in accepted.refusals],
                     "untested": list(accepted.untested)}}
 
 

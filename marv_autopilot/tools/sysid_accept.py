@@ -12,9 +12,11 @@ is refused: it stays at the starting model's values, and the refusal names the g
 the run and the two errors. One group is refused at a time, the first in ``GROUPS`` order: the
 surge drives the others (a wrong speed is a wrong yaw moment), so a yaw rate made worse beside
 a wrong surge is judged again once the surge is back at the start. The check is repeated with
-the groups left until none is refused, and only then are the accepted groups fitted on all the
-training days. A group no held-out day can test (the bucket, when only one
-day reverses) is fitted and reported untested.
+the groups left until none is refused; then the groups left are fitted on all the training
+days, and one that, so fitted, makes a training run worse in its axis (a run traded for the
+others, which a held-out fit of a third of the evaluations may not have moved far enough to
+show) is refused as well and the check begins again. A group no held-out day can test (the
+bucket, when only one day reverses) is fitted and reported untested.
 """
 
 from __future__ import annotations
@@ -56,7 +58,8 @@ class Refusal:
     source: str
     axis: str                 # "u" (m/s) or "r" (deg/s)
     before: float             # the starting model's rms on the run
-    after: float              # the fit's without the day
+    after: float              # the fit's: without the day (held out), or with it (in-sample)
+    held_out: bool = True     # False: fitted on every day, the group trades this run for the others
 
 
 @dataclass(frozen=True)
@@ -77,7 +80,8 @@ def fit_by_day(base: VesselModel, windows: Sequence[Window], simulate: Simulator
                max_nfev: int = 400, reversing: Collection[str] = (),
                progress: Callable[[int], None] | None = None,
                fit: Callable[..., FitResult] = fit_model) -> AcceptedFit:
-    """Fit ``names`` from ``base`` on ``windows``, moving only the groups every held-out day accepts.
+    """Fit ``names`` from ``base`` on ``windows``, moving only the groups every held-out day accepts
+    and that, fitted on every day, leave no training run worse in their axes (no run traded away).
 
     The days are the windows' groups (``Window.group``); ``reversing`` names the sources (runs)
     that use the reverse lever, the only ones that test the bucket. Each held-out day's fit gets
@@ -94,32 +98,41 @@ def fit_by_day(base: VesselModel, windows: Sequence[Window], simulate: Simulator
         if progress is not None:
             progress(spent + n)
 
-    while len(days) > 1 and active:
+    def judged(fitted: Sequence[str], scored: Sequence[Window]) -> list[Group]:
+        """The groups of ``fitted`` that ``scored`` can judge (the bucket only where the lever is pulled)."""
+        return [g for g in GROUPS if g.names & set(fitted)
+                and (g.name != "reverse bucket" or any(w.source in reversing for w in scored))]
+
+    def judge(model: VesselModel, fitted: Sequence[str], scored: Sequence[Window], day: str,
+              held_out: bool) -> list[Refusal]:
+        """The refusals of the groups of ``fitted`` that ``model`` makes worse on ``scored``."""
+        worse = worse_runs(base, lambda w: model, scored, simulate)
+        return [Refusal(g.name, day or grp, source, axis, before, after, held_out)
+                for g in judged(fitted, scored) for source, grp, axis, before, after in worse if axis in g.axes]
+
+    while True:
         found: list[Refusal] = []
-        for day in days:
+        for day in days if len(days) > 1 else ():
             held = [w for w in windows if w.group == day]
             train = [w for w in windows if w.group != day]
-            uses_bucket = any(w.source in reversing for w in train)
-            inner = [n for n in active if uses_bucket or n not in REVERSE_FIT]
+            inner = [n for n in active if n not in REVERSE_FIT or any(w.source in reversing for w in train)]
             if not inner:
                 continue
             result = fit(base, train, simulate, inner, max_nfev=max(1, max_nfev // 3), progress=counted)
             spent += result.nfev
-            judged = [g for g in GROUPS if g.names & set(inner)
-                      and (g.name != "reverse bucket" or any(w.source in reversing for w in held))]
-            tested.update(g.name for g in judged)
-            worse = worse_runs(base, lambda w: result.model, held, simulate)
-            found += [Refusal(g.name, day, source, axis, before, after)
-                      for g in judged for source, _, axis, before, after in worse if axis in g.axes]
+            found += judge(result.model, inner, held, day, True)
+            tested.update(g.name for g in judged(inner, held))
         if not found:
-            break
+            final = fit(base, windows, simulate, active, max_nfev=max_nfev, progress=counted)
+            spent += final.nfev
+            found = judge(final.model, active, windows, "", False)
+            if not found:
+                break
         first = next(g.name for g in GROUPS if any(r.group == g.name for r in found))
         refusals += [r for r in found if r.group == first]
         active = [n for n in active if group_of(n).name != first]
+        if not active:
+            final = FitResult(base, (), 0.0, 0.0, 0, "every group refused: the starting model kept")
+            break
     accepted = tuple(dict.fromkeys(group_of(n).name for n in active))
-    if active:
-        final = fit(base, windows, simulate, active, max_nfev=max_nfev, progress=counted)
-        spent += final.nfev
-    else:
-        final = FitResult(base, (), 0.0, 0.0, 0, "every group refused by a held-out day: the starting model kept")
     return AcceptedFit(final, accepted, tuple(refusals), tuple(g for g in accepted if g not in tested), spent)
