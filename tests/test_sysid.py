@@ -335,7 +335,7 @@ def test_marv_sysid_writes_one_model_per_day_with_per_day_parameters(tmp_path, c
     out = tmp_path / "fit.yaml"
     assert _sysid([f"{SEA_TRIALS}/dev_0623_accel_coast_3.csv", f"{SEA_TRIALS}/dev_0720_heading_test_auto.csv",
                    "--out", str(out), "--fit", "k_ft,n_u", "--per-day", "k_ft", "--max-evals", "20",
-                   "--no-progress"]) == 0
+                   "--acceptance", "none", "--no-progress"]) == 0
     text = capsys.readouterr().out
     days = {d: load_model(tmp_path / f"fit.{d}.yaml") for d in ("2021-06-23", "2021-07-20")}
     assert days["2021-06-23"].k_ft != days["2021-07-20"].k_ft

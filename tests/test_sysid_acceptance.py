@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
-import pytest
+import argparse
 
+import pytest
+import yaml
+
+from marv_autopilot.commands import sysid as sysid_cmd
 from marv_autopilot.core.model import THESIS_MODEL, VesselModel
+from marv_autopilot.files.modelfile import load_model
 from marv_autopilot.files.segments import load_segment
 from marv_autopilot.tools import sysid
 from marv_autopilot.tools.sysid_accept import GROUPS, fit_by_day, group_of
@@ -89,3 +94,33 @@ def test_a_single_day_cannot_judge_anything() -> None:
     windows, sim = _days({"day-a": THESIS_MODEL.with_(k_ft=0.33)}, length_s=8.0)
     fit = fit_by_day(THESIS_MODEL, windows, sim, ["k_ft"], max_nfev=6)
     assert fit.refusals == () and fit.untested == ("surge",) and fit.nfev == fit.result.nfev
+
+
+def _sysid(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser()
+    sysid_cmd.add_arguments(parser)
+    return sysid_cmd.run(parser.parse_args([*argv, "--no-progress"]))
+
+
+def test_marv_sysid_says_which_day_refused_which_laws_and_keeps_them_at_the_start(tmp_path, capsys) -> None:
+    """A coast-down of 2021-06-23 and the heading test of 2021-07-20: fitted on both, the thrust
+    scale trades the coast-down away (0.46 -> 0.63 m/s); fitted without 2021-07-20, the straight
+    angle makes the heading test worse in yaw rate. Nothing is moved, and the file says why."""
+    logs = [str(SEA_TRIALS / "dev_0623_accel_coast_3.csv"), str(SEA_TRIALS / "dev_0720_heading_test_auto.csv")]
+    out = tmp_path / "fit.yaml"
+    assert _sysid([*logs, "--fit", "k_ft,steering_bias_deg", "--max-evals", "12", "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    warnings = [line for line in captured.err.splitlines() if "laws refused by" in line]
+    assert any("surge laws refused by 2021-06-23: fitted on every day they make dev_0623_accel_coast_3 worse "
+               "in surge (0.46 -> 0.63 m/s rms, traded for the others)" in w for w in warnings)
+    assert any("yaw and sway laws refused by 2021-07-20: fitted without that day" in w for w in warnings)
+    assert "kept at the starting model: surge, yaw and sway" in captured.out
+    fitted = load_model(out)
+    assert fitted.k_ft == THESIS_MODEL.k_ft and fitted.steering_bias_deg == THESIS_MODEL.steering_bias_deg
+    about = yaml.safe_load(out.read_text())["about"]["fit"]
+    assert about["acceptance"] == "by-day" and len(about["refused"]) == 2
+
+    assert _sysid([*logs, "--fit", "k_ft,steering_bias_deg", "--max-evals", "12", "--acceptance", "none",
+                   "--out", str(out)]) == 0
+    assert "refused" not in capsys.readouterr().err
+    assert load_model(out).k_ft != THESIS_MODEL.k_ft            # every parameter at once, as before

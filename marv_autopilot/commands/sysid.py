@@ -227,11 +227,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"cost: unchanged ({result.status})")
     for r in accepted.refusals:
-        how = "fitted without that day they make" if r.held_out else "fitted on every day they trade away"
-        print(f"marv sysid: warning: {r.group} laws refused by {r.day}: {how} {r.source.rpartition('#')[0]} "
+        print(f"marv sysid: warning: {r.group} laws refused by {r.day}: fitted "
+              f"{'without that day' if r.held_out else 'on every day'} they make {r.source.rpartition('#')[0]} "
               f"worse in {'surge' if r.axis == 'u' else 'yaw rate'} ({r.before:.2f} -> {r.after:.2f} "
-              f"{'m/s' if r.axis == 'u' else 'deg/s'} rms): the model's structure cannot fit that day with "
-              "the others; kept at the starting model", file=sys.stderr)
+              f"{'m/s' if r.axis == 'u' else 'deg/s'} rms{'' if r.held_out else ', traded for the others'}): "
+              "the model's structure cannot fit that day with the others; kept at the starting model",
+              file=sys.stderr)
     if by_day:
         refused = sorted({r.group for r in accepted.refusals})
         print(f"accepted by every held-out day: {', '.join(accepted.accepted) or 'nothing'}"
