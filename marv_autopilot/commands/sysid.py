@@ -2,6 +2,7 @@
 
     marv sysid LOG... --out params/FILE.yaml [--fit d1,d2,...] [--objective open-loop|windows|both]
                       [--per-day P1,...] [--thesis-compare] [--check LOG...] [--weighting runs|samples]
+                      [--acceptance by-day|none]
     marv sysid --calibrate --model HULL.yaml LOG... --span 120 --out DAY.yaml
 
 Each LOG is a sea-trial CSV, a ROS 2 bag folder or a MARV signal log (``load_log``). By default
@@ -15,6 +16,13 @@ value for all days. A warning names each run (and its day) that the fit leaves w
 starting model in surge or yaw rate, and the file records them (``about: fit: worse_than_base``):
 where the structure cannot fit a day, the fit says so. ``--weighting runs`` makes every run count
 the same instead of every sample, with a penalty on a run made worse (``tools.sysid``).
+
+With logs of more than one day, each group of laws (surge; yaw and sway; the bucket) moves from the
+starting model only if every training day accepts it (``--acceptance by-day``, the default,
+``tools.sysid_accept``): fitted without that day, it makes no run of the day worse in its axis, and
+fitted on every day it trades no run away. A refused group stays at the starting model; a warning
+names the group, the day, the run and the two errors, and the file records them (``about: fit:
+refused``). ``--acceptance none`` fits every parameter at once, as the shipped fit was.
 
 ``--calibrate`` is a day's calibration: only the day-to-day parameters (``tools.sysid.CALIBRATION``:
 the jet's thrust scale, or ``--fit``) are fitted, on the hull of ``--model``, from the

@@ -25,8 +25,8 @@ away: the day-free fit of the six 2021 runs is worse than the thesis in surge on
 and was on two of three runs outside the dev set. ``worse_runs`` names the runs where the fit
 is worse than the starting model, which the command reports rather than hides; ``balance``
 instead makes every run count the same, as its error relative to the starting model's, with a
-penalty on any run made worse. A day's calibration (``CALIBRATION``) moves only what changes from
-day to day, on a shipped hull.
+penalty on any run made worse; ``sysid_accept`` moves a group of laws only if held-out training
+days accept it. A day's calibration (``CALIBRATION``) moves only what changes, on a shipped hull.
 """
 
 from __future__ import annotations
