@@ -7,7 +7,9 @@ restart p95: the 95th percentile of the position error 10 s after each restart f
 state, m). Columns:
 
 - ``thesis``: the thesis model;
-- ``fit``: the default fit (every logged sample weighted the same) on the others;
+- ``fit``: the default fit on the others (every logged sample weighted the same; each group of laws
+  moved only if every one of those training days, held out in turn, accepts it: ``tools.sysid_accept``;
+  the left-out run or day plays no part in that decision);
 - ``fit, thesis surge``: that fit with the thesis's surge laws (``SURGE_LAWS``), its yaw and sway alone;
 - ``runs`` (with ``--runs-weighting``): ``--weighting runs`` (every run the same, a penalty on a run
   made worse), leave-one-day-out only;
