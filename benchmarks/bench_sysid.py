@@ -7,10 +7,11 @@ restart p95: the 95th percentile of the position error 10 s after each restart f
 state, m). Columns:
 
 - ``thesis``: the thesis model;
-- ``fit``: the default fit on the others (every logged sample weighted the same; each group of laws
-  moved only if every one of those training days, held out in turn, accepts it: ``tools.sysid_accept``;
-  the left-out run or day plays no part in that decision);
+- ``fit``: the default fit (every logged sample weighted the same) on the others;
 - ``fit, thesis surge``: that fit with the thesis's surge laws (``SURGE_LAWS``), its yaw and sway alone;
+- ``by day`` (with ``--by-day``): ``--acceptance by-day``, each group of laws moved only if every one
+  of the fold's training days, held out in turn, accepts it (the left-out day plays no part in that
+  decision), leave-one-day-out only;
 - ``runs`` (with ``--runs-weighting``): ``--weighting runs`` (every run the same, a penalty on a run
   made worse), leave-one-day-out only;
 - ``calibrated``: the leave-one-day-out fit calibrated with ``marv sysid --calibrate --span`` on
@@ -24,7 +25,7 @@ A ``!`` marks a score worse than the thesis model's on the same run. Days: 2021-
 ``dev_2022`` files).
 
     .venv/bin/python benchmarks/bench_sysid.py [--max-evals 200] [--span 60] [--jobs 2]
-        [--only-days | --only-runs] [--runs-weighting] [--reuse DIR]
+        [--only-days | --only-runs] [--runs-weighting] [--by-day] [--reuse DIR]
 """
 
 from __future__ import annotations
@@ -140,6 +141,9 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=2, help="fits run at once (default 2)")
     ap.add_argument("--runs-weighting", action="store_true",
                     help="also the leave-one-day-out fits with --weighting runs (four more fits)")
+    ap.add_argument("--by-day", action="store_true",
+                    help="also the leave-one-day-out fits with --acceptance by-day (four more fits, each about "
+                         "three times as long)")
     ap.add_argument("--reuse", metavar="DIR", help="keep the fits of an earlier run in DIR (it prints its folder)")
     part = ap.add_mutually_exclusive_group()
     part.add_argument("--only-days", action="store_true", help="leave-one-day-out and calibration only")
@@ -162,6 +166,9 @@ def main() -> int:
     if args.runs_weighting:
         jobs += [(f"runs {d}", [str(p) for p in runs if day_of_run[p] != d], evals + ["--weighting", "runs"],
                   str(tmp / f"runs_{d}.yaml")) for d in days]
+    if args.by_day:
+        jobs += [(f"by day {d}", [str(p) for p in runs if day_of_run[p] != d], evals + ["--acceptance", "by-day"],
+                  str(tmp / f"byday_{d}.yaml")) for d in days]
     loro = [(f"run {p.stem}", [str(q) for q in runs if q != p], evals, str(tmp / f"run_{p.stem}.yaml"))
             for p in runs if args.only_runs or len(days[day_of_run[p]]) > 1]   # else a one-run day's fold is its day's
     if args.only_runs:
@@ -197,7 +204,7 @@ def main() -> int:
                 t[2] += worse[1]
 
     if not args.only_runs:
-        extra = ["runs"] if args.runs_weighting else []
+        extra = (["runs"] if args.runs_weighting else []) + (["by day"] if args.by_day else [])
         header("leave-one-day-out (fitted on the other days, scored on each run of the day left out)",
                ["thesis", "fit", "fit, thesis surge", *extra])
         for p in runs:

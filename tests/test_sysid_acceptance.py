@@ -1,4 +1,4 @@
-"""The default fit moves a group of laws only if every training day, held out, accepts it."""
+"""``marv sysid --acceptance by-day`` moves a group of laws only if every training day, held out, accepts it."""
 
 from __future__ import annotations
 
@@ -108,7 +108,8 @@ def test_marv_sysid_says_which_day_refused_which_laws_and_keeps_them_at_the_star
     angle makes the heading test worse in yaw rate. Nothing is moved, and the file says why."""
     logs = [str(SEA_TRIALS / "dev_0623_accel_coast_3.csv"), str(SEA_TRIALS / "dev_0720_heading_test_auto.csv")]
     out = tmp_path / "fit.yaml"
-    assert _sysid([*logs, "--fit", "k_ft,steering_bias_deg", "--max-evals", "12", "--out", str(out)]) == 0
+    assert _sysid([*logs, "--fit", "k_ft,steering_bias_deg", "--max-evals", "12", "--acceptance", "by-day",
+                   "--out", str(out)]) == 0
     captured = capsys.readouterr()
     warnings = [line for line in captured.err.splitlines() if "laws refused by" in line]
     assert any("surge laws refused by 2021-06-23: fitted on every day they make dev_0623_accel_coast_3 worse "
@@ -120,7 +121,6 @@ def test_marv_sysid_says_which_day_refused_which_laws_and_keeps_them_at_the_star
     about = yaml.safe_load(out.read_text())["about"]["fit"]
     assert about["acceptance"] == "by-day" and len(about["refused"]) == 2
 
-    assert _sysid([*logs, "--fit", "k_ft,steering_bias_deg", "--max-evals", "12", "--acceptance", "none",
-                   "--out", str(out)]) == 0
+    assert _sysid([*logs, "--fit", "k_ft,steering_bias_deg", "--max-evals", "12", "--out", str(out)]) == 0
     assert "refused" not in capsys.readouterr().err
-    assert load_model(out).k_ft != THESIS_MODEL.k_ft            # every parameter at once, as before
+    assert load_model(out).k_ft != THESIS_MODEL.k_ft            # the default: every parameter at once

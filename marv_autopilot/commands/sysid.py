@@ -17,12 +17,12 @@ starting model in surge or yaw rate, and the file records them (``about: fit: wo
 where the structure cannot fit a day, the fit says so. ``--weighting runs`` makes every run count
 the same instead of every sample, with a penalty on a run made worse (``tools.sysid``).
 
-With logs of more than one day, each group of laws (surge; yaw and sway; the bucket) moves from the
-starting model only if every training day accepts it (``--acceptance by-day``, the default,
-``tools.sysid_accept``): fitted without that day, it makes no run of the day worse in its axis, and
-fitted on every day it trades no run away. A refused group stays at the starting model; a warning
-names the group, the day, the run and the two errors, and the file records them (``about: fit:
-refused``). ``--acceptance none`` fits every parameter at once, as the shipped fit was.
+``--acceptance by-day`` (logs of more than one day): each group of laws (surge; yaw and sway; the
+bucket) moves from the starting model only if every training day accepts it (``tools.sysid_accept``):
+fitted without that day, it makes no run of the day worse in its axis, and fitted on every day it
+trades no run away. A refused group stays at the starting model; a warning names the group, the
+day, the run and the two errors, and the file records them (``about: fit: refused``). Not the
+default: left out of such a fit, 2021-06-23 replays far worse in yaw rate (``tools.sysid_accept``).
 
 ``--calibrate`` is a day's calibration: only the day-to-day parameters (``tools.sysid.CALIBRATION``:
 the jet's thrust scale, or ``--fit``) are fitted, on the hull of ``--model``, from the
@@ -95,10 +95,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--span", type=float, metavar="S",
                         help="with --calibrate: calibrate on the first S seconds of driving across the LOGs in the "
                              "order given; the rest is scored as held out (default: all of them)")
-    parser.add_argument("--acceptance", choices=("by-day", "none"), default="by-day",
-                        help="by-day (default): a group of laws (surge; yaw and sway; bucket) moves from the starting "
-                             "model only if, fitted without each training day in turn, it makes no run of that day "
-                             "worse in its axis (a third of --max-evals per day); none: fit every parameter at once")
+    parser.add_argument("--acceptance", choices=("by-day", "none"), default="none",
+                        help="none (default): fit every parameter at once; by-day: a group of laws (surge; yaw and "
+                             "sway; bucket) moves from the starting model only if, fitted without each training day "
+                             "in turn, it makes no run of that day worse in its axis, and fitted on every day trades "
+                             "no run away (a third of --max-evals per held-out day)")
     parser.add_argument("--window", type=_seconds, default=15.0, metavar="S",
                         help="length of the restarted replay windows with --objective windows (s, default 15)")
     parser.add_argument("--max-evals", type=int, default=400, metavar="N",

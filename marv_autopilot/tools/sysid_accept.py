@@ -17,6 +17,14 @@ days, and one that, so fitted, makes a training run worse in its axis (a run tra
 others, which a held-out fit of a third of the evaluations may not have moved far enough to
 show) is refused as well and the check begins again. A group no held-out day can test (the
 bucket, when only one day reverses) is fitted and reported untested.
+
+It is ``marv sysid --acceptance by-day``, not the default, because held-out days accept only what
+they can see. Left out of the fit on the other three dev days (``--max-evals 150``), 2021-06-23
+gets the thesis surge, as it should (2021-07-20 refuses it), but yaw laws that the three days
+accepted, fitted on turns no faster than theirs, with almost no yaw damping (n0 at its bound
+1, n1 286) beside a Munk moment: the day's turns at 7-9 m/s then replay at 117 deg/s rms in yaw
+rate (thesis 9.8). A check of the model itself at every speed (directional stability of the sway
+and yaw, as ``sysid.drag_penalty`` checks the drag) is what this lacks.
 """
 
 from __future__ import annotations
