@@ -245,6 +245,9 @@ def test_marv_sysid_refuses_bad_input_clearly(tmp_path, capsys) -> None:
     assert "no such segment or log" in capsys.readouterr().err
     assert _sysid([f"{SEA_TRIALS}/dev_0623_accel_coast_3.csv", "--out", str(out), "--fit", "warp"]) == 2
     assert "not a model parameter" in capsys.readouterr().err
+    assert _sysid([f"{SEA_TRIALS}/dev_0623_accel_coast_3.csv", "--out", str(out), "--fit", "k_ft",
+                   "--per-day", "n_u"]) == 2
+    assert "--per-day n_u: not among the fitted parameters" in capsys.readouterr().err
     bad = tmp_path / "bad.csv"
     bad.write_text("t,u\n0,abc\n")
     assert _sysid([str(bad), "--out", str(out)]) == 2

@@ -147,6 +147,9 @@ def run(args: argparse.Namespace) -> int:
             check = rest + check
         default = sysid.CALIBRATION if args.calibrate else sysid.default_fit(any(uses_reverse(seg) for seg in train))
         names = sysid.check_names(args.fit or default)
+        if set(args.per_day) - set(names):
+            raise ValueError(f"--per-day {', '.join(sorted(set(args.per_day) - set(names)))}: not among the "
+                             "fitted parameters")
         prepared = {}
         days: dict[str, str] = {}
         windows = []
