@@ -245,6 +245,9 @@ def test_marv_sysid_refuses_bad_input_clearly(tmp_path, capsys) -> None:
     assert "no such segment or log" in capsys.readouterr().err
     assert _sysid([f"{SEA_TRIALS}/dev_0623_accel_coast_3.csv", "--out", str(out), "--fit", "warp"]) == 2
     assert "not a model parameter" in capsys.readouterr().err
+    assert _sysid([f"{SEA_TRIALS}/dev_0623_accel_coast_3.csv", "--out", str(out), "--fit", "k_ft",
+                   "--per-day", "n_u"]) == 2
+    assert "--per-day n_u: not among the fitted parameters" in capsys.readouterr().err
     bad = tmp_path / "bad.csv"
     bad.write_text("t,u\n0,abc\n")
     assert _sysid([str(bad), "--out", str(out)]) == 2
@@ -335,7 +338,7 @@ def test_marv_sysid_writes_one_model_per_day_with_per_day_parameters(tmp_path, c
     out = tmp_path / "fit.yaml"
     assert _sysid([f"{SEA_TRIALS}/dev_0623_accel_coast_3.csv", f"{SEA_TRIALS}/dev_0720_heading_test_auto.csv",
                    "--out", str(out), "--fit", "k_ft,n_u", "--per-day", "k_ft", "--max-evals", "20",
-                   "--no-progress"]) == 0
+                   "--acceptance", "none", "--no-progress"]) == 0
     text = capsys.readouterr().out
     days = {d: load_model(tmp_path / f"fit.{d}.yaml") for d in ("2021-06-23", "2021-07-20")}
     assert days["2021-06-23"].k_ft != days["2021-07-20"].k_ft

@@ -2,6 +2,7 @@
 
     marv sysid LOG... --out params/FILE.yaml [--fit d1,d2,...] [--objective open-loop|windows|both]
                       [--per-day P1,...] [--thesis-compare] [--check LOG...] [--weighting runs|samples]
+                      [--acceptance by-day|none]
     marv sysid --calibrate --model HULL.yaml LOG... --span 120 --out DAY.yaml
 
 Each LOG is a sea-trial CSV, a ROS 2 bag folder or a MARV signal log (``load_log``). By default
@@ -15,6 +16,13 @@ value for all days. A warning names each run (and its day) that the fit leaves w
 starting model in surge or yaw rate, and the file records them (``about: fit: worse_than_base``):
 where the structure cannot fit a day, the fit says so. ``--weighting runs`` makes every run count
 the same instead of every sample, with a penalty on a run made worse (``tools.sysid``).
+
+``--acceptance by-day`` (logs of more than one day): each group of laws (surge; yaw and sway; the
+bucket) moves from the starting model only if every training day accepts it (``tools.sysid_accept``):
+fitted without that day, it makes no run of the day worse in its axis, and fitted on every day it
+trades no run away. A refused group stays at the starting model; a warning names the group, the
+day, the run and the two errors, and the file records them (``about: fit: refused``). Not the
+default: left out of such a fit, 2021-06-23 replays far worse in yaw rate (``tools.sysid_accept``).
 
 ``--calibrate`` is a day's calibration: only the day-to-day parameters (``tools.sysid.CALIBRATION``:
 the jet's thrust scale, or ``--fit``) are fitted, on the hull of ``--model``, from the
@@ -87,6 +95,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--span", type=float, metavar="S",
                         help="with --calibrate: calibrate on the first S seconds of driving across the LOGs in the "
                              "order given; the rest is scored as held out (default: all of them)")
+    parser.add_argument("--acceptance", choices=("by-day", "none"), default="none",
+                        help="none (default): fit every parameter at once; by-day: a group of laws (surge; yaw and "
+                             "sway; bucket) moves from the starting model only if, fitted without each training day "
+                             "in turn, it makes no run of that day worse in its axis, and fitted on every day trades "
+                             "no run away (a third of --max-evals per held-out day)")
     parser.add_argument("--window", type=_seconds, default=15.0, metavar="S",
                         help="length of the restarted replay windows with --objective windows (s, default 15)")
     parser.add_argument("--max-evals", type=int, default=400, metavar="N",
@@ -105,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
     from marv_autopilot.files.logs import load_log
     from marv_autopilot.files.modelfile import load_model, save_model
     from marv_autopilot.tools import sysid
+    from marv_autopilot.tools.sysid_accept import AcceptedFit, fit_by_day
     from sitl.trial_replay import prepare_inputs, replay_segment, reverse_input, simulate
 
     def uses_reverse(seg) -> bool:
@@ -133,14 +147,20 @@ def run(args: argparse.Namespace) -> int:
             check = rest + check
         default = sysid.CALIBRATION if args.calibrate else sysid.default_fit(any(uses_reverse(seg) for seg in train))
         names = sysid.check_names(args.fit or default)
+        if set(args.per_day) - set(names):
+            raise ValueError(f"--per-day {', '.join(sorted(set(args.per_day) - set(names)))}: not among the "
+                             "fitted parameters")
         prepared = {}
         days: dict[str, str] = {}
         windows = []
         forward_s = 0.0
+        reversing: set[str] = set()
         for seg in train:
             key = f"{seg.name}#{len(prepared)}"
             inp = prepare_inputs(seg, args.steering)
             prepared[key] = inp
+            if uses_reverse(seg):
+                reversing.add(key)
             day = sysid.day_of(seg["unix_time"]) if "unix_time" in seg else ""
             days[key] = day
             state = inp.state.copy()
@@ -179,26 +199,58 @@ def run(args: argparse.Namespace) -> int:
     total_s = sum((w.stop - w.start - 1) * prepared[w.source].ts for w in windows)
     what = {"open-loop": "open-loop runs", "windows": "windows", "both": "open-loop runs and windows"}[args.objective]
     print(f"fitting {', '.join(names)} on {len(windows)} {what} ({total_s:.0f} s of data)", file=sys.stderr)
-    with tqdm(total=args.max_evals, desc="sysid", disable=args.no_progress, file=sys.stderr,
+    n_days = len({w.group for w in windows})
+    by_day = args.acceptance == "by-day" and not args.calibrate and n_days > 1
+    if by_day:
+        print(f"each group of laws first fitted without each of the {n_days} days and scored on it "
+              f"(at most {args.max_evals // 3} evaluations each)", file=sys.stderr)
+
+    def fit(start, data, simulate, fitted, max_nfev, progress):
+        return sysid.fit_model(start, data, simulate, fitted, max_nfev=max_nfev, progress=progress,
+                               per_group=[n for n in args.per_day if n in fitted],
+                               balance=start if args.weighting == "runs" else None)
+
+    total = args.max_evals + (n_days * (args.max_evals // 3) if by_day else 0)
+    with tqdm(total=total, desc="sysid", disable=args.no_progress, file=sys.stderr,
               bar_format="{desc}: eval {n}/{total} {bar} [{elapsed}<{remaining}]") as bar:
         try:
-            result = sysid.fit_model(base, windows, sim, names, max_nfev=args.max_evals,
-                                     progress=lambda n: bar.update(1), per_group=args.per_day,
-                                     balance=base if args.weighting == "runs" else None)
+            if by_day:
+                accepted = fit_by_day(base, windows, sim, names, args.max_evals, reversing,
+                                      lambda n: bar.update(1), fit)
+            else:
+                accepted = AcceptedFit(fit(base, windows, sim, names, args.max_evals, lambda n: bar.update(1)),
+                                       (), (), (), 0)
+            result = accepted.result
         except (ValueError, FloatingPointError) as exc:
             print(f"marv sysid: fit failed: {exc}", file=sys.stderr)
             return 1
         except KeyboardInterrupt:
             bar.close()
-            print(f"marv sysid: interrupted after {bar.n} of at most {args.max_evals} evaluations; "
+            print(f"marv sysid: interrupted after {bar.n} of at most {bar.total} evaluations; "
                   f"nothing written ({args.out} untouched)", file=sys.stderr)
             return 130
     models = {"": result.model, **result.groups}
     problems = [f"{day or 'mean'}: {p}" for day, m in models.items() for p in sysid.physical_problems(m)]
     units = ("squared error relative to the starting model, per run" if args.weighting == "runs"
              else "mean squared error in units of 0.5 m/s, 3 deg/s")
-    print(f"cost ({units}): {result.cost_start:.3f} -> {result.cost:.3f} after {result.nfev} evaluations "
-          f"({result.status})")
+    if result.names:
+        print(f"cost ({units}): {result.cost_start:.3f} -> {result.cost:.3f} after {result.nfev} evaluations "
+              f"({result.status})")
+    else:
+        print(f"cost: unchanged ({result.status})")
+    for r in accepted.refusals:
+        print(f"marv sysid: warning: {r.group} laws refused by {r.day}: fitted "
+              f"{'without that day' if r.held_out else 'on every day'} they make {r.source.rpartition('#')[0]} "
+              f"worse in {'surge' if r.axis == 'u' else 'yaw rate'} ({r.before:.2f} -> {r.after:.2f} "
+              f"{'m/s' if r.axis == 'u' else 'deg/s'} rms{'' if r.held_out else ', traded for the others'}): "
+              "the model's structure cannot fit that day with the others; kept at the starting model",
+              file=sys.stderr)
+    if by_day:
+        refused = sorted({r.group for r in accepted.refusals})
+        print(f"accepted by every held-out day: {', '.join(accepted.accepted) or 'nothing'}"
+              + (f"; kept at the starting model: {', '.join(refused)}" if refused else "")
+              + (f"; untested (no other day to judge it): {', '.join(accepted.untested)}" if accepted.untested else "")
+              + f" ({accepted.nfev} evaluations in all)")
     width = max(map(len, names))
     for n in names:
         print(f"  {n:<{width}}  {getattr(base, n):>10.4g} -> {getattr(result.model, n):>10.4g}")
@@ -228,7 +280,7 @@ def run(args: argparse.Namespace) -> int:
     targets = [out] + [out.with_name(f"{out.stem}.{day}{out.suffix}") for day in models if day]
     written: list[Path] = []
     try:   # the files first, so that the fit is kept whatever happens to the table
-        about = _about(args, names, worse)
+        about = _about(args, result.names, worse, accepted)
         for path, m in zip(targets, [model] + [m for day, m in models.items() if day]):
             save_model(m, path, about)
             written.append(path)
@@ -279,13 +331,18 @@ MIN_REST_S = 10.0
 """Shortest piece of a log ``--span`` keeps for calibrating or for scoring (s)."""
 
 
-def _about(args: argparse.Namespace, names, worse: list) -> dict:
+def _about(args: argparse.Namespace, names, worse: list, accepted) -> dict:
     """Where the written model came from: the ``about:`` mapping of its file."""
     logs = [Path(p).name for p in args.logs]
     if args.calibrate:
         return {"calibration": {"base": args.model, "fitted": list(names), "logs": logs, "span_s": args.span}}
     return {"fit": {"base": args.model or "thesis", "fitted": list(names), "logs": logs, "weighting": args.weighting,
-                    "worse_than_base": [f"{day} {src.rpartition('#')[0]} {axis}" for src, day, axis, _, _ in worse]}}
+                    "worse_than_base": [f"{day} {src.rpartition('#')[0]} {axis}" for src, day, axis, _, _ in worse],
+                    "acceptance": args.acceptance,
+                    "refused": [f"{r.group}: {r.day} {r.source.rpartition('#')[0]} {r.axis} {r.before:.3g} -> "
+                                f"{r.after:.3g} {'held out' if r.held_out else 'in-sample'}"
+                                for r in accepted.refusals],
+                    "untested": list(accepted.untested)}}
 
 
 def _table(train: list, check: list, fitted_for, reference, steering: str, replay) -> None:

@@ -1,0 +1,146 @@
+"""A fit that never makes a day worse: each group of laws is accepted by leaving training days out.
+
+Pooled over samples, the long runs decide a fit, and a day the others do not describe is traded
+away: fitted on the other days, the drag and thrust make the 2021-06-23 coast-downs and the
+2021-07-20 Z course (planing at 30-35 % throttle) worse than the thesis model in surge. The
+in-sample warning (``sysid.worse_runs``) cannot see this, because the fit has seen those runs.
+
+``fit_by_day`` therefore cross-validates inside the training data: for each training day, the
+same fit on the other training days is scored on that day, run by run, against the starting
+model. A group of laws (``GROUPS``) whose axis that fit makes worse on a run of the held-out day
+is refused: it stays at the starting model's values, and the refusal names the group, the day,
+the run and the two errors. One group is refused at a time, the first in ``GROUPS`` order: the
+surge drives the others (a wrong speed is a wrong yaw moment), so a yaw rate made worse beside
+a wrong surge is judged again once the surge is back at the start. The check is repeated with
+the groups left until none is refused; then the groups left are fitted on all the training
+days, and one that, so fitted, makes a training run worse in its axis (a run traded for the
+others, which a held-out fit of a third of the evaluations may not have moved far enough to
+show) is refused as well and the check begins again. A group no held-out day can test (the
+bucket, when only one day reverses) is fitted and reported untested.
+
+It is ``marv sysid --acceptance by-day``, not the default, because held-out days accept only what
+they can see. Left out of the fit on the other three dev days (``--max-evals 150``), 2021-06-23
+gets the thesis surge, as it should (2021-07-20 refuses it), but yaw laws that the three days
+accepted, fitted on turns no faster than theirs, with almost no yaw damping (n0 at its bound
+1, n1 286) beside a Munk moment: the day's turns at 7-9 m/s then replay at 117 deg/s rms in yaw
+rate (thesis 9.8). A check of the model itself at every speed (directional stability of the sway
+and yaw, as ``sysid.drag_penalty`` checks the drag) is what this lacks.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Collection, Sequence
+from dataclasses import dataclass
+
+from marv_autopilot.core.model import VesselModel
+from marv_autopilot.tools.sysid import REVERSE_FIT, FitResult, Simulator, Window, fit_model, worse_runs
+
+
+@dataclass(frozen=True)
+class Group:
+    """Laws accepted or refused together, and the axes (``"u"`` surge, ``"r"`` yaw rate) that judge them."""
+
+    name: str
+    names: frozenset[str]
+    axes: tuple[str, ...]
+
+
+GROUPS: tuple[Group, ...] = (
+    Group("surge", frozenset({"d1", "d2", "d3", "k_ft", "throttle_idle_pct", "x_rr", "x_hump", "u_hump", "w_hump",
+                              "k_mu"}), ("u",)),
+    Group("yaw and sway", frozenset({"n0", "n1", "n_u", "k_yaw", "k_mr", "steering_bias_deg", "y0", "y1", "k_sway",
+                                     "y_ur", "n_uv", "k_mv"}), ("r",)),
+    Group("reverse bucket", frozenset(REVERSE_FIT), ("u", "r")),
+)
+"""The model's laws by what they drive: the surge equation (drag, hump, jet, turn drag) is judged
+on surge, the steering, yaw and sway laws (the sway feeds the yaw through the Munk moment) on yaw
+rate, and the bucket on both, on the runs that pull the reverse lever."""
+
+
+@dataclass(frozen=True)
+class Refusal:
+    """A group a held-out day refused: fitted without ``day``, it made ``source`` worse in ``axis``."""
+
+    group: str
+    day: str
+    source: str
+    axis: str                 # "u" (m/s) or "r" (deg/s)
+    before: float             # the starting model's rms on the run
+    after: float              # the fit's: without the day (held out), or with it (in-sample)
+    held_out: bool = True     # False: fitted on every day, the group trades this run for the others
+
+
+@dataclass(frozen=True)
+class AcceptedFit:
+    result: FitResult         # the accepted groups fitted on every training day (the base when none is)
+    accepted: tuple[str, ...]     # group names fitted
+    refusals: tuple[Refusal, ...]
+    untested: tuple[str, ...]     # group names fitted that no held-out day could judge
+    nfev: int                 # every evaluation, the held-out days' fits included
+
+
+def group_of(name: str) -> Group:
+    """The group a fittable parameter belongs to."""
+    return next(g for g in GROUPS if name in g.names)
+
+
+def fit_by_day(base: VesselModel, windows: Sequence[Window], simulate: Simulator, names: Sequence[str],
+               max_nfev: int = 400, reversing: Collection[str] = (),
+               progress: Callable[[int], None] | None = None,
+               fit: Callable[..., FitResult] = fit_model) -> AcceptedFit:
+    """Fit ``names`` from ``base`` on ``windows``, moving only the groups every held-out day accepts
+    and that, fitted on every day, leave no training run worse in their axes (no run traded away).
+
+    The days are the windows' groups (``Window.group``); ``reversing`` names the sources (runs)
+    that use the reverse lever, the only ones that test the bucket. Each held-out day's fit gets
+    a third of ``max_nfev`` (it has less data and only decides), the final fit all of it. ``fit``
+    is ``sysid.fit_model`` or the same with other options (weighting, per-day parameters).
+    """
+    days = sorted({w.group for w in windows})
+    active = list(dict.fromkeys(names))
+    refusals: list[Refusal] = []
+    tested: set[str] = set()
+    spent = 0
+
+    def counted(n: int) -> None:
+        if progress is not None:
+            progress(spent + n)
+
+    def judged(fitted: Sequence[str], scored: Sequence[Window]) -> list[Group]:
+        """The groups of ``fitted`` that ``scored`` can judge (the bucket only where the lever is pulled)."""
+        return [g for g in GROUPS if g.names & set(fitted)
+                and (g.name != "reverse bucket" or any(w.source in reversing for w in scored))]
+
+    def judge(model: VesselModel, fitted: Sequence[str], scored: Sequence[Window], day: str,
+              held_out: bool) -> list[Refusal]:
+        """The refusals of the groups of ``fitted`` that ``model`` makes worse on ``scored``."""
+        worse = worse_runs(base, lambda w: model, scored, simulate)
+        return [Refusal(g.name, day or grp, source, axis, before, after, held_out)
+                for g in judged(fitted, scored) for source, grp, axis, before, after in worse if axis in g.axes]
+
+    while True:
+        found: list[Refusal] = []
+        for day in days if len(days) > 1 else ():
+            held = [w for w in windows if w.group == day]
+            train = [w for w in windows if w.group != day]
+            inner = [n for n in active if n not in REVERSE_FIT or any(w.source in reversing for w in train)]
+            if not inner:
+                continue
+            result = fit(base, train, simulate, inner, max_nfev=max(1, max_nfev // 3), progress=counted)
+            spent += result.nfev
+            found += judge(result.model, inner, held, day, True)
+            tested.update(g.name for g in judged(inner, held))
+        if not found:
+            final = fit(base, windows, simulate, active, max_nfev=max_nfev, progress=counted)
+            spent += final.nfev
+            found = judge(final.model, active, windows, "", False)
+            if not found:
+                break
+        first = next(g.name for g in GROUPS if any(r.group == g.name for r in found))
+        refusals += [r for r in found if r.group == first]
+        active = [n for n in active if group_of(n).name != first]
+        if not active:
+            final = FitResult(base, (), 0.0, 0.0, 0, "every group refused: the starting model kept")
+            break
+    accepted = tuple(dict.fromkeys(group_of(n).name for n in active))
+    return AcceptedFit(final, accepted, tuple(refusals), tuple(g for g in accepted if g not in tested), spent)

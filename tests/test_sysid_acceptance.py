@@ -1,0 +1,126 @@
+"""``marv sysid --acceptance by-day`` moves a group of laws only if every training day, held out, accepts it."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+import yaml
+
+from marv_autopilot.commands import sysid as sysid_cmd
+from marv_autopilot.core.model import THESIS_MODEL, VesselModel
+from marv_autopilot.files.modelfile import load_model
+from marv_autopilot.files.segments import load_segment
+from marv_autopilot.tools import sysid
+from marv_autopilot.tools.sysid_accept import GROUPS, fit_by_day, group_of
+from sitl.trial_replay import prepare_inputs, simulate
+
+from tests.support import SEA_TRIALS
+
+STEERED = "dev_0623_turning_circles"
+"""A run with both throttle and nozzle moving, cut into one stretch per synthetic day."""
+
+
+def _days(truths: dict[str, VesselModel], length_s: float = 15.0) -> tuple[list[sysid.Window], sysid.Simulator]:
+    """One stretch of the real run's inputs per day, with what that day's boat (``truths``) logged."""
+    inputs = prepare_inputs(load_segment(SEA_TRIALS / f"{STEERED}.csv"))
+    n = round(length_s / inputs.ts)
+    windows = []
+    for k, (day, truth) in enumerate(truths.items()):
+        start = inputs.first + k * n
+        logged = simulate(inputs, truth, start, start + n)
+        windows.append(sysid.Window(f"{STEERED}@{day}", start, start + n, logged, group=day))
+    return windows, lambda model, w: simulate(inputs, model, w.start, w.stop)
+
+
+def test_every_fittable_parameter_belongs_to_one_group_judged_on_its_axis() -> None:
+    assert {n for g in GROUPS for n in g.names} == set(sysid.BOUNDS)
+    assert sum(len(g.names) for g in GROUPS) == len(sysid.BOUNDS)
+    assert group_of("k_ft").axes == ("u",) and group_of("steering_bias_deg").axes == ("r",)
+
+
+def test_a_group_that_makes_a_held_out_day_worse_stays_at_the_start_and_is_named() -> None:
+    """Three days share a thrust scale of 0.33; two ran straight at +2.5 deg of nozzle, the third
+    (a knocked sensor, say) at -3 deg. Fitted without any one day, the straight-running angle
+    makes that day worse in yaw rate than the thesis's 0: the yaw laws stay at the thesis, each
+    day's refusal is named, and the thrust scale, which every day agrees on, is fitted."""
+    common = THESIS_MODEL.with_(k_ft=0.33)
+    windows, sim = _days({"day-a": common.with_(steering_bias_deg=2.5), "day-b": common.with_(steering_bias_deg=2.5),
+                          "day-c": common.with_(steering_bias_deg=-3.0)})
+    calls = []
+    fit = fit_by_day(THESIS_MODEL, windows, sim, ["k_ft", "steering_bias_deg"], max_nfev=30, progress=calls.append)
+    assert fit.accepted == ("surge",) and fit.untested == ()
+    assert fit.result.model.steering_bias_deg == THESIS_MODEL.steering_bias_deg
+    assert fit.result.model.k_ft == pytest.approx(0.33, rel=0.02)
+    assert [(r.group, r.day, r.axis) for r in fit.refusals] == [("yaw and sway", d, "r")
+                                                               for d in ("day-a", "day-b", "day-c")]
+    assert all(r.after > 1.01 * r.before for r in fit.refusals)
+    assert calls == list(range(1, fit.nfev + 1))        # the held-out days' fits are counted too
+
+
+def test_a_wrong_surge_is_refused_before_the_yaw_it_drags_along() -> None:
+    """One day's boat was much faster on the same throttle (k_ft 0.60 against 0.33): fitted without
+    it, or with it, the thrust scale is wrong on some day, and so is the speed the yaw moment rides
+    on. The surge laws are refused first; the yaw laws are judged again with the surge at the start."""
+    common = THESIS_MODEL.with_(steering_bias_deg=2.5)
+    windows, sim = _days({"day-a": common.with_(k_ft=0.33), "day-b": common.with_(k_ft=0.33),
+                          "day-c": common.with_(k_ft=0.60)})
+    fit = fit_by_day(THESIS_MODEL, windows, sim, ["k_ft", "steering_bias_deg"], max_nfev=30)
+    groups = [r.group for r in fit.refusals]
+    assert groups[0] == "surge" and "surge" not in fit.accepted
+    assert ("surge", "day-c") in {(r.group, r.day) for r in fit.refusals}
+    assert groups == sorted(groups, key=lambda g: g != "surge")     # every surge refusal comes first
+    assert fit.result.model.k_ft == THESIS_MODEL.k_ft
+
+
+def test_laws_every_held_out_day_agrees_on_are_all_fitted() -> None:
+    truth = THESIS_MODEL.with_(k_ft=0.33, steering_bias_deg=2.5)
+    windows, sim = _days({"day-a": truth, "day-b": truth})
+    fit = fit_by_day(THESIS_MODEL, windows, sim, ["k_ft", "steering_bias_deg"], max_nfev=24)
+    assert fit.refusals == () and set(fit.accepted) == {"surge", "yaw and sway"}
+    assert fit.result.model.k_ft == pytest.approx(0.33, rel=0.02)
+    assert fit.result.model.steering_bias_deg == pytest.approx(2.5, abs=0.1)
+
+
+def test_a_bucket_only_one_day_uses_is_fitted_but_reported_untested() -> None:
+    truth = THESIS_MODEL.with_(k_ft=0.33)
+    windows, sim = _days({"day-a": truth, "day-b": truth}, length_s=8.0)
+    reversing = {windows[0].source}
+    fit = fit_by_day(THESIS_MODEL, windows, sim, ["k_ft", *sysid.REVERSE_FIT], max_nfev=12, reversing=reversing)
+    assert "reverse bucket" in fit.accepted and fit.untested == ("reverse bucket",)
+
+
+def test_a_single_day_cannot_judge_anything() -> None:
+    windows, sim = _days({"day-a": THESIS_MODEL.with_(k_ft=0.33)}, length_s=8.0)
+    fit = fit_by_day(THESIS_MODEL, windows, sim, ["k_ft"], max_nfev=6)
+    assert fit.refusals == () and fit.untested == ("surge",) and fit.nfev == fit.result.nfev
+
+
+def _sysid(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser()
+    sysid_cmd.add_arguments(parser)
+    return sysid_cmd.run(parser.parse_args([*argv, "--no-progress"]))
+
+
+def test_marv_sysid_says_which_day_refused_which_laws_and_keeps_them_at_the_start(tmp_path, capsys) -> None:
+    """A coast-down of 2021-06-23 and the heading test of 2021-07-20: fitted on both, the thrust
+    scale trades the coast-down away (0.46 -> 0.63 m/s); fitted without 2021-07-20, the straight
+    angle makes the heading test worse in yaw rate. Nothing is moved, and the file says why."""
+    logs = [str(SEA_TRIALS / "dev_0623_accel_coast_3.csv"), str(SEA_TRIALS / "dev_0720_heading_test_auto.csv")]
+    out = tmp_path / "fit.yaml"
+    assert _sysid([*logs, "--fit", "k_ft,steering_bias_deg", "--max-evals", "12", "--acceptance", "by-day",
+                   "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    warnings = [line for line in captured.err.splitlines() if "laws refused by" in line]
+    assert any("surge laws refused by 2021-06-23: fitted on every day they make dev_0623_accel_coast_3 worse "
+               "in surge (0.46 -> 0.63 m/s rms, traded for the others)" in w for w in warnings)
+    assert any("yaw and sway laws refused by 2021-07-20: fitted without that day" in w for w in warnings)
+    assert "kept at the starting model: surge, yaw and sway" in captured.out
+    fitted = load_model(out)
+    assert fitted.k_ft == THESIS_MODEL.k_ft and fitted.steering_bias_deg == THESIS_MODEL.steering_bias_deg
+    about = yaml.safe_load(out.read_text())["about"]["fit"]
+    assert about["acceptance"] == "by-day" and len(about["refused"]) == 2
+
+    assert _sysid([*logs, "--fit", "k_ft,steering_bias_deg", "--max-evals", "12", "--out", str(out)]) == 0
+    assert "refused" not in capsys.readouterr().err
+    assert load_model(out).k_ft != THESIS_MODEL.k_ft            # the default: every parameter at once
