@@ -6,7 +6,8 @@ In Fossen's notation, with eta = [N, E, psi] and nu = [u, v, r]:
     eta_dot = R(psi) nu_r + V_c                         (NED, V_c the steady current)
 
 M, C(nu) nu, D(nu) nu and the jet's tau are the model's (``marv_autopilot.core.model``): the hull
-only adds them up and integrates. The current enters as Fossen's relative-velocity model: for
+only adds them up and integrates (a model without Coriolis terms, the thesis's decoupled hull,
+without them). The current enters as Fossen's relative-velocity model: for
 an irrotational steady current the water-relative velocity nu_r = nu - nu_c obeys the
 current-free equations and the current only adds to the kinematics. The integrator state is
 therefore (eta, nu_r); the over-ground nu that an INS sees is derived. The jet inflow is the
@@ -27,6 +28,9 @@ from marv_autopilot.core.model import THESIS_MODEL, Vector3, VesselModel
 MAX_DT = 0.01
 """Largest step accepted (100 Hz): well inside RK4's stability for the ~0.4 s yaw and ~1.8 s surge
 time constants, and the rate the NCU and INS simulations need."""
+
+
+NO_FORCE: Vector3 = (0.0, 0.0, 0.0)
 
 
 class Disturbance(Protocol):
@@ -70,6 +74,7 @@ class VesselSim:
         self._M_inv = (1.0 / m_u, 1.0 / m_v, 1.0 / I_r)   # M is diagonal
         self._vc = (0.0, 0.0) if environment is None else tuple(map(float, environment.current_ned))
         self._forced = environment is not None and environment.exerts_forces
+        self._coriolis = model.coriolis if model.has_coriolis else None   # None: C(nu) nu is zero
         self._t0, self._steps = 0.0, 0
         self.reset(eta, nu, t)
 
@@ -150,7 +155,7 @@ class VesselSim:
         """
         X_0, Y_0, N_0 = tau_0
         X_u, Y_u, N_u = tau_u
-        X_C, Y_C, N_C = self.model.coriolis(u, v, r)
+        X_C, Y_C, N_C = NO_FORCE if self._coriolis is None else self._coriolis(u, v, r)
         X_D, Y_D, N_D = self.model.damping(u, v, r)
         M_inv_u, M_inv_v, M_inv_r = self._M_inv
         V_cn, V_ce = self._vc

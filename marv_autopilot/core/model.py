@@ -182,6 +182,11 @@ class VesselModel:
         """
         return (0.0, self.y_ur * u * r, self.n_uv * u * v)
 
+    @property
+    def has_coriolis(self) -> bool:
+        """Whether ``coriolis`` is ever non-zero: the thesis's decoupled hull has no such terms."""
+        return bool(self.y_ur or self.n_uv)
+
     def effective_throttle(self, throttle_pct: float) -> float:
         """The jet's throttle (%) for a DbW command: the idle share plus the rest of the range.
 
