@@ -129,15 +129,21 @@ class MavlinkEndpoint:
 
     # --- public -------------------------------------------------------------------------------
     def poll(self, t: float) -> None:
-        """Handle everything that has arrived on every link; returns at once if nothing has."""
+        """Handle everything that has arrived on every link; returns at once if nothing has.
+
+        A message handled may have changed the mode, arming or mission: reported at once."""
         self.telemetry.now = t
+        handled = False
         for link in self.links:
             for peer, msg in link.receive():
                 self._dispatch(peer, msg, t)
-        self._report_state(t)
+                handled = True
+        if handled:
+            self._report_state(t)
 
     def tick(self, t: float) -> None:
-        """Send what is due at ``t``."""
+        """Send what is due at ``t``, first what the vehicle changed since the last tick."""
+        self._report_state(t)
         out: list[Out] = []
         if not self._banner_sent:
             self._banner_sent = True
@@ -155,7 +161,6 @@ class MavlinkEndpoint:
         out += self._events(t)
         out += self._prearm_report(t)
         self._send_all(out)
-        self._report_state(t)
 
     def wait(self, timeout: float) -> bool:
         """Sleep until data arrives on a link or ``timeout`` (wall seconds) passes; True if data."""
