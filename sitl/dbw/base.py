@@ -52,6 +52,27 @@ class FlaggedState:
             setattr(obj, flag, state is member)
 
 
+class AutoSense:
+    """A unit's sense of the 12 V Auto line: the line through a first-order filter, integrated once
+    a pass.
+
+    ``settled`` says the last pass left the voltage as it was: on the same line every further
+    pass would too (floating point reaches that fixed point once a step is below half an ulp), so
+    until the line changes the filter needs no pass of its own.
+    """
+
+    __slots__ = ("k", "v", "settled")
+
+    def __init__(self, k: float) -> None:
+        self.k, self.v, self.settled = k, 0.0, False
+
+    def update(self, line_on: bool, dt: float) -> float:
+        v = self.v + self.k * dt * ((LINE_V if line_on else 0.0) - self.v)
+        self.settled = v == self.v
+        self.v = v
+        return v
+
+
 class UnitMode(enum.IntEnum):
     STANDBY = 0
     ENABLED = 1   # PDU only: relay on, waiting for 12 V Auto
@@ -203,6 +224,10 @@ class CommandLatch:
     def timed_out(self, t: float) -> bool:
         return self.held and t - self.last_t > COMMAND_TIMEOUT_S
 
+    def timeout_due(self) -> float:
+        """When ``timed_out`` can first turn true without a command coming."""
+        return self.last_t + COMMAND_TIMEOUT_S if self.held else math.inf
+
     def receive(self, t: float, source: CommandSource) -> bool:
         """Latch or refresh; False when another source is latched (the caller goes to ERROR)."""
         if self.source is source:
@@ -235,14 +260,19 @@ class ModalUnit(Unit):
 
 
 class DriveUnit(ModalUnit):
-    """NCU and TCU: STANDBY/RUNNING/ERROR on their own 12 V Auto sense and the source latch."""
+    """NCU and TCU: STANDBY/RUNNING/ERROR on their own 12 V Auto sense and the source latch.
+
+    Once the sense has settled, a pass without frames changes nothing until a timer is due (the
+    latch's timeout, the heartbeat, the logs): the unit sleeps till then. The rules reach their
+    fixed point in one pass, so a pass that changed the mode needs no successor of its own.
+    """
 
     k_filter = 2.0
 
     def reset(self, t: float) -> None:
         super().reset(t)
         self.mode = UnitMode.STANDBY
-        self.sense_v = 0.0
+        self.sense = AutoSense(self.k_filter)
         self.latch = CommandLatch()
         self.command = (0.0, 0.0, 0.0)
         self.hb_sent = (None, None)
@@ -256,8 +286,7 @@ class DriveUnit(ModalUnit):
     def loop(self, t: float) -> None:
         frames = list(self.rx)
         self.rx.clear()
-        self.sense_v += self.k_filter * self.loop_s * ((LINE_V if self.sim.line_on else 0.0) - self.sense_v)
-        sense_v = self.sense_v
+        sense_v = self.sense.update(self.sim.line_on, self.loop_s)
         latch = self.latch
         timeout = latch.timed_out(t)
         if self.running:
@@ -287,6 +316,8 @@ class DriveUnit(ModalUnit):
                     self.command = dbc.decode_steering(data[:6])
         self.send_heartbeat_on_change(t)
         self.transmit_logs(t)
+        if self.sense.settled:
+            self.sleep_until(min(self.next_hb, latch.timeout_due(), self.logs_due()))
 
     def enter_error(self, t: float) -> None:
         self.mode = UnitMode.ERROR
@@ -294,4 +325,8 @@ class DriveUnit(ModalUnit):
         self.command = (0.0, 0.0, self.command[2])
 
     def transmit_logs(self, t: float) -> None:
+        raise NotImplementedError
+
+    def logs_due(self) -> float:
+        """When ``transmit_logs`` next has something to send."""
         raise NotImplementedError

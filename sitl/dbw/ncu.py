@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 from marv_autopilot.wire import dbc
@@ -54,6 +55,9 @@ class Ncu(DriveUnit):
     def motor_moves(self) -> bool:
         """The stepper is powered by 12 V Auto and driven only while RUNNING with some current."""
         return self.running and self.sim.line_on and self.motor_config["MAX_CURRENT"] > 0
+
+    def logs_due(self) -> float:
+        return -math.inf   # log1NCU goes out every second pass: the NCU never sleeps
 
     def transmit_logs(self, t: float) -> None:
         if self.running:

@@ -7,8 +7,8 @@ import math
 
 from marv_autopilot.core.types import CommandSource, UnitState
 from marv_autopilot.wire import dbc
-from sitl.dbw.base import (CMD_SOURCE, EFUSE_OFF_S, FALLING_V, LINE_V, NC_TIMEOUT_S, OCU_PASS_S, RISING_V,
-                           CommandLatch, Frame, ModalUnit, Monitor, UnitMode)
+from sitl.dbw.base import (CMD_SOURCE, EFUSE_OFF_S, FALLING_V, NC_TIMEOUT_S, OCU_PASS_S, RISING_V,
+                           AutoSense, CommandLatch, Frame, ModalUnit, Monitor, UnitMode)
 
 
 BRANCH_MA = {"ACU": 2000, "DB_INT": 250, "DB_EXT": 150, "DB_INT_AUTO": 800, "DB_EXT_AUTO": 300}
@@ -28,7 +28,7 @@ class Pdu(ModalUnit):
         super().reset(t)
         self.mode = UnitMode.STANDBY
         self.relay = False
-        self.sense_v = 0.0
+        self.sense = AutoSense(self.k_filter)
         self.latch = CommandLatch()
         self.monitors = {u: Monitor() for u in ("NCU", "TCU", "ACU", "RCU")}
         self.stale_check = -math.inf   # no heartbeat can go stale (NC) before this
@@ -84,8 +84,7 @@ class Pdu(ModalUnit):
                     return
         if t >= self.stale_check:
             self.stale_check = self._expire(t)
-        self.sense_v += self.k_filter * self.loop_s * ((LINE_V if self.sim.line_on else 0.0) - self.sense_v)
-        sense_v = self.sense_v
+        sense_v = self.sense.update(self.sim.line_on, self.loop_s)
         latch = self.latch
         src = latch.source
         timeout = latch.timed_out(t)
@@ -122,6 +121,9 @@ class Pdu(ModalUnit):
                     break
         if self.sim.options.pdu_transmits:
             self._transmit(t)
+        if self.sense.settled:   # as a drive unit: nothing changes before a frame, a timer or the line
+            due = min(self.stale_check, latch.timeout_due())
+            self.sleep_until(min(due, self.next_hb, self.next_35) if self.sim.options.pdu_transmits else due)
 
     def _expire(self, t: float) -> float:
         """``Monitor.check`` of every unit; returns when the next heartbeat could go stale (a

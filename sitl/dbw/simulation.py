@@ -138,9 +138,16 @@ class DbwSimulation:
         """
         relay = self.pdu.relay and t >= self.pdu.off_until
         if relay is not self._line_relay or t >= self.operator.steady_until:
-            self.line_on = self.operator.line_on(t, relay)
+            line_on = self.operator.line_on(t, relay)
+            if line_on is not self.line_on:
+                self._wake_all()   # every 12 V Auto sense moves again
+            self.line_on = line_on
             self._line_relay = relay
         self._line_due = self.operator.steady_until
+
+    def _wake_all(self) -> None:
+        for unit in self.units:
+            unit.idle_until = -math.inf
 
     def _advance_nozzle(self, t: float) -> None:
         dt = t - self._actuator_t
@@ -152,8 +159,7 @@ class DbwSimulation:
 
     def _apply(self, event: OperatorEvent) -> None:
         t, action = event.t, event.action
-        for unit in self.units:   # a fault or an operator action: every unit looks again
-            unit.idle_until = -math.inf
+        self._wake_all()   # a fault or an operator action: every unit looks again
         self._line_due = -math.inf   # and so does the line
         self.log.append((t, f"{action} {event.unit or ''}{event.arg or ''}".strip()))
         relay = self.pdu.relay

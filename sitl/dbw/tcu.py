@@ -32,6 +32,9 @@ class Tcu(DriveUnit):
             return 0.0
         return min(self.command[1] * TCU_CALIBRATION, 100.0)
 
+    def logs_due(self) -> float:
+        return self.next_log
+
     def transmit_logs(self, t: float) -> None:
         if t < self.next_log - 1e-9:
             return
