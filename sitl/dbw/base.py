@@ -28,6 +28,12 @@ EFUSE_OFF_S = 0.5
 Frame = tuple[float, int, bytes]   # (time it reached the receiver, id, data)
 
 
+def ocu_passes(after: float, until: float) -> int:
+    """The OCU's 1.1 ms passes in (``after``, ``until``]: it runs them at whole multiples of
+    OCU_PASS_S, where the PDU's ring model puts the 1319 frame each of them sends."""
+    return math.floor(until / OCU_PASS_S + 1e-9) - math.floor(after / OCU_PASS_S + 1e-9)
+
+
 class FlaggedState:
     """A state attribute that, on every assignment, sets one boolean per state asked about.
 
@@ -112,6 +118,7 @@ class Unit:
         self.sim = sim
         self.rx: deque[Frame] = deque(maxlen=self.rx_size)
         self.next_loop = 0.0
+        self.last_loop = -math.inf   # the pass before this one, whether it ran or slept (the scheduler's)
         self.fault: str | None = None
         self.off_until = -1.0
         self.reset(0.0)

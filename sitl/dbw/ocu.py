@@ -3,10 +3,11 @@ state, display and the requests its buttons and menus send."""
 
 from __future__ import annotations
 
-from marv_autopilot.core.types import ScenarioState
-from marv_autopilot.core.types import UnitState
+import math
+
+from marv_autopilot.core.types import ScenarioState, UnitState
 from marv_autopilot.wire import dbc
-from sitl.dbw.base import NC_TIMEOUT_S, OCU_PASS_S, FlaggedState, Monitor, Unit
+from sitl.dbw.base import NC_TIMEOUT_S, FlaggedState, Monitor, Unit, ocu_passes
 
 OCU_INDICATOR_S = 0.2
 
@@ -47,7 +48,7 @@ class Ocu(Unit):
         self.clock_s = int(t)
         self.buzzed_for: int | None = None
         self.errored = False
-        self.passes = 0.0
+        self.asleep = False   # the scheduler skips passes: nothing to do until a frame or a timer
         self._heard = False   # a heartbeat was decoded since the display was last compared
 
     def accepts(self, frame_id: int) -> bool:
@@ -60,9 +61,7 @@ class Ocu(Unit):
         self.errored = True
 
     def loop(self, t: float) -> None:
-        passes = self.passes + self.loop_s / OCU_PASS_S
-        n = int(passes)
-        self.passes = passes - n
+        n = ocu_passes(t - self.loop_s, t)
         for _ in range(min(n, len(self.rx))):
             _, fid, data = self.rx.popleft()
             self._decode(t, fid, data)
@@ -70,6 +69,9 @@ class Ocu(Unit):
         if options.ocu_flood_on_bus:
             for _ in range(n):   # the PDU's ring already has them at their exact times
                 self.send(t, dbc.OCU_LOOP_TICK, b"\x04", local=False)
+        if self.asleep:   # the passes slept through saw the indicator as the line: it does not change alone
+            self.asleep = False
+            self.indicator_since = self.last_loop
         line, indicator = self.sim.line_on, self.indicator
         if line != indicator and t - self.indicator_since >= OCU_INDICATOR_S:
             self.indicator = indicator = line
@@ -93,9 +95,17 @@ class Ocu(Unit):
         second = int(t)
         check_nc = second != self.clock_s   # the OCU times units out on a 1 s clock: NC after 3-4 s
         self.clock_s = second
-        if not (check_nc or self._heard):
-            return   # no monitor can have changed since the last comparison
-        self._heard = False
+        if check_nc or self._heard:   # else no monitor can have changed since the last comparison
+            self._heard = False
+            self._compare_monitors(t, second, check_nc)
+        if self.rx or options.ocu_flood_on_bus or line != indicator:
+            return
+        self.asleep = True
+        self.sleep_until(min(self.next_39 if options.ocu_sends_39 else math.inf, self.next_hb, second + 1.0,
+                             self.req_sent_t + 5.0 if self.requested else math.inf,
+                             self.stopped_since + 5.0 if self.stopped and t - self.stopped_since < 5.0 else math.inf))
+
+    def _compare_monitors(self, t: float, second: int, check_nc: bool) -> None:
         for unit, m in self.monitors.items():
             if check_nc and m.ok and m.seen is not None and second - int(m.seen) > NC_TIMEOUT_S:
                 m.state = UnitState.NC   # the OCU applies only OK -> NC

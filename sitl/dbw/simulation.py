@@ -124,7 +124,7 @@ class DbwSimulation:
                 unit.run(tl)
             if unit is self.pdu:
                 self._update_line(tl)
-            unit.next_loop = tl + unit.loop_s
+            unit.last_loop, unit.next_loop = tl, tl + unit.loop_s
             heapq.heapreplace(queue, (unit.next_loop, index))
         self._advance_nozzle(t)
         self.t = t
