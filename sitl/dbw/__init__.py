@@ -16,8 +16,10 @@ second would cost the lockstep SITL its speed). Unlike the boat's NCU firmware, 
 NCU honours configNCU 641 (motor current and acceleration) at its next motor configuration.
 Each unit's loop runs at a seeded random phase and with a seeded oscillator error of up to 1 %,
 so frames from different units do not lock into a fixed order in the PDU's ring. A unit whose
-passes have nothing to do until a frame comes or a timer runs out (the UCU, the RCU without its
-radio link) says until when (``Unit.sleep_until``), and the scheduler skips those passes.
+passes have nothing to do until a frame comes, a timer runs out or the 12 V Auto line changes
+says until when (``Unit.sleep_until``), and the scheduler skips those passes: the UCU, the RCU
+without its radio link, the OCU between frames, and the PDU and TCU once their 12 V Auto sense
+has settled (``AutoSense``). The NCU sends log1NCU every second pass and so runs them all.
 """
 
 from sitl.dbw.base import DbwOptions, UnitMode

@@ -122,8 +122,8 @@ class DbwSimulation:
                 self._update_line(tl)
             if unit.rx or tl >= unit.idle_until:   # a sleeping unit's pass would do nothing
                 unit.run(tl)
-            if unit is self.pdu:
-                self._update_line(tl)
+                if unit is self.pdu:   # the relay moves only in the PDU's own pass
+                    self._update_line(tl)
             unit.last_loop, unit.next_loop = tl, tl + unit.loop_s
             heapq.heapreplace(queue, (unit.next_loop, index))
         self._advance_nozzle(t)
