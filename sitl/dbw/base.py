@@ -275,6 +275,8 @@ class DriveUnit(ModalUnit):
     """
 
     k_filter = 2.0
+    logs_every_pass = False
+    """A unit whose logs are counted in passes (the NCU's log1NCU) runs every pass."""
 
     def reset(self, t: float) -> None:
         super().reset(t)
@@ -323,7 +325,7 @@ class DriveUnit(ModalUnit):
                     self.command = dbc.decode_steering(data[:6])
         self.send_heartbeat_on_change(t)
         self.transmit_logs(t)
-        if self.sense.settled:
+        if self.sense.settled and not self.logs_every_pass:
             self.sleep_until(min(self.next_hb, latch.timeout_due(), self.logs_due()))
 
     def enter_error(self, t: float) -> None:
@@ -335,5 +337,5 @@ class DriveUnit(ModalUnit):
         raise NotImplementedError
 
     def logs_due(self) -> float:
-        """When ``transmit_logs`` next has something to send."""
+        """When ``transmit_logs`` next has something to send (unless ``logs_every_pass``)."""
         raise NotImplementedError

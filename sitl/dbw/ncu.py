@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING
 
 from marv_autopilot.wire import dbc
@@ -19,6 +18,7 @@ class Ncu(DriveUnit):
 
     name = "NCU"
     loop_s = 0.017
+    logs_every_pass = True   # log1NCU on every second pass
 
     def __init__(self, sim: "DbwSimulation") -> None:
         self.actuator = SteeringActuator()
@@ -55,9 +55,6 @@ class Ncu(DriveUnit):
     def motor_moves(self) -> bool:
         """The stepper is powered by 12 V Auto and driven only while RUNNING with some current."""
         return self.running and self.sim.line_on and self.motor_config["MAX_CURRENT"] > 0
-
-    def logs_due(self) -> float:
-        return -math.inf   # log1NCU goes out every second pass: the NCU never sleeps
 
     def transmit_logs(self, t: float) -> None:
         if self.running:
