@@ -18,6 +18,7 @@ class Ncu(DriveUnit):
 
     name = "NCU"
     loop_s = 0.017
+    logs_every_pass = True   # log1NCU on every second pass
 
     def __init__(self, sim: "DbwSimulation") -> None:
         self.actuator = SteeringActuator()
