@@ -23,7 +23,7 @@ fallback's worst tracking error before the outage, ``sig10``/``sig30`` the 1-sig
 on every left-out window, at any speed.
 
     .venv/bin/python benchmarks/bench_estimator_drift.py [--model FILE] [--param NAME=VALUE ...]
-        [--grid NAME=V1,V2,... ...] [--max-evals 60] [--jobs 2] [--no-folds] [--json FILE]
+        [--grid NAME=V1,V2,... ...] [--max-evals 60] [--jobs 2] [--no-folds | --folds run,day] [--json FILE]
 """
 
 from __future__ import annotations
@@ -143,6 +143,7 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--only", help="only segments whose name contains this")
     ap.add_argument("--no-folds", action="store_true", help="the in-sample table only")
+    ap.add_argument("--folds", default="run,day", help="which validations: run (LORO), day (LODO) or both (default)")
     ap.add_argument("--json", help="write all results to this file")
     args = ap.parse_args()
     extra = tuple(tuple(p.split("=", 1)) for p in args.param)
@@ -179,7 +180,8 @@ def main() -> int:
         score(list(runs), None, ())   # the settings' replays at once (the folds then only look them up)
         for g in grid:
             score(list(runs), None, g)
-        for label, key in (("leave-one-run-out", lambda n: n), ("leave-one-day-out", lambda n: runs[n]["day"])):
+        validations = {"run": ("leave-one-run-out", lambda n: n), "day": ("leave-one-day-out", lambda n: runs[n]["day"])}
+        for label, key in (validations[v] for v in args.folds.split(",")):
             folds = sorted({key(n) for n in runs})
             if len(folds) < 2:
                 print(f"\n{label}: one fold only, nothing to fit on the rest")

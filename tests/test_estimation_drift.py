@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from marv_autopilot.core.estimation.ekf import UM, FallbackEkf
+from marv_autopilot.core.estimation.ekf import BV, UM, V, FallbackEkf
 from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import ActuatorCommand
@@ -69,6 +69,28 @@ def test_the_tie_draws_the_two_surge_chains_together_by_their_variances():
     u, um = ekf.x[3], ekf.x[UM]
     assert 4.0 < um < u < 5.0 and 5.0 - u < um - 4.0   # the certain one moves less
     assert ekf.P[3, 3] + ekf.P[UM, UM] - 2 * ekf.P[3, UM] < gap_var
+
+
+def test_a_crab_learnt_at_speed_is_an_angle_and_shrinks_with_the_speed():
+    """A hull that runs straight with a sway of -0.1 u (2022-08-30 crabbed so, -1.2 m/s at 10 m/s
+    and -0.15 at 1): learnt at 10 m/s while GNSS is there, then dead reckoned down to 2 m/s on
+    the accelerometer, the sway goes with the speed to -0.2 m/s, not on at the -1 m/s a constant
+    sway offset would keep (0.8 m/s sideways, 24 m in 30 s)."""
+    ekf = FallbackEkf(THESIS_MODEL)
+    ekf.initialise(0.0, 0.0, 0.0, 10.0, 0.0, 0.0)
+    cmd = ActuatorCommand(60.0, 0.0)
+    for _ in range(600):   # 60 s at 10 Hz, heading north: ground velocity (u, v) = (10, -1)
+        ekf.predict(0.1, cmd, imu=(0.0, 0.0), imu_x=1.13)
+        ekf.update_gyro(0.0)
+        ekf.update_heading(0.0, 0.005)
+        ekf.innovation_velocity(10.0, -1.0, 0.05)
+    assert ekf.x[BV] == pytest.approx(-0.1, abs=0.01)
+    for k in range(60):    # no GNSS: 4 s at -2 m/s^2, then 2 s steady
+        ekf.predict(0.1, cmd, imu=(-2.0 if k < 40 else 0.0, 0.0), imu_x=1.13)
+        ekf.update_gyro(0.0)
+        ekf.update_heading(0.0, 0.005)
+    assert ekf.x[3] == pytest.approx(2.0, abs=0.2)
+    assert ekf.x[V] == pytest.approx(-0.2, abs=0.05)
 
 
 def test_the_logged_surge_specific_force_carries_the_imus_lever_arm():

@@ -212,7 +212,7 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("EST_Q_R", FLOAT, 0.2, 0.0, 10.0, "rad/s/rts", "EKF process noise on yaw rate"),
     _p("EST_Q_BR", FLOAT, 0.0005, 0.0, 1.0, "rad/s/rts", "EKF random walk of the gyro z bias"),
     _p("EST_Q_THRUST", FLOAT, 0.003, 0.0, 1.0, "1/rts", "EKF random walk of the relative jet thrust correction"),
-    _p("EST_Q_BV", FLOAT, 0.01, 0.0, 1.0, "m/s/s/rts", "EKF random walk of the sway acceleration bias"),
+    _p("EST_Q_BV", FLOAT, 0.002, 0.0, 1.0, "rad/rts", "EKF random walk of the sway drift angle b_v (straight-running sway v = b_v u)"),
     _p("EST_R_POS_MIN", FLOAT, 0.5, 0.01, 100.0, "m", "Floor on position measurement 1-sigma (the INS may report 0)"),
     _p("EST_R_VEL_MIN", FLOAT, 0.05, 0.001, 10.0, "m/s", "Floor on velocity measurement 1-sigma"),
     _p("EST_R_HDG_MIN", FLOAT, 0.3, 0.01, 30.0, "deg", "Floor on heading measurement 1-sigma"),

@@ -217,7 +217,7 @@ def _score(seg: Segment, t, tn, te, yaw, out, nav: Navigator, outage: Outage | N
         # the published speed less the model's bound on it (<= 0: never faster than the boat can go)
         "speed_over_bound_max_mps": amax(out["sog"] - out["bound"]),
         "ekf_biases": {"gyro_rad_s": float(nav.ekf.x[6]), "thrust_scale": nav.ekf.thrust_scale()[0],
-                       "sway_m_s2": float(nav.ekf.x[8]), "accel_x_m_s2": float(nav.ekf.x[9]),
+                       "sway_drift_angle_rad": float(nav.ekf.x[8]), "accel_x_m_s2": float(nav.ekf.x[9]),
                        "sway_drift_s_rad": float(nav.ekf.x[10])}
         if nav.ekf.initialised else None,
     }

@@ -2,8 +2,9 @@
 
 State x = [north, east, psi, u, v, r, b_r, s_t, b_v, b_a, k_b, u_m]: pose in local NED about the
 reference, body velocity over ground and yaw rate at the centre of mass, the gyro z bias, a
-relative correction of the model's jet thrust, a sway acceleration bias, the accelerometer x
-bias, the sway drift coefficient (v = k_b u r in a steady turn) and the model's own surge u_m.
+relative correction of the model's jet thrust, the sway drift angle (v = b_v u running
+straight), the accelerometer x bias, the sway drift coefficient (v = k_b u r in a steady turn)
+and the model's own surge u_m.
 These are what make dead reckoning hold: while GNSS is there they soak up what the model and
 the IMU get wrong (thrust law, accelerometer zero, the drift angle the logs show), so that when
 GNSS goes the prediction keeps the speed and the slip the boat really ran.
@@ -64,7 +65,7 @@ NOISE_PARAMS = {
     "q_r": "EST_Q_R",              # rad/s/sqrt(s)
     "q_br": "EST_Q_BR",            # rad/s/sqrt(s), gyro z bias walk
     "q_thrust": "EST_Q_THRUST",    # relative jet thrust correction walk
-    "q_bv": "EST_Q_BV",            # m/s^2/sqrt(s), sway acceleration bias walk
+    "q_bv": "EST_Q_BV",            # rad/sqrt(s), sway drift angle walk
     "gyro_sigma": "EST_R_GYRO",    # rad/s
     "q_ba": "EST_Q_BA",            # m/s^2/sqrt(s), accelerometer bias walk
     "accel_weight": "EST_ACC_W",   # share of the IMU (vs the thrust/drag model) in the surge prediction
@@ -180,8 +181,11 @@ class FallbackEkf:
 
         Surge and yaw follow the model's own force laws (thrust, drag with its planing hump, turn
         drag, speed-scaled yaw damping), the thrust scaled by the learnt 1 + s_t. Sway follows
-        no hull law: it relaxes over ``sway_tc`` to the learnt drift law v = k_b u r, plus the
-        jet's side force and the learnt bias b_v. Both model sets get sway wrong (the thesis
+        no hull law: it relaxes over ``sway_tc`` to the learnt drift law v = (k_b r + b_v) u, plus
+        the jet's side force. The straight-running part b_v is an angle, not a constant sway: the
+        logs crab in proportion to the speed (2022-08-30: -0.15 m/s at 1 m/s, -1.2 at 10; a
+        constant learnt at 10 m/s then drove a 1-3 m/s stretch of an outage 0.6 m/s sideways,
+        18 m in 30 s). Both model sets get sway wrong (the thesis
         model's steady sway misses the logs by 0.6-1 m/s RMS, the fitted one has almost no sway
         damping and no side force, so that the centripetal term -m u r once drove it to 10 m/s);
         the drift law fits every logged segment to 0.25-0.35 m/s with one coefficient.
@@ -220,7 +224,7 @@ class FallbackEkf:
             turn = m.turn_drag(u, r)
             damp = m.yaw_damping(r, u)
             au = (X * gain - drag - turn) * inv_mu
-            av = Y * inv_mv + (kb * u * r - v) * inv_tc + bv
+            av = Y * inv_mv + ((kb * r + bv) * u - v) * inv_tc
             ar = (Nm - damp) * inv_ir
             Xm, Xm2 = jet_tau(jet, um)[0], jet_tau(jet, um + h)[0]
             drag_m, turn_m = m.surge_drag(um), m.turn_drag(um, r)
@@ -240,7 +244,8 @@ class FallbackEkf:
                 a_uv = w * r
                 a_ur = (1.0 - w) * a_ur + w * (v + 2.0 * r * imu_x)
             jacobian = (-u * s - v * c, c, -s, u * c - v * s, s, c, 1.0, a_uu, a_ur, a_ust, a_uba, a_uv,
-                        (Y2 - Y) / h * inv_mv + kb * r * inv_tc, -inv_tc, kb * u * inv_tc, 1.0, u * r * inv_tc,
+                        (Y2 - Y) / h * inv_mv + (kb * r + bv) * inv_tc, -inv_tc, kb * u * inv_tc, u * inv_tc,
+                        u * r * inv_tc,
                         ((N2 - Nm) - (m.yaw_damping(r, u + h) - damp)) / h * inv_ir,
                         -(m.yaw_damping(r + h, u) - damp) / h * inv_ir,
                         ((Xm2 - Xm) * gain - (m.surge_drag(um + h) - drag_m) - (m.turn_drag(um + h, r) - turn_m))
