@@ -13,7 +13,8 @@ Faults are strings ``kind@STARTs+DURATIONs`` (``garbage@10s`` may omit the durat
 - ``frozen``: the INS repeats its last frames byte for byte;
 - ``garbage``: random bytes on the line (a burst, or throughout the interval).
 
-Per call cost is kept low (precomputed structs and noise blocks): the stack must run >= 100x.
+Per call cost is kept low (precompiled structs, noise blocks, the fault state worked out
+only when a fault starts or ends): the stack must run >= 100x.
 """
 
 from __future__ import annotations
@@ -63,6 +64,35 @@ class Fault:
         return self.start <= t < self.start + self.duration
 
 
+@dataclass(frozen=True)
+class FaultState:
+    """The scripted faults on at one time."""
+
+    kinds: frozenset[str] = frozenset()
+    outage_since: float | None = None   # start of the GNSS outage under way
+
+
+class FaultSchedule:
+    """``at(t)``: the faults on at ``t``, worked out again only once ``t`` is past a fault's start
+    or end (the INS asks several times per frame; with no faults never again)."""
+
+    def __init__(self, faults: list[Fault]) -> None:
+        self.faults = faults
+        self._edges = sorted({f.start for f in faults} | {f.start + f.duration for f in faults})
+        self._span = (-math.inf, math.inf) if not faults else (math.inf, -math.inf)   # valid over [lo, hi)
+        self._state = FaultState()
+
+    def at(self, t: float) -> FaultState:
+        lo, hi = self._span
+        if not lo <= t < hi:
+            on = [f for f in self.faults if f.active(t)]
+            outages = [f.start for f in on if f.kind == "gnss_outage"]
+            self._state = FaultState(frozenset(f.kind for f in on), min(outages) if outages else None)
+            self._span = (max((e for e in self._edges if e <= t), default=-math.inf),
+                          min((e for e in self._edges if e > t), default=math.inf))
+        return self._state
+
+
 def parse_faults(spec: str | list[str] | tuple[str, ...] | None) -> list[Fault]:
     """Faults from ``"a@1s+2s,b@3s"`` or a list of such strings."""
     if not spec:
@@ -91,6 +121,7 @@ class InsSimulator:
         self.ref = (ref_lat, ref_lon)
         self._to_geodetic = NedToGeodetic(ref_lat, ref_lon)
         self.faults = parse_faults(faults)
+        self._schedule = FaultSchedule(self.faults)
         self.gnss_period = 1.0 / gnss_hz
         self.raw_gnss = raw_gnss
         self.imu_position = imu_position
@@ -111,6 +142,7 @@ class InsSimulator:
         self._next_ekf = 0.0
         self._next_status = 0.0
         self._next_gnss = 0.0
+        self._next_due = 0.0             # the earliest of the three
         self._last_gnss = 0.0
         self._last_frames = b""
         self._garbage_done: set[Fault] = set()
@@ -127,19 +159,11 @@ class InsSimulator:
         self._k += 1
         return row
 
-    def _active(self, kind: str, t: float) -> bool:
-        return any(f.kind == kind and f.active(t) for f in self.faults)
-
-    def _outage_since(self, t: float) -> float | None:
-        starts = [f.start for f in self.faults if f.kind == "gnss_outage" and f.active(t)]
-        return min(starts) if starts else None
-
     # --- the step ---------------------------------------------------------------------------
     def due(self, t: float) -> bool:
         """Whether ``step(t, ...)`` would put anything on the line, so that a caller can skip
         working out the state it needs (a scripted fault always counts as due)."""
-        due = t + 1e-9
-        return bool(self.faults) or self._next_ekf <= due or self._next_gnss <= due or self._next_status <= due
+        return bool(self.faults) or self._next_due <= t + 1e-9
 
     def step(self, t: float, north: float, east: float, psi: float, u: float, v: float, r: float,
              u_dot: float = 0.0, v_dot: float = 0.0, r_dot: float = 0.0) -> bytes:
@@ -153,12 +177,12 @@ class InsSimulator:
                 if f.kind == "garbage" and prev < f.start <= t and f not in self._garbage_done:
                     self._garbage_done.add(f)
                     out += self.rng.integers(0, 256, self.garbage_bytes, dtype=np.uint8).tobytes()
-            if self._active("garbage", t):
+            on = self._schedule.at(t).kinds
+            if "garbage" in on:
                 out += self.rng.integers(0, 256, max(1, int(self.garbage_bytes * (t - prev))),
                                          dtype=np.uint8).tobytes()
-            frozen = self._active("frozen", t)
-        due = t + 1e-9
-        if self._next_ekf > due and self._next_gnss > due and self._next_status > due:
+            frozen = "frozen" in on
+        if self._next_due > t + 1e-9:
             return bytes(out)   # nothing due this tick (every other one at 100 Hz)
         c, s = math.cos(psi), math.sin(psi)
         while self._next_ekf <= t + 1e-9:
@@ -178,7 +202,7 @@ class InsSimulator:
             self._next_gnss = round(tk + self.gnss_period, 9)
             while self._next_gnss <= t + 1e-9:
                 self._next_gnss = round(self._next_gnss + self.gnss_period, 9)
-            if not frozen and self._outage_since(tk) is None:
+            if not frozen and self._schedule.at(tk).outage_since is None:
                 self._last_gnss = tk
                 out += self._gnss_frames(tk, north, east, psi, u, v, r)
         if self._next_status <= t + 1e-9:
@@ -186,19 +210,20 @@ class InsSimulator:
             self._next_status = round(tk + self.STATUS_PERIOD, 9)
             if not frozen:
                 out += self._status_frame(tk)
+        self._next_due = min(self._next_ekf, self._next_gnss, self._next_status)
         return bytes(out)
 
-    def _status_word(self, t: float) -> int:
+    def _status_word(self, t: float, faults: FaultState) -> int:
         w = EKF_NOMINAL
         if t - self._last_gnss > USED_HOLD_S:
             w &= ~(sbg.EKF_GPS1_VEL_USED | sbg.EKF_GPS1_POS_USED | sbg.EKF_GPS1_HDT_USED)
-        since = self._outage_since(t)
+        since = faults.outage_since
         if since is not None and t - since > 60.0:  # error beyond the validity thresholds eventually
             w &= ~(sbg.EKF_VELOCITY_VALID | sbg.EKF_POSITION_VALID)
-        if self._active("degrade", t):
+        if "degrade" in faults.kinds:
             w = (w & ~(sbg.EKF_MODE_MASK | sbg.EKF_VELOCITY_VALID | sbg.EKF_POSITION_VALID
                        | sbg.EKF_GPS1_POS_USED | sbg.EKF_GPS1_VEL_USED)) | sbg.MODE_AHRS
-        if self._active("heading_invalid", t):
+        if "heading_invalid" in faults.kinds:
             w &= ~(sbg.EKF_HEADING_VALID | sbg.EKF_GPS1_HDT_USED)
         return w
 
@@ -210,7 +235,8 @@ class InsSimulator:
         pos_err = self._pos_err
         pos_err[0] += -a * pos_err[0] + k * nz[0]
         pos_err[1] += -a * pos_err[1] + k * nz[1]
-        since = self._outage_since(t)
+        faults = self._schedule.at(t)
+        since = faults.outage_since
         if since is None:
             self._drift_v = self._drift_p = _NO_DRIFT
         else:  # dead reckoning without GNSS: the velocity error grows, the position follows
@@ -226,7 +252,7 @@ class InsSimulator:
         n_imu = north + c * lx - s * ly + pos_err[0] + drift_p[0]
         e_imu = east + s * lx + c * ly + pos_err[1] + drift_p[1]
         lat, lon = self._to_geodetic(n_imu, e_imu)   # floats (NedToGeodetic's anchor is)
-        status = self._status_word(t)
+        status = self._status_word(t, faults)
         us = int(round(t * 1e6)) & 0xFFFFFFFF
         yaw = (psi + syaw * nz[4] + math.pi) % (2 * math.pi) - math.pi
         pstd = sp if since is None else sp + math.hypot(*self._drift_p)
@@ -243,7 +269,7 @@ class InsSimulator:
     def _gnss_frames(self, t: float, north: float, east: float, psi: float, u: float, v: float, r: float) -> bytes:
         us = int(round(t * 1e6)) & 0xFFFFFFFF
         tow = int(round((self.epoch_unix + t - 315964800 + 18) * 1000)) % (7 * 86400 * 1000)
-        heading_bad = self._active("heading_invalid", t)
+        heading_bad = "heading_invalid" in self._schedule.at(t).kinds
         nz = self._draw()
         hdt = sbg.Gps1Hdt(us, (1 if heading_bad else 0) | 0x40, tow,
                           math.degrees(psi + 0.003 * nz[0]) % 360.0, 0.2, 0.0, 0.5, 1.9)
