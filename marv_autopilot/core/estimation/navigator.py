@@ -460,11 +460,12 @@ class Navigator:
         st, ekf = self.status, self.ekf
         st.ekf_initialised = ekf.initialised
         st.innovation = self._innov.value
-        st.gnss_aided = t - self._aided_t <= self._p["EST_AID_TMO"] or (
-            self._gps_pos is not None and t - self._gps_pos.t <= self._p["EST_AID_TMO"])
-        if self._gps_pos is None or t - self._gps_pos.t > self._p["EST_AID_TMO"]:
-            st.gnss_fix_type = 3 if (self._nav and t - self._aided_t <= self._p["EST_AID_TMO"]) else (
-                1 if self._nav else 0)
+        timeout = self._p["EST_AID_TMO"]
+        ins_aided = t - self._aided_t <= timeout
+        raw_fix = self._gps_pos is not None and t - self._gps_pos.t <= timeout
+        st.gnss_aided = ins_aided or raw_fix
+        if not raw_fix:
+            st.gnss_fix_type = 3 if (self._nav and ins_aided) else (1 if self._nav else 0)
         if ekf.initialised and self._t_ekf != self._sigma_t:  # eigenvalues only when the EKF moved
             self._sigma_t = self._t_ekf
             st.pos_sigma_m, st.vel_sigma_mps, st.heading_sigma_rad = ekf.pos_sigma, ekf.vel_sigma, ekf.psi_sigma

@@ -75,6 +75,7 @@ class SpeedBound:
 
     def __init__(self, model: VesselModel) -> None:
         self.model = model
+        self._m_u = model.m_u         # the model is frozen: its surge mass, summed once
         self.u: float | None = None   # None until anchored to a first trusted speed
         self._t: float | None = None
 
@@ -97,7 +98,7 @@ class SpeedBound:
         dt, u = t - self._t, self.u
         while dt > 1e-9:
             h = min(dt, BOUND_STEP_S)
-            u = max(0.0, u + (k * m.thrust(throttle, u) - m.surge_drag(u) / k) / m.m_u * h)
+            u = max(0.0, u + (k * m.thrust(throttle, u) - m.surge_drag(u) / k) / self._m_u * h)
             dt -= h
         self.u, self._t = u, t
 
