@@ -383,8 +383,8 @@ def encode_log(log: Log | UnknownFrame) -> bytes:
 
 
 def decode_payload(msg_class: int, msg_id: int, payload: bytes | memoryview) -> Log | UnknownFrame:
-    """Typed log for a known class-0 id with a long enough payload, else :class:`UnknownFrame`.
-    A view is decoded in place (the parser's frames); an unknown frame keeps a copy of it."""
+    """Typed log for a known class-0 id with a long enough payload, else :class:`UnknownFrame`
+    (which keeps a copy of a view it is given)."""
     cls = LOG_TYPES.get(msg_id) if msg_class == CLASS_LOG_ECOM_0 else None
     if cls is None:
         return UnknownFrame(msg_class, msg_id, bytes(payload))
@@ -423,14 +423,13 @@ class SbgParser:
         out: list[Log | UnknownFrame] = []
         pos = 0
         n = len(buf)
-        # the CRC of every candidate is taken on this one bit-reversed copy of the buffer (see
-        # crc16), through a memoryview: no copy per frame. Taken over the stored CRC too, it is
-        # zero exactly when the CRC matches (the CRC of a message followed by its own CRC,
-        # big-endian, is zero; the reversed stored bytes are the unreflected CRC big-endian).
-        reversed_buf = memoryview(buf.translate(_REVERSE8))
-        # and the logs are decoded from views of one immutable copy of it (the buffer itself could
-        # not be resized below while a view of it is alive): no copy per payload
-        frozen_buf = memoryview(bytes(buf))
+        # the logs are decoded from slices of one immutable copy of the buffer, and the CRC of
+        # every candidate is taken on one bit-reversed copy of that (see crc16): a frame's slice
+        # (a few dozen bytes) costs less than a memoryview onto it. Taken over the stored CRC
+        # too, the CRC is zero exactly when it matches (the CRC of a message followed by its own
+        # CRC, big-endian, is zero; the reversed stored bytes are the unreflected CRC big-endian).
+        frozen_buf = bytes(buf)
+        reversed_buf = frozen_buf.translate(_REVERSE8)
         while True:
             start = buf.find(SYNC, pos)
             if start < 0:
@@ -464,9 +463,9 @@ class SbgParser:
                 pos = self._reject(pos)
                 continue
             out.append(log)
-            self.frames += 1
             pos = end
         del buf[:pos]
+        self.frames += len(out)
         return out
 
     def _reject(self, pos: int) -> int:
