@@ -104,7 +104,8 @@ def parse_faults(spec: str | list[str] | tuple[str, ...] | None) -> list[Fault]:
 class InsSimulator:
     """``step(t, true state) -> bytes`` due up to ``t``, as the INS would put them on the line."""
 
-    EKF_PERIOD = 0.02
+    EKF_HZ = 50
+    EKF_PERIOD = 1 / EKF_HZ
     STATUS_PERIOD = 1.0
     NOISE_BLOCK = 512
 
@@ -139,6 +140,7 @@ class InsSimulator:
         self._pos_walk = (a, pos_noise_m * math.sqrt(2 * a))
         self._drift_v = _NO_DRIFT        # velocity error growing through a GNSS outage
         self._drift_p = _NO_DRIFT
+        self._ekf_count = 0              # EKF frame groups sent; the next is due at count / EKF_HZ
         self._next_ekf = 0.0
         self._next_status = 0.0
         self._next_gnss = 0.0
@@ -187,7 +189,8 @@ class InsSimulator:
         c, s = math.cos(psi), math.sin(psi)
         while self._next_ekf <= t + 1e-9:
             tk = self._next_ekf
-            self._next_ekf = round(tk + self.EKF_PERIOD, 9)
+            self._ekf_count += 1
+            self._next_ekf = self._ekf_count / self.EKF_HZ
             if frozen and self._last_frames:
                 out += self._last_frames
                 continue
