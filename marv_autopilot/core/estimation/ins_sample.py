@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from marv_autopilot.core.geo import LocalFrame, wrap_pi
+from marv_autopilot.core.types import finite
 from marv_autopilot.wire import sbgecom as sbg
 
 
@@ -55,10 +56,7 @@ def ins_sample(t_nav: float, nav: sbg.EkfNav, t_euler: float, eul: sbg.EkfEuler,
     at ``ins_point`` to the CoG; ``gyro_r`` gives the yaw rate (asked only for a finite sample)."""
     vn, ve = nav.velocity[0], nav.velocity[1]
     lat, lon, yaw = nav.lat, nav.lon, eul.yaw
-    for x in (lat, lon, vn, ve, yaw):
-        if not math.isfinite(x):
-            return NOT_FINITE
-    if abs(lat) > 90 or abs(lon) > 180:
+    if not (finite(lat, lon, vn, ve, yaw) and abs(lat) <= 90 and abs(lon) <= 180):
         return NOT_FINITE
     n_p, e_p = frame.to_ned(lat, lon)
     psi = wrap_pi(yaw)
