@@ -76,7 +76,7 @@ class FaultSchedule:
     """``at(t)``: the faults on at ``t``, worked out again only once ``t`` is past a fault's start
     or end (the INS asks several times per frame; with no faults never again)."""
 
-    def __init__(self, faults: list[Fault]) -> None:
+    def __init__(self, faults: tuple[Fault, ...]) -> None:
         self.faults = faults
         self._edges = sorted({f.start for f in faults} | {f.start + f.duration for f in faults})
         self._span = (-math.inf, math.inf) if not faults else (math.inf, -math.inf)   # valid over [lo, hi)
@@ -121,7 +121,7 @@ class InsSimulator:
         check_reference(ref_lat, ref_lon)
         self.ref = (ref_lat, ref_lon)
         self._to_geodetic = NedToGeodetic(ref_lat, ref_lon)
-        self.faults = parse_faults(faults)
+        self.faults = tuple(parse_faults(faults))   # a tuple: a fault added later goes through add_fault
         self._schedule = FaultSchedule(self.faults)
         self.gnss_period = 1.0 / gnss_hz
         self.raw_gnss = raw_gnss
@@ -160,6 +160,11 @@ class InsSimulator:
         row = self._noise[self._k]
         self._k += 1
         return row
+
+    def add_fault(self, fault: Fault) -> None:
+        """Script one more fault while running (a test degrading the INS at a moment it picks)."""
+        self.faults = (*self.faults, fault)
+        self._schedule = FaultSchedule(self.faults)
 
     # --- the step ---------------------------------------------------------------------------
     def due(self, t: float) -> bool:

@@ -189,7 +189,7 @@ def degrade_in_turn(s: Scenario, seconds: float) -> float:
     armed_in_auto(s)
     assert s.run_until(lambda s: any(isinstance(e, ItemReached) and e.seq == 1 for _t, e in s.events), 60.0)
     start = s.t
-    s.sitl.ins.faults.append(Fault("degrade", start, seconds))
+    s.sitl.ins.add_fault(Fault("degrade", start, seconds))
     return start
 
 
