@@ -25,7 +25,9 @@ A ``!`` marks a score worse than the thesis model's on the same run. Days: 2021-
 ``dev_2022`` files).
 
     .venv/bin/python benchmarks/bench_sysid.py [--max-evals 200] [--span 60] [--jobs 2]
-        [--only-days | --only-runs] [--runs-weighting] [--by-day] [--reuse DIR]
+        [--only-days | --only-runs] [--runs-weighting] [--by-day] [--day DATE] [--reuse DIR]
+
+``--day DATE`` (with ``--only-days``) runs the one leave-one-day-out fold of that day.
 """
 
 from __future__ import annotations
@@ -144,6 +146,8 @@ def main() -> int:
     ap.add_argument("--by-day", action="store_true",
                     help="also the leave-one-day-out fits with --acceptance by-day (four more fits, each about "
                          "three times as long)")
+    ap.add_argument("--day", metavar="DATE", help="with --only-days: only the fold that leaves DATE out "
+                                                  "(e.g. 2021-06-23)")
     ap.add_argument("--reuse", metavar="DIR", help="keep the fits of an earlier run in DIR (it prints its folder)")
     part = ap.add_mutually_exclusive_group()
     part.add_argument("--only-days", action="store_true", help="leave-one-day-out and calibration only")
@@ -158,17 +162,20 @@ def main() -> int:
     days = runs_by_day()
     runs = [p for day in days.values() for p in day]
     day_of_run = {p: day for day, ps in days.items() for p in ps}
+    if args.day is not None and not (args.only_days and args.day in days):
+        ap.error(f"--day needs --only-days and one of {', '.join(days)}")
+    folds = [args.day] if args.day else list(days)
     evals = ["--max-evals", str(args.max_evals)]
     tmp = Path(args.reuse) if args.reuse else Path(tempfile.mkdtemp(prefix="bench_sysid_"))
     print(f"fits in {tmp} (--reuse {tmp} keeps them)", flush=True)
     jobs = [(f"day {d}", [str(p) for p in runs if day_of_run[p] != d], evals, str(tmp / f"day_{d}.yaml"))
-            for d in days]
+            for d in folds]
     if args.runs_weighting:
         jobs += [(f"runs {d}", [str(p) for p in runs if day_of_run[p] != d], evals + ["--weighting", "runs"],
-                  str(tmp / f"runs_{d}.yaml")) for d in days]
+                  str(tmp / f"runs_{d}.yaml")) for d in folds]
     if args.by_day:
         jobs += [(f"by day {d}", [str(p) for p in runs if day_of_run[p] != d], evals + ["--acceptance", "by-day"],
-                  str(tmp / f"byday_{d}.yaml")) for d in days]
+                  str(tmp / f"byday_{d}.yaml")) for d in folds]
     loro = [(f"run {p.stem}", [str(q) for q in runs if q != p], evals, str(tmp / f"run_{p.stem}.yaml"))
             for p in runs if args.only_runs or len(days[day_of_run[p]]) > 1]   # else a one-run day's fold is its day's
     if args.only_runs:
@@ -207,7 +214,7 @@ def main() -> int:
         extra = (["runs"] if args.runs_weighting else []) + (["by day"] if args.by_day else [])
         header("leave-one-day-out (fitted on the other days, scored on each run of the day left out)",
                ["thesis", "fit", "fit, thesis surge", *extra])
-        for p in runs:
+        for p in (p for p in runs if day_of_run[p] in folds):
             d = day_of_run[p]
             fitted = models[f"day {d}"]
             row(p.stem, [thesis[p], score(segs[p], fitted), score(segs[p], with_thesis_surge(fitted)),
@@ -216,10 +223,10 @@ def main() -> int:
 
         header(f"rest of each left-out day after a calibration on its first {args.span:g} s "
                "(the day's other models scored on the same rest)", ["thesis", "fit", "calibrated"])
-        order = {d: forward_first(ps) for d, ps in days.items()}
+        order = {d: forward_first(days[d]) for d in folds}
         cal_jobs = [(f"cal {d}", [str(p) for p in order[d]], ["--calibrate", "--model", done[f"day {d}"][0],
                                                         "--span", str(args.span), "--max-evals", "60"],
-                     str(tmp / f"cal_{d}.yaml")) for d in days]
+                     str(tmp / f"cal_{d}.yaml")) for d in folds]
         with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
             cal = {key: (out, warnings) for key, out, warnings, _ in pool.map(fit_job, cal_jobs)}
         for d, ps in order.items():

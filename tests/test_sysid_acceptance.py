@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+import numpy as np
 import pytest
 import yaml
 
@@ -11,8 +12,8 @@ from marv_autopilot.commands import sysid as sysid_cmd
 from marv_autopilot.core.model import THESIS_MODEL, VesselModel
 from marv_autopilot.files.modelfile import load_model
 from marv_autopilot.files.segments import load_segment
-from marv_autopilot.tools import sysid
-from marv_autopilot.tools.sysid_accept import GROUPS, fit_by_day, group_of
+from marv_autopilot.tools import sysid, sysid_checks
+from marv_autopilot.tools.sysid_accept import GROUPS, Unstable, fit_by_day, group_of
 from sitl.trial_replay import prepare_inputs, simulate
 
 from tests.support import SEA_TRIALS
@@ -124,3 +125,45 @@ def test_marv_sysid_says_which_day_refused_which_laws_and_keeps_them_at_the_star
     assert _sysid([*logs, "--fit", "k_ft,steering_bias_deg", "--max-evals", "12", "--out", str(out)]) == 0
     assert "refused" not in capsys.readouterr().err
     assert load_model(out).k_ft != THESIS_MODEL.k_ft            # the default: every parameter at once
+
+
+FOLD_0623_YAW = THESIS_MODEL.with_(n0=1.14, n1=286.4, n_u=220.6, k_mr=1.04, y0=76.3, y1=1.21, y_ur=11.8, n_uv=196.5)
+"""The yaw and sway laws that 2021-07-20, 2021-09-23 and 2022-08-30 accepted, fitted without 2021-06-23
+(``--max-evals 150``): almost no yaw damping at low speed beside a Munk moment."""
+
+
+def test_the_thesis_hull_runs_straight_at_every_speed_it_reaches() -> None:
+    assert sysid_checks.top_speed(THESIS_MODEL) == pytest.approx(16.3, abs=0.1)
+    assert sysid_checks.unstable_speed(THESIS_MODEL) is None
+    assert sysid_checks.directional_problem(THESIS_MODEL, THESIS_MODEL) is None
+
+
+def test_the_sway_yaw_linearisation_is_that_of_the_model_s_own_laws() -> None:
+    """About straight running at u: m_v v' = -y0 v - y_ur u r, I_r r' = -n_uv u v - (n0 + n_u u) r."""
+    m, u = FOLD_0623_YAW, 9.0
+    expected = [[-m.y0 / m.m_v, -m.y_ur * u / m.m_v], [-m.n_uv * u / m.I_r, -(m.n0 + m.n_u * u) / m.I_r]]
+    assert sysid_checks.sway_yaw_matrix(m, u) == pytest.approx(np.array(expected), rel=1e-4, abs=1e-6)
+
+
+def test_the_laws_a_fold_accepted_without_2021_06_23_turn_unstable_above_7_m_s() -> None:
+    speed, top = sysid_checks.directional_problem(FOLD_0623_YAW, THESIS_MODEL)
+    assert 7.0 <= speed <= 7.5 and top == pytest.approx(sysid_checks.top_speed(FOLD_0623_YAW))
+    assert sysid_checks.unstable_speed(FOLD_0623_YAW, np.array([2.0, 5.0, 7.0])) is None   # all the days drove
+
+
+def test_yaw_laws_every_day_agrees_on_but_unstable_above_their_speeds_are_refused_and_named() -> None:
+    """Every day's boat has a Munk moment (n_uv 50) that, with its sway and yaw damping, makes straight
+    running unstable from about 9 m/s; the days turned at under 5 m/s, so every held-out day accepts
+    the fitted moment. The check of the model at every speed it reaches refuses it: the yaw and sway
+    laws stay at the starting model's, and each refusal names the group and the speed."""
+    base = THESIS_MODEL.with_(y0=100.0, y_ur=50.0, n_u=200.0)
+    truth = base.with_(n_uv=50.0)
+    assert 8.0 < sysid_checks.unstable_speed(truth) < sysid_checks.top_speed(truth)
+    windows, sim = _days({"day-a": truth, "day-b": truth, "day-c": truth})
+    fit = fit_by_day(base, windows, sim, ["n_uv"], max_nfev=12)
+    assert fit.accepted == () and fit.result.model == base
+    assert fit.refusals and all(isinstance(r, Unstable) and r.group == "yaw and sway" for r in fit.refusals)
+    assert {r.day for r in fit.refusals} <= {"day-a", "day-b", "day-c"}
+    assert all(sysid_checks.MIN_SPEED < r.speed < r.top for r in fit.refusals)
+    assert "yaw and sway laws refused: fitted without day-" in fit.refusals[0].warning()
+    assert "unstable in sway and yaw from" in fit.refusals[0].warning()

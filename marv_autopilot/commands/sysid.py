@@ -21,8 +21,10 @@ the same instead of every sample, with a penalty on a run made worse (``tools.sy
 bucket) moves from the starting model only if every training day accepts it (``tools.sysid_accept``):
 fitted without that day, it makes no run of the day worse in its axis, and fitted on every day it
 trades no run away. A refused group stays at the starting model; a warning names the group, the
-day, the run and the two errors, and the file records them (``about: fit: refused``). Not the
-default: left out of such a fit, 2021-06-23 replays far worse in yaw rate (``tools.sysid_accept``).
+day, the run and the two errors, and the file records them (``about: fit: refused``). The yaw and
+sway laws are refused as well where, fitted, they make straight running unstable at a speed the
+boat can reach (``tools.sysid_checks``), which no held-out day may have driven; without
+``--acceptance by-day`` such a fit is written with a warning.
 
 ``--calibrate`` is a day's calibration: only the day-to-day parameters (``tools.sysid.CALIBRATION``:
 the jet's thrust scale, or ``--fit``) are fitted, on the hull of ``--model``, from the
@@ -119,6 +121,7 @@ def run(args: argparse.Namespace) -> int:
     from marv_autopilot.files.modelfile import load_model, save_model
     from marv_autopilot.tools import sysid
     from marv_autopilot.tools.sysid_accept import AcceptedFit, fit_by_day
+    from marv_autopilot.tools.sysid_checks import directional_problem
     from sitl.trial_replay import prepare_inputs, replay_segment, reverse_input, simulate
 
     def uses_reverse(seg) -> bool:
@@ -231,6 +234,13 @@ def run(args: argparse.Namespace) -> int:
             return 130
     models = {"": result.model, **result.groups}
     problems = [f"{day or 'mean'}: {p}" for day, m in models.items() for p in sysid.physical_problems(m)]
+    for day, m in models.items() if not by_day else ():     # by day, such laws are refused (``Unstable``)
+        unstable = directional_problem(m, base)
+        if unstable is not None:
+            print(f"marv sysid: warning: {day or 'the fitted model'}: straight running unstable in sway and yaw "
+                  f"from {unstable[0]:.1f} m/s (top speed {unstable[1]:.1f} m/s): a day that runs that fast "
+                  "may replay far worse than the starting model (--acceptance by-day refuses such laws)",
+                  file=sys.stderr)
     units = ("squared error relative to the starting model, per run" if args.weighting == "runs"
              else "mean squared error in units of 0.5 m/s, 3 deg/s")
     if result.names:
@@ -239,12 +249,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"cost: unchanged ({result.status})")
     for r in accepted.refusals:
-        print(f"marv sysid: warning: {r.group} laws refused by {r.day}: fitted "
-              f"{'without that day' if r.held_out else 'on every day'} they make {r.source.rpartition('#')[0]} "
-              f"worse in {'surge' if r.axis == 'u' else 'yaw rate'} ({r.before:.2f} -> {r.after:.2f} "
-              f"{'m/s' if r.axis == 'u' else 'deg/s'} rms{'' if r.held_out else ', traded for the others'}): "
-              "the model's structure cannot fit that day with the others; kept at the starting model",
-              file=sys.stderr)
+        print(f"marv sysid: warning: {r.warning()}", file=sys.stderr)
     if by_day:
         refused = sorted({r.group for r in accepted.refusals})
         print(f"accepted by every held-out day: {', '.join(accepted.accepted) or 'nothing'}"
@@ -339,9 +344,7 @@ def _about(args: argparse.Namespace, names, worse: list, accepted) -> dict:
     return {"fit": {"base": args.model or "thesis", "fitted": list(names), "logs": logs, "weighting": args.weighting,
                     "worse_than_base": [f"{day} {src.rpartition('#')[0]} {axis}" for src, day, axis, _, _ in worse],
                     "acceptance": args.acceptance,
-                    "refused": [f"{r.group}: {r.day} {r.source.rpartition('#')[0]} {r.axis} {r.before:.3g} -> "
-                                f"{r.after:.3g} {'held out' if r.held_out else 'in-sample'}"
-                                for r in accepted.refusals],
+                    "refused": [r.record() for r in accepted.refusals],
                     "untested": list(accepted.untested)}}
 
 

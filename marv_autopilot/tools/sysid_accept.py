@@ -23,8 +23,10 @@ they can see. Left out of the fit on the other three dev days (``--max-evals 150
 gets the thesis surge, as it should (2021-07-20 refuses it), but yaw laws that the three days
 accepted, fitted on turns no faster than theirs, with almost no yaw damping (n0 at its bound
 1, n1 286) beside a Munk moment: the day's turns at 7-9 m/s then replay at 117 deg/s rms in yaw
-rate (thesis 9.8). A check of the model itself at every speed (directional stability of the sway
-and yaw, as ``sysid.drag_penalty`` checks the drag) is what this lacks.
+rate (thesis 9.8). No held-out day can refuse what none of them drove: those laws make straight
+running unstable above 7.3 m/s. So a fit that makes the sway-yaw dynamics unstable at any speed
+the boat reaches, where the starting model is stable (``sysid_checks.directional_problem``), is
+refused too (``Unstable``), held out or fitted on every day, whatever the runs say.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from dataclasses import dataclass
 
 from marv_autopilot.core.model import VesselModel
 from marv_autopilot.tools.sysid import REVERSE_FIT, FitResult, Simulator, Window, fit_model, worse_runs
+from marv_autopilot.tools.sysid_checks import directional_problem
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,8 @@ GROUPS: tuple[Group, ...] = (
 """The model's laws by what they drive: the surge equation (drag, hump, jet, turn drag) is judged
 on surge, the steering, yaw and sway laws (the sway feeds the yaw through the Munk moment) on yaw
 rate, and the bucket on both, on the runs that pull the reverse lever."""
+YAW = GROUPS[1]
+"""The laws of the sway-yaw dynamics, which the directional-stability check judges (``Unstable``)."""
 
 
 @dataclass(frozen=True)
@@ -69,12 +74,48 @@ class Refusal:
     after: float              # the fit's: without the day (held out), or with it (in-sample)
     held_out: bool = True     # False: fitted on every day, the group trades this run for the others
 
+    def warning(self) -> str:
+        unit = "m/s" if self.axis == "u" else "deg/s"
+        return (f"{self.group} laws refused by {self.day}: fitted "
+                f"{'without that day' if self.held_out else 'on every day'} they make "
+                f"{self.source.rpartition('#')[0]} worse in {'surge' if self.axis == 'u' else 'yaw rate'} "
+                f"({self.before:.2f} -> {self.after:.2f} {unit} rms{'' if self.held_out else ', traded for the others'}): "
+                "the model's structure cannot fit that day with the others; kept at the starting model")
+
+    def record(self) -> str:
+        """The refusal in a model file's ``about: fit: refused``."""
+        return (f"{self.group}: {self.day} {self.source.rpartition('#')[0]} {self.axis} {self.before:.3g} -> "
+                f"{self.after:.3g} {'held out' if self.held_out else 'in-sample'}")
+
+
+@dataclass(frozen=True)
+class Unstable:
+    """A group refused because, fitted (without ``day``, or on every day when ``day`` is ""), it makes
+    straight running unstable in sway and yaw from ``speed`` up, where the starting model is stable."""
+
+    group: str
+    day: str
+    speed: float              # m/s: the lowest unstable speed found
+    top: float                # m/s: the fitted model's top speed, the envelope checked
+    held_out: bool = True
+
+    def warning(self) -> str:
+        fitted = f"fitted without {self.day}" if self.held_out else "fitted on every day"
+        return (f"{self.group} laws refused: {fitted} they make straight running unstable in sway and yaw "
+                f"from {self.speed:.1f} m/s (checked up to the top speed, {self.top:.1f} m/s): a yaw rate that "
+                "grows with the nozzle centred, at a speed no training run may have reached; kept at the "
+                "starting model")
+
+    def record(self) -> str:
+        return (f"{self.group}: {self.day or 'every day'} unstable from {self.speed:.3g} m/s "
+                f"{'held out' if self.held_out else 'in-sample'}")
+
 
 @dataclass(frozen=True)
 class AcceptedFit:
     result: FitResult         # the accepted groups fitted on every training day (the base when none is)
     accepted: tuple[str, ...]     # group names fitted
-    refusals: tuple[Refusal, ...]
+    refusals: tuple[Refusal | Unstable, ...]
     untested: tuple[str, ...]     # group names fitted that no held-out day could judge
     nfev: int                 # every evaluation, the held-out days' fits included
 
@@ -98,7 +139,7 @@ def fit_by_day(base: VesselModel, windows: Sequence[Window], simulate: Simulator
     """
     days = sorted({w.group for w in windows})
     active = list(dict.fromkeys(names))
-    refusals: list[Refusal] = []
+    refusals: list[Refusal | Unstable] = []
     tested: set[str] = set()
     spent = 0
 
@@ -112,14 +153,19 @@ def fit_by_day(base: VesselModel, windows: Sequence[Window], simulate: Simulator
                 and (g.name != "reverse bucket" or any(w.source in reversing for w in scored))]
 
     def judge(model: VesselModel, fitted: Sequence[str], scored: Sequence[Window], day: str,
-              held_out: bool) -> list[Refusal]:
-        """The refusals of the groups of ``fitted`` that ``model`` makes worse on ``scored``."""
+              held_out: bool) -> list[Refusal | Unstable]:
+        """The refusals of the groups of ``fitted`` that ``model`` makes worse on ``scored`` or unstable."""
         worse = worse_runs(base, lambda w: model, scored, simulate)
-        return [Refusal(g.name, day or grp, source, axis, before, after, held_out)
-                for g in judged(fitted, scored) for source, grp, axis, before, after in worse if axis in g.axes]
+        found: list[Refusal | Unstable] = [
+            Refusal(g.name, day or grp, source, axis, before, after, held_out)
+            for g in judged(fitted, scored) for source, grp, axis, before, after in worse if axis in g.axes]
+        unstable = directional_problem(model, base) if YAW.names & set(fitted) else None
+        if unstable is not None:
+            found.append(Unstable(YAW.name, day, *unstable, held_out))
+        return found
 
     while True:
-        found: list[Refusal] = []
+        found: list[Refusal | Unstable] = []
         for day in days if len(days) > 1 else ():
             held = [w for w in windows if w.group == day]
             train = [w for w in windows if w.group != day]
