@@ -24,7 +24,8 @@ trades no run away. A refused group stays at the starting model; a warning names
 day, the run and the two errors, and the file records them (``about: fit: refused``). The yaw and
 sway laws are refused as well where, fitted, they make straight running unstable at a speed the
 boat can reach (``tools.sysid_checks``), which no held-out day may have driven; without
-``--acceptance by-day`` such a fit is written with a warning.
+``--acceptance by-day`` such a fit is written with a warning. Not the default: it keeps at the
+starting model whatever a held-out day refuses (left out, 2021-06-23 gets the thesis model back).
 
 ``--calibrate`` is a day's calibration: only the day-to-day parameters (``tools.sysid.CALIBRATION``:
 the jet's thrust scale, or ``--fit``) are fitted, on the hull of ``--model``, from the

@@ -20,13 +20,15 @@ bucket, when only one day reverses) is fitted and reported untested.
 
 It is ``marv sysid --acceptance by-day``, not the default, because held-out days accept only what
 they can see. Left out of the fit on the other three dev days (``--max-evals 150``), 2021-06-23
-gets the thesis surge, as it should (2021-07-20 refuses it), but yaw laws that the three days
+got the thesis surge, as it should (2021-07-20 refuses it), but yaw laws that the three days
 accepted, fitted on turns no faster than theirs, with almost no yaw damping (n0 at its bound
-1, n1 286) beside a Munk moment: the day's turns at 7-9 m/s then replay at 117 deg/s rms in yaw
+1, n1 286) beside a Munk moment: the day's turns at 7-9 m/s then replayed at 117 deg/s rms in yaw
 rate (thesis 9.8). No held-out day can refuse what none of them drove: those laws make straight
 running unstable above 7.3 m/s. So a fit that makes the sway-yaw dynamics unstable at any speed
 the boat reaches, where the starting model is stable (``sysid_checks.directional_problem``), is
-refused too (``Unstable``), held out or fitted on every day, whatever the runs say.
+refused too (``Unstable``), held out or fitted on every day, whatever the runs say. With it, that
+fold refuses the yaw laws (fitted without 2021-09-23 they run unstable from 1.8 m/s) and
+2021-06-23 replays exactly as with the thesis model: never worse, and no better either.
 """
 
 from __future__ import annotations
@@ -75,11 +77,13 @@ class Refusal:
     held_out: bool = True     # False: fitted on every day, the group trades this run for the others
 
     def warning(self) -> str:
+        """The warning ``marv sysid`` prints."""
         unit = "m/s" if self.axis == "u" else "deg/s"
+        traded = "" if self.held_out else ", traded for the others"
         return (f"{self.group} laws refused by {self.day}: fitted "
                 f"{'without that day' if self.held_out else 'on every day'} they make "
                 f"{self.source.rpartition('#')[0]} worse in {'surge' if self.axis == 'u' else 'yaw rate'} "
-                f"({self.before:.2f} -> {self.after:.2f} {unit} rms{'' if self.held_out else ', traded for the others'}): "
+                f"({self.before:.2f} -> {self.after:.2f} {unit} rms{traded}): "
                 "the model's structure cannot fit that day with the others; kept at the starting model")
 
     def record(self) -> str:
@@ -100,6 +104,7 @@ class Unstable:
     held_out: bool = True
 
     def warning(self) -> str:
+        """The warning ``marv sysid`` prints."""
         fitted = f"fitted without {self.day}" if self.held_out else "fitted on every day"
         return (f"{self.group} laws refused: {fitted} they make straight running unstable in sway and yaw "
                 f"from {self.speed:.1f} m/s (checked up to the top speed, {self.top:.1f} m/s): a yaw rate that "
@@ -107,6 +112,7 @@ class Unstable:
                 "starting model")
 
     def record(self) -> str:
+        """The refusal in a model file's ``about: fit: refused``."""
         return (f"{self.group}: {self.day or 'every day'} unstable from {self.speed:.3g} m/s "
                 f"{'held out' if self.held_out else 'in-sample'}")
 
