@@ -122,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     from marv_autopilot.files.modelfile import load_model, save_model
     from marv_autopilot.tools import sysid
     from marv_autopilot.tools.sysid_accept import AcceptedFit, fit_by_day
-    from marv_autopilot.tools.sysid_checks import directional_problem
+    from marv_autopilot.tools.sysid_checks import directional_warning
     from sitl.trial_replay import prepare_inputs, replay_segment, reverse_input, simulate
 
     def uses_reverse(seg) -> bool:
@@ -236,12 +236,9 @@ def run(args: argparse.Namespace) -> int:
     models = {"": result.model, **result.groups}
     problems = [f"{day or 'mean'}: {p}" for day, m in models.items() for p in sysid.physical_problems(m)]
     for day, m in models.items() if not by_day else ():     # by day, such laws are refused (``Unstable``)
-        unstable = directional_problem(m, base)
-        if unstable is not None:
-            print(f"marv sysid: warning: {day or 'the fitted model'}: straight running unstable in sway and yaw "
-                  f"from {unstable[0]:.1f} m/s (top speed {unstable[1]:.1f} m/s): a day that runs that fast "
-                  "may replay far worse than the starting model (--acceptance by-day refuses such laws)",
-                  file=sys.stderr)
+        warning = directional_warning(day or "the fitted model", m, base)
+        if warning is not None:
+            print(f"marv sysid: warning: {warning}", file=sys.stderr)
     units = ("squared error relative to the starting model, per run" if args.weighting == "runs"
              else "mean squared error in units of 0.5 m/s, 3 deg/s")
     if result.names:
