@@ -222,8 +222,8 @@ def run(args: argparse.Namespace) -> int:
                 accepted = fit_by_day(base, windows, sim, names, args.max_evals, reversing,
                                       lambda n: bar.update(1), fit)
             else:
-                accepted = AcceptedFit(fit(base, windows, sim, names, args.max_evals, lambda n: bar.update(1)),
-                                       (), (), (), 0)
+                accepted = AcceptedFit(result=fit(base, windows, sim, names, args.max_evals, lambda n: bar.update(1)),
+                                       accepted=(), refusals=(), untested=(), nfev=0)
             result = accepted.result
         except (ValueError, FloatingPointError) as exc:
             print(f"marv sysid: fit failed: {exc}", file=sys.stderr)

@@ -1,34 +1,5 @@
-"""A fit that never makes a day worse: each group of laws is accepted by leaving training days out.
-
-Pooled over samples, the long runs decide a fit, and a day the others do not describe is traded
-away: fitted on the other days, the drag and thrust make the 2021-06-23 coast-downs and the
-2021-07-20 Z course (planing at 30-35 % throttle) worse than the thesis model in surge. The
-in-sample warning (``sysid.worse_runs``) cannot see this, because the fit has seen those runs.
-
-``fit_by_day`` therefore cross-validates inside the training data: for each training day, the
-same fit on the other training days is scored on that day, run by run, against the starting
-model. A group of laws (``GROUPS``) whose axis that fit makes worse on a run of the held-out day
-is refused: it stays at the starting model's values, and the refusal names the group, the day,
-the run and the two errors. One group is refused at a time, the first in ``GROUPS`` order: the
-surge drives the others (a wrong speed is a wrong yaw moment), so a yaw rate made worse beside
-a wrong surge is judged again once the surge is back at the start. The check is repeated with
-the groups left until none is refused; then the groups left are fitted on all the training
-days, and one that, so fitted, makes a training run worse in its axis (a run traded for the
-others, which a held-out fit of a third of the evaluations may not have moved far enough to
-show) is refused as well and the check begins again. A group no held-out day can test (the
-bucket, when only one day reverses) is fitted and reported untested.
-
-It is ``marv sysid --acceptance by-day``, not the default, because held-out days accept only what
-they can see. Left out of the fit on the other three dev days (``--max-evals 150``), 2021-06-23
-got the thesis surge, as it should (2021-07-20 refuses it), but yaw laws that the three days
-accepted, fitted on turns no faster than theirs, with almost no yaw damping (n0 at its bound
-1, n1 286) beside a Munk moment: the day's turns at 7-9 m/s then replayed at 117 deg/s rms in yaw
-rate (thesis 9.8). No held-out day can refuse what none of them drove: those laws make straight
-running unstable above 7.3 m/s. So a fit that makes the sway-yaw dynamics unstable at any speed
-the boat reaches, where the starting model is stable (``sysid_checks.directional_problem``), is
-refused too (``Unstable``), held out or fitted on every day, whatever the runs say. With it, that
-fold refuses the yaw laws (fitted without 2021-09-23 they run unstable from 1.8 m/s) and
-2021-06-23 replays exactly as with the thesis model: never worse, and no better either.
+"""A fit that never makes a day worse: each group of laws is accepted by leaving training days out
+(``marv sysid --acceptance by-day``). Why and how, with the dev days' figures: docs/sysid.md.
 """
 
 from __future__ import annotations
@@ -60,8 +31,9 @@ GROUPS: tuple[Group, ...] = (
 """The model's laws by what they drive: the surge equation (drag, hump, jet, turn drag) is judged
 on surge, the steering, yaw and sway laws (the sway feeds the yaw through the Munk moment) on yaw
 rate, and the bucket on both, on the runs that pull the reverse lever."""
-YAW = GROUPS[1]
-"""The laws of the sway-yaw dynamics, which the directional-stability check judges (``Unstable``)."""
+YAW, BUCKET = GROUPS[1], GROUPS[2]
+"""The laws of the sway-yaw dynamics, which the directional-stability check judges (``Unstable``),
+and the bucket, which only runs that pull the reverse lever can judge."""
 
 
 @dataclass(frozen=True)
@@ -156,7 +128,7 @@ def fit_by_day(base: VesselModel, windows: Sequence[Window], simulate: Simulator
     def judged(fitted: Sequence[str], scored: Sequence[Window]) -> list[Group]:
         """The groups of ``fitted`` that ``scored`` can judge (the bucket only where the lever is pulled)."""
         return [g for g in GROUPS if g.names & set(fitted)
-                and (g.name != "reverse bucket" or any(w.source in reversing for w in scored))]
+                and (g is not BUCKET or any(w.source in reversing for w in scored))]
 
     def judge(model: VesselModel, fitted: Sequence[str], scored: Sequence[Window], day: str,
               held_out: bool) -> list[Refusal | Unstable]:

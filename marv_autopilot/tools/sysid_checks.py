@@ -1,22 +1,5 @@
 """Checks of a fitted model at every speed the boat can reach, beyond the runs that fitted it.
-
-A fit sees only the speeds and turns of its runs. The drag check (``sysid.drag_penalty``) keeps
-the surge a resistance over the whole speed range; this checks the sway and yaw: that the hull
-runs straight on its own, its directional stability, at every surge speed from ``MIN_SPEED`` to
-the model's top speed at full throttle. Fitted on three dev days without 2021-06-23, the yaw laws
-took almost no yaw damping (n0 at its bound 1, n1 286) beside a Munk moment n_uv 196: the sway-yaw
-dynamics so linearised are unstable above about 7 m/s, a speed none of the three days turned at,
-and 2021-06-23's turns at 7-9 m/s then replayed at 37-117 deg/s rms in yaw rate (thesis ~10).
-
-The check is strict: the linearisation sees no quadratic damping (y1 |v|, n1 |r|), which bounds a
-slowly growing mode. The default fit of the same fold (y0 -> 0, its sway damped only by y1 470)
-fails it from 0.5 m/s, though it replays 2021-06-23 better than the thesis in yaw rate on all
-four runs; ``marv sysid`` only warns of it where it does not refuse by day.
-
-The linearisation is numerical, of the model's own force laws (``VesselModel.damping`` and
-``coriolis``), so that it follows whatever those laws become: about straight running at u
-(v = r = 0, the nozzle at its straight-running angle, where the jet's side force and moment are
-zero and do not depend on v or r), M_vr^-1 times the Jacobian of -(D(nu) nu + C(nu) nu) in (v, r).
+Why, and how strict the check is: docs/sysid.md.
 """
 
 from __future__ import annotations
