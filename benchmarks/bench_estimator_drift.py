@@ -19,8 +19,10 @@ are scored with the fold's choice of both. The
 days are the sea-trial days (2021-06-23, 2021-07-20, 2021-09-23 and 2022-08-30). The first table
 is labelled in-sample: the --model and --param given, on every window; ``track`` is the
 fallback's worst tracking error before the outage, ``sig10``/``sig30`` the 1-sigma it claims
-10 s / 30 s into it (the failsafe acts on that claim). The goal (issue 19): under 10 m at 30 s
-on every left-out window, at any speed.
+10 s / 30 s into it (the failsafe acts on that claim), ``surge``/``sway`` the drift the published
+surge and sway errors carried over the first 30 s (body frame, signed; the rest is the heading's),
+which tells a speed error from a slip. The goal (issue 19): under 10 m at 30 s on every left-out
+window, at any speed.
 
     .venv/bin/python benchmarks/bench_estimator_drift.py [--model FILE] [--param NAME=VALUE ...]
         [--grid NAME=V1,V2,... ...] [--max-evals 60] [--jobs 2] [--no-folds | --folds run,day] [--json FILE]
@@ -222,11 +224,12 @@ def fmt(x, w=6) -> str:
 def print_windows(results: list[dict], title: str) -> None:
     print(title)
     print(f"{'segment':32s} {'start':>5s} {'speed':>6s} {'track':>6s} {'@10s':>6s} {'@30s':>6s} {'end':>6s} "
-          f"{'sig10':>6s} {'sig30':>6s}")
+          f"{'sig10':>6s} {'sig30':>6s} {'surge':>6s} {'sway':>6s}")
     for r in results:
         print(f"{r['segment']:32s} {r['outage'][0]:5.0f} {fmt(r['outage_mean_speed_mps'])} "
               f"{fmt(r['tracking_before_outage_max_m'])} {fmt(r['drift_at_10s_m'])} {fmt(r['drift_at_30s_m'])} "
-              f"{fmt(r['drift_end_m'])} {fmt(r['sigma_at_10s_m'])} {fmt(r['sigma_at_30s_m'])}")
+              f"{fmt(r['drift_end_m'])} {fmt(r['sigma_at_10s_m'])} {fmt(r['sigma_at_30s_m'])} "
+              f"{fmt(r['drift_surge_m'])} {fmt(r['drift_sway_m'])}")
     summary("in-sample, all windows", results)
     for k in ("10", "30"):
         pairs = [(r[f"drift_at_{k}s_m"], r[f"sigma_at_{k}s_m"]) for r in results

@@ -97,7 +97,8 @@ def run_segment(seg: Segment, params, model: VesselModel, outage: Outage | None 
     pos_used, vel_used = _col(seg, "gps1_pos_used"), _col(seg, "gps1_vel_used")
     thr, rev, steer = _col(seg, "throttle_cmd"), _col(seg, "reverse_lever"), _col(seg, "steering_angle")
 
-    out = {k: np.full(len(t), np.nan) for k in ("n", "e", "psi", "sog", "sigma", "bound", "ekf_n", "ekf_e", "ekf_psi")}
+    out = {k: np.full(len(t), np.nan)
+           for k in ("n", "e", "psi", "u", "v", "sog", "sigma", "bound", "ekf_n", "ekf_e", "ekf_psi")}
     next_gnss = 0.0
     last_cmd = ActuatorCommand()
     thr_t = -math.inf
@@ -133,6 +134,7 @@ def run_segment(seg: Segment, params, model: VesselModel, outage: Outage | None 
         state = nav.update(ti)
         if state is not None:
             out["n"][i], out["e"][i], out["psi"][i], out["sog"][i] = state.north, state.east, state.psi, state.sog
+            out["u"][i], out["v"][i] = state.u, state.v
             out["sigma"][i] = state.pos_sigma_m
             out["bound"][i] = nav.status.speed_bound_mps
         if nav.ekf.initialised:
@@ -170,6 +172,8 @@ def why_not_available(seg: Segment, result: dict, outage: Outage | None) -> dict
     if outage is not None:
         end = min(outage.end, float(seg.t[-1]))
         reasons["tracking_before_outage_max_m"] = fallback if outage.start > seg.t[0] else "the outage starts the log"
+        for key in ("drift_surge_m", "drift_sway_m"):
+            reasons[key] = published
         for key, dt in (("drift_at_10s_m", 10.0), ("drift_at_30s_m", 30.0), ("drift_end_m", end - outage.start),
                         ("sigma_at_10s_m", 10.0), ("sigma_at_30s_m", 30.0)):
             if outage.duration < dt:
@@ -245,11 +249,30 @@ def _score(seg: Segment, t, tn, te, yaw, out, nav: Navigator, outage: Outage | N
         # what the fallback claims meanwhile (its published 1-sigma), to set against the drift
         result["sigma_at_10s_m"] = at(10.0, out["sigma"])
         result["sigma_at_30s_m"] = at(30.0, out["sigma"])
+        result["drift_surge_m"], result["drift_sway_m"] = _drift_split(seg, t, yaw, out, inside & (t <= outage.start + 30.0))
         result["outage_max_m"] = amax(pos_err[inside])
         result["outage_heading_rms_deg"] = rms(hdg_err[inside])
         result["outage_mean_speed_mps"] = float(np.nanmean(sog[inside])) if inside.any() else None
         result["source_during_outage"] = sorted({NavSource(s).name for s in _sources(nav, outage)})
     return result
+
+
+def _drift_split(seg: Segment, t, yaw, out, span) -> tuple[float | None, float | None]:
+    """The drift over ``span`` (at most the first 30 s of the outage) that the published surge
+    and sway errors carried, each integrated in the body frame (m, signed: + ahead, + starboard);
+    what the two leave of the drift is the heading's. None where the log gives no INS velocity."""
+    vn, ve = _col(seg, "vel_n"), _col(seg, "vel_e")
+    c, s = np.cos(yaw), np.sin(yaw)
+    du, dv = out["u"] - (c * vn + s * ve), out["v"] - (-s * vn + c * ve)
+    idx = np.flatnonzero(span)
+    if len(idx) < 2:
+        return None, None
+    dt = np.diff(t[idx])
+    split = []
+    for err in (du[idx], dv[idx]):
+        step = 0.5 * (err[1:] + err[:-1]) * dt   # trapezoids, over the samples with a logged velocity
+        split.append(float(np.sum(step[np.isfinite(step)])) if np.isfinite(step).any() else None)
+    return split[0], split[1]
 
 
 def _sources(nav: Navigator, outage: Outage) -> set[int]:
