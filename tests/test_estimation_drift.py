@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from marv_autopilot.core.estimation.ekf import BA, BV, UM, V, EkfNoise, FallbackEkf
+from marv_autopilot.core.estimation.ekf import BV, UM, V, FallbackEkf
 from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import ActuatorCommand
@@ -117,55 +117,11 @@ def test_a_30_s_outage_on_a_day_the_model_was_not_fitted_on_drifts_under_10_m(st
     assert result["drift_at_30s_m"] < 2.0 * result["sigma_at_30s_m"]
 
 
-def _bias_learnt_while(pitch_rate: float) -> float:
-    """b_a after 30 s of GNSS holding 5 m/s straight ahead while the accelerometer reads
-    0.2 m/s^2 (its bias), every step at ``pitch_rate`` rad/s, with EST_BA_PRMAX 2 deg/s."""
-    params = ParamStore()
-    params.set("EST_BA_PRMAX", 2.0, persist=False)
-    ekf = FallbackEkf(THESIS_MODEL, EkfNoise.from_params(params))
-    ekf.initialise(0.0, 0.0, 0.0, 5.0, 0.0, 0.0)
-    for k in range(300):
-        ekf.predict(0.1, ActuatorCommand(30.0, 0.0), imu=(0.2, 0.0), imu_x=1.13, pitch_rate=pitch_rate)
-        ekf.update_gyro(0.0)
-        ekf.update_heading(0.0, 0.005)
-        ekf.innovation_velocity(5.0, 0.0, 0.05)
-    return float(ekf.x[BA])
-
-
-def test_the_accelerometer_bias_is_learnt_only_while_the_hull_does_not_pitch_fast():
-    """Over the planing hump f_x - g sin(pitch) is off by a few 0.1 m/s^2 while the pitch moves
-    (the logged accelerometer and attitude disagree in time), and a bias learnt there was wrong
-    for the outage after it: above EST_BA_PRMAX the filter leaves b_a as it was."""
-    assert _bias_learnt_while(math.radians(1.0)) == pytest.approx(0.2, abs=0.03)
-    assert abs(_bias_learnt_while(math.radians(5.0))) < 0.01
-
-
-def _over_the_hump(**settings: float) -> dict:
+def test_the_drift_splits_into_what_the_surge_and_the_sway_errors_carried():
     """The outage 10 s into dev_0720_zcourse_auto, over the climb onto the plane (4.8 to 6.8 m/s
-    at a constant 35 %) with 10 s of GNSS before it."""
-    params = ParamStore()
-    for name, value in settings.items():
-        params.set(name, value, persist=False)
+    at a constant 35 %) with 10 s of GNSS before it: the fallback's surge falls behind the
+    boat's (the drift is along track, behind it), its sway matters less."""
     seg = load_segment(SEA_TRIALS / "dev_0720_zcourse_auto.csv").window(None, 40.0)
-    return run_segment(seg, params, THESIS_MODEL, Outage(10.0, 30.0))
-
-
-@pytest.fixture(scope="module")
-def over_the_hump() -> dict:
-    return _over_the_hump()
-
-
-def test_the_drift_splits_into_what_the_surge_and_the_sway_errors_carried(over_the_hump):
-    """Over the hump the fallback's surge falls behind the boat's: the drift is along track,
-    behind it, and its sway matters less."""
-    result = over_the_hump
+    result = run_segment(seg, ParamStore(), THESIS_MODEL, Outage(10.0, 30.0))
     assert result["drift_surge_m"] < -0.7 * result["drift_at_30s_m"]
     assert abs(result["drift_sway_m"]) < 0.5 * abs(result["drift_surge_m"])
-
-
-def test_gating_the_bias_with_the_pitch_rate_cuts_the_drift_over_the_hump(over_the_hump):
-    """The navigator gives the fallback the attitude's pitch rate: with EST_BA_PRMAX the bias
-    learnt in the 10 s before the climb is not the climb's, and the surge holds better."""
-    gated = _over_the_hump(EST_BA_PRMAX=2.0)
-    assert gated["drift_at_30s_m"] < over_the_hump["drift_at_30s_m"] - 3.0
-    assert abs(gated["drift_surge_m"]) < abs(over_the_hump["drift_surge_m"])

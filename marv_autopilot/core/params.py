@@ -223,7 +223,6 @@ PARAMETERS: tuple[ParamDef, ...] = (
     _p("EST_Q_KB", FLOAT, 0.01, 0.0, 1.0, "s/rad/rts", "EKF random walk of the sway drift coefficient k_b (v = k_b u r)"),
     _p("EST_SWAY_TC", FLOAT, 1.0, 0.1, 10.0, "s", "Time over which the fallback's sway settles to the drift law"),
     _p("EST_SWAY_K", FLOAT, -0.4, -2.0, 2.0, "s/rad", "Sway drift coefficient k_b before the fallback has learnt it"),
-    _p("EST_BA_PRMAX", FLOAT, 0.0, 0.0, 100.0, "deg/s", "Fallback: above this pitch rate the accelerometer bias is not learnt (0: always learnt)"),
     _p("EST_DR_SPEED", FLOAT, 0.3, 0.0, 10.0, "m/s", "Model speed error (1-sigma) the fallback's position covariance grows with while dead reckoning"),
     _p("EST_MODEL_U", FLOAT, 3.0, 0.01, 10.0, "m/s", "Fallback: 1-sigma of the tie between the IMU-driven surge and the model's own, per step"),
 )

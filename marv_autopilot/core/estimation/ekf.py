@@ -75,7 +75,6 @@ NOISE_PARAMS = {
     "kb_prior": "EST_SWAY_K",      # s/rad, drift coefficient before anything is learnt
     "speed_dr": "EST_DR_SPEED",    # m/s, 1-sigma speed error of the model while dead reckoning
     "model_u": "EST_MODEL_U",      # m/s, 1-sigma of the tie between the IMU's surge and the model's
-    "ba_pitch_rate_max": "EST_BA_PRMAX",  # deg/s, pitch rate above which b_a is not learnt (0: none)
 }
 
 
@@ -101,7 +100,6 @@ class EkfNoise:
     kb_prior: float
     speed_dr: float
     model_u: float
-    ba_pitch_rate_max: float
 
     @classmethod
     def from_params(cls, params: Mapping[str, float]) -> "EkfNoise":
@@ -175,7 +173,7 @@ class FallbackEkf:
 
     # --- prediction -------------------------------------------------------------------------
     def predict(self, dt: float, cmd: ActuatorCommand, imu: tuple[float, float] | None = None,
-                imu_x: float = 0.0, max_step: float = math.inf, pitch_rate: float = 0.0) -> None:
+                imu_x: float = 0.0, max_step: float = math.inf) -> None:
         """Propagate by ``dt`` with the model under ``cmd``, in Euler steps of at most ``max_step``
         (the last one takes what is left; by default one step, for a dt of at most a few 10 ms).
         What the command and the model fix is worked out once for all the steps, and the state
@@ -212,10 +210,6 @@ class FallbackEkf:
         jet = m.jet(throttle, steering, reverse)   # the command is held over all the steps
         inv_tc = 1.0 / noise.sway_tc
         q2 = self._process_noise(reverse > 0)
-        # while the hull pitches fast, f_x - g sin(pitch) is off by more than the bias (the
-        # accelerometer and the attitude disagree in time): what GNSS corrects then is not b_a
-        limit = noise.ba_pitch_rate_max
-        learn_ba = not (limit > 0.0 and abs(pitch_rate) > math.radians(limit))
         F = self._F
         F_flat = _flat(F)
         h = 1e-3
@@ -246,7 +240,7 @@ class FallbackEkf:
                 au = (1.0 - w) * au + w * (f_x - GRAVITY * math.sin(pitch) + r * v + r * r * imu_x - x[BA])
                 a_uu *= 1.0 - w
                 a_ust *= 1.0 - w
-                a_uba = -w if learn_ba else 0.0
+                a_uba = -w
                 a_uv = w * r
                 a_ur = (1.0 - w) * a_ur + w * (v + 2.0 * r * imu_x)
             jacobian = (-u * s - v * c, c, -s, u * c - v * s, s, c, 1.0, a_uu, a_ur, a_ust, a_uba, a_uv,

@@ -114,7 +114,6 @@ class Navigator:
         self._gps_vel: _Stamped | None = None
         self._fresh: set[str] = set()      # kinds arrived since the last EKF step
         self._euler_ts_used = -1
-        self._pitch_at: tuple[float, float] | None = None   # (t, pitch) of the EKF's last step
         self._nav_ts_changed_t = -math.inf  # last time the EKF_NAV device timestamp advanced
         self._aided_t = -math.inf
         self._latch = TrustLatch()
@@ -292,7 +291,7 @@ class Navigator:
                 and t - self._imu.t <= p["EST_STALE_S"] and math.isfinite(self._imu.log.accel[0])
                 and math.isfinite(self._euler.log.pitch)):
             imu = (float(self._imu.log.accel[0]), float(self._euler.log.pitch))
-        ekf.predict(dt, self._cmd, imu, self.imu_point[0], max_step=EULER_STEP_S, pitch_rate=self._pitch_rate())
+        ekf.predict(dt, self._cmd, imu, self.imu_point[0], max_step=EULER_STEP_S)
         if imu is not None:
             ekf.update_model_speed()
         self._t_ekf = t
@@ -354,16 +353,6 @@ class Navigator:
             self.status.pos_horiz_ratio = pos_i.distance / (ekf.noise.gate_sigma * math.sqrt(2))
         if vel_i:
             self.status.velocity_ratio = vel_i.distance / (ekf.noise.gate_sigma * math.sqrt(2))
-
-    def _pitch_rate(self) -> float:
-        """The INS pitch's rate since the last EKF step (rad/s; 0 without two attitude samples)."""
-        euler = self._euler
-        if euler is None or not math.isfinite(euler.log.pitch):
-            return 0.0
-        last, self._pitch_at = self._pitch_at, (euler.t, float(euler.log.pitch))
-        if last is None or euler.t <= last[0]:
-            return 0.0
-        return (self._pitch_at[1] - last[1]) / (euler.t - last[0])
 
     def _update_from_gnss(self, t: float, fresh: set[str]):
         p, ekf = self._p, self.ekf
