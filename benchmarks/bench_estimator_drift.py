@@ -20,8 +20,8 @@ days are the sea-trial days (2021-06-23, 2021-07-20, 2021-09-23 and 2022-08-30).
 is labelled in-sample: the --model and --param given, on every window; ``track`` is the
 fallback's worst tracking error before the outage, ``sig10``/``sig30`` the 1-sigma it claims
 10 s / 30 s into it (the failsafe acts on that claim), ``surge``/``sway`` the drift the published
-surge and sway errors carried over the first 30 s (body frame, signed; the rest is the heading's),
-which tells a speed error from a slip. The goal (issue 19): under 10 m at 30 s on every left-out
+surge and sway errors carried over the first 30 s (body frame, signed), which tells a speed
+error from a slip (in a window that turns through much of a circle they need not add up). The goal (issue 19): under 10 m at 30 s on every left-out
 window, at any speed.
 
     .venv/bin/python benchmarks/bench_estimator_drift.py [--model FILE] [--param NAME=VALUE ...]

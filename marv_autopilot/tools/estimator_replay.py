@@ -259,8 +259,10 @@ def _score(seg: Segment, t, tn, te, yaw, out, nav: Navigator, outage: Outage | N
 
 def _drift_split(seg: Segment, t, yaw, out, span) -> tuple[float | None, float | None]:
     """The drift over ``span`` (at most the first 30 s of the outage) that the published surge
-    and sway errors carried, each integrated in the body frame (m, signed: + ahead, + starboard);
-    what the two leave of the drift is the heading's. None where the log gives no INS velocity."""
+    and sway errors carried, each integrated in the body frame (m, signed: + ahead, + starboard),
+    to tell a speed error from a slip. Running straight the two add up to the drift less the
+    heading's share; where the boat turns through much of the window (slow reversing) they are
+    sums in a turning frame and need not. None where the log gives no INS velocity."""
     vn, ve = _col(seg, "vel_n"), _col(seg, "vel_e")
     c, s = np.cos(yaw), np.sin(yaw)
     du, dv = out["u"] - (c * vn + s * ve), out["v"] - (-s * vn + c * ve)
