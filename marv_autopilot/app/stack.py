@@ -120,7 +120,7 @@ class AutopilotStack:
                 self.close()
                 raise
         self.output: VehicleOutput | None = None
-        self.navigator_state = None
+        self.navigator_state: NavState | None = None   # this tick's, as the vehicle got it
         self.event_sink: Callable[[list], None] | None = None   # e.g. the SITL's terminal lines
 
     def request_reboot(self) -> str | None:
@@ -169,17 +169,18 @@ class AutopilotStack:
             bridge.ins_update(status.solution_mode, max(0, status.hvp))
         for text in self.navigator.drain_events():
             self.vehicle.report(text)
-        self.vehicle.helm.autopilot.set_thrust_scale(self.adaptation.update(t, lambda: self._thrust_evidence(nav)))
+        self.vehicle.helm.autopilot.set_thrust_scale(self.adaptation.update(t, self._thrust_evidence))
         out = self.vehicle.step(t, nav, bridge.status)
         self.output = out
         self.navigator.command(t, out.command, drives=bridge.status.auto_12v)
         bridge.tick(t, out)
         return out
 
-    def _thrust_evidence(self, nav: NavState | None) -> ThrustEvidence:
+    def _thrust_evidence(self) -> ThrustEvidence:
         """What the adaptation judges the EKF's thrust estimate by: is it GNSS-aided with the INS
-        trusted, is the bucket down (the last command's reverse lever), the speed and yaw rate."""
-        ekf, status = self.navigator.ekf, self.navigator.status
+        trusted, is the bucket down (the last command's reverse lever), the speed and yaw rate
+        (of this tick's navigation state)."""
+        ekf, status, nav = self.navigator.ekf, self.navigator.status, self.navigator_state
         scale, variance = ekf.thrust_scale()
         aided = ekf.initialised and ekf.unaided_s <= DEAD_RECKONING_S and status.source == NavSource.INS
         reversing = self.output is not None and self.output.command.reverse_pct > 0.0

@@ -24,7 +24,7 @@ from marv_autopilot.core import arming
 from marv_autopilot.core.events import (ACCEPTED, ARM_WAITING, ArmedChanged, Event, HomeChanged, ItemReached,
                                         MissionChanged, ModeChanged, NavStatus, Result, StatusText, Takeover,
                                         VehicleOutput)
-from marv_autopilot.core.failsafe import Action, Decision, FailsafeManager, Inputs
+from marv_autopilot.core.failsafe import QUIET, Action, Decision, FailsafeManager, Inputs
 from marv_autopilot.core.fence import FenceMonitor
 from marv_autopilot.core.follow import FollowState, LeadReport, LeadTracker
 from marv_autopilot.core.geo import distance
@@ -67,6 +67,7 @@ class Vehicle:
         self.last_output: VehicleOutput | None = None
         self._steered: GuidanceOutput | None = None   # the last guidance output, for nav_status
         self.failsafe = FailsafeManager(self._p)
+        self._decision: Decision = QUIET   # the failsafe manager's of the last tick
         self.fence_status = FenceMonitor()
         self.guided_target_fresh = False
         self.pilot = PilotInputs()     # shore-side sticks (MANUAL_CONTROL / RC_CHANNELS_OVERRIDE)
@@ -105,9 +106,9 @@ class Vehicle:
         return self.pilot.fresh(self._now(None), self._p["RC_OVERRIDE_TIME"])
 
     @property
-    def failsafes_active(self) -> set[str]:
+    def failsafes_active(self) -> frozenset[str]:
         """Names of the active failsafes (HEARTBEAT system_status CRITICAL while any)."""
-        return set(self.failsafe.active)
+        return self._decision.active
 
     def gcs_heartbeat(self, t: float, sysid: int) -> None:
         """Feed the GCS-loss watchdog; only the configured GCS (SYSID_MYGCS) counts, not companions."""
@@ -496,7 +497,8 @@ class Vehicle:
             self._set_mode(ModeNumber.MANUAL, t)
         self._handle_ocu(t, dbw)
         self._interlock(t, dbw)
-        decision = self._failsafes(t, position_ok)
+        decision = self._decision = self._failsafes(t, position_ok)
+        failsafe = bool(decision.active)
         mode = self.modes[self.mode]
         demand = mode.update(self, t) if (position_ok or not mode.requires_position) else Idle()
         self._collect_sequencer_events(t)
@@ -508,9 +510,8 @@ class Vehicle:
         out = VehicleOutput(
             command=helmed.command, want_control=self.interlock.want_control, armed=self._armed, mode=self.mode,
             mission_state=int(seq.state), mission_seq=seq.current, mission_total=seq.total,
-            failsafe=bool(self.failsafe.active),
-            scenario_state=self.interlock.scenario_state(self._armed, bool(self.failsafe.active),
-                                                         seq.state == MissionState.COMPLETE),
+            failsafe=failsafe,
+            scenario_state=self.interlock.scenario_state(self._armed, failsafe, seq.state == MissionState.COMPLETE),
             speed_ref=helmed.speed_ref, speed_tracked=helmed.speed_tracked, heading_ref=helmed.heading_ref,
             xtrack=g.xtrack if g else 0.0, wp_dist=g.wp_dist if g else 0.0,
             target_bearing=g.target_bearing if g else 0.0)
