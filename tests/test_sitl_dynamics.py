@@ -186,6 +186,24 @@ def test_the_models_resistance_is_the_thesis_laws_and_the_single_terms_are_read_
     assert (m.sway_damping(v), m.yaw_damping(r, u)) == (Y, N)
 
 
+@pytest.mark.parametrize("nu", [(2.5, -0.4, 0.35), (0.6, 0.2, -0.5), (-0.7, 0.1, 0.2), (9.0, 1.2, -0.1),
+                                (4.5, 0.05, -0.02)])
+def test_the_damping_jacobian_is_the_derivative_of_the_resistance_laws(nu: tuple[float, float, float]) -> None:
+    """d(D(nu) nu)/d nu, row by row, against central differences of ``damping`` itself, with every
+    term on (inside the fade, beyond it, astern, on the hump's peak) and for the thesis's laws."""
+    h = 1e-6
+    for m in (THESIS_MODEL, EVERY_TERM):
+        numeric = []
+        for j in range(3):
+            ahead, behind = list(nu), list(nu)
+            ahead[j] += h
+            behind[j] -= h
+            numeric.append([(a - b) / (2 * h) for a, b in zip(m.damping(*ahead), m.damping(*behind))])
+        rows = m.damping_jacobian(*nu)
+        for i in range(3):
+            assert rows[i] == pytest.approx([numeric[j][i] for j in range(3)], rel=1e-6, abs=1e-6)
+
+
 @pytest.mark.parametrize("thrust_model", ["jet", "linear"])
 def test_the_hull_integrates_the_models_force_laws_and_nothing_else(thrust_model: str) -> None:
     """Across speeds from backing up to 15 m/s, sideslip and yaw of both signs, the whole throttle

@@ -154,6 +154,31 @@ class VesselModel:
             X += self.x_rr * r * r * fade
         return (X, (self.y1 * abs(v) + self.y0) * v, (self.n1 * abs(r) + self.n0 + self.n_u * au) * r)
 
+    def damping_jacobian(self, u: float, v: float, r: float) -> tuple[Vector3, Vector3, Vector3]:
+        """The partial derivatives of ``damping`` at nu = (u, v, r), as rows (dX, dY, dN) of
+        (d/du, d/dv, d/dr): the same laws differentiated, for the EKF's linearisation.
+
+        Where a law has a kink (|u| = 1 for the fade, and nu = 0 for the absolute values) this
+        takes the one-sided derivative of the side that |.| and ``clamp`` pick.
+        """
+        au = abs(u)
+        sign_u = math.copysign(1.0, u)
+        X_u = 3.0 * self.d3 * au * au + 2.0 * self.d2 * au + self.d1
+        X_r = 0.0
+        if self.x_hump or self.x_rr:   # the faded terms: d(term fade) = d(term) fade + term d(fade)
+            fade = clamp(u, -1.0, 1.0)
+            fade_u = 1.0 if au < 1.0 else 0.0
+            if self.x_hump:
+                x = (au - self.u_hump) / self.w_hump
+                hump = self.x_hump * math.exp(-x * x)
+                X_u += hump * (-2.0 * x / self.w_hump * sign_u * fade + fade_u)
+            X_u += self.x_rr * r * r * fade_u
+            X_r = 2.0 * self.x_rr * r * fade
+        Y_v = 2.0 * self.y1 * abs(v) + self.y0
+        N_u = self.n_u * sign_u * r
+        N_r = 2.0 * self.n1 * abs(r) + self.n0 + self.n_u * au
+        return (X_u, 0.0, X_r), (0.0, Y_v, 0.0), (N_u, 0.0, N_r)
+
     def surge_drag(self, u: float) -> float:
         """Drag force F_d(u) (N) running straight: ``damping``'s X with no sway and no turn."""
         return self.damping(u, 0.0, 0.0)[0]

@@ -193,8 +193,9 @@ class FallbackEkf:
         ``imu`` = (surge specific force f_x in m/s^2, pitch in rad) from an IMU ``imu_x`` m ahead of
         the CoG. The surge acceleration is then a blend of the model's and the IMU's,
         u_dot = f_x - g sin(theta) + r v + r^2 l_x - b_a, weighted by ``accel_weight``. Without an
-        IMU the model has all of the say. The model's own surge u_m always follows the model. The Jacobian is the model's, differenced per force law
-        (scalar calls, no state vectors), so that it follows whatever terms the model carries.
+        IMU the model has all of the say. The model's own surge u_m always follows the model. The
+        Jacobian is the model's own: its resistance laws differentiated (``damping_jacobian``)
+        and the jet's tau_u.
         """
         if not self.initialised or dt <= 0:
             return
@@ -212,26 +213,25 @@ class FallbackEkf:
         q2 = self._process_noise(reverse > 0)
         F = self._F
         F_flat = _flat(F)
-        h = 1e-3
+        _, (jet_X_u, jet_Y_u, jet_N_u) = jet   # d tau / du
         while True:
             step = min(dt, max_step)
             psi, u, v, r, st, bv, kb, um = x[PSI], x[U], x[V], x[R], x[ST], x[BV], x[KB], x[UM]
             c, s = math.cos(psi), math.sin(psi)
             X, Y, Nm = jet_tau(jet, u)
-            X2, Y2, N2 = jet_tau(jet, u + h)
             gain = 1.0 + st
-            drag, drag_u = m.surge_drag(u), m.surge_drag(u + h)
-            turn = m.turn_drag(u, r)
-            damp = m.yaw_damping(r, u)
-            au = (X * gain - drag - turn) * inv_mu
+            drag, _, damp = m.damping(u, 0.0, r)   # surge drag with the turn's, yaw damping
+            (drag_u, _, drag_r), _, (damp_u, _, damp_r) = m.damping_jacobian(u, 0.0, r)
+            au = (X * gain - drag) * inv_mu
             av = Y * inv_mv + ((kb * r + bv) * u - v) * inv_tc
             ar = (Nm - damp) * inv_ir
-            Xm, Xm2 = jet_tau(jet, um)[0], jet_tau(jet, um + h)[0]
-            drag_m, turn_m = m.surge_drag(um), m.turn_drag(um, r)
-            am = (Xm * gain - drag_m - turn_m) * inv_mu
+            Xm = jet_tau(jet, um)[0]
+            drag_m = m.damping(um, 0.0, r)[0]
+            (drag_m_u, _, drag_m_r), _, _ = m.damping_jacobian(um, 0.0, r)
+            am = (Xm * gain - drag_m) * inv_mu
             # the Jacobian's non-zero entries, in the order of _JACOBIAN (the rest of A is zero)
-            a_uu = ((X2 - X) * gain - (drag_u - drag) - (m.turn_drag(u + h, r) - turn)) / h * inv_mu
-            a_ur = -(m.turn_drag(u, r + h) - turn) / h * inv_mu
+            a_uu = (jet_X_u * gain - drag_u) * inv_mu
+            a_ur = -drag_r * inv_mu
             a_ust = X * inv_mu
             a_uba = a_uv = 0.0
             if imu is not None:
@@ -244,13 +244,9 @@ class FallbackEkf:
                 a_uv = w * r
                 a_ur = (1.0 - w) * a_ur + w * (v + 2.0 * r * imu_x)
             jacobian = (-u * s - v * c, c, -s, u * c - v * s, s, c, 1.0, a_uu, a_ur, a_ust, a_uba, a_uv,
-                        (Y2 - Y) / h * inv_mv + (kb * r + bv) * inv_tc, -inv_tc, kb * u * inv_tc, u * inv_tc,
-                        u * r * inv_tc,
-                        ((N2 - Nm) - (m.yaw_damping(r, u + h) - damp)) / h * inv_ir,
-                        -(m.yaw_damping(r + h, u) - damp) / h * inv_ir,
-                        ((Xm2 - Xm) * gain - (m.surge_drag(um + h) - drag_m) - (m.turn_drag(um + h, r) - turn_m))
-                        / h * inv_mu,
-                        -(m.turn_drag(um, r + h) - turn_m) / h * inv_mu, Xm * inv_mu)
+                        jet_Y_u * inv_mv + (kb * r + bv) * inv_tc, -inv_tc, kb * u * inv_tc, u * inv_tc,
+                        u * r * inv_tc, (jet_N_u - damp_u) * inv_ir, -damp_r * inv_ir,
+                        (jet_X_u * gain - drag_m_u) * inv_mu, -drag_m_r * inv_mu, Xm * inv_mu)
             # F = I + A dt, entry by entry as numpy would form it (identity element + A_ij dt)
             for k, i, a in zip(_JACOBIAN_FLAT, _JACOBIAN_EYE, jacobian):
                 F_flat[k] = i + a * step
