@@ -7,8 +7,10 @@ restart p95: the 95th percentile of the position error 10 s after each restart f
 state, m). Columns:
 
 - ``thesis``: the thesis model;
-- ``fit``: the default fit (every logged sample weighted the same) on the others;
-- ``fit, thesis surge``: that fit with the thesis's surge laws (``SURGE_LAWS``), its yaw and sway alone;
+- ``fit``: the default fit on the others (``--acceptance shrink``: each group of laws moved from the
+  thesis toward the fit as far as the fold's training days, each held out in turn, allow);
+- ``raw`` (with ``--raw``): ``--acceptance none``, the raw fit (every logged sample weighted the same),
+  leave-one-day-out only;
 - ``by day`` (with ``--by-day``): ``--acceptance by-day``, each group of laws moved only if every one
   of the fold's training days, held out in turn, accepts it (the left-out day plays no part in that
   decision), leave-one-day-out only;
@@ -25,7 +27,7 @@ A ``!`` marks a score worse than the thesis model's on the same run. Days: 2021-
 ``dev_2022`` files).
 
     .venv/bin/python benchmarks/bench_sysid.py [--max-evals 200] [--span 60] [--jobs 2]
-        [--only-days | --only-runs] [--runs-weighting] [--by-day] [--day DATE] [--reuse DIR]
+        [--only-days | --only-runs] [--raw] [--runs-weighting] [--by-day] [--day DATE] [--reuse DIR]
 
 ``--day DATE`` (with ``--only-days``) runs the one leave-one-day-out fold of that day.
 """
@@ -55,7 +57,7 @@ def marv_sysid(argv: list[str]) -> tuple[int, list[str]]:
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         code = cli.main(["sysid", *argv, "--no-progress"])
-    cost = [line for line in out.getvalue().splitlines() if line.startswith(("cost", "accepted"))]
+    cost = [line for line in out.getvalue().splitlines() if line.startswith(("cost", "accepted", "moved"))]
     return code, cost + [line for line in err.getvalue().splitlines() if "warning:" in line]
 
 
@@ -102,17 +104,6 @@ def forward_first(paths: list[Path]) -> list[Path]:
     return paths[k:] + paths[:k]
 
 
-SURGE_LAWS = ("d1", "d2", "d3", "k_ft", "throttle_idle_pct", "x_rr", "x_hump", "u_hump", "w_hump")
-"""The fitted parameters of the surge equation alone (drag, hump, jet, turn drag)."""
-
-
-def with_thesis_surge(model):
-    """``model`` with the thesis's surge laws: does the fitted yaw and sway alone carry to a new day?"""
-    from marv_autopilot.core.model import THESIS_MODEL
-
-    return model.with_(**{n: getattr(THESIS_MODEL, n) for n in SURGE_LAWS})
-
-
 def score(seg, model) -> dict:
     from sitl.trial_replay import replay_segment
 
@@ -141,6 +132,8 @@ def main() -> int:
     ap.add_argument("--max-evals", type=int, default=200, help="--max-evals of each fit (default 200)")
     ap.add_argument("--span", type=float, default=60.0, help="calibration span of a left-out day (s, default 60)")
     ap.add_argument("--jobs", type=int, default=2, help="fits run at once (default 2)")
+    ap.add_argument("--raw", action="store_true",
+                    help="also the leave-one-day-out raw fits, --acceptance none (four more fits)")
     ap.add_argument("--runs-weighting", action="store_true",
                     help="also the leave-one-day-out fits with --weighting runs (four more fits)")
     ap.add_argument("--by-day", action="store_true",
@@ -170,6 +163,9 @@ def main() -> int:
     print(f"fits in {tmp} (--reuse {tmp} keeps them)", flush=True)
     jobs = [(f"day {d}", [str(p) for p in runs if day_of_run[p] != d], evals, str(tmp / f"day_{d}.yaml"))
             for d in folds]
+    if args.raw:
+        jobs += [(f"raw {d}", [str(p) for p in runs if day_of_run[p] != d], evals + ["--acceptance", "none"],
+                  str(tmp / f"raw_{d}.yaml")) for d in folds]
     if args.runs_weighting:
         jobs += [(f"runs {d}", [str(p) for p in runs if day_of_run[p] != d], evals + ["--weighting", "runs"],
                   str(tmp / f"runs_{d}.yaml")) for d in folds]
@@ -211,15 +207,15 @@ def main() -> int:
                 t[2] += worse[1]
 
     if not args.only_runs:
-        extra = (["runs"] if args.runs_weighting else []) + (["by day"] if args.by_day else [])
+        extra = ((["raw"] if args.raw else []) + (["runs"] if args.runs_weighting else [])
+                 + (["by day"] if args.by_day else []))
         header("leave-one-day-out (fitted on the other days, scored on each run of the day left out)",
-               ["thesis", "fit", "fit, thesis surge", *extra])
+               ["thesis", "fit", *extra])
         for p in (p for p in runs if day_of_run[p] in folds):
             d = day_of_run[p]
             fitted = models[f"day {d}"]
-            row(p.stem, [thesis[p], score(segs[p], fitted), score(segs[p], with_thesis_surge(fitted)),
-                         *(score(segs[p], models[f"{k} {d}"]) for k in extra)],
-                thesis[p], [f"day: {k}" for k in ["fit", "fit, thesis surge", *extra]])
+            row(p.stem, [thesis[p], score(segs[p], fitted), *(score(segs[p], models[f"{k} {d}"]) for k in extra)],
+                thesis[p], [f"day: {k}" for k in ["fit", *extra]])
 
         header(f"rest of each left-out day after a calibration on its first {args.span:g} s "
                "(the day's other models scored on the same rest)", ["thesis", "fit", "calibrated"])

@@ -98,11 +98,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--span", type=float, metavar="S",
                         help="with --calibrate: calibrate on the first S seconds of driving across the LOGs in the "
                              "order given; the rest is scored as held out (default: all of them)")
-    parser.add_argument("--acceptance", choices=("by-day", "none"), default="none",
-                        help="none (default): fit every parameter at once; by-day: a group of laws (surge; yaw and "
-                             "sway; bucket) moves from the starting model only if, fitted without each training day "
-                             "in turn, it makes no run of that day worse in its axis, and fitted on every day trades "
-                             "no run away (a third of --max-evals per held-out day)")
+    parser.add_argument("--acceptance", choices=("shrink", "by-day", "none"), default="shrink",
+                        help="shrink (default): each group of laws (surge; yaw and sway; bucket) moves from the "
+                             "starting model toward the fit only as far (0, 25, 50, 75 or 100 %%) as, fitted without "
+                             "each training day in turn, it makes no run of that day worse in surge or yaw rate, and "
+                             "fitted on every day leaves no run worse; by-day: a group moves all the way or not at "
+                             "all, only if every held-out day accepts it; none: the raw fit, every parameter at "
+                             "once (by-day and shrink: a third of --max-evals per held-out day)")
     parser.add_argument("--window", type=_seconds, default=15.0, metavar="S",
                         help="length of the restarted replay windows with --objective windows (s, default 15)")
     parser.add_argument("--max-evals", type=int, default=400, metavar="N",
@@ -121,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
     from marv_autopilot.files.logs import load_log
     from marv_autopilot.files.modelfile import load_model, save_model
     from marv_autopilot.tools import sysid
-    from marv_autopilot.tools.sysid_accept import AcceptedFit, fit_by_day
+    from marv_autopilot.tools.sysid_accept import AcceptedFit, fit_by_day, fit_shrunk
     from marv_autopilot.tools.sysid_checks import directional_warning
     from sitl.trial_replay import prepare_inputs, replay_segment, reverse_input, simulate
 
@@ -204,8 +206,10 @@ def run(args: argparse.Namespace) -> int:
     what = {"open-loop": "open-loop runs", "windows": "windows", "both": "open-loop runs and windows"}[args.objective]
     print(f"fitting {', '.join(names)} on {len(windows)} {what} ({total_s:.0f} s of data)", file=sys.stderr)
     n_days = len({w.group for w in windows})
-    by_day = args.acceptance == "by-day" and not args.calibrate and n_days > 1
-    if by_day:
+    acceptance = "none" if args.calibrate else args.acceptance
+    by_day = acceptance == "by-day" and n_days > 1
+    held_out = acceptance in ("by-day", "shrink") and n_days > 1
+    if held_out:
         print(f"each group of laws first fitted without each of the {n_days} days and scored on it "
               f"(at most {args.max_evals // 3} evaluations each)", file=sys.stderr)
 
@@ -214,12 +218,15 @@ def run(args: argparse.Namespace) -> int:
                                per_group=[n for n in args.per_day if n in fitted],
                                balance=start if args.weighting == "runs" else None)
 
-    total = args.max_evals + (n_days * (args.max_evals // 3) if by_day else 0)
+    total = args.max_evals + (n_days * (args.max_evals // 3) if held_out else 0)
     with tqdm(total=total, desc="sysid", disable=args.no_progress, file=sys.stderr,
               bar_format="{desc}: eval {n}/{total} {bar} [{elapsed}<{remaining}]") as bar:
         try:
             if by_day:
                 accepted = fit_by_day(base, windows, sim, names, args.max_evals, reversing,
+                                      lambda n: bar.update(1), fit)
+            elif acceptance == "shrink":
+                accepted = fit_shrunk(base, windows, sim, names, args.max_evals, reversing,
                                       lambda n: bar.update(1), fit)
             else:
                 accepted = AcceptedFit(result=fit(base, windows, sim, names, args.max_evals, lambda n: bar.update(1)),
@@ -235,7 +242,7 @@ def run(args: argparse.Namespace) -> int:
             return 130
     models = {"": result.model, **result.groups}
     problems = [f"{day or 'mean'}: {p}" for day, m in models.items() for p in sysid.physical_problems(m)]
-    for day, m in models.items() if not by_day else ():     # by day, such laws are refused (``Unstable``)
+    for day, m in models.items() if acceptance == "none" else ():     # refused or held back otherwise
         warning = directional_warning(day or "the fitted model", m, base)
         if warning is not None:
             print(f"marv sysid: warning: {warning}", file=sys.stderr)
@@ -246,8 +253,13 @@ def run(args: argparse.Namespace) -> int:
               f"({result.status})")
     else:
         print(f"cost: unchanged ({result.status})")
-    for r in accepted.refusals:
+    for r in _notes(accepted):
         print(f"marv sysid: warning: {r.warning()}", file=sys.stderr)
+    if hasattr(accepted, "steps"):
+        print("moved from the starting model toward that fit: "
+              + ", ".join(f"{g} {step:.0%}" for g, step in accepted.steps.items())
+              + (f"; untested (no other day to judge it): {', '.join(accepted.untested)}" if accepted.untested else "")
+              + f" ({accepted.nfev} evaluations in all)")
     if by_day:
         refused = sorted({r.group for r in accepted.refusals})
         print(f"accepted by every held-out day: {', '.join(accepted.accepted) or 'nothing'}"
@@ -342,8 +354,14 @@ def _about(args: argparse.Namespace, names, worse: list, accepted) -> dict:
     return {"fit": {"base": args.model or "thesis", "fitted": list(names), "logs": logs, "weighting": args.weighting,
                     "worse_than_base": [f"{day} {src.rpartition('#')[0]} {axis}" for src, day, axis, _, _ in worse],
                     "acceptance": args.acceptance,
-                    "refused": [r.record() for r in accepted.refusals],
+                    **({"steps": dict(accepted.steps), "limited": [r.record() for r in accepted.limits]}
+                       if hasattr(accepted, "steps") else {"refused": [r.record() for r in accepted.refusals]}),
                     "untested": list(accepted.untested)}}
+
+
+def _notes(accepted) -> tuple:
+    """What held a group back: the limits of a shrunk fit, the refusals of one accepted by day."""
+    return accepted.limits if hasattr(accepted, "limits") else accepted.refusals
 
 
 def _table(train: list, check: list, fitted_for, reference, steering: str, replay) -> None:

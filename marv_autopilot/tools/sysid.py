@@ -316,6 +316,28 @@ class _Balance:
         return np.concatenate(parts + [np.array(worse)])
 
 
+def run_rms(model_of: Callable[[Window], VesselModel], windows: Sequence[Window],
+            simulate: Simulator) -> dict[tuple[str, str], np.ndarray]:
+    """Each run's (source, group) rms error over its windows: surge (m/s) and yaw rate (deg/s)."""
+    sq: dict[tuple[str, str], np.ndarray] = {}
+    n: dict[tuple[str, str], int] = {}
+    for w in windows:
+        e_u, _, e_r = _axes(model_of(w), w, simulate)
+        key = (w.source, w.group)
+        sq[key] = sq.get(key, np.zeros(2)) + [float(e_u @ e_u), float(e_r @ e_r)]
+        n[key] = n.get(key, 0) + int(np.isfinite(w.reference[1:, 3]).sum())
+    return {key: np.sqrt(v / max(n[key], 1)) * [SIGMA_U, math.degrees(SIGMA_R)] for key, v in sq.items()}
+
+
+def worse_than(before: dict[tuple[str, str], np.ndarray], after: dict[tuple[str, str], np.ndarray],
+               tolerance: float = 0.01) -> list[tuple[str, str, str, float, float]]:
+    """Where the ``run_rms`` ``after`` exceed ``before`` by more than ``tolerance`` (relative):
+    (source, group, axis "u" or "r", before, after)."""
+    return [(source, group, axis, float(b[k]), float(after[source, group][k]))
+            for (source, group), b in before.items() for k, axis in enumerate("ur")
+            if after[source, group][k] > b[k] * (1.0 + tolerance)]
+
+
 def worse_runs(base: VesselModel, fitted: Callable[[Window], VesselModel], windows: Sequence[Window],
                simulate: Simulator, tolerance: float = 0.01) -> list[tuple[str, str, str, float, float]]:
     """Runs on which the fit is worse than ``base``: (source, group, axis, base rms, fitted rms).
@@ -323,21 +345,7 @@ def worse_runs(base: VesselModel, fitted: Callable[[Window], VesselModel], windo
     The rms is over the run's windows in m/s (surge "u") or deg/s (yaw rate "r"); ``tolerance`` is
     the relative change below which the two are the same.
     """
-    unit = {0: ("u", SIGMA_U), 2: ("r", math.degrees(SIGMA_R))}
-    totals: dict[tuple[str, str], np.ndarray] = {}
-    for w in windows:
-        acc = totals.setdefault((w.source, w.group), np.zeros(6))
-        for k, (a, b) in enumerate(zip(_axes(base, w, simulate), _axes(fitted(w), w, simulate))):
-            acc[k] += float(np.sum(a * a))
-            acc[3 + k] += float(np.sum(b * b))
-    out = []
-    for (source, group), acc in totals.items():
-        n = sum(int(np.isfinite(w.reference[1:, 3]).sum()) for w in windows if w.source == source)
-        for k, (axis, sigma) in unit.items():
-            before, after = (math.sqrt(acc[i] / max(n, 1)) * sigma for i in (k, 3 + k))
-            if after > before * (1.0 + tolerance):
-                out.append((source, group, axis, before, after))
-    return out
+    return worse_than(run_rms(lambda w: base, windows, simulate), run_rms(fitted, windows, simulate), tolerance)
 
 
 def fit_model(base: VesselModel, windows: Sequence[Window], simulate: Simulator,

@@ -4,11 +4,15 @@
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from marv_autopilot.core.model import VesselModel
-from marv_autopilot.tools.sysid import REVERSE_FIT, FitResult, Simulator, Window, fit_model, worse_runs
+from marv_autopilot.tools.sysid import (REVERSE_FIT, FitResult, Simulator, Window, fit_model, run_rms, worse_runs,
+                                        worse_than)
 from marv_autopilot.tools.sysid_checks import directional_problem
 
 
@@ -168,3 +172,153 @@ def fit_by_day(base: VesselModel, windows: Sequence[Window], simulate: Simulator
             break
     accepted = tuple(dict.fromkeys(group_of(n).name for n in active))
     return AcceptedFit(final, accepted, tuple(refusals), tuple(g for g in accepted if g not in tested), spent)
+
+
+STEPS: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)
+"""The shares of the way from the starting model to the fit a group of laws may move (``fit_shrunk``)."""
+
+
+@dataclass(frozen=True)
+class Limit:
+    """Why a group stopped at ``step`` of the way to the fit: one step further, the fit without ``day``
+    (held out) or on every day (``day`` "", in-sample) makes ``source`` worse in ``axis``, or (``axis``
+    "stability") turns straight running unstable from ``after`` m/s."""
+
+    group: str
+    step: float
+    day: str
+    source: str
+    axis: str                 # "u" (m/s), "r" (deg/s) or "stability"
+    before: float             # the starting model's rms on the run (0 for "stability")
+    after: float              # at the next step
+
+    def warning(self) -> str:
+        """The warning ``marv sysid`` prints."""
+        run = self.source.rpartition("#")[0]
+        head = f"{self.group} laws moved {self.step:.0%} of the way from the starting model to the fit: "
+        fitted = f"fitted without {self.day}" if self.day else "fitted on every day"
+        if self.axis == "stability":
+            return head + (f"{fitted}, a step further makes straight running unstable in sway and yaw from "
+                           f"{self.after:.1f} m/s")
+        unit = "m/s" if self.axis == "u" else "deg/s"
+        what = "held out" if self.day else "traded for the others: the model's structure cannot fit it with them"
+        return head + (f"{fitted}, a step further makes {run} worse in "
+                       f"{'surge' if self.axis == 'u' else 'yaw rate'} ({self.before:.2f} -> {self.after:.2f} "
+                       f"{unit} rms, {what})")
+
+    def record(self) -> str:
+        """The limit in a model file's ``about: fit: limited``."""
+        where = self.day or "in-sample"
+        if self.axis == "stability":
+            return f"{self.group} {self.step:g}: {where} unstable from {self.after:.3g} m/s"
+        return (f"{self.group} {self.step:g}: {where} {self.source.rpartition('#')[0]} {self.axis} "
+                f"{self.before:.3g} -> {self.after:.3g}")
+
+
+@dataclass(frozen=True)
+class ShrunkFit:
+    result: FitResult         # the fit on every training day, each group moved ``steps`` of the way
+    raw: FitResult            # that fit before the steps (``--acceptance none``)
+    steps: dict[str, float]   # group name -> share of the way from the starting model to the fit
+    limits: tuple[Limit, ...]
+    untested: tuple[str, ...]     # groups moved that no held-out day could judge
+    nfev: int                 # every fit's evaluations, the held-out days' included
+
+
+def blend(base: VesselModel, fitted: VesselModel, steps: dict[str, float]) -> VesselModel:
+    """``base`` with each group of ``steps`` moved that share of the way to ``fitted``."""
+    return base.with_(**{n: getattr(base, n) + share * (getattr(fitted, n) - getattr(base, n))
+                         for g in GROUPS if (share := steps.get(g.name, 0.0)) for n in g.names})
+
+
+def fit_shrunk(base: VesselModel, windows: Sequence[Window], simulate: Simulator, names: Sequence[str],
+               max_nfev: int = 400, reversing: Collection[str] = (),
+               progress: Callable[[int], None] | None = None,
+               fit: Callable[..., FitResult] = fit_model) -> ShrunkFit:
+    """Fit ``names`` from ``base`` on ``windows`` and move each group of laws only part of the way
+    (``STEPS``): as far as no training day, held out of the same fit in turn, is made worse by it
+    in surge or yaw rate (a run of it, by more than 1 %), and the fit on every day leaves no
+    training run worse (none traded for the others) nor straight running unstable where ``base``
+    is stable. Of the steps so allowed, the one whose held-out days replay best; ties, the
+    largest. ``base`` itself is always allowed, so the result is never worse on a training day.
+
+    The days are the windows' groups; ``reversing`` names the runs that use the reverse lever, the
+    only ones that judge the bucket. Each held-out day's fit gets a third of ``max_nfev``.
+    """
+    days = sorted({w.group for w in windows})
+    fitted_groups = [g for g in GROUPS if g.names & set(names)]
+    spent = 0
+
+    def counted(n: int) -> None:
+        if progress is not None:
+            progress(spent + n)
+
+    # per held-out day: the groups it judges, and at each of their steps the runs made worse
+    verdicts: list[tuple[str, list[Group], dict[tuple[float, ...], tuple[list, float]]]] = []
+    for day in days if len(days) > 1 else ():
+        held = [w for w in windows if w.group == day]
+        train = [w for w in windows if w.group != day]
+        inner = [n for n in names if n not in REVERSE_FIT or any(w.source in reversing for w in train)]
+        result = fit(base, train, simulate, inner, max_nfev=max(1, max_nfev // 3), progress=counted)
+        spent += result.nfev
+        judged = [g for g in fitted_groups if g.names & set(inner)
+                  and (g is not BUCKET or any(w.source in reversing for w in held))]
+        start = run_rms(lambda w: base, held, simulate)
+        scored = {}
+        for combo in itertools.product(STEPS, repeat=len(judged)):
+            model = blend(base, result.model, {g.name: s for g, s in zip(judged, combo)})
+            rms = run_rms(lambda w: model, held, simulate)
+            gain = sum(float(np.log(start[k] / rms[k]).sum()) for k in start if np.all(start[k] > 0))
+            scored[combo] = worse_than(start, rms), gain
+        verdicts.append((day, judged, scored))
+
+    def project(steps: dict[str, float], judged: list[Group]) -> tuple[float, ...]:
+        return tuple(steps[g.name] for g in judged)
+
+    candidates = [dict(zip((g.name for g in fitted_groups), combo))
+                  for combo in itertools.product(STEPS, repeat=len(fitted_groups))]
+    safe = [c for c in candidates if not any(scored[project(c, judged)][0] for _, judged, scored in verdicts)]
+    safe.sort(key=lambda c: (-sum(scored[project(c, judged)][1] for _, judged, scored in verdicts),
+                             -sum(c.values())))
+    raw = fit(base, windows, simulate, list(names), max_nfev=max_nfev, progress=counted)
+    spent += raw.nfev
+    start = run_rms(lambda w: base, windows, simulate)
+    in_sample: dict[tuple[float, ...], Limit | None] = {}
+
+    def shrunk(steps: dict[str, float]) -> FitResult:
+        groups = {day: blend(base, m, steps) for day, m in raw.groups.items()}
+        return FitResult(blend(base, raw.model, steps), raw.names, raw.cost_start, raw.cost, raw.nfev,
+                         raw.status, raw.per_group, groups)
+
+    def trade(steps: dict[str, float]) -> tuple[str, str, float, float] | None:
+        """The first training run (or "stability") the shrunk fit on every day makes worse, if any."""
+        result = shrunk(steps)
+        worse = worse_than(start, run_rms(lambda w: result.groups.get(w.group, result.model), windows, simulate))
+        if worse:
+            source, _, axis, before, after = worse[0]
+            return source, axis, before, after
+        if YAW.name in steps:
+            for m in (result.model, *result.groups.values()):
+                problem = directional_problem(m, base)
+                if problem is not None:
+                    return "", "stability", 0.0, problem[0]
+        return None
+
+    traded: dict[tuple[float, ...], tuple[str, str, float, float] | None] = {}
+    chosen = next(c for c in safe if (traded.setdefault(tuple(c.values()), trade(c))) is None)
+    limits = []
+    for g in fitted_groups:
+        step = chosen[g.name]
+        if step == STEPS[-1]:
+            continue
+        further = {**chosen, g.name: STEPS[STEPS.index(step) + 1]}
+        for day, judged, scored in verdicts:
+            limits += [Limit(g.name, step, day, source, axis, before, after)
+                       for source, _, axis, before, after in scored[project(further, judged)][0][:1]
+                       if g in judged]
+        found = traded.get(tuple(further.values()))
+        if found is not None:
+            limits.append(Limit(g.name, step, "", *found))
+    tested = {g.name for _, judged, _ in verdicts for g in judged}
+    untested = tuple(g.name for g in fitted_groups if chosen[g.name] and g.name not in tested)
+    return ShrunkFit(shrunk(chosen), raw, chosen, tuple(limits), untested, spent)
