@@ -1,4 +1,5 @@
-"""``marv sysid --acceptance by-day`` moves a group of laws only if every training day, held out, accepts it."""
+"""``marv sysid`` moves a group of laws only as far as every training day, held out, allows: part of the way
+(``--acceptance shrink``, the default) or all or nothing (``--acceptance by-day``)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from marv_autopilot.core.model import THESIS_MODEL, VesselModel
 from marv_autopilot.files.modelfile import load_model
 from marv_autopilot.files.segments import load_segment
 from marv_autopilot.tools import sysid, sysid_checks
-from marv_autopilot.tools.sysid_accept import GROUPS, Unstable, fit_by_day, group_of
+from marv_autopilot.tools.sysid_accept import GROUPS, STEPS, Unstable, blend, fit_by_day, fit_shrunk, group_of
 from sitl.trial_replay import prepare_inputs, simulate
 
 from tests.support import SEA_TRIALS
@@ -122,9 +123,10 @@ def test_marv_sysid_says_which_day_refused_which_laws_and_keeps_them_at_the_star
     about = yaml.safe_load(out.read_text())["about"]["fit"]
     assert about["acceptance"] == "by-day" and len(about["refused"]) == 2
 
-    assert _sysid([*logs, "--fit", "k_ft,steering_bias_deg", "--max-evals", "12", "--out", str(out)]) == 0
+    assert _sysid([*logs, "--fit", "k_ft,steering_bias_deg", "--max-evals", "12", "--acceptance", "none",
+                   "--out", str(out)]) == 0
     assert "refused" not in capsys.readouterr().err
-    assert load_model(out).k_ft != THESIS_MODEL.k_ft            # the default: every parameter at once
+    assert load_model(out).k_ft != THESIS_MODEL.k_ft            # the raw fit: every parameter at once
 
 
 FOLD_0623_YAW = THESIS_MODEL.with_(n0=1.14, n1=286.4, n_u=220.6, k_mr=1.04, y0=76.3, y1=1.21, y_ur=11.8, n_uv=196.5)
@@ -175,3 +177,51 @@ def test_yaw_laws_every_day_agrees_on_but_unstable_above_their_speeds_are_refuse
     assert all(sysid_checks.MIN_SPEED < r.speed < r.top for r in fit.refusals)
     assert "yaw and sway laws refused: fitted without day-" in fit.refusals[0].warning()
     assert "unstable in sway and yaw from" in fit.refusals[0].warning()
+
+
+def _same_turns(truths: dict[str, VesselModel], length_s: float = 10.0) -> tuple[list[sysid.Window], sysid.Simulator]:
+    """The same stretch of turns driven on each day, logged by that day's boat (``truths``)."""
+    inputs = prepare_inputs(load_segment(SEA_TRIALS / f"{STEERED}.csv"))
+    start, stop = inputs.first, inputs.first + round(length_s / inputs.ts)
+    windows = [sysid.Window(f"turns@{day}", start, stop, simulate(inputs, truth, start, stop), group=day)
+               for day, truth in truths.items()]
+    return windows, lambda model, w: simulate(inputs, model, w.start, w.stop)
+
+
+def test_the_default_fit_is_never_worse_than_the_start_on_a_day_it_never_saw() -> None:
+    """Four days' boats share the hull and a straight-running angle of +2.5 deg, but two were light
+    (thrust scale 0.30, 0.31) and two loaded (0.58, 0.60). Fitted on three of them, the raw fit's
+    thrust scale lies between the days and makes the light day left out worse in surge. The default
+    fit sees the training days disagree (each, held out, is made worse by the others' thrust scale):
+    the surge stays at the thesis, the angle every day agrees on is fitted, and the day left out is
+    no worse in surge and better in yaw rate."""
+    common = THESIS_MODEL.with_(steering_bias_deg=2.5)
+    windows, sim = _same_turns({"a": common.with_(k_ft=0.30), "b": common.with_(k_ft=0.60),
+                                "c": common.with_(k_ft=0.31), "d": common.with_(k_ft=0.58)})
+    train, left_out = [w for w in windows if w.group != "c"], [w for w in windows if w.group == "c"]
+    fit = fit_shrunk(THESIS_MODEL, train, sim, ["k_ft", "steering_bias_deg"], max_nfev=12)
+
+    def rms(model: VesselModel, data: list[sysid.Window]) -> np.ndarray:
+        return np.array(list(sysid.run_rms(lambda w: model, data, sim).values()))
+
+    thesis, shrunk, raw = (rms(m, left_out)[0] for m in (THESIS_MODEL, fit.result.model, fit.raw.model))
+    assert raw[0] > 1.05 * thesis[0]                              # the raw fit trades the light day away
+    assert fit.steps["surge"] == 0.0 and fit.result.model.k_ft == THESIS_MODEL.k_ft
+    assert shrunk[0] <= 1.01 * thesis[0] and shrunk[1] < 0.5 * thesis[1]
+    assert fit.steps["yaw and sway"] > 0.0 and fit.result.model.steering_bias_deg > 1.0
+    assert np.all(rms(fit.result.model, train) <= 1.01 * rms(THESIS_MODEL, train))   # and no training day worse
+
+
+def test_a_group_moves_a_share_of_the_way_and_the_fit_says_what_held_it_back() -> None:
+    """One day's boat steers straight at +2.5 deg, the other's at -1 deg: fitted on both, an angle
+    between them is traded for one of the days, so it moves only part of the way, and the warning
+    names the run it would make worse and by how much."""
+    windows, sim = _same_turns({"a": THESIS_MODEL.with_(steering_bias_deg=2.5),
+                                "b": THESIS_MODEL.with_(steering_bias_deg=-1.0)}, length_s=8.0)
+    fit = fit_shrunk(THESIS_MODEL, windows, sim, ["steering_bias_deg"], max_nfev=8)
+    assert fit.steps["yaw and sway"] in STEPS and fit.steps["yaw and sway"] < 1.0
+    assert fit.result.model == blend(THESIS_MODEL, fit.raw.model, fit.steps)
+    assert fit.limits and fit.limits[0].group == "yaw and sway" and fit.limits[0].axis == "r"
+    warning = fit.limits[0].warning()
+    assert warning.startswith(f"yaw and sway laws moved {fit.steps['yaw and sway']:.0%} of the way")
+    assert "a step further makes turns@" in warning and "worse in yaw rate" in warning

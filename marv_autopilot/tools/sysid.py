@@ -329,13 +329,18 @@ def run_rms(model_of: Callable[[Window], VesselModel], windows: Sequence[Window]
     return {key: np.sqrt(v / max(n[key], 1)) * [SIGMA_U, math.degrees(SIGMA_R)] for key, v in sq.items()}
 
 
+SAME_RMS = np.array([0.002, 0.02])
+"""m/s, deg/s: a change of a run's rms smaller than this is no change, whatever its share (a run
+the starting model fits all but exactly, a synthetic one)."""
+
+
 def worse_than(before: dict[tuple[str, str], np.ndarray], after: dict[tuple[str, str], np.ndarray],
                tolerance: float = 0.01) -> list[tuple[str, str, str, float, float]]:
-    """Where the ``run_rms`` ``after`` exceed ``before`` by more than ``tolerance`` (relative):
-    (source, group, axis "u" or "r", before, after)."""
+    """Where the ``run_rms`` ``after`` exceed ``before`` by more than ``tolerance`` (relative) and
+    ``SAME_RMS``: (source, group, axis "u" or "r", before, after)."""
     return [(source, group, axis, float(b[k]), float(after[source, group][k]))
             for (source, group), b in before.items() for k, axis in enumerate("ur")
-            if after[source, group][k] > b[k] * (1.0 + tolerance)]
+            if after[source, group][k] > b[k] + max(b[k] * tolerance, SAME_RMS[k])]
 
 
 def worse_runs(base: VesselModel, fitted: Callable[[Window], VesselModel], windows: Sequence[Window],

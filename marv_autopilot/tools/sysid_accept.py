@@ -40,6 +40,11 @@ YAW, BUCKET = GROUPS[1], GROUPS[2]
 and the bucket, which only runs that pull the reverse lever can judge."""
 
 
+def run_name(source: str) -> str:
+    """The log a window source names (``marv sysid`` keys them "name#index")."""
+    return source.rpartition("#")[0] or source
+
+
 @dataclass(frozen=True)
 class Refusal:
     """A group a held-out day refused: fitted without ``day``, it made ``source`` worse in ``axis``."""
@@ -58,13 +63,13 @@ class Refusal:
         traded = "" if self.held_out else ", traded for the others"
         return (f"{self.group} laws refused by {self.day}: fitted "
                 f"{'without that day' if self.held_out else 'on every day'} they make "
-                f"{self.source.rpartition('#')[0]} worse in {'surge' if self.axis == 'u' else 'yaw rate'} "
+                f"{run_name(self.source)} worse in {'surge' if self.axis == 'u' else 'yaw rate'} "
                 f"({self.before:.2f} -> {self.after:.2f} {unit} rms{traded}): "
                 "the model's structure cannot fit that day with the others; kept at the starting model")
 
     def record(self) -> str:
         """The refusal in a model file's ``about: fit: refused``."""
-        return (f"{self.group}: {self.day} {self.source.rpartition('#')[0]} {self.axis} {self.before:.3g} -> "
+        return (f"{self.group}: {self.day} {run_name(self.source)} {self.axis} {self.before:.3g} -> "
                 f"{self.after:.3g} {'held out' if self.held_out else 'in-sample'}")
 
 
@@ -194,7 +199,7 @@ class Limit:
 
     def warning(self) -> str:
         """The warning ``marv sysid`` prints."""
-        run = self.source.rpartition("#")[0]
+        run = run_name(self.source)
         head = f"{self.group} laws moved {self.step:.0%} of the way from the starting model to the fit: "
         fitted = f"fitted without {self.day}" if self.day else "fitted on every day"
         if self.axis == "stability":
@@ -211,7 +216,7 @@ class Limit:
         where = self.day or "in-sample"
         if self.axis == "stability":
             return f"{self.group} {self.step:g}: {where} unstable from {self.after:.3g} m/s"
-        return (f"{self.group} {self.step:g}: {where} {self.source.rpartition('#')[0]} {self.axis} "
+        return (f"{self.group} {self.step:g}: {where} {run_name(self.source)} {self.axis} "
                 f"{self.before:.3g} -> {self.after:.3g}")
 
 
