@@ -223,7 +223,7 @@ def test_marv_sysid_fits_the_bucket_by_default_only_from_runs_that_use_it(tmp_pa
     for run, fitted in (("dev_2022_reverse", True), ("dev_0623_accel_coast_1", False)):
         out = tmp_path / f"{run}.yaml"
         assert _sysid([f"{SEA_TRIALS}/{run}.csv", "--model", str(hull), "--out", str(out),
-                       "--max-evals", "1", "--no-progress"]) == 0
+                       "--max-evals", "1", "--acceptance", "none", "--no-progress"]) == 0
         fitting = capsys.readouterr().err.splitlines()[0]
         assert ("k_rev" in fitting) is fitted and "d1" in fitting
         assert (load_model(out).k_rev > 0.0) is fitted       # the fit starts the bucket inside its bounds

@@ -225,3 +225,20 @@ def test_a_group_moves_a_share_of_the_way_and_the_fit_says_what_held_it_back() -
     warning = fit.limits[0].warning()
     assert warning.startswith(f"yaw and sway laws moved {fit.steps['yaw and sway']:.0%} of the way")
     assert "a step further makes turns@" in warning and "worse in yaw rate" in warning
+
+
+def test_marv_sysid_by_default_moves_each_group_only_as_far_as_no_run_gets_worse(tmp_path, capsys) -> None:
+    """The coast-down of 2021-06-23 and the heading test of 2021-07-20 again: by default the thrust
+    scale and the straight angle move part of the way, the written model is no worse than the thesis
+    on either run, and the file and the warnings say how far each group moved and why no further."""
+    logs = [str(SEA_TRIALS / "dev_0623_accel_coast_3.csv"), str(SEA_TRIALS / "dev_0720_heading_test_auto.csv")]
+    out = tmp_path / "fit.yaml"
+    assert _sysid([*logs, "--fit", "k_ft,steering_bias_deg", "--max-evals", "12", "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    about = yaml.safe_load(out.read_text())["about"]["fit"]
+    assert about["acceptance"] == "shrink" and set(about["steps"]) == {"surge", "yaw and sway"}
+    assert about["worse_than_base"] == [] and "worse than the starting model" not in captured.err
+    assert "moved from the starting model toward that fit: surge " in captured.out
+    held_back = [g for g, step in about["steps"].items() if step < 1.0]
+    assert len(about["limited"]) >= len(held_back)
+    assert all(f"{g} laws moved" in captured.err for g in held_back)

@@ -94,13 +94,14 @@ def test_each_run_counts_the_same_and_a_run_the_fit_cannot_help_is_named(tmp_pat
     """Fitted on 2021-07-20 alone, the thrust scale that makes the Z course plane (it held 7 m/s on
     30-35 %) makes the heading test (3.4 m/s on 30 %) worse than the thesis model. Weighted by
     sample, the 114 s Z course outvotes the 34 s heading test; weighted by run, the heading test
-    is not traded away, and the fit says which run of which day it could not fit."""
+    is not traded away, and the fit says which run of which day it could not fit. (The raw fits,
+    ``--acceptance none``: the default moves no law that makes a run worse.)"""
     thesis = replay_segment(load_segment(HEADING), THESIS_MODEL)["rms_u"]
     scores = {}
     for weighting in ("samples", "runs"):
         out = tmp_path / f"{weighting}.yaml"
         assert _sysid([str(HEADING), str(ZCOURSE), "--fit", "k_ft", "--weighting", weighting, "--max-evals", "30",
-                       "--out", str(out)]) == 0
+                       "--acceptance", "none", "--out", str(out)]) == 0
         scores[weighting] = replay_segment(load_segment(HEADING), load_model(out))["rms_u"], capsys.readouterr().err
     assert scores["samples"][0] > 1.1 * thesis
     assert scores["runs"][0] < scores["samples"][0]

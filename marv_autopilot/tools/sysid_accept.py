@@ -187,13 +187,14 @@ STEPS: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)
 class Limit:
     """Why a group stopped at ``step`` of the way to the fit: one step further, the fit without ``day``
     (held out) or on every day (``day`` "", in-sample) makes ``source`` worse in ``axis``, or (``axis``
-    "stability") turns straight running unstable from ``after`` m/s."""
+    "stability") turns straight running unstable from ``after`` m/s; or (``axis`` "best") the held-out
+    days replay best at ``step``."""
 
     group: str
     step: float
     day: str
     source: str
-    axis: str                 # "u" (m/s), "r" (deg/s) or "stability"
+    axis: str                 # "u" (m/s), "r" (deg/s), "stability" or "best"
     before: float             # the starting model's rms on the run (0 for "stability")
     after: float              # at the next step
 
@@ -205,6 +206,8 @@ class Limit:
         if self.axis == "stability":
             return head + (f"{fitted}, a step further makes straight running unstable in sway and yaw from "
                            f"{self.after:.1f} m/s")
+        if self.axis == "best":
+            return head + "the training days, each held out of the fit in turn, replay best there"
         unit = "m/s" if self.axis == "u" else "deg/s"
         what = "held out" if self.day else "traded for the others: the model's structure cannot fit it with them"
         return head + (f"{fitted}, a step further makes {run} worse in "
@@ -216,6 +219,8 @@ class Limit:
         where = self.day or "in-sample"
         if self.axis == "stability":
             return f"{self.group} {self.step:g}: {where} unstable from {self.after:.3g} m/s"
+        if self.axis == "best":
+            return f"{self.group} {self.step:g}: held-out days best"
         return (f"{self.group} {self.step:g}: {where} {run_name(self.source)} {self.axis} "
                 f"{self.before:.3g} -> {self.after:.3g}")
 
@@ -311,19 +316,18 @@ def fit_shrunk(base: VesselModel, windows: Sequence[Window], simulate: Simulator
 
     traded: dict[tuple[float, ...], tuple[str, str, float, float] | None] = {}
     chosen = next(c for c in safe if (traded.setdefault(tuple(c.values()), trade(c))) is None)
-    limits = []
+    limits: list[Limit] = []
     for g in fitted_groups:
         step = chosen[g.name]
         if step == STEPS[-1]:
             continue
         further = {**chosen, g.name: STEPS[STEPS.index(step) + 1]}
-        for day, judged, scored in verdicts:
-            limits += [Limit(g.name, step, day, source, axis, before, after)
-                       for source, _, axis, before, after in scored[project(further, judged)][0][:1]
-                       if g in judged]
-        found = traded.get(tuple(further.values()))
-        if found is not None:
-            limits.append(Limit(g.name, step, "", *found))
+        found = [Limit(g.name, step, day, source, axis, before, after)
+                 for day, judged, scored in verdicts if g in judged
+                 for source, _, axis, before, after in scored[project(further, judged)][0][:1]]
+        if traded.get(tuple(further.values())) is not None:
+            found.append(Limit(g.name, step, "", *traded[tuple(further.values())]))
+        limits += found or [Limit(g.name, step, "", "", "best", 0.0, 0.0)]
     tested = {g.name for _, judged, _ in verdicts for g in judged}
     untested = tuple(g.name for g in fitted_groups if chosen[g.name] and g.name not in tested)
     return ShrunkFit(shrunk(chosen), raw, chosen, tuple(limits), untested, spent)
