@@ -156,7 +156,7 @@ def test_the_laws_a_fold_accepted_without_2021_06_23_turn_unstable_above_7_m_s()
 def test_a_fit_written_without_the_acceptance_by_day_warns_of_the_speed_it_turns_unstable_at() -> None:
     warning = sysid_checks.directional_warning("2021-06-23", FOLD_0623_YAW, THESIS_MODEL)
     assert warning.startswith("2021-06-23: straight running unstable in sway and yaw from 7.")
-    assert "(top speed " in warning and "--acceptance by-day refuses such laws" in warning
+    assert "(top speed " in warning and "--acceptance shrink, such laws are held back" in warning
     assert sysid_checks.directional_warning("mean", THESIS_MODEL, THESIS_MODEL) is None
     assert sysid_checks.directional_warning("mean", FOLD_0623_YAW, FOLD_0623_YAW) is None   # no worse than its start
 

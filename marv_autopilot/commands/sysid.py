@@ -2,7 +2,7 @@
 
     marv sysid LOG... --out params/FILE.yaml [--fit d1,d2,...] [--objective open-loop|windows|both]
                       [--per-day P1,...] [--thesis-compare] [--check LOG...] [--weighting runs|samples]
-                      [--acceptance by-day|none]
+                      [--acceptance shrink|by-day|none]
     marv sysid --calibrate --model HULL.yaml LOG... --span 120 --out DAY.yaml
 
 Each LOG is a sea-trial CSV, a ROS 2 bag folder or a MARV signal log (``load_log``). By default
@@ -12,20 +12,29 @@ restarted windows of ``--window`` s instead, ``both`` the two at once (see
 ``marv_autopilot.tools.sysid``). The result is written with ``files.modelfile.save_model``, which ``marv sitl
 --model FILE`` and the controller synthesis read; with ``--per-day`` each day's model is written
 too (FILE.<date>.yaml) and FILE holds the shared hull with the per-day parameters refitted as one
-value for all days. A warning names each run (and its day) that the fit leaves worse than the
-starting model in surge or yaw rate, and the file records them (``about: fit: worse_than_base``):
-where the structure cannot fit a day, the fit says so. ``--weighting runs`` makes every run count
-the same instead of every sample, with a penalty on a run made worse (``tools.sysid``).
+value for all days. ``--weighting runs`` makes every run count the same instead of every sample,
+with a penalty on a run made worse (``tools.sysid``).
 
-``--acceptance by-day`` (logs of more than one day): each group of laws (surge; yaw and sway; the
-bucket) moves from the starting model only if every training day accepts it (``tools.sysid_accept``):
+By default (``--acceptance shrink``) each group of laws (surge; yaw and sway; the bucket) moves
+from the starting model only part of the way to the fit (0, 25, 50, 75 or 100 %,
+``tools.sysid_accept.fit_shrunk``): as far as, fitted without each training day in turn, it makes
+no run of that day worse in surge or yaw rate, and, fitted on every day, it leaves no run worse
+(none traded for the others) nor straight running unstable; of those steps, the one whose held-out
+days replay best. A warning names each group held back, the run, the day and the two errors, and
+the file records the steps and why (``about: fit: steps, limited``): where the structure cannot
+fit a day, the fit says so. ``--acceptance none`` writes the raw fit; a warning then names each run
+(and its day) that the fit leaves worse than the starting model in surge or yaw rate (the file:
+``about: fit: worse_than_base``).
+
+``--acceptance by-day`` (logs of more than one day): each group of laws moves from the starting
+model all the way or not at all, only if every training day accepts it (``tools.sysid_accept``):
 fitted without that day, it makes no run of the day worse in its axis, and fitted on every day it
 trades no run away. A refused group stays at the starting model; a warning names the group, the
 day, the run and the two errors, and the file records them (``about: fit: refused``). The yaw and
 sway laws are refused as well where, fitted, they make straight running unstable at a speed the
-boat can reach (``tools.sysid_checks``), which no held-out day may have driven; without
-``--acceptance by-day`` such a fit is written with a warning. Not the default: it keeps at the
-starting model whatever a held-out day refuses (left out, 2021-06-23 gets the thesis model back).
+boat can reach (``tools.sysid_checks``), which no held-out day may have driven; with
+``--acceptance none`` such a fit is written with a warning. Not the default: it keeps at the
+starting model whatever a held-out day refuses (on the dev days, everything).
 
 ``--calibrate`` is a day's calibration: only the day-to-day parameters (``tools.sysid.CALIBRATION``:
 the jet's thrust scale, or ``--fit``) are fitted, on the hull of ``--model``, from the

@@ -22,11 +22,10 @@ day (load, trim, sensor zero).
 
 Pooled over samples, the long runs decide the fit and a short run (or a whole day) can be traded
 away: the day-free fit of the six 2021 runs is worse than the thesis in surge on three of them,
-and was on two of three runs outside the dev set. ``worse_runs`` names the runs where the fit
-is worse than the starting model, which the command reports rather than hides; ``balance``
-instead makes every run count the same, as its error relative to the starting model's, with a
-penalty on any run made worse; ``sysid_accept`` moves a group of laws only if held-out training
-days accept it. A day's calibration (``CALIBRATION``) moves only what changes, on a shipped hull.
+and was on two of three runs outside the dev set. ``worse_runs`` names the runs the fit makes
+worse than the starting model; ``balance`` makes every run count the same, with a penalty on one
+made worse; ``sysid_accept`` moves each group of laws only as far as held-out training days allow.
+A day's calibration (``CALIBRATION``) moves only what changes, on a shipped hull.
 """
 
 from __future__ import annotations
@@ -330,8 +329,7 @@ def run_rms(model_of: Callable[[Window], VesselModel], windows: Sequence[Window]
 
 
 SAME_RMS = np.array([0.002, 0.02])
-"""m/s, deg/s: a change of a run's rms smaller than this is no change, whatever its share (a run
-the starting model fits all but exactly, a synthetic one)."""
+"""m/s, deg/s: a smaller change of a run's rms is none (a run the start fits all but exactly)."""
 
 
 def worse_than(before: dict[tuple[str, str], np.ndarray], after: dict[tuple[str, str], np.ndarray],
@@ -345,11 +343,7 @@ def worse_than(before: dict[tuple[str, str], np.ndarray], after: dict[tuple[str,
 
 def worse_runs(base: VesselModel, fitted: Callable[[Window], VesselModel], windows: Sequence[Window],
                simulate: Simulator, tolerance: float = 0.01) -> list[tuple[str, str, str, float, float]]:
-    """Runs on which the fit is worse than ``base``: (source, group, axis, base rms, fitted rms).
-
-    The rms is over the run's windows in m/s (surge "u") or deg/s (yaw rate "r"); ``tolerance`` is
-    the relative change below which the two are the same.
-    """
+    """Runs on which the fit is worse than ``base`` (``worse_than`` of their ``run_rms``)."""
     return worse_than(run_rms(lambda w: base, windows, simulate), run_rms(fitted, windows, simulate), tolerance)
 
 

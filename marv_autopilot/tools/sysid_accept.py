@@ -1,5 +1,7 @@
-"""A fit that never makes a day worse: each group of laws is accepted by leaving training days out
-(``marv sysid --acceptance by-day``). Why and how, with the dev days' figures: docs/sysid.md.
+"""A fit that never makes a day worse: each group of laws moves from the starting model only as far
+toward the fit as the training days, each left out of it in turn, allow (``fit_shrunk``, ``marv
+sysid``'s default), or all the way only if every one accepts it (``fit_by_day``, ``--acceptance
+by-day``). Why and how, with the dev days' figures: docs/sysid.md.
 """
 
 from __future__ import annotations

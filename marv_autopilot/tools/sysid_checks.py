@@ -62,11 +62,11 @@ def directional_problem(model: VesselModel, base: VesselModel) -> tuple[float, f
 
 def directional_warning(name: str, model: VesselModel, base: VesselModel) -> str | None:
     """What ``marv sysid`` says of a fit it writes although straight running turns unstable (no
-    acceptance by day to refuse it), or None when ``directional_problem`` finds nothing."""
+    held-out days to hold it back: ``--acceptance none``), or None when ``directional_problem`` finds nothing."""
     problem = directional_problem(model, base)
     if problem is None:
         return None
     speed, top = problem
     return (f"{name}: straight running unstable in sway and yaw from {speed:.1f} m/s (top speed {top:.1f} m/s): "
             "a day that runs that fast may replay far worse than the starting model "
-            "(--acceptance by-day refuses such laws)")
+            "(by default, --acceptance shrink, such laws are held back)")
