@@ -295,7 +295,6 @@ def fit_shrunk(base: VesselModel, windows: Sequence[Window], simulate: Simulator
     raw = fit(base, windows, simulate, list(names), max_nfev=max_nfev, progress=counted)
     spent += raw.nfev
     start = run_rms(lambda w: base, windows, simulate)
-    in_sample: dict[tuple[float, ...], Limit | None] = {}
 
     def shrunk(steps: dict[str, float]) -> FitResult:
         groups = {day: blend(base, m, steps) for day, m in raw.groups.items()}
@@ -317,7 +316,7 @@ def fit_shrunk(base: VesselModel, windows: Sequence[Window], simulate: Simulator
         return None
 
     traded: dict[tuple[float, ...], tuple[str, str, float, float] | None] = {}
-    chosen = next(c for c in safe if (traded.setdefault(tuple(c.values()), trade(c))) is None)
+    chosen = next(c for c in safe if traded.setdefault(tuple(c.values()), trade(c)) is None)
     limits: list[Limit] = []
     for g in fitted_groups:
         step = chosen[g.name]
