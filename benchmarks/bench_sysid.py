@@ -27,9 +27,11 @@ A ``!`` marks a score worse than the thesis model's on the same run. Days: 2021-
 ``dev_2022`` files).
 
     .venv/bin/python benchmarks/bench_sysid.py [--max-evals 200] [--span 60] [--jobs 2]
-        [--only-days | --only-runs] [--raw] [--runs-weighting] [--by-day] [--day DATE] [--reuse DIR]
+        [--only-days | --only-runs] [--raw] [--runs-weighting] [--by-day] [--day DATE] [--run STEM]
+        [--reuse DIR]
 
-``--day DATE`` (with ``--only-days``) runs the one leave-one-day-out fold of that day.
+``--day DATE`` (with ``--only-days``) runs the one leave-one-day-out fold of that day, ``--run STEM``
+(with ``--only-runs``, repeatable) the leave-one-run-out fold of that run.
 """
 
 from __future__ import annotations
@@ -141,6 +143,8 @@ def main() -> int:
                          "three times as long)")
     ap.add_argument("--day", metavar="DATE", help="with --only-days: only the fold that leaves DATE out "
                                                   "(e.g. 2021-06-23)")
+    ap.add_argument("--run", action="append", default=[], metavar="STEM",
+                    help="with --only-runs: only the fold that leaves run STEM out (repeatable; no in-sample fit)")
     ap.add_argument("--reuse", metavar="DIR", help="keep the fits of an earlier run in DIR (it prints its folder)")
     part = ap.add_mutually_exclusive_group()
     part.add_argument("--only-days", action="store_true", help="leave-one-day-out and calibration only")
@@ -157,6 +161,8 @@ def main() -> int:
     day_of_run = {p: day for day, ps in days.items() for p in ps}
     if args.day is not None and not (args.only_days and args.day in days):
         ap.error(f"--day needs --only-days and one of {', '.join(days)}")
+    if args.run and not (args.only_runs and set(args.run) <= {p.stem for p in runs}):
+        ap.error("--run needs --only-runs and the stem of a dev run (e.g. dev_0720_zcourse_auto)")
     folds = [args.day] if args.day else list(days)
     evals = ["--max-evals", str(args.max_evals)]
     tmp = Path(args.reuse) if args.reuse else Path(tempfile.mkdtemp(prefix="bench_sysid_"))
@@ -173,10 +179,12 @@ def main() -> int:
         jobs += [(f"by day {d}", [str(p) for p in runs if day_of_run[p] != d], evals + ["--acceptance", "by-day"],
                   str(tmp / f"byday_{d}.yaml")) for d in folds]
     loro = [(f"run {p.stem}", [str(q) for q in runs if q != p], evals, str(tmp / f"run_{p.stem}.yaml"))
-            for p in runs if args.only_runs or len(days[day_of_run[p]]) > 1]   # else a one-run day's fold is its day's
+            for p in runs if (args.only_runs or len(days[day_of_run[p]]) > 1)   # else a one-run day's is its day's
+            and (not args.run or p.stem in args.run)]
     if args.only_runs:
         jobs = []
-    loro.append(("all", [str(p) for p in runs], evals, str(tmp / "all.yaml")))
+    if not args.run:
+        loro.append(("all", [str(p) for p in runs], evals, str(tmp / "all.yaml")))
     done: dict[str, tuple[str, list[str], float]] = {}
     models = {}
     fit_s = 0.0
@@ -239,9 +247,10 @@ def main() -> int:
         run_fits(loro)
         jobs += loro
         header("leave-one-run-out (fitted on the other eight runs, scored on the one left out)", ["thesis", "fit"])
-        for p in runs:
+        for p in [p for p in runs if not args.run or p.stem in args.run]:
             key = f"run {p.stem}" if f"run {p.stem}" in models else f"day {day_of_run[p]}"
             row(p.stem, [thesis[p], score(segs[p], models[key])], thesis[p], ["run: fit"])
+    if not args.only_days and not args.run:
         header("IN-SAMPLE (fitted on all nine runs, scored on each of them)", ["thesis", "fit"])
         for p in runs:
             row(p.stem, [thesis[p], score(segs[p], models["all"])], thesis[p], ["in-sample: fit"])
