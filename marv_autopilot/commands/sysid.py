@@ -2,7 +2,7 @@
 
     marv sysid LOG... --out params/FILE.yaml [--fit d1,d2,...] [--objective open-loop|windows|both]
                       [--per-day P1,...] [--thesis-compare] [--check LOG...] [--weighting runs|samples]
-                      [--acceptance by-day|none]
+                      [--acceptance shrink|by-day|none]
     marv sysid --calibrate --model HULL.yaml LOG... --span 120 --out DAY.yaml
 
 Each LOG is a sea-trial CSV, a ROS 2 bag folder or a MARV signal log (``load_log``). By default
@@ -12,20 +12,29 @@ restarted windows of ``--window`` s instead, ``both`` the two at once (see
 ``marv_autopilot.tools.sysid``). The result is written with ``files.modelfile.save_model``, which ``marv sitl
 --model FILE`` and the controller synthesis read; with ``--per-day`` each day's model is written
 too (FILE.<date>.yaml) and FILE holds the shared hull with the per-day parameters refitted as one
-value for all days. A warning names each run (and its day) that the fit leaves worse than the
-starting model in surge or yaw rate, and the file records them (``about: fit: worse_than_base``):
-where the structure cannot fit a day, the fit says so. ``--weighting runs`` makes every run count
-the same instead of every sample, with a penalty on a run made worse (``tools.sysid``).
+value for all days. ``--weighting runs`` makes every run count the same instead of every sample,
+with a penalty on a run made worse (``tools.sysid``).
 
-``--acceptance by-day`` (logs of more than one day): each group of laws (surge; yaw and sway; the
-bucket) moves from the starting model only if every training day accepts it (``tools.sysid_accept``):
+By default (``--acceptance shrink``) each group of laws (surge; yaw and sway; the bucket) moves
+from the starting model only part of the way to the fit (0, 25, 50, 75 or 100 %,
+``tools.sysid_accept.fit_shrunk``): as far as, fitted without each training day in turn, it makes
+no run of that day worse in surge or yaw rate, and, fitted on every day, it leaves no run worse
+(none traded for the others) nor straight running unstable; of those steps, the one whose held-out
+days replay best. A warning names each group held back, the run, the day and the two errors, and
+the file records the steps and why (``about: fit: steps, limited``): where the structure cannot
+fit a day, the fit says so. ``--acceptance none`` writes the raw fit; a warning then names each run
+(and its day) that the fit leaves worse than the starting model in surge or yaw rate (the file:
+``about: fit: worse_than_base``).
+
+``--acceptance by-day`` (logs of more than one day): each group of laws moves from the starting
+model all the way or not at all, only if every training day accepts it (``tools.sysid_accept``):
 fitted without that day, it makes no run of the day worse in its axis, and fitted on every day it
 trades no run away. A refused group stays at the starting model; a warning names the group, the
 day, the run and the two errors, and the file records them (``about: fit: refused``). The yaw and
 sway laws are refused as well where, fitted, they make straight running unstable at a speed the
-boat can reach (``tools.sysid_checks``), which no held-out day may have driven; without
-``--acceptance by-day`` such a fit is written with a warning. Not the default: it keeps at the
-starting model whatever a held-out day refuses (left out, 2021-06-23 gets the thesis model back).
+boat can reach (``tools.sysid_checks``), which no held-out day may have driven; with
+``--acceptance none`` such a fit is written with a warning. Not the default: it keeps at the
+starting model whatever a held-out day refuses (on the dev days, everything).
 
 ``--calibrate`` is a day's calibration: only the day-to-day parameters (``tools.sysid.CALIBRATION``:
 the jet's thrust scale, or ``--fit``) are fitted, on the hull of ``--model``, from the
@@ -98,11 +107,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--span", type=float, metavar="S",
                         help="with --calibrate: calibrate on the first S seconds of driving across the LOGs in the "
                              "order given; the rest is scored as held out (default: all of them)")
-    parser.add_argument("--acceptance", choices=("by-day", "none"), default="none",
-                        help="none (default): fit every parameter at once; by-day: a group of laws (surge; yaw and "
-                             "sway; bucket) moves from the starting model only if, fitted without each training day "
-                             "in turn, it makes no run of that day worse in its axis, and fitted on every day trades "
-                             "no run away (a third of --max-evals per held-out day)")
+    parser.add_argument("--acceptance", choices=("shrink", "by-day", "none"), default="shrink",
+                        help="shrink (default): each group of laws (surge; yaw and sway; bucket) moves from the "
+                             "starting model toward the fit only as far (0, 25, 50, 75 or 100 %%) as, fitted without "
+                             "each training day in turn, it makes no run of that day worse in surge or yaw rate, and "
+                             "fitted on every day leaves no run worse; by-day: a group moves all the way or not at "
+                             "all, only if every held-out day accepts it; none: the raw fit, every parameter at "
+                             "once (by-day and shrink: a third of --max-evals per held-out day)")
     parser.add_argument("--window", type=_seconds, default=15.0, metavar="S",
                         help="length of the restarted replay windows with --objective windows (s, default 15)")
     parser.add_argument("--max-evals", type=int, default=400, metavar="N",
@@ -121,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
     from marv_autopilot.files.logs import load_log
     from marv_autopilot.files.modelfile import load_model, save_model
     from marv_autopilot.tools import sysid
-    from marv_autopilot.tools.sysid_accept import AcceptedFit, fit_by_day
+    from marv_autopilot.tools.sysid_accept import AcceptedFit, fit_by_day, fit_shrunk
     from marv_autopilot.tools.sysid_checks import directional_warning
     from sitl.trial_replay import prepare_inputs, replay_segment, reverse_input, simulate
 
@@ -204,8 +215,10 @@ def run(args: argparse.Namespace) -> int:
     what = {"open-loop": "open-loop runs", "windows": "windows", "both": "open-loop runs and windows"}[args.objective]
     print(f"fitting {', '.join(names)} on {len(windows)} {what} ({total_s:.0f} s of data)", file=sys.stderr)
     n_days = len({w.group for w in windows})
-    by_day = args.acceptance == "by-day" and not args.calibrate and n_days > 1
-    if by_day:
+    acceptance = "none" if args.calibrate else args.acceptance
+    by_day = acceptance == "by-day" and n_days > 1
+    held_out = acceptance in ("by-day", "shrink") and n_days > 1
+    if held_out:
         print(f"each group of laws first fitted without each of the {n_days} days and scored on it "
               f"(at most {args.max_evals // 3} evaluations each)", file=sys.stderr)
 
@@ -214,12 +227,15 @@ def run(args: argparse.Namespace) -> int:
                                per_group=[n for n in args.per_day if n in fitted],
                                balance=start if args.weighting == "runs" else None)
 
-    total = args.max_evals + (n_days * (args.max_evals // 3) if by_day else 0)
+    total = args.max_evals + (n_days * (args.max_evals // 3) if held_out else 0)
     with tqdm(total=total, desc="sysid", disable=args.no_progress, file=sys.stderr,
               bar_format="{desc}: eval {n}/{total} {bar} [{elapsed}<{remaining}]") as bar:
         try:
             if by_day:
                 accepted = fit_by_day(base, windows, sim, names, args.max_evals, reversing,
+                                      lambda n: bar.update(1), fit)
+            elif acceptance == "shrink":
+                accepted = fit_shrunk(base, windows, sim, names, args.max_evals, reversing,
                                       lambda n: bar.update(1), fit)
             else:
                 accepted = AcceptedFit(result=fit(base, windows, sim, names, args.max_evals, lambda n: bar.update(1)),
@@ -235,7 +251,7 @@ def run(args: argparse.Namespace) -> int:
             return 130
     models = {"": result.model, **result.groups}
     problems = [f"{day or 'mean'}: {p}" for day, m in models.items() for p in sysid.physical_problems(m)]
-    for day, m in models.items() if not by_day else ():     # by day, such laws are refused (``Unstable``)
+    for day, m in models.items() if acceptance == "none" else ():     # refused or held back otherwise
         warning = directional_warning(day or "the fitted model", m, base)
         if warning is not None:
             print(f"marv sysid: warning: {warning}", file=sys.stderr)
@@ -246,8 +262,13 @@ def run(args: argparse.Namespace) -> int:
               f"({result.status})")
     else:
         print(f"cost: unchanged ({result.status})")
-    for r in accepted.refusals:
+    for r in _notes(accepted):
         print(f"marv sysid: warning: {r.warning()}", file=sys.stderr)
+    if hasattr(accepted, "steps"):
+        print("moved from the starting model toward that fit: "
+              + ", ".join(f"{g} {step:.0%}" for g, step in accepted.steps.items())
+              + (f"; untested (no other day to judge it): {', '.join(accepted.untested)}" if accepted.untested else "")
+              + f" ({accepted.nfev} evaluations in all)")
     if by_day:
         refused = sorted({r.group for r in accepted.refusals})
         print(f"accepted by every held-out day: {', '.join(accepted.accepted) or 'nothing'}"
@@ -342,8 +363,14 @@ def _about(args: argparse.Namespace, names, worse: list, accepted) -> dict:
     return {"fit": {"base": args.model or "thesis", "fitted": list(names), "logs": logs, "weighting": args.weighting,
                     "worse_than_base": [f"{day} {src.rpartition('#')[0]} {axis}" for src, day, axis, _, _ in worse],
                     "acceptance": args.acceptance,
-                    "refused": [r.record() for r in accepted.refusals],
+                    **({"steps": dict(accepted.steps), "limited": [r.record() for r in accepted.limits]}
+                       if hasattr(accepted, "steps") else {"refused": [r.record() for r in accepted.refusals]}),
                     "untested": list(accepted.untested)}}
+
+
+def _notes(accepted) -> tuple:
+    """What held a group back: the limits of a shrunk fit, the refusals of one accepted by day."""
+    return accepted.limits if hasattr(accepted, "limits") else accepted.refusals
 
 
 def _table(train: list, check: list, fitted_for, reference, steering: str, replay) -> None:

@@ -22,11 +22,10 @@ day (load, trim, sensor zero).
 
 Pooled over samples, the long runs decide the fit and a short run (or a whole day) can be traded
 away: the day-free fit of the six 2021 runs is worse than the thesis in surge on three of them,
-and was on two of three runs outside the dev set. ``worse_runs`` names the runs where the fit
-is worse than the starting model, which the command reports rather than hides; ``balance``
-instead makes every run count the same, as its error relative to the starting model's, with a
-penalty on any run made worse; ``sysid_accept`` moves a group of laws only if held-out training
-days accept it. A day's calibration (``CALIBRATION``) moves only what changes, on a shipped hull.
+and was on two of three runs outside the dev set. ``worse_runs`` names the runs the fit makes
+worse than the starting model; ``balance`` makes every run count the same, with a penalty on one
+made worse; ``sysid_accept`` moves each group of laws only as far as held-out training days allow.
+A day's calibration (``CALIBRATION``) moves only what changes, on a shipped hull.
 """
 
 from __future__ import annotations
@@ -316,28 +315,36 @@ class _Balance:
         return np.concatenate(parts + [np.array(worse)])
 
 
+def run_rms(model_of: Callable[[Window], VesselModel], windows: Sequence[Window],
+            simulate: Simulator) -> dict[tuple[str, str], np.ndarray]:
+    """Each run's (source, group) rms error over its windows: surge (m/s) and yaw rate (deg/s)."""
+    sq: dict[tuple[str, str], np.ndarray] = {}
+    n: dict[tuple[str, str], int] = {}
+    for w in windows:
+        e_u, _, e_r = _axes(model_of(w), w, simulate)
+        key = (w.source, w.group)
+        sq[key] = sq.get(key, np.zeros(2)) + [float(e_u @ e_u), float(e_r @ e_r)]
+        n[key] = n.get(key, 0) + int(np.isfinite(w.reference[1:, 3]).sum())
+    return {key: np.sqrt(v / max(n[key], 1)) * [SIGMA_U, math.degrees(SIGMA_R)] for key, v in sq.items()}
+
+
+SAME_RMS = np.array([0.002, 0.02])
+"""m/s, deg/s: a smaller change of a run's rms is none (a run the start fits all but exactly)."""
+
+
+def worse_than(before: dict[tuple[str, str], np.ndarray], after: dict[tuple[str, str], np.ndarray],
+               tolerance: float = 0.01) -> list[tuple[str, str, str, float, float]]:
+    """Where the ``run_rms`` ``after`` exceed ``before`` by more than ``tolerance`` (relative) and
+    ``SAME_RMS``: (source, group, axis "u" or "r", before, after)."""
+    return [(source, group, axis, float(b[k]), float(after[source, group][k]))
+            for (source, group), b in before.items() for k, axis in enumerate("ur")
+            if after[source, group][k] > b[k] + max(b[k] * tolerance, SAME_RMS[k])]
+
+
 def worse_runs(base: VesselModel, fitted: Callable[[Window], VesselModel], windows: Sequence[Window],
                simulate: Simulator, tolerance: float = 0.01) -> list[tuple[str, str, str, float, float]]:
-    """Runs on which the fit is worse than ``base``: (source, group, axis, base rms, fitted rms).
-
-    The rms is over the run's windows in m/s (surge "u") or deg/s (yaw rate "r"); ``tolerance`` is
-    the relative change below which the two are the same.
-    """
-    unit = {0: ("u", SIGMA_U), 2: ("r", math.degrees(SIGMA_R))}
-    totals: dict[tuple[str, str], np.ndarray] = {}
-    for w in windows:
-        acc = totals.setdefault((w.source, w.group), np.zeros(6))
-        for k, (a, b) in enumerate(zip(_axes(base, w, simulate), _axes(fitted(w), w, simulate))):
-            acc[k] += float(np.sum(a * a))
-            acc[3 + k] += float(np.sum(b * b))
-    out = []
-    for (source, group), acc in totals.items():
-        n = sum(int(np.isfinite(w.reference[1:, 3]).sum()) for w in windows if w.source == source)
-        for k, (axis, sigma) in unit.items():
-            before, after = (math.sqrt(acc[i] / max(n, 1)) * sigma for i in (k, 3 + k))
-            if after > before * (1.0 + tolerance):
-                out.append((source, group, axis, before, after))
-    return out
+    """Runs on which the fit is worse than ``base`` (``worse_than`` of their ``run_rms``)."""
+    return worse_than(run_rms(lambda w: base, windows, simulate), run_rms(fitted, windows, simulate), tolerance)
 
 
 def fit_model(base: VesselModel, windows: Sequence[Window], simulate: Simulator,
