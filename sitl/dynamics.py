@@ -73,6 +73,7 @@ class VesselSim:
         m_u, m_v, I_r = model.M
         self._M_inv = (1.0 / m_u, 1.0 / m_v, 1.0 / I_r)   # M is diagonal
         self._vc = (0.0, 0.0) if environment is None else tuple(map(float, environment.current_ned))
+        self._drifting = self._vc != (0.0, 0.0)   # False: over-ground and water-relative nu are one
         self._forced = environment is not None and environment.exerts_forces
         self._coriolis = model.coriolis if model.has_coriolis else None   # None: C(nu) nu is zero
         self._t0, self._steps = 0.0, 0
@@ -95,6 +96,9 @@ class VesselSim:
         self._tau: tuple[Vector3, Vector3] | None = None   # the last step's (tau_0, tau_u): jet and environment
 
     def _current_body(self, psi: float) -> tuple[float, float]:
+        """The current's velocity in body axes at heading psi (none to rotate in still water)."""
+        if not self._drifting:
+            return (0.0, 0.0)
         cn, ce = self._vc
         c, s = math.cos(psi), math.sin(psi)
         return c * cn + s * ce, -s * cn + c * ce
