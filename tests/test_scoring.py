@@ -35,3 +35,27 @@ def test_the_p95_is_within_a_centimetre_and_memory_does_not_grow_with_the_run():
     assert abs(result["xte_p95_m"] - 9.49) <= 0.01
     assert result["xte_max_m"] == pytest.approx(9.99)
     assert len(scorer._xte._hist) == 100_000     # a fixed histogram of 1 cm bins, not a list of samples
+
+
+def test_figures_are_those_of_every_sample_whenever_the_blocks_are_scored():
+    """Samples are scored in blocks: across block boundaries, leg changes and reads of the RMS
+    mid-run, the figures are the plain per-sample ones."""
+    from sitl.scoring import BLOCK
+
+    scorer = CourseScorer({2: (100.0, 0.0), 3: (100.0, 100.0)}, start=(0.0, 0.0))
+    xte, speed = [], []
+    for k in range(2 * BLOCK + 7):
+        seq = 2 if k < BLOCK + 3 else 3
+        north, east = (50.0, 1.0 + k % 5) if seq == 2 else (100.0 + k % 3, 40.0)
+        ref = None if k % 11 == 0 else 5.0
+        scorer.sample(north, east, 4.5, active_seq=seq, speed_ref=ref)
+        xte.append(1.0 + k % 5 if seq == 2 else float(k % 3))
+        if ref is not None:
+            speed.append(0.5)
+        if k == BLOCK // 2:
+            assert scorer.xte_rms == pytest.approx(math.sqrt(sum(x * x for x in xte) / len(xte)))
+    result = scorer.result()
+    assert result["xte_rms_m"] == pytest.approx(math.sqrt(sum(x * x for x in xte) / len(xte)))
+    assert result["xte_max_m"] == 5.0
+    assert result["speed_err_rms_mps"] == pytest.approx(0.5)
+    assert result["min_wp_distance_m"] == [40.0, 60.0]
