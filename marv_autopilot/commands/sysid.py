@@ -132,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
     from marv_autopilot.files.logs import load_log
     from marv_autopilot.files.modelfile import load_model, save_model
     from marv_autopilot.tools import sysid
-    from marv_autopilot.tools.sysid_accept import AcceptedFit, fit_by_day, fit_shrunk
+    from marv_autopilot.tools.sysid_accept import AcceptedFit, ShrunkFit, fit_by_day, fit_shrunk
     from marv_autopilot.tools.sysid_checks import directional_warning
     from sitl.trial_replay import prepare_inputs, replay_segment, reverse_input, simulate
 
@@ -262,9 +262,10 @@ def run(args: argparse.Namespace) -> int:
               f"({result.status})")
     else:
         print(f"cost: unchanged ({result.status})")
-    for r in _notes(accepted):
+    shrunk = isinstance(accepted, ShrunkFit)
+    for r in accepted.limits if shrunk else accepted.refusals:   # what held a group back
         print(f"marv sysid: warning: {r.warning()}", file=sys.stderr)
-    if hasattr(accepted, "steps"):
+    if shrunk:
         print("moved from the starting model toward that fit: "
               + ", ".join(f"{g} {step:.0%}" for g, step in accepted.steps.items())
               + (f"; untested (no other day to judge it): {', '.join(accepted.untested)}" if accepted.untested else "")
@@ -304,7 +305,7 @@ def run(args: argparse.Namespace) -> int:
     targets = [out] + [out.with_name(f"{out.stem}.{day}{out.suffix}") for day in models if day]
     written: list[Path] = []
     try:   # the files first, so that the fit is kept whatever happens to the table
-        about = _about(args, result.names, worse, accepted)
+        about = _about(args, result.names, worse, accepted, shrunk)
         for path, m in zip(targets, [model] + [m for day, m in models.items() if day]):
             save_model(m, path, about)
             written.append(path)
@@ -355,7 +356,7 @@ MIN_REST_S = 10.0
 """Shortest piece of a log ``--span`` keeps for calibrating or for scoring (s)."""
 
 
-def _about(args: argparse.Namespace, names, worse: list, accepted) -> dict:
+def _about(args: argparse.Namespace, names, worse: list, accepted, shrunk: bool) -> dict:
     """Where the written model came from: the ``about:`` mapping of its file."""
     logs = [Path(p).name for p in args.logs]
     if args.calibrate:
@@ -364,13 +365,8 @@ def _about(args: argparse.Namespace, names, worse: list, accepted) -> dict:
                     "worse_than_base": [f"{day} {src.rpartition('#')[0]} {axis}" for src, day, axis, _, _ in worse],
                     "acceptance": args.acceptance,
                     **({"steps": dict(accepted.steps), "limited": [r.record() for r in accepted.limits]}
-                       if hasattr(accepted, "steps") else {"refused": [r.record() for r in accepted.refusals]}),
+                       if shrunk else {"refused": [r.record() for r in accepted.refusals]}),
                     "untested": list(accepted.untested)}}
-
-
-def _notes(accepted) -> tuple:
-    """What held a group back: the limits of a shrunk fit, the refusals of one accepted by day."""
-    return accepted.limits if hasattr(accepted, "limits") else accepted.refusals
 
 
 def _table(train: list, check: list, fitted_for, reference, steering: str, replay) -> None:

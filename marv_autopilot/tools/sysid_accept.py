@@ -229,6 +229,8 @@ class Limit:
 
 @dataclass(frozen=True)
 class ShrunkFit:
+    """What ``fit_shrunk`` returns: the written fit, the raw one, and how far each group moved and why."""
+
     result: FitResult         # the fit on every training day, each group moved ``steps`` of the way
     raw: FitResult            # that fit before the steps (``--acceptance none``)
     steps: dict[str, float]   # group name -> share of the way from the starting model to the fit
