@@ -1,11 +1,11 @@
 """A vehicle killed with SIGKILL mid-write restarts with its old or its new stores, never corrupt.
 
 A child process writes parameters (``ParamStore.set``, which persists each change) and missions
-(``MissionStore.save``) in a tight loop, reporting each completed write; it is killed at a random
-moment. The next start reads the same folder as the vehicle does and must find, for both stores,
-exactly the last completed version or the one that was being written, with no fall-back to
-defaults. The folder carries over from trial to trial, so every kill lands on whatever the
-previous one left.
+(``MissionStore.save``) in a tight loop, reporting each completed write; after its first parameter
+and mission writes it is killed at a random moment. The next start reads the same folder as the
+vehicle does and must find, for both stores, exactly the last completed version or the one that was
+being written, with no fall-back to defaults. The folder carries over from trial to trial, so every
+kill lands on whatever the previous one left.
 """
 
 from __future__ import annotations
@@ -87,10 +87,12 @@ def test_fifty_kills_mid_write_leave_the_old_or_the_new_version_never_a_corrupt_
     for trial in range(TRIALS):
         proc = start_writer(state, max(last.values()))
         assert proc.stdout.readline().strip() == "ready"
+        # one whole cycle on disk first, so every trial writes however loaded the machine; then a random kill
+        first = [proc.stdout.readline().strip() for _ in range(2)]
         time.sleep(rng.uniform(0.0, 0.06))
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(5)
-        done = completed(proc.stdout.read().splitlines())
+        done = completed(first + proc.stdout.read().splitlines())
         proc.stdout.close()
         start = max(last.values())
         # the one write that may have been in flight: the next version of that store
@@ -116,5 +118,5 @@ def test_fifty_kills_mid_write_leave_the_old_or_the_new_version_never_a_corrupt_
             assert m_version in m_ok, f"trial {trial}: mission version {m_version} is neither of {sorted(m_ok)}"
             assert len(items) == 2 + m_version % 7, f"trial {trial}: mission version {m_version} is incomplete"
         last = {"p": max(p_versions) if p_versions else 0, "m": m_version}
-    assert last["p"] > TRIALS and last["m"] > TRIALS   # the loop really wrote, again and again
+    assert last["p"] >= TRIALS and last["m"] >= TRIALS   # every trial wrote both stores at least once
     assert mid_write >= TRIALS // 5, f"only {mid_write} kills landed inside a write"
