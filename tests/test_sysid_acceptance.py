@@ -242,3 +242,46 @@ def test_marv_sysid_by_default_moves_each_group_only_as_far_as_no_run_gets_worse
     held_back = [g for g, step in about["steps"].items() if step < 1.0]
     assert len(about["limited"]) >= len(held_back)
     assert all(f"{g} laws moved" in captured.err for g in held_back)
+
+
+def test_yaw_laws_refused_beside_a_fitted_surge_are_fitted_again_with_the_surge_kept() -> None:
+    """Light and loaded days (thrust scale 0.30 to 0.60) that share a weaker steering (k_yaw 0.9): the
+    surge stays at the thesis, and the yaw fitted together with the fitted surge is refused. The yaw
+    laws are then fitted again, held-out day by held-out day and on every day, starting from the
+    model with the surge where it stopped, and only that refit is shared out; the result is no worse
+    than the thesis on any training day, and says whether it used the refit."""
+    common = THESIS_MODEL.with_(k_yaw=0.9)
+    windows, sim = _same_turns({"a": common.with_(k_ft=0.30), "b": common.with_(k_ft=0.60),
+                                "c": common.with_(k_ft=0.31), "d": common.with_(k_ft=0.58)})
+    calls: list[tuple[VesselModel, tuple[str, ...], int]] = []
+
+    def recorded(start: VesselModel, data, simulate, names, **kw) -> sysid.FitResult:
+        calls.append((start, tuple(names), len(data)))
+        return sysid.fit_model(start, data, simulate, names, **kw)
+
+    fit = fit_shrunk(THESIS_MODEL, windows, sim, ["k_ft", "k_yaw"], max_nfev=12, fit=recorded)
+    assert fit.steps["surge"] == 0.0
+    refits = [(start, n) for start, names, n in calls if names == ("k_yaw",)]
+    assert [n for _, n in refits] == [3, 3, 3, 3, 4]              # each day held out, then every day
+    assert all(start.k_ft == THESIS_MODEL.k_ft and start.k_yaw == THESIS_MODEL.k_yaw for start, _ in refits)
+    assert fit.result.model.k_ft == THESIS_MODEL.k_ft
+    assert fit.refitted == (("yaw and sway",) if fit.steps["yaw and sway"] else ())
+    rms = {m: np.array(list(sysid.run_rms(lambda w: m, windows, sim).values())) for m in (THESIS_MODEL, fit.result.model)}
+    assert np.all(rms[fit.result.model] <= 1.01 * rms[THESIS_MODEL] + sysid.SAME_RMS)
+    assert any(lim.group == "yaw and sway" for lim in fit.limits) or fit.steps["yaw and sway"] == 1.0
+
+
+def test_yaw_laws_a_fitted_surge_leaves_acceptable_are_not_fitted_again() -> None:
+    """Where the yaw laws fitted with the fitted surge already move, there is no second fit."""
+    common = THESIS_MODEL.with_(k_yaw=1.3)
+    windows, sim = _same_turns({"a": common.with_(k_ft=0.30), "b": common.with_(k_ft=0.60),
+                                "c": common.with_(k_ft=0.31), "d": common.with_(k_ft=0.58)})
+    calls: list[tuple[str, ...]] = []
+
+    def recorded(start: VesselModel, data, simulate, names, **kw) -> sysid.FitResult:
+        calls.append(tuple(names))
+        return sysid.fit_model(start, data, simulate, names, **kw)
+
+    fit = fit_shrunk(THESIS_MODEL, windows, sim, ["k_ft", "k_yaw"], max_nfev=12, fit=recorded)
+    assert fit.steps["yaw and sway"] > 0.0 and fit.refitted == ()
+    assert calls == [("k_ft", "k_yaw")] * 5
