@@ -268,8 +268,6 @@ def run(args: argparse.Namespace) -> int:
     if shrunk:
         print("moved from the starting model toward that fit: "
               + ", ".join(f"{g} {step:.0%}" for g, step in accepted.steps.items())
-              + (f"; refitted with the others where they stopped: {', '.join(accepted.refitted)}"
-                 if accepted.refitted else "")
               + (f"; untested (no other day to judge it): {', '.join(accepted.untested)}" if accepted.untested else "")
               + f" ({accepted.nfev} evaluations in all)")
     if by_day:
@@ -366,8 +364,7 @@ def _about(args: argparse.Namespace, names, worse: list, accepted, shrunk: bool)
     return {"fit": {"base": args.model or "thesis", "fitted": list(names), "logs": logs, "weighting": args.weighting,
                     "worse_than_base": [f"{day} {src.rpartition('#')[0]} {axis}" for src, day, axis, _, _ in worse],
                     "acceptance": args.acceptance,
-                    **({"steps": dict(accepted.steps), "limited": [r.record() for r in accepted.limits],
-                        "refitted": list(accepted.refitted)}
+                    **({"steps": dict(accepted.steps), "limited": [r.record() for r in accepted.limits]}
                        if shrunk else {"refused": [r.record() for r in accepted.refusals]}),
                     "untested": list(accepted.untested)}}
 

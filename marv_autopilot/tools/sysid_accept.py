@@ -237,27 +237,12 @@ class ShrunkFit:
     limits: tuple[Limit, ...]
     untested: tuple[str, ...]     # groups moved that no held-out day could judge
     nfev: int                 # every fit's evaluations, the held-out days' included
-    refitted: tuple[str, ...] = ()    # groups fitted again with the others where they stopped (``fit_shrunk``)
 
 
 def blend(base: VesselModel, fitted: VesselModel, steps: dict[str, float]) -> VesselModel:
     """``base`` with each group of ``steps`` moved that share of the way to ``fitted``."""
     return base.with_(**{n: getattr(base, n) + share * (getattr(fitted, n) - getattr(base, n))
                          for g in GROUPS if (share := steps.get(g.name, 0.0)) for n in g.names})
-
-
-def _step_scores(base: VesselModel, start: VesselModel, fitted: VesselModel, held: Sequence[Window],
-                 judged: Sequence[Group], simulate: Simulator) -> dict[tuple[float, ...], tuple[list, float]]:
-    """At each combination of the ``judged`` groups' steps from ``start`` toward ``fitted``: the runs
-    of ``held`` made worse than ``base`` (``worse_than``) and the log gain over ``base`` summed over them."""
-    before = run_rms(lambda w: base, held, simulate)
-    scored = {}
-    for combo in itertools.product(STEPS, repeat=len(judged)):
-        model = blend(start, fitted, {g.name: s for g, s in zip(judged, combo)})
-        rms = run_rms(lambda w: model, held, simulate)
-        gain = sum(float(np.log(before[k] / rms[k]).sum()) for k in before if np.all(before[k] > 0))
-        scored[combo] = worse_than(before, rms), gain
-    return scored
 
 
 def fit_shrunk(base: VesselModel, windows: Sequence[Window], simulate: Simulator, names: Sequence[str],
@@ -271,11 +256,6 @@ def fit_shrunk(base: VesselModel, windows: Sequence[Window], simulate: Simulator
     is stable. Of the steps so allowed, the one whose held-out days replay best; ties, the
     largest. ``base`` itself is always allowed, so the result is never worse on a training day.
 
-    Where the surge stops short of the fit and the yaw laws at the start, the yaw laws are fitted
-    again with the surge (and the bucket) where it stopped, and their share chosen the same way:
-    fitted together with the fitted surge, they make up for its errors, and with the starting
-    surge that is no help (``ShrunkFit.refitted``; on the dev days: docs/sysid.md).
-
     The days are the windows' groups; ``reversing`` names the runs that use the reverse lever, the
     only ones that judge the bucket. Each held-out day's fit gets a third of ``max_nfev``.
     """
@@ -287,8 +267,8 @@ def fit_shrunk(base: VesselModel, windows: Sequence[Window], simulate: Simulator
         if progress is not None:
             progress(spent + n)
 
-    # per held-out day: its fit, the groups it judges, and at each of their steps the runs made worse
-    verdicts: list[tuple[str, VesselModel, list[Group], dict[tuple[float, ...], tuple[list, float]]]] = []
+    # per held-out day: the groups it judges, and at each of their steps the runs made worse
+    verdicts: list[tuple[str, list[Group], dict[tuple[float, ...], tuple[list, float]]]] = []
     for day in days if len(days) > 1 else ():
         held = [w for w in windows if w.group == day]
         train = [w for w in windows if w.group != day]
@@ -297,89 +277,60 @@ def fit_shrunk(base: VesselModel, windows: Sequence[Window], simulate: Simulator
         spent += result.nfev
         judged = [g for g in fitted_groups if g.names & set(inner)
                   and (g is not BUCKET or any(w.source in reversing for w in held))]
-        verdicts.append((day, result.model, judged, _step_scores(base, base, result.model, held, judged, simulate)))
+        start = run_rms(lambda w: base, held, simulate)
+        scored = {}
+        for combo in itertools.product(STEPS, repeat=len(judged)):
+            model = blend(base, result.model, {g.name: s for g, s in zip(judged, combo)})
+            rms = run_rms(lambda w: model, held, simulate)
+            gain = sum(float(np.log(start[k] / rms[k]).sum()) for k in start if np.all(start[k] > 0))
+            scored[combo] = worse_than(start, rms), gain
+        verdicts.append((day, judged, scored))
 
     def project(steps: dict[str, float], judged: list[Group]) -> tuple[float, ...]:
         return tuple(steps[g.name] for g in judged)
 
-    def safe_first(candidates: list[dict[str, float]], verdicts: list) -> list[dict[str, float]]:
-        """The candidates no held-out day refuses, the best replayed first (ties: the largest)."""
-        safe = [c for c in candidates if not any(scored[project(c, judged)][0] for *_, judged, scored in verdicts)]
-        return sorted(safe, key=lambda c: (-sum(scored[project(c, judged)][1] for *_, judged, scored in verdicts),
-                                           -sum(c.values())))
-
     candidates = [dict(zip((g.name for g in fitted_groups), combo))
                   for combo in itertools.product(STEPS, repeat=len(fitted_groups))]
-    safe = safe_first(candidates, verdicts)
+    safe = [c for c in candidates if not any(scored[project(c, judged)][0] for _, judged, scored in verdicts)]
+    safe.sort(key=lambda c: (-sum(scored[project(c, judged)][1] for _, judged, scored in verdicts),
+                             -sum(c.values())))
     raw = fit(base, windows, simulate, list(names), max_nfev=max_nfev, progress=counted)
     spent += raw.nfev
     start = run_rms(lambda w: base, windows, simulate)
 
-    def shrunk(steps: dict[str, float], toward: FitResult = raw, start_model: VesselModel = base) -> FitResult:
-        groups = {day: blend(start_model, m, steps) for day, m in toward.groups.items()}
-        return FitResult(blend(start_model, toward.model, steps), raw.names, raw.cost_start, raw.cost, raw.nfev,
+    def shrunk(steps: dict[str, float]) -> FitResult:
+        groups = {day: blend(base, m, steps) for day, m in raw.groups.items()}
+        return FitResult(blend(base, raw.model, steps), raw.names, raw.cost_start, raw.cost, raw.nfev,
                          raw.status, raw.per_group, groups)
 
-    def trade(result: FitResult, steps: dict[str, float]) -> tuple[str, str, float, float] | None:
-        """The first training run (or "stability") ``result`` on every day makes worse, if any."""
+    def trade(steps: dict[str, float]) -> tuple[str, str, float, float] | None:
+        """The first training run (or "stability") the shrunk fit on every day makes worse, if any."""
+        result = shrunk(steps)
         worse = worse_than(start, run_rms(lambda w: result.groups.get(w.group, result.model), windows, simulate))
         if worse:
             source, _, axis, before, after = worse[0]
             return source, axis, before, after
-        if steps.get(YAW.name):
+        if YAW.name in steps:
             for m in (result.model, *result.groups.values()):
                 problem = directional_problem(m, base)
                 if problem is not None:
                     return "", "stability", 0.0, problem[0]
         return None
 
-    def limits_of(chosen: dict[str, float], groups: list[Group], verdicts: list,
-                  traded: dict[tuple[float, ...], tuple[str, str, float, float] | None]) -> list[Limit]:
-        """Why each of ``groups`` stopped where ``chosen`` has it."""
-        limits: list[Limit] = []
-        for g in groups:
-            step = chosen[g.name]
-            if step == STEPS[-1]:
-                continue
-            further = {**chosen, g.name: STEPS[STEPS.index(step) + 1]}
-            found = [Limit(g.name, step, day, source, axis, before, after)
-                     for day, _, judged, scored in verdicts if g in judged
-                     for source, _, axis, before, after in scored[project(further, judged)][0][:1]]
-            if traded.get(tuple(further.values())) is not None:
-                found.append(Limit(g.name, step, "", *traded[tuple(further.values())]))
-            limits += found or [Limit(g.name, step, "", "", "best", 0.0, 0.0)]
-        return limits
-
     traded: dict[tuple[float, ...], tuple[str, str, float, float] | None] = {}
-    chosen = next(c for c in safe if traded.setdefault(tuple(c.values()), trade(shrunk(c), c)) is None)
-    result = shrunk(chosen)
-    limits = limits_of(chosen, fitted_groups, verdicts, traded)
-    refitted: tuple[str, ...] = ()
-    yaw_names = [n for n in names if n in YAW.names]
-    if (yaw_names and chosen.get(YAW.name) == 0.0 and chosen.get(GROUPS[0].name, 1.0) < 1.0 and not raw.groups
-            and any(YAW in judged for *_, judged, _ in verdicts)):
-        again = []
-        for day, model, judged, _ in verdicts:
-            if YAW not in judged:
-                continue
-            held = [w for w in windows if w.group == day]
-            kept = blend(base, model, chosen)
-            yaw = fit(kept, [w for w in windows if w.group != day], simulate, yaw_names,
-                      max_nfev=max(1, max_nfev // 3), progress=counted)
-            spent += yaw.nfev
-            again.append((day, kept, [YAW], _step_scores(base, kept, yaw.model, held, [YAW], simulate)))
-        final = fit(result.model, windows, simulate, yaw_names, max_nfev=max_nfev, progress=counted)
-        spent += final.nfev
-        refit_traded: dict[tuple[float, ...], tuple[str, str, float, float] | None] = {}
-        for c in safe_first([{YAW.name: s} for s in STEPS], again):
-            moved = {**chosen, **c}
-            candidate = FitResult(blend(result.model, final.model, c), raw.names, raw.cost_start, raw.cost,
-                                  raw.nfev, raw.status)
-            if refit_traded.setdefault((c[YAW.name],), trade(candidate, moved)) is None:
-                break
-        if c[YAW.name] > 0.0:
-            chosen, result, refitted = moved, candidate, (YAW.name,)
-        limits = [lim for lim in limits if lim.group != YAW.name] + limits_of(c, [YAW], again, refit_traded)
-    tested = {g.name for *_, judged, _ in verdicts for g in judged}
+    chosen = next(c for c in safe if traded.setdefault(tuple(c.values()), trade(c)) is None)
+    limits: list[Limit] = []
+    for g in fitted_groups:
+        step = chosen[g.name]
+        if step == STEPS[-1]:
+            continue
+        further = {**chosen, g.name: STEPS[STEPS.index(step) + 1]}
+        found = [Limit(g.name, step, day, source, axis, before, after)
+                 for day, judged, scored in verdicts if g in judged
+                 for source, _, axis, before, after in scored[project(further, judged)][0][:1]]
+        if traded.get(tuple(further.values())) is not None:
+            found.append(Limit(g.name, step, "", *traded[tuple(further.values())]))
+        limits += found or [Limit(g.name, step, "", "", "best", 0.0, 0.0)]
+    tested = {g.name for _, judged, _ in verdicts for g in judged}
     untested = tuple(g.name for g in fitted_groups if chosen[g.name] and g.name not in tested)
-    return ShrunkFit(result, raw, chosen, tuple(limits), untested, spent, refitted)
+    return ShrunkFit(shrunk(chosen), raw, chosen, tuple(limits), untested, spent)
