@@ -42,6 +42,10 @@ YAW, BUCKET = GROUPS[1], GROUPS[2]
 and the bucket, which only runs that pull the reverse lever can judge."""
 
 
+AXES = {"u": ("surge", "m/s"), "r": ("yaw rate", "deg/s")}
+"""A run's error axes (``run_rms``, ``worse_than``): the name a warning gives each, and its unit."""
+
+
 def run_name(source: str) -> str:
     """The log a window source names (``marv sysid`` keys them "name#index")."""
     return source.rpartition("#")[0] or source
@@ -61,11 +65,11 @@ class Refusal:
 
     def warning(self) -> str:
         """The warning ``marv sysid`` prints."""
-        unit = "m/s" if self.axis == "u" else "deg/s"
+        axis, unit = AXES[self.axis]
         traded = "" if self.held_out else ", traded for the others"
         return (f"{self.group} laws refused by {self.day}: fitted "
                 f"{'without that day' if self.held_out else 'on every day'} they make "
-                f"{run_name(self.source)} worse in {'surge' if self.axis == 'u' else 'yaw rate'} "
+                f"{run_name(self.source)} worse in {axis} "
                 f"({self.before:.2f} -> {self.after:.2f} {unit} rms{traded}): "
                 "the model's structure cannot fit that day with the others; kept at the starting model")
 
@@ -210,10 +214,10 @@ class Limit:
                            f"{self.after:.1f} m/s")
         if self.axis == "best":
             return head + "the training days, each held out of the fit in turn, replay best there"
-        unit = "m/s" if self.axis == "u" else "deg/s"
+        axis, unit = AXES[self.axis]
         what = "held out" if self.day else "traded for the others: the model's structure cannot fit it with them"
         return head + (f"{fitted}, a step further makes {run} worse in "
-                       f"{'surge' if self.axis == 'u' else 'yaw rate'} ({self.before:.2f} -> {self.after:.2f} "
+                       f"{axis} ({self.before:.2f} -> {self.after:.2f} "
                        f"{unit} rms, {what})")
 
     def record(self) -> str:
