@@ -315,9 +315,10 @@ def test_dead_reckoning_brakes_on_the_reverse_lever_as_the_models_bucket_does():
 
 
 @pytest.mark.parametrize("model_file", [None, FITTED], ids=["thesis", "fitted"])
-@pytest.mark.parametrize("imu", [None, (0.8, 0.06)], ids=["model", "imu"])
+@pytest.mark.parametrize("imu, imu_y", [(None, None), ((0.8, 0.06), None), ((0.8, 0.06), (2.1, 0.15, 0.2))],
+                         ids=["model", "imu", "imu-lateral"])
 @pytest.mark.parametrize("reverse", [0.0, 60.0], ids=["ahead", "bucket"])
-def test_the_prediction_jacobian_is_the_derivative_of_the_prediction(model_file, imu, reverse):
+def test_the_prediction_jacobian_is_the_derivative_of_the_prediction(model_file, imu, imu_y, reverse):
     import numpy as np
 
     model = load_model(model_file) if model_file else THESIS_MODEL
@@ -326,14 +327,14 @@ def test_the_prediction_jacobian_is_the_derivative_of_the_prediction(model_file,
     # learnt biases and a model surge off the kinematic one, so that their columns count
     ekf.kf.x[6:, 0] = (0.01, 0.05, 0.1, -0.05, -0.4, float(ekf.x[3]) - 0.7)
     x0 = ekf.x.copy()
-    ekf.predict(dt, cmd, imu, 1.13)
+    ekf.predict(dt, cmd, imu, 1.13, imu_y=imu_y)
     F, x1 = ekf.kf.F.copy(), ekf.x.copy()
     numeric = np.zeros_like(F)
     for j in range(len(x0)):
         h = 1e-5
         probe = _turning_ekf(model)
         probe.kf.x = (x0 + np.eye(len(x0))[j] * h)[:, None]
-        probe.predict(dt, cmd, imu, 1.13)
+        probe.predict(dt, cmd, imu, 1.13, imu_y=imu_y)
         numeric[:, j] = (probe.x - x1) / h
     assert np.allclose(F, numeric, atol=2e-3 * dt, rtol=1e-2)
 

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from marv_autopilot.core.estimation.ekf import BV, UM, V, FallbackEkf
+from marv_autopilot.core.estimation.ekf import BV, KB, UM, V, FallbackEkf
 from marv_autopilot.core.model import THESIS_MODEL
 from marv_autopilot.core.params import ParamStore
 from marv_autopilot.core.types import ActuatorCommand
@@ -125,3 +125,60 @@ def test_the_drift_splits_into_what_the_surge_and_the_sway_errors_carried():
     result = run_segment(seg, ParamStore(), THESIS_MODEL, Outage(10.0, 30.0))
     assert result["drift_surge_m"] < -0.7 * result["drift_at_30s_m"]
     assert abs(result["drift_sway_m"]) < 0.5 * abs(result["drift_surge_m"])
+
+
+def _lateral_ekf(u: float, r: float) -> FallbackEkf:
+    ekf = FallbackEkf(THESIS_MODEL)
+    ekf.initialise(0.0, 0.0, 0.0, u, 0.0, r)
+    return ekf
+
+
+def test_with_a_lateral_imu_a_steady_turn_sways_as_the_drift_law_not_as_the_jets_side_force():
+    """A starboard turn at 5 m/s and 0.5 rad/s, nozzle 15 deg to starboard, the lateral
+    accelerometer reading the turn's centripetal r u and nothing more: the sway settles to
+    k_b r u (-1 m/s with the prior -0.4 s/rad). The thesis model's side force would hold it
+    0.6 m/s off that, to port of where the logs sway."""
+    ekf = _lateral_ekf(5.0, 0.5)
+    cmd = ActuatorCommand(40.0, -15.0)
+    for _ in range(100):   # 5 s
+        u, v, r = ekf.x[3], ekf.x[V], ekf.x[5]
+        ekf.predict(0.05, cmd, imu=(-r * v - r * r * 1.13, 0.0), imu_x=1.13, imu_y=(r * u, 0.0, 0.0))
+        ekf.update_gyro(0.5)
+    u, v, r, b_v, k_b = ekf.x[3], ekf.x[V], ekf.x[5], ekf.x[BV], ekf.x[KB]
+    assert v == pytest.approx((k_b * r + b_v) * u, abs=0.05)
+    assert v == pytest.approx(-1.0, abs=0.1)
+
+
+def test_the_sway_follows_the_lateral_accelerometer_ahead_of_the_law_and_then_settles_back_to_it():
+    """Running straight at 5 m/s, the IMU reads 1 m/s^2 to starboard for 0.3 s (a gust, a wave,
+    the first instant of a turn): the sway picks it up at once, then relaxes to the law's 0
+    over EST_SWAY_TC. Without the lateral axis the sway would not have moved."""
+    ekf = _lateral_ekf(5.0, 0.0)
+    cmd = ActuatorCommand(30.0, 0.0)
+    for k in range(100):   # 5 s
+        ekf.predict(0.05, cmd, imu=(0.0, 0.0), imu_x=1.13, imu_y=(1.0 if k < 6 else 0.0, 0.0, 0.0))
+        ekf.update_gyro(0.0)
+        if k == 5:
+            assert ekf.x[V] > 0.2
+    assert abs(ekf.x[V]) < 0.02
+
+
+def test_the_sway_takes_the_roll_and_the_accelerometers_lever_arm_out_of_the_lateral_force():
+    """At rest, heeled 10 deg to starboard, the accelerometer reads -g sin(10 deg); 1.13 m ahead
+    of the reference point it also reads r_dot l_x while the yaw rate builds: neither is a sway."""
+    ekf = _lateral_ekf(0.0, 0.0)
+    roll = math.radians(10.0)
+    for _ in range(20):
+        ekf.predict(0.05, ActuatorCommand(0.0, 0.0), imu=(0.0, 0.0), imu_x=1.13,
+                    imu_y=(-9.80665 * math.sin(roll) + 0.3 * 1.13, roll, 0.3))
+    assert abs(ekf.x[V]) < 0.01
+
+
+def test_the_turn_of_the_heading_test_is_dead_reckoned_with_the_sway_the_boat_ran():
+    """dev_0720_heading_test_auto, GNSS out from 4 s: at 15-18 s the boat turns to port at up to
+    0.75 rad/s, nozzle 19 deg to port, and sways 0.5-0.7 m/s to starboard. The jet's side force
+    held the fallback's sway at 0.0-0.3 m/s, and the surge's r v carried the miss (12.7 m after
+    30 s, 9.4 m of it along track); the lateral accelerometer keeps it under 10 m."""
+    seg = load_segment(SEA_TRIALS / "dev_0720_heading_test_auto.csv")
+    result = run_segment(seg, ParamStore(), THESIS_MODEL, Outage(4.0, 30.0))
+    assert result["drift_end_m"] < 10.0

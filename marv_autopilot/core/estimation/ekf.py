@@ -173,7 +173,8 @@ class FallbackEkf:
 
     # --- prediction -------------------------------------------------------------------------
     def predict(self, dt: float, cmd: ActuatorCommand, imu: tuple[float, float] | None = None,
-                imu_x: float = 0.0, max_step: float = math.inf) -> None:
+                imu_x: float = 0.0, max_step: float = math.inf,
+                imu_y: tuple[float, float, float] | None = None) -> None:
         """Propagate by ``dt`` with the model under ``cmd``, in Euler steps of at most ``max_step``
         (the last one takes what is left; by default one step, for a dt of at most a few 10 ms).
         What the command and the model fix is worked out once for all the steps, and the state
@@ -196,6 +197,17 @@ class FallbackEkf:
         IMU the model has all of the say. The model's own surge u_m always follows the model. The
         Jacobian is the model's own: its resistance laws differentiated (``damping_jacobian``)
         and the jet's tau_u.
+
+        ``imu_y`` = (lateral specific force f_y in m/s^2, roll in rad, yaw acceleration r_dot in
+        rad/s^2 over the step), with ``imu``: the sway then takes the IMU's lateral acceleration
+        v_dot = f_y + g sin(phi) cos(theta) - r u - r_dot l_x in place of the jet's side force,
+        still relaxed over ``sway_tc`` to the drift law. The accelerometer carries the turn's
+        entry and exit as the boat ran them, which matters beyond the slip: the surge integrates
+        r times every sway error (0.1 m/s at r = 0.5 rad/s is 0.05 m/s^2); the law holds the
+        steady part, where the lateral accelerometer alone (its zero within 0.06 m/s^2, the
+        roll's error) drifts off. The thesis model's side force pushed the sway the wrong way in
+        a turn (nozzle to port, the logs sway to starboard: 0.5-0.6 m/s short through the turn of
+        dev_0720_heading_test_auto).
         """
         if not self.initialised or dt <= 0:
             return
@@ -234,6 +246,8 @@ class FallbackEkf:
             a_ur = -drag_r * inv_mu
             a_ust = X * inv_mu
             a_uba = a_uv = 0.0
+            a_vu = jet_Y_u * inv_mv
+            a_vr = 0.0
             if imu is not None:
                 w = noise.accel_weight
                 f_x, pitch = imu
@@ -243,8 +257,13 @@ class FallbackEkf:
                 a_uba = -w
                 a_uv = w * r
                 a_ur = (1.0 - w) * a_ur + w * (v + 2.0 * r * imu_x)
+                if imu_y is not None:
+                    f_y, roll, r_dot = imu_y
+                    av = (f_y + GRAVITY * math.sin(roll) * math.cos(pitch) - r * u - r_dot * imu_x
+                          + ((kb * r + bv) * u - v) * inv_tc)
+                    a_vu, a_vr = -r, -u
             jacobian = (-u * s - v * c, c, -s, u * c - v * s, s, c, 1.0, a_uu, a_ur, a_ust, a_uba, a_uv,
-                        jet_Y_u * inv_mv + (kb * r + bv) * inv_tc, -inv_tc, kb * u * inv_tc, u * inv_tc,
+                        a_vu + (kb * r + bv) * inv_tc, -inv_tc, a_vr + kb * u * inv_tc, u * inv_tc,
                         u * r * inv_tc, (jet_N_u - damp_u) * inv_ir, -damp_r * inv_ir,
                         (jet_X_u * gain - drag_m_u) * inv_mu, -drag_m_r * inv_mu, Xm * inv_mu)
             # F = I + A dt, entry by entry as numpy would form it (identity element + A_ij dt)

@@ -125,6 +125,7 @@ class Navigator:
         self._sigma_t: float | None = None
         self._fix: tuple[float, float, float] | None = None   # this step's raw GNSS fix (north, east, sigma)
         self._gnss_anchored = False   # the fallback's position was last updated by raw GNSS
+        self._gyro_step: tuple[float, float] | None = None   # (t, r) of the IMU sample the last EKF step used
 
     # --- inputs -----------------------------------------------------------------------------
     def set_reference(self, lat: float, lon: float) -> None:
@@ -286,12 +287,13 @@ class Navigator:
         if t - self._t_ekf < period - 1e-9:
             return
         dt = t - self._t_ekf
-        imu = None
+        imu = imu_y = None
         if (p["EST_USE_ACCEL"] and self._imu is not None and self._euler is not None
                 and t - self._imu.t <= p["EST_STALE_S"] and math.isfinite(self._imu.log.accel[0])
                 and math.isfinite(self._euler.log.pitch)):
             imu = (float(self._imu.log.accel[0]), float(self._euler.log.pitch))
-        ekf.predict(dt, self._cmd, imu, self.imu_point[0], max_step=EULER_STEP_S)
+            imu_y = self._lateral(self._imu, self._euler.log.roll)
+        ekf.predict(dt, self._cmd, imu, self.imu_point[0], max_step=EULER_STEP_S, imu_y=imu_y)
         if imu is not None:
             ekf.update_model_speed()
         self._t_ekf = t
@@ -353,6 +355,19 @@ class Navigator:
             self.status.pos_horiz_ratio = pos_i.distance / (ekf.noise.gate_sigma * math.sqrt(2))
         if vel_i:
             self.status.velocity_ratio = vel_i.distance / (ekf.noise.gate_sigma * math.sqrt(2))
+
+    def _lateral(self, imu: _Stamped, roll: float) -> tuple[float, float, float] | None:
+        """(f_y, roll, r_dot) for the fallback's sway, r_dot the gyro's change since the sample
+        the last EKF step used (the mean over the step); None without a finite lateral axis."""
+        f_y, r = float(imu.log.accel[1]), float(imu.log.gyro[2])
+        if not (math.isfinite(f_y) and math.isfinite(roll) and math.isfinite(r)):
+            return None
+        last = self._gyro_step
+        if last is None or imu.t > last[0]:
+            self._gyro_step = (imu.t, r)
+        if last is None or imu.t <= last[0]:
+            return f_y, float(roll), 0.0
+        return f_y, float(roll), (r - last[1]) / (imu.t - last[0])
 
     def _update_from_gnss(self, t: float, fresh: set[str]):
         p, ekf = self._p, self.ekf
