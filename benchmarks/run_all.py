@@ -27,6 +27,7 @@ BENCHMARKS: list[tuple[str, list[str], list[str]]] = [
     ("bench_guidance.py", [], ["--seeds", "1"]),
     ("bench_campaign.py", [], ["--runs", "4", "--repeat", "1"]),
     ("bench_estimator_drift.py", [], ["--only", "turning_fast"]),
+    ("bench_drift_floor.py", [], ["--only", "zcourse"]),
     ("bench_sysid.py", [], ["--only-days", "--max-evals", "20"]),
     ("bench_radio_link.py", [], ["--telemetry-s", "30"]),
     ("bench_station_keeping.py", [], ["--hold", "120"]),
