@@ -4,8 +4,12 @@
 its last step), so the endpoint may run protocol timers on the wall clock under a fast SITL.
 
 A retry is the same command with the same parameters from the same sender within ``RETRY_S`` of
-the last one: it gets the previous COMMAND_ACK again and the command is not run twice (clients
-resend with ``confirmation`` 0, so it cannot be relied on). Only commands with an effect are
+the last one, while the vehicle is still in the mode and arming state that command left it in: it
+gets the previous COMMAND_ACK again and the command is not run twice (clients resend with
+``confirmation`` 0, so it cannot be relied on). Once the vehicle has moved on by itself (the
+operator took over, a failsafe changed mode), the same command is a new request and runs: FOLLOW
+asked again within 3 s of a takeover was answered ACCEPTED from the cache and left the boat in
+MANUAL. Only commands with an effect are
 de-duplicated; requests (REQUEST_MESSAGE, GET_HOME_POSITION, ...) are simply answered again.
 Unknown commands are UNSUPPORTED at once, never silence.
 
@@ -22,7 +26,7 @@ Repeating at 0.5 s leaves MAVSDK's 1.5 s window room for two lost packets.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 from marv_autopilot.core.events import Result
 from marv_autopilot.core.interfaces import MavlinkVehicle
@@ -43,6 +47,15 @@ STANDARD_TO_CUSTOM = {1: ModeNumber.LOITER, 5: ModeNumber.RTL, 6: ModeNumber.AUT
 IN_PROGRESS = 5
 PROGRESS_UNKNOWN = 255
 ARM_PROGRESS_S = 0.5
+
+
+class _Answered(NamedTuple):
+    """A command's answer, kept for its retries."""
+
+    key: tuple
+    t: float
+    out: list[Out]
+    state: tuple[int, bool]   # the vehicle's (mode, armed) as the command left it
 
 
 @dataclass(frozen=True)
@@ -94,7 +107,7 @@ class CommandService:
         self.identity = identity
         self.mission = mission
         self.reboot = reboot
-        self._last: dict[tuple[int, int, int], tuple[tuple, float, list[Out]]] = {}
+        self._last: dict[tuple[int, int, int], _Answered] = {}
         self._arm_waits: dict[tuple[int, int], tuple[Sender, float]] = {}   # requester -> (route, next progress)
         self._handlers: dict[int, Callable[[Command, Sender, float], list[Out]]] = {
             mav.MAV_CMD_COMPONENT_ARM_DISARM: self._arm,
@@ -140,15 +153,18 @@ class CommandService:
             return handler(cmd, sender, t)
         key = (sender.sysid, sender.compid, cmd.command)
         last = self._last.get(key)
-        if last is not None and last[0] == cmd.key and t - last[1] < RETRY_S:
-            return [o for o in last[2] if o.msg.get_type() == "COMMAND_ACK"]   # a retry: same answer
+        if last is not None and last.key == cmd.key and t - last.t < RETRY_S and last.state == self._state():
+            return [o for o in last.out if o.msg.get_type() == "COMMAND_ACK"]   # a retry: same answer
         out = handler(cmd, sender, t)
-        self._last[key] = (cmd.key, t, out)
+        self._last[key] = _Answered(cmd.key, t, out, self._state())
         return out
+
+    def _state(self) -> tuple[int, bool]:
+        return int(self.vehicle.mode), self.vehicle.armed
 
     def tick(self, t: float) -> list[Out]:
         if self._last:   # answers kept for retries, forgotten after RETRY_S
-            self._last = {k: v for k, v in self._last.items() if t - v[1] < RETRY_S}
+            self._last = {k: v for k, v in self._last.items() if t - v.t < RETRY_S}
         return self._arm_progress(t) if self._arm_waits else []
 
     def _arm_progress(self, t: float) -> list[Out]:

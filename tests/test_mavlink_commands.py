@@ -168,6 +168,18 @@ def test_arm_then_disarm_then_arm_again_is_not_mistaken_for_a_retry():
     assert vehicle.armed
 
 
+def test_a_mode_asked_again_after_the_vehicle_left_it_by_itself_is_a_new_request_not_a_retry():
+    """HOLD accepted, then the vehicle leaves it on its own (here to MANUAL, as on an operator's
+    takeover); the ground station asks for HOLD again within the retry window: it is run, not
+    answered ACCEPTED from the cache while the boat stays in MANUAL."""
+    vehicle = stepped_vehicle()
+    service = make(vehicle)
+    assert run(service, long(176, 1, 4), t=0.0)[0] == ACCEPTED and vehicle.mode == 4
+    assert run(service, long(176, 1, 4), t=0.3)[0] == ACCEPTED   # a retry: answered again
+    assert vehicle.request_mode(0).ok and vehicle.mode == 0
+    assert run(service, long(176, 1, 4), t=0.6)[0] == ACCEPTED and vehicle.mode == 4
+
+
 def test_mission_start_needs_a_mission_and_refuses_partial_ranges():
     vehicle = stepped_vehicle()
     service = make(vehicle)
