@@ -314,16 +314,36 @@ def test_dead_reckoning_brakes_on_the_reverse_lever_as_the_models_bucket_does():
     assert speeds["bucket"] < speeds["none"] - 1.5
 
 
+def test_going_astern_the_sway_follows_the_turn_about_the_stern_not_the_drift_law_learnt_ahead():
+    """Reversing slowly with the bucket down (dev_2022_reverse) the boat swings about its stern:
+    v = 1.5 r at the reference point fits the run (RMS 0.43 m/s), the drift law v = (k_b r + b_v) u
+    0.53 with a k_b of -1.7, and no law proportional to u can give the sway of a turn at u ~ 0.
+    The drift angle b_v = 0.37 the run's straight reversing taught the filter said -0.1 m/s
+    through the turn that followed, where the boat swayed +0.85."""
+    from marv_autopilot.core.estimation.ekf import FallbackEkf
+
+    ekf = FallbackEkf(THESIS_MODEL)
+    ekf.initialise(0.0, 0.0, 0.3, -0.7, 0.0, 0.22)
+    ekf.kf.x[8, 0], ekf.kf.x[10, 0] = 0.37, -1.0   # b_v and k_b as that run's first 10 s left them
+    for _ in range(30):
+        ekf.predict(0.05, ActuatorCommand(0.0, 0.0, reverse_pct=60.0), (0.0, 0.0), 1.13)
+        ekf.update_gyro(0.22)
+    u, v, r = ekf.x[3:6]
+    assert u < -0.3
+    assert v == pytest.approx(THESIS_MODEL.l_nozzle * r, abs=0.03)
+
+
 @pytest.mark.parametrize("model_file", [None, FITTED], ids=["thesis", "fitted"])
 @pytest.mark.parametrize("imu, imu_y", [(None, None), ((0.8, 0.06), None), ((0.8, 0.06), (2.1, 0.15, 0.2))],
                          ids=["model", "imu", "imu-lateral"])
-@pytest.mark.parametrize("reverse", [0.0, 60.0], ids=["ahead", "bucket"])
-def test_the_prediction_jacobian_is_the_derivative_of_the_prediction(model_file, imu, imu_y, reverse):
+@pytest.mark.parametrize("reverse, u0", [(0.0, 8.0), (60.0, 8.0), (60.0, -0.8)], ids=["ahead", "bucket", "astern"])
+def test_the_prediction_jacobian_is_the_derivative_of_the_prediction(model_file, imu, imu_y, reverse, u0):
     import numpy as np
 
     model = load_model(model_file) if model_file else THESIS_MODEL
     cmd, dt = ActuatorCommand(45.0, 10.0, reverse_pct=reverse), 0.05
     ekf = _turning_ekf(model)
+    ekf.kf.x[3, 0] = u0
     # learnt biases and a model surge off the kinematic one, so that their columns count
     ekf.kf.x[6:, 0] = (0.01, 0.05, 0.1, -0.05, -0.4, float(ekf.x[3]) - 0.7)
     x0 = ekf.x.copy()

@@ -3,7 +3,7 @@
 State x = [north, east, psi, u, v, r, b_r, s_t, b_v, b_a, k_b, u_m]: pose in local NED about the
 reference, body velocity over ground and yaw rate at the centre of mass, the gyro z bias, a
 relative correction of the model's jet thrust, the sway drift angle (v = b_v u running
-straight), the accelerometer x bias, the sway drift coefficient (v = k_b u r in a steady turn)
+straight ahead), the accelerometer x bias, the sway drift coefficient (v = k_b u r in a steady turn)
 and the model's own surge u_m.
 These are what make dead reckoning hold: while GNSS is there they soak up what the model and
 the IMU get wrong (thrust law, accelerometer zero, the drift angle the logs show), so that when
@@ -190,6 +190,12 @@ class FallbackEkf:
         model's steady sway misses the logs by 0.6-1 m/s RMS, the fitted one has almost no sway
         damping and no side force, so that the centripetal term -m u r once drove it to 10 m/s);
         the drift law fits every logged segment to 0.25-0.35 m/s with one coefficient.
+        Going astern (u < 0) the drift law, a hull's lift running ahead, gives way to the turn about
+        the stern, v = l_nozzle r at the reference point: reversing slowly with the bucket down the
+        boat swings about its stern (v = 1.5 r fits dev_2022_reverse to 0.43 m/s RMS, the drift law
+        0.53 with k_b -1.7), which no law proportional to u gives at u ~ 0; and b_v, k_b are not
+        learnt from it (the drift angle the run's straight reversing taught, +0.37, said -0.1 m/s
+        through the turn after it, where the boat swayed +0.85).
 
         ``imu`` = (surge specific force f_x in m/s^2, pitch in rad) from an IMU ``imu_x`` m ahead of
         the CoG. The surge acceleration is then a blend of the model's and the IMU's,
@@ -222,6 +228,7 @@ class FallbackEkf:
         inv_mu, inv_mv, inv_ir = self._inverse_inertia(m)
         jet = m.jet(throttle, steering, reverse)   # the command is held over all the steps
         inv_tc = 1.0 / noise.sway_tc
+        stern = m.l_nozzle   # going astern the hull turns about its stern: v = l_nozzle r
         q2 = self._process_noise(reverse > 0)
         F = self._F
         F_flat = _flat(F)
@@ -235,7 +242,12 @@ class FallbackEkf:
             drag, _, damp = m.damping(u, 0.0, r)   # surge drag with the turn's, yaw damping
             (drag_u, _, drag_r), _, (damp_u, _, damp_r) = m.damping_jacobian(u, 0.0, r)
             au = (X * gain - drag) * inv_mu
-            av = Y * inv_mv + ((kb * r + bv) * u - v) * inv_tc
+            # the sway law and its derivatives in u, r, b_v and k_b
+            if u < 0.0:
+                law, law_u, law_r, law_bv, law_kb = stern * r, 0.0, stern, 0.0, 0.0
+            else:
+                law, law_u, law_r, law_bv, law_kb = (kb * r + bv) * u, kb * r + bv, kb * u, u, u * r
+            av = Y * inv_mv + (law - v) * inv_tc
             ar = (Nm - damp) * inv_ir
             Xm = jet_tau(jet, um)[0]
             drag_m = m.damping(um, 0.0, r)[0]
@@ -260,11 +272,11 @@ class FallbackEkf:
                 if imu_y is not None:
                     f_y, roll, r_dot = imu_y
                     av = (f_y + GRAVITY * math.sin(roll) * math.cos(pitch) - r * u - r_dot * imu_x
-                          + ((kb * r + bv) * u - v) * inv_tc)
+                          + (law - v) * inv_tc)
                     a_vu, a_vr = -r, -u
             jacobian = (-u * s - v * c, c, -s, u * c - v * s, s, c, 1.0, a_uu, a_ur, a_ust, a_uba, a_uv,
-                        a_vu + (kb * r + bv) * inv_tc, -inv_tc, a_vr + kb * u * inv_tc, u * inv_tc,
-                        u * r * inv_tc, (jet_N_u - damp_u) * inv_ir, -damp_r * inv_ir,
+                        a_vu + law_u * inv_tc, -inv_tc, a_vr + law_r * inv_tc, law_bv * inv_tc,
+                        law_kb * inv_tc, (jet_N_u - damp_u) * inv_ir, -damp_r * inv_ir,
                         (jet_X_u * gain - drag_m_u) * inv_mu, -drag_m_r * inv_mu, Xm * inv_mu)
             # F = I + A dt, entry by entry as numpy would form it (identity element + A_ij dt)
             for k, i, a in zip(_JACOBIAN_FLAT, _JACOBIAN_EYE, jacobian):
