@@ -320,11 +320,11 @@ def test_going_astern_the_sway_follows_the_turn_about_the_stern_not_the_drift_la
     0.53 with a k_b of -1.7, and no law proportional to u can give the sway of a turn at u ~ 0.
     The drift angle b_v = 0.37 the run's straight reversing taught the filter said -0.1 m/s
     through the turn that followed, where the boat swayed +0.85."""
-    from marv_autopilot.core.estimation.ekf import FallbackEkf
+    from marv_autopilot.core.estimation.ekf import BV, KB, FallbackEkf
 
     ekf = FallbackEkf(THESIS_MODEL)
     ekf.initialise(0.0, 0.0, 0.3, -0.7, 0.0, 0.22)
-    ekf.kf.x[8, 0], ekf.kf.x[10, 0] = 0.37, -1.0   # b_v and k_b as that run's first 10 s left them
+    ekf.kf.x[BV, 0], ekf.kf.x[KB, 0] = 0.37, -1.0   # b_v and k_b as that run's first 10 s left them
     for _ in range(30):
         ekf.predict(0.05, ActuatorCommand(0.0, 0.0, reverse_pct=60.0), (0.0, 0.0), 1.13)
         ekf.update_gyro(0.22)
